@@ -1,0 +1,39 @@
+cmake_minimum_required(VERSION 3.25)
+project(epsqc VERSION 0.1.0 LANGUAGES CXX)
+
+# epsqc: end-of-line quality checker for electric power steering units.
+# Layout: core/ (physics, numerics, traces; no HTTP, no SQL), db/ (SQLite), server/ (the
+# epsqc executable: CLI and daemon, wiring core and db), tests/, profiles/, deploy/.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(EPSQC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(EPSQC_BUILD_TESTS "Build the test suite" ON)
+option(EPSQC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(EPSQC_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(Boost 1.74 REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(muparser REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(server)
+
+if(EPSQC_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

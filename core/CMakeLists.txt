@@ -1,0 +1,20 @@
+# core: physics, numerics, traces and profiles. Knows nothing of HTTP or SQL.
+add_library(epsqc_core STATIC
+  effect_registry.cpp
+  effects/coulomb.cpp
+  effects/expression.cpp
+  effects/load_dependent_friction.cpp
+  effects/lugre_worm.cpp
+  effects/motor_cogging.cpp
+  effects/rack_backlash.cpp
+  effects/sensors.cpp
+  excitation.cpp
+  model.cpp
+  profile.cpp
+  simulator.cpp
+  trace.cpp
+  units.cpp
+)
+target_include_directories(epsqc_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(epsqc_core PUBLIC Eigen3::Eigen Boost::headers nlohmann_json::nlohmann_json
+                                 PRIVATE muparser::muparser)

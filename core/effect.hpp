@@ -1,0 +1,127 @@
+#pragma once
+/// The effect interface: a physical effect added to the nominal 4-DOF model (model-spec §7).
+///
+/// An effect is a small, immutable object built once from its JSON description. Its numeric
+/// parameters do not live inside it: they are a slice of the model's flat parameter vector
+/// (`p` below, SI), so fitting code changes a vector and never rebuilds effects, and one `const`
+/// model can run in many threads at once. States an effect needs (LuGre z) are declared with
+/// `states()` and handed to it as its own slice of the state vector (MuJoCo plugin style).
+///
+/// Kinds of effect:
+///  - force effects add generalized forces (tau_sw, tau_pg [N*m], f_r [N], tau_em [N*m]) and may
+///    integrate their own states;
+///  - friction modifiers scale the worm-gear friction level (load_dependent_friction);
+///  - sensor effects transform one measured output channel (delay, gain/offset).
+
+#include <memory>
+#include <nlohmann/json_fwd.hpp>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/parameter.hpp"
+
+namespace epsqc {
+
+/// Base parameters of model-spec §3 (SI), plus derived constants, as one struct for the hot loop.
+struct BaseParams {
+  double J_sw, h_sw, k_tb, J_pg, h_pg, r_worm, gamma, i, J_em, h_em, m_r, k_r, h_r, r;
+  double cos_gamma;  ///< cos(gamma), derived
+};
+
+/// What an effect may read at one instant: time, input and the 8 mechanical states.
+struct Kinematics {
+  double t;                                  ///< [s]
+  double T_in;                               ///< assist torque at the motor shaft [N*m]
+  double theta_sw, theta_pg, x_r, theta_em;  ///< [rad], [rad], [m], [rad]
+  double omega_sw, omega_pg, v_r, omega_em;  ///< [rad/s], [rad/s], [m/s], [rad/s]
+  /// Multiplier of the worm gear's Coulomb and stiction levels (product of all friction
+  /// modifiers; 1 without any).
+  double worm_friction_factor;
+  const BaseParams* base;
+};
+
+/// Generalized forces accumulated by all effects: Q of model-spec eq. 6 beyond the nominal terms.
+struct GeneralizedForce {
+  double tau_sw = 0.0;  ///< on the steering wheel [N*m]
+  double tau_pg = 0.0;  ///< on the pinion/gearbox [N*m]
+  double f_r = 0.0;     ///< on the rack [N]
+  double tau_em = 0.0;  ///< on the motor [N*m]
+};
+
+/// Per-run mutable scratch an effect may need (e.g. a muParser instance bound to its variables).
+/// Owned by the run, never shared between threads.
+class EffectScratch {
+ public:
+  virtual ~EffectScratch() = default;
+};
+
+class Effect {
+ public:
+  virtual ~Effect() = default;
+
+  /// Registry name, e.g. "lugre_worm".
+  virtual std::string_view type() const = 0;
+  /// Instance name, used to address parameters as NAME.PARAM; defaults to the type.
+  const std::string& name() const { return name_; }
+  /// Parameter declarations with this instance's configured values as defaults.
+  const std::vector<ParamSpec>& params() const { return params_; }
+  /// States this effect integrates; their initial value is 0.
+  virtual std::vector<StateSpec> states() const { return {}; }
+  /// Output channels it computes (e.g. "z", "F_f", "T_f"), in the order Outputs() writes them.
+  virtual std::vector<std::string> output_channels() const { return {}; }
+
+  /// Factor on the worm gear's friction levels (friction modifiers only).
+  virtual double WormFrictionFactor(const Kinematics& /*k*/, const double* /*p*/) const {
+    return 1.0;
+  }
+  /// Adds generalized forces to `f` and writes the derivatives of own states to `xdot`.
+  /// `x`, `xdot` point to this effect's slice of the state vector.
+  virtual void AddForces(const Kinematics& /*k*/, const double* /*p*/, const double* /*x*/,
+                         double* /*xdot*/, GeneralizedForce& /*f*/, EffectScratch* /*s*/) const {}
+  /// Writes output_channels() values.
+  virtual void Outputs(const Kinematics& /*k*/, const double* /*p*/, const double* /*x*/,
+                       double* /*out*/, EffectScratch* /*s*/) const {}
+  /// Empty if own states are physically plausible, else a sentence saying what diverged.
+  virtual std::string CheckState(const Kinematics& /*k*/, const double* /*p*/,
+                                 const double* /*x*/) const {
+    return {};
+  }
+
+  /// Largest decay rate [1/s] of this effect's own state dynamics, i.e. |eigenvalue| of
+  /// d(xdot)/dx for its states (LuGre: |v|/g(v)); 0 if it has no stiff state. Fixed-step
+  /// integrators compare h * rate with their stability limit.
+  virtual double StiffRate(const Kinematics& /*k*/, const double* /*p*/,
+                           const double* /*x*/) const {
+    return 0.0;
+  }
+
+  /// Sensor effects: the channel they act on (empty for others).
+  virtual std::string_view sensed_channel() const { return {}; }
+  /// Sensor delay [s] (sensor_delay only).
+  virtual double SensorDelay(const double* /*p*/) const { return 0.0; }
+  /// measured = f(model value) for gain/offset sensors.
+  virtual double SensorMeasure(double model_value, const double* /*p*/) const {
+    return model_value;
+  }
+
+  /// Names of other effect types this one needs in the same model (load_dependent_friction
+  /// needs lugre_worm).
+  virtual std::vector<std::string> requires_effects() const { return {}; }
+
+  /// Scratch for one run; `variable_names` are the names the effect may read (expression only).
+  virtual std::unique_ptr<EffectScratch> MakeScratch() const { return nullptr; }
+
+  /// JSON description with parameter values `p` (round-trips through the registry).
+  virtual nlohmann::json ToJson(const double* p) const;
+
+ protected:
+  Effect(std::string name, std::vector<ParamSpec> params)
+      : name_(std::move(name)), params_(std::move(params)) {}
+
+ private:
+  std::string name_;
+  std::vector<ParamSpec> params_;
+};
+
+}  // namespace epsqc

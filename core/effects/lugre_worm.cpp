@@ -1,0 +1,95 @@
+/// lugre_worm: LuGre friction in the worm gear (paper eq. 1-4, model-spec §4).
+///
+///   v    = r_worm * i * omega_pg / cos(gamma)                 sliding velocity [m/s]
+///   g(v) = (F_C + (F_S - F_C) * exp(-(v/v_S)^2)) / sigma0     [m]
+///   dz/dt = v - |v| * z / g(v)                                bristle deflection z [m]
+///   F_f  = sigma0*z + sigma1*dz/dt + sigma2*v                 [N]
+///   T_f  = F_f * r_worm / cos(gamma)                          [N*m], so i*T_f*omega_pg = F_f*v
+///   tau_pg -= i * T_f
+///
+/// F_C and F_S are scaled by the model's worm friction factor (load_dependent_friction).
+
+#include <cmath>
+
+#include "core/effect_registry.hpp"
+
+namespace epsqc {
+namespace {
+
+enum : int { kSigma0, kSigma1, kSigma2, kFC, kFS, kVS };
+
+class LugreWorm final : public Effect {
+ public:
+  explicit LugreWorm(const EffectConfig& c)
+      : Effect(effect_config::InstanceName(c, "lugre_worm"),
+               effect_config::Params(
+                   c, {{"sigma0", "N/m", "bristle stiffness", 1e5, 0, 1e12, true},
+                       {"sigma1", "N*s/m", "bristle micro-damping", std::sqrt(1e5), 0, 1e9},
+                       {"sigma2", "N*s/m", "viscous friction", 0.4, 0, 1e9},
+                       {"F_C", "N", "Coulomb friction force", 1.0, 0, 1e6, true},
+                       {"F_S", "N", "stiction force", 1.5, 0, 1e6, true},
+                       {"v_S", "m/s", "Stribeck velocity", 1e-3, 0, 1e3, true}})) {}
+
+  std::string_view type() const override { return "lugre_worm"; }
+  // z is ~F_C/sigma0 = 1e-5 m, but its errors relax within g/|v| and reach the outputs only
+  // through the friction force (sigma0 * z); a 1 mm scale weighs them like the angles.
+  std::vector<StateSpec> states() const override { return {{"z", "m", 1e-3}}; }
+  std::vector<std::string> output_channels() const override { return {"z", "F_f", "T_f"}; }
+
+  void AddForces(const Kinematics& k, const double* p, const double* x, double* xdot,
+                 GeneralizedForce& f, EffectScratch*) const override {
+    const Friction fr = Evaluate(k, p, x[0]);
+    xdot[0] = fr.z_dot;
+    f.tau_pg -= k.base->i * fr.T_f;
+  }
+
+  void Outputs(const Kinematics& k, const double* p, const double* x, double* out,
+               EffectScratch*) const override {
+    const Friction fr = Evaluate(k, p, x[0]);
+    out[0] = x[0];
+    out[1] = fr.F_f;
+    out[2] = fr.T_f;
+  }
+
+  // dz/dt = v - |v| z / g(v): for frozen v the bristle state relaxes at rate |v|/g(v).
+  double StiffRate(const Kinematics& k, const double* p, const double*) const override {
+    const Friction fr = Evaluate(k, p, 0.0);
+    return std::abs(fr.v) / fr.g;
+  }
+
+  // For the exact ODE |z| never exceeds max g = F_S/sigma0 (from z = 0); far beyond it the
+  // integrator is unstable (explicit steps on the bristle eigenvalue -|v|/g).
+  std::string CheckState(const Kinematics& k, const double* p, const double* x) const override {
+    const double g_max = k.worm_friction_factor * std::max(p[kFC], p[kFS]) / p[kSigma0];
+    if (std::abs(x[0]) > 10.0 * g_max) {
+      return "LuGre bristle deflection z = " + std::to_string(x[0]) +
+             " m is more than 10x its physical bound F_S/sigma0 = " + std::to_string(g_max) + " m";
+    }
+    return {};
+  }
+
+ private:
+  struct Friction {
+    double z_dot, F_f, T_f, v, g;
+  };
+
+  static Friction Evaluate(const Kinematics& k, const double* p, double z) {
+    const BaseParams& b = *k.base;
+    const double v = b.r_worm * b.i * k.omega_pg / b.cos_gamma;
+    const double F_C = p[kFC] * k.worm_friction_factor;
+    const double F_S = p[kFS] * k.worm_friction_factor;
+    const double ratio = v / p[kVS];
+    const double g = (F_C + (F_S - F_C) * std::exp(-ratio * ratio)) / p[kSigma0];
+    const double z_dot = v - std::abs(v) * z / g;
+    const double F_f = p[kSigma0] * z + p[kSigma1] * z_dot + p[kSigma2] * v;
+    return {z_dot, F_f, F_f * b.r_worm / b.cos_gamma, v, g};
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Effect> MakeLugreWorm(const EffectConfig& c) {
+  return std::make_unique<LugreWorm>(c);
+}
+
+}  // namespace epsqc

@@ -1,0 +1,79 @@
+/// Sensor effects: what a station measures differs from the model's channel.
+///
+///   sensor_delay: measured(t) = model(t - tau) for t >= tau, 0 before        tau [s]
+///   sensor_gain:  measured = (1 + gain) * model + offset       gain [-], offset [channel unit]
+///
+/// Both act on one channel ("channel", default "T_tb"). On one channel, delays add up and
+/// gains are applied in profile order after the delay.
+
+#include <nlohmann/json.hpp>
+
+#include "core/effect_registry.hpp"
+#include "core/units.hpp"
+
+namespace epsqc {
+namespace {
+
+std::string SensedChannel(const EffectConfig& c) {
+  std::string channel = effect_config::StringOption(c, "channel", "T_tb");
+  if (FindChannel(channel) == nullptr || channel == "t") {
+    effect_config::Fail(c, "channel", "unknown channel '" + channel + "'");
+  }
+  return channel;
+}
+
+class SensorDelayEffect final : public Effect {
+ public:
+  explicit SensorDelayEffect(const EffectConfig& c)
+      : Effect(effect_config::InstanceName(c, "sensor_delay"),
+               effect_config::Params(c, {{"tau", "s", "measurement delay", 0.0, 0, 1.0}},
+                                     {"channel"})),
+        channel_(SensedChannel(c)) {}
+  std::string_view type() const override { return "sensor_delay"; }
+  std::string_view sensed_channel() const override { return channel_; }
+  double SensorDelay(const double* p) const override { return p[0]; }
+  nlohmann::json ToJson(const double* p) const override {
+    nlohmann::json j = Effect::ToJson(p);
+    j["channel"] = channel_;
+    return j;
+  }
+
+ private:
+  std::string channel_;
+};
+
+class SensorGainEffect final : public Effect {
+ public:
+  explicit SensorGainEffect(const EffectConfig& c)
+      : Effect(effect_config::InstanceName(c, "sensor_gain"),
+               effect_config::Params(
+                   c,
+                   {{"gain", "-", "relative gain error", 0.0, -0.9, 10.0},
+                    {"offset", "SI", "offset in the channel's SI unit", 0.0, -1e6, 1e6}},
+                   {"channel"})),
+        channel_(SensedChannel(c)) {}
+  std::string_view type() const override { return "sensor_gain"; }
+  std::string_view sensed_channel() const override { return channel_; }
+  double SensorMeasure(double model_value, const double* p) const override {
+    return (1.0 + p[0]) * model_value + p[1];
+  }
+  nlohmann::json ToJson(const double* p) const override {
+    nlohmann::json j = Effect::ToJson(p);
+    j["channel"] = channel_;
+    return j;
+  }
+
+ private:
+  std::string channel_;
+};
+
+}  // namespace
+
+std::unique_ptr<Effect> MakeSensorDelay(const EffectConfig& c) {
+  return std::make_unique<SensorDelayEffect>(c);
+}
+std::unique_ptr<Effect> MakeSensorGain(const EffectConfig& c) {
+  return std::make_unique<SensorGainEffect>(c);
+}
+
+}  // namespace epsqc

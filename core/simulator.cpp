@@ -1,0 +1,648 @@
+#include "core/simulator.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <boost/numeric/odeint.hpp>
+#include <boost/numeric/odeint/external/eigen/eigen.hpp>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "core/error.hpp"
+
+namespace epsqc {
+namespace {
+
+// Fixed-capacity types: the integrators' workspaces never touch the heap.
+using State = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxStates, 1>;
+using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxStates, kMaxStates>;
+
+// Base output channels (effects' outputs follow).
+enum BaseChannel : int {
+  kChT,
+  kChTin,
+  kChTtb,
+  kChThetaSw,
+  kChThetaPg,
+  kChXr,
+  kChThetaEm,
+  kChOmegaSw,
+  kChOmegaPg,
+  kChVr,
+  kChOmegaEm,
+  kChAlphaSw,
+  kNumBaseChannels
+};
+constexpr const char* kBaseChannelNames[kNumBaseChannels] = {
+    "t",        "T_in",     "T_tb",     "theta_sw", "theta_pg", "x_r",
+    "theta_em", "omega_sw", "omega_pg", "v_r",      "omega_em", "alpha_sw"};
+
+std::string Num(double x) {
+  std::ostringstream s;
+  s.precision(6);
+  s << x;
+  return s.str();
+}
+
+}  // namespace
+
+IntegratorKind ParseIntegrator(const std::string& name) {
+  if (name == "rk4") return IntegratorKind::kRk4;
+  if (name == "auto") return IntegratorKind::kAuto;
+  throw InputError("", "--integrator", "unknown integrator '" + name + "' (known: rk4, auto)");
+}
+
+std::vector<double> SampleTimes(double duration, double sample_rate) {
+  const long n = static_cast<long>(std::floor(duration * sample_rate + 1e-9));
+  std::vector<double> t(n + 1);
+  for (long k = 0; k <= n; ++k) t[k] = static_cast<double>(k) / sample_rate;
+  return t;
+}
+
+std::vector<std::string> OutputChannels(const Model& model) {
+  std::vector<std::string> names(kBaseChannelNames, kBaseChannelNames + kNumBaseChannels);
+  for (const auto& e : model.effects()) {
+    for (const std::string& c : e->output_channels()) names.push_back(c);
+  }
+  return names;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Dynamics: the right-hand side x' = f(t, x) of model-spec eq. 5-6 with all effects, for one run.
+class Dynamics {
+ public:
+  Dynamics(const Model& model, std::span<const double> params, const Excitation& excitation)
+      : model_(model),
+        params_(params.begin(), params.end()),
+        base_(MakeBaseParams(params_)),
+        excitation_(excitation),
+        n_(model.num_states()) {
+    for (std::size_t e = 0; e < model.effects().size(); ++e) {
+      scratch_.push_back(model.effects()[e]->MakeScratch());
+      output_count_.push_back(static_cast<int>(model.effects()[e]->output_channels().size()));
+    }
+    // Jacobian of the nominal (linear) part: accelerations = M^-1 (-D q' - K q).
+    base_jacobian_ = Matrix::Zero(n_, n_);
+    for (int k = 0; k < 4; ++k) base_jacobian_(k, 4 + k) = 1.0;
+    const BaseParams& b = base_;
+    const double kr_r = b.k_r / b.r, kr_r2 = b.k_r / (b.r * b.r);
+    base_jacobian_(kOmegaSw, kThetaSw) = -b.k_tb / b.J_sw;
+    base_jacobian_(kOmegaSw, kThetaPg) = b.k_tb / b.J_sw;
+    base_jacobian_(kOmegaSw, kOmegaSw) = -b.h_sw / b.J_sw;
+    base_jacobian_(kOmegaPg, kThetaSw) = b.k_tb / b.J_pg;
+    base_jacobian_(kOmegaPg, kThetaPg) = -(b.k_tb + b.k_r) / b.J_pg;
+    base_jacobian_(kOmegaPg, kXr) = kr_r / b.J_pg;
+    base_jacobian_(kOmegaPg, kOmegaPg) = -b.h_pg / b.J_pg;
+    base_jacobian_(kVr, kThetaPg) = kr_r / b.m_r;
+    base_jacobian_(kVr, kXr) = -kr_r2 / b.m_r;
+    base_jacobian_(kVr, kVr) = -b.h_r / b.m_r;
+    base_jacobian_(kOmegaEm, kOmegaEm) = -b.h_em / b.J_em;
+  }
+
+  int size() const { return n_; }
+  const Model& model() const { return model_; }
+  const Excitation& excitation() const { return excitation_; }
+
+  Kinematics MakeKinematics(double t, double T_in, const double* x) const {
+    Kinematics k{t,           T_in,        x[kThetaSw], x[kThetaPg], x[kXr], x[kThetaEm],
+                 x[kOmegaSw], x[kOmegaPg], x[kVr],      x[kOmegaEm], 1.0,    &base_};
+    const auto& effects = model_.effects();
+    for (std::size_t e = 0; e < effects.size(); ++e) {
+      k.worm_friction_factor *= effects[e]->WormFrictionFactor(k, EffectParams(e));
+    }
+    return k;
+  }
+
+  // Generalized forces of all effects, and effect-state derivatives into xdot.
+  GeneralizedForce EffectForces(const Kinematics& k, const double* x, double* xdot) const {
+    GeneralizedForce f;
+    const auto& effects = model_.effects();
+    for (std::size_t e = 0; e < effects.size(); ++e) {
+      const int s = model_.state_offset(e);
+      effects[e]->AddForces(k, EffectParams(e), x + s, xdot + s, f, scratch_[e].get());
+    }
+    return f;
+  }
+
+  // x' = f(t, x) with T_in from excitation segment `segment`.
+  void Derivatives(double t, std::size_t segment, const double* x, double* xdot) {
+    ++rhs_evaluations_;
+    const Kinematics k = MakeKinematics(t, excitation_.Torque(t, segment), x);
+    const GeneralizedForce f = EffectForces(k, x, xdot);
+    const BaseParams& b = base_;
+    const double T_tb = b.k_tb * (x[kThetaSw] - x[kThetaPg]);  // torsion bar torque [N*m]
+    const double delta = x[kThetaPg] - x[kXr] / b.r;           // pinion-rack deflection [rad]
+    // Q of eq. 6 on the isolated bench: T_dr = 0, F = 0, T_em = T_in.
+    const double tau_sw = -b.h_sw * x[kOmegaSw] - T_tb + f.tau_sw;
+    const double tau_pg = b.i * k.T_in - b.h_pg * x[kOmegaPg] + T_tb - b.k_r * delta + f.tau_pg;
+    const double f_r = -b.h_r * x[kVr] + b.k_r / b.r * delta + f.f_r;
+    const double tau_em = -b.h_em * x[kOmegaEm] + f.tau_em;
+    xdot[kThetaSw] = x[kOmegaSw];
+    xdot[kThetaPg] = x[kOmegaPg];
+    xdot[kXr] = x[kVr];
+    xdot[kThetaEm] = x[kOmegaEm];
+    xdot[kOmegaSw] = tau_sw / b.J_sw;
+    xdot[kOmegaPg] = tau_pg / b.J_pg;
+    xdot[kVr] = f_r / b.m_r;
+    xdot[kOmegaEm] = tau_em / b.J_em;
+  }
+
+  // J = df/dx: the constant nominal part plus a forward difference of the effects' terms (they
+  // are cheap, and the expression effect has no analytic derivative).
+  void Jacobian(double t, std::size_t segment, const State& x, Matrix& J) {
+    J = base_jacobian_;
+    if (model_.effects().empty()) return;
+    const double T_in = excitation_.Torque(t, segment);
+    const std::vector<double> scales_unused;
+    State xp = x;
+    State g0(n_), g1(n_);
+    EffectTerms(t, T_in, x, g0);
+    for (int j = 0; j < n_; ++j) {
+      const double dx = 1e-7 * (std::abs(x[j]) + state_scale_[j]);
+      xp[j] = x[j] + dx;
+      EffectTerms(t, T_in, xp, g1);
+      xp[j] = x[j];
+      J.col(j) += (g1 - g0) / dx;
+    }
+  }
+
+  // df/dt at frozen x by a central difference within the segment (T_in(t) and explicit time in
+  // expressions).
+  void TimeDerivative(double t, std::size_t segment, const State& x, State& dfdt) {
+    const double dt = 1e-6 * std::max(1.0, std::abs(t));
+    State f1(n_), f2(n_);
+    Derivatives(t + dt, segment, x.data(), f1.data());
+    Derivatives(t - dt, segment, x.data(), f2.data());
+    dfdt = (f1 - f2) / (2 * dt);
+  }
+
+  void set_state_scale(const std::vector<double>& s) {
+    state_scale_ = State::Map(s.data(), static_cast<Eigen::Index>(s.size()));
+  }
+
+  // Output channels at t (right-continuous T_in).
+  void Channels(double t, const double* x, double* row) {
+    const std::size_t segment = excitation_.SegmentAt(t);
+    State xdot(n_);
+    Derivatives(t, segment, x, xdot.data());
+    const double T_in = excitation_.Torque(t, segment);
+    row[kChT] = t;
+    row[kChTin] = T_in;
+    row[kChTtb] = base_.k_tb * (x[kThetaSw] - x[kThetaPg]);
+    row[kChThetaSw] = x[kThetaSw];
+    row[kChThetaPg] = x[kThetaPg];
+    row[kChXr] = x[kXr];
+    row[kChThetaEm] = x[kThetaEm];
+    row[kChOmegaSw] = x[kOmegaSw];
+    row[kChOmegaPg] = x[kOmegaPg];
+    row[kChVr] = x[kVr];
+    row[kChOmegaEm] = x[kOmegaEm];
+    row[kChAlphaSw] = xdot[kOmegaSw];
+    const Kinematics k = MakeKinematics(t, T_in, x);
+    int c = kNumBaseChannels;
+    const auto& effects = model_.effects();
+    for (std::size_t e = 0; e < effects.size(); ++e) {
+      effects[e]->Outputs(k, EffectParams(e), x + model_.state_offset(e), row + c,
+                          scratch_[e].get());
+      c += output_count_[e];
+    }
+  }
+
+  // Throws NumericalError if a state is non-finite or physically impossible.
+  void CheckState(double t, std::size_t segment, const double* x, const char* integrator) const {
+    for (int j = 0; j < n_; ++j) {
+      if (!std::isfinite(x[j])) {
+        throw NumericalError(t, model_.StateName(j),
+                             "simulation diverged at t = " + Num(t) + " s: state " +
+                                 model_.StateName(j) + " is not finite" + Advice(integrator));
+      }
+    }
+    const Kinematics k = MakeKinematics(t, excitation_.Torque(t, segment), x);
+    const auto& effects = model_.effects();
+    for (std::size_t e = 0; e < effects.size(); ++e) {
+      const std::string problem =
+          effects[e]->CheckState(k, EffectParams(e), x + model_.state_offset(e));
+      if (!problem.empty()) {
+        const std::string state = effects[e]->states().empty()
+                                      ? effects[e]->name()
+                                      : model_.StateName(model_.state_offset(e));
+        throw NumericalError(t, state,
+                             "simulation diverged at t = " + Num(t) + " s: state " + state + ": " +
+                                 problem + Advice(integrator));
+      }
+    }
+  }
+
+  // Fixed-step stability: the stiffest effect state relaxes at `rate` [1/s]; classic RK4 is
+  // stable on a real eigenvalue -rate only while h * rate <= 2.785 (model-spec §4: the LuGre
+  // bristles at sliding speeds above ~0.28 m/s for h = 1e-4 s). Past it the numerical solution
+  // is an artefact even if it stays bounded, so the run stops.
+  void CheckFixedStepStability(double t, std::size_t segment, const double* x, double h) const {
+    constexpr double kRk4RealStabilityLimit = 2.785;
+    const Kinematics k = MakeKinematics(t, excitation_.Torque(t, segment), x);
+    const auto& effects = model_.effects();
+    for (std::size_t e = 0; e < effects.size(); ++e) {
+      const double rate = effects[e]->StiffRate(k, EffectParams(e), x + model_.state_offset(e));
+      if (h * rate > kRk4RealStabilityLimit) {
+        const std::string state = model_.StateName(model_.state_offset(e));
+        throw NumericalError(t, state,
+                             "simulation diverged at t = " + Num(t) + " s: rk4 with step " +
+                                 Num(h) + " s is unstable on state " + state + " (decay rate " +
+                                 Num(rate) + " 1/s, h*rate = " + Num(h * rate) + " > " +
+                                 Num(kRk4RealStabilityLimit) + ")" + Advice("rk4"));
+      }
+    }
+  }
+
+  long rhs_evaluations() const { return rhs_evaluations_; }
+
+ private:
+  static std::string Advice(const char* integrator) {
+    if (std::string(integrator) == "rk4") {
+      return " (fixed-step rk4 is unstable on the stiff LuGre bristle dynamics at high sliding "
+             "speed: use --integrator auto, or a smaller --step)";
+    }
+    return "";
+  }
+
+  const double* EffectParams(std::size_t e) const {
+    return params_.data() + model_.param_offset(e);
+  }
+
+  // The effects' part of f: their forces divided by the inertias, and their state derivatives.
+  void EffectTerms(double t, double T_in, const State& x, State& g) {
+    g.setZero();
+    const Kinematics k = MakeKinematics(t, T_in, x.data());
+    const GeneralizedForce f = EffectForces(k, x.data(), g.data());
+    g[kOmegaSw] = f.tau_sw / base_.J_sw;
+    g[kOmegaPg] = f.tau_pg / base_.J_pg;
+    g[kVr] = f.f_r / base_.m_r;
+    g[kOmegaEm] = f.tau_em / base_.J_em;
+  }
+
+  const Model& model_;
+  std::vector<double> params_;
+  BaseParams base_;
+  const Excitation& excitation_;
+  int n_;
+  std::vector<std::unique_ptr<EffectScratch>> scratch_;
+  std::vector<int> output_count_;
+  Matrix base_jacobian_;
+  State state_scale_;
+  long rhs_evaluations_ = 0;
+};
+
+// ---------------------------------------------------------------------------------------------
+struct Simulation::Impl {
+  Impl(const Model& model, std::span<const double> params, const Excitation& excitation,
+       const std::vector<double>& sample_times, const SimulationOptions& opts)
+      : dynamics(model, params.empty() ? std::span<const double>(model.nominal()) : params,
+                 excitation),
+        options(opts),
+        channel_names(OutputChannels(model)) {
+    if (!params.empty() && params.size() != model.num_parameters()) {
+      throw std::invalid_argument("Simulation: parameter vector has the wrong size");
+    }
+    state_scales = model.StateScales();
+    dynamics.set_state_scale(state_scales);
+    const double duration = excitation.duration();
+    for (double t : sample_times) {
+      if (!(t >= 0) || t > duration * (1 + 1e-12) + 1e-12) {
+        throw InputError("", "sample times",
+                         "sample time " + Num(t) + " s is outside the test's duration [0, " +
+                             Num(duration) + "] s");
+      }
+    }
+    grid = sample_times;
+    // Sensor delays: a delayed channel is the model channel at t - tau, so those times are
+    // queried too (exactly, from the integrator's continuous output, not interpolated).
+    const auto& effects = model.effects();
+    std::span<const double> values = params.empty() ? model.nominal() : params;
+    for (std::size_t e = 0; e < effects.size(); ++e) {
+      const std::string_view c = effects[e]->sensed_channel();
+      if (c.empty()) continue;
+      Sensor* sensor = nullptr;
+      for (Sensor& s : sensors) {
+        if (s.channel == c) sensor = &s;
+      }
+      if (sensor == nullptr) {
+        sensors.push_back({std::string(c), 0.0, {}, {}});
+        sensor = &sensors.back();
+        const auto it = std::find(channel_names.begin(), channel_names.end(), c);
+        if (it == channel_names.end()) {
+          throw InputError("", "effect " + effects[e]->name(),
+                           "channel '" + std::string(c) + "' is not an output of this model");
+        }
+        sensor->column = static_cast<int>(it - channel_names.begin());
+      }
+      sensor->delay += effects[e]->SensorDelay(values.data() + model.param_offset(e));
+      sensor->effects.push_back(e);
+    }
+    // Query times: the grid and the grid shifted by each sensor's delay, merged and sorted.
+    std::vector<double> all = grid;
+    for (const Sensor& s : sensors) {
+      if (s.delay <= 0) continue;
+      for (double t : grid) {
+        if (t - s.delay >= 0) all.push_back(t - s.delay);
+      }
+    }
+    std::sort(all.begin(), all.end());
+    all.erase(std::unique(all.begin(), all.end()), all.end());
+    queries = all;
+    rows.assign(queries.size() * channel_names.size(), 0.0);
+    params_copy.assign(values.begin(), values.end());
+  }
+
+  struct Sensor {
+    std::string channel;
+    double delay;
+    std::vector<std::size_t> effects;
+    int column = 0;
+  };
+
+  // Records the output row of query q at time t.
+  void Record(std::size_t q, double t, const double* x) {
+    dynamics.Channels(t, x, rows.data() + q * channel_names.size());
+  }
+
+  void RunRk4();
+  void RunAuto();
+
+  Dynamics dynamics;
+  SimulationOptions options;
+  std::vector<std::string> channel_names;
+  std::vector<double> grid, queries, rows, params_copy, state_scales;
+  std::vector<Sensor> sensors;
+  SimulationStats stats;
+};
+
+namespace {
+// Cubic Hermite interpolation between (x0, f0) at t0 and (x1, f1) at t0 + h, at s in [0, 1].
+void Hermite(const State& x0, const State& f0, const State& x1, const State& f1, double h, double s,
+             State& out) {
+  const double s2 = s * s, s3 = s2 * s;
+  const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2,
+               h11 = s3 - s2;
+  out = h00 * x0 + (h10 * h) * f0 + h01 * x1 + (h11 * h) * f1;
+}
+}  // namespace
+
+// The paper's method: classic RK4 (Boost.Odeint's runge_kutta4) at a fixed step, T_in evaluated
+// right-continuously at each stage time, output by cubic Hermite interpolation between steps.
+void Simulation::Impl::RunRk4() {
+  namespace odeint = boost::numeric::odeint;
+  using Stepper = odeint::runge_kutta4<State, double, State, double, odeint::vector_space_algebra>;
+  Dynamics& dyn = dynamics;
+  const Excitation& exc = dyn.excitation();
+  const int n = dyn.size();
+  const double h = options.step;
+  if (!(h > 0) || !std::isfinite(h)) {
+    throw InputError("", "--step", "must be a positive number of seconds, got " + Num(h));
+  }
+  const double t_end = queries.empty() ? 0.0 : queries.back();
+  auto system = [&](const State& x, State& dxdt, double t) {
+    dyn.Derivatives(t, exc.SegmentAt(t), x.data(), dxdt.data());
+  };
+  Stepper stepper;
+  State x = State::Zero(n), x1(n), f0(n), f1(n), xq(n);
+  system(x, f0, 0.0);
+  std::size_t q = 0;
+  while (q < queries.size() && queries[q] <= 0.0) Record(q++, 0.0, x.data());
+  const long steps = static_cast<long>(std::ceil(t_end / h - 1e-9));
+  for (long k = 0; k < steps; ++k) {
+    const double t0 = k * h;  // times from the step count: no drift
+    const double t1 = std::min((k + 1) * h, t_end);
+    const double hk = t1 - t0;
+    stepper.do_step(system, x, f0, t0, x1, hk);
+    dyn.CheckState(t1, exc.SegmentAt(t1), x1.data(), "rk4");
+    dyn.CheckFixedStepStability(t1, exc.SegmentAt(t1), x1.data(), hk);
+    system(x1, f1, t1);
+    while (q < queries.size() && queries[q] <= t1 + 1e-12 * t1) {
+      const double s = (queries[q] - t0) / hk;
+      if (s >= 1.0 - 1e-12) {
+        Record(q, queries[q], x1.data());
+      } else {
+        Hermite(x, f0, x1, f1, hk, s, xq);
+        Record(q, queries[q], xq.data());
+      }
+      ++q;
+    }
+    x = x1;
+    f0 = f1;
+    ++stats.steps;
+  }
+}
+
+// RODAS4 (Hairer & Wanner, Solving ODEs II, §IV.7), in the form and with the coefficients of
+// Boost.Odeint's rosenbrock4 (boost/numeric/odeint/stepper/rosenbrock4.hpp). Written on Eigen
+// fixed-capacity types instead of calling odeint's uBLAS version so that the stepping loop does no
+// heap allocation and uses Eigen's LU; the algorithm is odeint's, line by line.
+void Simulation::Impl::RunAuto() {
+  // Coefficients (odeint default_rosenbrock_coefficients).
+  constexpr double gamma = 0.25, d1 = 0.25, d2 = -0.1043, d3 = 0.1035, d4 = -0.3620000000000023e-01,
+                   c2 = 0.386, c3 = 0.21, c4 = 0.63;
+  constexpr double c21 = -0.5668800000000000e+01, a21 = 0.1544000000000000e+01,
+                   c31 = -0.2430093356833875e+01, c32 = -0.2063599157091915e+00,
+                   a31 = 0.9466785280815826e+00, a32 = 0.2557011698983284e+00,
+                   c41 = -0.1073529058151375e+00, c42 = -0.9594562251023355e+01,
+                   c43 = -0.2047028614809616e+02, a41 = 0.3314825187068521e+01,
+                   a42 = 0.2896124015972201e+01, a43 = 0.9986419139977817e+00,
+                   c51 = 0.7496443313967647e+01, c52 = -0.1024680431464352e+02,
+                   c53 = -0.3399990352819905e+02, c54 = 0.1170890893206160e+02,
+                   a51 = 0.1221224509226641e+01, a52 = 0.6019134481288629e+01,
+                   a53 = 0.1253708332932087e+02, a54 = -0.6878860361058950e+00,
+                   c61 = 0.8083246795921522e+01, c62 = -0.7981132988064893e+01,
+                   c63 = -0.3152159432874371e+02, c64 = 0.1631930543123136e+02,
+                   c65 = -0.6058818238834054e+01;
+  constexpr double d21 = 0.1012623508344586e+02, d22 = -0.7487995877610167e+01,
+                   d23 = -0.3480091861555747e+02, d24 = -0.7992771707568823e+01,
+                   d25 = 0.1025137723295662e+01, d31 = -0.6762803392801253e+00,
+                   d32 = 0.6087714651680015e+01, d33 = 0.1643084320892478e+02,
+                   d34 = 0.2476722511418386e+02, d35 = -0.6594389125716872e+01;
+
+  Dynamics& dyn = dynamics;
+  const Excitation& exc = dyn.excitation();
+  const int n = dyn.size();
+  const double tol = options.tolerance;
+  if (!(tol > 0) || !(tol < 1)) {
+    throw InputError("", "--tolerance", "must be in (0, 1), got " + Num(tol));
+  }
+  const State atol = tol * State::Map(state_scales.data(), n);
+  const double t_end = queries.empty() ? 0.0 : queries.back();
+
+  State x = State::Zero(n), x_new(n), f0(n), dfdt(n), fs(n), xs(n), err(n);
+  State g1(n), g2(n), g3(n), g4(n), g5(n), cont3(n), cont4(n), xq(n);
+  Matrix J(n, n), W(n, n);
+  Eigen::PartialPivLU<Matrix> lu(n);
+
+  std::size_t q = 0;
+  while (q < queries.size() && queries[q] <= 0.0) Record(q++, 0.0, x.data());
+
+  // Segment boundaries: 0, the breakpoints inside (0, t_end), t_end.
+  const std::vector<double>& bp = exc.breakpoints();
+  std::size_t next_bp = 0;
+  while (next_bp < bp.size() && bp[next_bp] <= 0.0) ++next_bp;
+
+  double t = 0.0;
+  double h = std::min(1e-5, options.max_step);
+  double h_accepted = 0.0, err_accepted = 1.0;  // previous accepted step, for the controller
+  while (t < t_end) {
+    const double seg_end = (next_bp < bp.size() && bp[next_bp] < t_end) ? bp[next_bp] : t_end;
+    const std::size_t segment = exc.SegmentAt(0.5 * (t + seg_end));
+    while (t < seg_end) {
+      const double rest = seg_end - t;
+      h = std::min(h, options.max_step);
+      // Land exactly on the segment end rather than leave a sliver.
+      if (h >= rest * (1 - 1e-12) || rest - h < 0.1 * h) h = rest;
+      dyn.Derivatives(t, segment, x.data(), f0.data());
+      dyn.Jacobian(t, segment, x, J);
+      dyn.TimeDerivative(t, segment, x, dfdt);
+      ++stats.jacobians;
+      bool rejected = false;
+      for (;;) {
+        const bool last = (h == rest);  // re-evaluated: a rejected step is no longer the last
+        // W = I/(gamma h) - J; stages g_k = W^-1 (...).
+        W = -J;
+        W.diagonal().array() += 1.0 / (gamma * h);
+        lu.compute(W);
+        g1 = lu.solve(f0 + (h * d1) * dfdt);
+        xs = x + a21 * g1;
+        dyn.Derivatives(t + c2 * h, segment, xs.data(), fs.data());
+        g2 = lu.solve(fs + (h * d2) * dfdt + (c21 / h) * g1);
+        xs = x + a31 * g1 + a32 * g2;
+        dyn.Derivatives(t + c3 * h, segment, xs.data(), fs.data());
+        g3 = lu.solve(fs + (h * d3) * dfdt + (1.0 / h) * (c31 * g1 + c32 * g2));
+        xs = x + a41 * g1 + a42 * g2 + a43 * g3;
+        dyn.Derivatives(t + c4 * h, segment, xs.data(), fs.data());
+        g4 = lu.solve(fs + (h * d4) * dfdt + (1.0 / h) * (c41 * g1 + c42 * g2 + c43 * g3));
+        xs = x + a51 * g1 + a52 * g2 + a53 * g3 + a54 * g4;
+        dyn.Derivatives(t + h, segment, xs.data(), fs.data());
+        g5 = lu.solve(fs + (1.0 / h) * (c51 * g1 + c52 * g2 + c53 * g3 + c54 * g4));
+        xs += g5;
+        dyn.Derivatives(t + h, segment, xs.data(), fs.data());
+        err = lu.solve(fs + (1.0 / h) * (c61 * g1 + c62 * g2 + c63 * g3 + c64 * g4 + c65 * g5));
+        x_new = xs + err;
+
+        // Error norm (RMS over states) relative to tol * (scale + |x|).
+        double sum = 0.0;
+        bool finite = true;
+        for (int j = 0; j < n; ++j) {
+          const double sc = atol[j] + tol * std::max(std::abs(x[j]), std::abs(x_new[j]));
+          const double e = err[j] / sc;
+          finite &= std::isfinite(x_new[j]);
+          sum += e * e;
+        }
+        const double norm = finite ? std::sqrt(sum / n) : std::numeric_limits<double>::infinity();
+        if (norm <= 1.0) {
+          dyn.CheckState(t + h, segment, x_new.data(), "auto");
+          // Continuous output on (t, t + h].
+          cont3 = d21 * g1 + d22 * g2 + d23 * g3 + d24 * g4 + d25 * g5;
+          cont4 = d31 * g1 + d32 * g2 + d33 * g3 + d34 * g4 + d35 * g5;
+          const double t_new = last ? seg_end : t + h;
+          while (q < queries.size() && queries[q] <= t_new + 1e-12 * t_new) {
+            const double s = std::min(1.0, (queries[q] - t) / h);
+            const double s1 = 1.0 - s;
+            xq = x * s1 + s * (x_new + s1 * (cont3 + s * cont4));
+            Record(q, queries[q], xq.data());
+            ++q;
+          }
+          t = t_new;
+          x = x_new;
+          ++stats.steps;
+          // Step size control of Hairer & Wanner's RODAS: h_new = h / fac with
+          // fac = err^(1/4) / 0.9 limited to [1/6, 5], and Gustafsson's predictive correction
+          // from the previous accepted step (fewer rejections on smooth stretches).
+          double fac = std::clamp(std::pow(norm, 0.25) / 0.9, 1.0 / 6.0, 5.0);
+          if (h_accepted > 0) {
+            const double gus = std::clamp(
+                h_accepted / h * std::pow(norm * norm / err_accepted, 0.25) / 0.9, 1.0 / 6.0, 5.0);
+            fac = std::max(fac, gus);
+          }
+          h_accepted = h;
+          err_accepted = std::max(1e-2, norm);
+          double h_next = h / fac;
+          if (rejected) h_next = std::min(h_next, h);  // no growth right after a rejection
+          h = h_next;
+          break;
+        }
+        ++stats.rejected_steps;
+        rejected = true;
+        h /= std::isfinite(norm) ? std::clamp(std::pow(norm, 0.25) / 0.9, 1.0, 5.0) : 10.0;
+        if (h < 1e-14 * std::max(1.0, t)) {
+          // Name the state with the largest error: that is where the trouble is.
+          int worst = 0;
+          for (int j = 1; j < n; ++j) {
+            if (!(std::abs(err[j]) / atol[j] <= std::abs(err[worst]) / atol[worst])) worst = j;
+          }
+          throw NumericalError(t, dyn.model().StateName(worst),
+                               "simulation failed at t = " + Num(t) +
+                                   " s: step size collapsed below " + Num(h) + " s (state " +
+                                   dyn.model().StateName(worst) + ")");
+        }
+      }
+    }
+    ++next_bp;
+  }
+}
+
+Simulation::Simulation(const Model& model, std::span<const double> params,
+                       const Excitation& excitation, const std::vector<double>& sample_times,
+                       const SimulationOptions& options)
+    : impl_(new Impl(model, params, excitation, sample_times, options)) {}
+
+Simulation::~Simulation() { delete impl_; }
+
+void Simulation::Run() {
+  if (impl_->options.integrator == IntegratorKind::kRk4) {
+    impl_->RunRk4();
+  } else {
+    impl_->RunAuto();
+  }
+  impl_->stats.rhs_evaluations = impl_->dynamics.rhs_evaluations();
+}
+
+const SimulationStats& Simulation::stats() const { return impl_->stats; }
+
+Trace Simulation::Output() const {
+  const Impl& m = *impl_;
+  const std::size_t nc = m.channel_names.size();
+  Trace trace;
+  trace.channel_names = m.channel_names;
+  trace.columns.assign(nc, std::vector<double>(m.grid.size()));
+  auto query_index = [&](double t) {
+    return static_cast<std::size_t>(std::lower_bound(m.queries.begin(), m.queries.end(), t) -
+                                    m.queries.begin());
+  };
+  for (std::size_t k = 0; k < m.grid.size(); ++k) {
+    const std::size_t qi = query_index(m.grid[k]);
+    for (std::size_t c = 0; c < nc; ++c) trace.columns[c][k] = m.rows[qi * nc + c];
+  }
+  // Sensors: the channel at t - delay (0 before the delay), then gains in profile order.
+  const Model& model = m.dynamics.model();
+  for (const Impl::Sensor& s : m.sensors) {
+    std::vector<double>& column = trace.columns[s.column];
+    for (std::size_t k = 0; k < m.grid.size(); ++k) {
+      double value = 0.0;
+      const double tq = m.grid[k] - s.delay;
+      if (tq >= 0) value = m.rows[query_index(tq) * nc + s.column];
+      for (std::size_t e : s.effects) {
+        value =
+            model.effects()[e]->SensorMeasure(value, m.params_copy.data() + model.param_offset(e));
+      }
+      column[k] = value;
+    }
+  }
+  return trace;
+}
+
+Trace Simulate(const Model& model, const Excitation& excitation, double sample_rate,
+               const SimulationOptions& options, std::span<const double> params,
+               SimulationStats* stats) {
+  Simulation sim(model, params, excitation, SampleTimes(excitation.duration(), sample_rate),
+                 options);
+  sim.Run();
+  if (stats != nullptr) *stats = sim.stats();
+  return sim.Output();
+}
+
+}  // namespace epsqc

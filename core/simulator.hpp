@@ -1,0 +1,84 @@
+#pragma once
+/// Simulation of a model under one excitation: integrators and sampled output.
+///
+/// Integrators:
+///  - rk4: classic fixed-step Runge-Kutta (the paper's method; default h = 1e-4 s). It evaluates
+///    T_in right-continuously at every stage, like the paper, and steps across pulse edges.
+///  - auto (default): Rosenbrock method RODAS4 (4th order, embedded 3rd order error estimate,
+///    L-stable, with its own continuous output), error-controlled, integrating segment by segment
+///    so that every discontinuity of T_in is a step boundary. L-stability makes it stable for the
+///    stiff LuGre bristle dynamics (eigenvalue ~ -1e5*|v| 1/s) at any step size.
+/// Either stops with NumericalError (time and state named) when a state becomes non-finite or
+/// physically impossible, or the step size collapses: no output is ever produced from a
+/// diverged run.
+
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/excitation.hpp"
+#include "core/model.hpp"
+#include "core/trace.hpp"
+
+namespace epsqc {
+
+enum class IntegratorKind { kRk4, kAuto };
+
+/// "rk4" or "auto"; throws InputError(source "--integrator") otherwise.
+IntegratorKind ParseIntegrator(const std::string& name);
+
+struct SimulationOptions {
+  IntegratorKind integrator = IntegratorKind::kAuto;
+  double step = 1e-4;  ///< rk4: fixed step [s]
+  /// auto: local error tolerance, relative to each state's typical magnitude (1 rad for
+  /// angles). The default keeps the paper's tests within ~4e-8 rad and ~6e-6 N*m of the
+  /// references.
+  double tolerance = 1e-7;
+  double max_step = 5e-3;  ///< auto: largest step [s]
+};
+
+struct SimulationStats {
+  long steps = 0;            ///< accepted steps
+  long rejected_steps = 0;   ///< auto: steps rejected by the error control
+  long rhs_evaluations = 0;  ///< full right-hand-side evaluations
+  long jacobians = 0;        ///< auto: Jacobian evaluations
+};
+
+/// Sample times k/rate for k = 0..floor(duration*rate) [s].
+std::vector<double> SampleTimes(double duration, double sample_rate);
+
+/// Channels of a simulation's output, in column order: t, T_in, T_tb, theta_sw, theta_pg, x_r,
+/// theta_em, omega_sw, omega_pg, v_r, omega_em, alpha_sw, then the effects' outputs (z, F_f,
+/// T_f for lugre_worm).
+std::vector<std::string> OutputChannels(const Model& model);
+
+/// One run: owns its state and workspace (a const Model can run in many threads at once).
+/// Construction allocates everything; Run() does not touch the heap.
+class Simulation {
+ public:
+  /// @param params  parameter values (size model.num_parameters()), e.g. model.nominal().
+  /// @param sample_times  increasing times in [0, excitation.duration()] to output.
+  Simulation(const Model& model, std::span<const double> params, const Excitation& excitation,
+             const std::vector<double>& sample_times, const SimulationOptions& options);
+  ~Simulation();
+  Simulation(const Simulation&) = delete;
+  Simulation& operator=(const Simulation&) = delete;
+
+  /// Integrates from rest at t = 0 to the last sample time. Throws NumericalError.
+  void Run();
+  /// Output at the sample times, sensor effects applied ("what a station would measure").
+  Trace Output() const;
+  const SimulationStats& stats() const;
+
+ private:
+  struct Impl;
+  Impl* impl_;
+};
+
+/// Convenience: simulate the model (nominal parameters unless `params` is given) on the
+/// excitation, sampled at `sample_rate` [Hz].
+Trace Simulate(const Model& model, const Excitation& excitation, double sample_rate,
+               const SimulationOptions& options = {}, std::span<const double> params = {},
+               SimulationStats* stats = nullptr);
+
+}  // namespace epsqc

@@ -1,0 +1,45 @@
+/// epsqc: the command-line entry point. Subcommands like git; exit codes of interface.md:
+/// 0 success, 1 a checked unit failed, 2 usage or input error (one line on stderr naming the
+/// file, the line or field, and what is wrong).
+
+#include <CLI/CLI.hpp>
+#include <iostream>
+
+#include "core/error.hpp"
+#include "server/cli/commands.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "epsqc - end-of-line quality checker for electric power steering units.\n"
+      "Simulates the benchmark response of the 4-DOF single-pinion EPS model with LuGre\n"
+      "friction in the worm gear and compares it with what a test station measured.",
+      "epsqc"};
+  app.require_subcommand(1);
+  app.footer(
+      "simulate: --profile P.json --test NAME [--without EFFECT]... [--integrator rk4|auto]\n"
+      "          [--step H] [--tolerance TOL] [--measured F.csv] [--out F.csv]\n"
+      "Examples:\n"
+      "  epsqc simulate --profile profiles/sp-eps-paper.json --test pulse --out pulse.csv\n"
+      "  epsqc simulate --profile profiles/sp-eps-paper.json --test chirp --without lugre_worm\n"
+      "Run 'epsqc SUBCOMMAND --help' for the options of one subcommand.");
+  epsqc::cli::AddSimulateCommand(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "epsqc: " << e.what() << " (see 'epsqc --help')\n";
+    return 2;
+  }
+  try {
+    return epsqc::cli::RunSelected(app);
+  } catch (const epsqc::InputError& e) {
+    std::cerr << "epsqc: " << e.what() << '\n';
+    return 2;
+  } catch (const epsqc::NumericalError& e) {
+    std::cerr << "epsqc: " << e.what() << '\n';
+    return 3;
+  }
+}

@@ -1,0 +1,36 @@
+include(GoogleTest)
+set(EPSQC_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
+
+# Unit and physics tests on the real pipeline (core library).
+add_executable(epsqc_tests
+  effects_test.cpp
+  linear_exact_test.cpp
+  model_test.cpp
+  reference_test.cpp
+  simulator_test.cpp
+  trace_test.cpp
+)
+target_link_libraries(epsqc_tests PRIVATE epsqc_core GTest::gtest_main GTest::gmock)
+target_compile_definitions(epsqc_tests PRIVATE EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}"
+                                               EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(epsqc_tests DISCOVERY_TIMEOUT 60)
+
+# The stepping loop must not allocate: its own binary, which counts operator new.
+add_executable(epsqc_alloc_tests alloc_test.cpp)
+target_link_libraries(epsqc_alloc_tests PRIVATE epsqc_core GTest::gtest)
+target_compile_definitions(epsqc_alloc_tests PRIVATE EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}"
+                                                     EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(epsqc_alloc_tests DISCOVERY_TIMEOUT 60)
+
+# The CLI as a user runs it: the real binary in a child process.
+add_executable(epsqc_cli_tests cli_test.cpp)
+target_link_libraries(epsqc_cli_tests PRIVATE GTest::gtest_main nlohmann_json::nlohmann_json)
+target_compile_definitions(epsqc_cli_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
+                                                     EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}"
+                                                     EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(epsqc_cli_tests epsqc)
+gtest_discover_tests(epsqc_cli_tests DISCOVERY_TIMEOUT 60)
+
+if(EPSQC_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
