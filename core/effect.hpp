@@ -105,6 +105,14 @@ class Effect {
     return model_value;
   }
 
+  /// Bit k set: the forces or own-state derivatives depend on mechanical state k (order of
+  /// MechanicalState: theta_sw, theta_pg, x_r, theta_em, omega_sw, omega_pg, v_r, omega_em).
+  /// The stiff integrator differentiates only along these (own states always count).
+  virtual unsigned mechanical_dependencies() const { return 0xFFu; }
+  /// True if the forces depend on T_in or t directly (or on the worm friction factor's
+  /// dependence on T_in); the stiff integrator then differentiates them in time too.
+  virtual bool reads_input() const { return false; }
+
   /// Names of other effect types this one needs in the same model (load_dependent_friction
   /// needs lugre_worm).
   virtual std::vector<std::string> requires_effects() const { return {}; }

@@ -152,6 +152,24 @@ double Excitation::ChirpTorque(double t) const {
   return amplitude_ * std::sin(2.0 * std::numbers::pi * (a_ * t) * t);
 }
 
+double Excitation::TorqueRate(double t, std::size_t segment) const {
+  switch (type_) {
+    case Type::kPulse:
+      return 0.0;
+    case Type::kChirp: {
+      // d/dt [A sin(2 pi a t^2)] = A cos(2 pi a t^2) * 4 pi a t.
+      const double phase = 2.0 * std::numbers::pi * a_ * t * t;
+      return amplitude_ * std::cos(phase) * 4.0 * std::numbers::pi * a_ * t;
+    }
+    case Type::kMeasured: {
+      if (!t_) return 0.0;
+      const std::size_t k = std::min(segment, t_->size() - 2);
+      return ((*T_in_)[k + 1] - (*T_in_)[k]) / ((*t_)[k + 1] - (*t_)[k]);
+    }
+  }
+  return 0.0;
+}
+
 double Excitation::MeasuredTorque(double t, std::size_t segment) const {
   if (!t_) return 0.0;
   const std::vector<double>& ts = *t_;

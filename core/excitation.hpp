@@ -59,6 +59,8 @@ class Excitation {
     }
     return 0.0;
   }
+  /// dT_in/dt [N*m/s] by the formula of `segment`.
+  double TorqueRate(double t, std::size_t segment) const;
   /// T_in at t, right-continuous (the value a sampled output shows).
   double Torque(double t) const { return Torque(t, SegmentAt(t)); }
 

@@ -77,10 +77,19 @@ class Dynamics {
         base_(MakeBaseParams(params_)),
         excitation_(excitation),
         n_(model.num_states()) {
+    unsigned mechanical = 0;
     for (std::size_t e = 0; e < model.effects().size(); ++e) {
-      scratch_.push_back(model.effects()[e]->MakeScratch());
-      output_count_.push_back(static_cast<int>(model.effects()[e]->output_channels().size()));
+      const Effect& effect = *model.effects()[e];
+      scratch_.push_back(effect.MakeScratch());
+      output_count_.push_back(static_cast<int>(effect.output_channels().size()));
+      mechanical |= effect.mechanical_dependencies();
+      effects_read_input_ |= effect.reads_input();
     }
+    // States the effects' terms depend on: their mechanical dependencies and their own states.
+    for (int j = 0; j < kNumMechanicalStates; ++j) {
+      if (mechanical & (1u << j)) effect_columns_.push_back(j);
+    }
+    for (int j = kNumMechanicalStates; j < n_; ++j) effect_columns_.push_back(j);
     // Jacobian of the nominal (linear) part: accelerations = M^-1 (-D q' - K q).
     base_jacobian_ = Matrix::Zero(n_, n_);
     for (int k = 0; k < 4; ++k) base_jacobian_(k, 4 + k) = 1.0;
@@ -124,10 +133,21 @@ class Dynamics {
     return f;
   }
 
+  // T_in(t) on a segment, remembering the last value: RK4 evaluates each stage time twice and
+  // the chirp's sin() is a third of a right-hand side.
+  double Torque(double t, std::size_t segment) {
+    if (t != cached_t_ || segment != cached_segment_) {
+      cached_t_ = t;
+      cached_segment_ = segment;
+      cached_T_in_ = excitation_.Torque(t, segment);
+    }
+    return cached_T_in_;
+  }
+
   // x' = f(t, x) with T_in from excitation segment `segment`.
   void Derivatives(double t, std::size_t segment, const double* x, double* xdot) {
     ++rhs_evaluations_;
-    const Kinematics k = MakeKinematics(t, excitation_.Torque(t, segment), x);
+    const Kinematics k = MakeKinematics(t, Torque(t, segment), x);
     const GeneralizedForce f = EffectForces(k, x, xdot);
     const BaseParams& b = base_;
     const double T_tb = b.k_tb * (x[kThetaSw] - x[kThetaPg]);  // torsion bar torque [N*m]
@@ -147,33 +167,41 @@ class Dynamics {
     xdot[kOmegaEm] = tau_em / b.J_em;
   }
 
-  // J = df/dx: the constant nominal part plus a forward difference of the effects' terms (they
-  // are cheap, and the expression effect has no analytic derivative).
-  void Jacobian(double t, std::size_t segment, const State& x, Matrix& J) {
-    J = base_jacobian_;
+  // J = df/dx: the constant nominal part plus a forward difference of the effects' terms along
+  // the states they depend on (the effects are cheap, and the expression effect has no
+  // analytic derivative).
+  // J is n x n, column-major.
+  void Jacobian(double t, std::size_t segment, const double* x, double* J) {
+    Eigen::Map<Eigen::MatrixXd> jac(J, n_, n_);
+    jac = base_jacobian_;
     if (model_.effects().empty()) return;
-    const double T_in = excitation_.Torque(t, segment);
-    const std::vector<double> scales_unused;
-    State xp = x;
+    const double T_in = Torque(t, segment);
+    State xp = State::Map(x, n_);
     State g0(n_), g1(n_);
-    EffectTerms(t, T_in, x, g0);
-    for (int j = 0; j < n_; ++j) {
+    EffectTerms(t, T_in, xp, g0);
+    for (int j : effect_columns_) {
       const double dx = 1e-7 * (std::abs(x[j]) + state_scale_[j]);
       xp[j] = x[j] + dx;
       EffectTerms(t, T_in, xp, g1);
       xp[j] = x[j];
-      J.col(j) += (g1 - g0) / dx;
+      jac.col(j) += (g1 - g0) / dx;
     }
   }
 
-  // df/dt at frozen x by a central difference within the segment (T_in(t) and explicit time in
-  // expressions).
-  void TimeDerivative(double t, std::size_t segment, const State& x, State& dfdt) {
+  // df/dt at frozen x. T_in enters the nominal model only as i*T_in on the pinion, so
+  // df/dt = e_omega_pg * i/J_pg * dT_in/dt exactly, unless an effect reads T_in or t itself;
+  // then a central difference within the segment.
+  void TimeDerivative(double t, std::size_t segment, const double* x, double* dfdt) {
+    if (!effects_read_input_) {
+      std::fill(dfdt, dfdt + n_, 0.0);
+      dfdt[kOmegaPg] = base_.i / base_.J_pg * excitation_.TorqueRate(t, segment);
+      return;
+    }
     const double dt = 1e-6 * std::max(1.0, std::abs(t));
     State f1(n_), f2(n_);
-    Derivatives(t + dt, segment, x.data(), f1.data());
-    Derivatives(t - dt, segment, x.data(), f2.data());
-    dfdt = (f1 - f2) / (2 * dt);
+    Derivatives(t + dt, segment, x, f1.data());
+    Derivatives(t - dt, segment, x, f2.data());
+    for (int j = 0; j < n_; ++j) dfdt[j] = (f1[j] - f2[j]) / (2 * dt);
   }
 
   void set_state_scale(const std::vector<double>& s) {
@@ -185,7 +213,7 @@ class Dynamics {
     const std::size_t segment = excitation_.SegmentAt(t);
     State xdot(n_);
     Derivatives(t, segment, x, xdot.data());
-    const double T_in = excitation_.Torque(t, segment);
+    const double T_in = Torque(t, segment);
     row[kChT] = t;
     row[kChTin] = T_in;
     row[kChTtb] = base_.k_tb * (x[kThetaSw] - x[kThetaPg]);
@@ -208,48 +236,48 @@ class Dynamics {
     }
   }
 
-  // Throws NumericalError if a state is non-finite or physically impossible.
-  void CheckState(double t, std::size_t segment, const double* x, const char* integrator) const {
+  // After each accepted step: throws NumericalError if a state is non-finite or physically
+  // impossible, or (fixed step h > 0) if the step is past RK4's stability limit on a stiff
+  // effect state. Classic RK4 is stable on a real eigenvalue -rate only while
+  // h * rate <= 2.785 (model-spec §4: the LuGre bristles at sliding speeds above ~0.28 m/s for
+  // h = 1e-4 s); past it the numerical solution is an artefact even if it stays bounded.
+  void CheckStep(double t, std::size_t segment, const double* x, double fixed_step) {
     for (int j = 0; j < n_; ++j) {
       if (!std::isfinite(x[j])) {
         throw NumericalError(t, model_.StateName(j),
                              "simulation diverged at t = " + Num(t) + " s: state " +
-                                 model_.StateName(j) + " is not finite" + Advice(integrator));
+                                 model_.StateName(j) + " is not finite" + Advice(fixed_step));
       }
     }
-    const Kinematics k = MakeKinematics(t, excitation_.Torque(t, segment), x);
     const auto& effects = model_.effects();
+    if (effects.empty()) return;
+    const Kinematics k = MakeKinematics(t, Torque(t, segment), x);
     for (std::size_t e = 0; e < effects.size(); ++e) {
-      const std::string problem =
-          effects[e]->CheckState(k, EffectParams(e), x + model_.state_offset(e));
+      const double* xe = x + model_.state_offset(e);
+      const std::string problem = effects[e]->CheckState(k, EffectParams(e), xe);
+      // Built only on failure: this runs every step and must not allocate.
+      auto state_name = [&] {
+        return effects[e]->states().empty() ? effects[e]->name()
+                                            : model_.StateName(model_.state_offset(e));
+      };
       if (!problem.empty()) {
-        const std::string state = effects[e]->states().empty()
-                                      ? effects[e]->name()
-                                      : model_.StateName(model_.state_offset(e));
+        const std::string state = state_name();
         throw NumericalError(t, state,
                              "simulation diverged at t = " + Num(t) + " s: state " + state + ": " +
-                                 problem + Advice(integrator));
+                                 problem + Advice(fixed_step));
       }
-    }
-  }
-
-  // Fixed-step stability: the stiffest effect state relaxes at `rate` [1/s]; classic RK4 is
-  // stable on a real eigenvalue -rate only while h * rate <= 2.785 (model-spec §4: the LuGre
-  // bristles at sliding speeds above ~0.28 m/s for h = 1e-4 s). Past it the numerical solution
-  // is an artefact even if it stays bounded, so the run stops.
-  void CheckFixedStepStability(double t, std::size_t segment, const double* x, double h) const {
-    constexpr double kRk4RealStabilityLimit = 2.785;
-    const Kinematics k = MakeKinematics(t, excitation_.Torque(t, segment), x);
-    const auto& effects = model_.effects();
-    for (std::size_t e = 0; e < effects.size(); ++e) {
-      const double rate = effects[e]->StiffRate(k, EffectParams(e), x + model_.state_offset(e));
-      if (h * rate > kRk4RealStabilityLimit) {
-        const std::string state = model_.StateName(model_.state_offset(e));
-        throw NumericalError(t, state,
-                             "simulation diverged at t = " + Num(t) + " s: rk4 with step " +
-                                 Num(h) + " s is unstable on state " + state + " (decay rate " +
-                                 Num(rate) + " 1/s, h*rate = " + Num(h * rate) + " > " +
-                                 Num(kRk4RealStabilityLimit) + ")" + Advice("rk4"));
+      if (fixed_step > 0) {
+        constexpr double kRk4RealStabilityLimit = 2.785;
+        const double rate = effects[e]->StiffRate(k, EffectParams(e), xe);
+        if (fixed_step * rate > kRk4RealStabilityLimit) {
+          const std::string state = state_name();
+          throw NumericalError(t, state,
+                               "simulation diverged at t = " + Num(t) + " s: rk4 with step " +
+                                   Num(fixed_step) + " s is unstable on state " + state +
+                                   " (decay rate " + Num(rate) +
+                                   " 1/s, h*rate = " + Num(fixed_step * rate) + " > " +
+                                   Num(kRk4RealStabilityLimit) + ")" + Advice(fixed_step));
+        }
       }
     }
   }
@@ -257,8 +285,8 @@ class Dynamics {
   long rhs_evaluations() const { return rhs_evaluations_; }
 
  private:
-  static std::string Advice(const char* integrator) {
-    if (std::string(integrator) == "rk4") {
+  static std::string Advice(double fixed_step) {
+    if (fixed_step > 0) {
       return " (fixed-step rk4 is unstable on the stiff LuGre bristle dynamics at high sliding "
              "speed: use --integrator auto, or a smaller --step)";
     }
@@ -287,6 +315,10 @@ class Dynamics {
   int n_;
   std::vector<std::unique_ptr<EffectScratch>> scratch_;
   std::vector<int> output_count_;
+  std::vector<int> effect_columns_;  // states the effects' terms depend on
+  bool effects_read_input_ = false;
+  double cached_t_ = std::numeric_limits<double>::quiet_NaN(), cached_T_in_ = 0.0;
+  std::size_t cached_segment_ = 0;
   Matrix base_jacobian_;
   State state_scale_;
   long rhs_evaluations_ = 0;
@@ -367,6 +399,10 @@ struct Simulation::Impl {
 
   void RunRk4();
   void RunAuto();
+  template <int N>
+  void RunRodas4();
+  template <int N>
+  void RunRk4Sized();
 
   Dynamics dynamics;
   SimulationOptions options;
@@ -376,22 +412,28 @@ struct Simulation::Impl {
   SimulationStats stats;
 };
 
-namespace {
-// Cubic Hermite interpolation between (x0, f0) at t0 and (x1, f1) at t0 + h, at s in [0, 1].
-void Hermite(const State& x0, const State& f0, const State& x1, const State& f1, double h, double s,
-             State& out) {
-  const double s2 = s * s, s3 = s2 * s;
-  const double h00 = 2 * s3 - 3 * s2 + 1, h10 = s3 - 2 * s2 + s, h01 = -2 * s3 + 3 * s2,
-               h11 = s3 - s2;
-  out = h00 * x0 + (h10 * h) * f0 + h01 * x1 + (h11 * h) * f1;
-}
-}  // namespace
-
 // The paper's method: classic RK4 (Boost.Odeint's runge_kutta4) at a fixed step, T_in evaluated
 // right-continuously at each stage time, output by cubic Hermite interpolation between steps.
 void Simulation::Impl::RunRk4() {
+  switch (dynamics.size()) {
+    case 8:
+      return RunRk4Sized<8>();
+    case 9:
+      return RunRk4Sized<9>();
+    case 10:
+      return RunRk4Sized<10>();
+    case 11:
+      return RunRk4Sized<11>();
+    default:
+      return RunRk4Sized<Eigen::Dynamic>();
+  }
+}
+
+template <int N>
+void Simulation::Impl::RunRk4Sized() {
   namespace odeint = boost::numeric::odeint;
-  using Stepper = odeint::runge_kutta4<State, double, State, double, odeint::vector_space_algebra>;
+  using Vec = Eigen::Matrix<double, N, 1, 0, N == Eigen::Dynamic ? kMaxStates : N, 1>;
+  using Stepper = odeint::runge_kutta4<Vec, double, Vec, double, odeint::vector_space_algebra>;
   Dynamics& dyn = dynamics;
   const Excitation& exc = dyn.excitation();
   const int n = dyn.size();
@@ -400,11 +442,11 @@ void Simulation::Impl::RunRk4() {
     throw InputError("", "--step", "must be a positive number of seconds, got " + Num(h));
   }
   const double t_end = queries.empty() ? 0.0 : queries.back();
-  auto system = [&](const State& x, State& dxdt, double t) {
+  auto system = [&](const Vec& x, Vec& dxdt, double t) {
     dyn.Derivatives(t, exc.SegmentAt(t), x.data(), dxdt.data());
   };
   Stepper stepper;
-  State x = State::Zero(n), x1(n), f0(n), f1(n), xq(n);
+  Vec x = Vec::Zero(n), x1(n), f0(n), f1(n), xq(n);
   system(x, f0, 0.0);
   std::size_t q = 0;
   while (q < queries.size() && queries[q] <= 0.0) Record(q++, 0.0, x.data());
@@ -414,15 +456,17 @@ void Simulation::Impl::RunRk4() {
     const double t1 = std::min((k + 1) * h, t_end);
     const double hk = t1 - t0;
     stepper.do_step(system, x, f0, t0, x1, hk);
-    dyn.CheckState(t1, exc.SegmentAt(t1), x1.data(), "rk4");
-    dyn.CheckFixedStepStability(t1, exc.SegmentAt(t1), x1.data(), hk);
-    system(x1, f1, t1);
+    dyn.CheckStep(t1, exc.SegmentAt(t1), x1.data(), h);
+    system(x1, f1, t1);  // also the first stage of the next step
     while (q < queries.size() && queries[q] <= t1 + 1e-12 * t1) {
       const double s = (queries[q] - t0) / hk;
       if (s >= 1.0 - 1e-12) {
         Record(q, queries[q], x1.data());
       } else {
-        Hermite(x, f0, x1, f1, hk, s, xq);
+        // Cubic Hermite from the states and slopes at both ends.
+        const double s2 = s * s, s3 = s2 * s;
+        xq = (2 * s3 - 3 * s2 + 1) * x + ((s3 - 2 * s2 + s) * hk) * f0 + (-2 * s3 + 3 * s2) * x1 +
+             ((s3 - s2) * hk) * f1;
         Record(q, queries[q], xq.data());
       }
       ++q;
@@ -433,11 +477,38 @@ void Simulation::Impl::RunRk4() {
   }
 }
 
-// RODAS4 (Hairer & Wanner, Solving ODEs II, §IV.7), in the form and with the coefficients of
-// Boost.Odeint's rosenbrock4 (boost/numeric/odeint/stepper/rosenbrock4.hpp). Written on Eigen
-// fixed-capacity types instead of calling odeint's uBLAS version so that the stepping loop does no
-// heap allocation and uses Eigen's LU; the algorithm is odeint's, line by line.
+// RODAS4 kernel on fixed-size Eigen types for the common state counts (the 9-state nominal
+// model: 5x5 LU, unrolled), dynamic size with fixed capacity otherwise.
 void Simulation::Impl::RunAuto() {
+  switch (dynamics.size()) {
+    case 8:
+      return RunRodas4<8>();
+    case 9:
+      return RunRodas4<9>();
+    case 10:
+      return RunRodas4<10>();
+    case 11:
+      return RunRodas4<11>();
+    default:
+      return RunRodas4<Eigen::Dynamic>();
+  }
+}
+
+// RODAS4 (Hairer & Wanner, Solving ODEs II, §IV.7), in the form and with the coefficients of
+// Boost.Odeint's rosenbrock4 (boost/numeric/odeint/stepper/rosenbrock4.hpp), except d4: odeint
+// has +0.0362, Hairer's RODAS -0.0362; with odeint's sign, non-autonomous problems (the chirp)
+// lose an order and needed 14x more steps here. Written on Eigen fixed-size types instead of
+// calling odeint's uBLAS version, so that the stepping loop does no heap allocation, uses
+// Eigen's LU, and can exploit q' = v (the reduced system below).
+template <int N>
+void Simulation::Impl::RunRodas4() {
+  constexpr int kCap = N == Eigen::Dynamic ? kMaxStates : N;
+  constexpr int M = N == Eigen::Dynamic ? Eigen::Dynamic : N - 4;
+  constexpr int kCapM = N == Eigen::Dynamic ? kMaxStates : N - 4;
+  using Vec = Eigen::Matrix<double, N, 1, 0, kCap, 1>;
+  using VecM = Eigen::Matrix<double, M, 1, 0, kCapM, 1>;
+  using MatN = Eigen::Matrix<double, N, N, 0, kCap, kCap>;
+  using MatM = Eigen::Matrix<double, M, M, 0, kCapM, kCapM>;
   // Coefficients (odeint default_rosenbrock_coefficients).
   constexpr double gamma = 0.25, d1 = 0.25, d2 = -0.1043, d3 = 0.1035, d4 = -0.3620000000000023e-01,
                    c2 = 0.386, c3 = 0.21, c4 = 0.63;
@@ -467,13 +538,49 @@ void Simulation::Impl::RunAuto() {
   if (!(tol > 0) || !(tol < 1)) {
     throw InputError("", "--tolerance", "must be in (0, 1), got " + Num(tol));
   }
-  const State atol = tol * State::Map(state_scales.data(), n);
+  const Vec atol = tol * Vec::Map(state_scales.data(), n);
   const double t_end = queries.empty() ? 0.0 : queries.back();
 
-  State x = State::Zero(n), x_new(n), f0(n), dfdt(n), fs(n), xs(n), err(n);
-  State g1(n), g2(n), g3(n), g4(n), g5(n), cont3(n), cont4(n), xq(n);
-  Matrix J(n, n), W(n, n);
-  Eigen::PartialPivLU<Matrix> lu(n);
+  Vec x = Vec::Zero(n), x_new(n), f0(n), dfdt(n), fs(n), xs(n), err(n);
+  Vec g1(n), g2(n), g3(n), g4(n), g5(n), cont3(n), cont4(n), xq(n), rhs(n);
+  MatN J(n, n);
+  // The stage equations (I/(gamma h) - J) u = r have the rows q' = v exactly (J_qq = 0,
+  // J_qv = I): u_q = (r_q + u_v)/sigma with sigma = 1/(gamma h). Eliminating u_q leaves the
+  // (n-4) x (n-4) system S u_R = r_R + J_Rq r_q / sigma over R = (velocities, effect states),
+  // S = sigma I - J_RR - J_Rq P / sigma (P picks the velocities out of R).
+  const int m = n - 4;
+  MatM S(m, m);
+  Eigen::PartialPivLU<MatM> lu(m);
+  VecM u_R(m), r_R(m);
+  double sigma = 0.0;
+  // Blocks of compile-time size where N is fixed.
+  auto rest = [&](auto& v) -> decltype(auto) {
+    if constexpr (N == Eigen::Dynamic) {
+      return v.tail(m);
+    } else {
+      return v.template tail<M>();
+    }
+  };
+  auto J_Rq = [&]() -> decltype(auto) {
+    if constexpr (N == Eigen::Dynamic) {
+      return J.bottomLeftCorner(m, 4);
+    } else {
+      return J.template bottomLeftCorner<M, 4>();
+    }
+  };
+  auto J_RR = [&]() -> decltype(auto) {
+    if constexpr (N == Eigen::Dynamic) {
+      return J.bottomRightCorner(m, m);
+    } else {
+      return J.template bottomRightCorner<M, M>();
+    }
+  };
+  auto solve = [&](const Vec& r, Vec& u) {
+    r_R = rest(r) + (1.0 / sigma) * (J_Rq() * r.template head<4>());
+    u_R = lu.solve(r_R);
+    rest(u) = u_R;
+    u.template head<4>() = (r.template head<4>() + u_R.template head<4>()) / sigma;
+  };
 
   std::size_t q = 0;
   while (q < queries.size() && queries[q] <= 0.0) Record(q++, 0.0, x.data());
@@ -495,32 +602,40 @@ void Simulation::Impl::RunAuto() {
       // Land exactly on the segment end rather than leave a sliver.
       if (h >= rest * (1 - 1e-12) || rest - h < 0.1 * h) h = rest;
       dyn.Derivatives(t, segment, x.data(), f0.data());
-      dyn.Jacobian(t, segment, x, J);
-      dyn.TimeDerivative(t, segment, x, dfdt);
+      dyn.Jacobian(t, segment, x.data(), J.data());
+      dyn.TimeDerivative(t, segment, x.data(), dfdt.data());
       ++stats.jacobians;
       bool rejected = false;
       for (;;) {
         const bool last = (h == rest);  // re-evaluated: a rejected step is no longer the last
-        // W = I/(gamma h) - J; stages g_k = W^-1 (...).
-        W = -J;
-        W.diagonal().array() += 1.0 / (gamma * h);
-        lu.compute(W);
-        g1 = lu.solve(f0 + (h * d1) * dfdt);
+        // Stages g_k = (I/(gamma h) - J)^-1 (...), by the reduced system above.
+        sigma = 1.0 / (gamma * h);
+        S = -J_RR();
+        S.diagonal().array() += sigma;
+        S.template leftCols<4>() -= (1.0 / sigma) * J_Rq();
+        lu.compute(S);
+        rhs = f0 + (h * d1) * dfdt;
+        solve(rhs, g1);
         xs = x + a21 * g1;
         dyn.Derivatives(t + c2 * h, segment, xs.data(), fs.data());
-        g2 = lu.solve(fs + (h * d2) * dfdt + (c21 / h) * g1);
+        rhs = fs + (h * d2) * dfdt + (c21 / h) * g1;
+        solve(rhs, g2);
         xs = x + a31 * g1 + a32 * g2;
         dyn.Derivatives(t + c3 * h, segment, xs.data(), fs.data());
-        g3 = lu.solve(fs + (h * d3) * dfdt + (1.0 / h) * (c31 * g1 + c32 * g2));
+        rhs = fs + (h * d3) * dfdt + (1.0 / h) * (c31 * g1 + c32 * g2);
+        solve(rhs, g3);
         xs = x + a41 * g1 + a42 * g2 + a43 * g3;
         dyn.Derivatives(t + c4 * h, segment, xs.data(), fs.data());
-        g4 = lu.solve(fs + (h * d4) * dfdt + (1.0 / h) * (c41 * g1 + c42 * g2 + c43 * g3));
+        rhs = fs + (h * d4) * dfdt + (1.0 / h) * (c41 * g1 + c42 * g2 + c43 * g3);
+        solve(rhs, g4);
         xs = x + a51 * g1 + a52 * g2 + a53 * g3 + a54 * g4;
         dyn.Derivatives(t + h, segment, xs.data(), fs.data());
-        g5 = lu.solve(fs + (1.0 / h) * (c51 * g1 + c52 * g2 + c53 * g3 + c54 * g4));
+        rhs = fs + (1.0 / h) * (c51 * g1 + c52 * g2 + c53 * g3 + c54 * g4);
+        solve(rhs, g5);
         xs += g5;
         dyn.Derivatives(t + h, segment, xs.data(), fs.data());
-        err = lu.solve(fs + (1.0 / h) * (c61 * g1 + c62 * g2 + c63 * g3 + c64 * g4 + c65 * g5));
+        rhs = fs + (1.0 / h) * (c61 * g1 + c62 * g2 + c63 * g3 + c64 * g4 + c65 * g5);
+        solve(rhs, err);
         x_new = xs + err;
 
         // Error norm (RMS over states) relative to tol * (scale + |x|).
@@ -534,7 +649,7 @@ void Simulation::Impl::RunAuto() {
         }
         const double norm = finite ? std::sqrt(sum / n) : std::numeric_limits<double>::infinity();
         if (norm <= 1.0) {
-          dyn.CheckState(t + h, segment, x_new.data(), "auto");
+          dyn.CheckStep(t + h, segment, x_new.data(), 0.0);
           // Continuous output on (t, t + h].
           cont3 = d21 * g1 + d22 * g2 + d23 * g3 + d24 * g4 + d25 * g5;
           cont4 = d31 * g1 + d32 * g2 + d33 * g3 + d34 * g4 + d35 * g5;

@@ -21,6 +21,7 @@ class RackCoulomb final : public Effect {
                    c, {{"F", "N", "Coulomb friction force on the rack", 0.0, 0, 1e5},
                        {"v_eps", "m/s", "smoothing velocity", 1e-4, 0, 1.0, true}})) {}
   std::string_view type() const override { return "rack_coulomb"; }
+  unsigned mechanical_dependencies() const override { return 1u << 6; }  // v_r
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {
     f.f_r -= p[0] * std::tanh(k.v_r / p[1]);
@@ -35,6 +36,7 @@ class ColumnCoulomb final : public Effect {
                    c, {{"T", "N*m", "Coulomb friction torque on the steering column", 0.0, 0, 100},
                        {"w_eps", "rad/s", "smoothing angular velocity", 1e-3, 0, 10.0, true}})) {}
   std::string_view type() const override { return "column_coulomb"; }
+  unsigned mechanical_dependencies() const override { return 1u << 4; }  // omega_sw
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {
     f.tau_sw -= p[0] * std::tanh(k.omega_sw / p[1]);

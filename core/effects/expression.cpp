@@ -73,6 +73,7 @@ class Expression final : public Effect {
   }
 
   std::string_view type() const override { return "expression"; }
+  bool reads_input() const override { return true; }  // may use t and T_in
 
   std::unique_ptr<EffectScratch> MakeScratch() const override {
     auto s = std::make_unique<ExpressionScratch>();

@@ -19,6 +19,8 @@ class LoadDependentFriction final : public Effect {
                         1e3}})) {}
   std::string_view type() const override { return "load_dependent_friction"; }
   std::vector<std::string> requires_effects() const override { return {"lugre_worm"}; }
+  unsigned mechanical_dependencies() const override { return 0u; }
+  bool reads_input() const override { return true; }
   double WormFrictionFactor(const Kinematics& k, const double* p) const override {
     return 1.0 + p[0] * std::abs(k.T_in);
   }

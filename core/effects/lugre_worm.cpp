@@ -32,9 +32,12 @@ class LugreWorm final : public Effect {
 
   std::string_view type() const override { return "lugre_worm"; }
   // z is ~F_C/sigma0 = 1e-5 m, but its errors relax within g/|v| and reach the outputs only
-  // through the friction force (sigma0 * z); a 1 mm scale weighs them like the angles.
-  std::vector<StateSpec> states() const override { return {{"z", "m", 1e-3}}; }
+  // through the friction torque i*sigma0*r_worm/cos(gamma)*z ~ 2e4 N*m/m * z. A 5 mm scale makes
+  // a tolerated z error cost about as much torque as a tolerated angle error does through the
+  // torsion bar (k_tb ~ 149 N*m/rad), so the error control weighs both alike.
+  std::vector<StateSpec> states() const override { return {{"z", "m", 5e-3}}; }
   std::vector<std::string> output_channels() const override { return {"z", "F_f", "T_f"}; }
+  unsigned mechanical_dependencies() const override { return 1u << 5; }  // omega_pg
 
   void AddForces(const Kinematics& k, const double* p, const double* x, double* xdot,
                  GeneralizedForce& f, EffectScratch*) const override {
@@ -78,8 +81,11 @@ class LugreWorm final : public Effect {
     const double v = b.r_worm * b.i * k.omega_pg / b.cos_gamma;
     const double F_C = p[kFC] * k.worm_friction_factor;
     const double F_S = p[kFS] * k.worm_friction_factor;
-    const double ratio = v / p[kVS];
-    const double g = (F_C + (F_S - F_C) * std::exp(-ratio * ratio)) / p[kSigma0];
+    const double ratio2 = (v / p[kVS]) * (v / p[kVS]);
+    // Stribeck term; for |v| > 7.1 v_S it is below 2e-22 of F_S - F_C, under the rounding of F_C
+    // unless F_S > 1e5 F_C, so the exp() is skipped (most of the time while sliding).
+    const double stribeck = ratio2 < 50.0 ? std::exp(-ratio2) : 0.0;
+    const double g = (F_C + (F_S - F_C) * stribeck) / p[kSigma0];
     const double z_dot = v - std::abs(v) * z / g;
     const double F_f = p[kSigma0] * z + p[kSigma1] * z_dot + p[kSigma2] * v;
     return {z_dot, F_f, F_f * b.r_worm / b.cos_gamma, v, g};

@@ -25,6 +25,7 @@ class MotorCogging final : public Effect {
                     {"phi", "rad", "cogging phase", 0.0, -std::numbers::pi, std::numbers::pi}})) {}
 
   std::string_view type() const override { return "motor_cogging"; }
+  unsigned mechanical_dependencies() const override { return 1u << 1; }  // theta_pg
 
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {

@@ -18,6 +18,7 @@ class RackBacklash final : public Effect {
                    c, {{"b", "rad", "total backlash between pinion and rack", 0.0, 0, 1.0}})) {}
 
   std::string_view type() const override { return "rack_backlash"; }
+  unsigned mechanical_dependencies() const override { return (1u << 1) | (1u << 2); }
 
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {
