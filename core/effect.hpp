@@ -71,6 +71,11 @@ class Effect {
   /// Output channels it computes (e.g. "z", "F_f", "T_f"), in the order Outputs() writes them.
   virtual std::vector<std::string> output_channels() const { return {}; }
 
+  /// True for friction modifiers (their WormFrictionFactor() is used).
+  virtual bool modifies_worm_friction() const { return false; }
+  /// False for effects that add no forces and have no states (sensors, modifiers).
+  virtual bool adds_forces() const { return true; }
+
   /// Factor on the worm gear's friction levels (friction modifiers only).
   virtual double WormFrictionFactor(const Kinematics& /*k*/, const double* /*p*/) const {
     return 1.0;
@@ -82,10 +87,11 @@ class Effect {
   /// Writes output_channels() values.
   virtual void Outputs(const Kinematics& /*k*/, const double* /*p*/, const double* /*x*/,
                        double* /*out*/, EffectScratch* /*s*/) const {}
-  /// Empty if own states are physically plausible, else a sentence saying what diverged.
-  virtual std::string CheckState(const Kinematics& /*k*/, const double* /*p*/,
-                                 const double* /*x*/) const {
-    return {};
+  /// True if own states are physically plausible; else false, with a sentence saying what
+  /// diverged in `problem`. Runs every step: must not allocate when it returns true.
+  virtual bool CheckState(const Kinematics& /*k*/, const double* /*p*/, const double* /*x*/,
+                          std::string* /*problem*/) const {
+    return true;
   }
 
   /// Largest decay rate [1/s] of this effect's own state dynamics, i.e. |eigenvalue| of

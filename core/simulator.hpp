@@ -4,10 +4,11 @@
 /// Integrators:
 ///  - rk4: classic fixed-step Runge-Kutta (the paper's method; default h = 1e-4 s). It evaluates
 ///    T_in right-continuously at every stage, like the paper, and steps across pulse edges.
-///  - auto (default): Rosenbrock method RODAS4 (4th order, embedded 3rd order error estimate,
-///    L-stable, with its own continuous output), error-controlled, integrating segment by segment
-///    so that every discontinuity of T_in is a step boundary. L-stability makes it stable for the
-///    stiff LuGre bristle dynamics (eigenvalue ~ -1e5*|v| 1/s) at any step size.
+///  - auto (default): error-controlled and stiffness-switching, integrating segment by segment so
+///    that every discontinuity of T_in is a step boundary. Steps are explicit Dormand-Prince 5(4)
+///    (Boost.Odeint) while the stiffest effect state (the LuGre bristles, eigenvalue
+///    ~ -1e5*|v| 1/s) keeps them stable, and L-stable Rosenbrock RODAS4 steps when it would not,
+///    so it is stable at any sliding speed and cheap where the pinion creeps.
 /// Either stops with NumericalError (time and state named) when a state becomes non-finite or
 /// physically impossible, or the step size collapses: no output is ever produced from a
 /// diverged run.
@@ -31,9 +32,9 @@ struct SimulationOptions {
   IntegratorKind integrator = IntegratorKind::kAuto;
   double step = 1e-4;  ///< rk4: fixed step [s]
   /// auto: local error tolerance, relative to each state's typical magnitude (1 rad for
-  /// angles). The default keeps the paper's tests within ~4e-8 rad and ~6e-6 N*m of the
-  /// references.
-  double tolerance = 1e-7;
+  /// angles; RODAS4 steps use 30x this, as their error estimate is more pessimistic). The
+  /// default keeps the paper's tests within 6e-8 rad and 2e-6 N*m of the references.
+  double tolerance = 1e-9;
   double max_step = 5e-3;  ///< auto: largest step [s]
 };
 
@@ -41,7 +42,7 @@ struct SimulationStats {
   long steps = 0;            ///< accepted steps
   long rejected_steps = 0;   ///< auto: steps rejected by the error control
   long rhs_evaluations = 0;  ///< full right-hand-side evaluations
-  long jacobians = 0;        ///< auto: Jacobian evaluations
+  long jacobians = 0;        ///< auto: Jacobian evaluations (= RODAS4 steps attempted)
 };
 
 /// Sample times k/rate for k = 0..floor(duration*rate) [s].

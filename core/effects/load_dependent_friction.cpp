@@ -21,6 +21,8 @@ class LoadDependentFriction final : public Effect {
   std::vector<std::string> requires_effects() const override { return {"lugre_worm"}; }
   unsigned mechanical_dependencies() const override { return 0u; }
   bool reads_input() const override { return true; }
+  bool modifies_worm_friction() const override { return true; }
+  bool adds_forces() const override { return false; }
   double WormFrictionFactor(const Kinematics& k, const double* p) const override {
     return 1.0 + p[0] * std::abs(k.T_in);
   }

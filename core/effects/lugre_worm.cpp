@@ -62,13 +62,14 @@ class LugreWorm final : public Effect {
 
   // For the exact ODE |z| never exceeds max g = F_S/sigma0 (from z = 0); far beyond it the
   // integrator is unstable (explicit steps on the bristle eigenvalue -|v|/g).
-  std::string CheckState(const Kinematics& k, const double* p, const double* x) const override {
+  bool CheckState(const Kinematics& k, const double* p, const double* x,
+                  std::string* problem) const override {
     const double g_max = k.worm_friction_factor * std::max(p[kFC], p[kFS]) / p[kSigma0];
-    if (std::abs(x[0]) > 10.0 * g_max) {
-      return "LuGre bristle deflection z = " + std::to_string(x[0]) +
-             " m is more than 10x its physical bound F_S/sigma0 = " + std::to_string(g_max) + " m";
-    }
-    return {};
+    if (std::abs(x[0]) <= 10.0 * g_max) return true;
+    *problem = "LuGre bristle deflection z = " + std::to_string(x[0]) +
+               " m is more than 10x its physical bound F_S/sigma0 = " + std::to_string(g_max) +
+               " m";
+    return false;
   }
 
  private:

@@ -31,6 +31,7 @@ class SensorDelayEffect final : public Effect {
         channel_(SensedChannel(c)) {}
   std::string_view type() const override { return "sensor_delay"; }
   unsigned mechanical_dependencies() const override { return 0u; }
+  bool adds_forces() const override { return false; }
   std::string_view sensed_channel() const override { return channel_; }
   double SensorDelay(const double* p) const override { return p[0]; }
   nlohmann::json ToJson(const double* p) const override {
@@ -55,6 +56,7 @@ class SensorGainEffect final : public Effect {
         channel_(SensedChannel(c)) {}
   std::string_view type() const override { return "sensor_gain"; }
   unsigned mechanical_dependencies() const override { return 0u; }
+  bool adds_forces() const override { return false; }
   std::string_view sensed_channel() const override { return channel_; }
   double SensorMeasure(double model_value, const double* p) const override {
     return (1.0 + p[0]) * model_value + p[1];

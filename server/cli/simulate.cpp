@@ -90,8 +90,9 @@ int RunSimulate(const SimulateArgs& a) {
     WriteTraceCsvFile(trace, a.out);
   }
   if (a.stats) {
-    std::cerr << "steps " << stats.steps << ", rejected " << stats.rejected_steps
-              << ", rhs evaluations " << stats.rhs_evaluations << ", " << seconds * 1e3 << " ms\n";
+    std::cerr << "steps " << stats.steps << " (" << stats.jacobians << " implicit), rejected "
+              << stats.rejected_steps << ", rhs evaluations " << stats.rhs_evaluations << ", "
+              << seconds * 1e3 << " ms\n";
   }
   return 0;
 }
@@ -116,7 +117,8 @@ void AddSimulateCommand(CLI::App& app) {
                   "remove this effect (by name or type) before simulating; repeatable, e.g.\n"
                   "--without lugre_worm for the frictionless model");
   cmd->add_option("--integrator", args->integrator,
-                  "auto (default): error-controlled Rosenbrock RODAS4, accurate and stiff-stable;\n"
+                  "auto (default): error-controlled, stiffness-switching (Dormand-Prince 5(4) /\n"
+                  "Rosenbrock RODAS4), accurate and stable at any sliding speed;\n"
                   "rk4: fixed-step classic Runge-Kutta, the paper's method")
       ->check(CLI::IsMember({"auto", "rk4"}));
   cmd->add_option("--step", args->step, "rk4 step [s] (default 1e-4, the paper's)")
@@ -132,7 +134,7 @@ void AddSimulateCommand(CLI::App& app) {
           },
           "SECONDS"));
   cmd->add_option("--tolerance", args->tolerance,
-                  "auto: local error tolerance relative to 1 rad (default 1e-7)")
+                  "auto: local error tolerance relative to 1 rad (default 1e-9)")
       ->check(CLI::Range(1e-14, 1e-2));
   cmd->add_option("--out", args->out, "output CSV file (default: standard output)");
   cmd->add_flag("--stats", args->stats, "print step counts and run time on stderr");
