@@ -26,7 +26,12 @@ namespace epsqc {
 /// Base parameters of model-spec §3 (SI), plus derived constants, as one struct for the hot loop.
 struct BaseParams {
   double J_sw, h_sw, k_tb, J_pg, h_pg, r_worm, gamma, i, J_em, h_em, m_r, k_r, h_r, r;
-  double cos_gamma;  ///< cos(gamma), derived
+  // Derived once per run, so the hot loop multiplies instead of dividing:
+  double cos_gamma;   ///< cos(gamma)
+  double worm_speed;  ///< r_worm * i / cos(gamma) [m/rad]: sliding speed v per omega_pg
+  double worm_arm;    ///< r_worm / cos(gamma) [m]: worm torque per friction force
+  double inv_J_sw, inv_J_pg, inv_m_r, inv_J_em;  ///< 1/inertia
+  double inv_r;                                  ///< 1/r [rad/m]
 };
 
 /// What an effect may read at one instant: time, input and the 8 mechanical states.

@@ -33,9 +33,18 @@ const std::vector<ParamSpec>& BaseParamSpecs() {
 }
 
 BaseParams MakeBaseParams(std::span<const double> v) {
-  BaseParams b{v[0], v[1], v[2],  v[3],  v[4],  v[5],  v[6], v[7],
-               v[8], v[9], v[10], v[11], v[12], v[13], 0.0};
+  BaseParams b{};
+  b.J_sw = v[0], b.h_sw = v[1], b.k_tb = v[2], b.J_pg = v[3], b.h_pg = v[4], b.r_worm = v[5];
+  b.gamma = v[6], b.i = v[7], b.J_em = v[8], b.h_em = v[9], b.m_r = v[10], b.k_r = v[11];
+  b.h_r = v[12], b.r = v[13];
   b.cos_gamma = std::cos(b.gamma);
+  b.worm_speed = b.r_worm * b.i / b.cos_gamma;
+  b.worm_arm = b.r_worm / b.cos_gamma;
+  b.inv_J_sw = 1.0 / b.J_sw;
+  b.inv_J_pg = 1.0 / b.J_pg;
+  b.inv_m_r = 1.0 / b.m_r;
+  b.inv_J_em = 1.0 / b.J_em;
+  b.inv_r = 1.0 / b.r;
   return b;
 }
 

@@ -155,20 +155,20 @@ class Dynamics {
     const GeneralizedForce f = EffectForces(k, x, xdot);
     const BaseParams& b = base_;
     const double T_tb = b.k_tb * (x[kThetaSw] - x[kThetaPg]);  // torsion bar torque [N*m]
-    const double delta = x[kThetaPg] - x[kXr] / b.r;           // pinion-rack deflection [rad]
+    const double delta = x[kThetaPg] - x[kXr] * b.inv_r;       // pinion-rack deflection [rad]
     // Q of eq. 6 on the isolated bench: T_dr = 0, F = 0, T_em = T_in.
     const double tau_sw = -b.h_sw * x[kOmegaSw] - T_tb + f.tau_sw;
     const double tau_pg = b.i * k.T_in - b.h_pg * x[kOmegaPg] + T_tb - b.k_r * delta + f.tau_pg;
-    const double f_r = -b.h_r * x[kVr] + b.k_r / b.r * delta + f.f_r;
+    const double f_r = -b.h_r * x[kVr] + b.k_r * b.inv_r * delta + f.f_r;
     const double tau_em = -b.h_em * x[kOmegaEm] + f.tau_em;
     xdot[kThetaSw] = x[kOmegaSw];
     xdot[kThetaPg] = x[kOmegaPg];
     xdot[kXr] = x[kVr];
     xdot[kThetaEm] = x[kOmegaEm];
-    xdot[kOmegaSw] = tau_sw / b.J_sw;
-    xdot[kOmegaPg] = tau_pg / b.J_pg;
-    xdot[kVr] = f_r / b.m_r;
-    xdot[kOmegaEm] = tau_em / b.J_em;
+    xdot[kOmegaSw] = tau_sw * b.inv_J_sw;
+    xdot[kOmegaPg] = tau_pg * b.inv_J_pg;
+    xdot[kVr] = f_r * b.inv_m_r;
+    xdot[kOmegaEm] = tau_em * b.inv_J_em;
   }
 
   // J = df/dx: the constant nominal part plus a forward difference of the effects' terms along

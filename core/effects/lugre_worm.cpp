@@ -79,17 +79,20 @@ class LugreWorm final : public Effect {
 
   static Friction Evaluate(const Kinematics& k, const double* p, double z) {
     const BaseParams& b = *k.base;
-    const double v = b.r_worm * b.i * k.omega_pg / b.cos_gamma;
+    const double v = b.worm_speed * k.omega_pg;
     const double F_C = p[kFC] * k.worm_friction_factor;
     const double F_S = p[kFS] * k.worm_friction_factor;
-    const double ratio2 = (v / p[kVS]) * (v / p[kVS]);
+    const double inv_v_S = 1.0 / p[kVS];  // off the dependency chain of the state
+    const double ratio2 = (v * inv_v_S) * (v * inv_v_S);
     // Stribeck term; for |v| > 7.1 v_S it is below 2e-22 of F_S - F_C, under the rounding of F_C
     // unless F_S > 1e5 F_C, so the exp() is skipped (most of the time while sliding).
     const double stribeck = ratio2 < 50.0 ? std::exp(-ratio2) : 0.0;
-    const double g = (F_C + (F_S - F_C) * stribeck) / p[kSigma0];
-    const double z_dot = v - std::abs(v) * z / g;
+    // g = G / sigma0 with G the friction level [N]; one division on the chain.
+    const double G = F_C + (F_S - F_C) * stribeck;
+    const double g = G / p[kSigma0];
+    const double z_dot = v - std::abs(v) * z * p[kSigma0] / G;
     const double F_f = p[kSigma0] * z + p[kSigma1] * z_dot + p[kSigma2] * v;
-    return {z_dot, F_f, F_f * b.r_worm / b.cos_gamma, v, g};
+    return {z_dot, F_f, F_f * b.worm_arm, v, g};
   }
 };
 
