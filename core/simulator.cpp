@@ -343,6 +343,25 @@ class Dynamics {
   long rhs_evaluations_ = 0;
 };
 
+// Calls f(std::integral_constant<int, N>) with N = n for the common state counts, so the
+// integrator kernels run on fixed-size Eigen types (the 9-state nominal model: unrolled 5x5 LU),
+// and N = Eigen::Dynamic (fixed capacity kMaxStates) otherwise.
+template <class F>
+void WithStateCount(int n, F&& f) {
+  switch (n) {
+    case 8:
+      return f(std::integral_constant<int, 8>{});
+    case 9:
+      return f(std::integral_constant<int, 9>{});
+    case 10:
+      return f(std::integral_constant<int, 10>{});
+    case 11:
+      return f(std::integral_constant<int, 11>{});
+    default:
+      return f(std::integral_constant<int, Eigen::Dynamic>{});
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 struct Simulation::Impl {
   Impl(const Model& model, std::span<const double> params, const Excitation& excitation,
@@ -419,7 +438,7 @@ struct Simulation::Impl {
   void RunRk4();
   void RunAuto();
   template <int N>
-  void RunRodas4();
+  void RunAutoSized();
   template <int N>
   void RunRk4Sized();
 
@@ -434,18 +453,7 @@ struct Simulation::Impl {
 // The paper's method: classic RK4 (Boost.Odeint's runge_kutta4) at a fixed step, T_in evaluated
 // right-continuously at each stage time, output by cubic Hermite interpolation between steps.
 void Simulation::Impl::RunRk4() {
-  switch (dynamics.size()) {
-    case 8:
-      return RunRk4Sized<8>();
-    case 9:
-      return RunRk4Sized<9>();
-    case 10:
-      return RunRk4Sized<10>();
-    case 11:
-      return RunRk4Sized<11>();
-    default:
-      return RunRk4Sized<Eigen::Dynamic>();
-  }
+  WithStateCount(dynamics.size(), [this](auto size) { RunRk4Sized<decltype(size)::value>(); });
 }
 
 template <int N>
@@ -496,31 +504,19 @@ void Simulation::Impl::RunRk4Sized() {
   }
 }
 
-// RODAS4 kernel on fixed-size Eigen types for the common state counts (the 9-state nominal
-// model: 5x5 LU, unrolled), dynamic size with fixed capacity otherwise.
 void Simulation::Impl::RunAuto() {
-  switch (dynamics.size()) {
-    case 8:
-      return RunRodas4<8>();
-    case 9:
-      return RunRodas4<9>();
-    case 10:
-      return RunRodas4<10>();
-    case 11:
-      return RunRodas4<11>();
-    default:
-      return RunRodas4<Eigen::Dynamic>();
-  }
+  WithStateCount(dynamics.size(), [this](auto size) { RunAutoSized<decltype(size)::value>(); });
 }
 
-// RODAS4 (Hairer & Wanner, Solving ODEs II, §IV.7), in the form and with the coefficients of
+// The auto integrator: Dormand-Prince 5(4) and RODAS4 steps with stiffness switching (below).
+// RODAS4 (Hairer & Wanner, Solving ODEs II, §IV.7) is in the form and with the coefficients of
 // Boost.Odeint's rosenbrock4 (boost/numeric/odeint/stepper/rosenbrock4.hpp), except d4: odeint
 // has +0.0362, Hairer's RODAS -0.0362; with odeint's sign, non-autonomous problems (the chirp)
 // lose an order and needed 14x more steps here. Written on Eigen fixed-size types instead of
 // calling odeint's uBLAS version, so that the stepping loop does no heap allocation, uses
 // Eigen's LU, and can exploit q' = v (the reduced system below).
 template <int N>
-void Simulation::Impl::RunRodas4() {
+void Simulation::Impl::RunAutoSized() {
   constexpr int kCap = N == Eigen::Dynamic ? kMaxStates : N;
   constexpr int M = N == Eigen::Dynamic ? Eigen::Dynamic : N - 4;
   constexpr int kCapM = N == Eigen::Dynamic ? kMaxStates : N - 4;

@@ -22,53 +22,46 @@ std::string SensedChannel(const EffectConfig& c) {
   return channel;
 }
 
-class SensorDelayEffect final : public Effect {
+// What both sensors share: the channel they act on, which is kept in their JSON.
+class SensorEffect : public Effect {
  public:
-  explicit SensorDelayEffect(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, "sensor_delay"),
-               effect_config::Params(c, {{"tau", "s", "measurement delay", 0.0, 0, 1.0}},
-                                     {"channel"})),
-        channel_(SensedChannel(c)) {}
-  std::string_view type() const override { return "sensor_delay"; }
+  std::string_view sensed_channel() const override { return channel_; }
   unsigned mechanical_dependencies() const override { return 0u; }
   bool adds_forces() const override { return false; }
-  std::string_view sensed_channel() const override { return channel_; }
-  double SensorDelay(const double* p) const override { return p[0]; }
   nlohmann::json ToJson(const double* p) const override {
     nlohmann::json j = Effect::ToJson(p);
     j["channel"] = channel_;
     return j;
   }
+
+ protected:
+  SensorEffect(const EffectConfig& c, std::string_view type, std::vector<ParamSpec> params)
+      : Effect(effect_config::InstanceName(c, type),
+               effect_config::Params(c, std::move(params), {"channel"})),
+        channel_(SensedChannel(c)) {}
 
  private:
   std::string channel_;
 };
 
-class SensorGainEffect final : public Effect {
+class SensorDelayEffect final : public SensorEffect {
+ public:
+  explicit SensorDelayEffect(const EffectConfig& c)
+      : SensorEffect(c, "sensor_delay", {{"tau", "s", "measurement delay", 0.0, 0, 1.0}}) {}
+  std::string_view type() const override { return "sensor_delay"; }
+  double SensorDelay(const double* p) const override { return p[0]; }
+};
+
+class SensorGainEffect final : public SensorEffect {
  public:
   explicit SensorGainEffect(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, "sensor_gain"),
-               effect_config::Params(
-                   c,
-                   {{"gain", "-", "relative gain error", 0.0, -0.9, 10.0},
-                    {"offset", "SI", "offset in the channel's SI unit", 0.0, -1e6, 1e6}},
-                   {"channel"})),
-        channel_(SensedChannel(c)) {}
+      : SensorEffect(c, "sensor_gain",
+                     {{"gain", "-", "relative gain error", 0.0, -0.9, 10.0},
+                      {"offset", "SI", "offset in the channel's SI unit", 0.0, -1e6, 1e6}}) {}
   std::string_view type() const override { return "sensor_gain"; }
-  unsigned mechanical_dependencies() const override { return 0u; }
-  bool adds_forces() const override { return false; }
-  std::string_view sensed_channel() const override { return channel_; }
   double SensorMeasure(double model_value, const double* p) const override {
     return (1.0 + p[0]) * model_value + p[1];
   }
-  nlohmann::json ToJson(const double* p) const override {
-    nlohmann::json j = Effect::ToJson(p);
-    j["channel"] = channel_;
-    return j;
-  }
-
- private:
-  std::string channel_;
 };
 
 }  // namespace
