@@ -84,9 +84,12 @@ class Dynamics {
       output_count_.push_back(static_cast<int>(effect.output_channels().size()));
       mechanical |= effect.mechanical_dependencies();
       effects_read_input_ |= effect.reads_input();
-      // Role lists, so the hot loop calls only the effects that take part in each stage.
-      if (effect.modifies_worm_friction()) modifiers_.push_back(e);
-      if (effect.adds_forces()) force_effects_.push_back(e);
+      // Role lists, so the hot loop calls only the effects that take part in each stage, with
+      // everything it passes them resolved once.
+      const Term term{&effect, params_.data() + model.param_offset(e), model.state_offset(e),
+                      scratch_.back().get()};
+      if (effect.modifies_worm_friction()) modifier_terms_.push_back(term);
+      if (effect.adds_forces()) force_terms_.push_back(term);
       if (!effect.states().empty()) stateful_effects_.push_back(e);
     }
     // States the effects' terms depend on: their mechanical dependencies and their own states.
@@ -119,9 +122,8 @@ class Dynamics {
   Kinematics MakeKinematics(double t, double T_in, const double* x) const {
     Kinematics k{t,           T_in,        x[kThetaSw], x[kThetaPg], x[kXr], x[kThetaEm],
                  x[kOmegaSw], x[kOmegaPg], x[kVr],      x[kOmegaEm], 1.0,    &base_};
-    const auto& effects = model_.effects();
-    for (std::size_t e : modifiers_) {
-      k.worm_friction_factor *= effects[e]->WormFrictionFactor(k, EffectParams(e));
+    for (const Term& m : modifier_terms_) {
+      k.worm_friction_factor *= m.effect->WormFrictionFactor(k, m.params);
     }
     return k;
   }
@@ -129,10 +131,8 @@ class Dynamics {
   // Generalized forces of all effects, and effect-state derivatives into xdot.
   GeneralizedForce EffectForces(const Kinematics& k, const double* x, double* xdot) const {
     GeneralizedForce f;
-    const auto& effects = model_.effects();
-    for (std::size_t e : force_effects_) {
-      const int s = model_.state_offset(e);
-      effects[e]->AddForces(k, EffectParams(e), x + s, xdot + s, f, scratch_[e].get());
+    for (const Term& a : force_terms_) {
+      a.effect->AddForces(k, a.params, x + a.state_offset, xdot + a.state_offset, f, a.scratch);
     }
     return f;
   }
@@ -334,7 +334,14 @@ class Dynamics {
   std::vector<std::unique_ptr<EffectScratch>> scratch_;
   std::vector<int> output_count_;
   std::vector<int> effect_columns_;  // states the effects' terms depend on
-  std::vector<std::size_t> modifiers_, force_effects_, stateful_effects_;
+  struct Term {
+    const Effect* effect;
+    const double* params;  // its slice of params_
+    int state_offset;
+    EffectScratch* scratch;
+  };
+  std::vector<Term> modifier_terms_, force_terms_;
+  std::vector<std::size_t> stateful_effects_;
   bool effects_read_input_ = false;
   double cached_t_ = std::numeric_limits<double>::quiet_NaN(), cached_T_in_ = 0.0;
   std::size_t cached_segment_ = 0;
