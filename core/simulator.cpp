@@ -258,8 +258,10 @@ class Dynamics {
   // effect state. Classic RK4 is stable on a real eigenvalue -rate only while
   // h * rate <= 2.785 (model-spec §4: the LuGre bristles at sliding speeds above ~0.28 m/s for
   // h = 1e-4 s); past it the numerical solution is an artefact even if it stays bounded.
-  // Returns the stiffest effect rate at (t, x) (see StiffRate), computed on the way.
-  double CheckStep(double t, std::size_t segment, const double* x, double fixed_step) {
+  // Returns the stiffest effect rate at (t, x) (see StiffRate) if `want_rate` or
+  // `fixed_step` > 0, else 0.
+  double CheckStep(double t, std::size_t segment, const double* x, double fixed_step,
+                   bool want_rate) {
     for (int j = 0; j < n_; ++j) {
       if (!std::isfinite(x[j])) {
         throw NumericalError(t, model_.StateName(j),
@@ -282,6 +284,7 @@ class Dynamics {
                              "simulation diverged at t = " + Num(t) + " s: state " + state + ": " +
                                  problem + Advice(fixed_step));
       }
+      if (!want_rate && fixed_step <= 0) continue;
       const double rate = effects[e]->StiffRate(k, EffectParams(e), xe);
       max_rate = std::max(max_rate, rate);
       if (fixed_step > 0) {
@@ -490,7 +493,10 @@ void Simulation::Impl::RunRk4Sized() {
     const double t1 = std::min((k + 1) * h, t_end);
     const double hk = t1 - t0;
     stepper.do_step(system, x, f0, t0, x1, hk);
-    dyn.CheckStep(t1, exc.SegmentAt(t1), x1.data(), h);
+    // The stability limit is checked every 8 steps (the rate varies smoothly over 0.8 ms, and
+    // its evaluation costs an exp()); the state checks run every step and catch a blow-up in
+    // between.
+    dyn.CheckStep(t1, exc.SegmentAt(t1), x1.data(), k % 8 == 0 ? h : 0.0, false);
     system(x1, f1, t1);  // also the first stage of the next step
     while (q < queries.size() && queries[q] <= t1 + 1e-12 * t1) {
       const double s = (queries[q] - t0) / hk;
@@ -711,7 +717,7 @@ void Simulation::Impl::RunAutoSized() {
         // Local error ~ h^(p+1) of the embedded (lower) order p: 3 for RODAS4, 4 for DOPRI5.
         const double exponent = rosenbrock ? 0.25 : 0.2;
         if (norm <= 1.0) {
-          rate = dyn.CheckStep(t + h, segment, x_new.data(), 0.0);
+          rate = dyn.CheckStep(t + h, segment, x_new.data(), 0.0, true);
           rate_valid = true;
           // Continuous output on (t, t + h].
           const double t_new = last ? seg_end : t + h;
