@@ -7,6 +7,7 @@ add_executable(epsqc_tests
   linear_exact_test.cpp
   model_test.cpp
   reference_test.cpp
+  robustness_test.cpp
   simulator_test.cpp
   trace_test.cpp
 )

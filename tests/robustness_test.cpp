@@ -1,0 +1,106 @@
+// Bad input never crashes and never escapes as anything but InputError: seeded random
+// mutations of valid trace CSV and profile JSON text (the sanitizer build runs these too).
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "core/error.hpp"
+#include "core/profile.hpp"
+#include "core/trace.hpp"
+#include "test_util.hpp"
+
+namespace epsqc {
+namespace {
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Applies 1-4 random edits: delete a span, duplicate a span, or insert a nasty token.
+std::string Mutate(const std::string& text, std::mt19937& rng) {
+  static const char* kTokens[] = {",",    "\n", "nan", "inf", "-",       "1e999", "#",
+                                  "[",    "]",  "\"",  "{",   "}",       ":",     "0",
+                                  "\r\n", " ",  "deg", "]]",  "\xc3\x28"};
+  std::string out = text;
+  const int edits = std::uniform_int_distribution<int>(1, 4)(rng);
+  for (int e = 0; e < edits && !out.empty(); ++e) {
+    const std::size_t at = std::uniform_int_distribution<std::size_t>(0, out.size() - 1)(rng);
+    const std::size_t len = std::uniform_int_distribution<std::size_t>(1, 12)(rng);
+    switch (std::uniform_int_distribution<int>(0, 2)(rng)) {
+      case 0:
+        out.erase(at, len);
+        break;
+      case 1:
+        out.insert(at, out.substr(at, len));
+        break;
+      default:
+        out.insert(at, kTokens[std::uniform_int_distribution<int>(0, 18)(rng)]);
+        break;
+    }
+  }
+  return out;
+}
+
+TEST(Robustness, MutatedTracesAreReadOrRejectedCleanly) {
+  // A short valid trace: the first 40 lines of a reference file.
+  std::istringstream full(ReadFile(testing::DataPath("reference/nominal_pulse_friction.csv")));
+  std::string valid, line;
+  for (int k = 0; k < 40 && std::getline(full, line); ++k) valid += line + "\n";
+  ASSERT_NO_THROW(ParseTraceCsv(valid, "valid.csv"));
+  std::mt19937 rng(20261214);
+  int rejected = 0;
+  for (int trial = 0; trial < 3000; ++trial) {
+    const std::string text = Mutate(valid, rng);
+    try {
+      const Trace t = ParseTraceCsv(text, "mutated.csv");
+      // Whatever was accepted is a consistent trace.
+      for (const auto& c : t.columns) ASSERT_EQ(c.size(), t.num_samples());
+      const auto& time = t.channel("t");
+      for (std::size_t k = 1; k < time.size(); ++k) ASSERT_LT(time[k - 1], time[k]);
+      for (const auto& c : t.columns) {
+        for (double v : c) ASSERT_TRUE(std::isfinite(v));
+      }
+    } catch (const InputError& e) {
+      ++rejected;
+      const std::string what = e.what();
+      ASSERT_EQ(what.find('\n'), std::string::npos) << what;
+      ASSERT_EQ(what.rfind("mutated.csv: ", 0), 0u) << what;
+    }
+  }
+  EXPECT_GT(rejected, 1000);  // the mutations are mostly harmful: the test exercises errors
+}
+
+TEST(Robustness, MutatedProfilesAreLoadedOrRejectedCleanly) {
+  const std::string valid = ReadFile(testing::ProfilePath());
+  const std::string path = ::testing::TempDir() + "/mutated_profile.json";
+  std::mt19937 rng(42);
+  int rejected = 0;
+  for (int trial = 0; trial < 1500; ++trial) {
+    {
+      std::ofstream out(path);
+      out << Mutate(valid, rng);
+    }
+    try {
+      const Profile p = LoadProfile(path);
+      // Whatever was accepted has a valid model: every parameter within its bounds.
+      for (std::size_t k = 0; k < p.model.num_parameters(); ++k) {
+        ASSERT_EQ(CheckParamValue(p.model.ParameterSpec(k), p.model.nominal()[k]), "");
+      }
+    } catch (const InputError& e) {
+      ++rejected;
+      const std::string what = e.what();
+      ASSERT_EQ(what.find('\n'), std::string::npos) << what;
+      ASSERT_EQ(what.rfind(path + ": ", 0), 0u) << what;
+    }
+  }
+  EXPECT_GT(rejected, 500);
+}
+
+}  // namespace
+}  // namespace epsqc
