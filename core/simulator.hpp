@@ -33,8 +33,8 @@ struct SimulationOptions {
   double step = 1e-4;  ///< rk4: fixed step [s]
   /// auto: local error tolerance, relative to each state's typical magnitude (1 rad for
   /// angles; RODAS4 steps use 30x this, as their error estimate is more pessimistic). The
-  /// default keeps the paper's tests within 6e-8 rad and 2e-6 N*m of the references.
-  double tolerance = 1e-9;
+  /// default keeps the paper's tests within 2e-7 rad and 3e-6 N*m of the references.
+  double tolerance = 3e-9;
   double max_step = 5e-3;  ///< auto: largest step [s]
 };
 

@@ -134,7 +134,7 @@ void AddSimulateCommand(CLI::App& app) {
           },
           "SECONDS"));
   cmd->add_option("--tolerance", args->tolerance,
-                  "auto: local error tolerance relative to 1 rad (default 1e-9)")
+                  "auto: local error tolerance relative to 1 rad (default 3e-9)")
       ->check(CLI::Range(1e-14, 1e-2));
   cmd->add_option("--out", args->out, "output CSV file (default: standard output)");
   cmd->add_flag("--stats", args->stats, "print step counts and run time on stderr");
