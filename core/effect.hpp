@@ -23,6 +23,8 @@
 
 namespace epsqc {
 
+class Model;
+
 /// Base parameters of model-spec §3 (SI), plus derived constants, as one struct for the hot loop.
 struct BaseParams {
   double J_sw, h_sw, k_tb, J_pg, h_pg, r_worm, gamma, i, J_em, h_em, m_r, k_r, h_r, r;
@@ -44,6 +46,9 @@ struct Kinematics {
   /// modifiers; 1 without any).
   double worm_friction_factor;
   const BaseParams* base;
+  /// The whole state vector (mechanical states, then every effect's), for effects that read
+  /// other effects' states (expression).
+  const double* x = nullptr;
 };
 
 /// Generalized forces accumulated by all effects: Q of model-spec eq. 6 beyond the nominal terms.
@@ -128,8 +133,14 @@ class Effect {
   /// needs lugre_worm).
   virtual std::vector<std::string> requires_effects() const { return {}; }
 
-  /// Scratch for one run; `variable_names` are the names the effect may read (expression only).
-  virtual std::unique_ptr<EffectScratch> MakeScratch() const { return nullptr; }
+  /// Empty if the effect fits `model` (the model it is part of), else what is wrong; checked
+  /// when the model is built (expression: the other effects' states it reads exist).
+  virtual std::string CheckInModel(const Model& /*model*/) const { return {}; }
+
+  /// Scratch for one run of `model`.
+  virtual std::unique_ptr<EffectScratch> MakeScratch(const Model& /*model*/) const {
+    return nullptr;
+  }
 
   /// JSON description with parameter values `p` (round-trips through the registry).
   virtual nlohmann::json ToJson(const double* p) const;

@@ -140,6 +140,12 @@ void Model::Finish(const std::string& source, const std::string& where) {
                          std::to_string(kMaxStates) + " are supported");
   }
   num_states_ = s;
+  for (std::size_t e = 0; e < effects_.size(); ++e) {
+    const std::string problem = effects_[e]->CheckInModel(*this);
+    if (!problem.empty()) {
+      throw InputError(source, "field " + where + ".effects[" + std::to_string(e) + "]", problem);
+    }
+  }
 }
 
 nlohmann::json Model::ToJson() const { return ToJson(nominal_); }

@@ -80,7 +80,7 @@ class Dynamics {
     unsigned mechanical = 0;
     for (std::size_t e = 0; e < model.effects().size(); ++e) {
       const Effect& effect = *model.effects()[e];
-      scratch_.push_back(effect.MakeScratch());
+      scratch_.push_back(effect.MakeScratch(model));
       output_count_.push_back(static_cast<int>(effect.output_channels().size()));
       mechanical |= effect.mechanical_dependencies();
       effects_read_input_ |= effect.reads_input();
@@ -120,8 +120,10 @@ class Dynamics {
   const Excitation& excitation() const { return excitation_; }
 
   Kinematics MakeKinematics(double t, double T_in, const double* x) const {
-    Kinematics k{t,           T_in,        x[kThetaSw], x[kThetaPg], x[kXr], x[kThetaEm],
-                 x[kOmegaSw], x[kOmegaPg], x[kVr],      x[kOmegaEm], 1.0,    &base_};
+    Kinematics k{t,      T_in,        x[kThetaSw], x[kThetaPg],
+                 x[kXr], x[kThetaEm], x[kOmegaSw], x[kOmegaPg],
+                 x[kVr], x[kOmegaEm], 1.0,         &base_,
+                 x};
     for (const Term& m : modifier_terms_) {
       k.worm_friction_factor *= m.effect->WormFrictionFactor(k, m.params);
     }

@@ -40,7 +40,8 @@ class EffectTest : public ::testing::Test {
   GeneralizedForce Forces(const Effect& e, const Kinematics& k, double* x = nullptr,
                           double* xdot = nullptr) {
     GeneralizedForce f;
-    auto scratch = e.MakeScratch();
+    static const Model paper = Model::Paper();
+    auto scratch = e.MakeScratch(paper);
     double x_local[4] = {0, 0, 0, 0}, xdot_local[4] = {0, 0, 0, 0};
     e.AddForces(k, Values(e).data(), x ? x : x_local, xdot ? xdot : xdot_local, f, scratch.get());
     return f;
@@ -86,8 +87,14 @@ TEST_F(EffectTest, UnknownTypeAndParameterNameTheField) {
   EXPECT_THROW(Make({{"type", "sensor_delay"}, {"channel", "T_xx"}}), InputError);
   EXPECT_THROW(Make({{"type", "expression"}, {"target", "f_r"}, {"expr", "-k * "}}), InputError);
   EXPECT_THROW(Make({{"type", "expression"}, {"target", "f_x"}, {"expr", "1"}}), InputError);
-  EXPECT_THROW(Make({{"type", "expression"}, {"target", "f_r"}, {"expr", "-q * x_r"}}),
-               InputError);  // q is neither a variable nor a parameter
+  // q is neither a variable, a parameter nor a state of the model: known when the model is.
+  try {
+    Model::Paper().With(Make({{"type", "expression"}, {"target", "f_r"}, {"expr", "-q * x_r"}}));
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown variable 'q'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("lugre_worm_z"), std::string::npos) << e.what();
+  }
 }
 
 TEST_F(EffectTest, LugreIsZeroAtRestAndOpposesSliding) {
@@ -203,6 +210,33 @@ TEST_F(EffectTest, ExpressionMatchesTheEquivalentBuiltIn) {
   // And the friction changed the response (the test is not vacuous).
   const Trace nominal = Simulate(profile.model, pulse.excitation, 1000);
   EXPECT_GT(MaxDeviation(a, nominal, "theta_sw").max_abs, 1e-3);
+}
+
+TEST_F(EffectTest, ExpressionReadsOtherEffectsStates) {
+  // A torque on the (otherwise idle) motor DOF proportional to the LuGre bristle deflection:
+  // theta_em then integrates z twice, so it moves exactly when and where z does.
+  const Profile& profile = PaperProfile();
+  const TestSpec& pulse = profile.Test("pulse");
+  const auto make = [&](const char* expr) {
+    return Make({{"type", "expression"},
+                 {"name", "probe"},
+                 {"target", "tau_em"},
+                 {"expr", expr},
+                 {"params", {{"k", 1e3}}}});
+  };
+  const Trace by_short = Simulate(profile.model.With(make("k * z")), pulse.excitation, 1000);
+  const Trace by_full =
+      Simulate(profile.model.With(make("k * lugre_worm_z")), pulse.excitation, 1000);
+  EXPECT_EQ(by_short.channel("theta_em"), by_full.channel("theta_em"));
+  // z > 0 while the pinion slides forward, so the motor turns forward; before the pulse, not.
+  EXPECT_EQ(by_short.channel("theta_em")[50], 0.0);
+  EXPECT_GT(by_short.channel("theta_em")[500], 1e-6);
+  // The mechanics are untouched (the motor DOF is decoupled on the isolated bench), to the
+  // integrator's accuracy: the extra state changes the step sequence.
+  const Trace nominal = Simulate(profile.model, pulse.excitation, 1000);
+  EXPECT_LE(MaxDeviation(by_short, nominal, "theta_sw").max_abs, 1e-6);
+  // Without lugre_worm there is no z to read.
+  EXPECT_THROW(profile.model.Without("lugre_worm").With(make("k * z")), InputError);
 }
 
 TEST_F(EffectTest, SensorDelayShiftsTheChannel) {

@@ -6,16 +6,20 @@
 /// The expression is evaluated at every right-hand-side call and added to `target`
 /// (tau_sw, tau_pg, tau_em [N*m] or f_r [N]). It may read t [s], T_in [N*m], the mechanical
 /// states theta_sw, theta_pg, x_r, theta_em, omega_sw, omega_pg, v_r, omega_em, the torsion bar
-/// torque T_tb [N*m], the pinion-rack deflection delta = theta_pg - x_r/r [rad], its own
+/// torque T_tb [N*m], the pinion-rack deflection delta = theta_pg - x_r/r [rad], the states of
+/// the model's other effects (by short name, "z", or as EFFECT_STATE, "lugre_worm_z"), its own
 /// parameters, and muParser's functions (sin, exp, abs, sign, tanh, min, max, ...).
 
 #include <muParser.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
+#include <deque>
 #include <nlohmann/json.hpp>
 
 #include "core/effect_registry.hpp"
+#include "core/model.hpp"
 
 namespace epsqc {
 namespace {
@@ -31,7 +35,29 @@ struct ExpressionScratch final : EffectScratch {
   mu::Parser parser;
   std::array<double, kVariables.size()> vars{};
   std::vector<double> params;
+  std::vector<double> states;      // other effects' states the expression reads
+  std::vector<int> state_indices;  // their indices in the state vector
 };
+
+// muParser variable factory for the compile check: any unknown name becomes a variable, so
+// that the names an expression reads can be listed (and checked against the model later).
+double* CollectVariable(const char* /*name*/, void* pool) {
+  return &static_cast<std::deque<double>*>(pool)->emplace_back(0.0);
+}
+
+// Index of the effect state called `name` ("z" if unique, or "lugre_worm_z"), or -1 if none,
+// -2 if ambiguous.
+int FindEffectState(const Model& model, const std::string& name) {
+  int found = -1;
+  for (int i = kNumMechanicalStates; i < model.num_states(); ++i) {
+    std::string full = model.StateName(i);  // "lugre_worm.z"
+    const std::string short_name = full.substr(full.find('.') + 1);
+    std::replace(full.begin(), full.end(), '.', '_');
+    if (full == name) return i;
+    if (short_name == name) found = found == -1 ? i : -2;
+  }
+  return found;
+}
 
 class Expression final : public Effect {
  public:
@@ -61,10 +87,28 @@ class Expression final : public Effect {
         }
       }
     }
-    // Compile once now so that syntax errors and unknown names are input errors.
+    // Compile once now so that syntax errors are input errors, and list the names it reads
+    // beyond the fixed variables and its parameters: they must be other effects' states,
+    // which CheckInModel() verifies once the model is known.
     try {
-      auto scratch = MakeScratch();
-      static_cast<ExpressionScratch&>(*scratch).parser.Eval();
+      mu::Parser parser;
+      std::array<double, kVariables.size()> vars{};
+      std::vector<double> values(params().size());
+      for (std::size_t i = 0; i < kVariables.size(); ++i) parser.DefineVar(kVariables[i], &vars[i]);
+      for (std::size_t i = 0; i < params().size(); ++i) {
+        parser.DefineVar(params()[i].name, &values[i]);
+      }
+      std::deque<double> pool;
+      parser.SetVarFactory(CollectVariable, &pool);
+      parser.SetExpr(expr_);
+      for (const auto& [name, address] : parser.GetUsedVar()) {
+        const bool fixed =
+            std::find(kVariables.begin(), kVariables.end(), name) != kVariables.end();
+        const bool own = std::any_of(params().begin(), params().end(),
+                                     [&](const ParamSpec& p) { return p.name == name; });
+        if (!fixed && !own) state_names_.push_back(name);
+      }
+      parser.Eval();
     } catch (const mu::Parser::exception_type& e) {
       effect_config::Fail(c, "expr",
                           "cannot parse '" + expr_ + "' at position " + std::to_string(e.GetPos()) +
@@ -72,12 +116,37 @@ class Expression final : public Effect {
     }
   }
 
+  std::string CheckInModel(const Model& model) const override {
+    for (const std::string& name : state_names_) {
+      const int index = FindEffectState(model, name);
+      if (index >= 0) continue;
+      std::string known;
+      for (const char* v : kVariables) known += std::string(known.empty() ? "" : ", ") + v;
+      for (const ParamSpec& p : params()) known += ", " + p.name;
+      for (int i = kNumMechanicalStates; i < model.num_states(); ++i) {
+        std::string full = model.StateName(i);
+        std::replace(full.begin(), full.end(), '.', '_');
+        known += ", " + full;
+      }
+      return index == -2 ? "expression '" + expr_ + "': '" + name +
+                               "' names states of several effects; write EFFECT_STATE"
+                         : "expression '" + expr_ + "' reads unknown variable '" + name +
+                               "' (it can read: " + known + ")";
+    }
+    return {};
+  }
+
   std::string_view type() const override { return "expression"; }
   bool reads_input() const override { return true; }  // may use t and T_in
 
-  std::unique_ptr<EffectScratch> MakeScratch() const override {
+  std::unique_ptr<EffectScratch> MakeScratch(const Model& model) const override {
     auto s = std::make_unique<ExpressionScratch>();
     s->params.resize(params().size());
+    s->states.resize(state_names_.size());
+    for (std::size_t i = 0; i < state_names_.size(); ++i) {
+      s->state_indices.push_back(FindEffectState(model, state_names_[i]));  // checked at build
+      s->parser.DefineVar(state_names_[i], &s->states[i]);
+    }
     for (std::size_t i = 0; i < kVariables.size(); ++i)
       s->parser.DefineVar(kVariables[i], &s->vars[i]);
     for (std::size_t i = 0; i < params().size(); ++i) {
@@ -110,6 +179,7 @@ class Expression final : public Effect {
               b.k_tb * (k.theta_sw - k.theta_pg),
               k.theta_pg - k.x_r / b.r};
     for (std::size_t i = 0; i < s.params.size(); ++i) s.params[i] = p[i];
+    for (std::size_t i = 0; i < s.states.size(); ++i) s.states[i] = k.x[s.state_indices[i]];
     const double value = s.parser.Eval();
     switch (target_) {
       case Target::kTauSw:
@@ -155,6 +225,7 @@ class Expression final : public Effect {
 
   std::string expr_;
   std::string target_name_;
+  std::vector<std::string> state_names_;  // other effects' states it reads
   Target target_ = Target::kFr;
 };
 
