@@ -139,7 +139,7 @@ void AddSimulateCommand(CLI::App& app) {
   cmd->add_option("--out", args->out, "output CSV file (default: standard output)");
   cmd->add_flag("--stats", args->stats, "print step counts and run time on stderr");
   cmd->footer(
-      "Example:\n"
+      "Examples:\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test pulse --out pulse.csv\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test chirp --integrator rk4 "
       "--step 1e-4\n"
