@@ -255,6 +255,17 @@ class Dynamics {
     return rate;
   }
 
+  // Throws NumericalError if a state is not finite.
+  void CheckFinite(double t, const double* x, double fixed_step) const {
+    for (int j = 0; j < n_; ++j) {
+      if (!std::isfinite(x[j])) {
+        throw NumericalError(t, model_.StateName(j),
+                             "simulation diverged at t = " + Num(t) + " s: state " +
+                                 model_.StateName(j) + " is not finite" + Advice(fixed_step));
+      }
+    }
+  }
+
   // After each accepted step: throws NumericalError if a state is non-finite or physically
   // impossible, or (fixed step h > 0) if the step is past RK4's stability limit on a stiff
   // effect state. Classic RK4 is stable on a real eigenvalue -rate only while
@@ -264,13 +275,7 @@ class Dynamics {
   // `fixed_step` > 0, else 0.
   double CheckStep(double t, std::size_t segment, const double* x, double fixed_step,
                    bool want_rate) {
-    for (int j = 0; j < n_; ++j) {
-      if (!std::isfinite(x[j])) {
-        throw NumericalError(t, model_.StateName(j),
-                             "simulation diverged at t = " + Num(t) + " s: state " +
-                                 model_.StateName(j) + " is not finite" + Advice(fixed_step));
-      }
-    }
+    CheckFinite(t, x, fixed_step);
     const auto& effects = model_.effects();
     if (stateful_effects_.empty()) return 0.0;
     const Kinematics k = MakeKinematics(t, Torque(t, segment), x);
@@ -495,10 +500,14 @@ void Simulation::Impl::RunRk4Sized() {
     const double t1 = std::min((k + 1) * h, t_end);
     const double hk = t1 - t0;
     stepper.do_step(system, x, f0, t0, x1, hk);
-    // The stability limit is checked every 8 steps (the rate varies smoothly over 0.8 ms, and
-    // its evaluation costs an exp()); the state checks run every step and catch a blow-up in
-    // between.
-    dyn.CheckStep(t1, exc.SegmentAt(t1), x1.data(), k % 8 == 0 ? h : 0.0, false);
+    // The effect checks (physical range, stability limit) run every 8 steps: the rate varies
+    // smoothly over 0.8 ms and costs an exp(). A blow-up in between is caught at the next
+    // check, or by the finite check that runs every step.
+    if (k % 8 == 0) {
+      dyn.CheckStep(t1, exc.SegmentAt(t1), x1.data(), h, false);
+    } else {
+      dyn.CheckFinite(t1, x1.data(), h);
+    }
     system(x1, f1, t1);  // also the first stage of the next step
     while (q < queries.size() && queries[q] <= t1 + 1e-12 * t1) {
       const double s = (queries[q] - t0) / hk;
