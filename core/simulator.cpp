@@ -242,19 +242,6 @@ class Dynamics {
     }
   }
 
-  // Largest decay rate [1/s] of any effect's own states at (t, x): the stiffness that matters
-  // for explicit steps (the nominal model's own modes are below ~250 rad/s).
-  double StiffRate(double t, std::size_t segment, const double* x) {
-    if (stateful_effects_.empty()) return 0.0;
-    const Kinematics k = MakeKinematics(t, Torque(t, segment), x);
-    double rate = 0.0;
-    for (std::size_t e : stateful_effects_) {
-      rate = std::max(
-          rate, model_.effects()[e]->StiffRate(k, EffectParams(e), x + model_.state_offset(e)));
-    }
-    return rate;
-  }
-
   // Throws NumericalError if a state is not finite.
   void CheckFinite(double t, const double* x, double fixed_step) const {
     for (int j = 0; j < n_; ++j) {
@@ -271,8 +258,8 @@ class Dynamics {
   // effect state. Classic RK4 is stable on a real eigenvalue -rate only while
   // h * rate <= 2.785 (model-spec §4: the LuGre bristles at sliding speeds above ~0.28 m/s for
   // h = 1e-4 s); past it the numerical solution is an artefact even if it stays bounded.
-  // Returns the stiffest effect rate at (t, x) (see StiffRate) if `want_rate` or
-  // `fixed_step` > 0, else 0.
+  // Returns the stiffest effect rate at (t, x) [1/s] (Effect::StiffRate; the nominal model's
+  // own modes are below ~250 rad/s) if `want_rate` or `fixed_step` > 0, else 0.
   double CheckStep(double t, std::size_t segment, const double* x, double fixed_step,
                    bool want_rate) {
     CheckFinite(t, x, fixed_step);
@@ -668,7 +655,7 @@ void Simulation::Impl::RunAutoSized() {
       // Land exactly on the segment end rather than leave a sliver.
       if (h >= span * (1 - 1e-12) || span - h < 0.1 * h) h = span;
       if (!f0_valid) dyn.Derivatives(t, segment, x.data(), f0.data());
-      if (!rate_valid) rate = dyn.StiffRate(t, segment, x.data());
+      if (!rate_valid) rate = dyn.CheckStep(t, segment, x.data(), 0.0, true);
       if (!rosenbrock && rate * h > kToRosenbrock) rosenbrock = true;
       if (rosenbrock && rate * h < kToExplicit) rosenbrock = false;
       if (rosenbrock) {
