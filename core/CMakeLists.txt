@@ -9,6 +9,8 @@ add_library(epsqc_core STATIC
   effects/rack_backlash.cpp
   effects/sensors.cpp
   excitation.cpp
+  lab/evaluation.cpp
+  lab/measurements.cpp
   model.cpp
   profile.cpp
   simulator.cpp
