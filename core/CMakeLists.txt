@@ -9,7 +9,9 @@ add_library(epsqc_core STATIC
   effects/rack_backlash.cpp
   effects/sensors.cpp
   excitation.cpp
+  lab/diagnose.cpp
   lab/evaluation.cpp
+  lab/fit.cpp
   lab/measurements.cpp
   model.cpp
   profile.cpp
