@@ -12,6 +12,8 @@ add_library(epsqc_core STATIC
   lab/diagnose.cpp
   lab/evaluation.cpp
   lab/fit.cpp
+  lab/fit_profile.cpp
+  lab/history.cpp
   lab/measurements.cpp
   model.cpp
   profile.cpp

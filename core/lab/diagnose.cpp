@@ -485,7 +485,9 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
 
   const CandidateOutcome* best =
       !d.candidates.empty() && d.candidates.front().ok ? &d.candidates.front() : nullptr;
-  const bool best_decisive = best != nullptr && best->delta_bic < -kDecisiveBic;
+  const bool best_decisive =
+      best != nullptr &&
+      best->delta_bic < -std::max(kDecisiveBic, kMaterialChi2Fraction * d.baseline_chi2);
   if (d.baseline_worst_ratio <= kAdequateRatio && !best_decisive) {
     d.verdict = "adequate";
     d.summary = "The model explains the data down to the noise (worst trace and channel at " +
@@ -536,7 +538,8 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
   j["residuals"] = d.residuals;
   j["thresholds"] = {{"adequate_ratio", kAdequateRatio},
                      {"explained_ratio", kExplainedRatio},
-                     {"decisive_bic", kDecisiveBic}};
+                     {"decisive_bic", kDecisiveBic},
+                     {"material_chi2_fraction", kMaterialChi2Fraction}};
   j["candidates"] = nlohmann::json::array();
   for (const CandidateOutcome& o : d.candidates) {
     nlohmann::json c;
@@ -570,6 +573,30 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
   return j;
 }
 
+std::string CandidateChange(const CandidateOutcome& o) {
+  if (o.kind == "parameter") {
+    const FittedParameter& p = o.fit.fitted.front();
+    return p.name + " " + Num(o.original.front(), 4) + " -> " + Num(p.value, 4) + " " + p.unit;
+  }
+  std::string s = "added " + o.label + (o.channel.empty() ? "" : " on " + o.channel) + " (";
+  bool first = true;
+  for (const auto& [k, v] : o.discrete) {
+    s += (first ? "" : ", ") + k + " = " + Num(v);
+    first = false;
+  }
+  for (const FittedParameter& p : o.fit.fitted) {
+    s += (first ? "" : ", ") + p.name.substr(p.name.find('.') + 1) + " = " + Num(p.value, 4) +
+         " " + p.unit;
+    first = false;
+  }
+  return s + ")";
+}
+
+void ApplyCandidate(Profile& profile, const Diagnosis& d, const CandidateOutcome& o,
+                    const std::vector<Measurement>& runs) {
+  RecordModelChange(profile, o.model, CandidateChange(o), runs, d.noise, d.baseline, o.after);
+}
+
 std::string DiagnosisText(const Diagnosis& d) {
   std::ostringstream s;
   s << "verdict: " << d.verdict << "\n" << d.summary << "\n\nnoise (estimated from the data):";
@@ -591,23 +618,6 @@ std::string DiagnosisText(const Diagnosis& d) {
     if (rank <= 3) s << "      " << o.evidence << "\n";
   }
   return s.str();
-}
-
-std::map<std::string, std::map<std::string, double>> ErrorByTest(
-    const std::vector<Measurement>& runs, const Deviations& d) {
-  std::map<std::string, std::map<std::string, std::pair<double, std::size_t>>> acc;
-  for (std::size_t r = 0; r < runs.size(); ++r) {
-    for (const auto& [c, dev] : d.per_run[r]) {
-      auto& a = acc[runs[r].test][c];
-      a.first += dev.rms * dev.rms * dev.samples;
-      a.second += dev.samples;
-    }
-  }
-  std::map<std::string, std::map<std::string, double>> out;
-  for (const auto& [test, channels] : acc) {
-    for (const auto& [c, a] : channels) out[test][c] = std::sqrt(a.first / a.second);
-  }
-  return out;
 }
 
 }  // namespace epsqc

@@ -11,7 +11,8 @@
 ///
 /// so an extra parameter must lower chi2 by ln(n) ~ 10 to pay for itself. Verdict:
 ///   adequate     the profile's model is within kAdequateRatio of the noise on every trace and
-///                channel, and no candidate lowers BIC by more than kDecisiveBic;
+///                channel, and no candidate lowers BIC decisively (by more than kDecisiveBic and
+///                kMaterialChi2Fraction of chi2);
 ///   explained    the best candidate brings every trace and channel within kExplainedRatio of
 ///                the noise;
 ///   unexplained  none does (the output says how far the best gets).
@@ -24,6 +25,7 @@
 
 #include "core/lab/evaluation.hpp"
 #include "core/lab/fit.hpp"
+#include "core/lab/history.hpp"
 
 namespace epsqc {
 
@@ -35,6 +37,11 @@ inline constexpr double kAdequateRatio = 1.10;
 inline constexpr double kExplainedRatio = 1.25;
 /// A BIC drop larger than this is decisive evidence (Kass & Raftery: > 10).
 inline constexpr double kDecisiveBic = 10.0;
+/// ...and it must also be material: at least this fraction of the profile model's chi2 (2 %,
+/// i.e. 1 % of the residual RMS). The residual of a model with stick-slip or a dead zone depends
+/// non-smoothly on its parameters, so a tiny change of any parameter can flip it onto a slightly
+/// better branch and "win" by a few tens of BIC units without meaning anything physical.
+inline constexpr double kMaterialChi2Fraction = 0.02;
 
 struct CandidateOutcome {
   std::string kind;      ///< "effect" or "parameter"
@@ -90,11 +97,15 @@ double WorstRatio(const Deviations& d);
 /// kind, effect, params, after, evidence) plus standard errors, BIC and warnings.
 nlohmann::json DiagnosisToJson(const Diagnosis& d);
 
+/// The change a candidate makes, in words, e.g. "added rack_backlash (b = 0.00098 rad)".
+std::string CandidateChange(const CandidateOutcome& o);
+
+/// Applies a candidate: the profile's model becomes the candidate's fitted model, and the change
+/// is recorded in the profile's model history with the errors before and after.
+void ApplyCandidate(Profile& profile, const Diagnosis& d, const CandidateOutcome& o,
+                    const std::vector<Measurement>& runs);
+
 /// Text summary for a terminal.
 std::string DiagnosisText(const Diagnosis& d);
-
-/// Per-test, per-channel residual RMS, for the profile's model history.
-std::map<std::string, std::map<std::string, double>> ErrorByTest(
-    const std::vector<Measurement>& runs, const Deviations& d);
 
 }  // namespace epsqc

@@ -3,11 +3,21 @@
 /// callback runs from RunSelected() after parsing, so exceptions reach main()'s handlers.
 
 #include <CLI/CLI.hpp>
+#include <functional>
+#include <map>
 
 namespace epsqc::cli {
 
+/// What each subcommand does once parsed (registered by its AddXCommand).
+std::map<const CLI::App*, std::function<int()>>& Actions();
+
 /// `epsqc simulate`: the benchmark response of a profile's test, as CSV.
 void AddSimulateCommand(CLI::App& app);
+
+/// `epsqc diagnose`, `epsqc fit`, `epsqc history`: the model lab (docs/model-lab.md).
+void AddDiagnoseCommand(CLI::App& app);
+void AddFitCommand(CLI::App& app);
+void AddHistoryCommand(CLI::App& app);
 
 /// Runs the action of the subcommand that was parsed; returns the exit code.
 int RunSelected(CLI::App& app);

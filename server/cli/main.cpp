@@ -18,11 +18,18 @@ int main(int argc, char** argv) {
   app.footer(
       "simulate: --profile P.json --test NAME [--without EFFECT]... [--integrator rk4|auto]\n"
       "          [--step H] [--tolerance TOL] [--measured F.csv] [--out F.csv]\n"
+      "diagnose: --profile P.json --measured F.csv... [--json] [--apply-best --out-profile P2.json]\n"
+      "fit:      --profile P.json --measured F.csv... --free NAME[,NAME...] [--json]\n"
+      "          [--out-profile P2.json]\n"
+      "history:  --profile P.json [--json]\n"
       "Examples:\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test pulse --out pulse.csv\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test chirp --without lugre_worm\n"
       "Run 'epsqc SUBCOMMAND --help' for the options of one subcommand.");
   epsqc::cli::AddSimulateCommand(app);
+  epsqc::cli::AddDiagnoseCommand(app);
+  epsqc::cli::AddFitCommand(app);
+  epsqc::cli::AddHistoryCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -1,4 +1,6 @@
 #include <chrono>
+#include <cmath>
+#include <random>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -11,16 +13,17 @@
 #include "server/cli/commands.hpp"
 
 namespace epsqc::cli {
-namespace {
-
 std::map<const CLI::App*, std::function<int()>>& Actions() {
   static std::map<const CLI::App*, std::function<int()>> actions;
   return actions;
 }
 
+namespace {
+
 struct SimulateArgs {
   std::string profile, test, integrator = "auto", out, measured;
-  std::vector<std::string> without;
+  std::vector<std::string> without, noise, channels;
+  std::uint64_t seed = 1;
   double step = 1e-4;
   double tolerance = SimulationOptions{}.tolerance;
   bool stats = false;
@@ -84,6 +87,44 @@ int RunSimulate(const SimulateArgs& a) {
   std::string effects;
   for (const auto& e : model.effects()) effects += (effects.empty() ? "" : " ") + e->name();
   trace.metadata.emplace_back("effects", effects.empty() ? "none" : effects);
+  // A station's view: only the channels it records, with its sensor noise (synthetic data).
+  if (!a.channels.empty()) {
+    Trace kept;
+    kept.metadata = trace.metadata;
+    for (const std::string& c : a.channels) {
+      if (!trace.has_channel(c)) {
+        throw InputError("", "--channels " + c, "the simulation has no channel of that name");
+      }
+      kept.set_channel(c, trace.channel(c));
+    }
+    if (!kept.has_channel("t")) throw InputError("", "--channels", "must include t");
+    trace = std::move(kept);
+  }
+  if (!a.noise.empty()) {
+    std::mt19937_64 rng(a.seed);
+    std::normal_distribution<double> gauss(0.0, 1.0);
+    std::string described;
+    for (const std::string& spec : a.noise) {
+      const std::size_t eq = spec.find('=');
+      const std::string name = spec.substr(0, eq);
+      double sigma = -1;
+      try {
+        std::size_t used = 0;
+        if (eq != std::string::npos) sigma = std::stod(spec.substr(eq + 1), &used);
+        if (used != spec.size() - eq - 1) sigma = -1;
+      } catch (const std::exception&) {
+      }
+      if (eq == std::string::npos || !(sigma >= 0) || !std::isfinite(sigma)) {
+        throw InputError("", "--noise " + spec, "expected CHANNEL=SIGMA (SI units), e.g. T_tb=0.005");
+      }
+      if (!trace.has_channel(name) || name == "t") {
+        throw InputError("", "--noise " + spec, "the output has no channel '" + name + "'");
+      }
+      for (double& v : trace.channel(name)) v += sigma * gauss(rng);
+      described += (described.empty() ? "" : " ") + spec;
+    }
+    trace.metadata.emplace_back("noise", described + " seed=" + std::to_string(a.seed));
+  }
   if (a.out.empty()) {
     WriteTraceCsv(trace, std::cout);
   } else {
@@ -137,6 +178,15 @@ void AddSimulateCommand(CLI::App& app) {
                   "auto: local error tolerance relative to 1 rad (default 3e-9)")
       ->check(CLI::Range(1e-14, 1e-2));
   cmd->add_option("--out", args->out, "output CSV file (default: standard output)");
+  cmd->add_option("--channels", args->channels,
+                  "write only these channels, comma-separated (e.g. t,T_in,T_tb,theta_sw: what a\n"
+                  "station records)")
+      ->delimiter(',');
+  cmd->add_option("--noise", args->noise,
+                  "add white Gaussian noise CHANNEL=SIGMA (SI) to a channel; repeatable. With\n"
+                  "--seed, makes reproducible synthetic measurements")
+      ->delimiter(',');
+  cmd->add_option("--seed", args->seed, "seed of the --noise generator (default 1)");
   cmd->add_flag("--stats", args->stats, "print step counts and run time on stderr");
   cmd->footer(
       "Examples:\n"

@@ -1,0 +1,139 @@
+#include "core/lab/history.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <set>
+#include <sstream>
+
+#include "core/error.hpp"
+
+namespace epsqc {
+namespace {
+
+std::string UtcNow() {
+  const std::time_t now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+nlohmann::json EntryToJson(const HistoryEntry& e) {
+  return {{"version", e.version}, {"change", e.change}, {"date", e.date}, {"model", e.model},
+          {"traces", e.traces},   {"noise", e.noise},   {"error", e.error}};
+}
+
+}  // namespace
+
+std::vector<HistoryEntry> ProfileHistory(const Profile& profile, const std::string& source) {
+  std::vector<HistoryEntry> out;
+  if (!profile.extra.contains("history")) return out;
+  const nlohmann::json& h = profile.extra.at("history");
+  if (!h.is_array()) throw InputError(source, "field history", "must be an array of versions");
+  for (std::size_t k = 0; k < h.size(); ++k) {
+    const std::string where = "field history[" + std::to_string(k) + "]";
+    try {
+      const nlohmann::json& j = h[k];
+      HistoryEntry e;
+      e.version = j.at("version").get<int>();
+      e.change = j.value("change", "");
+      e.date = j.value("date", "");
+      e.model = j.value("model", nlohmann::json::object());
+      e.traces = j.value("traces", std::vector<std::string>{});
+      e.noise = j.value("noise", std::map<std::string, double>{});
+      e.error = j.at("error").get<std::map<std::string, std::map<std::string, double>>>();
+      out.push_back(std::move(e));
+    } catch (const nlohmann::json::exception& ex) {
+      throw InputError(source, where,
+                       std::string("malformed version entry (needs version and error): ") +
+                           ex.what());
+    }
+  }
+  return out;
+}
+
+std::map<std::string, std::map<std::string, double>> ErrorByTest(
+    const std::vector<Measurement>& runs, const Deviations& d) {
+  std::map<std::string, std::map<std::string, std::pair<double, std::size_t>>> acc;
+  for (std::size_t r = 0; r < runs.size(); ++r) {
+    for (const auto& [c, dev] : d.per_run[r]) {
+      auto& a = acc[runs[r].test][c];
+      a.first += dev.rms * dev.rms * static_cast<double>(dev.samples);
+      a.second += dev.samples;
+    }
+  }
+  std::map<std::string, std::map<std::string, double>> out;
+  for (const auto& [test, channels] : acc) {
+    for (const auto& [c, a] : channels) out[test][c] = std::sqrt(a.first / a.second);
+  }
+  return out;
+}
+
+void RecordModelChange(Profile& profile, const Model& new_model, const std::string& change,
+                       const std::vector<Measurement>& runs,
+                       const std::map<std::string, double>& noise, const Deviations& before,
+                       const Deviations& after) {
+  std::vector<HistoryEntry> history = ProfileHistory(profile);
+  std::vector<std::string> traces;
+  for (const Measurement& m : runs) traces.push_back(m.source);
+  const std::string now = UtcNow();
+  if (history.empty()) {
+    history.push_back({1, "initial model", now, profile.model.ToJson(), traces, noise,
+                       ErrorByTest(runs, before)});
+  }
+  history.push_back({history.back().version + 1, change, now, new_model.ToJson(), traces, noise,
+                     ErrorByTest(runs, after)});
+  profile.model = new_model;
+  profile.extra["history"] = HistoryToJson(history);
+}
+
+nlohmann::json HistoryToJson(const std::vector<HistoryEntry>& history) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const HistoryEntry& e : history) out.push_back(EntryToJson(e));
+  return out;
+}
+
+std::string HistoryText(const std::vector<HistoryEntry>& history) {
+  if (history.empty()) {
+    return "no model history yet: it starts with the first 'diagnose --apply-best' or "
+           "'fit --out-profile'\n";
+  }
+  std::set<std::pair<std::string, std::string>> columns;  // (test, channel)
+  for (const HistoryEntry& e : history) {
+    for (const auto& [test, channels] : e.error) {
+      for (const auto& [c, v] : channels) columns.insert({test, c});
+    }
+  }
+  std::ostringstream s;
+  char cell[64];
+  s << "version";
+  for (const auto& [test, c] : columns) {
+    std::snprintf(cell, sizeof cell, "  %16s", (test + "/" + c).c_str());
+    s << cell;
+  }
+  s << "  change\n";
+  for (const HistoryEntry& e : history) {
+    std::snprintf(cell, sizeof cell, "%7d", e.version);
+    s << cell;
+    for (const auto& [test, c] : columns) {
+      const auto t = e.error.find(test);
+      double v = NAN;
+      if (t != e.error.end() && t->second.contains(c)) v = t->second.at(c);
+      const auto n = e.noise.find(c);
+      if (n != e.noise.end() && n->second > 0 && std::isfinite(v)) {
+        std::snprintf(cell, sizeof cell, "  %9.3g (%4.2fx)", v, v / n->second);
+      } else {
+        std::snprintf(cell, sizeof cell, "  %16.3g", v);
+      }
+      s << cell;
+    }
+    s << "  " << e.change << "\n";
+  }
+  s << "(residual RMS in SI units: N*m for T_tb, rad for angles; in brackets: x the noise)\n";
+  return s.str();
+}
+
+}  // namespace epsqc

@@ -1,0 +1,190 @@
+/// The model lab's subcommands: diagnose, fit, history (docs/model-lab.md).
+
+#include <unistd.h>
+
+#include <iostream>
+#include <memory>
+#include <sstream>
+
+#include "core/error.hpp"
+#include "core/lab/diagnose.hpp"
+#include "core/lab/fit_profile.hpp"
+#include "core/lab/history.hpp"
+#include "core/lab/measurements.hpp"
+#include "core/profile.hpp"
+#include "server/cli/commands.hpp"
+
+namespace epsqc::cli {
+namespace {
+
+// Comma-separated names, as in --free h_pg,centering.k (repeatable too).
+std::vector<std::string> SplitNames(const std::vector<std::string>& args) {
+  std::vector<std::string> out;
+  for (const std::string& a : args) {
+    std::stringstream s(a);
+    std::string item;
+    while (std::getline(s, item, ',')) {
+      if (!item.empty()) out.push_back(item);
+    }
+  }
+  return out;
+}
+
+struct DiagnoseArgs {
+  std::string profile, out_profile;
+  std::vector<std::string> measured;
+  bool json = false, apply_best = false, no_parameters = false;
+  int threads = 0;
+};
+
+int RunDiagnose(const DiagnoseArgs& a) {
+  if (a.apply_best && a.out_profile.empty()) {
+    throw InputError("", "--apply-best", "needs --out-profile P2.json (where to write the profile)");
+  }
+  if (!a.out_profile.empty() && !a.apply_best) {
+    throw InputError("", "--out-profile", "is written only with --apply-best");
+  }
+  Profile profile = LoadProfile(a.profile);
+  const std::vector<Measurement> runs = LoadMeasurements(profile, a.measured);
+  DiagnoseOptions options;
+  options.threads = a.threads;
+  options.parameters = !a.no_parameters;
+  // Progress on a terminal only: scripts and --json pipelines stay quiet.
+  if (isatty(STDERR_FILENO)) {
+    options.progress = [](const DiagnoseProgress& p) {
+      std::cerr << "\rcandidate " << p.done << " of " << p.total << " (" << p.last << ")"
+                << (p.best.empty() ? "" : ", best so far: " + p.best) << "\x1b[K" << std::flush;
+      if (p.done == p.total) std::cerr << "\n";
+    };
+  }
+  const Diagnosis d = Diagnose(profile, runs, options);
+  if (a.json) {
+    std::cout << DiagnosisToJson(d).dump(2) << "\n";
+  } else {
+    std::cout << DiagnosisText(d);
+  }
+  if (a.apply_best) {
+    if (d.candidates.empty() || !d.candidates.front().ok || d.candidates.front().delta_bic >= 0) {
+      std::cerr << "epsqc: diagnose: no candidate improves the model; " << a.out_profile
+                << " not written\n";
+      return 0;
+    }
+    ApplyCandidate(profile, d, d.candidates.front(), runs);
+    SaveProfile(profile, a.out_profile);
+    if (!a.json) {
+      std::cout << "\napplied: " << CandidateChange(d.candidates.front()) << "\nwrote "
+                << a.out_profile << "\n";
+    }
+  }
+  return 0;
+}
+
+struct FitArgs {
+  std::string profile, out_profile;
+  std::vector<std::string> measured, free;
+  bool json = false;
+  int threads = 0;
+};
+
+int RunFit(const FitArgs& a) {
+  Profile profile = LoadProfile(a.profile);
+  const std::vector<Measurement> runs = LoadMeasurements(profile, a.measured);
+  const ProfileFit f = FitProfile(profile, runs, SplitNames(a.free), a.threads);
+  if (a.json) {
+    std::cout << ProfileFitToJson(f).dump(2) << "\n";
+  } else {
+    std::cout << ProfileFitText(f);
+  }
+  if (!a.out_profile.empty()) {
+    RecordModelChange(profile, f.model, FitChange(f), runs, f.noise, f.before, f.after);
+    SaveProfile(profile, a.out_profile);
+    if (!a.json) std::cout << "wrote " << a.out_profile << "\n";
+  }
+  return 0;
+}
+
+struct HistoryArgs {
+  std::string profile;
+  bool json = false;
+};
+
+int RunHistory(const HistoryArgs& a) {
+  const Profile profile = LoadProfile(a.profile);
+  const std::vector<HistoryEntry> history = ProfileHistory(profile, a.profile);
+  if (a.json) {
+    std::cout << HistoryToJson(history).dump(2) << "\n";
+  } else {
+    std::cout << HistoryText(history);
+  }
+  return 0;
+}
+
+}  // namespace
+
+void AddDiagnoseCommand(CLI::App& app) {
+  auto args = std::make_shared<DiagnoseArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "diagnose",
+      "Find which physical effect (or drifted base parameter) the model is missing: fit every\n"
+      "library effect not in the profile and every base parameter to the measurements, rank\n"
+      "them by BIC and say whether the model is adequate, the misfit explained or unexplained.");
+  cmd->add_option("--profile", args->profile, "profile JSON file")->required();
+  cmd->add_option("--measured", args->measured,
+                  "measured trace CSV (its '# test:' names the profile test); repeatable, e.g.\n"
+                  "both tests of one unit")
+      ->required();
+  cmd->add_flag("--json", args->json, "print one JSON object (interface.md) instead of text");
+  cmd->add_flag("--apply-best", args->apply_best,
+                "write the profile with the best candidate applied (needs --out-profile)");
+  cmd->add_option("--out-profile", args->out_profile,
+                  "where --apply-best writes the improved profile (with its model history)");
+  cmd->add_flag("--no-parameters", args->no_parameters,
+                "try the library effects only, not the base parameters");
+  cmd->add_option("--threads", args->threads, "worker threads (default: all cores)")
+      ->check(CLI::Range(0, 256));
+  cmd->footer(
+      "Examples:\n"
+      "  epsqc diagnose --profile profiles/sp-eps-paper.json --measured pulse.csv --measured "
+      "chirp.csv\n"
+      "  epsqc diagnose --profile P.json --measured pulse.csv --measured chirp.csv --apply-best "
+      "--out-profile P2.json\n"
+      "Exit codes: 0 a diagnosis was made (whatever the verdict); 2 bad input.");
+  Actions()[cmd] = [args] { return RunDiagnose(*args); };
+}
+
+void AddFitCommand(CLI::App& app) {
+  auto args = std::make_shared<FitArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "fit",
+      "Fit named parameters of the profile's model (base, effect or expression parameters) to\n"
+      "the measurements: values, standard errors, correlations, error before and after.");
+  cmd->add_option("--profile", args->profile, "profile JSON file")->required();
+  cmd->add_option("--measured", args->measured, "measured trace CSV; repeatable")->required();
+  cmd->add_option("--free", args->free,
+                  "parameters to fit, comma-separated: h_pg, rack_backlash.b, centering.k")
+      ->required();
+  cmd->add_flag("--json", args->json, "print one JSON object instead of text");
+  cmd->add_option("--out-profile", args->out_profile,
+                  "write the profile with the fitted values (the change joins its history)");
+  cmd->add_option("--threads", args->threads, "worker threads (default: all cores)")
+      ->check(CLI::Range(0, 256));
+  cmd->footer(
+      "Example:\n"
+      "  epsqc fit --profile P.json --measured pulse.csv --measured chirp.csv --free "
+      "centering.k --out-profile P2.json\n"
+      "A fit that does not converge, a parameter at a bound or one the data do not determine is\n"
+      "reported in the output (exit 0); bad input exits 2.");
+  Actions()[cmd] = [args] { return RunFit(*args); };
+}
+
+void AddHistoryCommand(CLI::App& app) {
+  auto args = std::make_shared<HistoryArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "history", "Show a profile's model history: each version's change and its error per test "
+                 "and channel.");
+  cmd->add_option("--profile", args->profile, "profile JSON file")->required();
+  cmd->add_flag("--json", args->json, "print the history as JSON");
+  Actions()[cmd] = [args] { return RunHistory(*args); };
+}
+
+}  // namespace epsqc::cli
