@@ -11,6 +11,7 @@ add_library(epsqc_core STATIC
   excitation.cpp
   lab/evaluation.cpp
   lab/measurements.cpp
+  lab/signatures.cpp
   model.cpp
   profile.cpp
   simulator.cpp

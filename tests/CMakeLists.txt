@@ -8,6 +8,7 @@ add_executable(epsqc_tests
   model_test.cpp
   reference_test.cpp
   robustness_test.cpp
+  signatures_test.cpp
   simulator_test.cpp
   trace_test.cpp
 )
