@@ -9,6 +9,7 @@ add_library(epsqc_core STATIC
   effects/rack_backlash.cpp
   effects/sensors.cpp
   excitation.cpp
+  lab/compare.cpp
   lab/evaluation.cpp
   lab/measurements.cpp
   lab/signatures.cpp

@@ -36,3 +36,9 @@ gtest_discover_tests(epsqc_cli_tests DISCOVERY_TIMEOUT 60)
 if(EPSQC_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
+add_executable(epsqc_lab_tests compare_test.cpp)
+target_link_libraries(epsqc_lab_tests PRIVATE epsqc_core GTest::gtest_main)
+target_compile_definitions(epsqc_lab_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(epsqc_lab_tests DISCOVERY_TIMEOUT 60)

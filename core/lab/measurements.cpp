@@ -23,7 +23,7 @@ std::string TestList(const Profile& profile) {
 
 // Channels a model output can have that a station could also measure.
 bool IsModelChannel(const std::string& name) {
-  static const char* kNames[] = {"T_tb",     "theta_sw", "theta_pg", "x_r",     "theta_em",
+  static const char* kNames[] = {"T_tb",     "theta_sw", "theta_pg", "x_r",      "theta_em",
                                  "omega_sw", "omega_pg", "v_r",      "omega_em", "alpha_sw"};
   return std::find(std::begin(kNames), std::end(kNames), name) != std::end(kNames);
 }
@@ -33,9 +33,10 @@ bool IsModelChannel(const std::string& name) {
 Measurement CheckMeasurement(const Profile& profile, Trace trace, const std::string& source) {
   const std::optional<std::string> test = trace.meta("test");
   if (!test || test->empty()) {
-    throw InputError(source, "metadata",
-                     "no '# test: NAME' line, so the file cannot be matched to a test of profile '" +
-                         profile.name + "' (its tests: " + TestList(profile) + ")");
+    throw InputError(
+        source, "metadata",
+        "no '# test: NAME' line, so the file cannot be matched to a test of profile '" +
+            profile.name + "' (its tests: " + TestList(profile) + ")");
   }
   if (!profile.tests.contains(*test)) {
     throw InputError(source, "metadata 'test'",

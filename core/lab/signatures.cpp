@@ -178,6 +178,17 @@ OrderSpectrum ComputeOrderSpectrum(std::span<const double> angle, std::span<cons
   out.revolutions = (*hi - *lo) / (2 * kPi);
   // Centre the angle so the trend column c1 * phi stays well conditioned.
   const double phi0 = 0.5 * (*hi + *lo);
+  // Weight of sample k: the angle it stands for, |phi_{k+1} - phi_{k-1}| / 2, so that the sums
+  // approximate integrals over the angle travelled (an order analysis in the angle domain);
+  // samples at rest carry no information about angle and get (almost) none.
+  std::vector<double> weight(n);
+  double total = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    weight[k] = 0.5 * std::abs(angle[std::min(k + 1, n - 1)] - angle[k > 0 ? k - 1 : 0]);
+    total += weight[k];
+  }
+  if (!(total > 0)) return out;
+  for (double& w : weight) w = w / total * static_cast<double>(n) + 1e-9;
   for (int order = 1; order <= max_order; ++order) {
     // Normal equations of r ~ c0 + c1 (phi - phi0) + a cos(N phi) + b sin(N phi).
     Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
@@ -185,8 +196,9 @@ OrderSpectrum ComputeOrderSpectrum(std::span<const double> angle, std::span<cons
     for (std::size_t k = 0; k < n; ++k) {
       const double np = order * angle[k];
       const Eigen::Vector4d row(1.0, angle[k] - phi0, std::cos(np), std::sin(np));
-      ata.noalias() += row * row.transpose();
-      atr.noalias() += row * residual[k];
+      const double w = weight[k];
+      ata.noalias() += w * row * row.transpose();
+      atr.noalias() += w * row * residual[k];
     }
     // A travel too short for this order makes cos/sin nearly collinear with the trend: the
     // decomposition then reports it and the order is given amplitude 0 rather than a blow-up.
@@ -258,7 +270,8 @@ ChirpResponse ComputeChirpResponse(std::span<const double> t, std::span<const do
   // exactly, so a window may hold a changing frequency.
   std::vector<double> theta(n);
   for (std::size_t k = 0; k < n; ++k) theta[k] = 2 * kPi * a * t[k] * t[k];
-  double previous = 0;
+  double previous = 0, previous_model = 0;
+  std::vector<double> model_phase;  // unwrapped phase of the model against the input [rad]
   for (double tc = t.front() + options.hop; tc < t.back(); tc += options.hop) {
     const double f = 2 * a * tc;
     const double w = std::clamp(options.cycles / f, options.min_window, options.max_window);
@@ -275,40 +288,57 @@ ChirpResponse ComputeChirpResponse(std::span<const double> t, std::span<const do
     double dphi = WrapPi(dm.phase - dp.phase);
     if (!out.phase_difference.empty()) dphi = previous + WrapPi(dphi - previous);
     previous = dphi;
+    const double pm =
+        model_phase.empty() ? dp.phase : previous_model + WrapPi(dp.phase - previous_model);
+    previous_model = pm;
+    model_phase.push_back(pm);
     out.frequency.push_back(f);
     out.measured_amplitude.push_back(dm.amplitude);
     out.model_amplitude.push_back(dp.amplitude);
     out.amplitude_ratio.push_back(dm.amplitude / dp.amplitude);
     out.phase_difference.push_back(dphi);
   }
-  // Weighted fit dphi = c + s f, s = -2 pi tau; weight (model amplitude)^2 because the phase of
-  // a sinusoid of amplitude A in noise sigma scatters by ~ sigma / (A sqrt(n)).
+  // A delay tau shifts the whole response in time: measured(t) = model(t - tau), so at a window
+  // centre dphi = phi_model(t - tau) - phi_model(t) + theta(t - tau) - theta(t)
+  //             ~ -tau (2 pi f + dphi_model/dt),
+  // where phi_model is the model's phase against the input. Near a sharp resonance
+  // dphi_model/dt is not small against 2 pi f (the phase turns by pi within a fraction of a
+  // second of the sweep), so it is kept: the regressor is g = 2 pi f + dphi_model/dt (central
+  // differences over the windows), and dphi = c - tau g is fitted by weighted least squares,
+  // weight (model amplitude)^2 because the phase of a sinusoid of amplitude A in noise sigma
+  // scatters by ~ sigma / (A sqrt(n)).
   const std::size_t m = out.frequency.size();
   if (m < 3) return out;
-  double sw = 0, sf = 0, sp = 0, sff = 0, sfp = 0, sr = 0;
+  std::vector<double> g(m);
+  for (std::size_t k = 0; k < m; ++k) {
+    const std::size_t lo = k > 0 ? k - 1 : 0, hi = std::min(k + 1, m - 1);
+    const double dt_c = (out.frequency[hi] - out.frequency[lo]) / (2 * a);
+    const double rate = dt_c > 0 ? (model_phase[hi] - model_phase[lo]) / dt_c : 0.0;
+    g[k] = 2 * kPi * out.frequency[k] + rate;
+  }
+  double sw = 0, sg = 0, sp = 0, sgg = 0, sgp = 0, sr = 0;
   for (std::size_t k = 0; k < m; ++k) {
     const double w = out.model_amplitude[k] * out.model_amplitude[k];
     sw += w;
-    sf += w * out.frequency[k];
+    sg += w * g[k];
     sp += w * out.phase_difference[k];
-    sff += w * out.frequency[k] * out.frequency[k];
-    sfp += w * out.frequency[k] * out.phase_difference[k];
+    sgg += w * g[k] * g[k];
+    sgp += w * g[k] * out.phase_difference[k];
     sr += w * out.amplitude_ratio[k];
   }
   out.mean_amplitude_ratio = sr / sw;
-  const double det = sw * sff - sf * sf;
+  const double det = sw * sgg - sg * sg;
   if (!(det > 0)) return out;
-  const double slope = (sw * sfp - sf * sp) / det;
-  const double intercept = (sp - slope * sf) / sw;
-  out.delay = -slope / (2 * kPi);
+  const double slope = (sw * sgp - sg * sp) / det;
+  const double intercept = (sp - slope * sg) / sw;
+  out.delay = -slope;
   // Standard error of the slope from the weighted residual scatter (m - 2 dof).
   double chi2 = 0;
   for (std::size_t k = 0; k < m; ++k) {
-    const double e = out.phase_difference[k] - intercept - slope * out.frequency[k];
+    const double e = out.phase_difference[k] - intercept - slope * g[k];
     chi2 += out.model_amplitude[k] * out.model_amplitude[k] * e * e;
   }
-  const double slope_var = chi2 / static_cast<double>(m - 2) * sw / det;
-  out.delay_standard_error = std::sqrt(std::max(0.0, slope_var)) / (2 * kPi);
+  out.delay_standard_error = std::sqrt(std::max(0.0, chi2 / static_cast<double>(m - 2) * sw / det));
   return out;
 }
 

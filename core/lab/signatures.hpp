@@ -114,8 +114,10 @@ OrderSpectrum ComputeOrderSpectrum(std::span<const double> angle, std::span<cons
 /// least squares y ~ c + p cos(theta) + q sin(theta): amplitude sqrt(p^2 + q^2), phase
 /// atan2(p, q) (y ~ amp sin(theta + phase)). The ratio measured/model amplitude is a gain error
 /// (sensor_gain, a stiffness); the phase difference measured - model (unwrapped along f) against
-/// f has slope -2 pi tau for a pure delay tau (sensor_delay), found by weighted least squares
-/// dphi = c - 2 pi f tau with weights (model amplitude)^2 (phase noise ~ noise / amplitude).
+/// f has slope -2 pi tau for a pure delay tau (sensor_delay). Because a delay also shifts the
+/// model's own phase along the sweep, tau is found by weighted least squares
+/// dphi = c - tau (2 pi f + dphi_model/dt), weights (model amplitude)^2 (phase noise ~ 1 / amp):
+/// without the dphi_model/dt term a sharp resonance (the wheel's, near 11 Hz) biases tau by ~15 %.
 struct ChirpResponse {
   std::vector<double> frequency;  ///< window centre frequency 2 a t_c [Hz]
   std::vector<double> measured_amplitude, model_amplitude;  ///< [channel unit]
