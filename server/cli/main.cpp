@@ -18,11 +18,15 @@ int main(int argc, char** argv) {
   app.footer(
       "simulate: --profile P.json --test NAME [--without EFFECT]... [--integrator rk4|auto]\n"
       "          [--step H] [--tolerance TOL] [--measured F.csv] [--out F.csv]\n"
+      "compare:  --profile P.json --measured F.csv [--measured F2.csv]... [--json] [--html "
+      "R.html]\n"
       "Examples:\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test pulse --out pulse.csv\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test chirp --without lugre_worm\n"
+      "  epsqc compare --profile profiles/sp-eps-paper.json --measured pulse.csv --html r.html\n"
       "Run 'epsqc SUBCOMMAND --help' for the options of one subcommand.");
   epsqc::cli::AddSimulateCommand(app);
+  epsqc::cli::AddCompareCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -11,12 +11,13 @@
 #include "server/cli/commands.hpp"
 
 namespace epsqc::cli {
-namespace {
 
 std::map<const CLI::App*, std::function<int()>>& Actions() {
   static std::map<const CLI::App*, std::function<int()>> actions;
   return actions;
 }
+
+namespace {
 
 struct SimulateArgs {
   std::string profile, test, integrator = "auto", out, measured;
