@@ -7,7 +7,11 @@ packages=(
   g++ cmake ninja-build pkg-config
   libeigen3-dev libboost-dev nlohmann-json3-dev libmuparser-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  chromium  # the headless-browser test of the HTML report
 )
+# node and npm fetch the web assets (uPlot) pinned in server/web/package-lock.json; a node
+# installed otherwise (it bundles npm) is fine, so the command decides, not the package.
+command -v npm >/dev/null || packages+=(nodejs npm)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -15,7 +19,20 @@ for p in "${packages[@]}"; do
     missing+=("$p")
   fi
 done
-[ ${#missing[@]} -eq 0 ] && exit 0
+install_web_assets() {
+  # uPlot is embedded into the binary at build time; npm ci installs exactly the locked version.
+  local web
+  web="$(cd "$(dirname "$0")/.." && pwd)/server/web"
+  if [ ! -d "$web/node_modules/uplot" ]; then
+    echo "epsqc setup: installing web assets (npm ci in server/web)" >&2
+    npm ci --prefix "$web" --no-audit --no-fund --loglevel=error >/dev/null
+  fi
+}
+
+if [ ${#missing[@]} -eq 0 ]; then
+  install_web_assets
+  exit 0
+fi
 
 echo "epsqc setup: installing ${missing[*]}" >&2
 sudo=""
@@ -26,3 +43,4 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 $sudo apt-get update -qq
 $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+install_web_assets
