@@ -42,3 +42,11 @@ add_executable(epsqc_lab_tests compare_test.cpp)
 target_link_libraries(epsqc_lab_tests PRIVATE epsqc_core GTest::gtest_main)
 target_compile_definitions(epsqc_lab_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(epsqc_lab_tests DISCOVERY_TIMEOUT 60)
+
+# `epsqc compare` as a user runs it, and its HTML report in a headless browser.
+add_executable(epsqc_compare_cli_tests compare_cli_test.cpp)
+target_link_libraries(epsqc_compare_cli_tests PRIVATE epsqc_core GTest::gtest_main)
+target_compile_definitions(epsqc_compare_cli_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
+                                                           EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(epsqc_compare_cli_tests epsqc)
+gtest_discover_tests(epsqc_compare_cli_tests DISCOVERY_TIMEOUT 60)
