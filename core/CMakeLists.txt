@@ -9,12 +9,14 @@ add_library(epsqc_core STATIC
   effects/rack_backlash.cpp
   effects/sensors.cpp
   excitation.cpp
+  lab/compare.cpp
   lab/diagnose.cpp
   lab/evaluation.cpp
   lab/fit.cpp
   lab/fit_profile.cpp
   lab/history.cpp
   lab/measurements.cpp
+  lab/signatures.cpp
   model.cpp
   profile.cpp
   simulator.cpp

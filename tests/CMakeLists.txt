@@ -8,6 +8,7 @@ add_executable(epsqc_tests
   model_test.cpp
   reference_test.cpp
   robustness_test.cpp
+  signatures_test.cpp
   simulator_test.cpp
   trace_test.cpp
 )
@@ -35,3 +36,17 @@ gtest_discover_tests(epsqc_cli_tests DISCOVERY_TIMEOUT 60)
 if(EPSQC_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
+add_executable(epsqc_lab_tests compare_test.cpp)
+target_link_libraries(epsqc_lab_tests PRIVATE epsqc_core GTest::gtest_main)
+target_compile_definitions(epsqc_lab_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(epsqc_lab_tests DISCOVERY_TIMEOUT 60)
+
+# `epsqc compare` as a user runs it, and its HTML report in a headless browser.
+add_executable(epsqc_compare_cli_tests compare_cli_test.cpp)
+target_link_libraries(epsqc_compare_cli_tests PRIVATE epsqc_core GTest::gtest_main)
+target_compile_definitions(epsqc_compare_cli_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
+                                                           EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(epsqc_compare_cli_tests epsqc)
+gtest_discover_tests(epsqc_compare_cli_tests DISCOVERY_TIMEOUT 60)

@@ -18,6 +18,8 @@ void AddSimulateCommand(CLI::App& app);
 void AddDiagnoseCommand(CLI::App& app);
 void AddFitCommand(CLI::App& app);
 void AddHistoryCommand(CLI::App& app);
+/// `epsqc compare`: where the model fails on measured traces (text, --json, --html report).
+void AddCompareCommand(CLI::App& app);
 
 /// Runs the action of the subcommand that was parsed; returns the exit code.
 int RunSelected(CLI::App& app);
