@@ -21,7 +21,7 @@ add_custom_command(
   VERBATIM)
 
 # report: self-contained HTML documents (sections, tables, uPlot charts); knows no CLI.
-add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp ${EPSQC_ASSETS_CPP})
+add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp ${EPSQC_ASSETS_CPP})
 target_link_libraries(epsqc_report PUBLIC epsqc_core)
 
 add_executable(epsqc cli/main.cpp cli/compare.cpp cli/lab.cpp cli/simulate.cpp)

@@ -332,13 +332,30 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
   Eigen::MatrixXd Js = J;
   for (std::size_t j = 0; j < m; ++j) Js.col(j) *= free[j].scale;
   const Eigen::MatrixXd A = Js.transpose() * Js;
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(A);
   const double dof = std::max<double>(1.0, static_cast<double>(n) - static_cast<double>(m));
   const double variance_factor = std::max(1.0, result.chi2 / dof);
+  // Covariance over the parameters the data see at all (a parameter that does not move chi2
+  // must not make the others look confounded); singular there means truly confounded.
+  std::vector<Eigen::Index> seen;
+  for (std::size_t j = 0; j < m; ++j) {
+    if (jac_ok[j] && !model.ParameterSpec(free[j].index).integer && A(j, j) > 1.0) {
+      seen.push_back(static_cast<Eigen::Index>(j));
+    }
+  }
   Eigen::MatrixXd cov_scaled = Eigen::MatrixXd::Constant(m, m, std::nan(""));
-  const double lambda_max = eig.eigenvalues().size() ? eig.eigenvalues().maxCoeff() : 0.0;
-  if (m > 0 && lambda_max > 0 && eig.eigenvalues().minCoeff() > 1e-12 * lambda_max) {
-    cov_scaled = A.inverse() * variance_factor;
+  if (!seen.empty()) {
+    const Eigen::Index ms = static_cast<Eigen::Index>(seen.size());
+    Eigen::MatrixXd As(ms, ms);
+    for (Eigen::Index a = 0; a < ms; ++a) {
+      for (Eigen::Index b = 0; b < ms; ++b) As(a, b) = A(seen[a], seen[b]);
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(As);
+    if (eig.eigenvalues().minCoeff() > 1e-12 * eig.eigenvalues().maxCoeff()) {
+      const Eigen::MatrixXd Cs = As.inverse() * variance_factor;
+      for (Eigen::Index a = 0; a < ms; ++a) {
+        for (Eigen::Index b = 0; b < ms; ++b) cov_scaled(seen[a], seen[b]) = Cs(a, b);
+      }
+    }
   }
   result.correlation.assign(m, std::vector<double>(m, std::nan("")));
   for (std::size_t j = 0; j < m; ++j) {

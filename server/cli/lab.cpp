@@ -13,6 +13,7 @@
 #include "core/lab/measurements.hpp"
 #include "core/profile.hpp"
 #include "server/cli/commands.hpp"
+#include "server/report/lab_report.hpp"
 
 namespace epsqc::cli {
 namespace {
@@ -31,7 +32,7 @@ std::vector<std::string> SplitNames(const std::vector<std::string>& args) {
 }
 
 struct DiagnoseArgs {
-  std::string profile, out_profile;
+  std::string profile, out_profile, html;
   std::vector<std::string> measured;
   bool json = false, apply_best = false, no_parameters = false;
   int threads = 0;
@@ -58,6 +59,11 @@ int RunDiagnose(const DiagnoseArgs& a) {
     };
   }
   const Diagnosis d = Diagnose(profile, runs, options);
+  if (!a.html.empty()) {
+    report::WriteHtmlFile(
+        report::BuildDiagnosisDocument(profile.name, d, ProfileHistory(profile, a.profile)),
+        a.html);
+  }
   if (a.json) {
     std::cout << DiagnosisToJson(d).dump(2) << "\n";
   } else {
@@ -104,13 +110,16 @@ int RunFit(const FitArgs& a) {
 }
 
 struct HistoryArgs {
-  std::string profile;
+  std::string profile, html;
   bool json = false;
 };
 
 int RunHistory(const HistoryArgs& a) {
   const Profile profile = LoadProfile(a.profile);
   const std::vector<HistoryEntry> history = ProfileHistory(profile, a.profile);
+  if (!a.html.empty()) {
+    report::WriteHtmlFile(report::BuildHistoryDocument(profile.name, history), a.html);
+  }
   if (a.json) {
     std::cout << HistoryToJson(history).dump(2) << "\n";
   } else {
@@ -134,6 +143,8 @@ void AddDiagnoseCommand(CLI::App& app) {
                   "both tests of one unit")
       ->required();
   cmd->add_flag("--json", args->json, "print one JSON object (interface.md) instead of text");
+  cmd->add_option("--html", args->html,
+                  "also write a self-contained HTML report (candidates ranked, model history)");
   cmd->add_flag("--apply-best", args->apply_best,
                 "write the profile with the best candidate applied (needs --out-profile)");
   cmd->add_option("--out-profile", args->out_profile,
@@ -184,6 +195,8 @@ void AddHistoryCommand(CLI::App& app) {
                  "and channel.");
   cmd->add_option("--profile", args->profile, "profile JSON file")->required();
   cmd->add_flag("--json", args->json, "print the history as JSON");
+  cmd->add_option("--html", args->html,
+                  "also write a self-contained HTML report: error against version, chart and table");
   Actions()[cmd] = [args] { return RunHistory(*args); };
 }
 
