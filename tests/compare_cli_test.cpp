@@ -18,55 +18,18 @@
 #include <vector>
 
 #include "tests/lab_util.hpp"
+#include "tests/process_util.hpp"
 
 namespace epsqc {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::ReadFile;
+using testing::RunProgram;
+using testing::RunResult;
 using nlohmann::json;
 
 const std::string kProfile = std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json";
-
-std::string ReadFile(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
-}
-
-std::string ShellQuote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) {
-    if (c == '\'') {
-      q += "'\\''";
-    } else {
-      q += c;
-    }
-  }
-  return q + "'";
-}
-
-struct RunResult {
-  int exit_code = -1;
-  std::string out, err;
-};
-
-// Runs `program ARGS` with stdout/stderr captured in files of `dir`.
-RunResult RunProgram(const fs::path& dir, const std::string& program,
-                     const std::vector<std::string>& args) {
-  const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-  std::string command = "exec " + ShellQuote(program);
-  for (const std::string& a : args) command.append(" ").append(ShellQuote(a));
-  command.append(" </dev/null >").append(ShellQuote(out.string()));
-  command.append(" 2>").append(ShellQuote(err.string()));
-  const int status = std::system(command.c_str());
-  RunResult r;
-  if (status != -1 && WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
-  if (status != -1 && WIFSIGNALED(status)) r.exit_code = 128 + WTERMSIG(status);
-  r.out = ReadFile(out);
-  r.err = ReadFile(err);
-  return r;
-}
 
 class CompareCliTest : public ::testing::Test {
  protected:
@@ -182,18 +145,11 @@ TEST_F(CompareCliTest, HtmlReportRendersInAHeadlessBrowser) {
   // cross-correlation (+2 chirp plots on the chirp), and one loop per trace.
   EXPECT_EQ(charts, 2u * 7 + 2u * 9 + 2);
 
-  const std::string chromium = "/usr/bin/chromium";
-  if (!fs::exists(chromium))
-    GTEST_SKIP() << "chromium is not installed (deploy/setup.sh installs it)";
-  const fs::path profile_dir = dir_ / "chromium-profile";
-  const RunResult b =
-      RunProgram(dir_, chromium,
-                 {"--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--user-data-dir=" + profile_dir.string(), "--virtual-time-budget=5000",
-                  "--dump-dom", "file://" + html.string()});
-  ASSERT_EQ(b.exit_code, 0) << b.err;
-  const std::string& dom = b.out;
+  bool installed = false;
+  std::string error;
+  const std::string dom = testing::RenderedDom(dir_, html, &installed, &error);
+  if (!installed) GTEST_SKIP() << "chromium is not installed (deploy/setup.sh installs it)";
+  ASSERT_TRUE(error.empty()) << error;
   std::smatch body;
   ASSERT_TRUE(std::regex_search(dom, body, std::regex("<body[^>]*>"))) << dom.substr(0, 500);
   EXPECT_EQ(body.str().find("data-error"), std::string::npos) << body.str();

@@ -386,9 +386,29 @@ void RefineCandidate(CandidateOutcome& o, const CandidateSpec& spec, const Profi
                                               o.discrete.at("N"));
   const Evaluator evaluator(model, profile, runs);
   const ResidualFunction f(evaluator, noise);
-  const int spent = o.fit.evaluations;
-  const int more = ScanRefine(f, model, free, o.fit);
-  o.fit.evaluations = spent + more;
+  int evaluations = o.fit.evaluations;
+  // Earlier lab changes refitted together with the candidate.
+  const std::vector<std::string> refit = LabParameters(profile);
+  if (!refit.empty()) {
+    std::vector<FreeParameter> joint = free;
+    for (const std::string& name : refit) {
+      const std::size_t index = model.ParameterIndex(name);
+      const double v = o.fit.params[index];
+      joint.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
+    }
+    FitOptions fo;
+    fo.max_evaluations = 20 * static_cast<int>(joint.size());
+    FitResult fit = FitParameters(f, o.fit.params, joint, fo);
+    evaluations += fit.evaluations;
+    if (fit.status != FitStatus::kNumericalFailure && fit.chi2 < o.fit.chi2) {
+      o.fit = std::move(fit);
+      o.refitted = refit;
+      free = std::move(joint);
+    }
+  }
+  const double explained_chi2 = kExplainedRatio * kExplainedRatio * f.size();
+  if (o.fit.chi2 > explained_chi2) evaluations += ScanRefine(f, model, free, o.fit);
+  o.fit.evaluations = evaluations;
   FinishOutcome(o, model, free, evaluator, f, runs, noise);
 }
 
@@ -551,6 +571,10 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
     c["std_errors"] = nlohmann::json::object();
     for (const auto& [k, v] : o.discrete) c["params"][k] = v;
     for (const FittedParameter& p : o.fit.fitted) {
+      if (std::find(o.refitted.begin(), o.refitted.end(), p.name) != o.refitted.end()) {
+        c["refitted"][p.name] = p.value;
+        continue;
+      }
       const std::string key = o.kind == "effect" ? p.name.substr(p.name.find('.') + 1) : p.name;
       c["params"][key] = p.value;
       c["std_errors"][key] = p.identifiable && std::isfinite(p.std_error)
@@ -576,7 +600,13 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
 std::string CandidateChange(const CandidateOutcome& o) {
   if (o.kind == "parameter") {
     const FittedParameter& p = o.fit.fitted.front();
-    return p.name + " " + Num(o.original.front(), 4) + " -> " + Num(p.value, 4) + " " + p.unit;
+    std::string s =
+        p.name + " " + Num(o.original.front(), 4) + " -> " + Num(p.value, 4) + " " + p.unit;
+    for (std::size_t k = 1; k < o.fit.fitted.size(); ++k) {
+      s += (k == 1 ? "; refitted " : ", ") + o.fit.fitted[k].name + " = " +
+           Num(o.fit.fitted[k].value, 4) + " " + o.fit.fitted[k].unit;
+    }
+    return s;
   }
   std::string s = "added " + o.label + (o.channel.empty() ? "" : " on " + o.channel) + " (";
   bool first = true;
@@ -584,12 +614,18 @@ std::string CandidateChange(const CandidateOutcome& o) {
     s += (first ? "" : ", ") + k + " = " + Num(v);
     first = false;
   }
+  std::string refitted;
   for (const FittedParameter& p : o.fit.fitted) {
+    if (std::find(o.refitted.begin(), o.refitted.end(), p.name) != o.refitted.end()) {
+      refitted += (refitted.empty() ? "; refitted " : ", ") + p.name + " = " + Num(p.value, 4) +
+                  " " + p.unit;
+      continue;
+    }
     s += (first ? "" : ", ") + p.name.substr(p.name.find('.') + 1) + " = " + Num(p.value, 4) +
          " " + p.unit;
     first = false;
   }
-  return s + ")";
+  return s + ")" + refitted;
 }
 
 void ApplyCandidate(Profile& profile, const Diagnosis& d, const CandidateOutcome& o,

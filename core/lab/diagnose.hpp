@@ -52,6 +52,8 @@ struct CandidateOutcome {
   FitResult fit;
   std::vector<std::string> free;  ///< fitted parameter addresses
   std::vector<double> original;   ///< their values in the profile (an added effect: defaults)
+  /// Parameters of earlier lab changes refitted together with this candidate (LabParameters).
+  std::vector<std::string> refitted;
   std::map<std::string, double> discrete;  ///< searched discrete values, e.g. {"N": 6}
   Deviations after;
   double worst_ratio = 0;  ///< largest residual/noise over traces and channels after the fit

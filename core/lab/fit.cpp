@@ -388,7 +388,10 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
       result.warnings.push_back(out.name + " = " + Num(out.value) + " ± " + Num(out.std_error) +
                                 " " + spec.unit + " is not significantly different from 0");
     }
-    const double tol = 1e-4 * fp.scale;
+    // On a bound: closer to it than a thousandth of the scale, or than one standard error
+    // (the data cannot tell the estimate from the bound; the bound decides).
+    double tol = 1e-3 * fp.scale;
+    if (std::isfinite(out.std_error)) tol = std::max(tol, out.std_error);
     if (std::isfinite(spec.lower) && out.value - spec.lower <= tol) out.at_bound = "lower";
     if (std::isfinite(spec.upper) && spec.upper - out.value <= tol) out.at_bound = "upper";
     if (!out.at_bound.empty()) {

@@ -90,6 +90,33 @@ void RecordModelChange(Profile& profile, const Model& new_model, const std::stri
   profile.extra["history"] = HistoryToJson(history);
 }
 
+std::vector<std::string> LabParameters(const Profile& profile) {
+  const std::vector<HistoryEntry> history = ProfileHistory(profile);
+  std::vector<std::string> out;
+  if (history.empty()) return out;
+  const nlohmann::json& first = history.front().model;
+  std::set<std::string> first_effects;
+  for (const nlohmann::json& e : first.value("effects", nlohmann::json::array())) {
+    first_effects.insert(e.value("name", e.value("type", std::string())));
+  }
+  const nlohmann::json first_params = first.value("parameters", nlohmann::json::object());
+  const Model& model = profile.model;
+  for (std::size_t k = 0; k < model.num_parameters(); ++k) {
+    const std::string name = model.ParameterName(k);
+    if (model.ParameterSpec(k).integer) continue;
+    const std::size_t dot = name.find('.');
+    if (dot == std::string::npos) {
+      if (first_params.contains(name) && first_params[name].is_number() &&
+          first_params[name].get<double>() != model.nominal()[k]) {
+        out.push_back(name);
+      }
+    } else if (!first_effects.contains(name.substr(0, dot))) {
+      out.push_back(name);
+    }
+  }
+  return out;
+}
+
 nlohmann::json HistoryToJson(const std::vector<HistoryEntry>& history) {
   nlohmann::json out = nlohmann::json::array();
   for (const HistoryEntry& e : history) out.push_back(EntryToJson(e));

@@ -45,6 +45,13 @@ void RecordModelChange(Profile& profile, const Model& new_model, const std::stri
                        const std::vector<Measurement>& runs, const std::map<std::string, double>& noise,
                        const Deviations& before, const Deviations& after);
 
+/// Parameters the lab has added or changed since the profile's first recorded version: every
+/// continuous parameter of an effect not in version 1's model, and every base parameter whose
+/// value differs from version 1's. Empty without a history. A diagnosis refits these together
+/// with its best candidates, so an effect applied in an earlier round (fitted while another was
+/// still missing) can settle once the other is found.
+std::vector<std::string> LabParameters(const Profile& profile);
+
 nlohmann::json HistoryToJson(const std::vector<HistoryEntry>& history);
 /// A table: version, change, then the error of each test and channel.
 std::string HistoryText(const std::vector<HistoryEntry>& history);

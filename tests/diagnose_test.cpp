@@ -1,0 +1,254 @@
+/// The model lab on data with a hidden effect (issue: "test it on data with a hidden effect").
+/// Synthetic measurements: truth = the paper profile's model + one hidden effect (or a drifted
+/// base parameter), both tests at 1 kHz, Gaussian noise 0.005 N*m on T_tb and 0.0005 rad on
+/// theta_sw, seeded. The diagnosis runs on the real pipeline and knows nothing of the truth; the
+/// test only checks what it finds.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <set>
+#include <string>
+
+#include "core/lab/diagnose.hpp"
+#include "core/lab/fit_profile.hpp"
+#include "tests/lab_util.hpp"
+#include "tests/test_util.hpp"
+
+namespace epsqc {
+namespace {
+
+using testing::PaperProfile;
+using testing::StationNoise;
+using testing::SyntheticUnit;
+
+// RMS of measured - model per run and channel, against the noise that was injected (not the
+// estimated one: the check must not trust what it checks).
+void ExpectResidualWithinNoise(const Profile& profile, const std::vector<Measurement>& runs,
+                               double factor, const std::string& what) {
+  const StationNoise injected;
+  const Evaluator evaluator(profile.model, profile, runs);
+  const std::vector<Trace> out = evaluator.Simulate(profile.model.nominal());
+  for (std::size_t r = 0; r < runs.size(); ++r) {
+    for (const auto& [channel, sigma] :
+         {std::pair{"T_tb", injected.T_tb}, std::pair{"theta_sw", injected.theta_sw}}) {
+      const auto& y = runs[r].trace.channel(channel);
+      const auto& ym = out[r].channel(channel);
+      double ss = 0;
+      for (std::size_t k = 0; k < y.size(); ++k) ss += (y[k] - ym[k]) * (y[k] - ym[k]);
+      const double rms = std::sqrt(ss / y.size());
+      EXPECT_LE(rms, factor * sigma) << what << ": " << runs[r].test << " " << channel;
+    }
+  }
+}
+
+// Largest RMS change (in noise levels) the truth makes against the profile model, noise-free:
+// the data must carry the effect for the test to mean anything.
+double EffectSize(const Profile& profile, const Model& truth) {
+  const StationNoise none{0.0, 0.0}, injected;
+  const auto a = SyntheticUnit(profile, profile.model, 1, none);
+  const auto b = SyntheticUnit(profile, truth, 1, none);
+  double worst = 0;
+  for (std::size_t r = 0; r < a.size(); ++r) {
+    for (const auto& [channel, sigma] :
+         {std::pair{"T_tb", injected.T_tb}, std::pair{"theta_sw", injected.theta_sw}}) {
+      const auto& ya = a[r].trace.channel(channel);
+      const auto& yb = b[r].trace.channel(channel);
+      double ss = 0;
+      for (std::size_t k = 0; k < ya.size(); ++k) ss += (ya[k] - yb[k]) * (ya[k] - yb[k]);
+      worst = std::max(worst, std::sqrt(ss / ya.size()) / sigma);
+    }
+  }
+  return worst;
+}
+
+// Sum over tests and channels of residual RMS / noise of a history version.
+double TotalRatio(const HistoryEntry& e) {
+  double sum = 0;
+  for (const auto& [test, channels] : e.error) {
+    for (const auto& [c, rms] : channels) sum += rms / e.noise.at(c);
+  }
+  return sum;
+}
+
+// The fitted value of `name` (short name of an effect parameter, or a base parameter), or NaN.
+double Fitted(const CandidateOutcome& o, const std::string& name) {
+  if (o.discrete.contains(name)) return o.discrete.at(name);
+  for (const FittedParameter& p : o.fit.fitted) {
+    const std::string short_name = p.name.substr(p.name.find('.') + 1);
+    if (p.name == name || short_name == name) return p.value;
+  }
+  return NAN;
+}
+
+struct HiddenCase {
+  std::string id;
+  nlohmann::json effect;  // the hidden effect, or null for a drifted parameter
+  std::string parameter;  // drifted base parameter
+  double value = 0;       // its true value
+  std::string expect_label, expect_channel;
+  std::map<std::string, double> truth;  // what the fit must find (continuous: within 20 %)
+  std::set<std::string> discrete;       // names in `truth` that must be exact
+  std::uint64_t seed = 1;
+};
+
+void PrintTo(const HiddenCase& c, std::ostream* os) { *os << c.id; }
+
+class HiddenEffectTest : public ::testing::TestWithParam<HiddenCase> {};
+
+TEST_P(HiddenEffectTest, DiagnoseRanksItFirstFitsItAndExplainsTheData) {
+  const HiddenCase& c = GetParam();
+  const Profile& profile = PaperProfile();
+  const Model truth = c.effect.is_null()
+                          ? testing::WithParameter(profile.model, c.parameter, c.value)
+                          : testing::WithEffect(profile.model, c.effect);
+  ASSERT_GE(EffectSize(profile, truth), 2.0) << "the hidden effect must show in the data";
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, c.seed);
+
+  const Diagnosis d = Diagnose(profile, runs);
+  ASSERT_FALSE(d.candidates.empty());
+  const CandidateOutcome& best = d.candidates.front();
+  EXPECT_EQ(d.verdict, "explained") << DiagnosisText(d);
+  EXPECT_EQ(best.label, c.expect_label) << DiagnosisText(d);
+  EXPECT_EQ(best.channel, c.expect_channel);
+  EXPECT_TRUE(best.ok);
+  for (const auto& [name, value] : c.truth) {
+    const double fitted = Fitted(best, name);
+    if (c.discrete.contains(name)) {
+      EXPECT_EQ(fitted, value) << name;
+    } else {
+      EXPECT_NEAR(fitted, value, 0.2 * std::abs(value)) << name;
+    }
+  }
+  // --apply-best: the residual of every trace and channel within 1.3x the injected noise.
+  Profile applied = profile;
+  ApplyCandidate(applied, d, best, runs);
+  ExpectResidualWithinNoise(applied, runs, 1.3, c.id);
+  // ... and the change is a version of the model history, with the error falling.
+  const std::vector<HistoryEntry> history = ProfileHistory(applied);
+  ASSERT_EQ(history.size(), 2u);
+  EXPECT_LT(TotalRatio(history[1]), TotalRatio(history[0]));
+}
+
+nlohmann::json Effect(const std::string& type, nlohmann::json params,
+                      const std::string& channel = "") {
+  nlohmann::json j = {{"type", type}, {"params", std::move(params)}};
+  if (!channel.empty()) j["channel"] = channel;
+  return j;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    EveryLibraryEffect, HiddenEffectTest,
+    ::testing::Values(
+        HiddenCase{"backlash_small", Effect("rack_backlash", {{"b", 5e-4}}), "", 0,
+                   "rack_backlash", "", {{"b", 5e-4}}, {}, 11},
+        HiddenCase{"backlash_large", Effect("rack_backlash", {{"b", 2e-3}}), "", 0,
+                   "rack_backlash", "", {{"b", 2e-3}}, {}, 12},
+        HiddenCase{"cogging_small", Effect("motor_cogging", {{"A", 0.003}, {"N", 6}, {"phi", 0.5}}),
+                   "", 0, "motor_cogging", "", {{"A", 0.003}, {"N", 6}, {"phi", 0.5}}, {"N"}, 13},
+        HiddenCase{"cogging_large",
+                   Effect("motor_cogging", {{"A", 0.005}, {"N", 6}, {"phi", -1.2}}), "", 0,
+                   "motor_cogging", "", {{"A", 0.005}, {"N", 6}, {"phi", -1.2}}, {"N"}, 14},
+        HiddenCase{"rack_coulomb_small", Effect("rack_coulomb", {{"F", 5.0}}), "", 0,
+                   "rack_coulomb", "", {{"F", 5.0}}, {}, 15},
+        HiddenCase{"rack_coulomb_large", Effect("rack_coulomb", {{"F", 20.0}}), "", 0,
+                   "rack_coulomb", "", {{"F", 20.0}}, {}, 16},
+        HiddenCase{"column_coulomb_small", Effect("column_coulomb", {{"T", 0.005}}), "", 0,
+                   "column_coulomb", "", {{"T", 0.005}}, {}, 17},
+        HiddenCase{"column_coulomb_large", Effect("column_coulomb", {{"T", 0.02}}), "", 0,
+                   "column_coulomb", "", {{"T", 0.02}}, {}, 18},
+        HiddenCase{"load_friction_small", Effect("load_dependent_friction", {{"kappa", 0.5}}), "",
+                   0, "load_dependent_friction", "", {{"kappa", 0.5}}, {}, 19},
+        HiddenCase{"load_friction_large", Effect("load_dependent_friction", {{"kappa", 2.0}}), "",
+                   0, "load_dependent_friction", "", {{"kappa", 2.0}}, {}, 20},
+        HiddenCase{"delay_T_tb", Effect("sensor_delay", {{"tau", 0.002}}, "T_tb"), "", 0,
+                   "sensor_delay", "T_tb", {{"tau", 0.002}}, {}, 21},
+        HiddenCase{"delay_theta_sw", Effect("sensor_delay", {{"tau", 0.005}}, "theta_sw"), "", 0,
+                   "sensor_delay", "theta_sw", {{"tau", 0.005}}, {}, 22},
+        HiddenCase{"gain_small", Effect("sensor_gain", {{"gain", 0.04}, {"offset", 0.01}}, "T_tb"),
+                   "", 0, "sensor_gain", "T_tb", {{"gain", 0.04}, {"offset", 0.01}}, {}, 23},
+        HiddenCase{"gain_large",
+                   Effect("sensor_gain", {{"gain", 0.08}, {"offset", -0.02}}, "T_tb"), "", 0,
+                   "sensor_gain", "T_tb", {{"gain", 0.08}, {"offset", -0.02}}, {}, 24},
+        HiddenCase{"h_pg_up", nullptr, "h_pg", 0.6, "h_pg", "", {{"h_pg", 0.6}}, {}, 25},
+        HiddenCase{"h_pg_down", nullptr, "h_pg", 0.38, "h_pg", "", {{"h_pg", 0.38}}, {}, 26}),
+    [](const ::testing::TestParamInfo<HiddenCase>& info) { return info.param.id; });
+
+TEST(DiagnoseTest, ModelPlusNoiseOnlyIsAdequate) {
+  const Profile& profile = PaperProfile();
+  for (std::uint64_t seed : {31u, 32u}) {
+    const Diagnosis d = Diagnose(profile, SyntheticUnit(profile, profile.model, seed));
+    EXPECT_EQ(d.verdict, "adequate") << "seed " << seed << "\n" << DiagnosisText(d);
+    EXPECT_LE(d.baseline_worst_ratio, kAdequateRatio);
+    // The noise estimated from the data is the injected one (within a few per cent).
+    EXPECT_NEAR(d.noise.at("T_tb"), 0.005, 0.0002);
+    EXPECT_NEAR(d.noise.at("theta_sw"), 0.0005, 0.00002);
+  }
+}
+
+TEST(DiagnoseTest, TwoHiddenEffectsAreFoundInTwoRounds) {
+  const Profile& profile = PaperProfile();
+  const Model truth = testing::WithEffect(
+      testing::WithEffect(profile.model, Effect("column_coulomb", {{"T", 0.01}})),
+      Effect("sensor_delay", {{"tau", 0.003}}, "T_tb"));
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 41);
+  const std::set<std::string> hidden = {"column_coulomb", "sensor_delay"};
+
+  const Diagnosis first = Diagnose(profile, runs);
+  ASSERT_FALSE(first.candidates.empty());
+  const std::string found_first = first.candidates.front().label;
+  EXPECT_TRUE(hidden.contains(found_first)) << DiagnosisText(first);
+  EXPECT_NE(first.verdict, "adequate");
+  Profile once = profile;
+  ApplyCandidate(once, first, first.candidates.front(), runs);
+
+  const Diagnosis second = Diagnose(once, runs);
+  ASSERT_FALSE(second.candidates.empty());
+  const std::string found_second = second.candidates.front().label;
+  EXPECT_TRUE(hidden.contains(found_second)) << DiagnosisText(second);
+  EXPECT_NE(found_first, found_second);
+  EXPECT_EQ(second.verdict, "explained") << DiagnosisText(second);
+  Profile twice = once;
+  ApplyCandidate(twice, second, second.candidates.front(), runs);
+  ExpectResidualWithinNoise(twice, runs, 1.3, "two rounds");
+  const std::vector<HistoryEntry> history = ProfileHistory(twice);
+  ASSERT_EQ(history.size(), 3u);
+  EXPECT_EQ(history[2].version, 3);
+}
+
+// A spring from the rack to ground is in no library effect: the diagnosis must say so, and an
+// expression effect written for it, fitted, must explain the data.
+TEST(DiagnoseTest, AnEffectOutsideTheLibraryIsUnexplainedAndAnExpressionFixesIt) {
+  const Profile& profile = PaperProfile();
+  const nlohmann::json spring = {{"type", "expression"}, {"name", "ground_spring"},
+                                 {"target", "f_r"},      {"expr", "-k * x_r"},
+                                 {"params", {{"k", 1000.0}}}};
+  const Model truth = testing::WithEffect(profile.model, spring);
+  ASSERT_GE(EffectSize(profile, truth), 2.0);
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 51);
+
+  const Diagnosis d = Diagnose(profile, runs);
+  EXPECT_EQ(d.verdict, "unexplained") << DiagnosisText(d);
+  ASSERT_FALSE(d.candidates.empty());
+  EXPECT_GT(d.candidates.front().worst_ratio, kExplainedRatio);
+
+  // The user's expression effect, its parameter at 0 within bounds: `epsqc fit` finds it.
+  nlohmann::json user_effect = spring;
+  user_effect["params"]["k"] = 0.0;
+  user_effect["bounds"] = {{"k", {0.0, 1e8}}};
+  Profile with_user = profile;
+  with_user.model = testing::WithEffect(profile.model, user_effect);
+  const ProfileFit fit = FitProfile(with_user, runs, {"ground_spring.k"});
+  EXPECT_EQ(fit.fit.status, FitStatus::kConverged) << fit.fit.message;
+  ASSERT_EQ(fit.fit.fitted.size(), 1u);
+  EXPECT_NEAR(fit.fit.fitted[0].value, 1000.0, 200.0);
+  EXPECT_TRUE(fit.fit.fitted[0].identifiable);
+  EXPECT_GT(fit.fit.fitted[0].std_error, 0.0);
+  Profile fitted = with_user;
+  fitted.model = fit.model;
+  ExpectResidualWithinNoise(fitted, runs, 1.3, "expression effect fitted");
+}
+
+}  // namespace
+}  // namespace epsqc

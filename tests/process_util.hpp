@@ -1,0 +1,78 @@
+#pragma once
+// Running the real epsqc binary from tests: a child process with its stdout and stderr captured.
+
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace epsqc::testing {
+
+std::string ReadFile(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return buffer.str();
+}
+
+std::string ShellQuote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) {
+    if (c == '\'') {
+      q += "'\\''";
+    } else {
+      q += c;
+    }
+  }
+  return q + "'";
+}
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+// Runs `program ARGS` with stdout/stderr captured in files of `dir`.
+RunResult RunProgram(const std::filesystem::path& dir, const std::string& program,
+                     const std::vector<std::string>& args) {
+  const std::filesystem::path out = dir / "stdout.txt", err = dir / "stderr.txt";
+  std::string command = "exec " + ShellQuote(program);
+  for (const std::string& a : args) command.append(" ").append(ShellQuote(a));
+  command.append(" </dev/null >").append(ShellQuote(out.string()));
+  command.append(" 2>").append(ShellQuote(err.string()));
+  const int status = std::system(command.c_str());
+  RunResult r;
+  if (status != -1 && WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
+  if (status != -1 && WIFSIGNALED(status)) r.exit_code = 128 + WTERMSIG(status);
+  r.out = ReadFile(out);
+  r.err = ReadFile(err);
+  return r;
+}
+
+// The DOM of a local HTML file after its scripts ran, from headless Debian chromium (the flags
+// keep it off the network and out of any user profile). Sets *ok = false when chromium is not
+// installed (the test should skip) or fails (the result's stderr is in *error).
+inline std::string RenderedDom(const std::filesystem::path& dir, const std::filesystem::path& html,
+                               bool* installed, std::string* error) {
+  const std::string chromium = "/usr/bin/chromium";
+  *installed = std::filesystem::exists(chromium);
+  if (!*installed) return "";
+  const std::filesystem::path profile_dir = dir / "chromium-profile";
+  const RunResult b =
+      RunProgram(dir, chromium,
+                 {"--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  "--user-data-dir=" + profile_dir.string(), "--virtual-time-budget=5000",
+                  "--dump-dom", "file://" + html.string()});
+  if (b.exit_code != 0) {
+    *error = "chromium exited with " + std::to_string(b.exit_code) + ": " + b.err;
+    return "";
+  }
+  return b.out;
+}
+
+}  // namespace epsqc::testing
