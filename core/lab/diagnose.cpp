@@ -7,10 +7,13 @@
 #include <limits>
 #include <mutex>
 #include <numbers>
+#include <optional>
+#include <set>
 #include <sstream>
 #include <thread>
 
 #include "core/effect_registry.hpp"
+#include "core/lab/compare.hpp"
 #include "core/error.hpp"
 
 namespace epsqc {
@@ -99,7 +102,6 @@ std::vector<int> SearchOrders(const ResidualFunction& f, const Model& model,
 
 std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
                                            const std::vector<Measurement>& runs,
-                                           const std::vector<Trace>& model_out,
                                            const std::map<std::string, double>& noise,
                                            bool parameters) {
   const Model& model = profile.model;
@@ -168,6 +170,40 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
       out.push_back(std::move(c));
     }
   }
+  // Library effects without a tailored search above (a built-in effect added later): every
+  // continuous parameter free, the first searched over decades inside its bounds.
+  static const std::set<std::string_view> kTailored = {
+      "column_coulomb", "expression",   "load_dependent_friction", "lugre_worm",
+      "motor_cogging",  "rack_backlash", "rack_coulomb",           "sensor_delay",
+      "sensor_gain"};
+  for (const EffectType& type : EffectTypes()) {
+    if (kTailored.contains(type.name) || !absent(std::string(type.name))) continue;
+    const nlohmann::json j = {{"type", std::string(type.name)}};
+    std::shared_ptr<const Effect> probe;
+    try {
+      probe = MakeEffect({j, "candidate", ""});
+    } catch (const InputError&) {
+      continue;  // needs options the lab cannot guess
+    }
+    CandidateSpec c = effect(std::string(type.name), {}, {}, {});
+    std::vector<double> defaults;
+    for (const ParamSpec& ps : probe->params()) {
+      if (ps.integer) continue;
+      c.free.push_back(ps.name);
+      c.scales.push_back(std::abs(ps.default_value) > 0 ? std::abs(ps.default_value) : 1.0);
+      defaults.push_back(ps.default_value);
+    }
+    if (c.free.empty()) continue;
+    const ParamSpec& first = *std::find_if(probe->params().begin(), probe->params().end(),
+                                           [](const ParamSpec& ps) { return !ps.integer; });
+    for (int e = -6; e <= 6; ++e) {
+      std::vector<double> start = defaults;
+      start[0] = std::pow(10.0, e);
+      if (CheckParamValue(first, start[0]).empty()) c.starts.push_back(start);
+    }
+    if (c.starts.empty()) c.starts.push_back(defaults);
+    out.push_back(std::move(c));
+  }
   if (parameters) {
     for (const ParamSpec& spec : BaseParamSpecs()) {
       CandidateSpec c;
@@ -201,8 +237,90 @@ std::string RatioChange(const Deviations& before, const Deviations& after) {
   return s;
 }
 
+// What the profile model's residual shows that points at this candidate, from the compare
+// signatures (docs/model-lab.md), as a clause a person can check against the compare report.
+std::string SignatureClause(const CandidateOutcome& o, const CompareReport* report) {
+  if (report == nullptr) return "";
+  // The channel comparison with the most significant value of `score`, over traces.
+  auto strongest = [&](auto score, const TraceComparison** trace) {
+    const ChannelComparison* best = nullptr;
+    double best_score = 0;
+    for (const TraceComparison& tc : report->traces) {
+      for (const ChannelComparison& cc : tc.channels) {
+        const double v = score(cc);
+        if (std::isfinite(v) && v > best_score) {
+          best_score = v;
+          best = &cc;
+          *trace = &tc;
+        }
+      }
+    }
+    return best;
+  };
+  const TraceComparison* tc = nullptr;
+  const std::string& type = o.label;
+  if (type == "column_coulomb" || type == "rack_coulomb" || type == "lugre_worm") {
+    const bool rack = type == "rack_coulomb";
+    const ChannelComparison* cc = strongest(
+        [&](const ChannelComparison& c) {
+          return std::abs(rack ? c.vs_v_r.step_z : c.vs_omega_pg.step_z);
+        },
+        &tc);
+    if (cc == nullptr) return "";
+    const VelocitySignature& v = rack ? cc->vs_v_r : cc->vs_omega_pg;
+    return "the " + cc->channel + " residual of " + tc->source + " steps by " +
+           Num(v.step_in_noise, 2) + " noise levels across " + (rack ? "v_r" : "omega_pg") +
+           " = 0 (z = " + Num(v.step_z, 2) + "), the mark of Coulomb-like friction";
+  }
+  if (type == "rack_backlash") {
+    const ChannelComparison* cc = strongest(
+        [](const ChannelComparison& c) {
+          return c.vs_omega_pg.burst_fraction < 0.5 ? c.vs_omega_pg.burst_ratio : 0.0;
+        },
+        &tc);
+    if (cc == nullptr) return "";
+    return "the " + cc->channel + " residual of " + tc->source + " is " +
+           Num(cc->vs_omega_pg.burst_ratio, 3) + "x larger just after the " +
+           std::to_string(cc->vs_omega_pg.reversals) +
+           " pinion velocity reversals than elsewhere, the mark of a dead zone";
+  }
+  if (type == "motor_cogging") {
+    const ChannelComparison* cc = strongest(
+        [](const ChannelComparison& c) {
+          return c.motor_orders.peak_order > 0 && !c.motor_orders.amplitude.empty()
+                     ? c.motor_orders.amplitude[c.motor_orders.peak_order - 1] / c.deviation.noise
+                     : 0.0;
+        },
+        &tc);
+    if (cc == nullptr) return "";
+    return "the " + cc->channel + " residual of " + tc->source + " peaks at motor order " +
+           std::to_string(cc->motor_orders.peak_order) + " over " +
+           Num(cc->motor_orders.revolutions, 2) +
+           " motor revolutions (a torque periodic in motor angle; the order spectrum resolves "
+           "about one order per revolution of travel)";
+  }
+  if (type == "sensor_delay" || type == "sensor_gain") {
+    for (const TraceComparison& t : report->traces) {
+      for (const ChannelComparison& c : t.channels) {
+        if (c.channel != o.channel || !c.chirp) continue;
+        if (type == "sensor_delay") {
+          return "on " + t.source + " the " + c.channel + " phase lags the model's in proportion "
+                 "to frequency, an equivalent delay of " + Num(c.chirp->delay * 1e3, 3) + " ± " +
+                 Num(c.chirp->delay_standard_error * 1e3, 2) + " ms";
+        }
+        return "on " + t.source + " the " + c.channel + " amplitude is " +
+               Num(c.chirp->mean_amplitude_ratio, 4) +
+               "x the model's at every frequency of the chirp, the mark of a gain error";
+      }
+    }
+    return "";
+  }
+  return "";
+}
+
 // One sentence a person can check against the compare report.
-std::string Evidence(const CandidateOutcome& o, const Diagnosis& d) {
+std::string Evidence(const CandidateOutcome& o, const Diagnosis& d,
+                     const CompareReport* report) {
   std::string what;
   if (o.kind == "parameter") {
     const FittedParameter& p = o.fit.fitted.front();
@@ -223,6 +341,8 @@ std::string Evidence(const CandidateOutcome& o, const Diagnosis& d) {
   }
   std::string s = what + " moves the residual/noise ratio " + RatioChange(d.baseline, o.after) +
                   " (BIC " + (o.delta_bic <= 0 ? "" : "+") + Num(o.delta_bic, 4) + ")";
+  const std::string signature = SignatureClause(o, report);
+  if (!signature.empty()) s += "; before it, " + signature;
   if (!o.fit.warnings.empty()) s += "; note: " + o.fit.warnings.front();
   return s + ".";
 }
@@ -437,7 +557,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   d.evaluations = 2;
 
   const std::vector<CandidateSpec> specs =
-      BuildCandidates(profile, runs, model_out, d.noise, options.parameters);
+      BuildCandidates(profile, runs, d.noise, options.parameters);
   std::vector<CandidateOutcome> outcomes(specs.size());
   std::mutex progress_mutex;
   DiagnoseProgress progress;
@@ -500,7 +620,13 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                      if (a.ok != b.ok) return a.ok;
                      return a.bic < b.bic;
                    });
-  for (CandidateOutcome& o : outcomes) o.evidence = Evidence(o, d);
+  // The profile model's residual signatures, for the evidence sentences.
+  std::optional<CompareReport> report;
+  try {
+    report = RunCompare(profile, runs);
+  } catch (const NumericalError&) {
+  }
+  for (CandidateOutcome& o : outcomes) o.evidence = Evidence(o, d, report ? &*report : nullptr);
   d.candidates = std::move(outcomes);
 
   const CandidateOutcome* best =
