@@ -27,6 +27,7 @@ gtest_discover_tests(epsqc_alloc_tests DISCOVERY_TIMEOUT 60)
 # The CLI as a user runs it: the real binary in a child process.
 add_executable(epsqc_cli_tests cli_test.cpp)
 target_link_libraries(epsqc_cli_tests PRIVATE GTest::gtest_main nlohmann_json::nlohmann_json)
+target_include_directories(epsqc_cli_tests PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(epsqc_cli_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
                                                      EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}"
                                                      EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

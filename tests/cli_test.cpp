@@ -19,6 +19,8 @@
 #include <utility>
 #include <vector>
 
+#include "tests/process_util.hpp"
+
 #ifndef EPSQC_BINARY
 #error "EPSQC_BINARY (path of the epsqc executable) must be defined"
 #endif
@@ -31,6 +33,9 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using testing::ReadFile;
+using testing::RunProgram;
+using testing::RunResult;
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
@@ -47,13 +52,6 @@ fs::path ShippedProfilePath() {
 
 fs::path ReferencePath(const std::string& name) {
   return fs::path(EPSQC_TEST_DATA_DIR) / "reference" / name;
-}
-
-std::string ReadFile(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
 }
 
 void WriteFile(const fs::path& path, const std::string& text) {
@@ -119,40 +117,11 @@ class TempDir {
   fs::path path_;
 };
 
-struct RunResult {
-  int exit_code = -1;  // the child's exit status; 128 + signal if it was killed
-  std::string out, err;
-};
-
-// Single-quotes `s` for /bin/sh.
-std::string ShellQuote(const std::string& s) {
-  std::string quoted = "'";
-  for (char c : s) {
-    if (c == '\'') {
-      quoted += "'\\''";
-    } else {
-      quoted += c;
-    }
-  }
-  return quoted + "'";
-}
-
 // Runs `epsqc ARGS` with stdout and stderr captured in files of `dir`.
 RunResult RunEpsqc(const TempDir& dir, const std::vector<std::string>& args) {
-  const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-  // exec: the shell becomes epsqc, so a crash shows as a signal rather than a shell message.
-  std::string command = "exec " + ShellQuote(EPSQC_BINARY);
-  for (const std::string& a : args) command.append(" ").append(ShellQuote(a));
-  command.append(" </dev/null >").append(ShellQuote(out.string()));
-  command.append(" 2>").append(ShellQuote(err.string()));
-  const int status = std::system(command.c_str());
-  RunResult r;
-  if (status != -1 && WIFEXITED(status)) r.exit_code = WEXITSTATUS(status);
-  if (status != -1 && WIFSIGNALED(status)) r.exit_code = 128 + WTERMSIG(status);
-  r.out = ReadFile(out);
-  r.err = ReadFile(err);
-  fs::remove(out);
-  fs::remove(err);
+  RunResult r = RunProgram(dir.path(), EPSQC_BINARY, args);
+  fs::remove(dir / "stdout.txt");
+  fs::remove(dir / "stderr.txt");
   return r;
 }
 

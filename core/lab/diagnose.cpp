@@ -15,15 +15,12 @@
 #include "core/effect_registry.hpp"
 #include "core/lab/compare.hpp"
 #include "core/error.hpp"
+#include "core/format.hpp"
 
 namespace epsqc {
 namespace {
 
-std::string Num(double v, int digits = 3) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-  return buf;
-}
+std::string Num(double v, int digits = 3) { return FormatNumber(v, digits); }
 
 // What a candidate is before it is fitted.
 struct CandidateSpec {

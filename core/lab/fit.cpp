@@ -12,6 +12,7 @@
 #include <unsupported/Eigen/NonLinearOptimization>
 
 #include "core/error.hpp"
+#include "core/format.hpp"
 
 namespace epsqc {
 
@@ -86,11 +87,7 @@ double ChiSquare(const ResidualFunction& f, std::span<const double> params) {
 
 namespace {
 
-std::string Num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.4g", v);
-  return buf;
-}
+std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
 
 // Internal coordinate u <-> parameter p for one free parameter (MINUIT's bound transforms).
 struct Transform {

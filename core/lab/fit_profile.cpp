@@ -8,15 +8,12 @@
 #include <thread>
 
 #include "core/error.hpp"
+#include "core/format.hpp"
 
 namespace epsqc {
 namespace {
 
-std::string Num(double v, int digits = 4) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-  return buf;
-}
+std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
 
 // Candidate start magnitudes for a parameter at 0: decades inside its bounds, both signs if
 // allowed. A user's new expression parameter has no natural scale, so the data choose one.

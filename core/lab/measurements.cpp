@@ -5,15 +5,12 @@
 #include <cstdio>
 
 #include "core/error.hpp"
+#include "core/format.hpp"
 
 namespace epsqc {
 namespace {
 
-std::string Num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
+std::string Num(double v, int digits = 6) { return FormatNumber(v, digits); }
 
 std::string TestList(const Profile& profile) {
   std::string out;
