@@ -51,3 +51,12 @@ target_compile_definitions(epsqc_compare_cli_tests PRIVATE EPSQC_BINARY="$<TARGE
                                                            EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(epsqc_compare_cli_tests epsqc)
 gtest_discover_tests(epsqc_compare_cli_tests DISCOVERY_TIMEOUT 60)
+
+# `epsqc diagnose`, `fit` and `history` as a user runs them, and their HTML reports in a browser.
+add_executable(epsqc_lab_cli_tests lab_cli_test.cpp)
+target_link_libraries(epsqc_lab_cli_tests PRIVATE epsqc_core GTest::gtest_main)
+target_compile_definitions(epsqc_lab_cli_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
+                                                       EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                       EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
+add_dependencies(epsqc_lab_cli_tests epsqc)
+gtest_discover_tests(epsqc_lab_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
