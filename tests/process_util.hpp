@@ -12,14 +12,14 @@
 
 namespace epsqc::testing {
 
-std::string ReadFile(const std::filesystem::path& path) {
+inline std::string ReadFile(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   std::stringstream buffer;
   buffer << in.rdbuf();
   return buffer.str();
 }
 
-std::string ShellQuote(const std::string& s) {
+inline std::string ShellQuote(const std::string& s) {
   std::string q = "'";
   for (char c : s) {
     if (c == '\'') {
@@ -37,8 +37,8 @@ struct RunResult {
 };
 
 // Runs `program ARGS` with stdout/stderr captured in files of `dir`.
-RunResult RunProgram(const std::filesystem::path& dir, const std::string& program,
-                     const std::vector<std::string>& args) {
+inline RunResult RunProgram(const std::filesystem::path& dir, const std::string& program,
+                            const std::vector<std::string>& args) {
   const std::filesystem::path out = dir / "stdout.txt", err = dir / "stderr.txt";
   std::string command = "exec " + ShellQuote(program);
   for (const std::string& a : args) command.append(" ").append(ShellQuote(a));
@@ -54,8 +54,8 @@ RunResult RunProgram(const std::filesystem::path& dir, const std::string& progra
 }
 
 // The DOM of a local HTML file after its scripts ran, from headless Debian chromium (the flags
-// keep it off the network and out of any user profile). Sets *ok = false when chromium is not
-// installed (the test should skip) or fails (the result's stderr is in *error).
+// keep it off the network and out of any user profile). Sets *installed = false when chromium is
+// not installed (the test should skip); when chromium fails, returns "" with its stderr in *error.
 inline std::string RenderedDom(const std::filesystem::path& dir, const std::filesystem::path& html,
                                bool* installed, std::string* error) {
   const std::string chromium = "/usr/bin/chromium";
