@@ -31,13 +31,20 @@ const std::vector<Measurement>& HiddenEffectUnit() {
   return runs;
 }
 
+// A unit whose h_pg drifted from the profile's 0.5 N*m*s/rad.
+const std::vector<Measurement>& DriftedHpgUnit() {
+  static const std::vector<Measurement> runs = testing::SyntheticUnit(
+      LabProfile(), testing::WithParameter(LabProfile().model, "h_pg", 0.6), 72);
+  return runs;
+}
+
 // A unit whose h_pg, k_r and J_sw drifted from the profile's values.
 const std::vector<Measurement>& DriftedUnit() {
   static const std::vector<Measurement> runs = [] {
     Model truth = testing::WithParameter(LabProfile().model, "h_pg", 0.6);
     truth = testing::WithParameter(std::move(truth), "k_r", 4400.0);
     truth = testing::WithParameter(std::move(truth), "J_sw", 0.033);
-    return testing::SyntheticUnit(LabProfile(), truth, 72);
+    return testing::SyntheticUnit(LabProfile(), truth, 73);
   }();
   return runs;
 }
@@ -57,20 +64,23 @@ void BM_DiagnoseUnit(benchmark::State& state) {
   state.counters["candidates"] = static_cast<double>(candidates);
 }
 
-void Fit(benchmark::State& state, const std::vector<std::string>& free) {
+void Fit(benchmark::State& state, const std::vector<Measurement>& runs,
+         const std::vector<std::string>& free) {
   const Profile& profile = LabProfile();
-  const std::vector<Measurement>& runs = DriftedUnit();
   int evaluations = 0;
+  bool converged = false;
   for (auto _ : state) {
     const ProfileFit f = FitProfile(profile, runs, free);  // all cores
     benchmark::DoNotOptimize(f.fit.params.data());
     evaluations = f.fit.evaluations;
+    converged = f.fit.status == FitStatus::kConverged;
   }
   state.counters["evaluations"] = evaluations;
+  state.counters["converged"] = converged;
 }
 
-void BM_FitOneParameter(benchmark::State& s) { Fit(s, {"h_pg"}); }
-void BM_FitThreeParameters(benchmark::State& s) { Fit(s, {"h_pg", "k_r", "J_sw"}); }
+void BM_FitOneParameter(benchmark::State& s) { Fit(s, DriftedHpgUnit(), {"h_pg"}); }
+void BM_FitThreeParameters(benchmark::State& s) { Fit(s, DriftedUnit(), {"h_pg", "k_r", "J_sw"}); }
 
 BENCHMARK(BM_DiagnoseUnit)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(2);
 BENCHMARK(BM_FitOneParameter)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(3);
