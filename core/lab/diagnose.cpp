@@ -531,6 +531,10 @@ void RefineCandidate(CandidateOutcome& o, const CandidateSpec& spec, const Profi
 
 }  // namespace
 
+bool IsDecisive(const Diagnosis& d, const CandidateOutcome& o) {
+  return o.ok && o.delta_bic < -std::max(kDecisiveBic, kMaterialChi2Fraction * d.baseline_chi2);
+}
+
 double WorstRatio(const Deviations& d) {
   double worst = 0;
   for (const auto& run : d.per_run) {
@@ -628,9 +632,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
 
   const CandidateOutcome* best =
       !d.candidates.empty() && d.candidates.front().ok ? &d.candidates.front() : nullptr;
-  const bool best_decisive =
-      best != nullptr &&
-      best->delta_bic < -std::max(kDecisiveBic, kMaterialChi2Fraction * d.baseline_chi2);
+  const bool best_decisive = best != nullptr && IsDecisive(d, *best);
   if (d.baseline_worst_ratio <= kAdequateRatio && !best_decisive) {
     d.verdict = "adequate";
     d.summary = "The model explains the data down to the noise (worst trace and channel at " +

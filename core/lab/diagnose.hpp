@@ -92,6 +92,10 @@ struct DiagnoseOptions {
 Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                    const DiagnoseOptions& options = {});
 
+/// True if the candidate lowers BIC decisively: by more than max(kDecisiveBic,
+/// kMaterialChi2Fraction * chi2 of the profile model). Only such a candidate is applied.
+bool IsDecisive(const Diagnosis& d, const CandidateOutcome& o);
+
 /// Largest residual/noise over the runs and channels of a Deviations.
 double WorstRatio(const Deviations& d);
 

@@ -46,6 +46,7 @@ int RunDiagnose(const DiagnoseArgs& a) {
     throw InputError("", "--out-profile", "is written only with --apply-best");
   }
   Profile profile = LoadProfile(a.profile);
+  ProfileHistory(profile, a.profile);  // a malformed history is bad input, found before any work
   const std::vector<Measurement> runs = LoadMeasurements(profile, a.measured);
   DiagnoseOptions options;
   options.threads = a.threads;
@@ -70,9 +71,9 @@ int RunDiagnose(const DiagnoseArgs& a) {
     std::cout << DiagnosisText(d);
   }
   if (a.apply_best) {
-    if (d.candidates.empty() || !d.candidates.front().ok || d.candidates.front().delta_bic >= 0) {
-      std::cerr << "epsqc: diagnose: no candidate improves the model; " << a.out_profile
-                << " not written\n";
+    if (d.candidates.empty() || !IsDecisive(d, d.candidates.front())) {
+      std::cerr << "epsqc: diagnose: no candidate improves the model decisively; "
+                << a.out_profile << " not written\n";
       return 0;
     }
     ApplyCandidate(profile, d, d.candidates.front(), runs);
@@ -94,6 +95,7 @@ struct FitArgs {
 
 int RunFit(const FitArgs& a) {
   Profile profile = LoadProfile(a.profile);
+  ProfileHistory(profile, a.profile);  // a malformed history is bad input, found before any work
   const std::vector<Measurement> runs = LoadMeasurements(profile, a.measured);
   const ProfileFit f = FitProfile(profile, runs, SplitNames(a.free), a.threads);
   if (a.json) {
