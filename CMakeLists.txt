@@ -30,6 +30,7 @@ find_package(nlohmann_json 3.10 REQUIRED)
 find_package(muparser REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(db)
 add_subdirectory(server)
 
 if(EPSQC_BUILD_TESTS)

@@ -7,6 +7,7 @@ packages=(
   g++ cmake ninja-build pkg-config
   libeigen3-dev libboost-dev nlohmann-json3-dev libmuparser-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
   chromium  # the headless-browser test of the HTML report
 )
 # node and npm fetch the web assets (uPlot) pinned in server/web/package-lock.json; a node

@@ -1,0 +1,8 @@
+# db: SQLite storage (profiles, measurements, results, tokens, audit log). Knows nothing of HTTP;
+# uses core/ only for Trace.
+find_package(SQLite3 REQUIRED)
+find_package(OpenSSL REQUIRED)
+
+add_library(epsqc_db STATIC crypto.cpp schema.cpp sqlite.cpp store.cpp)
+target_link_libraries(epsqc_db PUBLIC epsqc_core nlohmann_json::nlohmann_json
+                               PRIVATE SQLite::SQLite3 OpenSSL::Crypto)

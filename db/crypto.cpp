@@ -1,0 +1,43 @@
+#include "db/crypto.hpp"
+
+#include <openssl/evp.h>
+#include <openssl/rand.h>
+
+#include <array>
+
+#include "db/sqlite.hpp"
+
+namespace epsqc::db {
+namespace {
+
+std::string Hex(const unsigned char* data, std::size_t size) {
+  static constexpr char kDigits[] = "0123456789abcdef";
+  std::string out;
+  out.reserve(2 * size);
+  for (std::size_t i = 0; i < size; ++i) {
+    out += kDigits[data[i] >> 4];
+    out += kDigits[data[i] & 0xf];
+  }
+  return out;
+}
+
+}  // namespace
+
+std::string Sha256Hex(std::string_view data) {
+  std::array<unsigned char, EVP_MAX_MD_SIZE> digest{};
+  unsigned int size = 0;
+  if (EVP_Digest(data.data(), data.size(), digest.data(), &size, EVP_sha256(), nullptr) != 1) {
+    throw Error("OpenSSL EVP_Digest(SHA-256) failed");
+  }
+  return Hex(digest.data(), size);
+}
+
+std::string NewTokenSecret() {
+  std::array<unsigned char, 32> bytes{};
+  if (RAND_bytes(bytes.data(), static_cast<int>(bytes.size())) != 1) {
+    throw Error("OpenSSL RAND_bytes failed: no secure random numbers for a token");
+  }
+  return Hex(bytes.data(), bytes.size());
+}
+
+}  // namespace epsqc::db

@@ -1,0 +1,260 @@
+#include "db/sqlite.hpp"
+
+#include <sqlite3.h>
+
+#include <chrono>
+#include <filesystem>
+#include <system_error>
+#include <thread>
+
+namespace epsqc::db {
+namespace {
+
+// Text of a connection's last error, or the generic text of a result code without one.
+std::string Message(sqlite3* db, int rc) {
+  if (db != nullptr && sqlite3_errcode(db) == rc) return sqlite3_errmsg(db);
+  return sqlite3_errstr(rc);
+}
+
+}  // namespace
+
+bool SqlError::is_constraint() const { return (code_ & 0xff) == SQLITE_CONSTRAINT; }
+
+// ---------------------------------------------------------------------------------------------
+// Database
+
+Database::Database(const std::string& path) : path_(path) {
+  const int rc =
+      sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
+  if (rc != SQLITE_OK) {
+    const std::string message = Message(db_, rc);
+    sqlite3_close(db_);  // sqlite3_open_v2 allocates a handle even when it fails
+    db_ = nullptr;
+    throw SqlError("open", "cannot open database " + path + ": " + message, rc);
+  }
+  sqlite3_extended_result_codes(db_, 1);
+  try {
+    // A file that is not a database is only detected at the first read, so read the journal
+    // mode first and name the path if that fails.
+    if (!in_memory()) {
+      Statement wal(*this, "PRAGMA journal_mode=WAL");
+      if (!wal.Step() || wal.ColumnText(0) != "wal") {
+        throw SqlError("PRAGMA journal_mode=WAL", "database " + path + " refused WAL mode",
+                       SQLITE_ERROR);
+      }
+    }
+    Execute("PRAGMA foreign_keys=ON; PRAGMA synchronous=FULL;");
+    sqlite3_busy_timeout(db_, kBusyTimeoutMs);
+    // foreign_keys silently does nothing in a build without them: check it took.
+    Statement fk(*this, "PRAGMA foreign_keys");
+    if (!fk.Step() || fk.ColumnInt(0) != 1) {
+      throw SqlError("PRAGMA foreign_keys=ON", "this SQLite does not enforce foreign keys",
+                     SQLITE_ERROR);
+    }
+  } catch (const SqlError& e) {
+    sqlite3_close(db_);
+    db_ = nullptr;
+    if (e.message().find(path) != std::string::npos) throw;
+    throw SqlError(e.sql(), "database " + path + ": " + e.message(), e.code());
+  }
+}
+
+Database::~Database() {
+  // sqlite3_close_v2 defers the close until the last statement is finalized, so an open
+  // Statement outliving its Database leaks nothing and crashes nothing.
+  if (db_ != nullptr) sqlite3_close_v2(db_);
+}
+
+Database::Database(Database&& other) noexcept
+    : path_(std::move(other.path_)), db_(std::exchange(other.db_, nullptr)) {}
+
+Database& Database::operator=(Database&& other) noexcept {
+  if (this != &other) {
+    if (db_ != nullptr) sqlite3_close_v2(db_);
+    path_ = std::move(other.path_);
+    db_ = std::exchange(other.db_, nullptr);
+  }
+  return *this;
+}
+
+void Database::Execute(std::string_view sql) {
+  const std::string text(sql);
+  char* error = nullptr;
+  const int rc = sqlite3_exec(db_, text.c_str(), nullptr, nullptr, &error);
+  if (rc != SQLITE_OK) {
+    const std::string message = error != nullptr ? error : sqlite3_errstr(rc);
+    sqlite3_free(error);
+    throw SqlError(text, message, sqlite3_extended_errcode(db_));
+  }
+}
+
+std::int64_t Database::LastInsertRowId() const { return sqlite3_last_insert_rowid(db_); }
+
+int Database::Changes() const { return sqlite3_changes(db_); }
+
+bool Database::InTransaction() const { return sqlite3_get_autocommit(db_) == 0; }
+
+void Database::BackupTo(const std::string& out_path) const {
+  namespace fs = std::filesystem;
+  const std::string partial = out_path + ".partial";
+  std::error_code ignored;
+  fs::remove(partial, ignored);
+  {
+    Database out(partial);
+    sqlite3_backup* backup = sqlite3_backup_init(out.handle(), "main", db_, "main");
+    if (backup == nullptr) {
+      throw SqlError("backup",
+                     "cannot start backup to " + out_path + ": " + sqlite3_errmsg(out.handle()),
+                     sqlite3_extended_errcode(out.handle()));
+    }
+    // Copy all pages in one step: it holds a read transaction on the source for the duration,
+    // so the copy is one consistent snapshot; in WAL mode that does not block the writer.
+    // BUSY/LOCKED only mean another connection holds a lock for a moment: retry.
+    int rc = SQLITE_OK;
+    for (int attempt = 0; attempt < 100; ++attempt) {
+      rc = sqlite3_backup_step(backup, -1);
+      if (rc != SQLITE_BUSY && rc != SQLITE_LOCKED) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    sqlite3_backup_finish(backup);
+    if (rc != SQLITE_DONE) {
+      const std::string message = Message(out.handle(), rc);
+      fs::remove(partial, ignored);
+      throw SqlError("backup", "backup to " + out_path + " failed: " + message, rc);
+    }
+  }  // closing the copy checkpoints its WAL into the file and removes -wal and -shm
+  std::error_code ec;
+  fs::rename(partial, out_path, ec);
+  if (ec) {
+    fs::remove(partial, ignored);
+    throw Error("cannot write backup " + out_path + ": " + ec.message());
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Statement
+
+Statement::Statement(Database& db, std::string_view sql) : db_(db.handle()), sql_(sql) {
+  const char* tail = nullptr;
+  const int rc = sqlite3_prepare_v2(db_, sql_.data(), static_cast<int>(sql_.size()), &stmt_, &tail);
+  if (rc != SQLITE_OK) throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
+  // One statement per Statement: trailing SQL would silently never run.
+  for (; tail != nullptr && *tail != '\0'; ++tail) {
+    if (*tail != ' ' && *tail != '\n' && *tail != '\t' && *tail != ';') {
+      sqlite3_finalize(stmt_);
+      throw SqlError(sql_, "more than one statement", SQLITE_MISUSE);
+    }
+  }
+}
+
+Statement::~Statement() { sqlite3_finalize(stmt_); }
+
+void Statement::Check(int rc) const {
+  if (rc != SQLITE_OK) throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
+}
+
+int Statement::IndexOf(std::string_view name) const {
+  const int index = sqlite3_bind_parameter_index(stmt_, std::string(name).c_str());
+  if (index == 0) {
+    throw SqlError(sql_, "no parameter named " + std::string(name), SQLITE_RANGE);
+  }
+  return index;
+}
+
+Statement& Statement::BindInt(int index, std::int64_t value) {
+  Check(sqlite3_bind_int64(stmt_, index, value));
+  return *this;
+}
+
+Statement& Statement::BindDouble(int index, double value) {
+  Check(sqlite3_bind_double(stmt_, index, value));
+  return *this;
+}
+
+Statement& Statement::BindText(int index, std::string_view value) {
+  // SQLITE_TRANSIENT: SQLite copies the text, so the caller's string may die before Step().
+  Check(
+      sqlite3_bind_text64(stmt_, index, value.data(), value.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
+  return *this;
+}
+
+Statement& Statement::BindBlob(int index, const void* data, std::size_t size) {
+  // A zero-length blob with a null pointer would bind NULL; "" keeps it an empty blob.
+  Check(sqlite3_bind_blob64(stmt_, index, size == 0 ? "" : data, size, SQLITE_TRANSIENT));
+  return *this;
+}
+
+Statement& Statement::BindNull(int index) {
+  Check(sqlite3_bind_null(stmt_, index));
+  return *this;
+}
+
+Statement& Statement::BindInt(std::string_view name, std::int64_t value) {
+  return BindInt(IndexOf(name), value);
+}
+Statement& Statement::BindDouble(std::string_view name, double value) {
+  return BindDouble(IndexOf(name), value);
+}
+Statement& Statement::BindText(std::string_view name, std::string_view value) {
+  return BindText(IndexOf(name), value);
+}
+Statement& Statement::BindBlob(std::string_view name, const void* data, std::size_t size) {
+  return BindBlob(IndexOf(name), data, size);
+}
+Statement& Statement::BindNull(std::string_view name) { return BindNull(IndexOf(name)); }
+
+bool Statement::Step() {
+  const int rc = sqlite3_step(stmt_);
+  if (rc == SQLITE_ROW) return true;
+  if (rc == SQLITE_DONE) return false;
+  throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
+}
+
+void Statement::Run() {
+  if (Step()) throw SqlError(sql_, "returned a row where none was expected", SQLITE_MISUSE);
+}
+
+void Statement::Reset() {
+  sqlite3_reset(stmt_);  // its code repeats the last Step()'s error, already thrown there
+  sqlite3_clear_bindings(stmt_);
+}
+
+bool Statement::ColumnIsNull(int column) const {
+  return sqlite3_column_type(stmt_, column) == SQLITE_NULL;
+}
+
+std::int64_t Statement::ColumnInt(int column) const { return sqlite3_column_int64(stmt_, column); }
+
+double Statement::ColumnDouble(int column) const { return sqlite3_column_double(stmt_, column); }
+
+std::string Statement::ColumnText(int column) const {
+  const auto* text = sqlite3_column_text(stmt_, column);
+  const int size = sqlite3_column_bytes(stmt_, column);  // after _text, as SQLite requires
+  return text == nullptr ? std::string() : std::string(reinterpret_cast<const char*>(text), size);
+}
+
+std::vector<unsigned char> Statement::ColumnBlob(int column) const {
+  const auto* data = static_cast<const unsigned char*>(sqlite3_column_blob(stmt_, column));
+  const int size = sqlite3_column_bytes(stmt_, column);
+  return data == nullptr ? std::vector<unsigned char>()
+                         : std::vector<unsigned char>(data, data + size);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Transaction
+
+Transaction::Transaction(Database& db) : db_(db) { db_.Execute("BEGIN IMMEDIATE"); }
+
+Transaction::~Transaction() {
+  if (done_) return;
+  // sqlite3_exec rather than Execute: a destructor must not throw, and a failed ROLLBACK (the
+  // transaction already rolled back by SQLite after an I/O error) leaves nothing to undo.
+  sqlite3_exec(db_.handle(), "ROLLBACK", nullptr, nullptr, nullptr);
+}
+
+void Transaction::Commit() {
+  db_.Execute("COMMIT");
+  done_ = true;
+}
+
+}  // namespace epsqc::db

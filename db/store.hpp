@@ -1,0 +1,242 @@
+#pragma once
+/// The repository of epsqc's data: profiles and their immutable versions, measurements with
+/// their traces, results, API tokens and the audit log, as typed functions over one SQLite
+/// connection. Each function is one logical operation in one transaction: it happens entirely
+/// or not at all. Knows nothing of HTTP; the server maps the errors below to status codes.
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/trace.hpp"
+#include "db/sqlite.hpp"
+
+namespace epsqc::db {
+
+/// A point in time, UTC, to the millisecond (stored as INTEGER ms since the Unix epoch). Every
+/// function takes its times from the caller, so the server decides the clock and tests need none.
+using Time = std::chrono::sys_time<std::chrono::milliseconds>;
+
+/// Something with that name or key already exists (HTTP 409).
+class ConflictError : public Error {
+ public:
+  using Error::Error;
+};
+
+/// No such profile, version or token (HTTP 404).
+class NotFoundError : public Error {
+ public:
+  using Error::Error;
+};
+
+/// Roles in increasing power: a role may do what every role below it may.
+enum class Role { kViewer = 0, kStation = 1, kEngineer = 2, kAdmin = 3 };
+/// "viewer", "station", "engineer", "admin".
+std::string_view RoleName(Role role);
+/// The role of that name, or nothing.
+std::optional<Role> ParseRole(std::string_view name);
+/// Whether `role` may do what `needed` may (e.g. AtLeast(kAdmin, kStation) is true).
+inline bool AtLeast(Role role, Role needed) { return role >= needed; }
+
+enum class Verdict { kPass, kFail, kInvalid };
+/// "pass", "fail", "invalid".
+std::string_view VerdictName(Verdict verdict);
+std::optional<Verdict> ParseVerdict(std::string_view name);
+
+// ---------------------------------------------------------------------------------------------
+// Profiles
+
+struct ProfileSummary {
+  std::int64_t id = 0;
+  std::string name;
+  Time created_at{};
+  std::optional<std::int64_t> active_version_id;
+  std::optional<int> active_version;  ///< its number within the profile
+  int latest_version = 0;             ///< 0: no versions yet
+};
+
+/// One immutable version of a profile: what a measurement is checked against.
+struct ProfileVersion {
+  std::int64_t id = 0;  ///< unique over all profiles (measurements refer to it)
+  std::int64_t profile_id = 0;
+  std::string profile_name;
+  int version = 0;  ///< 1, 2, ... within the profile
+  nlohmann::json model, tests, bands;
+  std::string author, comment;
+  Time created_at{};
+
+  /// The profile document of this version, `{"name", "model", "tests", "bands"}`, as
+  /// epsqc::ParseProfile reads it.
+  nlohmann::json Document() const;
+};
+
+struct NewProfileVersion {
+  nlohmann::json model = nlohmann::json::object();
+  nlohmann::json tests = nlohmann::json::object();
+  nlohmann::json bands = nlohmann::json::object();
+  std::string author;  ///< also the actor of the audit row
+  std::string comment;
+  Time created_at{};
+};
+
+struct AuditEntry {
+  std::int64_t id = 0;
+  Time at{};
+  std::string actor;
+  /// "profile.create", "profile.version.add", "profile.activate", "token.create",
+  /// "token.revoke".
+  std::string action;
+  std::optional<std::string> profile_name;
+  nlohmann::json details;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Measurements and results
+
+struct Measurement {
+  std::int64_t id = 0;  ///< 0 for a new one; set by the store
+  std::string serial, station, line, test;
+  std::int64_t profile_version_id = 0;
+  Time measured_at{}, received_at{};
+  std::optional<std::string> idempotency_key;
+  /// Kept losslessly: metadata in order, channels in order, every sample bit for bit.
+  Trace trace;
+};
+
+struct Result {
+  std::int64_t id = 0;  ///< 0 for a new one; set by the store
+  std::int64_t measurement_id = 0;
+  Verdict verdict = Verdict::kInvalid;
+  nlohmann::json metrics = nlohmann::json::object();
+  nlohmann::json violations = nlohmann::json::array();
+  /// The answer the station was given, returned verbatim to a repeated request.
+  nlohmann::json response = nlohmann::json::object();
+  Time decided_at{};
+};
+
+/// What RecordMeasurement stored, or found stored under the same idempotency key.
+struct Recorded {
+  std::int64_t measurement_id = 0;
+  std::int64_t result_id = 0;
+  nlohmann::json response;
+  /// True if the idempotency key was already used: nothing new was stored and `response` is
+  /// the first answer.
+  bool repeated = false;
+};
+
+/// Builds the answer to store with a result once the measurement's id is known (the response
+/// carries the id).
+using ResponseBuilder = std::function<nlohmann::json(std::int64_t measurement_id)>;
+
+/// One row of a shift report: a unit's result.
+struct ResultRow {
+  std::int64_t measurement_id = 0;
+  std::string serial, station, line, test;
+  Verdict verdict = Verdict::kInvalid;
+  Time measured_at{};
+};
+
+// ---------------------------------------------------------------------------------------------
+// Tokens
+
+/// Who a valid token belongs to.
+struct Principal {
+  std::int64_t token_id = 0;
+  std::string name;
+  Role role = Role::kViewer;
+  std::optional<std::string> station;  ///< a station token's station (nothing: any)
+};
+
+/// A token as listed: never its secret nor its hash.
+struct TokenInfo {
+  std::int64_t id = 0;
+  std::string name;
+  Role role = Role::kViewer;
+  std::optional<std::string> station;
+  Time created_at{};
+  std::optional<Time> revoked_at;
+};
+
+struct CreatedToken {
+  std::int64_t id = 0;
+  /// The secret, shown to the user this once; only its SHA-256 is stored.
+  std::string token;
+};
+
+// ---------------------------------------------------------------------------------------------
+
+class Store {
+ public:
+  /// Opens (creating if needed) the database at `path` (or Database::kMemory) and migrates it
+  /// to the current schema. Throws SchemaVersionError for a database of a newer epsqc.
+  explicit Store(const std::string& path);
+
+  Database& database() { return db_; }
+
+  // Profiles. `actor` and the time go into the audit log with each change.
+
+  /// Creates an empty profile (no versions); ConflictError if the name is taken.
+  std::int64_t CreateProfile(const std::string& name, const std::string& actor, Time at);
+  /// Appends version N+1 to the profile; it can never be changed afterwards. NotFoundError if
+  /// there is no such profile. Returns the stored version.
+  ProfileVersion AddProfileVersion(const std::string& profile, const NewProfileVersion& v);
+  std::vector<ProfileSummary> ListProfiles();
+  std::optional<ProfileSummary> GetProfile(const std::string& name);
+  /// The versions of a profile, oldest first (empty if there is no such profile).
+  std::vector<ProfileVersion> ListVersions(const std::string& profile);
+  std::optional<ProfileVersion> GetVersion(std::int64_t version_id);
+  std::optional<ProfileVersion> GetVersion(const std::string& profile, int version);
+  /// Makes version `version` of the profile the one new measurements are checked against.
+  /// NotFoundError if the profile or the version does not exist.
+  void ActivateVersion(const std::string& profile, int version, const std::string& actor, Time at);
+  /// The active version of a profile, or nothing (no such profile, or none activated yet).
+  std::optional<ProfileVersion> ActiveVersion(const std::string& profile);
+  /// Audit rows, oldest first: all, or those of one profile.
+  std::vector<AuditEntry> AuditLog(const std::optional<std::string>& profile = std::nullopt);
+
+  // Measurements and results.
+
+  /// Stores a measurement and its result in one transaction. If the measurement has an
+  /// idempotency key that this station already used, stores nothing and returns the first
+  /// answer with `repeated` set (the check and the insert are atomic: a concurrent retry waits
+  /// for the first and then sees it). `make_response` is called inside the transaction.
+  /// NotFoundError if the profile version does not exist.
+  Recorded RecordMeasurement(const Measurement& measurement, const Result& result,
+                             const ResponseBuilder& make_response);
+  /// What was stored under a station's idempotency key, or nothing.
+  std::optional<Recorded> FindByIdempotencyKey(const std::string& station, const std::string& key);
+  std::optional<Measurement> GetMeasurement(std::int64_t id);
+  /// The result of a measurement, or nothing.
+  std::optional<Result> GetResult(std::int64_t measurement_id);
+  /// Results of units measured in [from, to), of one line or of all, in measurement order
+  /// (time, then id): what a shift report counts.
+  std::vector<ResultRow> ListResults(Time from, Time to,
+                                     const std::optional<std::string>& line = std::nullopt);
+
+  // Tokens.
+
+  /// Creates a token; its secret is in the return value only. ConflictError if a live token
+  /// already has that name.
+  CreatedToken CreateToken(const std::string& name, Role role,
+                           const std::optional<std::string>& station, const std::string& actor,
+                           Time at);
+  /// Who the token belongs to, or nothing if it is unknown or revoked.
+  std::optional<Principal> Authenticate(std::string_view token);
+  /// Revokes a token for good; NotFoundError if there is no live token with that id.
+  void RevokeToken(std::int64_t id, const std::string& actor, Time at);
+  /// All tokens, revoked ones included, oldest first, without secrets.
+  std::vector<TokenInfo> ListTokens();
+
+ private:
+  void Audit(Time at, const std::string& actor, const std::string& action,
+             std::optional<std::int64_t> profile_id, const nlohmann::json& details);
+
+  Database db_;
+};
+
+}  // namespace epsqc::db
