@@ -1,0 +1,815 @@
+/// Tests of the db layer (db/): the SQLite wrappers, migrations and the Store, each on a
+/// private in-memory database and on a real file in a temporary directory (WAL, reopened).
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/profile.hpp"
+#include "db/crypto.hpp"
+#include "db/schema.hpp"
+#include "db/sqlite.hpp"
+#include "db/store.hpp"
+
+namespace epsqc::db {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+// ---------------------------------------------------------------------------------------------
+// Helpers
+
+// A fresh directory under the system temp directory, removed with its contents.
+class TempDir {
+ public:
+  TempDir() {
+    static std::atomic<int> counter{0};
+    path_ = fs::temp_directory_path() /
+            ("epsqc_db_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ignored;
+    fs::remove_all(path_, ignored);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  fs::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  fs::path path_;
+};
+
+// The single integer a query returns.
+std::int64_t QueryInt(Database& db, const std::string& sql) {
+  Statement s(db, sql);
+  if (!s.Step()) throw std::runtime_error("no row: " + sql);
+  return s.ColumnInt(0);
+}
+
+Time At(std::int64_t ms) { return Time(std::chrono::milliseconds(ms)); }
+
+// 2026-12-14T06:00:00Z: the start of shift A on the interface's example day.
+constexpr std::int64_t kShiftStartMs = 1797228000000;
+
+json ShippedProfile() {
+  std::ifstream in(std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json");
+  return json::parse(in);
+}
+
+NewProfileVersion VersionOf(const json& profile, const std::string& author, std::int64_t at_ms,
+                            const std::string& comment) {
+  NewProfileVersion v;
+  v.model = profile.at("model");
+  v.tests = profile.at("tests");
+  v.bands = profile.value("bands", json::object());
+  v.author = author;
+  v.comment = comment;
+  v.created_at = At(at_ms);
+  return v;
+}
+
+// A trace as a station sends it: t and three channels of seeded pseudo-random samples.
+Trace StationTrace(std::uint64_t seed, std::size_t samples) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  Trace trace;
+  trace.metadata = {{"test", "pulse"}, {"serial", "EPS-2026-000123"}, {"station", "L1-EOL-03"}};
+  std::vector<double> t(samples), t_in(samples), t_tb(samples), theta(samples);
+  for (std::size_t i = 0; i < samples; ++i) {
+    t[i] = 1e-3 * static_cast<double>(i);
+    t_in[i] = gauss(rng);
+    t_tb[i] = 0.01 * gauss(rng);
+    theta[i] = 1e-3 * gauss(rng);
+  }
+  trace.set_channel("t", t);
+  trace.set_channel("T_in", t_in);
+  trace.set_channel("T_tb", t_tb);
+  trace.set_channel("theta_sw", theta);
+  return trace;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Fixture: every test runs on `:memory:` and on a file.
+
+enum class Backend { kMemory, kFile };
+
+class DbTest : public ::testing::TestWithParam<Backend> {
+ protected:
+  void SetUp() override {
+    path_ = GetParam() == Backend::kMemory ? std::string(Database::kMemory)
+                                           : (dir_ / "epsqc.db").string();
+    store_ = std::make_unique<Store>(path_);
+  }
+
+  bool on_file() const { return GetParam() == Backend::kFile; }
+  Store& store() { return *store_; }
+  Database& db() { return store_->database(); }
+
+  // A profile with one activated version; returns the version's id.
+  std::int64_t ActiveProfileVersion() {
+    store().CreateProfile("sp-eps-paper", "alice", At(kShiftStartMs - 3600000));
+    const ProfileVersion v = store().AddProfileVersion(
+        "sp-eps-paper", VersionOf(ShippedProfile(), "alice", kShiftStartMs - 3500000, "paper"));
+    store().ActivateVersion("sp-eps-paper", v.version, "alice", At(kShiftStartMs - 3400000));
+    return v.id;
+  }
+
+  Measurement UnitMeasurement(std::int64_t version_id, const std::string& serial,
+                              std::int64_t measured_ms, const std::string& line = "L1") {
+    Measurement m;
+    m.serial = serial;
+    m.station = line + "-EOL-03";
+    m.line = line;
+    m.test = "pulse";
+    m.profile_version_id = version_id;
+    m.measured_at = At(measured_ms);
+    m.received_at = At(measured_ms + 1500);
+    m.trace = StationTrace(7, 200);
+    return m;
+  }
+
+  static Result PassResult(std::int64_t decided_ms) {
+    Result r;
+    r.verdict = Verdict::kPass;
+    r.metrics = json{{"T_tb", {{"rms", 0.004}}}};
+    r.violations = json::array();
+    r.decided_at = At(decided_ms);
+    return r;
+  }
+
+  static ResponseBuilder Answer(const std::string& verdict) {
+    return [verdict](std::int64_t id) {
+      return json{{"id", id}, {"verdict", verdict}, {"violations", json::array()}};
+    };
+  }
+
+  TempDir dir_;
+  std::string path_;
+  std::unique_ptr<Store> store_;
+};
+
+std::string BackendName(const ::testing::TestParamInfo<Backend>& info) {
+  return info.param == Backend::kMemory ? "memory" : "file";
+}
+
+#define EPSQC_DB_SUITE(Suite)                                                                   \
+  class Suite : public DbTest {};                                                               \
+  INSTANTIATE_TEST_SUITE_P(Storage, Suite, ::testing::Values(Backend::kMemory, Backend::kFile), \
+                           BackendName)
+
+EPSQC_DB_SUITE(DbSqlite);
+EPSQC_DB_SUITE(DbTransaction);
+EPSQC_DB_SUITE(DbMigration);
+EPSQC_DB_SUITE(DbProfiles);
+EPSQC_DB_SUITE(DbMeasurements);
+EPSQC_DB_SUITE(DbTokens);
+EPSQC_DB_SUITE(DbBackup);
+
+// ---------------------------------------------------------------------------------------------
+// The wrappers
+
+TEST_P(DbSqlite, ConnectionPragmasAreSet) {
+  EXPECT_EQ(QueryInt(db(), "PRAGMA foreign_keys"), 1);
+  EXPECT_EQ(QueryInt(db(), "PRAGMA synchronous"), 2);  // FULL
+  Statement mode(db(), "PRAGMA journal_mode");
+  ASSERT_TRUE(mode.Step());
+  EXPECT_EQ(mode.ColumnText(0), on_file() ? "wal" : "memory");
+}
+
+TEST_P(DbSqlite, BoundValuesRoundTripUnchanged) {
+  db().Execute("CREATE TABLE v (i INTEGER, d REAL, s TEXT, b BLOB, n TEXT)");
+  // Text that would break concatenated SQL, and a blob with embedded zero bytes.
+  const std::string text = "O'Brien\"; DROP TABLE v; --";
+  const std::vector<unsigned char> blob = {0, 1, 0, 255, 39, 0};
+  Statement insert(db(), "INSERT INTO v VALUES (?1, ?2, :s, :b, ?5)");
+  insert.BindInt(1, std::numeric_limits<std::int64_t>::min())
+      .BindDouble(2, 0.1)
+      .BindText(":s", text)
+      .BindBlob(":b", blob.data(), blob.size())
+      .BindNull(5)
+      .Run();
+  Statement read(db(), "SELECT i, d, s, b, n FROM v");
+  ASSERT_TRUE(read.Step());
+  EXPECT_EQ(read.ColumnInt(0), std::numeric_limits<std::int64_t>::min());
+  EXPECT_EQ(read.ColumnDouble(1), 0.1);
+  EXPECT_EQ(read.ColumnText(2), text);
+  EXPECT_EQ(read.ColumnBlob(3), blob);
+  EXPECT_TRUE(read.ColumnIsNull(4));
+  EXPECT_FALSE(read.Step());
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM v"), 1);
+}
+
+TEST_P(DbSqlite, ErrorsCarryTheSqlAndSqliteMessage) {
+  try {
+    Statement bad(db(), "SELECT * FROM no_such_table");
+    FAIL() << "prepared a statement on a missing table";
+  } catch (const SqlError& e) {
+    EXPECT_EQ(e.sql(), "SELECT * FROM no_such_table");
+    EXPECT_NE(std::string(e.what()).find("no such table"), std::string::npos) << e.what();
+  }
+  Statement s(db(), "SELECT ?1");
+  EXPECT_THROW(s.BindInt(":missing", 1), SqlError);
+  EXPECT_THROW(Statement(db(), "SELECT 1; SELECT 2"), SqlError);
+}
+
+TEST(DbSqliteFile, AFileThatIsNotADatabaseIsRefusedByName) {
+  TempDir dir;
+  const fs::path path = dir / "not-a-db.db";
+  std::ofstream(path) << "t,T_in\n0,0\n this is a CSV file, not SQLite, and long enough to have a "
+                         "header SQLite would read ..............................................";
+  try {
+    Database db(path.string());
+    FAIL() << "opened a text file as a database";
+  } catch (const SqlError& e) {
+    EXPECT_NE(std::string(e.what()).find(path.string()), std::string::npos) << e.what();
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Transactions
+
+TEST_P(DbTransaction, AnExceptionRollsEverythingBack) {
+  db().Execute("CREATE TABLE t (x INTEGER)");
+  try {
+    Transaction tx(db());
+    Statement(db(), "INSERT INTO t VALUES (1)").Run();
+    Statement(db(), "INSERT INTO t VALUES (2)").Run();
+    throw std::runtime_error("the check failed half-way");
+  } catch (const std::runtime_error&) {
+  }
+  EXPECT_FALSE(db().InTransaction());
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM t"), 0);
+}
+
+TEST_P(DbTransaction, CommitKeepsAndAnUncommittedScopeDoesNot) {
+  db().Execute("CREATE TABLE t (x INTEGER)");
+  {
+    Transaction tx(db());
+    Statement(db(), "INSERT INTO t VALUES (1)").Run();
+    tx.Commit();
+  }
+  {
+    Transaction tx(db());
+    Statement(db(), "INSERT INTO t VALUES (2)").Run();
+  }
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM t"), 1);
+  EXPECT_EQ(QueryInt(db(), "SELECT x FROM t"), 1);
+}
+
+TEST_P(DbTransaction, AFailedCommitThrowsAndTheDestructorRollsBackQuietly) {
+  // A deferred foreign key is only checked at COMMIT, so Commit() itself fails.
+  db().Execute(
+      "CREATE TABLE parent (id INTEGER PRIMARY KEY);"
+      "CREATE TABLE child (parent_id INTEGER REFERENCES parent (id) DEFERRABLE INITIALLY "
+      "DEFERRED)");
+  {
+    Transaction tx(db());
+    Statement(db(), "INSERT INTO child VALUES (42)").Run();
+    EXPECT_THROW(tx.Commit(), SqlError);
+  }  // must not throw here
+  EXPECT_FALSE(db().InTransaction());
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM child"), 0);
+}
+
+TEST_P(DbTransaction, AStoreOperationThatThrowsStoresNothing) {
+  const std::int64_t version = ActiveProfileVersion();
+  Measurement m = UnitMeasurement(version, "EPS-1", kShiftStartMs + 1000);
+  m.idempotency_key = "k-1";
+  const ResponseBuilder failing = [](std::int64_t) -> json {
+    throw std::runtime_error("response could not be built");
+  };
+  EXPECT_THROW(store().RecordMeasurement(m, PassResult(kShiftStartMs + 2000), failing),
+               std::runtime_error);
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM measurements"), 0);
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM measurement_channels"), 0);
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM results"), 0);
+  EXPECT_FALSE(store().FindByIdempotencyKey(m.station, "k-1"));
+  // The key is still free: the retry is stored as the first.
+  const Recorded retry =
+      store().RecordMeasurement(m, PassResult(kShiftStartMs + 3000), Answer("pass"));
+  EXPECT_FALSE(retry.repeated);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Migrations
+
+TEST_P(DbMigration, ANewDatabaseIsAtTheLatestVersionAndMigratingAgainDoesNothing) {
+  EXPECT_EQ(SchemaVersion(db()), LatestSchemaVersion());
+  EXPECT_GE(LatestSchemaVersion(), 1);
+  EXPECT_EQ(Migrate(db()), 0);
+  EXPECT_EQ(Migrate(db()), 0);
+  EXPECT_EQ(SchemaVersion(db()), LatestSchemaVersion());
+  for (const char* table : {"profiles", "profile_versions", "measurements", "measurement_channels",
+                            "results", "tokens", "audit_log"}) {
+    Statement s(db(), "SELECT count(*) FROM sqlite_schema WHERE type = 'table' AND name = ?1");
+    s.BindText(1, table).Step();
+    EXPECT_EQ(s.ColumnInt(0), 1) << table;
+  }
+}
+
+TEST_P(DbMigration, MigrateAppliesEveryScriptToAnEmptyDatabase) {
+  Database fresh(on_file() ? (dir_ / "fresh.db").string() : std::string(Database::kMemory));
+  EXPECT_EQ(SchemaVersion(fresh), 0);
+  EXPECT_EQ(Migrate(fresh), LatestSchemaVersion());
+  EXPECT_EQ(SchemaVersion(fresh), LatestSchemaVersion());
+  EXPECT_EQ(Migrate(fresh), 0);
+}
+
+TEST_P(DbMigration, ADatabaseOfANewerEpsqcIsRefusedAndLeftAlone) {
+  const int newer = LatestSchemaVersion() + 1;
+  db().Execute("PRAGMA user_version = " + std::to_string(newer));
+  try {
+    Migrate(db());
+    FAIL() << "migrated a database of a newer epsqc";
+  } catch (const SchemaVersionError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("newer"), std::string::npos) << what;
+    EXPECT_NE(what.find(std::to_string(newer)), std::string::npos) << what;
+  }
+  EXPECT_EQ(SchemaVersion(db()), newer);
+  EXPECT_FALSE(db().InTransaction());
+  if (on_file()) {
+    store_.reset();
+    EXPECT_THROW(Store{path_}, SchemaVersionError);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Profiles
+
+TEST_P(DbProfiles, VersionsAreNumberedPerProfileAndKeepTheirContent) {
+  const json paper = ShippedProfile();
+  store().CreateProfile("sp-eps-paper", "alice", At(1000));
+  store().CreateProfile("other", "bob", At(1100));
+  const ProfileVersion v1 =
+      store().AddProfileVersion("sp-eps-paper", VersionOf(paper, "alice", 2000, "paper"));
+  json changed = paper;
+  changed["model"]["parameters"]["J_sw"] = 0.031;
+  changed["bands"] = json{{"T_tb", {{"rms", 0.01}}}};
+  const ProfileVersion v2 =
+      store().AddProfileVersion("sp-eps-paper", VersionOf(changed, "bob", 3000, "stiffer"));
+  const ProfileVersion o1 = store().AddProfileVersion("other", VersionOf(paper, "bob", 3100, ""));
+  EXPECT_EQ(v1.version, 1);
+  EXPECT_EQ(v2.version, 2);
+  EXPECT_EQ(o1.version, 1);
+
+  const auto got = store().GetVersion(v2.id);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->profile_name, "sp-eps-paper");
+  EXPECT_EQ(got->version, 2);
+  EXPECT_EQ(got->model, changed["model"]);
+  EXPECT_EQ(got->tests, paper["tests"]);
+  EXPECT_EQ(got->bands, changed["bands"]);
+  EXPECT_EQ(got->author, "bob");
+  EXPECT_EQ(got->comment, "stiffer");
+  EXPECT_EQ(got->created_at, At(3000));
+  EXPECT_EQ(store().GetVersion("sp-eps-paper", 1)->model, paper["model"]);
+  EXPECT_FALSE(store().GetVersion("sp-eps-paper", 3));
+  ASSERT_EQ(store().ListVersions("sp-eps-paper").size(), 2u);
+  EXPECT_EQ(store().ListVersions("sp-eps-paper")[1].id, v2.id);
+
+  // The stored document is a profile epsqc can run.
+  const Profile parsed = ParseProfile(got->Document(), "db");
+  EXPECT_EQ(parsed.name, "sp-eps-paper");
+  EXPECT_EQ(parsed.tests.count("pulse"), 1u);
+
+  const auto profiles = store().ListProfiles();
+  ASSERT_EQ(profiles.size(), 2u);
+  EXPECT_EQ(profiles[1].name, "sp-eps-paper");
+  EXPECT_EQ(profiles[1].latest_version, 2);
+  EXPECT_FALSE(profiles[1].active_version);
+}
+
+TEST_P(DbProfiles, AVersionCannotBeChangedOrDeleted) {
+  store().CreateProfile("sp-eps-paper", "alice", At(1000));
+  const ProfileVersion v1 = store().AddProfileVersion(
+      "sp-eps-paper", VersionOf(ShippedProfile(), "alice", 2000, "paper"));
+  Statement update(db(), "UPDATE profile_versions SET comment = ?1 WHERE id = ?2");
+  update.BindText(1, "rewritten").BindInt(2, v1.id);
+  try {
+    update.Run();
+    FAIL() << "a profile version was updated";
+  } catch (const SqlError& e) {
+    EXPECT_TRUE(e.is_constraint()) << e.what();
+    EXPECT_NE(std::string(e.what()).find("immutable"), std::string::npos) << e.what();
+  }
+  Statement remove(db(), "DELETE FROM profile_versions WHERE id = ?1");
+  remove.BindInt(1, v1.id);
+  EXPECT_THROW(remove.Run(), SqlError);
+  EXPECT_EQ(store().GetVersion(v1.id)->comment, "paper");
+}
+
+TEST_P(DbProfiles, ActivationSwitchesAndIsAudited) {
+  const json paper = ShippedProfile();
+  store().CreateProfile("sp-eps-paper", "alice", At(1000));
+  EXPECT_FALSE(store().ActiveVersion("sp-eps-paper"));
+  const ProfileVersion v1 =
+      store().AddProfileVersion("sp-eps-paper", VersionOf(paper, "alice", 2000, "a"));
+  const ProfileVersion v2 =
+      store().AddProfileVersion("sp-eps-paper", VersionOf(paper, "bob", 3000, "b"));
+  EXPECT_FALSE(store().ActiveVersion("sp-eps-paper"));  // adding does not activate
+
+  store().ActivateVersion("sp-eps-paper", 1, "carol", At(4000));
+  EXPECT_EQ(store().ActiveVersion("sp-eps-paper")->id, v1.id);
+  store().ActivateVersion("sp-eps-paper", 2, "carol", At(5000));
+  EXPECT_EQ(store().ActiveVersion("sp-eps-paper")->id, v2.id);
+  EXPECT_EQ(store().GetProfile("sp-eps-paper")->active_version, 2);
+
+  EXPECT_THROW(store().ActivateVersion("sp-eps-paper", 3, "carol", At(6000)), NotFoundError);
+  EXPECT_THROW(store().ActivateVersion("nope", 1, "carol", At(6000)), NotFoundError);
+  EXPECT_EQ(store().ActiveVersion("sp-eps-paper")->id, v2.id);
+
+  const auto log = store().AuditLog("sp-eps-paper");
+  ASSERT_EQ(log.size(), 5u);  // create, add, add, activate, activate
+  EXPECT_EQ(log[0].action, "profile.create");
+  EXPECT_EQ(log[0].actor, "alice");
+  EXPECT_EQ(log[2].action, "profile.version.add");
+  EXPECT_EQ(log[2].actor, "bob");
+  EXPECT_EQ(log[2].details.at("version"), 2);
+  EXPECT_EQ(log[4].action, "profile.activate");
+  EXPECT_EQ(log[4].actor, "carol");
+  EXPECT_EQ(log[4].at, At(5000));
+  EXPECT_EQ(log[4].details.at("version"), 2);
+  EXPECT_EQ(log[4].details.at("previous"), 1);
+  EXPECT_EQ(log[4].profile_name, "sp-eps-paper");
+}
+
+TEST_P(DbProfiles, TheActiveVersionMustBeTheProfilesOwn) {
+  store().CreateProfile("a", "alice", At(1000));
+  store().CreateProfile("b", "alice", At(1000));
+  const ProfileVersion b1 =
+      store().AddProfileVersion("b", VersionOf(ShippedProfile(), "alice", 2000, ""));
+  Statement cross(db(), "UPDATE profiles SET active_version_id = ?1 WHERE name = 'a'");
+  cross.BindInt(1, b1.id);
+  EXPECT_THROW(cross.Run(), SqlError);
+  EXPECT_FALSE(store().ActiveVersion("a"));
+}
+
+TEST_P(DbProfiles, NamesAreUniqueAndVersionsNeedAProfile) {
+  store().CreateProfile("sp-eps-paper", "alice", At(1000));
+  EXPECT_THROW(store().CreateProfile("sp-eps-paper", "bob", At(2000)), ConflictError);
+  EXPECT_THROW(store().AddProfileVersion("missing", VersionOf(ShippedProfile(), "bob", 2000, "")),
+               NotFoundError);
+  EXPECT_EQ(store().ListProfiles().size(), 1u);
+  EXPECT_EQ(store().AuditLog().size(), 1u);  // the failed operations left no audit rows
+}
+
+// ---------------------------------------------------------------------------------------------
+// Measurements and results
+
+TEST_P(DbMeasurements, TheTraceRoundTripsBitForBit) {
+  const std::int64_t version = ActiveProfileVersion();
+  Measurement m = UnitMeasurement(version, "EPS-2026-000123", kShiftStartMs + 42);
+  // Beyond what a CSV would keep: every bit pattern, from a seeded generator, plus the
+  // awkward values (signed zero, subnormals, extremes, a NaN payload).
+  std::mt19937_64 rng(20261214);
+  std::vector<double> raw(1000);
+  for (double& x : raw) x = std::bit_cast<double>(rng());
+  raw[0] = -0.0;
+  raw[1] = std::numeric_limits<double>::denorm_min();
+  raw[2] = std::numeric_limits<double>::max();
+  raw[3] = -std::numeric_limits<double>::infinity();
+  raw[4] = std::bit_cast<double>(std::uint64_t{0x7ff8000000000123});
+  raw[5] = 0.1 + 0.2;
+  m.trace = StationTrace(11, raw.size());
+  m.trace.set_channel("T_in", raw);
+  m.trace.set_meta("units", "theta_sw=deg");
+  m.idempotency_key = "station-retry-1";
+  const Recorded rec = store().RecordMeasurement(m, PassResult(kShiftStartMs + 50), Answer("pass"));
+
+  const auto got = store().GetMeasurement(rec.measurement_id);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->serial, m.serial);
+  EXPECT_EQ(got->station, m.station);
+  EXPECT_EQ(got->line, m.line);
+  EXPECT_EQ(got->test, m.test);
+  EXPECT_EQ(got->profile_version_id, version);
+  EXPECT_EQ(got->measured_at, m.measured_at);
+  EXPECT_EQ(got->received_at, m.received_at);
+  EXPECT_EQ(got->idempotency_key, m.idempotency_key);
+  EXPECT_EQ(got->trace.metadata, m.trace.metadata);
+  ASSERT_EQ(got->trace.channel_names, m.trace.channel_names);
+  ASSERT_EQ(got->trace.columns.size(), m.trace.columns.size());
+  for (std::size_t c = 0; c < m.trace.columns.size(); ++c) {
+    ASSERT_EQ(got->trace.columns[c].size(), m.trace.columns[c].size());
+    for (std::size_t i = 0; i < m.trace.columns[c].size(); ++i) {
+      ASSERT_EQ(std::bit_cast<std::uint64_t>(got->trace.columns[c][i]),
+                std::bit_cast<std::uint64_t>(m.trace.columns[c][i]))
+          << m.trace.channel_names[c] << "[" << i << "]";
+    }
+  }
+  // The documented encoding: little-endian binary64, 8 bytes per sample.
+  Statement blob(db(),
+                 "SELECT samples FROM measurement_channels WHERE measurement_id = ?1 AND name = "
+                 "'T_in'");
+  blob.BindInt(1, rec.measurement_id);
+  ASSERT_TRUE(blob.Step());
+  const std::vector<unsigned char> bytes = blob.ColumnBlob(0);
+  ASSERT_EQ(bytes.size(), 8 * raw.size());
+  EXPECT_EQ(bytes[7], 0x80);  // -0.0: only the sign bit, in the last byte
+  for (int b = 0; b < 7; ++b) EXPECT_EQ(bytes[b], 0);
+}
+
+TEST_P(DbMeasurements, TheResultIsStoredWithTheFirstAnswer) {
+  const std::int64_t version = ActiveProfileVersion();
+  Result r;
+  r.verdict = Verdict::kFail;
+  r.metrics = json{{"T_tb", {{"rms", 0.2}}}};
+  r.violations = json::array({json{{"channel", "T_tb"}, {"band", "rms"}, {"value", 0.2}}});
+  r.decided_at = At(kShiftStartMs + 10);
+  const Recorded rec = store().RecordMeasurement(UnitMeasurement(version, "EPS-9", kShiftStartMs),
+                                                 r, Answer("fail"));
+  EXPECT_FALSE(rec.repeated);
+  EXPECT_EQ(rec.response.at("id"), rec.measurement_id);
+  const auto got = store().GetResult(rec.measurement_id);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->id, rec.result_id);
+  EXPECT_EQ(got->verdict, Verdict::kFail);
+  EXPECT_EQ(got->metrics, r.metrics);
+  EXPECT_EQ(got->violations, r.violations);
+  EXPECT_EQ(got->response, rec.response);
+  EXPECT_EQ(got->decided_at, r.decided_at);
+  EXPECT_FALSE(store().GetResult(rec.measurement_id + 1));
+  EXPECT_FALSE(store().GetMeasurement(rec.measurement_id + 1));
+}
+
+TEST_P(DbMeasurements, ARepeatedIdempotencyKeyReturnsTheFirstAnswerAndStoresNothing) {
+  const std::int64_t version = ActiveProfileVersion();
+  Measurement m = UnitMeasurement(version, "EPS-1", kShiftStartMs + 1000);
+  m.idempotency_key = "L1-EOL-03/000123/1";
+  const Recorded first =
+      store().RecordMeasurement(m, PassResult(kShiftStartMs + 1100), Answer("pass"));
+  EXPECT_FALSE(first.repeated);
+
+  // The retry may even come out differently (a new profile version meanwhile): the station
+  // still gets the answer it was first given.
+  Result other = PassResult(kShiftStartMs + 9000);
+  other.verdict = Verdict::kFail;
+  const Recorded again = store().RecordMeasurement(m, other, Answer("fail"));
+  EXPECT_TRUE(again.repeated);
+  EXPECT_EQ(again.measurement_id, first.measurement_id);
+  EXPECT_EQ(again.result_id, first.result_id);
+  EXPECT_EQ(again.response, first.response);
+  EXPECT_EQ(again.response.at("verdict"), "pass");
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM measurements"), 1);
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM results"), 1);
+
+  const auto found = store().FindByIdempotencyKey(m.station, *m.idempotency_key);
+  ASSERT_TRUE(found);
+  EXPECT_EQ(found->measurement_id, first.measurement_id);
+  EXPECT_EQ(found->response, first.response);
+  EXPECT_FALSE(store().FindByIdempotencyKey(m.station, "another key"));
+
+  // The key is unique per station only; and requests without a key never collide.
+  Measurement elsewhere = m;
+  elsewhere.station = "L2-EOL-01";
+  EXPECT_FALSE(store().RecordMeasurement(elsewhere, PassResult(0), Answer("pass")).repeated);
+  Measurement keyless = m;
+  keyless.idempotency_key.reset();
+  EXPECT_FALSE(store().RecordMeasurement(keyless, PassResult(0), Answer("pass")).repeated);
+  EXPECT_FALSE(store().RecordMeasurement(keyless, PassResult(0), Answer("pass")).repeated);
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM measurements"), 4);
+}
+
+TEST_P(DbMeasurements, AnUnknownProfileVersionIsRefused) {
+  ActiveProfileVersion();
+  EXPECT_THROW(store().RecordMeasurement(UnitMeasurement(999, "EPS-1", kShiftStartMs),
+                                         PassResult(kShiftStartMs), Answer("pass")),
+               NotFoundError);
+  EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM measurements"), 0);
+}
+
+TEST_P(DbMeasurements, ResultsAreListedByTimeRangeAndLine) {
+  const std::int64_t version = ActiveProfileVersion();
+  const std::int64_t hour = 3600000;
+  struct Unit {
+    const char* serial;
+    std::int64_t at_ms;
+    const char* line;
+    Verdict verdict;
+  };
+  const std::vector<Unit> units = {
+      {"EPS-0", kShiftStartMs - 1, "L1", Verdict::kPass},     // the shift before
+      {"EPS-1", kShiftStartMs, "L1", Verdict::kFail},         // first instant: inside
+      {"EPS-1", kShiftStartMs + hour, "L1", Verdict::kPass},  // retested
+      {"EPS-2", kShiftStartMs + 2 * hour, "L2", Verdict::kInvalid},
+      {"EPS-3", kShiftStartMs + 8 * hour - 1, "L1", Verdict::kPass},  // last instant
+      {"EPS-4", kShiftStartMs + 8 * hour, "L1", Verdict::kPass},      // the next shift
+  };
+  for (const Unit& u : units) {
+    Result r = PassResult(u.at_ms);
+    r.verdict = u.verdict;
+    store().RecordMeasurement(UnitMeasurement(version, u.serial, u.at_ms, u.line), r,
+                              Answer(std::string(VerdictName(u.verdict))));
+  }
+  const auto shift = store().ListResults(At(kShiftStartMs), At(kShiftStartMs + 8 * hour));
+  ASSERT_EQ(shift.size(), 4u);
+  EXPECT_EQ(shift[0].serial, "EPS-1");
+  EXPECT_EQ(shift[0].verdict, Verdict::kFail);
+  EXPECT_EQ(shift[0].measured_at, At(kShiftStartMs));
+  EXPECT_EQ(shift[1].serial, "EPS-1");
+  EXPECT_EQ(shift[1].verdict, Verdict::kPass);
+  EXPECT_EQ(shift[2].serial, "EPS-2");
+  EXPECT_EQ(shift[2].line, "L2");
+  EXPECT_EQ(shift[3].serial, "EPS-3");
+
+  const auto line1 = store().ListResults(At(kShiftStartMs), At(kShiftStartMs + 8 * hour), "L1");
+  ASSERT_EQ(line1.size(), 3u);
+  for (const ResultRow& row : line1) EXPECT_EQ(row.line, "L1");
+  EXPECT_TRUE(store().ListResults(At(kShiftStartMs), At(kShiftStartMs + 8 * hour), "L9").empty());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tokens
+
+TEST(DbCrypto, Sha256MatchesTheStandardVectors) {
+  EXPECT_EQ(Sha256Hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  EXPECT_EQ(Sha256Hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+}
+
+TEST(DbCrypto, NewTokensAre256BitHexAndDistinct) {
+  const std::string a = NewTokenSecret(), b = NewTokenSecret();
+  EXPECT_EQ(a.size(), 64u);
+  EXPECT_EQ(a.find_first_not_of("0123456789abcdef"), std::string::npos) << a;
+  EXPECT_NE(a, b);
+}
+
+TEST_P(DbTokens, OnlyTheHashIsStored) {
+  const CreatedToken t =
+      store().CreateToken("L1-EOL-03", Role::kStation, "L1-EOL-03", "admin", At(1000));
+  Statement row(db(), "SELECT name, role, station, sha256 FROM tokens WHERE id = ?1");
+  row.BindInt(1, t.id);
+  ASSERT_TRUE(row.Step());
+  EXPECT_EQ(row.ColumnText(3), Sha256Hex(t.token));
+  EXPECT_NE(row.ColumnText(3), t.token);
+  for (int c = 0; c < 4; ++c) {
+    EXPECT_EQ(row.ColumnText(c).find(t.token), std::string::npos) << "column " << c;
+  }
+  // Nor anywhere else, e.g. in the audit log.
+  Statement audit(db(), "SELECT count(*) FROM audit_log WHERE instr(details, ?1) > 0");
+  audit.BindText(1, t.token).Step();
+  EXPECT_EQ(audit.ColumnInt(0), 0);
+}
+
+TEST_P(DbTokens, AuthenticateAcceptsTheTokenOnlyUntilRevoked) {
+  const CreatedToken station =
+      store().CreateToken("L1-EOL-03", Role::kStation, "L1-EOL-03", "admin", At(1000));
+  const CreatedToken viewer =
+      store().CreateToken("shift-lead", Role::kViewer, {}, "admin", At(1000));
+
+  const auto p = store().Authenticate(station.token);
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p->token_id, station.id);
+  EXPECT_EQ(p->name, "L1-EOL-03");
+  EXPECT_EQ(p->role, Role::kStation);
+  EXPECT_EQ(p->station, "L1-EOL-03");
+  EXPECT_EQ(store().Authenticate(viewer.token)->role, Role::kViewer);
+  EXPECT_FALSE(store().Authenticate(viewer.token)->station);
+
+  // Wrong: another secret, a changed character, the stored hash itself, nothing.
+  std::string altered = station.token;
+  altered[10] = altered[10] == 'a' ? 'b' : 'a';
+  EXPECT_FALSE(store().Authenticate(altered));
+  EXPECT_FALSE(store().Authenticate(Sha256Hex(station.token)));
+  EXPECT_FALSE(store().Authenticate(""));
+
+  store().RevokeToken(station.id, "admin", At(2000));
+  EXPECT_FALSE(store().Authenticate(station.token));
+  EXPECT_TRUE(store().Authenticate(viewer.token));
+  EXPECT_THROW(store().RevokeToken(station.id, "admin", At(3000)), NotFoundError);
+
+  const auto tokens = store().ListTokens();
+  ASSERT_EQ(tokens.size(), 2u);
+  EXPECT_EQ(tokens[0].revoked_at, At(2000));
+  EXPECT_FALSE(tokens[1].revoked_at);
+}
+
+TEST_P(DbTokens, ALiveNameIsUniqueAndFreeAgainAfterRevocation) {
+  const CreatedToken first = store().CreateToken("ci", Role::kEngineer, {}, "admin", At(1000));
+  EXPECT_THROW(store().CreateToken("ci", Role::kAdmin, {}, "admin", At(1100)), ConflictError);
+  store().RevokeToken(first.id, "admin", At(1200));
+  const CreatedToken second = store().CreateToken("ci", Role::kAdmin, {}, "admin", At(1300));
+  EXPECT_EQ(store().Authenticate(second.token)->role, Role::kAdmin);
+}
+
+TEST(DbRoles, NamesAndOrder) {
+  for (Role r : {Role::kViewer, Role::kStation, Role::kEngineer, Role::kAdmin}) {
+    EXPECT_EQ(ParseRole(RoleName(r)), r);
+  }
+  EXPECT_FALSE(ParseRole("root"));
+  EXPECT_TRUE(AtLeast(Role::kAdmin, Role::kStation));
+  EXPECT_TRUE(AtLeast(Role::kStation, Role::kStation));
+  EXPECT_FALSE(AtLeast(Role::kViewer, Role::kStation));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Backup and restart
+
+// Fills a store with one of everything; returns the token and the measurement id.
+std::pair<std::string, std::int64_t> Fill(Store& store) {
+  store.CreateProfile("sp-eps-paper", "alice", At(1000));
+  const ProfileVersion v =
+      store.AddProfileVersion("sp-eps-paper", VersionOf(ShippedProfile(), "alice", 2000, "paper"));
+  store.ActivateVersion("sp-eps-paper", 1, "alice", At(3000));
+  Measurement m;
+  m.serial = "EPS-2026-000123";
+  m.station = "L1-EOL-03";
+  m.line = "L1";
+  m.test = "pulse";
+  m.profile_version_id = v.id;
+  m.measured_at = At(kShiftStartMs);
+  m.received_at = At(kShiftStartMs + 10);
+  m.idempotency_key = "k";
+  m.trace = StationTrace(3, 500);
+  Result r;
+  r.verdict = Verdict::kPass;
+  r.decided_at = At(kShiftStartMs + 20);
+  const Recorded rec = store.RecordMeasurement(m, r, [](std::int64_t id) {
+    return json{{"id", id}, {"verdict", "pass"}};
+  });
+  const CreatedToken t = store.CreateToken("L1-EOL-03", Role::kStation, "L1-EOL-03", "a", At(5));
+  return {t.token, rec.measurement_id};
+}
+
+// Everything Fill stored is in `store`.
+void ExpectFilled(Store& store, const std::string& token, std::int64_t measurement_id) {
+  EXPECT_EQ(SchemaVersion(store.database()), LatestSchemaVersion());
+  ASSERT_TRUE(store.ActiveVersion("sp-eps-paper"));
+  EXPECT_EQ(store.ActiveVersion("sp-eps-paper")->model, ShippedProfile()["model"]);
+  EXPECT_EQ(store.AuditLog("sp-eps-paper").size(), 3u);  // create, add, activate
+  const auto m = store.GetMeasurement(measurement_id);
+  ASSERT_TRUE(m);
+  EXPECT_EQ(m->trace.columns, StationTrace(3, 500).columns);
+  EXPECT_EQ(store.GetResult(measurement_id)->verdict, Verdict::kPass);
+  EXPECT_EQ(store.FindByIdempotencyKey("L1-EOL-03", "k")->measurement_id, measurement_id);
+  EXPECT_EQ(store.ListResults(At(kShiftStartMs), At(kShiftStartMs + 1)).size(), 1u);
+  ASSERT_TRUE(store.Authenticate(token));
+  EXPECT_EQ(store.Authenticate(token)->role, Role::kStation);
+}
+
+TEST_P(DbBackup, TheBackupOpensWithTheSameRows) {
+  const auto [token, measurement_id] = Fill(store());
+  const fs::path out = dir_ / "backup.db";
+  store().database().BackupTo(out.string());
+  EXPECT_TRUE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+  // The source keeps working after the backup.
+  store().CreateProfile("after-backup", "alice", At(9000));
+
+  Store copy(out.string());
+  ExpectFilled(copy, token, measurement_id);
+  EXPECT_FALSE(copy.GetProfile("after-backup"));
+}
+
+TEST_P(DbBackup, ABackupReplacesAnOlderOne) {
+  const fs::path out = dir_ / "backup.db";
+  store().database().BackupTo(out.string());
+  const auto [token, measurement_id] = Fill(store());
+  store().database().BackupTo(out.string());
+  Store copy(out.string());
+  ExpectFilled(copy, token, measurement_id);
+}
+
+TEST(DbRestart, AReopenedFileKeepsEverything) {
+  TempDir dir;
+  const std::string path = (dir / "epsqc.db").string();
+  std::pair<std::string, std::int64_t> filled;
+  {
+    Store store(path);
+    filled = Fill(store);
+  }
+  Store reopened(path);
+  EXPECT_EQ(Migrate(reopened.database()), 0);
+  ExpectFilled(reopened, filled.first, filled.second);
+}
+
+TEST(DbRestart, TwoConnectionsToOneFileSeeEachOthersCommits) {
+  // The daemon and `epsqc token create` (or a backup) share the file: WAL lets both work.
+  TempDir dir;
+  const std::string path = (dir / "epsqc.db").string();
+  Store daemon(path);
+  Store cli(path);
+  const CreatedToken t = cli.CreateToken("late", Role::kViewer, {}, "cli", At(1));
+  EXPECT_TRUE(daemon.Authenticate(t.token));
+  const auto [token, measurement_id] = Fill(daemon);
+  ExpectFilled(cli, token, measurement_id);
+}
+
+}  // namespace
+}  // namespace epsqc::db
