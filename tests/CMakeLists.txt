@@ -53,8 +53,11 @@ target_compile_definitions(epsqc_compare_cli_tests PRIVATE EPSQC_BINARY="$<TARGE
 add_dependencies(epsqc_compare_cli_tests epsqc)
 gtest_discover_tests(epsqc_compare_cli_tests DISCOVERY_TIMEOUT 60)
 
-# The db layer (db/) on :memory: and on files.
-add_executable(epsqc_db_tests db_test.cpp)
+# The db layer (db/) on :memory: and on files, and `epsqc token`/`epsqc backup` as a user runs
+# them (the real binary in a child process).
+add_executable(epsqc_db_tests db_test.cpp db_cli_test.cpp)
 target_link_libraries(epsqc_db_tests PRIVATE epsqc_db GTest::gtest_main)
-target_compile_definitions(epsqc_db_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(epsqc_db_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
+                                                  EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(epsqc_db_tests epsqc)
 gtest_discover_tests(epsqc_db_tests DISCOVERY_TIMEOUT 60)

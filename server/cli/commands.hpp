@@ -21,7 +21,12 @@ void AddHistoryCommand(CLI::App& app);
 /// `epsqc compare`: where the model fails on measured traces (text, --json, --html report).
 void AddCompareCommand(CLI::App& app);
 
-/// Runs the action of the subcommand that was parsed; returns the exit code.
+/// `epsqc token create|list|revoke`: API tokens in the database (only their hashes are stored).
+void AddTokenCommand(CLI::App& app);
+/// `epsqc backup`: a consistent copy of a live database (SQLite's online backup API).
+void AddBackupCommand(CLI::App& app);
+
+/// Runs the action of the (deepest) subcommand that was parsed; returns the exit code.
 int RunSelected(CLI::App& app);
 
 }  // namespace epsqc::cli

@@ -24,6 +24,9 @@ int main(int argc, char** argv) {
       "fit:      --profile P.json --measured F.csv... --free NAME[,NAME...] [--json]\n"
       "          [--out-profile P2.json]\n"
       "history:  --profile P.json [--json]\n"
+      "token:    create --db PATH --role admin|engineer|station|viewer --name NAME\n"
+      "          [--station STATION]; list --db PATH; revoke --db PATH --id ID\n"
+      "backup:   --db PATH --out FILE\n"
       "Examples:\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test pulse --out pulse.csv\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test chirp --without lugre_worm\n"
@@ -34,6 +37,8 @@ int main(int argc, char** argv) {
   epsqc::cli::AddDiagnoseCommand(app);
   epsqc::cli::AddFitCommand(app);
   epsqc::cli::AddHistoryCommand(app);
+  epsqc::cli::AddTokenCommand(app);
+  epsqc::cli::AddBackupCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -199,7 +199,9 @@ void AddSimulateCommand(CLI::App& app) {
 }
 
 int RunSelected(CLI::App& app) {
-  for (const CLI::App* sub : app.get_subcommands()) {
+  for (CLI::App* sub : app.get_subcommands()) {
+    // A command with subcommands of its own (`token create`) runs the one that was parsed.
+    if (!sub->get_subcommands().empty()) return RunSelected(*sub);
     const auto it = Actions().find(sub);
     if (it != Actions().end()) return it->second();
   }

@@ -1,0 +1,197 @@
+/// `epsqc token create|list|revoke` and `epsqc backup` as a user runs them: the real binary
+/// (EPSQC_BINARY) in a child process, its results checked through the Store.
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "db/schema.hpp"
+#include "db/store.hpp"
+#include "tests/process_util.hpp"
+
+#ifndef EPSQC_BINARY
+#error "EPSQC_BINARY (path of the epsqc executable) must be defined"
+#endif
+
+namespace epsqc {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::RunProgram;
+using testing::RunResult;
+
+class TempDir {
+ public:
+  TempDir() {
+    static std::atomic<int> counter{0};
+    path_ = fs::temp_directory_path() /
+            ("epsqc_db_cli_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ignored;
+    fs::remove_all(path_, ignored);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const fs::path& path() const { return path_; }
+  fs::path operator/(const std::string& name) const { return path_ / name; }
+
+ private:
+  fs::path path_;
+};
+
+// Runs `epsqc ARGS` with its output captured in a subdirectory, so it never lands in the
+// database's directory.
+RunResult RunEpsqc(const TempDir& dir, const std::vector<std::string>& args) {
+  const fs::path io = dir / "io";
+  fs::create_directories(io);
+  RunResult r = RunProgram(io, EPSQC_BINARY, args);
+  fs::remove_all(io);
+  return r;
+}
+
+// The last line of a text (without its '\n').
+std::string LastLine(const std::string& text) {
+  std::string t = text;
+  if (!t.empty() && t.back() == '\n') t.pop_back();
+  const std::size_t nl = t.rfind('\n');
+  return nl == std::string::npos ? t : t.substr(nl + 1);
+}
+
+void ExpectOneLineError(const RunResult& r, int code, const std::vector<std::string>& fragments) {
+  EXPECT_EQ(r.exit_code, code) << "stderr:\n" << r.err;
+  ASSERT_FALSE(r.err.empty()) << "nothing on stderr";
+  EXPECT_EQ(r.err.back(), '\n');
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "not one line:\n" << r.err;
+  for (const std::string& f : fragments) {
+    EXPECT_NE(r.err.find(f), std::string::npos) << "'" << f << "' not in: " << r.err;
+  }
+}
+
+db::Time Epoch() { return db::Time{}; }
+
+TEST(TokenCli, CreatePrintsATokenThatAuthenticates) {
+  TempDir dir;
+  const std::string db_path = (dir / "epsqc.db").string();
+  const RunResult r = RunEpsqc(dir, {"token", "create", "--db", db_path, "--role", "station",
+                                     "--name", "L1-EOL-03", "--station", "L1-EOL-03"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string token = LastLine(r.out);
+  EXPECT_EQ(token.size(), 64u) << r.out;
+  EXPECT_EQ(token.find_first_not_of("0123456789abcdef"), std::string::npos) << token;
+
+  db::Store store(db_path);  // the CLI created and migrated the database
+  const auto who = store.Authenticate(token);
+  ASSERT_TRUE(who);
+  EXPECT_EQ(who->name, "L1-EOL-03");
+  EXPECT_EQ(who->role, db::Role::kStation);
+  EXPECT_EQ(who->station, "L1-EOL-03");
+  EXPECT_FALSE(store.Authenticate(token.substr(1) + "0"));
+  const auto audit = store.AuditLog();
+  ASSERT_EQ(audit.size(), 1u);
+  EXPECT_EQ(audit[0].action, "token.create");
+  EXPECT_EQ(audit[0].actor.rfind("cli:", 0), 0u) << audit[0].actor;
+}
+
+TEST(TokenCli, EveryRoleCanBeCreatedAndTokensDiffer) {
+  TempDir dir;
+  const std::string db_path = (dir / "epsqc.db").string();
+  std::vector<std::string> tokens;
+  for (const std::string role : {"admin", "engineer", "station", "viewer"}) {
+    const RunResult r =
+        RunEpsqc(dir, {"token", "create", "--db", db_path, "--role", role, "--name", role + "-1"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    tokens.push_back(LastLine(r.out));
+  }
+  db::Store store(db_path);
+  EXPECT_EQ(store.Authenticate(tokens[0])->role, db::Role::kAdmin);
+  EXPECT_EQ(store.Authenticate(tokens[1])->role, db::Role::kEngineer);
+  EXPECT_EQ(store.Authenticate(tokens[2])->role, db::Role::kStation);
+  EXPECT_EQ(store.Authenticate(tokens[3])->role, db::Role::kViewer);
+  std::sort(tokens.begin(), tokens.end());
+  EXPECT_EQ(std::unique(tokens.begin(), tokens.end()), tokens.end());
+}
+
+TEST(TokenCli, ABadRoleExits2WithOneLineAndCreatesNothing) {
+  TempDir dir;
+  const fs::path db_path = dir / "epsqc.db";
+  const RunResult r =
+      RunEpsqc(dir, {"token", "create", "--db", db_path.string(), "--role", "root", "--name", "x"});
+  ExpectOneLineError(r, 2, {"--role", "root", "admin, engineer, station or viewer"});
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  EXPECT_FALSE(fs::exists(db_path));
+}
+
+TEST(TokenCli, AMissingNameExits2) {
+  TempDir dir;
+  const RunResult r =
+      RunEpsqc(dir, {"token", "create", "--db", (dir / "epsqc.db").string(), "--role", "viewer"});
+  ExpectOneLineError(r, 2, {"--name"});
+}
+
+TEST(TokenCli, ADatabaseOfANewerEpsqcExits2) {
+  TempDir dir;
+  const std::string db_path = (dir / "epsqc.db").string();
+  {
+    db::Database db(db_path);
+    db.Execute("PRAGMA user_version = " + std::to_string(db::LatestSchemaVersion() + 1));
+  }
+  const RunResult r =
+      RunEpsqc(dir, {"token", "create", "--db", db_path, "--role", "viewer", "--name", "x"});
+  ExpectOneLineError(r, 2, {db_path, "newer"});
+}
+
+TEST(TokenCli, ListShowsNoSecretsAndRevokeEndsAToken) {
+  TempDir dir;
+  const std::string db_path = (dir / "epsqc.db").string();
+  const RunResult created =
+      RunEpsqc(dir, {"token", "create", "--db", db_path, "--role", "viewer", "--name", "lead"});
+  ASSERT_EQ(created.exit_code, 0) << created.err;
+  const std::string token = LastLine(created.out);
+  const RunResult list = RunEpsqc(dir, {"token", "list", "--db", db_path});
+  ASSERT_EQ(list.exit_code, 0) << list.err;
+  EXPECT_NE(list.out.find("lead"), std::string::npos) << list.out;
+  EXPECT_EQ(list.out.find(token), std::string::npos) << list.out;
+
+  const std::int64_t id = db::Store(db_path).Authenticate(token)->token_id;
+  const RunResult revoked =
+      RunEpsqc(dir, {"token", "revoke", "--db", db_path, "--id", std::to_string(id)});
+  ASSERT_EQ(revoked.exit_code, 0) << revoked.err;
+  EXPECT_FALSE(db::Store(db_path).Authenticate(token));
+  ExpectOneLineError(
+      RunEpsqc(dir, {"token", "revoke", "--db", db_path, "--id", std::to_string(id)}), 2,
+      {db_path, "no live token"});
+}
+
+TEST(BackupCli, TheCopyHasTheRowsOfTheLiveDatabase) {
+  TempDir dir;
+  const std::string db_path = (dir / "epsqc.db").string();
+  const std::string out = (dir / "backup.db").string();
+  db::Store live(db_path);  // stays open, as the daemon would
+  live.CreateProfile("sp-eps-paper", "alice", Epoch());
+  const db::CreatedToken t = live.CreateToken("L1", db::Role::kStation, {}, "admin", Epoch());
+  const RunResult r = RunEpsqc(dir, {"backup", "--db", db_path, "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  db::Store copy(out);
+  EXPECT_TRUE(copy.GetProfile("sp-eps-paper"));
+  EXPECT_EQ(copy.Authenticate(t.token)->name, "L1");
+}
+
+TEST(BackupCli, BackingUpOntoTheDatabaseItselfExits2) {
+  TempDir dir;
+  const std::string db_path = (dir / "epsqc.db").string();
+  { db::Store create(db_path); }
+  ExpectOneLineError(RunEpsqc(dir, {"backup", "--db", db_path, "--out", db_path}), 2,
+                     {"--out", "the database itself"});
+}
+
+}  // namespace
+}  // namespace epsqc
