@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <filesystem>
+#include <memory>
 #include <system_error>
 #include <thread>
 
@@ -100,17 +101,24 @@ void Database::BackupTo(const std::string& out_path) const {
   std::error_code ignored;
   fs::remove(partial, ignored);
   {
-    Database out(partial);
-    sqlite3_backup* backup = sqlite3_backup_init(out.handle(), "main", db_, "main");
+    // A bare connection, not a Database: the copy takes the source's page size and journal
+    // mode from the pages themselves, and a WAL destination would refuse a page-size change.
+    sqlite3* raw = nullptr;
+    int rc =
+        sqlite3_open_v2(partial.c_str(), &raw, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
+    const std::unique_ptr<sqlite3, int (*)(sqlite3*)> out(raw, sqlite3_close_v2);
+    if (rc != SQLITE_OK) {
+      throw SqlError("backup", "cannot create backup " + partial + ": " + Message(raw, rc), rc);
+    }
+    sqlite3_backup* backup = sqlite3_backup_init(out.get(), "main", db_, "main");
     if (backup == nullptr) {
+      const int code = sqlite3_extended_errcode(out.get());
       throw SqlError("backup",
-                     "cannot start backup to " + out_path + ": " + sqlite3_errmsg(out.handle()),
-                     sqlite3_extended_errcode(out.handle()));
+                     "cannot start backup to " + out_path + ": " + sqlite3_errmsg(out.get()), code);
     }
     // Copy all pages in one step: it holds a read transaction on the source for the duration,
     // so the copy is one consistent snapshot; in WAL mode that does not block the writer.
     // BUSY/LOCKED only mean another connection holds a lock for a moment: retry.
-    int rc = SQLITE_OK;
     for (int attempt = 0; attempt < 100; ++attempt) {
       rc = sqlite3_backup_step(backup, -1);
       if (rc != SQLITE_BUSY && rc != SQLITE_LOCKED) break;
@@ -118,7 +126,7 @@ void Database::BackupTo(const std::string& out_path) const {
     }
     sqlite3_backup_finish(backup);
     if (rc != SQLITE_DONE) {
-      const std::string message = Message(out.handle(), rc);
+      const std::string message = Message(out.get(), rc);
       fs::remove(partial, ignored);
       throw SqlError("backup", "backup to " + out_path + " failed: " + message, rc);
     }

@@ -52,7 +52,8 @@ std::vector<double> DecodeSamples(const std::vector<unsigned char>& bytes) {
 constexpr std::array<std::string_view, 4> kRoleNames = {"viewer", "station", "engineer", "admin"};
 constexpr std::array<std::string_view, 3> kVerdictNames = {"pass", "fail", "invalid"};
 
-// The columns ProfileVersionFrom reads, in its order.
+// The columns ProfileVersionFrom reads, in its order. Column lists are constants of this file
+// joined into SQL text; values are always bound, never joined.
 constexpr std::string_view kVersionColumns =
     "v.id, v.profile_id, p.name, v.version, v.model, v.tests, v.bands, v.author, v.comment, "
     "v.created_at_ms";

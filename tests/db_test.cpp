@@ -13,6 +13,7 @@
 #include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <ostream>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -108,6 +109,11 @@ Trace StationTrace(std::uint64_t seed, std::size_t samples) {
 // Fixture: every test runs on `:memory:` and on a file.
 
 enum class Backend { kMemory, kFile };
+
+// Names the backend in test listings (ctest), instead of its bytes.
+void PrintTo(Backend backend, std::ostream* out) {
+  *out << (backend == Backend::kMemory ? "memory" : "file");
+}
 
 class DbTest : public ::testing::TestWithParam<Backend> {
  protected:
