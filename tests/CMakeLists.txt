@@ -39,11 +39,28 @@ if(EPSQC_BUILD_BENCHMARKS)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
-add_executable(epsqc_lab_tests compare_test.cpp diagnose_test.cpp fit_test.cpp)
+add_executable(epsqc_lab_tests compare_test.cpp fit_test.cpp)
 target_link_libraries(epsqc_lab_tests PRIVATE epsqc_core GTest::gtest_main)
 target_compile_definitions(epsqc_lab_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                    EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
 gtest_discover_tests(epsqc_lab_tests DISCOVERY_TIMEOUT 60)
+
+# The diagnosis on data with hidden effects: ~5 s a case in release, ~2 min under ASan+UBSan.
+# The sanitizer build runs one case of the matrix (the same code path as every other) and the
+# lab CLI tests that do not diagnose; the release build runs everything.
+add_executable(epsqc_diagnose_tests diagnose_test.cpp)
+target_link_libraries(epsqc_diagnose_tests PRIVATE epsqc_core GTest::gtest_main)
+target_compile_definitions(epsqc_diagnose_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                        EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
+if(EPSQC_SANITIZE)
+  set(EPSQC_DIAGNOSE_FILTER "EveryLibraryEffect/HiddenEffectTest.*/column_coulomb_small")
+  set(EPSQC_LAB_CLI_FILTER "-LabCliTest.DiagnoseJson*:LabCliTest.ApplyBest*:LabCliTest.DiagnoseHtml*")
+else()
+  set(EPSQC_DIAGNOSE_FILTER "*")
+  set(EPSQC_LAB_CLI_FILTER "*")
+endif()
+gtest_discover_tests(epsqc_diagnose_tests DISCOVERY_TIMEOUT 60 TEST_FILTER ${EPSQC_DIAGNOSE_FILTER}
+                     PROPERTIES TIMEOUT 600)
 
 # `epsqc compare` as a user runs it, and its HTML report in a headless browser.
 add_executable(epsqc_compare_cli_tests compare_cli_test.cpp)
@@ -60,4 +77,14 @@ target_compile_definitions(epsqc_lab_cli_tests PRIVATE EPSQC_BINARY="$<TARGET_FI
                                                        EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                        EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
 add_dependencies(epsqc_lab_cli_tests epsqc)
-gtest_discover_tests(epsqc_lab_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120)
+gtest_discover_tests(epsqc_lab_cli_tests DISCOVERY_TIMEOUT 60 TEST_FILTER ${EPSQC_LAB_CLI_FILTER}
+                     PROPERTIES TIMEOUT 300)
+
+# The db layer (db/) on :memory: and on files, and `epsqc token`/`epsqc backup` as a user runs
+# them (the real binary in a child process).
+add_executable(epsqc_db_tests db_test.cpp db_cli_test.cpp)
+target_link_libraries(epsqc_db_tests PRIVATE epsqc_db GTest::gtest_main)
+target_compile_definitions(epsqc_db_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
+                                                  EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(epsqc_db_tests epsqc)
+gtest_discover_tests(epsqc_db_tests DISCOVERY_TIMEOUT 60)
