@@ -679,7 +679,7 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
   j["summary"] = d.summary;
   j["noise"] = d.noise;
   j["baseline"] = DeviationsJson(d.baseline);
-  j["baseline"]["worst_ratio"] = d.baseline_worst_ratio;
+  j["baseline_worst_ratio"] = d.baseline_worst_ratio;  // over traces and channels
   j["residuals"] = d.residuals;
   j["thresholds"] = {{"adequate_ratio", kAdequateRatio},
                      {"explained_ratio", kExplainedRatio},
@@ -709,7 +709,7 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
       if (!p.at_bound.empty()) c["at_bound"][key] = p.at_bound;
     }
     c["after"] = DeviationsJson(o.after);
-    c["after"]["worst_ratio"] = o.worst_ratio;
+    c["worst_ratio"] = o.worst_ratio;  // after, over traces and channels
     c["bic"] = o.bic;
     c["delta_bic"] = o.delta_bic;
     c["ok"] = o.ok;
