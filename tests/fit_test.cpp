@@ -151,7 +151,7 @@ TEST(MeasurementTest, MixedUpFilesAreInputErrorsNamingTheProblem) {
   }
   Trace no_theta;
   no_theta.metadata = runs[0].trace.metadata;
-  for (const std::string& c : {"t", "T_in", "T_tb"}) no_theta.set_channel(c, runs[0].trace.channel(c));
+  for (const char* c : {"t", "T_in", "T_tb"}) no_theta.set_channel(c, runs[0].trace.channel(c));
   try {
     CheckMeasurement(profile, no_theta, "no_theta.csv");
     FAIL();

@@ -448,3 +448,45 @@ TEST_F(LabCliTest, HelpNamesTheOptions) {
 
 }  // namespace
 }  // namespace epsqc
+
+namespace epsqc {
+namespace {
+
+// `epsqc check` exit codes (interface.md): 0 pass, 1 fail or invalid, 2 bad input.
+TEST_F(LabCliTest, CheckExitCodesAndJsonVerdicts) {
+  const std::vector<std::string> good = Unit(Paper().model, 81);
+  const RunResult pass = Run({"check", "--profile", kProfile, "--measured", good[0], "--json"});
+  EXPECT_EQ(pass.exit_code, 0) << pass.err << pass.out;
+  EXPECT_EQ(json::parse(pass.out).at("verdict"), "pass");
+
+  const Model defect =
+      testing::WithEffect(Paper().model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}});
+  const std::vector<std::string> bad_unit = Unit(defect, 82);
+  const RunResult fail = Run({"check", "--profile", kProfile, "--measured", bad_unit[1], "--json"});
+  EXPECT_EQ(fail.exit_code, 1) << fail.err;
+  const json f = json::parse(fail.out);
+  EXPECT_EQ(f.at("verdict"), "fail");
+  ASSERT_FALSE(f.at("violations").empty());
+  for (const json& v : f.at("violations")) {
+    for (const char* key : {"kind", "name", "value", "limit", "t_from", "t_to", "message"}) {
+      EXPECT_TRUE(v.contains(key)) << key;
+    }
+  }
+  // A pulse recording filed as the chirp: invalid (input_mismatch), exit 1.
+  std::string text = ReadFile(good[0]);
+  text.replace(text.find("# test: pulse"), 13, "# test: chirp");
+  const std::string mixed = (dir_ / "mixed.csv").string();
+  std::ofstream(mixed) << text;
+  const RunResult invalid = Run({"check", "--profile", kProfile, "--measured", mixed, "--json"});
+  EXPECT_EQ(invalid.exit_code, 1) << invalid.err;
+  EXPECT_EQ(json::parse(invalid.out).at("verdict"), "invalid");
+  EXPECT_EQ(json::parse(invalid.out).at("reason"), "input_mismatch");
+  // Bad input: exit 2, one line.
+  const RunResult missing =
+      Run({"check", "--profile", kProfile, "--measured", (dir_ / "nope.csv").string()});
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_EQ(std::count(missing.err.begin(), missing.err.end(), '\n'), 1) << missing.err;
+}
+
+}  // namespace
+}  // namespace epsqc

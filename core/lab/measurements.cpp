@@ -78,7 +78,7 @@ Measurement CheckMeasurement(const Profile& profile, Trace trace, const std::str
     }
   }
   if (off > std::max<std::size_t>(5, n / 100)) {
-    throw InputError(source, "T_in",
+    throw InputMismatchError(source, "T_in",
                      "T_in does not follow the excitation of test '" + *test + "' of profile '" +
                          profile.name + "': " + std::to_string(off) + " of " + std::to_string(n) +
                          " samples differ by more than " + Num(tolerance) +

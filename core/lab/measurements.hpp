@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "core/error.hpp"
 #include "core/profile.hpp"
 #include "core/trace.hpp"
 
@@ -17,6 +18,14 @@ inline const std::vector<std::string> kStationChannels = {"t", "T_in", "T_tb", "
 /// Fewest samples a measured trace may have: the noise estimate and the residual statistics need
 /// a few hundred degrees of freedom to mean anything.
 inline constexpr std::size_t kMinMeasuredSamples = 200;
+
+/// A trace whose T_in does not follow its test's excitation: the station applied something else
+/// (or the file belongs to another test or profile). An input error for the lab; for the EOL
+/// check it is the verdict "invalid" (reason input_mismatch), not a unit failure.
+class InputMismatchError : public InputError {
+ public:
+  using InputError::InputError;
+};
 
 /// One measured trace of one unit on one test of the profile.
 struct Measurement {

@@ -26,6 +26,9 @@ void AddTokenCommand(CLI::App& app);
 /// `epsqc backup`: a consistent copy of a live database (SQLite's online backup API).
 void AddBackupCommand(CLI::App& app);
 
+/// `epsqc check`: the EOL verdict for one measured file against its profile's bands.
+void AddCheckCommand(CLI::App& app);
+
 /// Runs the action of the (deepest) subcommand that was parsed; returns the exit code.
 int RunSelected(CLI::App& app);
 

@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
       "          [--step H] [--tolerance TOL] [--measured F.csv] [--out F.csv]\n"
       "compare:  --profile P.json --measured F.csv [--measured F2.csv]... [--json] [--html "
       "R.html]\n"
+      "check:    --profile P.json --measured F.csv [--json]   (exit 0 pass, 1 fail/invalid)\n"
       "diagnose: --profile P.json --measured F.csv... [--json] [--html R.html] [--no-parameters]\n"
       "          [--apply-best --out-profile P2.json]\n"
       "fit:      --profile P.json --measured F.csv... --free NAME[,NAME...] [--json]\n"
@@ -35,6 +36,7 @@ int main(int argc, char** argv) {
       "Run 'epsqc SUBCOMMAND --help' for the options of one subcommand.");
   epsqc::cli::AddSimulateCommand(app);
   epsqc::cli::AddCompareCommand(app);
+  epsqc::cli::AddCheckCommand(app);
   epsqc::cli::AddDiagnoseCommand(app);
   epsqc::cli::AddFitCommand(app);
   epsqc::cli::AddHistoryCommand(app);
@@ -58,5 +60,9 @@ int main(int argc, char** argv) {
   } catch (const epsqc::NumericalError& e) {
     std::cerr << "epsqc: " << e.what() << '\n';
     return 3;
+  } catch (const std::exception& e) {
+    // A bug, not bad input: still one line and an exit code rather than an abort.
+    std::cerr << "epsqc: internal error (please report it): " << e.what() << '\n';
+    return 4;
   }
 }

@@ -1,0 +1,51 @@
+/// `epsqc check`: the EOL verdict for one measured file, offline, from a profile file.
+
+#include <iostream>
+#include <memory>
+
+#include "core/check.hpp"
+#include "core/profile.hpp"
+#include "core/trace.hpp"
+#include "server/cli/commands.hpp"
+
+namespace epsqc::cli {
+namespace {
+
+struct CheckArgs {
+  std::string profile, measured;
+  bool json = false;
+};
+
+int RunCheck(const CheckArgs& a) {
+  const Profile profile = LoadProfile(a.profile);
+  const CheckResult r = CheckUnit(profile, ReadTraceCsv(a.measured), a.measured);
+  if (a.json) {
+    std::cout << CheckResultToJson(r).dump(2) << "\n";
+  } else {
+    std::cout << CheckResultText(r);
+  }
+  return r.verdict == "pass" ? 0 : 1;
+}
+
+}  // namespace
+
+void AddCheckCommand(CLI::App& app) {
+  auto args = std::make_shared<CheckArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "check",
+      "The end-of-line verdict for one unit: its measured trace against the tolerance bands of\n"
+      "its profile test (envelope, deviation metrics, physical parameters fitted on the trace).");
+  cmd->add_option("--profile", args->profile, "profile JSON file with bands")->required();
+  cmd->add_option("--measured", args->measured,
+                  "measured trace CSV; its '# test:' names the profile test")
+      ->required();
+  cmd->add_flag("--json", args->json, "print the verdict and violations as JSON");
+  cmd->footer(
+      "Example:\n"
+      "  epsqc check --profile profiles/sp-eps-paper.json --measured unit-pulse.csv\n"
+      "Exit codes: 0 pass; 1 fail or invalid (the station did not apply the test's excitation);\n"
+      "2 bad input.");
+  Actions()[cmd] = [args] { return RunCheck(*args); };
+}
+
+}  // namespace epsqc::cli
