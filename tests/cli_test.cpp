@@ -92,30 +92,7 @@ std::pair<int, int> LineColumnOf(const std::string& text, const std::string& nee
 }
 
 // A fresh, empty directory under the system temp directory, removed with its contents.
-class TempDir {
- public:
-  TempDir() {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    const std::string test = info ? std::string(info->test_suite_name()) + "." + info->name() : "";
-    path_ = fs::temp_directory_path() / ("epsqc_cli_test_" + std::to_string(::getpid()) + "_" +
-                                         test + "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ignored;
-    fs::remove_all(path_, ignored);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-
-  const fs::path& path() const { return path_; }
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  fs::path path_;
-};
+using TempDir = testing::TempDir;
 
 // Runs `epsqc ARGS` with stdout and stderr captured in files of `dir`.
 RunResult RunEpsqc(const TempDir& dir, const std::vector<std::string>& args) {

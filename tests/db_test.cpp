@@ -19,6 +19,8 @@
 #include <string>
 #include <vector>
 
+#include "tests/process_util.hpp"
+
 #include "core/profile.hpp"
 #include "db/crypto.hpp"
 #include "db/schema.hpp"
@@ -34,27 +36,7 @@ using nlohmann::json;
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
-// A fresh directory under the system temp directory, removed with its contents.
-class TempDir {
- public:
-  TempDir() {
-    static std::atomic<int> counter{0};
-    path_ = fs::temp_directory_path() /
-            ("epsqc_db_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ignored;
-    fs::remove_all(path_, ignored);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  fs::path path_;
-};
+using TempDir = testing::TempDir;
 
 // The single integer a query returns.
 std::int64_t QueryInt(Database& db, const std::string& sql) {
