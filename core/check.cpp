@@ -96,7 +96,8 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::
   // Envelope: |meas - bench| <= abs + rel * |bench| at every sample.
   // (Each band object is a named local: iterating items() of a temporary would dangle.)
   const nlohmann::json envelope = bands.value("envelope", nlohmann::json::object());
-  if (!envelope.is_object()) throw InputError(source, "field " + where + ".envelope", "must be an object");
+  if (!envelope.is_object())
+    throw InputError(source, "field " + where + ".envelope", "must be an object");
   for (const auto& [channel, band] : envelope.items()) {
     if (!band.is_object()) {
       throw InputError(source, "field " + where + ".envelope." + channel,
@@ -129,9 +130,8 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::
       r.violations.push_back(
           {"envelope", channel, worst_dev, worst_allowed, t[first], t[last],
            channel + " leaves its envelope at " + std::to_string(count) + " samples between " +
-               Num(t[first]) + " and " + Num(t[last]) + " s: |deviation| up to " +
-               Num(worst_dev) + " " + UnitOf(channel) + " where " + Num(worst_allowed) +
-               " is allowed"});
+               Num(t[first]) + " and " + Num(t[last]) + " s: |deviation| up to " + Num(worst_dev) +
+               " " + UnitOf(channel) + " where " + Num(worst_allowed) + " is allowed"});
     }
   }
 
@@ -162,12 +162,12 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::
       const double value = r.metrics[kind][c].get<double>();
       if (std::abs(value) > limit) {
         const std::string unit = std::string(kind) == "lag" ? "s" : UnitOf(c);
-        r.violations.push_back({"metric", std::string(kind) + "." + c, value, limit, t.front(),
-                                t.back(),
-                                std::string(kind) + " " + (std::string(kind) == "lag"
-                                                               ? "of " + c + " behind the benchmark"
-                                                               : "deviation of " + c) +
-                                    " is " + Num(value) + " " + unit + ", limit " + Num(limit)});
+        r.violations.push_back(
+            {"metric", std::string(kind) + "." + c, value, limit, t.front(), t.back(),
+             std::string(kind) + " " +
+                 (std::string(kind) == "lag" ? "of " + c + " behind the benchmark"
+                                             : "deviation of " + c) +
+                 " is " + Num(value) + " " + unit + ", limit " + Num(limit)});
       }
     }
   }
@@ -227,9 +227,8 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::
     for (const FittedParameter& p : fit.fit.fitted) {
       const auto [lo, hi] = Range(parameter_bands[p.name], source, where + ".parameters." + p.name);
       const double nominal = profile.model.nominal()[profile.model.ParameterIndex(p.name)];
-      r.metrics["parameters"][p.name] = {{"value", p.value},
-                                         {"nominal", nominal},
-                                         {"identifiable", p.identifiable}};
+      r.metrics["parameters"][p.name] = {
+          {"value", p.value}, {"nominal", nominal}, {"identifiable", p.identifiable}};
       if (!p.identifiable) continue;  // the trace does not determine it: no finding
       if (p.value < lo || p.value > hi) {
         std::string ratio = nominal != 0 ? " (" + Num(p.value / nominal, 3) + "x nominal)" : "";
@@ -243,8 +242,8 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::
   r.verdict = r.violations.empty() ? "pass" : "fail";
   r.message = r.violations.empty()
                   ? "the unit is within every band of test '" + m.test + "'"
-                  : std::to_string(r.violations.size()) + " band(s) violated; first: " +
-                        r.violations.front().message;
+                  : std::to_string(r.violations.size()) +
+                        " band(s) violated; first: " + r.violations.front().message;
   return r;
 }
 

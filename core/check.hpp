@@ -4,7 +4,8 @@
 ///
 /// Bands live in the profile, per test (`tests.NAME.bands`), all SI:
 ///
-///   {"envelope": {"T_tb": {"abs": 0.03, "rel": 0.05}, ...},   // |meas - bench| <= abs + rel*|bench|
+///   {"envelope": {"T_tb": {"abs": 0.03, "rel": 0.05}, ...},   // |meas - bench| <= abs +
+///   rel*|bench|
 ///    "metrics": {"rms": {"T_tb": 0.012}, "max": {"theta_sw": 0.004},  // of meas - bench
 ///                "lag": {"T_tb": 0.003},                  // |lag| by cross-correlation [s]
 ///                "theta_sw_final": [0.29, 0.33],          // mean over the last 0.2 s [rad]
@@ -27,12 +28,12 @@
 namespace epsqc {
 
 struct Violation {
-  std::string kind;    ///< "envelope", "metric", "parameter"
-  std::string name;    ///< channel, metric ("rms.T_tb", "theta_sw_final") or parameter address
-  double value = 0;    ///< the measured value (envelope: the largest excess |dev| - allowed)
-  double limit = 0;    ///< the limit it broke (envelope: the allowed |dev| at the worst sample)
+  std::string kind;  ///< "envelope", "metric", "parameter"
+  std::string name;  ///< channel, metric ("rms.T_tb", "theta_sw_final") or parameter address
+  double value = 0;  ///< the measured value (envelope: the largest excess |dev| - allowed)
+  double limit = 0;  ///< the limit it broke (envelope: the allowed |dev| at the worst sample)
   double t_from = 0, t_to = 0;  ///< time range [s] (the whole trace for a metric)
-  std::string message;  ///< in words, with units, e.g. "worm friction F_C = 2.1x nominal"
+  std::string message;          ///< in words, with units, e.g. "worm friction F_C = 2.1x nominal"
 };
 
 struct CheckResult {

@@ -2,9 +2,10 @@
 /// noise passes; units with a clear defect fail with violations that say what is wrong; a
 /// station that applied the wrong excitation gets "invalid", not "fail".
 
+#include "core/check.hpp"
+
 #include <gtest/gtest.h>
 
-#include "core/check.hpp"
 #include "core/error.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/test_util.hpp"
@@ -57,7 +58,8 @@ TEST(CheckTest, RackFrictionOf40NFailsWithEnvelopeAndTimeRange) {
 TEST(CheckTest, BacklashOfHalfADegreeFails) {
   const Profile& profile = PaperProfile();
   const Model unit = testing::WithEffect(
-      profile.model, {{"type", "rack_backlash"}, {"params", {{"b", 0.5 * 3.141592653589793 / 180}}}});
+      profile.model,
+      {{"type", "rack_backlash"}, {"params", {{"b", 0.5 * 3.141592653589793 / 180}}}});
   for (const char* test : {"pulse", "chirp"}) {
     const Measurement m = SyntheticMeasurement(profile, unit, test, 75);
     const CheckResult r = CheckUnit(profile, m.trace, m.source);

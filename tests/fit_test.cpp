@@ -69,8 +69,8 @@ TEST(FitTest, AParameterTheDataDoNotSeeIsReportedNotIdentifiable) {
 
 TEST(FitTest, AFitThatEndsOnABoundSaysSo) {
   const Profile& profile = PaperProfile();
-  const Model truth = testing::WithEffect(
-      profile.model, {{"type", "column_coulomb"}, {"params", {{"T", 0.02}}}});
+  const Model truth =
+      testing::WithEffect(profile.model, {{"type", "column_coulomb"}, {"params", {{"T", 0.02}}}});
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 63);
   Profile narrow = profile;
   narrow.model = testing::WithEffect(
@@ -93,9 +93,8 @@ TEST(FitTest, AFitOutOfBudgetIsReportedAsNotConverged) {
   const ResidualFunction f(evaluator, EstimateNoise(runs));
   FitOptions options;
   options.max_evaluations = 2;
-  const FitResult r =
-      FitParameters(f, profile.model.nominal(),
-                    {{profile.model.ParameterIndex("h_pg"), 0.5}}, options);
+  const FitResult r = FitParameters(f, profile.model.nominal(),
+                                    {{profile.model.ParameterIndex("h_pg"), 0.5}}, options);
   EXPECT_EQ(r.status, FitStatus::kMaxEvaluations);
   EXPECT_NE(r.message.find("without converging"), std::string::npos) << r.message;
   EXPECT_LE(r.chi2, r.chi2_start);  // never worse than the start
@@ -139,8 +138,7 @@ TEST(MeasurementTest, MixedUpFilesAreInputErrorsNamingTheProblem) {
   Trace short_trace;
   short_trace.set_meta("test", "pulse");
   for (const std::string& c : kStationChannels) {
-    std::vector<double> v(runs[0].trace.channel(c).begin(),
-                          runs[0].trace.channel(c).begin() + 50);
+    std::vector<double> v(runs[0].trace.channel(c).begin(), runs[0].trace.channel(c).begin() + 50);
     short_trace.set_channel(c, v);
   }
   try {

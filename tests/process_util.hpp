@@ -1,7 +1,9 @@
 #pragma once
 // Running the real epsqc binary from tests: a child process with its stdout and stderr captured.
 
+#include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cstdlib>
@@ -10,9 +12,6 @@
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
-#include <unistd.h>
 
 namespace epsqc::testing {
 
@@ -27,9 +26,8 @@ class TempDir {
     for (char& c : test) {
       if (c == '/') c = '_';  // parameterised tests
     }
-    path_ = std::filesystem::temp_directory_path() /
-            (prefix + "_" + std::to_string(::getpid()) + "_" + test + "_" +
-             std::to_string(counter++));
+    path_ = std::filesystem::temp_directory_path() / (prefix + "_" + std::to_string(::getpid()) +
+                                                      "_" + test + "_" + std::to_string(counter++));
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
   }

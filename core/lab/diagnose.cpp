@@ -13,9 +13,9 @@
 #include <thread>
 
 #include "core/effect_registry.hpp"
-#include "core/lab/compare.hpp"
 #include "core/error.hpp"
 #include "core/format.hpp"
+#include "core/lab/compare.hpp"
 
 namespace epsqc {
 namespace {
@@ -25,12 +25,12 @@ std::string Num(double v, int digits = 3) { return FormatNumber(v, digits); }
 // What a candidate is before it is fitted.
 struct CandidateSpec {
   std::string kind, label, channel;
-  nlohmann::json effect;           // effects: the JSON description, params at defaults
-  std::vector<std::string> free;   // bare names within the effect, or the parameter's address
-  std::vector<double> scales;      // typical magnitude of each free parameter
+  nlohmann::json effect;          // effects: the JSON description, params at defaults
+  std::vector<std::string> free;  // bare names within the effect, or the parameter's address
+  std::vector<double> scales;     // typical magnitude of each free parameter
   // Start points to search (each a value per free parameter); the best by chi2 is refined.
   std::vector<std::vector<double>> starts;
-  bool search_orders = false;      // motor_cogging: search the order N first (SearchOrders)
+  bool search_orders = false;  // motor_cogging: search the order N first (SearchOrders)
 };
 
 std::vector<double> LogGrid(double lo, double hi, int n) {
@@ -119,8 +119,7 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
     out.push_back(effect("column_coulomb", {"T"}, {0.01}, Single(LogGrid(1e-3, 0.3, 6))));
   }
   if (absent("load_dependent_friction") && !absent("lugre_worm")) {
-    out.push_back(
-        effect("load_dependent_friction", {"kappa"}, {1.0}, Single(LogGrid(0.1, 30, 6))));
+    out.push_back(effect("load_dependent_friction", {"kappa"}, {1.0}, Single(LogGrid(0.1, 30, 6))));
   }
   if (absent("lugre_worm")) {
     CandidateSpec c = effect("lugre_worm", {"F_C", "F_S", "sigma2"}, {1.0, 1.0, 0.4}, {});
@@ -170,9 +169,9 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
   // Library effects without a tailored search above (a built-in effect added later): every
   // continuous parameter free, the first searched over decades inside its bounds.
   static const std::set<std::string_view> kTailored = {
-      "column_coulomb", "expression",   "load_dependent_friction", "lugre_worm",
-      "motor_cogging",  "rack_backlash", "rack_coulomb",           "sensor_delay",
-      "sensor_gain"};
+      "column_coulomb", "expression",    "load_dependent_friction",
+      "lugre_worm",     "motor_cogging", "rack_backlash",
+      "rack_coulomb",   "sensor_delay",  "sensor_gain"};
   for (const EffectType& type : EffectTypes()) {
     if (kTailored.contains(type.name) || !absent(std::string(type.name))) continue;
     const nlohmann::json j = {{"type", std::string(type.name)}};
@@ -301,8 +300,10 @@ std::string SignatureClause(const CandidateOutcome& o, const CompareReport* repo
       for (const ChannelComparison& c : t.channels) {
         if (c.channel != o.channel || !c.chirp) continue;
         if (type == "sensor_delay") {
-          return "on " + t.source + " the " + c.channel + " phase lags the model's in proportion "
-                 "to frequency, an equivalent delay of " + Num(c.chirp->delay * 1e3, 3) + " ± " +
+          return "on " + t.source + " the " + c.channel +
+                 " phase lags the model's in proportion "
+                 "to frequency, an equivalent delay of " +
+                 Num(c.chirp->delay * 1e3, 3) + " ± " +
                  Num(c.chirp->delay_standard_error * 1e3, 2) + " ms";
         }
         return "on " + t.source + " the " + c.channel + " amplitude is " +
@@ -316,8 +317,7 @@ std::string SignatureClause(const CandidateOutcome& o, const CompareReport* repo
 }
 
 // One sentence a person can check against the compare report.
-std::string Evidence(const CandidateOutcome& o, const Diagnosis& d,
-                     const CompareReport* report) {
+std::string Evidence(const CandidateOutcome& o, const Diagnosis& d, const CompareReport* report) {
   std::string what;
   if (o.kind == "parameter") {
     const FittedParameter& p = o.fit.fitted.front();
@@ -396,8 +396,8 @@ Model CandidateModel(const CandidateSpec& spec, const Profile& profile, Candidat
                      std::vector<FreeParameter>& free) {
   Model model = profile.model;
   if (spec.kind == "effect") {
-    model = model.With(std::shared_ptr<const Effect>(
-        MakeEffect({spec.effect, "candidate " + spec.label, ""})));
+    model = model.With(
+        std::shared_ptr<const Effect>(MakeEffect({spec.effect, "candidate " + spec.label, ""})));
     o.instance = model.effects().back()->name();
   }
   o.free.clear();
@@ -499,8 +499,8 @@ void RefineCandidate(CandidateOutcome& o, const CandidateSpec& spec, const Profi
                      const std::map<std::string, double>& noise) {
   std::vector<FreeParameter> free;
   Model model = CandidateModel(spec, profile, o, free);
-  if (!o.discrete.empty()) model.SetParameter(model.ParameterIndex(o.instance + ".N"),
-                                              o.discrete.at("N"));
+  if (!o.discrete.empty())
+    model.SetParameter(model.ParameterIndex(o.instance + ".N"), o.discrete.at("N"));
   const Evaluator evaluator(model, profile, runs);
   const ResidualFunction f(evaluator, noise);
   int evaluations = o.fit.evaluations;
@@ -586,8 +586,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     progress.last = outcomes[k].label;
     if (outcomes[k].ok && outcomes[k].bic < best_bic) {
       best_bic = outcomes[k].bic;
-      progress.best = outcomes[k].label + " (residual " + Num(outcomes[k].worst_ratio) +
-                      "x noise)";
+      progress.best = outcomes[k].label + " (residual " + Num(outcomes[k].worst_ratio) + "x noise)";
     }
     if (options.progress) options.progress(progress);
   });
@@ -639,13 +638,13 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                 Num(d.baseline_worst_ratio) + "x the noise); no candidate is decisively better.";
   } else if (best != nullptr && best_decisive && best->worst_ratio <= kExplainedRatio) {
     d.verdict = "explained";
-    d.summary = "The model misses " +
-                (best->kind == "parameter" ? "the right value of " + best->label
-                                           : best->label + (best->channel.empty()
-                                                                ? std::string()
-                                                                : " on " + best->channel)) +
-                ": with it the residual falls from " + Num(d.baseline_worst_ratio) + "x to " +
-                Num(best->worst_ratio) + "x the noise.";
+    d.summary =
+        "The model misses " +
+        (best->kind == "parameter"
+             ? "the right value of " + best->label
+             : best->label + (best->channel.empty() ? std::string() : " on " + best->channel)) +
+        ": with it the residual falls from " + Num(d.baseline_worst_ratio) + "x to " +
+        Num(best->worst_ratio) + "x the noise.";
   } else {
     d.verdict = "unexplained";
     d.summary = "No candidate brings the residual to the noise: it is " +
@@ -661,7 +660,10 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
 namespace {
 
 nlohmann::json DeviationJson(const ChannelDeviation& c) {
-  return {{"rms", c.rms}, {"max", c.max_abs}, {"noise", c.noise}, {"ratio", c.ratio},
+  return {{"rms", c.rms},
+          {"max", c.max_abs},
+          {"noise", c.noise},
+          {"ratio", c.ratio},
           {"fit_percent", c.fit_percent}};
 }
 
@@ -746,8 +748,8 @@ std::string CandidateChange(const CandidateOutcome& o) {
                   " " + p.unit;
       continue;
     }
-    s += (first ? "" : ", ") + p.name.substr(p.name.find('.') + 1) + " = " + Num(p.value, 4) +
-         " " + p.unit;
+    s += (first ? "" : ", ") + p.name.substr(p.name.find('.') + 1) + " = " + Num(p.value, 4) + " " +
+         p.unit;
     first = false;
   }
   return s + ")" + refitted;

@@ -44,10 +44,10 @@ inline constexpr double kDecisiveBic = 10.0;
 inline constexpr double kMaterialChi2Fraction = 0.02;
 
 struct CandidateOutcome {
-  std::string kind;      ///< "effect" or "parameter"
-  std::string label;     ///< effect type ("rack_backlash") or parameter name ("h_pg")
-  std::string instance;  ///< effect instance name in the model (effects only)
-  std::string channel;   ///< sensed channel of a sensor effect, else ""
+  std::string kind;              ///< "effect" or "parameter"
+  std::string label;             ///< effect type ("rack_backlash") or parameter name ("h_pg")
+  std::string instance;          ///< effect instance name in the model (effects only)
+  std::string channel;           ///< sensed channel of a sensor effect, else ""
   Model model = Model::Paper();  ///< the profile's model with the candidate, fitted values nominal
   FitResult fit;
   std::vector<std::string> free;  ///< fitted parameter addresses
@@ -56,10 +56,10 @@ struct CandidateOutcome {
   std::vector<std::string> refitted;
   std::map<std::string, double> discrete;  ///< searched discrete values, e.g. {"N": 6}
   Deviations after;
-  double worst_ratio = 0;  ///< largest residual/noise over traces and channels after the fit
+  double worst_ratio = 0;         ///< largest residual/noise over traces and channels after the fit
   double bic = 0, delta_bic = 0;  ///< BIC, and BIC minus the profile model's BIC
-  bool ok = false;         ///< fit ran and every fitted parameter is identifiable
-  std::string evidence;    ///< one sentence a person can check against the compare plots
+  bool ok = false;                ///< fit ran and every fitted parameter is identifiable
+  std::string evidence;           ///< one sentence a person can check against the compare plots
 };
 
 struct Diagnosis {
@@ -81,8 +81,8 @@ struct DiagnoseProgress {
 };
 
 struct DiagnoseOptions {
-  int threads = 0;  ///< 0: all hardware threads
-  bool parameters = true;  ///< also try every base parameter
+  int threads = 0;                                        ///< 0: all hardware threads
+  bool parameters = true;                                 ///< also try every base parameter
   std::function<void(const DiagnoseProgress&)> progress;  ///< called after each candidate
 };
 

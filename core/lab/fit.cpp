@@ -110,19 +110,27 @@ struct Transform {
     // not a constraint the fit should feel: a one-sided map keeps u well scaled.
     const bool near_hi = has_hi && (spec.upper - start) < 1e3 * scale;
     const bool near_lo = has_lo && (start - spec.lower) < 1e3 * scale;
-    if (near_lo && near_hi) t.kind = kBoth;
-    else if (near_lo) t.kind = kLower;
-    else if (near_hi) t.kind = kUpper;
+    if (near_lo && near_hi)
+      t.kind = kBoth;
+    else if (near_lo)
+      t.kind = kLower;
+    else if (near_hi)
+      t.kind = kUpper;
     return t;
   }
 
   double ToParam(double u) const {
     switch (kind) {
-      case kLinear: return p0 + s * u;
-      case kPeriodic: return std::remainder(p0 + s * u, 2 * std::numbers::pi);
-      case kLower: return lo + s * (std::sqrt(u * u + 1) - 1);
-      case kUpper: return hi - s * (std::sqrt(u * u + 1) - 1);
-      case kBoth: return lo + (hi - lo) * (std::sin(u) + 1) / 2;
+      case kLinear:
+        return p0 + s * u;
+      case kPeriodic:
+        return std::remainder(p0 + s * u, 2 * std::numbers::pi);
+      case kLower:
+        return lo + s * (std::sqrt(u * u + 1) - 1);
+      case kUpper:
+        return hi - s * (std::sqrt(u * u + 1) - 1);
+      case kBoth:
+        return lo + (hi - lo) * (std::sin(u) + 1) / 2;
     }
     return p0;
   }
@@ -130,7 +138,8 @@ struct Transform {
   double ToInternal(double p) const {
     switch (kind) {
       case kLinear:
-      case kPeriodic: return (p - p0) / s;
+      case kPeriodic:
+        return (p - p0) / s;
       case kLower: {
         const double a = (p - lo) / s + 1;
         return std::sqrt(std::max(0.0, a * a - 1));
@@ -139,7 +148,8 @@ struct Transform {
         const double a = (hi - p) / s + 1;
         return std::sqrt(std::max(0.0, a * a - 1));
       }
-      case kBoth: return std::asin(std::clamp(2 * (p - lo) / (hi - lo) - 1, -1.0, 1.0));
+      case kBoth:
+        return std::asin(std::clamp(2 * (p - lo) / (hi - lo) - 1, -1.0, 1.0));
     }
     return 0;
   }
@@ -378,8 +388,9 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
                     spec.unit + ") changes chi2 by less than 1, the data do not see it";
     } else if (!std::isfinite(out.std_error)) {
       out.identifiable = false;
-      out.problem = "not identifiable on its own: it is confounded with other free parameters "
-                    "(the Jacobian is singular)";
+      out.problem =
+          "not identifiable on its own: it is confounded with other free parameters "
+          "(the Jacobian is singular)";
     } else if (std::abs(out.value) < 2 * out.std_error) {
       // Determined, but consistent with zero: worth saying, not an identifiability problem.
       result.warnings.push_back(out.name + " = " + Num(out.value) + " ± " + Num(out.std_error) +

@@ -32,10 +32,10 @@ struct FittedParameter {
   std::string name;  ///< address, e.g. "rack_backlash.b"
   std::string unit;
   double start = 0, value = 0;
-  double std_error = 0;       ///< 1-sigma, from the Jacobian (NaN when not identifiable)
-  std::string at_bound;       ///< "", "lower" or "upper": the fit ended on a bound
-  bool identifiable = true;   ///< false: the data do not determine this parameter
-  std::string problem;        ///< why not identifiable, or the bound it hit, in words
+  double std_error = 0;      ///< 1-sigma, from the Jacobian (NaN when not identifiable)
+  std::string at_bound;      ///< "", "lower" or "upper": the fit ended on a bound
+  bool identifiable = true;  ///< false: the data do not determine this parameter
+  std::string problem;       ///< why not identifiable, or the bound it hit, in words
 };
 
 enum class FitStatus {
@@ -46,14 +46,14 @@ enum class FitStatus {
 
 struct FitResult {
   FitStatus status = FitStatus::kConverged;
-  std::string message;                   ///< status in words (why it stopped)
-  std::vector<double> params;            ///< full parameter vector at the solution
-  std::vector<FittedParameter> fitted;   ///< the free parameters, in request order
+  std::string message;                           ///< status in words (why it stopped)
+  std::vector<double> params;                    ///< full parameter vector at the solution
+  std::vector<FittedParameter> fitted;           ///< the free parameters, in request order
   std::vector<std::vector<double>> correlation;  ///< between free parameters (m x m)
-  double chi2_start = 0, chi2 = 0;       ///< weighted sums of squares before / after
-  std::size_t residuals = 0;             ///< n, number of weighted residuals
-  int evaluations = 0;                   ///< model evaluations (all runs) spent
-  std::vector<std::string> warnings;     ///< identifiability, bounds, correlations, in words
+  double chi2_start = 0, chi2 = 0;               ///< weighted sums of squares before / after
+  std::size_t residuals = 0;                     ///< n, number of weighted residuals
+  int evaluations = 0;                           ///< model evaluations (all runs) spent
+  std::vector<std::string> warnings;  ///< identifiability, bounds, correlations, in words
 };
 
 /// The weighted residual vector of a parameter set over all runs and compared channels.
@@ -76,8 +76,8 @@ class ResidualFunction {
 };
 
 struct FitOptions {
-  int max_evaluations = 60;   ///< model evaluations (each simulates every run)
-  int threads = 1;            ///< Jacobian columns evaluated in parallel
+  int max_evaluations = 60;          ///< model evaluations (each simulates every run)
+  int threads = 1;                   ///< Jacobian columns evaluated in parallel
   double relative_tolerance = 1e-4;  ///< on chi2 reduction and on the step
 };
 

@@ -32,7 +32,8 @@ std::vector<double> DecadeStarts(const ParamSpec& spec) {
 nlohmann::json Dev(const Deviations& d) {
   nlohmann::json out = nlohmann::json::object();
   for (const auto& [c, v] : d.pooled) {
-    out[c] = {{"rms", v.rms}, {"max", v.max_abs}, {"ratio", v.ratio}, {"fit_percent", v.fit_percent}};
+    out[c] = {
+        {"rms", v.rms}, {"max", v.max_abs}, {"ratio", v.ratio}, {"fit_percent", v.fit_percent}};
   }
   return out;
 }
@@ -156,9 +157,8 @@ std::string ProfileFitText(const ProfileFit& f) {
                 "std error", "unit");
   s << line;
   for (const FittedParameter& p : f.fit.fitted) {
-    std::snprintf(line, sizeof line, "%-28s %14.6g %14.6g %12.3g  %s%s\n", p.name.c_str(),
-                  p.start, p.value, p.std_error, p.unit.c_str(),
-                  p.identifiable ? "" : "  NOT IDENTIFIABLE");
+    std::snprintf(line, sizeof line, "%-28s %14.6g %14.6g %12.3g  %s%s\n", p.name.c_str(), p.start,
+                  p.value, p.std_error, p.unit.c_str(), p.identifiable ? "" : "  NOT IDENTIFIABLE");
     s << line;
   }
   if (f.fit.fitted.size() > 1) {

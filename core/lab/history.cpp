@@ -22,7 +22,7 @@ std::string UtcNow() {
 }
 
 nlohmann::json EntryToJson(const HistoryEntry& e) {
-  return {{"version", e.version}, {"change", e.change}, {"date", e.date}, {"model", e.model},
+  return {{"version", e.version}, {"change", e.change}, {"date", e.date},  {"model", e.model},
           {"traces", e.traces},   {"noise", e.noise},   {"error", e.error}};
 }
 
@@ -47,9 +47,9 @@ std::vector<HistoryEntry> ProfileHistory(const Profile& profile, const std::stri
       e.error = j.at("error").get<std::map<std::string, std::map<std::string, double>>>();
       out.push_back(std::move(e));
     } catch (const nlohmann::json::exception& ex) {
-      throw InputError(source, where,
-                       std::string("malformed version entry (needs version and error): ") +
-                           ex.what());
+      throw InputError(
+          source, where,
+          std::string("malformed version entry (needs version and error): ") + ex.what());
     }
   }
   return out;

@@ -42,8 +42,9 @@ std::map<std::string, std::map<std::string, double>> ErrorByTest(
 /// Replaces the profile's model by `new_model` and records the change. If the history is empty
 /// the model before the change is recorded first, as version 1 "initial model" with `before`.
 void RecordModelChange(Profile& profile, const Model& new_model, const std::string& change,
-                       const std::vector<Measurement>& runs, const std::map<std::string, double>& noise,
-                       const Deviations& before, const Deviations& after);
+                       const std::vector<Measurement>& runs,
+                       const std::map<std::string, double>& noise, const Deviations& before,
+                       const Deviations& after);
 
 /// Parameters the lab has added or changed since the profile's first recorded version: every
 /// continuous parameter of an effect not in version 1's model, and every base parameter whose

@@ -79,13 +79,13 @@ Measurement CheckMeasurement(const Profile& profile, Trace trace, const std::str
   }
   if (off > std::max<std::size_t>(5, n / 100)) {
     throw InputMismatchError(source, "T_in",
-                     "T_in does not follow the excitation of test '" + *test + "' of profile '" +
-                         profile.name + "': " + std::to_string(off) + " of " + std::to_string(n) +
-                         " samples differ by more than " + Num(tolerance) +
-                         " N*m, the first at t = " + Num(tt[first_off]) + " s (" +
-                         Num(T_in[first_off]) + " N*m measured, " +
-                         Num(excitation.Torque(tt[first_off])) +
-                         " N*m in the profile); is the file from another test or profile?");
+                             "T_in does not follow the excitation of test '" + *test +
+                                 "' of profile '" + profile.name + "': " + std::to_string(off) +
+                                 " of " + std::to_string(n) + " samples differ by more than " +
+                                 Num(tolerance) + " N*m, the first at t = " + Num(tt[first_off]) +
+                                 " s (" + Num(T_in[first_off]) + " N*m measured, " +
+                                 Num(excitation.Torque(tt[first_off])) +
+                                 " N*m in the profile); is the file from another test or profile?");
   }
   return Measurement{source, *test, std::move(trace)};
 }

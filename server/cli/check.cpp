@@ -1,9 +1,10 @@
 /// `epsqc check`: the EOL verdict for one measured file, offline, from a profile file.
 
+#include "core/check.hpp"
+
 #include <iostream>
 #include <memory>
 
-#include "core/check.hpp"
 #include "core/profile.hpp"
 #include "core/trace.hpp"
 #include "server/cli/commands.hpp"

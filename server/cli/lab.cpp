@@ -40,7 +40,8 @@ struct DiagnoseArgs {
 
 int RunDiagnose(const DiagnoseArgs& a) {
   if (a.apply_best && a.out_profile.empty()) {
-    throw InputError("", "--apply-best", "needs --out-profile P2.json (where to write the profile)");
+    throw InputError("", "--apply-best",
+                     "needs --out-profile P2.json (where to write the profile)");
   }
   if (!a.out_profile.empty() && !a.apply_best) {
     throw InputError("", "--out-profile", "is written only with --apply-best");
@@ -72,8 +73,8 @@ int RunDiagnose(const DiagnoseArgs& a) {
   }
   if (a.apply_best) {
     if (d.candidates.empty() || !IsDecisive(d, d.candidates.front())) {
-      std::cerr << "epsqc: diagnose: no candidate improves the model decisively; "
-                << a.out_profile << " not written\n";
+      std::cerr << "epsqc: diagnose: no candidate improves the model decisively; " << a.out_profile
+                << " not written\n";
       return 0;
     }
     ApplyCandidate(profile, d, d.candidates.front(), runs);
@@ -193,12 +194,14 @@ void AddFitCommand(CLI::App& app) {
 void AddHistoryCommand(CLI::App& app) {
   auto args = std::make_shared<HistoryArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "history", "Show a profile's model history: each version's change and its error per test "
-                 "and channel.");
+      "history",
+      "Show a profile's model history: each version's change and its error per test "
+      "and channel.");
   cmd->add_option("--profile", args->profile, "profile JSON file")->required();
   cmd->add_flag("--json", args->json, "print the history as JSON");
-  cmd->add_option("--html", args->html,
-                  "also write a self-contained HTML report: error against version, chart and table");
+  cmd->add_option(
+      "--html", args->html,
+      "also write a self-contained HTML report: error against version, chart and table");
   Actions()[cmd] = [args] { return RunHistory(*args); };
 }
 

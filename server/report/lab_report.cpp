@@ -19,8 +19,9 @@ std::string Num(double v, int digits = 4) {
 Section HistorySection(const std::vector<HistoryEntry>& history) {
   Section s{"Model history: the error against version", {}};
   if (history.empty()) {
-    s.blocks.push_back(Paragraph{"No history yet: it starts with the first 'epsqc diagnose "
-                                 "--apply-best' or 'epsqc fit --out-profile'."});
+    s.blocks.push_back(
+        Paragraph{"No history yet: it starts with the first 'epsqc diagnose "
+                  "--apply-best' or 'epsqc fit --out-profile'."});
     return s;
   }
   std::set<std::pair<std::string, std::string>> columns;  // (test, channel)
@@ -48,7 +49,8 @@ Section HistorySection(const std::vector<HistoryEntry>& history) {
     chart.series.push_back(std::move(series));
   }
   s.blocks.push_back(chart);
-  Table table{"versions (residual RMS in SI: N*m for T_tb, rad for angles)", {"version", "date"}, {}};
+  Table table{
+      "versions (residual RMS in SI: N*m for T_tb, rad for angles)", {"version", "date"}, {}};
   for (const auto& [test, c] : columns) table.header.push_back(test + " " + c);
   table.header.push_back("change");
   for (const HistoryEntry& e : history) {
@@ -112,17 +114,20 @@ Document BuildDiagnosisDocument(const std::string& profile, const Diagnosis& d,
   }
   chart.series = {before, after};
   ranked.blocks.push_back(chart);
-  Table table{"", {"rank", "kind", "candidate", "fitted (± standard error)", "BIC change",
-                   "worst residual / noise", "evidence"}, {}};
+  Table table{"",
+              {"rank", "kind", "candidate", "fitted (± standard error)", "BIC change",
+               "worst residual / noise", "evidence"},
+              {}};
   for (std::size_t k = 0; k < d.candidates.size(); ++k) {
     const CandidateOutcome& o = d.candidates[k];
     std::string fitted;
     for (const auto& [name, v] : o.discrete) fitted += name + " = " + Num(v) + "; ";
     for (const FittedParameter& p : o.fit.fitted) {
-      fitted += p.name + " = " + Num(p.value) +
-                (p.identifiable && std::isfinite(p.std_error) ? " ± " + Num(p.std_error, 2)
-                                                              : std::string(" (not identifiable)")) +
-                " " + p.unit + "; ";
+      fitted +=
+          p.name + " = " + Num(p.value) +
+          (p.identifiable && std::isfinite(p.std_error) ? " ± " + Num(p.std_error, 2)
+                                                        : std::string(" (not identifiable)")) +
+          " " + p.unit + "; ";
     }
     table.rows.push_back({std::to_string(k + 1), o.kind,
                           o.label + (o.channel.empty() ? "" : " on " + o.channel), fitted,
