@@ -112,10 +112,18 @@ CREATE TRIGGER audit_log_no_delete BEFORE DELETE ON audit_log
 BEGIN SELECT RAISE(ABORT, 'the audit log is append-only'); END;
 )sql";
 
+// Version 2: a profile version keeps the keys of its document that are neither model, tests nor
+// bands (the model lab's `history`, a description, ...), so an export is the document imported.
+constexpr std::string_view kV2 = R"sql(
+ALTER TABLE profile_versions ADD COLUMN extra TEXT NOT NULL DEFAULT '{}'
+  CHECK (json_valid(extra));
+CREATE INDEX measurements_by_serial_test ON measurements (serial, test, id);
+)sql";
+
 }  // namespace
 
 const std::vector<std::string_view>& Migrations() {
-  static const std::vector<std::string_view> migrations = {kV1};
+  static const std::vector<std::string_view> migrations = {kV1, kV2};
   return migrations;
 }
 

@@ -56,7 +56,7 @@ constexpr std::array<std::string_view, 3> kVerdictNames = {"pass", "fail", "inva
 // joined into SQL text; values are always bound, never joined.
 constexpr std::string_view kVersionColumns =
     "v.id, v.profile_id, p.name, v.version, v.model, v.tests, v.bands, v.author, v.comment, "
-    "v.created_at_ms";
+    "v.created_at_ms, v.extra";
 
 ProfileVersion ProfileVersionFrom(const Statement& s) {
   ProfileVersion v;
@@ -70,6 +70,7 @@ ProfileVersion ProfileVersionFrom(const Statement& s) {
   v.author = s.ColumnText(7);
   v.comment = s.ColumnText(8);
   v.created_at = FromMs(s.ColumnInt(9));
+  v.extra = json::parse(s.ColumnText(10));
   return v;
 }
 
@@ -119,7 +120,38 @@ std::optional<Verdict> ParseVerdict(std::string_view name) {
 }
 
 json ProfileVersion::Document() const {
-  return json{{"name", profile_name}, {"model", model}, {"tests", tests}, {"bands", bands}};
+  json doc = extra.is_object() ? extra : json::object();
+  doc["name"] = profile_name;
+  doc["model"] = model;
+  doc["tests"] = tests;
+  for (const auto& [test, test_bands] : bands.items()) {
+    if (doc["tests"].contains(test)) doc["tests"][test]["bands"] = test_bands;
+  }
+  return doc;
+}
+
+NewProfileVersion NewProfileVersion::FromDocument(const json& document) {
+  NewProfileVersion v;
+  if (!document.is_object()) return v;
+  for (const auto& [key, value] : document.items()) {
+    if (key == "name") continue;
+    if (key == "model") {
+      v.model = value;
+    } else if (key == "tests") {
+      v.tests = value;
+    } else {
+      v.extra[key] = value;
+    }
+  }
+  if (v.tests.is_object()) {
+    for (auto& [test, spec] : v.tests.items()) {
+      if (spec.is_object() && spec.contains("bands")) {
+        v.bands[test] = spec["bands"];
+        spec.erase("bands");
+      }
+    }
+  }
+  return v;
 }
 
 Store::Store(const std::string& path) : db_(path) { Migrate(db_); }
@@ -166,7 +198,7 @@ ProfileVersion Store::AddProfileVersion(const std::string& profile, const NewPro
   Statement insert(
       db_,
       "INSERT INTO profile_versions (profile_id, version, model, tests, bands, author, "
-      "comment, created_at_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)");
+      "comment, created_at_ms, extra) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)");
   insert.BindInt(1, *profile_id)
       .BindInt(2, number)
       .BindText(3, v.model.dump())
@@ -175,6 +207,7 @@ ProfileVersion Store::AddProfileVersion(const std::string& profile, const NewPro
       .BindText(6, v.author)
       .BindText(7, v.comment)
       .BindInt(8, ToMs(v.created_at))
+      .BindText(9, v.extra.dump())
       .Run();
   const std::int64_t id = db_.LastInsertRowId();
   Audit(v.created_at, v.author, "profile.version.add", profile_id,
@@ -188,6 +221,7 @@ ProfileVersion Store::AddProfileVersion(const std::string& profile, const NewPro
   stored.model = v.model;
   stored.tests = v.tests;
   stored.bands = v.bands;
+  stored.extra = v.extra;
   stored.author = v.author;
   stored.comment = v.comment;
   stored.created_at = v.created_at;
@@ -427,6 +461,66 @@ std::optional<Result> Store::GetResult(std::int64_t measurement_id) {
   r.response = json::parse(s.ColumnText(4));
   r.decided_at = FromMs(s.ColumnInt(5));
   return r;
+}
+
+int Store::CountAttempts(const std::string& serial, const std::string& test) {
+  Statement s(db_, "SELECT count(*) FROM measurements WHERE serial = ?1 AND test = ?2");
+  s.BindText(1, serial).BindText(2, test).Step();
+  return static_cast<int>(s.ColumnInt(0));
+}
+
+std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
+  // Lists of ids and serials are bound as one JSON array each and expanded by json_each, so
+  // the SQL text never depends on the input.
+  json ids = json::array(), serials = json::array();
+  for (std::int64_t id : q.ids) ids.push_back(id);
+  for (const std::string& serial : q.serials) serials.push_back(serial);
+  Statement s(db_,
+              "SELECT m.id, m.serial, m.station, m.line, m.test, p.name, v.version, v.id, "
+              "m.measured_at_ms, r.verdict FROM measurements m "
+              "JOIN results r ON r.measurement_id = m.id "
+              "JOIN profile_versions v ON v.id = m.profile_version_id "
+              "JOIN profiles p ON p.id = v.profile_id "
+              "WHERE (?1 IS NULL OR m.id IN (SELECT value FROM json_each(?1))) "
+              "AND (?2 IS NULL OR m.serial IN (SELECT value FROM json_each(?2))) "
+              "AND (?3 IS NULL OR p.name = ?3) AND (?4 IS NULL OR m.test = ?4) "
+              "AND (?5 IS NULL OR m.line = ?5) AND (?6 IS NULL OR m.station = ?6) "
+              "AND (?7 IS NULL OR m.measured_at_ms >= ?7) "
+              "AND (?8 IS NULL OR m.measured_at_ms < ?8) "
+              "ORDER BY m.measured_at_ms, m.id LIMIT ?9");
+  BindOptionalText(s, 1, q.ids.empty() ? std::nullopt : std::optional(ids.dump()));
+  BindOptionalText(s, 2, q.serials.empty() ? std::nullopt : std::optional(serials.dump()));
+  BindOptionalText(s, 3, q.profile);
+  BindOptionalText(s, 4, q.test);
+  BindOptionalText(s, 5, q.line);
+  BindOptionalText(s, 6, q.station);
+  if (q.from) {
+    s.BindInt(7, ToMs(*q.from));
+  } else {
+    s.BindNull(7);
+  }
+  if (q.to) {
+    s.BindInt(8, ToMs(*q.to));
+  } else {
+    s.BindNull(8);
+  }
+  s.BindInt(9, static_cast<std::int64_t>(q.limit));
+  std::vector<MeasurementRow> out;
+  while (s.Step()) {
+    MeasurementRow row;
+    row.id = s.ColumnInt(0);
+    row.serial = s.ColumnText(1);
+    row.station = s.ColumnText(2);
+    row.line = s.ColumnText(3);
+    row.test = s.ColumnText(4);
+    row.profile = s.ColumnText(5);
+    row.profile_version = static_cast<int>(s.ColumnInt(6));
+    row.profile_version_id = s.ColumnInt(7);
+    row.measured_at = FromMs(s.ColumnInt(8));
+    row.verdict = ParseVerdict(s.ColumnText(9)).value();
+    out.push_back(std::move(row));
+  }
+  return out;
 }
 
 std::vector<ResultRow> Store::ListResults(Time from, Time to,

@@ -66,12 +66,14 @@ struct ProfileVersion {
   std::int64_t profile_id = 0;
   std::string profile_name;
   int version = 0;  ///< 1, 2, ... within the profile
-  nlohmann::json model, tests, bands;
+  /// The document split by what it is: the model; the tests without their bands; the bands by
+  /// test (`{"pulse": {...}}`); every other top-level key (the lab's `history`, ...).
+  nlohmann::json model, tests, bands, extra;
   std::string author, comment;
   Time created_at{};
 
-  /// The profile document of this version, `{"name", "model", "tests", "bands"}`, as
-  /// epsqc::ParseProfile reads it.
+  /// The profile document of this version as epsqc::ParseProfile reads it: `extra` plus
+  /// `name`, `model` and `tests` with each test's `bands` back in place.
   nlohmann::json Document() const;
 };
 
@@ -79,9 +81,14 @@ struct NewProfileVersion {
   nlohmann::json model = nlohmann::json::object();
   nlohmann::json tests = nlohmann::json::object();
   nlohmann::json bands = nlohmann::json::object();
+  nlohmann::json extra = nlohmann::json::object();
   std::string author;  ///< also the actor of the audit row
   std::string comment;
   Time created_at{};
+
+  /// Splits a profile document (`{"name", "model", "tests": {T: {..., "bands"}}, ...}`) into
+  /// model, tests, bands by test and the other keys; `name` is dropped (the profile names it).
+  static NewProfileVersion FromDocument(const nlohmann::json& document);
 };
 
 struct AuditEntry {
@@ -132,6 +139,25 @@ struct Recorded {
 /// Builds the answer to store with a result once the measurement's id is known (the response
 /// carries the id).
 using ResponseBuilder = std::function<nlohmann::json(std::int64_t measurement_id)>;
+
+/// A stored measurement without its samples, with its verdict: what lists and queries return.
+struct MeasurementRow {
+  std::int64_t id = 0;
+  std::string serial, station, line, test, profile;
+  int profile_version = 0;
+  std::int64_t profile_version_id = 0;
+  Time measured_at{};
+  Verdict verdict = Verdict::kInvalid;
+};
+
+/// Which measurements to list; every set field narrows the list.
+struct MeasurementQuery {
+  std::vector<std::int64_t> ids;
+  std::vector<std::string> serials;
+  std::optional<std::string> profile, test, line, station;
+  std::optional<Time> from, to;  ///< measured_at in [from, to)
+  std::size_t limit = 1000;
+};
 
 /// One row of a shift report: a unit's result.
 struct ResultRow {
@@ -213,6 +239,11 @@ class Store {
   std::optional<Measurement> GetMeasurement(std::int64_t id);
   /// The result of a measurement, or nothing.
   std::optional<Result> GetResult(std::int64_t measurement_id);
+  /// How many measurements of this serial and test are stored: a retest is number 2, 3, ...
+  int CountAttempts(const std::string& serial, const std::string& test);
+  /// Measurements matching the query, oldest first (time, then id), at most `limit`.
+  std::vector<MeasurementRow> ListMeasurements(const MeasurementQuery& query);
+
   /// Results of units measured in [from, to), of one line or of all, in measurement order
   /// (time, then id): what a shift report counts.
   std::vector<ResultRow> ListResults(Time from, Time to,

@@ -384,6 +384,24 @@ TEST_P(DbProfiles, VersionsAreNumberedPerProfileAndKeepTheirContent) {
   EXPECT_FALSE(profiles[1].active_version);
 }
 
+TEST_P(DbProfiles, ADocumentIsStoredSplitAndExportedAsImported) {
+  json doc = ShippedProfile();
+  doc["history"] = json::array({json{{"version", 1}, {"change", "initial"}}});
+  doc["description"] = "the paper's unit";
+  store().CreateProfile("sp-eps-paper", "alice", At(1000));
+  NewProfileVersion v = NewProfileVersion::FromDocument(doc);
+  EXPECT_FALSE(v.tests["pulse"].contains("bands"));
+  EXPECT_EQ(v.bands["pulse"], doc["tests"]["pulse"]["bands"]);
+  EXPECT_EQ(v.extra["description"], "the paper's unit");
+  EXPECT_FALSE(v.extra.contains("name"));
+  v.author = "alice";
+  v.created_at = At(2000);
+  const ProfileVersion stored = store().AddProfileVersion("sp-eps-paper", v);
+  const auto got = store().GetVersion(stored.id);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->Document(), doc);
+}
+
 TEST_P(DbProfiles, AVersionCannotBeChangedOrDeleted) {
   store().CreateProfile("sp-eps-paper", "alice", At(1000));
   const ProfileVersion v1 = store().AddProfileVersion(
@@ -621,6 +639,52 @@ TEST_P(DbMeasurements, ResultsAreListedByTimeRangeAndLine) {
   ASSERT_EQ(line1.size(), 3u);
   for (const ResultRow& row : line1) EXPECT_EQ(row.line, "L1");
   EXPECT_TRUE(store().ListResults(At(kShiftStartMs), At(kShiftStartMs + 8 * hour), "L9").empty());
+}
+
+TEST_P(DbMeasurements, MeasurementsAreListedByQueryAndRetestsCounted) {
+  const std::int64_t version = ActiveProfileVersion();
+  std::vector<std::int64_t> ids;
+  for (int k = 0; k < 4; ++k) {
+    const std::string serial = k < 3 ? "EPS-7" : "EPS-8";
+    ids.push_back(store()
+                      .RecordMeasurement(UnitMeasurement(version, serial, kShiftStartMs + k,
+                                                         k == 1 ? "L2" : "L1"),
+                                         PassResult(kShiftStartMs + k), Answer("pass"))
+                      .measurement_id);
+  }
+  EXPECT_EQ(store().CountAttempts("EPS-7", "pulse"), 3);
+  EXPECT_EQ(store().CountAttempts("EPS-8", "pulse"), 1);
+  EXPECT_EQ(store().CountAttempts("EPS-7", "chirp"), 0);
+  EXPECT_EQ(store().CountAttempts("nobody", "pulse"), 0);
+
+  MeasurementQuery by_serial;
+  by_serial.serials = {"EPS-7"};
+  const auto rows = store().ListMeasurements(by_serial);
+  ASSERT_EQ(rows.size(), 3u);
+  EXPECT_EQ(rows[0].id, ids[0]);
+  EXPECT_EQ(rows[2].id, ids[2]);
+  EXPECT_EQ(rows[0].profile, "sp-eps-paper");
+  EXPECT_EQ(rows[0].profile_version, 1);
+  EXPECT_EQ(rows[0].verdict, Verdict::kPass);
+
+  MeasurementQuery by_ids;
+  by_ids.ids = {ids[3], ids[1]};
+  const auto picked = store().ListMeasurements(by_ids);
+  ASSERT_EQ(picked.size(), 2u);
+  EXPECT_EQ(picked[0].id, ids[1]);
+  EXPECT_EQ(picked[1].serial, "EPS-8");
+
+  MeasurementQuery narrow;
+  narrow.line = "L1";
+  narrow.from = At(kShiftStartMs + 1);
+  narrow.limit = 1;
+  const auto first_l1 = store().ListMeasurements(narrow);
+  ASSERT_EQ(first_l1.size(), 1u);
+  EXPECT_EQ(first_l1[0].id, ids[2]);
+  MeasurementQuery none;
+  none.serials = {"x'); DROP TABLE measurements; --"};
+  EXPECT_TRUE(store().ListMeasurements(none).empty());
+  EXPECT_EQ(store().CountAttempts("EPS-7", "pulse"), 3);
 }
 
 // ---------------------------------------------------------------------------------------------
