@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <memory>
@@ -251,17 +252,32 @@ std::vector<unsigned char> Statement::ColumnBlob(int column) const {
 // ---------------------------------------------------------------------------------------------
 // Transaction
 
-Transaction::Transaction(Database& db) : db_(db) { db_.Execute("BEGIN IMMEDIATE"); }
+Transaction::Transaction(Database& db) : db_(db) {
+  if (sqlite3_get_autocommit(db_.handle()) == 0) {
+    // Inside another transaction (a Store operation composed into a larger one): a savepoint,
+    // so this part can still roll back alone while the outer transaction decides the commit.
+    static std::atomic<unsigned long> counter{0};
+    savepoint_ = "epsqc_sp_" + std::to_string(counter++);
+    db_.Execute("SAVEPOINT " + savepoint_);  // our own counter, never input
+  } else {
+    db_.Execute("BEGIN IMMEDIATE");
+  }
+}
 
 Transaction::~Transaction() {
   if (done_) return;
   // sqlite3_exec rather than Execute: a destructor must not throw, and a failed ROLLBACK (the
   // transaction already rolled back by SQLite after an I/O error) leaves nothing to undo.
-  sqlite3_exec(db_.handle(), "ROLLBACK", nullptr, nullptr, nullptr);
+  if (savepoint_.empty()) {
+    sqlite3_exec(db_.handle(), "ROLLBACK", nullptr, nullptr, nullptr);
+  } else {
+    const std::string undo = "ROLLBACK TO " + savepoint_ + "; RELEASE " + savepoint_;
+    sqlite3_exec(db_.handle(), undo.c_str(), nullptr, nullptr, nullptr);
+  }
 }
 
 void Transaction::Commit() {
-  db_.Execute("COMMIT");
+  db_.Execute(savepoint_.empty() ? std::string("COMMIT") : "RELEASE " + savepoint_);
   done_ = true;
 }
 

@@ -136,7 +136,9 @@ class Statement {
 
 /// A write transaction: BEGIN IMMEDIATE takes the write lock up front, so two writers never
 /// deadlock upgrading read locks (the second waits busy_timeout instead). Rolls back in the
-/// destructor unless Commit() was called; the destructor never throws.
+/// destructor unless Commit() was called; the destructor never throws. Opened inside another
+/// transaction it is a SAVEPOINT: its rollback undoes only its part, its commit defers to the
+/// outer transaction (so Store operations compose into one atomic request).
 class Transaction {
  public:
   explicit Transaction(Database& db);
@@ -150,6 +152,7 @@ class Transaction {
  private:
   Database& db_;
   bool done_ = false;
+  std::string savepoint_;  ///< set when nested in another transaction
 };
 
 }  // namespace epsqc::db

@@ -24,6 +24,38 @@ add_custom_command(
 add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp ${EPSQC_ASSETS_CPP})
 target_link_libraries(epsqc_report PUBLIC epsqc_core)
 
-add_executable(epsqc cli/main.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp)
-target_link_libraries(epsqc PRIVATE epsqc_core epsqc_db epsqc_report CLI11::CLI11)
+# api: the HTTP API as a pure function from request to response (routes, roles, errors,
+# metrics, lab jobs); knows no socket. http: the Beast/Asio server around it.
+find_package(Threads REQUIRED)
+find_package(OpenSSL REQUIRED)  # TLS (Asio SSL)
+add_library(epsqc_api STATIC
+  api/app.cpp
+  api/benchmark_cache.cpp
+  api/http_types.cpp
+  api/lab_jobs.cpp
+  api/metrics.cpp
+  api/routes_lab.cpp
+  api/routes_measurements.cpp
+  api/routes_operations.cpp
+  api/routes_profiles.cpp
+  api/routes_reports.cpp
+  api/submission.cpp
+)
+target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report Boost::headers
+                                       Threads::Threads)
+
+# The default profile, embedded so `epsqc serve` can seed an empty database anywhere.
+set(EPSQC_DEFAULT_PROFILE ${PROJECT_SOURCE_DIR}/profiles/sp-eps-paper.json)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${EPSQC_DEFAULT_PROFILE})
+file(READ ${EPSQC_DEFAULT_PROFILE} EPSQC_DEFAULT_PROFILE_TEXT)
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp.in
+     "namespace epsqc::cli {\nextern const char* const kDefaultProfileJson;\n"
+     "const char* const kDefaultProfileJson = R\"epsqc_profile(@EPSQC_DEFAULT_PROFILE_TEXT@)epsqc_profile\";\n}\n")
+configure_file(${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp.in
+               ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp @ONLY)
+
+add_executable(epsqc cli/main.cpp cli/serve.cpp http/server.cpp
+               ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp)
+target_link_libraries(epsqc PRIVATE epsqc_core epsqc_db epsqc_report epsqc_api CLI11::CLI11
+                                    OpenSSL::SSL OpenSSL::Crypto)
 set_target_properties(epsqc PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -260,6 +260,37 @@ TEST_P(DbTransaction, CommitKeepsAndAnUncommittedScopeDoesNot) {
   EXPECT_EQ(QueryInt(db(), "SELECT x FROM t"), 1);
 }
 
+TEST_P(DbTransaction, ANestedTransactionIsASavepointOfTheOuterOne) {
+  db().Execute("CREATE TABLE t (x INTEGER)");
+  {
+    Transaction outer(db());
+    db().Execute("INSERT INTO t VALUES (1)");
+    {
+      Transaction inner(db());
+      db().Execute("INSERT INTO t VALUES (2)");
+    }  // rolled back alone
+    {
+      Transaction inner(db());
+      db().Execute("INSERT INTO t VALUES (3)");
+      inner.Commit();  // released into the outer transaction
+    }
+    outer.Commit();
+  }
+  Statement sum(db(), "SELECT count(*), sum(x) FROM t");
+  sum.Step();
+  EXPECT_EQ(sum.ColumnInt(0), 2);
+  EXPECT_EQ(sum.ColumnInt(1), 4);
+  {
+    Transaction outer(db());
+    Transaction inner(db());
+    db().Execute("INSERT INTO t VALUES (5)");
+    inner.Commit();
+  }  // the outer one rolls back everything, the committed savepoint too
+  Statement count(db(), "SELECT count(*) FROM t");
+  count.Step();
+  EXPECT_EQ(count.ColumnInt(0), 2);
+}
+
 TEST_P(DbTransaction, AFailedCommitThrowsAndTheDestructorRollsBackQuietly) {
   // A deferred foreign key is only checked at COMMIT, so Commit() itself fails.
   db().Execute(

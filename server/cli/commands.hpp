@@ -29,6 +29,9 @@ void AddBackupCommand(CLI::App& app);
 /// `epsqc check`: the EOL verdict for one measured file against its profile's bands.
 void AddCheckCommand(CLI::App& app);
 
+/// `epsqc serve`: the EOL checker daemon (Beast/Asio HTTP, SQLite).
+void AddServeCommand(CLI::App& app);
+
 /// Runs the action of the (deepest) subcommand that was parsed; returns the exit code.
 int RunSelected(CLI::App& app);
 

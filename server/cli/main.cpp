@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
       "token:    create --db PATH --role admin|engineer|station|viewer --name NAME\n"
       "          [--station STATION]; list --db PATH; revoke --db PATH --id ID\n"
       "backup:   --db PATH --out FILE\n"
+      "serve:    --db PATH [--listen 127.0.0.1:8080] [--config FILE] [--tls-cert C --tls-key K]\n"
       "Examples:\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test pulse --out pulse.csv\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test chirp --without lugre_worm\n"
@@ -37,6 +38,7 @@ int main(int argc, char** argv) {
   epsqc::cli::AddSimulateCommand(app);
   epsqc::cli::AddCompareCommand(app);
   epsqc::cli::AddCheckCommand(app);
+  epsqc::cli::AddServeCommand(app);
   epsqc::cli::AddDiagnoseCommand(app);
   epsqc::cli::AddFitCommand(app);
   epsqc::cli::AddHistoryCommand(app);

@@ -1,0 +1,444 @@
+#include "server/api/app.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+#include "core/error.hpp"
+#include "db/sqlite.hpp"
+#include "server/api/benchmark_cache.hpp"
+#include "server/api/lab_jobs.hpp"
+
+namespace epsqc::api {
+
+using nlohmann::json;
+
+// ---------------------------------------------------------------------------------------------
+// Context
+
+struct Context::Lease {
+  Lease(App& app, std::unique_ptr<db::Store> store) : app(app), store(std::move(store)) {}
+  Lease(const Lease&) = delete;
+  Lease& operator=(const Lease&) = delete;
+  ~Lease() { app.ReleaseStore(std::move(store)); }
+  App& app;
+  std::unique_ptr<db::Store> store;
+};
+
+db::Store& Context::store() {
+  if (!lease_) lease_ = std::make_shared<Lease>(app, app.AcquireStore());
+  return *lease_->store;
+}
+
+json Context::JsonBody() const {
+  const auto type = Header(request, http::field::content_type);
+  if (!type.empty() && type.find("json") == std::string_view::npos) {
+    throw ApiError(http::status::unsupported_media_type, "unsupported_media_type",
+                   "this route takes application/json, not " + std::string(type), "Content-Type");
+  }
+  try {
+    return json::parse(request.body());
+  } catch (const json::parse_error& e) {
+    // nlohmann's message names the byte offset and what it expected.
+    throw ApiError(http::status::bad_request, "malformed_json",
+                   std::string("the body is not valid JSON: ") + e.what(), "body");
+  }
+}
+
+const std::string& Context::RequiredQuery(const std::string& name) const {
+  const auto it = query.find(name);
+  if (it == query.end() || it->second.empty()) {
+    throw ApiError(http::status::bad_request, "missing_parameter",
+                   "query parameter '" + name + "' is required", name);
+  }
+  return it->second;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Responses
+
+Response TextResponse(const Request& request, http::status status, std::string content_type,
+                      std::string body) {
+  Response res{status, request.version()};
+  res.set(http::field::server, "epsqc");
+  res.set(http::field::content_type, content_type);
+  res.set(http::field::cache_control, "no-store");
+  res.keep_alive(request.keep_alive());
+  res.body() = std::move(body);
+  res.prepare_payload();
+  return res;
+}
+
+Response JsonResponse(const Request& request, http::status status, const json& body) {
+  return TextResponse(request, status, "application/json",
+                      body.dump(-1, ' ', false, json::error_handler_t::replace) + "\n");
+}
+
+Response ErrorResponse(const Request& request, http::status status, const std::string& code,
+                       const std::string& message, const std::string& field) {
+  json error = {{"code", code}, {"message", message}};
+  error["field"] = field.empty() ? json(nullptr) : json(field);
+  Response res = JsonResponse(request, status, json{{"error", error}});
+  if (status == http::status::unauthorized) {
+    res.set(http::field::www_authenticate, "Bearer realm=\"epsqc\"");
+  }
+  return res;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Times and ids
+
+std::string FormatTime(db::Time t) {
+  using namespace std::chrono;
+  const auto day = floor<days>(t);
+  const year_month_day ymd{day};
+  const hh_mm_ss hms{t - day};
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%04d-%02u-%02uT%02ld:%02ld:%02ld.%03ldZ",
+                static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()),
+                static_cast<unsigned>(ymd.day()), static_cast<long>(hms.hours().count()),
+                static_cast<long>(hms.minutes().count()), static_cast<long>(hms.seconds().count()),
+                static_cast<long>(hms.subseconds().count()));
+  return buf;
+}
+
+std::optional<db::Time> ParseTime(std::string_view s) {
+  using namespace std::chrono;
+  auto digits = [&](std::size_t pos, std::size_t n, int& out) {
+    if (pos + n > s.size()) return false;
+    out = 0;
+    for (std::size_t i = pos; i < pos + n; ++i) {
+      if (s[i] < '0' || s[i] > '9') return false;
+      out = out * 10 + (s[i] - '0');
+    }
+    return true;
+  };
+  int Y, M, D, h, m, sec;
+  if (!digits(0, 4, Y) || s.size() < 19 || s[4] != '-' || !digits(5, 2, M) || s[7] != '-' ||
+      !digits(8, 2, D) || (s[10] != 'T' && s[10] != ' ') || !digits(11, 2, h) || s[13] != ':' ||
+      !digits(14, 2, m) || s[16] != ':' || !digits(17, 2, sec)) {
+    return std::nullopt;
+  }
+  const year_month_day ymd{year{Y}, month{static_cast<unsigned>(M)}, day{static_cast<unsigned>(D)}};
+  if (!ymd.ok() || h > 23 || m > 59 || sec > 60) return std::nullopt;
+  std::size_t pos = 19;
+  long ms = 0;
+  if (pos < s.size() && s[pos] == '.') {
+    ++pos;
+    int scale = 100, count = 0;
+    while (pos < s.size() && s[pos] >= '0' && s[pos] <= '9') {
+      if (scale > 0) ms += (s[pos] - '0') * scale;
+      scale /= 10;
+      ++pos;
+      ++count;
+    }
+    if (count == 0) return std::nullopt;
+  }
+  long offset_minutes = 0;
+  if (pos < s.size() && (s[pos] == 'Z' || s[pos] == 'z')) {
+    ++pos;
+  } else if (pos < s.size() && (s[pos] == '+' || s[pos] == '-')) {
+    int oh, om;
+    const int sign = s[pos] == '-' ? -1 : 1;
+    if (!digits(pos + 1, 2, oh) || pos + 3 >= s.size() || s[pos + 3] != ':' ||
+        !digits(pos + 4, 2, om) || oh > 23 || om > 59) {
+      return std::nullopt;
+    }
+    offset_minutes = sign * (oh * 60 + om);
+    pos += 6;
+  } else {
+    return std::nullopt;  // a time without a zone is ambiguous on a plant network
+  }
+  if (pos != s.size()) return std::nullopt;
+  const auto t = sys_days{ymd} + hours{h} + minutes{m} + seconds{sec} + milliseconds{ms} -
+                 minutes{offset_minutes};
+  return time_point_cast<milliseconds>(t);
+}
+
+std::int64_t ParseId(const std::string& text, const std::string& field) {
+  std::int64_t value = 0;
+  if (text.empty() || text.size() > 18) {
+    throw ApiError(http::status::bad_request, "bad_parameter",
+                   "'" + text + "' is not a positive integer", field);
+  }
+  for (char c : text) {
+    if (c < '0' || c > '9') {
+      throw ApiError(http::status::bad_request, "bad_parameter",
+                     "'" + text + "' is not a positive integer", field);
+    }
+    value = value * 10 + (c - '0');
+  }
+  if (value <= 0) {
+    throw ApiError(http::status::bad_request, "bad_parameter", "must be a positive integer", field);
+  }
+  return value;
+}
+
+// ---------------------------------------------------------------------------------------------
+// App
+
+App::App(AppConfig config) : config_(std::move(config)) {
+  if (!config_.clock) {
+    config_.clock = [] {
+      return std::chrono::time_point_cast<std::chrono::milliseconds>(
+          std::chrono::system_clock::now());
+    };
+  }
+  if (!config_.log) {
+    config_.log = [](const std::string& line) {
+      static std::mutex out;
+      std::lock_guard lock(out);
+      std::cout << line << "\n" << std::flush;
+    };
+  }
+  benchmarks_ = std::make_unique<BenchmarkCache>(metrics_);
+  AddOperationsRoutes(routes_);
+  AddMeasurementRoutes(routes_);
+  AddProfileRoutes(routes_);
+  AddReportRoutes(routes_);
+  AddLabRoutes(routes_);
+  AddTokenRoutes(routes_);
+  // Opening the first connection creates and migrates the database (or refuses a newer one).
+  ReleaseStore(AcquireStore());
+  SeedDefaultProfile();
+  lab_ = std::make_unique<LabJobs>(*this, config_.lab_workers);
+}
+
+App::~App() { BeginShutdown(); }
+
+void App::BeginShutdown() {
+  shutting_down_ = true;
+  if (lab_) lab_->Shutdown();
+}
+
+void App::Log(const json& line) const {
+  config_.log(line.dump(-1, ' ', false, json::error_handler_t::replace));
+}
+
+std::unique_ptr<db::Store> App::AcquireStore() {
+  {
+    std::lock_guard lock(pool_mutex_);
+    if (!pool_.empty()) {
+      auto store = std::move(pool_.back());
+      pool_.pop_back();
+      return store;
+    }
+  }
+  return std::make_unique<db::Store>(config_.db_path);
+}
+
+void App::ReleaseStore(std::unique_ptr<db::Store> store) {
+  if (!store) return;
+  std::lock_guard lock(pool_mutex_);
+  pool_.push_back(std::move(store));
+}
+
+void App::SeedDefaultProfile() {
+  if (config_.default_profile.is_null()) return;
+  auto store = AcquireStore();
+  const std::string name = config_.default_profile.value("name", "");
+  if (store->ListProfiles().empty() && !name.empty()) {
+    db::NewProfileVersion v = db::NewProfileVersion::FromDocument(config_.default_profile);
+    v.author = "epsqc";
+    v.comment = "the default profile shipped with epsqc";
+    v.created_at = Now();
+    store->CreateProfile(name, "epsqc", v.created_at);
+    const db::ProfileVersion stored = store->AddProfileVersion(name, v);
+    store->ActivateVersion(name, stored.version, "epsqc", v.created_at);
+    Log({{"ts", FormatTime(Now())},
+         {"level", "info"},
+         {"event", "default_profile_loaded"},
+         {"profile", name},
+         {"version", stored.version}});
+  }
+  ReleaseStore(std::move(store));
+}
+
+namespace {
+
+// Splits a path into its segments ("/a/b" -> {"a", "b"}).
+std::vector<std::string_view> Segments(std::string_view path) {
+  std::vector<std::string_view> out;
+  std::size_t pos = 0;
+  while (pos < path.size()) {
+    if (path[pos] == '/') {
+      ++pos;
+      continue;
+    }
+    const auto end = path.find('/', pos);
+    out.push_back(path.substr(pos, end - pos));
+    if (end == std::string_view::npos) break;
+    pos = end;
+  }
+  return out;
+}
+
+// Whether `path` matches `pattern`; fills the {captures}.
+bool Match(std::string_view pattern, const std::vector<std::string_view>& path,
+           std::map<std::string, std::string>& captures) {
+  const auto parts = Segments(pattern);
+  if (parts.size() != path.size()) return false;
+  std::map<std::string, std::string> found;
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    if (parts[i].size() > 2 && parts[i].front() == '{' && parts[i].back() == '}') {
+      const auto value = PercentDecode(path[i], false);
+      if (!value || value->empty()) return false;
+      found[std::string(parts[i].substr(1, parts[i].size() - 2))] = *value;
+    } else if (parts[i] != path[i]) {
+      return false;
+    }
+  }
+  captures = std::move(found);
+  return true;
+}
+
+// The token of a request: `Authorization: Bearer X`, or (pages) the epsqc_token cookie.
+std::optional<std::string> TokenOf(const Request& request, bool page) {
+  const auto auth = Header(request, http::field::authorization);
+  if (!auth.empty()) {
+    constexpr std::string_view kBearer = "Bearer ";
+    if (auth.size() > kBearer.size() && auth.substr(0, kBearer.size()) == kBearer) {
+      return std::string(auth.substr(kBearer.size()));
+    }
+    return std::nullopt;
+  }
+  if (!page) return std::nullopt;
+  const std::string_view cookies = Header(request, http::field::cookie);
+  constexpr std::string_view kName = "epsqc_token=";
+  std::size_t pos = 0;
+  while (pos < cookies.size()) {
+    while (pos < cookies.size() && (cookies[pos] == ' ' || cookies[pos] == ';')) ++pos;
+    const auto end = cookies.find(';', pos);
+    const std::string_view c = cookies.substr(pos, end - pos);
+    if (c.substr(0, kName.size()) == kName) return std::string(c.substr(kName.size()));
+    if (end == std::string_view::npos) break;
+    pos = end;
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+Response App::Dispatch(Context& ctx, std::string& route_name) {
+  const std::string_view path = PathOf(Sv(ctx.request.target()));
+  const auto segments = Segments(path);
+  const Route* matched = nullptr;
+  std::vector<std::string> allowed;
+  for (const Route& route : routes_) {
+    std::map<std::string, std::string> captures;
+    if (!Match(route.pattern, segments, captures)) continue;
+    if (route.method != ctx.request.method()) {
+      allowed.push_back(std::string(Sv(http::to_string(route.method))));
+      continue;
+    }
+    matched = &route;
+    ctx.path = std::move(captures);
+    break;
+  }
+  if (!matched) {
+    if (!allowed.empty()) {
+      route_name = "unmatched";
+      std::string allow;
+      for (const auto& m : allowed) allow += (allow.empty() ? "" : ", ") + m;
+      Response res =
+          ErrorResponse(ctx.request, http::status::method_not_allowed, "method_not_allowed",
+                        std::string(Sv(ctx.request.method_string())) + " is not allowed on " +
+                            std::string(path) + " (allowed: " + allow + ")");
+      res.set(http::field::allow, allow);
+      return res;
+    }
+    route_name = "unmatched";
+    return ErrorResponse(ctx.request, http::status::not_found, "not_found",
+                         "no route " + std::string(path) + " (GET /api/v1 lists them)");
+  }
+  route_name = std::string(Sv(http::to_string(matched->method))) + " " + matched->pattern;
+  ctx.query = ParseQuery(Sv(ctx.request.target()));
+  if (matched->role) {
+    const auto token = TokenOf(ctx.request, matched->page);
+    if (!token) {
+      if (matched->page) {
+        // A person in a browser: send them to the page where they paste a token.
+        Response res =
+            TextResponse(ctx.request, http::status::unauthorized, "text/html",
+                         "<!doctype html><meta http-equiv=refresh content=\"0; url=/login?next=" +
+                             std::string(path) + "\"><a href=/login>log in</a>");
+        res.set(http::field::www_authenticate, "Bearer realm=\"epsqc\"");
+        return res;
+      }
+      return ErrorResponse(ctx.request, http::status::unauthorized, "unauthorized",
+                           "this route needs 'Authorization: Bearer TOKEN' (epsqc token create)",
+                           "Authorization");
+    }
+    const auto t0 = std::chrono::steady_clock::now();
+    ctx.principal = ctx.store().Authenticate(*token);
+    metrics_.ObserveDatabase(
+        "authenticate",
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    if (!ctx.principal) {
+      return ErrorResponse(ctx.request, http::status::unauthorized, "unauthorized",
+                           "the token is unknown or revoked", "Authorization");
+    }
+    if (!db::AtLeast(ctx.principal->role, *matched->role)) {
+      return ErrorResponse(ctx.request, http::status::forbidden, "forbidden",
+                           "role '" + std::string(db::RoleName(ctx.principal->role)) +
+                               "' may not do this; it needs '" +
+                               std::string(db::RoleName(*matched->role)) + "' or higher");
+    }
+  }
+  return matched->handler(ctx);
+}
+
+Response App::Handle(const Request& request, const std::string& peer) {
+  const auto start = std::chrono::steady_clock::now();
+  Context ctx(*this, request);
+  ctx.now = Now();
+  std::string route_name = "unmatched";
+  Response res;
+  std::string error_detail;
+  try {
+    res = Dispatch(ctx, route_name);
+  } catch (const ApiError& e) {
+    res = ErrorResponse(request, e.status(), e.code(), e.what(), e.field());
+  } catch (const InputError& e) {
+    std::string field = e.location();
+    if (field.rfind("field ", 0) == 0) field = field.substr(6);
+    res = ErrorResponse(request, http::status::unprocessable_entity, "invalid_input", e.what(),
+                        field);
+  } catch (const db::NotFoundError& e) {
+    res = ErrorResponse(request, http::status::not_found, "not_found", e.what());
+  } catch (const db::ConflictError& e) {
+    res = ErrorResponse(request, http::status::conflict, "conflict", e.what());
+  } catch (const NumericalError& e) {
+    res = ErrorResponse(request, http::status::unprocessable_entity, "numerical_failure", e.what());
+  } catch (const std::exception& e) {
+    // A bug or the database failing (disk full, locked past the busy timeout): say so, log it,
+    // keep serving. Nothing was stored: every store operation is one transaction.
+    error_detail = e.what();
+    res = ErrorResponse(request, http::status::internal_server_error, "internal",
+                        "internal error; see the daemon's log");
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  metrics_.ObserveRequest(route_name, static_cast<int>(res.result_int()), seconds);
+  json line = {{"ts", FormatTime(ctx.now)},
+               {"level", res.result_int() >= 500 ? "error" : "info"},
+               {"event", "request"},
+               {"method", std::string(Sv(request.method_string()))},
+               {"path", std::string(PathOf(Sv(request.target())))},
+               {"route", route_name},
+               {"status", res.result_int()},
+               {"ms", std::round(seconds * 1e5) / 100},
+               {"bytes_in", request.body().size()},
+               {"bytes_out", res.body().size()}};
+  if (!peer.empty()) line["peer"] = peer;
+  if (ctx.principal) {
+    line["principal"] = ctx.principal->name;
+    line["role"] = std::string(db::RoleName(ctx.principal->role));
+  }
+  if (!error_detail.empty()) line["error"] = error_detail;
+  Log(line);
+  return res;
+}
+
+}  // namespace epsqc::api

@@ -1,0 +1,155 @@
+#pragma once
+/// The epsqc API as a pure function from an HTTP request to a response: routing, tokens and
+/// roles, the JSON error bodies, one log line and the metrics of every request. Knows no socket
+/// (server/http/ does); owns the database connections, the benchmark cache and the lab jobs.
+///
+/// Routes are in routes_*.cpp; docs/http-api.md and server/openapi.yaml describe them.
+
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "db/store.hpp"
+#include "server/api/http_types.hpp"
+#include "server/api/metrics.hpp"
+
+namespace epsqc {
+struct Profile;
+}
+
+namespace epsqc::api {
+
+struct AppConfig {
+  std::string db_path;                         ///< SQLite file (or db::Database::kMemory)
+  std::size_t body_limit = 32u * 1024 * 1024;  ///< [bytes] larger bodies get 413
+  /// The shift calendar for shift reports, as ParseShiftCalendar reads it; empty: the default
+  /// (A 06-14, B 14-22, C 22-06, UTC).
+  nlohmann::json shift_calendar = nlohmann::json::object();
+  /// Seeds an empty database with this profile document (version 1, active); null: none.
+  nlohmann::json default_profile;
+  /// Threads of the lab job runner (diagnose and fit use both cores themselves).
+  int lab_workers = 1;
+  /// The clock (UTC); tests may fix it.
+  std::function<db::Time()> clock;
+  /// Receives one JSON line per request and per event; default: stdout.
+  std::function<void(const std::string&)> log;
+};
+
+class App;
+
+/// Everything a route handler sees.
+class Context {
+ public:
+  Context(App& app, const Request& request) : app(app), request(request) {}
+  App& app;
+  const Request& request;
+  std::map<std::string, std::string> path;   ///< {captures} of the route pattern, decoded
+  std::map<std::string, std::string> query;  ///< decoded query parameters
+  std::optional<db::Principal> principal;    ///< who sent it (routes that need a role)
+  db::Time now{};
+  /// A database connection of the pool, held until the request is answered.
+  db::Store& store();
+  /// The principal's name, the actor of audit rows.
+  std::string actor() const { return principal ? principal->name : "anonymous"; }
+
+  /// The body as JSON; ApiError 400 naming the line/column if it does not parse, 415 if the
+  /// content type is not JSON.
+  nlohmann::json JsonBody() const;
+  /// A query parameter; ApiError 400 naming it if it is missing.
+  const std::string& RequiredQuery(const std::string& name) const;
+
+ private:
+  struct Lease;
+  std::shared_ptr<Lease> lease_;
+};
+
+using Handler = std::function<Response(Context&)>;
+
+/// A route: method, pattern with {captures} ("/api/v1/profiles/{name}"), the role it needs
+/// (nothing: public), and the handler. `page` routes also accept the token from the
+/// `epsqc_token` cookie (a browser cannot send a Bearer header on a link).
+struct Route {
+  http::verb method;
+  std::string pattern;
+  std::optional<db::Role> role;
+  Handler handler;
+  bool page = false;
+  std::string summary;  ///< one line, for the route list
+};
+
+/// A JSON response with `status`.
+Response JsonResponse(const Request& request, http::status status, const nlohmann::json& body);
+/// `{"error": {"code", "message", "field"}}` with `status`.
+Response ErrorResponse(const Request& request, http::status status, const std::string& code,
+                       const std::string& message, const std::string& field = "");
+/// A response with any content type.
+Response TextResponse(const Request& request, http::status status, std::string content_type,
+                      std::string body);
+
+class BenchmarkCache;
+class LabJobs;
+
+class App {
+ public:
+  explicit App(AppConfig config);
+  ~App();
+  App(const App&) = delete;
+  App& operator=(const App&) = delete;
+
+  /// Answers one request. Never throws: every failure is a JSON error response (500 only for
+  /// a bug, logged with its message). `peer` is the client's address, for the log.
+  Response Handle(const Request& request, const std::string& peer = "");
+
+  /// Stops accepting lab jobs and cancels queued ones; running ones finish.
+  void BeginShutdown();
+  bool shutting_down() const { return shutting_down_; }
+
+  const AppConfig& config() const { return config_; }
+  Metrics& metrics() { return metrics_; }
+  BenchmarkCache& benchmarks() { return *benchmarks_; }
+  LabJobs& lab() { return *lab_; }
+  const std::vector<Route>& routes() const { return routes_; }
+  db::Time Now() const { return config_.clock(); }
+  void Log(const nlohmann::json& line) const;
+
+  /// Opens a connection of the pool (kept for reuse when the lease ends).
+  std::unique_ptr<db::Store> AcquireStore();
+  void ReleaseStore(std::unique_ptr<db::Store> store);
+
+ private:
+  Response Dispatch(Context& ctx, std::string& route_name);
+  void SeedDefaultProfile();
+
+  AppConfig config_;
+  Metrics metrics_;
+  std::vector<Route> routes_;
+  std::mutex pool_mutex_;
+  std::vector<std::unique_ptr<db::Store>> pool_;
+  std::unique_ptr<BenchmarkCache> benchmarks_;
+  std::unique_ptr<LabJobs> lab_;
+  std::atomic<bool> shutting_down_{false};
+};
+
+// Route tables, one per area (routes_*.cpp).
+void AddOperationsRoutes(std::vector<Route>& routes);
+void AddMeasurementRoutes(std::vector<Route>& routes);
+void AddProfileRoutes(std::vector<Route>& routes);
+void AddReportRoutes(std::vector<Route>& routes);
+void AddLabRoutes(std::vector<Route>& routes);
+void AddTokenRoutes(std::vector<Route>& routes);
+
+/// ISO-8601 UTC with milliseconds, "2026-12-14T07:12:00.000Z".
+std::string FormatTime(db::Time t);
+/// Parses "2026-12-14T07:12:00Z", "...:00.123Z", "...+01:00" (an offset is applied); nothing
+/// if malformed.
+std::optional<db::Time> ParseTime(std::string_view text);
+/// A positive integer path or query value; ApiError 400 naming `field` otherwise.
+std::int64_t ParseId(const std::string& text, const std::string& field);
+
+}  // namespace epsqc::api

@@ -1,0 +1,203 @@
+#include "server/api/lab_jobs.hpp"
+
+#include "core/error.hpp"
+#include "core/lab/compare.hpp"
+#include "server/api/app.hpp"
+
+namespace epsqc::api {
+
+using nlohmann::json;
+
+std::string_view JobKindName(JobKind kind) {
+  switch (kind) {
+    case JobKind::kCompare:
+      return "compare";
+    case JobKind::kDiagnose:
+      return "diagnose";
+    case JobKind::kFit:
+      return "fit";
+  }
+  return "?";
+}
+
+LabJobs::LabJobs(App& app, int workers) : app_(app) {
+  for (int i = 0; i < std::max(1, workers); ++i) workers_.emplace_back([this] { Work(); });
+}
+
+LabJobs::~LabJobs() { Shutdown(); }
+
+void LabJobs::Shutdown() {
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_ && workers_.empty()) return;
+    stopping_ = true;
+    for (auto& job : queue_) {
+      job->state = "cancelled";
+      job->error = {{"code", "cancelled"}, {"message", "the daemon stopped before the job ran"}};
+      app_.metrics().CountJob("cancelled");
+    }
+    queue_.clear();
+  }
+  wake_.notify_all();
+  for (auto& t : workers_) {
+    if (t.joinable()) t.join();
+  }
+  workers_.clear();
+}
+
+std::int64_t LabJobs::Submit(std::shared_ptr<LabJob> job) {
+  std::int64_t id;
+  {
+    std::lock_guard lock(mutex_);
+    if (stopping_) {
+      throw ApiError(http::status::service_unavailable, "stopping",
+                     "the daemon is stopping; submit the job again after it restarts");
+    }
+    id = next_id_++;
+    job->id = id;
+    job->state = "queued";
+    job->created_at = app_.Now();
+    jobs_[id] = job;
+    queue_.push_back(job);
+  }
+  app_.metrics().CountJob("queued");
+  wake_.notify_one();
+  return id;
+}
+
+void LabJobs::Work() {
+  for (;;) {
+    std::shared_ptr<LabJob> job;
+    {
+      std::unique_lock lock(mutex_);
+      wake_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      if (queue_.empty()) return;  // stopping, nothing left
+      job = queue_.front();
+      queue_.pop_front();
+      job->state = "running";
+      job->started_at = app_.Now();
+    }
+    app_.metrics().CountJob("running");
+    Run(*job);
+  }
+}
+
+void LabJobs::Run(LabJob& job) {
+  json result, error;
+  std::shared_ptr<const Diagnosis> diagnosis;
+  std::shared_ptr<const ProfileFit> fit;
+  try {
+    switch (job.kind) {
+      case JobKind::kCompare:
+        result = CompareToJson(RunCompare(job.profile, job.runs));
+        break;
+      case JobKind::kDiagnose: {
+        DiagnoseOptions options;
+        options.parameters = job.parameters;
+        options.progress = [this, &job](const DiagnoseProgress& p) {
+          std::lock_guard lock(mutex_);
+          job.progress = p.total > 0 ? static_cast<double>(p.done) / p.total : 0;
+          job.progress_text = "candidate " + std::to_string(p.done) + " of " +
+                              std::to_string(p.total) + " (" + p.last + ")" +
+                              (p.best.empty() ? "" : ", best so far: " + p.best);
+        };
+        diagnosis = std::make_shared<const Diagnosis>(Diagnose(job.profile, job.runs, options));
+        result = DiagnosisToJson(*diagnosis);
+        break;
+      }
+      case JobKind::kFit:
+        fit = std::make_shared<const ProfileFit>(FitProfile(job.profile, job.runs, job.free));
+        result = ProfileFitToJson(*fit);
+        break;
+    }
+  } catch (const InputError& e) {
+    error = {{"code", "invalid_input"}, {"message", e.what()}};
+  } catch (const NumericalError& e) {
+    error = {{"code", "numerical_failure"}, {"message", e.what()}};
+  } catch (const std::exception& e) {
+    error = {{"code", "internal"}, {"message", e.what()}};
+  }
+  {
+    std::lock_guard lock(mutex_);
+    job.finished_at = app_.Now();
+    job.result = std::move(result);
+    job.error = std::move(error);
+    job.diagnosis = diagnosis;
+    job.fit = fit;
+    job.state = job.error.is_null() ? "done" : "failed";
+    if (job.state == "done") job.progress = 1;
+  }
+  app_.metrics().CountJob(job.state);
+  app_.Log({{"ts", FormatTime(app_.Now())},
+            {"level", job.state == "done" ? "info" : "warning"},
+            {"event", "lab_job"},
+            {"job", job.id},
+            {"kind", std::string(JobKindName(job.kind))},
+            {"state", job.state},
+            {"seconds", std::chrono::duration<double>(job.finished_at - job.started_at).count()}});
+}
+
+namespace {
+
+json StatusJson(const LabJob& job, bool with_result) {
+  json j = {{"id", job.id},
+            {"kind", std::string(JobKindName(job.kind))},
+            {"state", job.state},
+            {"progress", job.progress},
+            {"progress_text", job.progress_text},
+            {"owner", job.owner},
+            {"profile", job.version.profile_name},
+            {"profile_version", job.version.version},
+            {"measurement_ids", job.measurement_ids},
+            {"created_at", FormatTime(job.created_at)}};
+  if (job.state != "queued") j["started_at"] = FormatTime(job.started_at);
+  if (job.state == "done" || job.state == "failed") j["finished_at"] = FormatTime(job.finished_at);
+  if (!job.free.empty()) j["free"] = job.free;
+  if (!job.error.is_null()) j["error"] = job.error;
+  j["applied_version"] = job.applied_version ? json(*job.applied_version) : json(nullptr);
+  if (with_result && job.state == "done") j["result"] = job.result;
+  return j;
+}
+
+}  // namespace
+
+std::optional<json> LabJobs::Status(std::int64_t id, bool with_result) {
+  std::lock_guard lock(mutex_);
+  const auto it = jobs_.find(id);
+  if (it == jobs_.end()) return std::nullopt;
+  return StatusJson(*it->second, with_result);
+}
+
+json LabJobs::List() {
+  std::lock_guard lock(mutex_);
+  json out = json::array();
+  for (auto it = jobs_.rbegin(); it != jobs_.rend(); ++it)
+    out.push_back(StatusJson(*it->second, false));
+  return out;
+}
+
+std::shared_ptr<LabJob> LabJobs::Find(std::int64_t id) {
+  std::lock_guard lock(mutex_);
+  const auto it = jobs_.find(id);
+  return it == jobs_.end() ? nullptr : it->second;
+}
+
+bool LabJobs::ClaimApply(std::int64_t id) {
+  std::lock_guard lock(mutex_);
+  const auto it = jobs_.find(id);
+  if (it == jobs_.end() || it->second->apply_claimed) return false;
+  it->second->apply_claimed = true;
+  return true;
+}
+
+void LabJobs::ReleaseApply(std::int64_t id) {
+  std::lock_guard lock(mutex_);
+  if (auto it = jobs_.find(id); it != jobs_.end()) it->second->apply_claimed = false;
+}
+
+void LabJobs::MarkApplied(std::int64_t id, int version) {
+  std::lock_guard lock(mutex_);
+  if (auto it = jobs_.find(id); it != jobs_.end()) it->second->applied_version = version;
+}
+
+}  // namespace epsqc::api

@@ -1,0 +1,88 @@
+#pragma once
+/// The model lab over HTTP: compare, diagnose and fit on stored measurements as background
+/// jobs (a diagnosis takes seconds), with progress, and applying a result as a new profile
+/// version. Jobs live in the daemon's memory: a restart forgets them, but everything they read
+/// is stored and everything they change becomes a stored profile version.
+
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <thread>
+#include <vector>
+
+#include "core/lab/diagnose.hpp"
+#include "core/lab/fit_profile.hpp"
+#include "core/lab/measurements.hpp"
+#include "core/profile.hpp"
+#include "db/store.hpp"
+
+namespace epsqc::api {
+
+class App;
+
+enum class JobKind { kCompare, kDiagnose, kFit };
+
+struct LabJob {
+  std::int64_t id = 0;
+  JobKind kind = JobKind::kCompare;
+  std::string owner;           ///< who submitted it
+  db::ProfileVersion version;  ///< the profile version it ran on
+  Profile profile;             ///< parsed
+  std::vector<std::int64_t> measurement_ids;
+  std::vector<Measurement> runs;  ///< the stored traces, checked against the profile
+  std::vector<std::string> free;  ///< fit: the parameters
+  bool parameters = true;         ///< diagnose: also try base parameters
+  // State, guarded by LabJobs::mutex_.
+  std::string state = "queued";  ///< queued, running, done, failed, cancelled
+  double progress = 0;           ///< 0..1
+  std::string progress_text;
+  db::Time created_at{}, started_at{}, finished_at{};
+  nlohmann::json result;  ///< the lab's JSON (compare, diagnose, fit)
+  nlohmann::json error;   ///< {"code", "message"} when failed
+  std::shared_ptr<const Diagnosis> diagnosis;
+  std::shared_ptr<const ProfileFit> fit;
+  std::optional<int> applied_version;
+  bool apply_claimed = false;  ///< an apply is in progress or done
+};
+
+class LabJobs {
+ public:
+  LabJobs(App& app, int workers);
+  ~LabJobs();
+
+  /// Queues a job; its id. ApiError 503 once the daemon is stopping.
+  std::int64_t Submit(std::shared_ptr<LabJob> job);
+  /// A job's state and (when done) its result, as the API returns it; nothing if unknown.
+  std::optional<nlohmann::json> Status(std::int64_t id, bool with_result);
+  /// Summaries of all jobs, newest first.
+  nlohmann::json List();
+  /// The job, to apply its result (only when done); nothing if unknown.
+  std::shared_ptr<LabJob> Find(std::int64_t id);
+  /// Claims the right to apply a job's result (a job applies once): false if it is already
+  /// applied or being applied. Release with MarkApplied (success) or ReleaseApply (failure).
+  bool ClaimApply(std::int64_t id);
+  void MarkApplied(std::int64_t id, int version);
+  void ReleaseApply(std::int64_t id);
+  /// Cancels queued jobs and waits for running ones to finish.
+  void Shutdown();
+
+ private:
+  void Work();
+  void Run(LabJob& job);
+
+  App& app_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::deque<std::shared_ptr<LabJob>> queue_;
+  std::map<std::int64_t, std::shared_ptr<LabJob>> jobs_;
+  std::int64_t next_id_ = 1;
+  bool stopping_ = false;
+  std::vector<std::thread> workers_;
+};
+
+std::string_view JobKindName(JobKind kind);
+
+}  // namespace epsqc::api

@@ -1,0 +1,380 @@
+// Benchmark profiles: one per product variant, with immutable versions.
+//
+//   GET  /api/v1/profiles                               viewer+   list
+//   POST /api/v1/profiles[?activate=1&comment=...]      engineer+ import a document as a new
+//                                                                 profile (version 1)
+//   GET  /api/v1/profiles/{name}                        viewer+   summary and versions
+//   POST /api/v1/profiles/{name}/versions[?activate=1]  engineer+ a new version from a document
+//   GET  /api/v1/profiles/{name}/versions/{version}     viewer+   export one version's document
+//   GET  /api/v1/profiles/{name}/active                 viewer+   the active version's document
+//   POST /api/v1/profiles/{name}/activate               engineer+ {"version": N}
+//   GET  /api/v1/profiles/{name}/diff?from=A&to=B       viewer+   what changed between versions
+//   GET  /api/v1/profiles/{name}/audit                  viewer+   who changed what, when
+//   POST /api/v1/profiles/{name}/reevaluate             engineer+ stored measurements against a
+//                                                                 draft: {"version": N} or
+//                                                                 {"document": {...}}, filters
+
+#include "core/check.hpp"
+#include "core/error.hpp"
+#include "core/profile.hpp"
+#include "server/api/app.hpp"
+#include "server/api/benchmark_cache.hpp"
+
+namespace epsqc::api {
+namespace {
+
+using nlohmann::json;
+
+json SummaryJson(const db::ProfileSummary& p) {
+  json j = {{"name", p.name},
+            {"created_at", FormatTime(p.created_at)},
+            {"latest_version", p.latest_version}};
+  j["active_version"] = p.active_version ? json(*p.active_version) : json(nullptr);
+  return j;
+}
+
+json VersionJson(const db::ProfileVersion& v, std::optional<int> active) {
+  return {{"version", v.version},
+          {"author", v.author},
+          {"comment", v.comment},
+          {"created_at", FormatTime(v.created_at)},
+          {"active", active && *active == v.version}};
+}
+
+bool Flag(const Context& ctx, const std::string& name) {
+  const auto it = ctx.query.find(name);
+  return it != ctx.query.end() && it->second != "0" && it->second != "false";
+}
+
+int VersionNumber(const std::string& text, const std::string& field) {
+  const std::int64_t v = ParseId(text, field);
+  if (v > 1000000) {
+    throw ApiError(http::status::bad_request, "bad_parameter", "no such version number", field);
+  }
+  return static_cast<int>(v);
+}
+
+// Validates a profile document as the daemon will run it: it parses (model, parameters,
+// effects, tests), and names the profile it claims to be. InputError -> 422 naming the field.
+void ValidateDocument(const json& doc, const std::string& name) {
+  if (!doc.is_object()) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_profile",
+                   "a profile document is a JSON object", "body");
+  }
+  if (doc.contains("name") && (!doc["name"].is_string() || doc["name"] != name)) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_profile",
+                   "the document names profile " + doc["name"].dump() + ", not '" + name + "'",
+                   "name");
+  }
+  json named = doc;
+  named["name"] = name;
+  ParseProfile(named, "profile '" + name + "'");
+}
+
+db::NewProfileVersion NewVersion(const Context& ctx, const json& doc) {
+  db::NewProfileVersion v = db::NewProfileVersion::FromDocument(doc);
+  v.author = ctx.actor();
+  v.comment = ctx.query.contains("comment") ? ctx.query.at("comment") : "";
+  v.created_at = ctx.now;
+  return v;
+}
+
+Response CreatedVersion(Context& ctx, const std::string& name, const db::ProfileVersion& v,
+                        bool activate) {
+  if (activate) ctx.store().ActivateVersion(name, v.version, ctx.actor(), ctx.now);
+  const auto summary = ctx.store().GetProfile(name);
+  Response res = JsonResponse(
+      ctx.request, http::status::created,
+      {{"profile", SummaryJson(*summary)}, {"version", VersionJson(v, summary->active_version)}});
+  res.set(http::field::location,
+          "/api/v1/profiles/" + name + "/versions/" + std::to_string(v.version));
+  return res;
+}
+
+Response List(Context& ctx) {
+  json items = json::array();
+  for (const auto& p : ctx.store().ListProfiles()) items.push_back(SummaryJson(p));
+  return JsonResponse(ctx.request, http::status::ok, {{"profiles", items}});
+}
+
+Response Create(Context& ctx) {
+  const json doc = ctx.JsonBody();
+  if (!doc.is_object() || !doc.contains("name") || !doc["name"].is_string() ||
+      doc["name"].get<std::string>().empty()) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_profile",
+                   "the document needs a \"name\"", "name");
+  }
+  const std::string name = doc["name"];
+  for (unsigned char c : name) {
+    if (!(std::isalnum(c) || c == '-' || c == '_' || c == '.')) {
+      throw ApiError(http::status::unprocessable_entity, "invalid_profile",
+                     "a profile name has letters, digits, '-', '_' and '.' only", "name");
+    }
+  }
+  ValidateDocument(doc, name);
+  db::Store& store = ctx.store();
+  if (store.GetProfile(name)) {
+    throw ApiError(http::status::conflict, "profile_exists",
+                   "profile '" + name + "' exists; POST a new version to /api/v1/profiles/" + name +
+                       "/versions",
+                   "name");
+  }
+  // Profile and version 1 together: a failure between them must not leave an empty profile.
+  db::Transaction tx(store.database());
+  store.CreateProfile(name, ctx.actor(), ctx.now);
+  const db::ProfileVersion v = store.AddProfileVersion(name, NewVersion(ctx, doc));
+  if (Flag(ctx, "activate")) store.ActivateVersion(name, v.version, ctx.actor(), ctx.now);
+  tx.Commit();
+  return CreatedVersion(ctx, name, v, false);
+}
+
+db::ProfileSummary RequireProfile(Context& ctx) {
+  const std::string& name = ctx.path.at("name");
+  const auto p = ctx.store().GetProfile(name);
+  if (!p) {
+    throw ApiError(http::status::not_found, "unknown_profile", "no profile '" + name + "'", "name");
+  }
+  return *p;
+}
+
+db::ProfileVersion RequireVersion(Context& ctx, int version, const std::string& field) {
+  const std::string& name = ctx.path.at("name");
+  const auto v = ctx.store().GetVersion(name, version);
+  if (!v) {
+    throw ApiError(http::status::not_found, "unknown_version",
+                   "profile '" + name + "' has no version " + std::to_string(version), field);
+  }
+  return *v;
+}
+
+Response Get(Context& ctx) {
+  const db::ProfileSummary p = RequireProfile(ctx);
+  json versions = json::array();
+  for (const auto& v : ctx.store().ListVersions(p.name)) {
+    versions.push_back(VersionJson(v, p.active_version));
+  }
+  json out = SummaryJson(p);
+  out["versions"] = versions;
+  return JsonResponse(ctx.request, http::status::ok, out);
+}
+
+Response AddVersion(Context& ctx) {
+  const db::ProfileSummary p = RequireProfile(ctx);
+  const json doc = ctx.JsonBody();
+  ValidateDocument(doc, p.name);
+  db::Store& store = ctx.store();
+  db::Transaction tx(store.database());
+  const db::ProfileVersion v = store.AddProfileVersion(p.name, NewVersion(ctx, doc));
+  if (Flag(ctx, "activate")) store.ActivateVersion(p.name, v.version, ctx.actor(), ctx.now);
+  tx.Commit();
+  return CreatedVersion(ctx, p.name, v, false);
+}
+
+Response Export(Context& ctx, const db::ProfileVersion& v) {
+  Response res = JsonResponse(ctx.request, http::status::ok, v.Document());
+  res.set("X-Profile-Version", std::to_string(v.version));
+  if (Flag(ctx, "download")) {
+    res.set(http::field::content_disposition, "attachment; filename=\"" + v.profile_name + "-v" +
+                                                  std::to_string(v.version) + ".json\"");
+  }
+  return res;
+}
+
+Response GetVersion(Context& ctx) {
+  RequireProfile(ctx);
+  return Export(ctx,
+                RequireVersion(ctx, VersionNumber(ctx.path.at("version"), "version"), "version"));
+}
+
+Response GetActive(Context& ctx) {
+  const db::ProfileSummary p = RequireProfile(ctx);
+  const auto v = ctx.store().ActiveVersion(p.name);
+  if (!v) {
+    throw ApiError(http::status::not_found, "no_active_version",
+                   "profile '" + p.name + "' has no active version", "name");
+  }
+  return Export(ctx, *v);
+}
+
+Response Activate(Context& ctx) {
+  const db::ProfileSummary p = RequireProfile(ctx);
+  const json body = ctx.JsonBody();
+  if (!body.is_object() || !body.contains("version") || !body["version"].is_number_integer()) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                   "version: an integer is required", "version");
+  }
+  const int version = body["version"];
+  RequireVersion(ctx, version, "version");
+  ctx.store().ActivateVersion(p.name, version, ctx.actor(), ctx.now);
+  return JsonResponse(ctx.request, http::status::ok, SummaryJson(*ctx.store().GetProfile(p.name)));
+}
+
+// The changes between two documents as a list a person reads: one entry per changed leaf
+// (a parameter, a band limit, an effect), with both values.
+void Changes(const json& a, const json& b, const std::string& path, json& out) {
+  if (a.is_object() && b.is_object()) {
+    for (const auto& [k, v] : a.items()) {
+      Changes(v, b.contains(k) ? b[k] : json(), path + "/" + k, out);
+    }
+    for (const auto& [k, v] : b.items()) {
+      if (!a.contains(k)) out.push_back({{"path", path + "/" + k}, {"from", nullptr}, {"to", v}});
+    }
+    return;
+  }
+  if (a != b) {
+    out.push_back({{"path", path},
+                   {"from", a.is_null() ? json(nullptr) : a},
+                   {"to", b.is_null() ? json(nullptr) : b}});
+  }
+}
+
+Response Diff(Context& ctx) {
+  RequireProfile(ctx);
+  const db::ProfileVersion a =
+      RequireVersion(ctx, VersionNumber(ctx.RequiredQuery("from"), "from"), "from");
+  const db::ProfileVersion b =
+      RequireVersion(ctx, VersionNumber(ctx.RequiredQuery("to"), "to"), "to");
+  json changes = json::array();
+  Changes(a.Document(), b.Document(), "", changes);
+  return JsonResponse(ctx.request, http::status::ok,
+                      {{"profile", a.profile_name},
+                       {"from", a.version},
+                       {"to", b.version},
+                       {"changes", changes},
+                       {"patch", json::diff(a.Document(), b.Document())}});
+}
+
+Response Audit(Context& ctx) {
+  const db::ProfileSummary p = RequireProfile(ctx);
+  json items = json::array();
+  for (const auto& e : ctx.store().AuditLog(p.name)) {
+    items.push_back({{"at", FormatTime(e.at)},
+                     {"actor", e.actor},
+                     {"action", e.action},
+                     {"details", e.details}});
+  }
+  return JsonResponse(ctx.request, http::status::ok, {{"profile", p.name}, {"audit", items}});
+}
+
+// Re-checks stored measurements of this profile against a draft (a stored version that need
+// not be active, or a document not stored at all) and tells how the verdicts would change.
+Response Reevaluate(Context& ctx) {
+  const db::ProfileSummary p = RequireProfile(ctx);
+  const json body = ctx.JsonBody();
+  if (!body.is_object()) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                   "the body is an object with \"version\" or \"document\" and filters", "body");
+  }
+  Profile draft;
+  json draft_label;
+  if (body.contains("document")) {
+    ValidateDocument(body["document"], p.name);
+    json doc = body["document"];
+    doc["name"] = p.name;
+    draft = ParseProfile(doc, "document");
+    draft_label = "document";
+  } else if (body.contains("version") && body["version"].is_number_integer()) {
+    const db::ProfileVersion v = RequireVersion(ctx, body["version"], "version");
+    draft = ctx.app.benchmarks().Version(v)->profile;
+    draft_label = v.version;
+  } else {
+    throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                   "give \"version\": N (a stored version) or \"document\": {...} (a draft)",
+                   "version");
+  }
+  db::MeasurementQuery q;
+  q.profile = p.name;
+  auto time_field = [&](const char* key) -> std::optional<db::Time> {
+    if (!body.contains(key)) return std::nullopt;
+    const auto t = body[key].is_string() ? ParseTime(body[key].get<std::string>()) : std::nullopt;
+    if (!t) {
+      throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                     std::string(key) + ": an ISO-8601 time with a zone", key);
+    }
+    return t;
+  };
+  q.from = time_field("from");
+  q.to = time_field("to");
+  if (body.contains("line") && body["line"].is_string()) q.line = body["line"].get<std::string>();
+  if (body.contains("test") && body["test"].is_string()) q.test = body["test"].get<std::string>();
+  constexpr std::size_t kMaxUnits = 5000;
+  q.limit = kMaxUnits + 1;
+  const auto rows = ctx.store().ListMeasurements(q);
+  if (rows.size() > kMaxUnits) {
+    throw ApiError(http::status::unprocessable_entity, "too_many_measurements",
+                   "more than " + std::to_string(kMaxUnits) +
+                       " measurements match; narrow from/to, line or test",
+                   "from");
+  }
+  json counts_now = {{"pass", 0}, {"fail", 0}, {"invalid", 0}};
+  json counts_draft = counts_now;
+  json changed = json::array();
+  json reasons = json::object();
+  for (const auto& row : rows) {
+    const auto m = ctx.store().GetMeasurement(row.id);
+    std::string verdict;
+    std::string first;
+    if (!draft.tests.contains(row.test)) {
+      verdict = "invalid";
+      first = "the draft has no test '" + row.test + "'";
+    } else {
+      const CheckResult r = CheckUnit(draft, m->trace, "measurement " + std::to_string(row.id));
+      verdict = r.verdict;
+      if (!r.violations.empty()) {
+        first = r.violations.front().message;
+        for (const auto& v : r.violations)
+          reasons[v.kind + ":" + v.name] = reasons.value(v.kind + ":" + v.name, 0) + 1;
+      } else if (!r.reason.empty()) {
+        first = r.reason;
+      }
+    }
+    const std::string before(db::VerdictName(row.verdict));
+    counts_now[before] = counts_now[before].get<int>() + 1;
+    counts_draft[verdict] = counts_draft[verdict].get<int>() + 1;
+    if (verdict != before) {
+      changed.push_back({{"id", row.id},
+                         {"serial", row.serial},
+                         {"test", row.test},
+                         {"measured_at", FormatTime(row.measured_at)},
+                         {"stored", before},
+                         {"draft", verdict},
+                         {"first_violation", first}});
+    }
+  }
+  return JsonResponse(ctx.request, http::status::ok,
+                      {{"profile", p.name},
+                       {"draft", draft_label},
+                       {"measurements", rows.size()},
+                       {"stored", counts_now},
+                       {"with_draft", counts_draft},
+                       {"changed", changed},
+                       {"violations_by_band", reasons}});
+}
+
+}  // namespace
+
+void AddProfileRoutes(std::vector<Route>& routes) {
+  using db::Role;
+  const auto get = http::verb::get, post = http::verb::post;
+  routes.push_back({get, "/api/v1/profiles", Role::kViewer, List, false, "list profiles"});
+  routes.push_back({post, "/api/v1/profiles", Role::kEngineer, Create, false,
+                    "import a document as a new profile"});
+  routes.push_back(
+      {get, "/api/v1/profiles/{name}", Role::kViewer, Get, false, "a profile and its versions"});
+  routes.push_back({post, "/api/v1/profiles/{name}/versions", Role::kEngineer, AddVersion, false,
+                    "add a version"});
+  routes.push_back({get, "/api/v1/profiles/{name}/versions/{version}", Role::kViewer, GetVersion,
+                    false, "export a version"});
+  routes.push_back({get, "/api/v1/profiles/{name}/active", Role::kViewer, GetActive, false,
+                    "export the active version"});
+  routes.push_back({post, "/api/v1/profiles/{name}/activate", Role::kEngineer, Activate, false,
+                    "activate a version"});
+  routes.push_back(
+      {get, "/api/v1/profiles/{name}/diff", Role::kViewer, Diff, false, "diff two versions"});
+  routes.push_back(
+      {get, "/api/v1/profiles/{name}/audit", Role::kViewer, Audit, false, "the audit log"});
+  routes.push_back({post, "/api/v1/profiles/{name}/reevaluate", Role::kEngineer, Reevaluate, false,
+                    "re-check stored measurements against a draft"});
+}
+
+}  // namespace epsqc::api

@@ -1,0 +1,207 @@
+/// `epsqc serve`: the EOL checker daemon. Flags, or a JSON config file with the same keys
+/// (flags win), sensible defaults: `epsqc serve --db var/epsqc.db` creates and migrates the
+/// database, loads the shipped default profile into an empty one, and listens on
+/// 127.0.0.1:8080. Logs one JSON line per request and per event on stdout.
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "core/error.hpp"
+#include "db/sqlite.hpp"
+#include "server/api/app.hpp"
+#include "server/cli/commands.hpp"
+#include "server/http/server.hpp"
+
+namespace epsqc::cli {
+
+// The default profile (profiles/sp-eps-paper.json), embedded at build time.
+extern const char* const kDefaultProfileJson;
+
+namespace {
+
+using nlohmann::json;
+
+struct ServeArgs {
+  std::string db, listen, config, tls_cert, tls_key;
+  int threads = -1;
+  long long body_limit = -1;
+  double read_timeout = -1, write_timeout = -1;
+  bool no_default_profile = false;
+};
+
+// host:port -> (host, port); InputError naming the option otherwise.
+std::pair<std::string, unsigned short> ParseListen(const std::string& text,
+                                                   const std::string& where) {
+  const auto colon = text.rfind(':');
+  if (colon == std::string::npos || colon == 0) {
+    throw InputError("", where, "must be HOST:PORT such as 127.0.0.1:8080, got '" + text + "'");
+  }
+  std::string host = text.substr(0, colon);
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']')
+    host = host.substr(1, host.size() - 2);
+  const std::string port = text.substr(colon + 1);
+  char* end = nullptr;
+  const long p = std::strtol(port.c_str(), &end, 10);
+  if (port.empty() || *end != '\0' || p < 0 || p > 65535) {
+    throw InputError("", where, "port must be 0..65535, got '" + port + "'");
+  }
+  return {host, static_cast<unsigned short>(p)};
+}
+
+// Reads the config file: an object with known keys only (a typo must not be ignored).
+json ReadConfig(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "", "cannot open the config file");
+  json config;
+  try {
+    config = json::parse(in);
+  } catch (const json::parse_error& e) {
+    throw InputError(path, "", std::string("not valid JSON: ") + e.what());
+  }
+  if (!config.is_object()) throw InputError(path, "", "must be a JSON object");
+  static const std::set<std::string> known = {
+      "db",       "listen",  "threads",         "body_limit", "read_timeout", "write_timeout",
+      "tls_cert", "tls_key", "default_profile", "time_zone",  "shifts",       "lab_workers"};
+  for (const auto& [key, value] : config.items()) {
+    if (!known.contains(key)) {
+      std::string list;
+      for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
+      throw InputError(path, "field " + key, "unknown key (known: " + list + ")");
+    }
+  }
+  return config;
+}
+
+template <typename T>
+T ConfigValue(const json& config, const std::string& key, const std::string& path, T fallback) {
+  if (!config.contains(key)) return fallback;
+  try {
+    return config[key].get<T>();
+  } catch (const json::exception&) {
+    throw InputError(path, "field " + key, "has the wrong type: " + config[key].dump());
+  }
+}
+
+int RunServe(const ServeArgs& a) {
+  const json config = a.config.empty() ? json::object() : ReadConfig(a.config);
+  const std::string& cfg = a.config;
+  api::AppConfig app_config;
+  app_config.db_path = !a.db.empty() ? a.db : ConfigValue<std::string>(config, "db", cfg, "");
+  if (app_config.db_path.empty()) throw InputError("", "--db", "is required (the SQLite file)");
+  http_server::ServerOptions options;
+  const std::string listen =
+      !a.listen.empty() ? a.listen
+                        : ConfigValue<std::string>(config, "listen", cfg, "127.0.0.1:8080");
+  std::tie(options.address, options.port) =
+      ParseListen(listen, a.listen.empty() ? cfg + " listen" : "--listen");
+  options.threads = a.threads >= 0 ? a.threads : ConfigValue<int>(config, "threads", cfg, 0);
+  const long long limit =
+      a.body_limit >= 0 ? a.body_limit
+                        : ConfigValue<long long>(config, "body_limit", cfg, 32LL * 1024 * 1024);
+  if (limit < 1024) throw InputError("", "--body-limit", "must be at least 1024 bytes");
+  options.body_limit = static_cast<std::size_t>(limit);
+  app_config.body_limit = options.body_limit;
+  auto seconds = [&](double flag, const char* key, double fallback) {
+    const double s = flag >= 0 ? flag : ConfigValue<double>(config, key, cfg, fallback);
+    if (!(s > 0)) throw InputError("", std::string("--") + key, "must be > 0 seconds");
+    return std::chrono::milliseconds(static_cast<long long>(s * 1000));
+  };
+  options.read_timeout = seconds(a.read_timeout, "read_timeout", 30);
+  options.write_timeout = seconds(a.write_timeout, "write_timeout", 30);
+  const std::string cert =
+      !a.tls_cert.empty() ? a.tls_cert : ConfigValue<std::string>(config, "tls_cert", cfg, "");
+  const std::string key =
+      !a.tls_key.empty() ? a.tls_key : ConfigValue<std::string>(config, "tls_key", cfg, "");
+  if (!cert.empty()) options.tls_cert = cert;
+  if (!key.empty()) options.tls_key = key;
+  app_config.lab_workers = ConfigValue<int>(config, "lab_workers", cfg, 1);
+  if (config.contains("time_zone")) app_config.shift_calendar["time_zone"] = config["time_zone"];
+  if (config.contains("shifts")) app_config.shift_calendar["shifts"] = config["shifts"];
+  const bool load_default =
+      !a.no_default_profile && ConfigValue<bool>(config, "default_profile", cfg, true);
+  if (load_default) app_config.default_profile = json::parse(kDefaultProfileJson);
+
+  // The database directory is created on first start, as `--db var/epsqc.db` promises.
+  const auto dir = std::filesystem::path(app_config.db_path).parent_path();
+  if (!dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec)
+      throw InputError(app_config.db_path, "", "cannot create its directory: " + ec.message());
+  }
+  std::unique_ptr<api::App> app;
+  try {
+    app = std::make_unique<api::App>(app_config);
+  } catch (const db::Error& e) {
+    throw InputError(app_config.db_path, "", e.what());
+  }
+  auto log_event = [&app](const std::string& event, const std::string& detail) {
+    app->Log({{"ts", api::FormatTime(app->Now())},
+              {"level", "info"},
+              {"event", event},
+              {"detail", detail}});
+  };
+  std::unique_ptr<http_server::Server> server;
+  try {
+    server = std::make_unique<http_server::Server>(
+        options,
+        [&app](const api::Request& request, const std::string& peer) {
+          return app->Handle(request, peer);
+        },
+        log_event);
+  } catch (const std::runtime_error& e) {
+    throw InputError("", "--listen", e.what());
+  }
+  app->Log({{"ts", api::FormatTime(app->Now())},
+            {"level", "info"},
+            {"event", "listening"},
+            {"address", options.address},
+            {"port", server->port()},
+            {"tls", server->tls()},
+            {"db", app_config.db_path},
+            {"threads", options.threads},
+            {"url", std::string(server->tls() ? "https" : "http") + "://" + options.address + ":" +
+                        std::to_string(server->port())}});
+  server->Run(/*handle_signals=*/true);
+  // Every connection is closed: finish the lab's running jobs, then close the database.
+  app->BeginShutdown();
+  app->Log({{"ts", api::FormatTime(app->Now())}, {"level", "info"}, {"event", "stopped"}});
+  app.reset();
+  return 0;
+}
+
+}  // namespace
+
+void AddServeCommand(CLI::App& app) {
+  auto args = std::make_shared<ServeArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "serve",
+      "Run the EOL checker daemon: stations POST measured traces, get a verdict against the\n"
+      "active profile's tolerance bands; profiles, shift reports, the model lab over HTTP\n"
+      "(docs/http-api.md). Stops gracefully on SIGTERM or SIGINT.");
+  cmd->add_option("--db", args->db, "SQLite database file (created and migrated if needed)");
+  cmd->add_option("--listen", args->listen,
+                  "HOST:PORT to listen on (default 127.0.0.1:8080; "
+                  "port 0 picks a free one, logged)");
+  cmd->add_option("--config", args->config,
+                  "JSON config file with the same keys (db, listen, threads, body_limit,\n"
+                  "read_timeout, write_timeout, tls_cert, tls_key, default_profile, time_zone,\n"
+                  "shifts, lab_workers); flags win");
+  cmd->add_option("--threads", args->threads, "request threads (default: one per core)");
+  cmd->add_option("--body-limit", args->body_limit,
+                  "largest request body [bytes] (default 32 MiB)");
+  cmd->add_option("--read-timeout", args->read_timeout, "seconds to read a request (default 30)");
+  cmd->add_option("--write-timeout", args->write_timeout,
+                  "seconds to write a response (default 30)");
+  cmd->add_option("--tls-cert", args->tls_cert, "PEM certificate chain: serve HTTPS");
+  cmd->add_option("--tls-key", args->tls_key, "PEM private key of --tls-cert");
+  cmd->add_flag("--no-default-profile", args->no_default_profile,
+                "do not load profiles/sp-eps-paper.json into an empty database");
+  Actions()[cmd] = [args] { return RunServe(*args); };
+}
+
+}  // namespace epsqc::cli

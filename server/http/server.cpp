@@ -1,0 +1,288 @@
+#include "server/http/server.hpp"
+
+#include <boost/asio/awaitable.hpp>
+#include <boost/asio/co_spawn.hpp>
+#include <boost/asio/detached.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/redirect_error.hpp>
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/ssl.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/asio/use_awaitable.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
+#include <list>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include "server/api/app.hpp"
+
+namespace epsqc::http_server {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+using tcp = asio::ip::tcp;
+using boost::system::error_code;
+
+namespace {
+
+// One connection as the stop procedure sees it. Touched only on the connection's strand.
+struct Connection {
+  asio::any_io_executor executor;
+  bool idle = false;            // waiting for the next request
+  std::function<void()> close;  // closes the socket (set by the session)
+};
+
+bool Iequals(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (std::tolower(static_cast<unsigned char>(a[i])) !=
+        std::tolower(static_cast<unsigned char>(b[i]))) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// A JSON error for a request that never reached the API (too large, not HTTP).
+api::Response EarlyError(http::status status, const std::string& code, const std::string& msg,
+                         const std::string& field) {
+  api::Request dummy;
+  dummy.version(11);
+  dummy.keep_alive(false);
+  api::Response res = api::ErrorResponse(dummy, status, code, msg, field);
+  res.keep_alive(false);
+  return res;
+}
+
+}  // namespace
+
+struct Server::Impl {
+  ServerOptions options;
+  Handler handler;
+  EventLog log;
+  asio::io_context ioc;
+  // The acceptor, the signals and the stop procedure share one strand: Asio objects are not
+  // safe to touch from two threads at once, and a stop may come from any thread.
+  asio::strand<asio::io_context::executor_type> control{asio::make_strand(ioc)};
+  tcp::acceptor acceptor{control};
+  std::optional<asio::ssl::context> ssl;
+  asio::signal_set signals{control};
+  std::atomic<bool> stopping{false};
+  std::mutex connections_mutex;
+  std::list<std::weak_ptr<Connection>> connections;
+
+  explicit Impl(ServerOptions o, Handler h, EventLog l)
+      : options(std::move(o)), handler(std::move(h)), log(std::move(l)) {}
+
+  void Track(const std::shared_ptr<Connection>& c) {
+    std::lock_guard lock(connections_mutex);
+    // Forget closed connections as we go, so the list stays as long as the open ones.
+    connections.remove_if([](const std::weak_ptr<Connection>& w) { return w.expired(); });
+    connections.push_back(c);
+  }
+
+  template <class Stream>
+  asio::awaitable<void> Serve(Stream& stream, std::shared_ptr<Connection> conn, std::string peer) {
+    beast::flat_buffer buffer;
+    for (;;) {
+      if (stopping) break;
+      http::request_parser<http::string_body> parser;
+      parser.body_limit(options.body_limit);
+      parser.header_limit(64 * 1024);
+      beast::get_lowest_layer(stream).expires_after(options.read_timeout);
+      error_code ec;
+      conn->idle = true;
+      co_await http::async_read_header(stream, buffer, parser,
+                                       asio::redirect_error(asio::use_awaitable, ec));
+      conn->idle = false;
+      if (ec) {
+        if (ec != http::error::end_of_stream && ec != asio::error::operation_aborted &&
+            ec != beast::error::timeout && ec != asio::error::eof &&
+            ec != asio::error::connection_reset && ec != asio::error::bad_descriptor) {
+          api::Response res = EarlyError(http::status::bad_request, "malformed_http",
+                                         "not an HTTP/1.1 request: " + ec.message(), "");
+          beast::get_lowest_layer(stream).expires_after(options.write_timeout);
+          co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+        }
+        break;
+      }
+      const auto length = parser.content_length();
+      if (length && *length > options.body_limit) {
+        api::Response res =
+            EarlyError(http::status::payload_too_large, "body_too_large",
+                       "the body has " + std::to_string(*length) + " bytes; the limit is " +
+                           std::to_string(options.body_limit) + " (serve --body-limit)",
+                       "Content-Length");
+        beast::get_lowest_layer(stream).expires_after(options.write_timeout);
+        co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+        break;
+      }
+      if (Iequals(api::Header(parser.get(), http::field::expect), "100-continue")) {
+        http::response<http::empty_body> go_on{http::status::continue_, 11};
+        co_await http::async_write(stream, go_on, asio::redirect_error(asio::use_awaitable, ec));
+        if (ec) break;
+      }
+      co_await http::async_read(stream, buffer, parser,
+                                asio::redirect_error(asio::use_awaitable, ec));
+      if (ec == http::error::body_limit) {
+        api::Response res = EarlyError(
+            http::status::payload_too_large, "body_too_large",
+            "the body is larger than the limit of " + std::to_string(options.body_limit) + " bytes",
+            "body");
+        beast::get_lowest_layer(stream).expires_after(options.write_timeout);
+        co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+        break;
+      }
+      if (ec) break;  // timeout or the peer went away mid-request: nothing to answer
+      api::Request request = parser.release();
+      api::Response res = handler(request, peer);
+      const bool keep_alive = request.keep_alive() && !stopping;
+      res.keep_alive(keep_alive);
+      beast::get_lowest_layer(stream).expires_after(options.write_timeout);
+      co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+      if (ec || !keep_alive) break;
+    }
+  }
+
+  asio::awaitable<void> Session(tcp::socket socket) {
+    auto conn = std::make_shared<Connection>();
+    conn->executor = socket.get_executor();
+    error_code ec;
+    const auto endpoint = socket.remote_endpoint(ec);
+    const std::string peer =
+        ec ? "" : endpoint.address().to_string() + ":" + std::to_string(endpoint.port());
+    socket.set_option(tcp::no_delay(true), ec);
+    if (ssl) {
+      beast::ssl_stream<beast::tcp_stream> stream(beast::tcp_stream(std::move(socket)), *ssl);
+      conn->close = [&stream] {
+        error_code ignored;
+        beast::get_lowest_layer(stream).socket().close(ignored);
+      };
+      Track(conn);
+      beast::get_lowest_layer(stream).expires_after(options.read_timeout);
+      co_await stream.async_handshake(asio::ssl::stream_base::server,
+                                      asio::redirect_error(asio::use_awaitable, ec));
+      if (!ec) {
+        co_await Serve(stream, conn, peer);
+        beast::get_lowest_layer(stream).expires_after(std::chrono::seconds(2));
+        co_await stream.async_shutdown(asio::redirect_error(asio::use_awaitable, ec));
+      }
+      conn->close = nullptr;
+    } else {
+      beast::tcp_stream stream(std::move(socket));
+      conn->close = [&stream] {
+        error_code ignored;
+        stream.socket().close(ignored);
+      };
+      Track(conn);
+      co_await Serve(stream, conn, peer);
+      stream.socket().shutdown(tcp::socket::shutdown_send, ec);
+      conn->close = nullptr;
+    }
+  }
+
+  asio::awaitable<void> Accept() {
+    for (;;) {
+      tcp::socket socket(asio::make_strand(ioc));
+      error_code ec;
+      co_await acceptor.async_accept(socket, asio::redirect_error(asio::use_awaitable, ec));
+      if (stopping || ec == asio::error::operation_aborted) co_return;
+      if (ec) {
+        log("accept_error", ec.message());  // e.g. out of file descriptors: keep serving
+        continue;
+      }
+      const auto executor = socket.get_executor();
+      asio::co_spawn(executor, Session(std::move(socket)), asio::detached);
+    }
+  }
+
+  void BeginStop() {
+    if (stopping.exchange(true)) return;
+    log("stopping", "finishing requests in flight");
+    error_code ignored;
+    acceptor.close(ignored);
+    signals.cancel(ignored);
+    std::lock_guard lock(connections_mutex);
+    for (const auto& weak : connections) {
+      if (auto conn = weak.lock()) {
+        asio::post(conn->executor, [conn] {
+          if (conn->idle && conn->close) conn->close();
+        });
+      }
+    }
+  }
+};
+
+Server::Server(ServerOptions options, Handler handler, EventLog log)
+    : impl_(std::make_unique<Impl>(std::move(options), std::move(handler), std::move(log))) {
+  ServerOptions& o = impl_->options;
+  if (o.tls_cert.has_value() != o.tls_key.has_value()) {
+    throw std::runtime_error("TLS needs both --tls-cert and --tls-key");
+  }
+  if (o.tls_cert) {
+    impl_->ssl.emplace(asio::ssl::context::tls_server);
+    impl_->ssl->set_options(asio::ssl::context::default_workarounds | asio::ssl::context::no_sslv2 |
+                            asio::ssl::context::no_sslv3 | asio::ssl::context::no_tlsv1 |
+                            asio::ssl::context::no_tlsv1_1 | asio::ssl::context::single_dh_use);
+    error_code ec;
+    impl_->ssl->use_certificate_chain_file(*o.tls_cert, ec);
+    if (ec)
+      throw std::runtime_error(*o.tls_cert + ": cannot load the TLS certificate: " + ec.message());
+    impl_->ssl->use_private_key_file(*o.tls_key, asio::ssl::context::pem, ec);
+    if (ec) throw std::runtime_error(*o.tls_key + ": cannot load the TLS key: " + ec.message());
+  }
+  error_code ec;
+  const auto address = asio::ip::make_address(o.address, ec);
+  if (ec) throw std::runtime_error("--listen: '" + o.address + "' is not an IP address");
+  const tcp::endpoint endpoint(address, o.port);
+  auto& acceptor = impl_->acceptor;
+  acceptor.open(endpoint.protocol(), ec);
+  if (!ec) acceptor.set_option(asio::socket_base::reuse_address(true), ec);
+  if (!ec) acceptor.bind(endpoint, ec);
+  if (!ec) acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) {
+    throw std::runtime_error("cannot listen on " + o.address + ":" + std::to_string(o.port) + ": " +
+                             ec.message());
+  }
+}
+
+Server::~Server() = default;
+
+unsigned short Server::port() const { return impl_->acceptor.local_endpoint().port(); }
+bool Server::tls() const { return impl_->ssl.has_value(); }
+
+void Server::Run(bool handle_signals) {
+  Impl& impl = *impl_;
+  if (handle_signals) {
+    impl.signals.add(SIGINT);
+    impl.signals.add(SIGTERM);
+    impl.signals.async_wait([&impl](const error_code& ec, int signal) {
+      if (!ec) {
+        impl.log("signal", signal == SIGTERM ? "SIGTERM" : "SIGINT");
+        impl.BeginStop();
+      }
+    });
+  }
+  asio::co_spawn(impl.control, impl.Accept(), asio::detached);
+  const int threads = impl.options.threads > 0
+                          ? impl.options.threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::vector<std::thread> pool;
+  for (int i = 1; i < threads; ++i) pool.emplace_back([&impl] { impl.ioc.run(); });
+  impl.ioc.run();
+  for (auto& t : pool) t.join();
+}
+
+void Server::Stop() {
+  asio::post(impl_->control, [impl = impl_.get()] { impl->BeginStop(); });
+}
+
+}  // namespace epsqc::http_server
