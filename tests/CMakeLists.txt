@@ -88,3 +88,15 @@ target_compile_definitions(epsqc_db_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:ep
                                                   EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(epsqc_db_tests epsqc)
 gtest_discover_tests(epsqc_db_tests DISCOVERY_TIMEOUT 60)
+
+# The daemon as stations and people meet it: `epsqc serve` in a child process on 127.0.0.1 with
+# a temporary SQLite file, spoken to over real HTTP(S) with a Beast client.
+find_package(OpenSSL REQUIRED)
+add_executable(epsqc_server_tests server_test.cpp)
+target_link_libraries(epsqc_server_tests PRIVATE epsqc_core GTest::gtest_main Boost::headers
+                                                 OpenSSL::SSL OpenSSL::Crypto)
+target_compile_definitions(epsqc_server_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
+                                                      EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                      EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
+add_dependencies(epsqc_server_tests epsqc)
+gtest_discover_tests(epsqc_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -49,13 +49,50 @@ void Finish(Submission& s) {
   s.trace.set_meta("line", s.line);
 }
 
+// JSON has no NaN or Infinity, but many JSON writers (Python's json.dumps among them) emit
+// them bare. Quoting them lets the validation below name the sample (422) instead of the
+// parser failing on the whole body (400). Only tokens outside strings are touched.
+std::optional<std::string> QuoteNonFinite(const std::string& body) {
+  std::string out;
+  bool in_string = false, changed = false;
+  for (std::size_t i = 0; i < body.size(); ++i) {
+    const char c = body[i];
+    if (in_string) {
+      out += c;
+      if (c == '\\' && i + 1 < body.size()) {
+        out += body[++i];
+      } else if (c == '"') {
+        in_string = false;
+      }
+      continue;
+    }
+    if (c == '"') in_string = true;
+    bool quoted = false;
+    for (const std::string_view token : {"-Infinity", "Infinity", "NaN"}) {
+      if (!quoted && body.compare(i, token.size(), token) == 0) {
+        out.append("\"").append(token).append("\"");
+        i += token.size() - 1;
+        quoted = changed = true;
+      }
+    }
+    if (!quoted) out += c;
+  }
+  if (!changed) return std::nullopt;
+  return out;
+}
+
 Submission FromJson(const Request& request) {
   json body;
   try {
     body = json::parse(request.body());
   } catch (const json::parse_error& e) {
-    throw ApiError(http::status::bad_request, "malformed_json",
-                   std::string("the body is not valid JSON: ") + e.what(), "body");
+    const auto quoted = QuoteNonFinite(request.body());
+    if (quoted && json::accept(*quoted)) {
+      body = json::parse(*quoted);
+    } else {
+      throw ApiError(http::status::bad_request, "malformed_json",
+                     std::string("the body is not valid JSON: ") + e.what(), "body");
+    }
   }
   if (!body.is_object()) {
     throw ApiError(http::status::bad_request, "malformed_json", "the body must be a JSON object",
@@ -118,6 +155,10 @@ Submission FromJson(const Request& request) {
     std::vector<double> values(samples.size());
     for (std::size_t k = 0; k < samples.size(); ++k) {
       const json& v = samples[k];
+      if (v.is_string() && (v == "NaN" || v == "Infinity" || v == "-Infinity")) {
+        Invalid(field + "[" + std::to_string(k) + "]",
+                "is " + v.get<std::string>() + ": every sample must be a finite number");
+      }
       if (!v.is_number()) {
         Invalid(field + "[" + std::to_string(k) + "]",
                 "is " + std::string(v.type_name()) + ", not a number");

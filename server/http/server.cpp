@@ -103,6 +103,17 @@ struct Server::Impl {
       co_await http::async_read_header(stream, buffer, parser,
                                        asio::redirect_error(asio::use_awaitable, ec));
       conn->idle = false;
+      if (ec == http::error::body_limit) {
+        // Beast compares Content-Length with the limit as soon as the header is parsed.
+        api::Response res =
+            EarlyError(http::status::payload_too_large, "body_too_large",
+                       "the body is larger than the limit of " +
+                           std::to_string(options.body_limit) + " bytes (serve --body-limit)",
+                       "Content-Length");
+        beast::get_lowest_layer(stream).expires_after(options.write_timeout);
+        co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+        break;
+      }
       if (ec) {
         if (ec != http::error::end_of_stream && ec != asio::error::operation_aborted &&
             ec != beast::error::timeout && ec != asio::error::eof &&

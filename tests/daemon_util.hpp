@@ -1,0 +1,243 @@
+#pragma once
+// The real daemon in tests: `epsqc serve` as a child process on 127.0.0.1 (a free port picked
+// by the kernel, read back from its JSON "listening" log line) with a temporary database, and
+// a real HTTP client (Boost.Beast, synchronous) to talk to it. No mocks.
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/ssl.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "tests/process_util.hpp"
+
+namespace epsqc::testing {
+
+namespace net = boost::asio;
+namespace beast = boost::beast;
+namespace bhttp = beast::http;
+
+struct Reply {
+  int status = 0;
+  std::string body;
+  std::map<std::string, std::string> headers;
+  nlohmann::json Json() const {
+    try {
+      return nlohmann::json::parse(body);
+    } catch (const std::exception&) {
+      ADD_FAILURE() << "not JSON: " << body.substr(0, 300);
+      return nullptr;
+    }
+  }
+  std::string Header(const std::string& name) const {
+    const auto it = headers.find(name);
+    return it == headers.end() ? "" : it->second;
+  }
+  // The error code of an error body, "" if none.
+  std::string ErrorCode() const {
+    const auto j = nlohmann::json::parse(body, nullptr, false);
+    return j.is_object() && j.contains("error") ? j["error"].value("code", "") : "";
+  }
+};
+
+struct RequestSpec {
+  bhttp::verb method = bhttp::verb::get;
+  std::string target = "/";
+  std::string body;
+  std::string content_type = "application/json";
+  std::string token;  // Bearer token; empty: none
+  std::map<std::string, std::string> headers;
+};
+
+inline bhttp::request<bhttp::string_body> MakeRequest(const RequestSpec& spec, int port) {
+  bhttp::request<bhttp::string_body> req{spec.method, spec.target, 11};
+  req.set(bhttp::field::host, "127.0.0.1:" + std::to_string(port));
+  if (!spec.token.empty()) req.set(bhttp::field::authorization, "Bearer " + spec.token);
+  if (!spec.body.empty() || spec.method == bhttp::verb::post) {
+    req.set(bhttp::field::content_type, spec.content_type);
+  }
+  for (const auto& [k, v] : spec.headers) req.set(k, v);
+  req.body() = spec.body;
+  req.prepare_payload();
+  return req;
+}
+
+inline Reply FromBeast(const bhttp::response<bhttp::string_body>& res) {
+  Reply r;
+  r.status = static_cast<int>(res.result_int());
+  r.body = res.body();
+  for (const auto& f : res) r.headers[std::string(f.name_string())] = std::string(f.value());
+  return r;
+}
+
+// One keep-alive connection.
+class Connection {
+ public:
+  explicit Connection(int port) : port_(port), stream_(ioc_) {
+    stream_.connect(net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
+  }
+  Reply Send(const RequestSpec& spec) {
+    auto req = MakeRequest(spec, port_);
+    bhttp::write(stream_, req);
+    bhttp::response_parser<bhttp::string_body> parser;
+    parser.body_limit(256u * 1024 * 1024);
+    bhttp::read(stream_, buffer_, parser);
+    return FromBeast(parser.get());
+  }
+  beast::tcp_stream& stream() { return stream_; }
+  // Whether the server closed the connection (a read sees EOF within `wait`).
+  bool ClosedByServer(std::chrono::milliseconds wait) {
+    stream_.expires_after(wait);
+    char byte;
+    beast::error_code ec;
+    stream_.socket().wait(net::socket_base::wait_read, ec);
+    if (ec) return false;
+    const auto n = stream_.socket().read_some(net::buffer(&byte, 1), ec);
+    return n == 0 && (ec == net::error::eof || ec == net::error::connection_reset);
+  }
+
+ private:
+  int port_;
+  net::io_context ioc_;
+  beast::tcp_stream stream_;
+  beast::flat_buffer buffer_;
+};
+
+// One request on a fresh connection.
+inline Reply Send(int port, const RequestSpec& spec) {
+  Connection c(port);
+  return c.Send(spec);
+}
+
+inline Reply Get(int port, const std::string& target, const std::string& token = "") {
+  return Send(port, {bhttp::verb::get, target, "", "application/json", token, {}});
+}
+
+inline Reply Post(int port, const std::string& target, const std::string& body,
+                  const std::string& token, const std::string& type = "application/json") {
+  return Send(port, {bhttp::verb::post, target, body, type, token, {}});
+}
+
+// `epsqc serve` in a child process.
+class Daemon {
+ public:
+  Daemon(const std::filesystem::path& dir, const std::vector<std::string>& extra = {})
+      : dir_(dir), log_(dir / ("daemon-" + std::to_string(counter_++) + ".log")) {
+    db_ = (dir / "var" / "epsqc.db").string();
+    Start(extra);
+  }
+  ~Daemon() {
+    if (pid_ > 0) {
+      ::kill(pid_, SIGKILL);
+      int status;
+      ::waitpid(pid_, &status, 0);
+    }
+  }
+  Daemon(const Daemon&) = delete;
+  Daemon& operator=(const Daemon&) = delete;
+
+  int port() const { return port_; }
+  pid_t pid() const { return pid_; }
+  const std::string& db() const { return db_; }
+  std::string Log() const { return ReadFile(log_); }
+
+  // SIGTERM, then waits (up to `patience`); the exit code, or -1 if it had to be killed.
+  int Stop(std::chrono::seconds patience = std::chrono::seconds(60)) {
+    if (pid_ <= 0) return -1;
+    ::kill(pid_, SIGTERM);
+    const auto deadline = std::chrono::steady_clock::now() + patience;
+    int status = 0;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ::kill(pid_, SIGKILL);
+    ::waitpid(pid_, &status, 0);
+    pid_ = -1;
+    return -1;
+  }
+
+  // A token made with the real CLI (`epsqc token create`, last line of stdout).
+  std::string Token(const std::string& role, const std::string& name,
+                    const std::string& station = "") const {
+    std::vector<std::string> args = {"token",  "create", "--db",   db_,
+                                     "--role", role,     "--name", name};
+    if (!station.empty()) {
+      args.push_back("--station");
+      args.push_back(station);
+    }
+    const RunResult r = RunProgram(dir_, EPSQC_BINARY, args);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    const auto nl = r.out.find_last_of('\n', r.out.size() - 2);
+    std::string token = r.out.substr(nl == std::string::npos ? 0 : nl + 1);
+    while (!token.empty() && token.back() == '\n') token.pop_back();
+    return token;
+  }
+
+ private:
+  void Start(const std::vector<std::string>& extra) {
+    std::vector<std::string> args = {EPSQC_BINARY, "serve", "--db", db_, "--listen", "127.0.0.1:0"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const std::size_t log_start =
+        std::filesystem::exists(log_) ? std::filesystem::file_size(log_) : 0;
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      FILE* out = std::freopen(log_.c_str(), "a", stdout);
+      (void)out;
+      ::dup2(::fileno(stdout), STDERR_FILENO);
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      ::execv(argv[0], argv.data());
+      std::_Exit(127);
+    }
+    // The sanitizer build starts slowly: wait up to 60 s for the "listening" line.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (std::chrono::steady_clock::now() < deadline) {
+      const std::string log = ReadFile(log_).substr(log_start);
+      std::istringstream lines(log);
+      std::string line;
+      while (std::getline(lines, line)) {
+        const auto j = nlohmann::json::parse(line, nullptr, false);
+        if (j.is_object() && j.value("event", "") == "listening") {
+          port_ = j["port"];
+          return;
+        }
+      }
+      int status;
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        ADD_FAILURE() << "the daemon exited at start:\n" << log;
+        return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ADD_FAILURE() << "the daemon did not log 'listening' within 60 s:\n" << Log();
+  }
+
+  static inline int counter_ = 0;
+  std::filesystem::path dir_, log_;
+  std::string db_;
+  pid_t pid_ = -1;
+  int port_ = 0;
+};
+
+}  // namespace epsqc::testing

@@ -1,0 +1,514 @@
+// The daemon as a line station, an engineer and an operator meet it: `epsqc serve` started as a
+// real process on 127.0.0.1 with a temporary SQLite file, spoken to over real HTTP (Beast).
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "core/profile.hpp"
+#include "tests/daemon_util.hpp"
+#include "tests/lab_util.hpp"
+
+namespace epsqc::testing {
+namespace {
+
+using nlohmann::json;
+
+const Profile& Paper() {
+  static const Profile p =
+      LoadProfile(std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json");
+  return p;
+}
+
+// A unit's pulse trace (paper model plus station noise), optionally with a defect.
+const Trace& GoodPulse(std::uint64_t seed = 11) {
+  static std::map<std::uint64_t, Trace> cache;
+  if (!cache.contains(seed)) {
+    cache[seed] = SyntheticMeasurement(Paper(), Paper().model, "pulse", seed).trace;
+  }
+  return cache[seed];
+}
+
+const Trace& RackFrictionPulse() {
+  static const Trace t =
+      SyntheticMeasurement(
+          Paper(), WithEffect(Paper().model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}}),
+          "pulse", 21)
+          .trace;
+  return t;
+}
+
+const Trace& DoubleWormFrictionPulse() {
+  static const Trace t =
+      SyntheticMeasurement(
+          Paper(),
+          WithParameter(
+              Paper().model, "lugre_worm.F_C",
+              2 * Paper().model.nominal()[Paper().model.ParameterIndex("lugre_worm.F_C")]),
+          "pulse", 31)
+          .trace;
+  return t;
+}
+
+json SubmissionJson(const Trace& trace, const std::string& serial,
+                    const std::string& station = "L1-EOL-03", const std::string& key = "") {
+  json channels = json::object();
+  for (std::size_t i = 0; i < trace.channel_names.size(); ++i) {
+    channels[trace.channel_names[i]] = trace.columns[i];
+  }
+  json j = {{"serial", serial},
+            {"station", station},
+            {"profile", "sp-eps-paper"},
+            {"test", trace.meta("test").value_or("pulse")},
+            {"measured_at", "2026-12-14T07:12:00Z"},
+            {"channels", channels}};
+  if (!key.empty()) j["idempotency_key"] = key;
+  return j;
+}
+
+std::string SubmissionCsv(const Trace& trace, const std::string& serial,
+                          const std::string& station = "L1-EOL-03") {
+  Trace t = trace;
+  t.metadata.clear();
+  t.set_meta("test", trace.meta("test").value_or("pulse"));
+  t.set_meta("serial", serial);
+  t.set_meta("station", station);
+  t.set_meta("profile", "sp-eps-paper");
+  t.set_meta("measured_at", "2026-12-14T07:13:00Z");
+  std::ostringstream out;
+  WriteTraceCsv(t, out);
+  return out.str();
+}
+
+class ServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    daemon_ = std::make_unique<Daemon>(dir_.path());
+    ASSERT_GT(daemon_->port(), 0);
+    station_ = daemon_->Token("station", "st-l1-03", "L1-EOL-03");
+    viewer_ = daemon_->Token("viewer", "lead");
+    engineer_ = daemon_->Token("engineer", "eng");
+    admin_ = daemon_->Token("admin", "root");
+  }
+  int port() const { return daemon_->port(); }
+  Reply Submit(const json& body, const std::string& token = "") {
+    return Post(port(), "/api/v1/measurements", body.dump(), token.empty() ? station_ : token);
+  }
+  int CountMeasurements(const std::string& serial) {
+    const Reply r = Get(port(), "/api/v1/measurements?serial=" + serial, viewer_);
+    EXPECT_EQ(r.status, 200) << r.body;
+    return r.Json()["count"];
+  }
+
+  TempDir dir_{"epsqc_server"};
+  std::unique_ptr<Daemon> daemon_;
+  std::string station_, viewer_, engineer_, admin_;
+};
+
+// ---------------------------------------------------------------------------------------------
+// Station submissions
+
+TEST_F(ServerTest, HealthzAnswersWithoutATokenOnceReady) {
+  const Reply r = Get(port(), "/healthz");
+  ASSERT_EQ(r.status, 200) << r.body;
+  EXPECT_EQ(r.Json()["status"], "ok");
+  EXPECT_EQ(r.Json()["active_profiles"][0]["profile"], "sp-eps-paper");
+}
+
+TEST_F(ServerTest, AGoodUnitPassesAndADefectiveOneFailsSayingWhatIsWrong) {
+  const Reply good = Submit(SubmissionJson(GoodPulse(), "EPS-GOOD-1"));
+  ASSERT_EQ(good.status, 201) << good.body;
+  const json g = good.Json();
+  EXPECT_EQ(g["verdict"], "pass") << good.body;
+  EXPECT_TRUE(g["violations"].empty());
+  EXPECT_GT(g["id"].get<int>(), 0);
+  EXPECT_EQ(g["attempt"], 1);
+  EXPECT_EQ(g["line"], "L1");
+  EXPECT_EQ(good.Header("Location"), "/api/v1/measurements/" + std::to_string(g["id"].get<int>()));
+
+  const Reply bad = Submit(SubmissionJson(DoubleWormFrictionPulse(), "EPS-BAD-1"));
+  ASSERT_EQ(bad.status, 201) << bad.body;
+  const json b = bad.Json();
+  EXPECT_EQ(b["verdict"], "fail");
+  ASSERT_FALSE(b["violations"].empty());
+  bool names_friction = false;
+  for (const json& v : b["violations"]) {
+    EXPECT_TRUE(v.contains("value") && v.contains("limit") && v.contains("t_from") &&
+                v.contains("t_to") && v.contains("message"))
+        << v;
+    if (v["kind"] == "parameter" && v["name"] == "lugre_worm.F_C") {
+      names_friction = true;
+      EXPECT_NE(v["message"].get<std::string>().find("x nominal"), std::string::npos) << v;
+    }
+  }
+  EXPECT_TRUE(names_friction) << bad.body;
+
+  const Reply rack = Submit(SubmissionJson(RackFrictionPulse(), "EPS-BAD-2"));
+  ASSERT_EQ(rack.status, 201) << rack.body;
+  EXPECT_EQ(rack.Json()["verdict"], "fail");
+
+  // Stored with the result: the measurement reads back with the first answer.
+  const Reply stored = Get(
+      port(), "/api/v1/measurements/" + std::to_string(g["id"].get<int>()) + "?trace=1", viewer_);
+  ASSERT_EQ(stored.status, 200) << stored.body;
+  EXPECT_EQ(stored.Json()["result"], g);
+  EXPECT_EQ(stored.Json()["channels"]["T_tb"].get<std::vector<double>>(),
+            GoodPulse().channel("T_tb"));
+}
+
+TEST_F(ServerTest, ACsvTraceGetsTheSameVerdictAsItsJson) {
+  const Reply csv = Post(port(), "/api/v1/measurements",
+                         SubmissionCsv(DoubleWormFrictionPulse(), "EPS-CSV"), station_, "text/csv");
+  ASSERT_EQ(csv.status, 201) << csv.body;
+  const Reply js = Submit(SubmissionJson(DoubleWormFrictionPulse(), "EPS-JSON"));
+  ASSERT_EQ(js.status, 201);
+  EXPECT_EQ(csv.Json()["verdict"], js.Json()["verdict"]);
+  EXPECT_EQ(csv.Json()["violations"].size(), js.Json()["violations"].size());
+  EXPECT_EQ(csv.Json()["measured_at"], "2026-12-14T07:13:00.000Z");
+}
+
+TEST_F(ServerTest, ARetryWithTheSameKeyGetsTheFirstAnswerAndStoresNothing) {
+  const json body = SubmissionJson(GoodPulse(), "EPS-RETRY", "L1-EOL-03", "key-0001");
+  const Reply first = Submit(body);
+  ASSERT_EQ(first.status, 201) << first.body;
+  const Reply again = Submit(body);
+  EXPECT_EQ(again.status, 200) << again.body;
+  EXPECT_EQ(again.Json(), first.Json());
+  EXPECT_EQ(CountMeasurements("EPS-RETRY"), 1);
+
+  // The same key for another trace is a station bug: 409, nothing stored.
+  const Reply conflict =
+      Submit(SubmissionJson(RackFrictionPulse(), "EPS-RETRY", "L1-EOL-03", "key-0001"));
+  EXPECT_EQ(conflict.status, 409) << conflict.body;
+  EXPECT_EQ(conflict.ErrorCode(), "idempotency_conflict");
+  EXPECT_EQ(conflict.Json()["error"]["field"], "idempotency_key");
+  EXPECT_EQ(CountMeasurements("EPS-RETRY"), 1);
+}
+
+TEST_F(ServerTest, RetestsOfASerialAreKeptAndCounted) {
+  ASSERT_EQ(Submit(SubmissionJson(RackFrictionPulse(), "EPS-RT")).Json()["verdict"], "fail");
+  const Reply second = Submit(SubmissionJson(GoodPulse(), "EPS-RT"));
+  ASSERT_EQ(second.status, 201);
+  EXPECT_EQ(second.Json()["attempt"], 2);
+  EXPECT_EQ(second.Json()["retest"], true);
+  const Reply unit = Get(port(), "/api/v1/units/EPS-RT", viewer_);
+  ASSERT_EQ(unit.status, 200) << unit.body;
+  EXPECT_EQ(unit.Json()["tests"]["pulse"]["attempts"], 2);
+  EXPECT_EQ(unit.Json()["tests"]["pulse"]["last"]["verdict"], "pass");
+  EXPECT_EQ(unit.Json()["measurements"].size(), 2u);
+}
+
+TEST_F(ServerTest, ATorqueThatIsNotTheExcitationIsAnInvalidRunNotAFailedUnit) {
+  Trace wrong = GoodPulse();
+  for (double& v : wrong.channel("T_in")) v *= 2;
+  const Reply r = Submit(SubmissionJson(wrong, "EPS-MISMATCH"));
+  ASSERT_EQ(r.status, 201) << r.body;
+  EXPECT_EQ(r.Json()["verdict"], "invalid");
+  EXPECT_EQ(r.Json()["reason"], "input_mismatch");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Bad input: a clear error, nothing stored, the daemon keeps serving
+
+TEST_F(ServerTest, EveryKindOfBadInputGetsItsStatusAndChangesNothing) {
+  ASSERT_EQ(Submit(SubmissionJson(GoodPulse(), "EPS-KEEP")).status, 201);
+  const json good = SubmissionJson(GoodPulse(), "EPS-X");
+  struct Case {
+    std::string name;
+    std::string body;
+    std::string type;
+    std::string token;
+    int status;
+    std::string field;
+  };
+  auto with = [&](auto change) {
+    json j = good;
+    change(j);
+    return j.dump();
+  };
+  std::string nan_body = good.dump();
+  {
+    // A bare NaN as many JSON writers emit it.
+    json j = good;
+    j["channels"]["T_tb"][17] = 123456.0;
+    nan_body = j.dump();
+    const auto pos = nan_body.find("123456.0");
+    ASSERT_NE(pos, std::string::npos);
+    nan_body.replace(pos, 8, "NaN");
+  }
+  std::string csv_nan = SubmissionCsv(GoodPulse(), "EPS-X");
+  {
+    const auto line = csv_nan.find('\n', csv_nan.find("t[s]") + 1);
+    const auto end = csv_nan.find('\n', line + 1);
+    const std::string row = csv_nan.substr(line + 1, end - line - 1);
+    csv_nan.replace(line + 1, end - line - 1, row.substr(0, row.rfind(',')) + ",nan");
+  }
+  const std::vector<Case> cases = {
+      {"malformed JSON", "{\"serial\": ", "application/json", station_, 400, "body"},
+      {"no token", good.dump(), "application/json", "-", 401, "Authorization"},
+      {"unknown token", good.dump(), "application/json", "0123456789abcdef", 401, "Authorization"},
+      {"viewer may not submit", good.dump(), "application/json", viewer_, 403, ""},
+      {"another station's token", with([](json& j) { j["station"] = "L2-EOL-01"; }),
+       "application/json", station_, 403, "station"},
+      {"unknown profile", with([](json& j) { j["profile"] = "no-such"; }), "application/json",
+       station_, 404, "profile"},
+      {"unknown test", with([](json& j) { j["test"] = "sine"; }), "application/json", station_, 404,
+       "test"},
+      {"text/plain", good.dump(), "text/plain", station_, 415, "Content-Type"},
+      {"NaN sample", nan_body, "application/json", station_, 422, "channels.T_tb[17]"},
+      {"null sample", with([](json& j) { j["channels"]["T_tb"][5] = nullptr; }), "application/json",
+       station_, 422, "channels.T_tb[5]"},
+      {"NaN in CSV", csv_nan, "text/csv", station_, 422, ""},
+      {"ragged channels", with([](json& j) { j["channels"]["theta_sw"].erase(10); }),
+       "application/json", station_, 422, "channels.theta_sw"},
+      {"t not increasing", with([](json& j) { j["channels"]["t"][100] = 0.05; }),
+       "application/json", station_, 422, "channels.t[100]"},
+      {"too short", with([](json& j) {
+         for (auto& [name, samples] : j["channels"].items())
+           samples.erase(samples.begin() + 50, samples.end());
+       }),
+       "application/json", station_, 422, ""},
+      {"wrong unit", with([](json& j) {
+         j["units"] = {{"theta_sw", "mm"}};
+       }),
+       "application/json", station_, 422, "units.theta_sw"},
+      {"missing serial", with([](json& j) { j.erase("serial"); }), "application/json", station_,
+       422, "serial"},
+      {"bad time", with([](json& j) { j["measured_at"] = "14.12.2026 07:12"; }), "application/json",
+       station_, 422, "measured_at"},
+  };
+  for (const Case& c : cases) {
+    const Reply r =
+        Post(port(), "/api/v1/measurements", c.body, c.token == "-" ? "" : c.token, c.type);
+    EXPECT_EQ(r.status, c.status) << c.name << ": " << r.body;
+    const json j = r.Json();
+    ASSERT_TRUE(j.contains("error")) << c.name << ": " << r.body;
+    EXPECT_FALSE(j["error"]["code"].get<std::string>().empty()) << c.name;
+    EXPECT_FALSE(j["error"]["message"].get<std::string>().empty()) << c.name;
+    if (!c.field.empty()) {
+      EXPECT_EQ(j["error"]["field"], c.field) << c.name << ": " << r.body;
+    }
+  }
+  // The conflicting idempotency key (409) has its own test; nothing of the above was stored.
+  EXPECT_EQ(CountMeasurements("EPS-X"), 0);
+  EXPECT_EQ(CountMeasurements("EPS-KEEP"), 1);
+  EXPECT_EQ(Get(port(), "/healthz").status, 200);
+  EXPECT_EQ(
+      Send(port(), {bhttp::verb::delete_, "/api/v1/measurements", "", "", station_, {}}).status,
+      405);
+  EXPECT_EQ(Get(port(), "/api/v1/nothing-here", viewer_).status, 404);
+}
+
+TEST(ServerLimits, ABodyOverTheLimitIs413AndTheDaemonKeepsServing) {
+  TempDir dir("epsqc_server");
+  Daemon daemon(dir.path(), {"--body-limit", "65536"});
+  const std::string token = daemon.Token("station", "s");
+  const Reply r = Post(daemon.port(), "/api/v1/measurements",
+                       SubmissionJson(GoodPulse(), "EPS-BIG").dump(), token);
+  EXPECT_EQ(r.status, 413) << r.body;
+  EXPECT_EQ(r.ErrorCode(), "body_too_large");
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Access: every route x every role
+
+TEST_F(ServerTest, EveryRouteAnswersEveryRoleAsItsRoleRequires) {
+  // A measurement exists so the paths with ids name real things.
+  ASSERT_EQ(Submit(SubmissionJson(GoodPulse(), "EPS-ROLE")).status, 201);
+  const Reply reply = Get(port(), "/api/v1");
+  ASSERT_EQ(reply.status, 200);
+  const json routes = reply.Json()["routes"];
+  const std::map<std::string, int> rank = {
+      {"none", -1}, {"viewer", 0}, {"station", 1}, {"engineer", 2}, {"admin", 3}};
+  const std::vector<std::pair<std::string, std::string>> callers = {{"none", ""},
+                                                                    {"viewer", viewer_},
+                                                                    {"station", station_},
+                                                                    {"engineer", engineer_},
+                                                                    {"admin", admin_}};
+  int checked = 0;
+  for (const json& route : routes) {
+    std::string path = route["path"];
+    for (const auto& [from, to] :
+         std::vector<std::pair<std::string, std::string>>{{"{name}", "sp-eps-paper"},
+                                                          {"{version}", "1"},
+                                                          {"{id}", "1"},
+                                                          {"{serial}", "EPS-ROLE"}}) {
+      if (auto p = path.find(from); p != std::string::npos) path.replace(p, from.size(), to);
+    }
+    const std::string needed = route["role"];
+    for (const auto& [who, token] : callers) {
+      RequestSpec spec;
+      spec.method = bhttp::string_to_verb(route["method"].get<std::string>());
+      spec.target = path;
+      spec.token = token;
+      // An empty object: a handler that runs answers 4xx for it, never 401/403.
+      if (spec.method == bhttp::verb::post) spec.body = "{}";
+      if (path == "/login" && spec.method == bhttp::verb::post) {
+        // The log-in form carries the token in its body, and answers 303 or 401 by it.
+        spec.content_type = "application/x-www-form-urlencoded";
+        spec.body = "token=" + token;
+        spec.token.clear();
+        EXPECT_EQ(Send(port(), spec).status, who == "none" ? 401 : 303) << "POST /login as " << who;
+        ++checked;
+        continue;
+      }
+      if (path == "/api/v1/tokens/1" ||
+          (path == "/api/v1/tokens" && spec.method == bhttp::verb::post)) {
+        continue;  // would revoke or mint tokens this test uses; covered by TokensOverHttp
+      }
+      const Reply r = Send(port(), spec);
+      const std::string what = route["method"].get<std::string>() + " " + path + " as " + who;
+      EXPECT_LT(r.status, 500) << what << ": " << r.body;
+      if (needed == "none") {
+        EXPECT_NE(r.status, 401) << what;
+        EXPECT_NE(r.status, 403) << what;
+      } else if (who == "none") {
+        EXPECT_EQ(r.status, 401) << what;
+      } else if (rank.at(who) < rank.at(needed)) {
+        EXPECT_EQ(r.status, 403) << what << ": " << r.body;
+      } else {
+        EXPECT_NE(r.status, 401) << what << ": " << r.body;
+        EXPECT_NE(r.status, 403) << what << ": " << r.body;
+      }
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 5 * 22);
+}
+
+TEST_F(ServerTest, TokensOverHttpAreAdminOnlyAndRevocationTakesEffect) {
+  const Reply made =
+      Post(port(), "/api/v1/tokens",
+           json{{"name", "st-l2"}, {"role", "station"}, {"station", "L2-EOL-01"}}.dump(), admin_);
+  ASSERT_EQ(made.status, 201) << made.body;
+  const std::string token = made.Json()["token"];
+  EXPECT_EQ(Submit(SubmissionJson(GoodPulse(), "EPS-L2", "L2-EOL-01"), token).status, 201);
+  EXPECT_EQ(Post(port(), "/api/v1/tokens", json{{"name", "x"}, {"role", "admin"}}.dump(), engineer_)
+                .status,
+            403);
+  const Reply listed = Get(port(), "/api/v1/tokens", admin_);
+  ASSERT_EQ(listed.status, 200);
+  EXPECT_EQ(listed.body.find(token), std::string::npos) << "a token list never shows secrets";
+  const int id = made.Json()["id"];
+  EXPECT_EQ(Send(port(),
+                 {bhttp::verb::delete_, "/api/v1/tokens/" + std::to_string(id), "", "", admin_, {}})
+                .status,
+            200);
+  EXPECT_EQ(Submit(SubmissionJson(GoodPulse(), "EPS-L2b", "L2-EOL-01"), token).status, 401);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Operations
+
+TEST_F(ServerTest, MetricsCountRequestsVerdictsAndDatabaseTime) {
+  ASSERT_EQ(Submit(SubmissionJson(GoodPulse(), "EPS-M1")).status, 201);
+  ASSERT_EQ(Submit(SubmissionJson(RackFrictionPulse(), "EPS-M2")).status, 201);
+  const Reply m = Get(port(), "/metrics");
+  ASSERT_EQ(m.status, 200);
+  EXPECT_NE(m.Header("Content-Type").find("text/plain"), std::string::npos);
+  EXPECT_NE(m.body.find(
+                "epsqc_http_requests_total{route=\"POST /api/v1/measurements\",status=\"201\"} 2"),
+            std::string::npos)
+      << m.body;
+  EXPECT_NE(m.body.find("epsqc_verdicts_total{verdict=\"pass\"} 1"), std::string::npos);
+  EXPECT_NE(m.body.find("epsqc_verdicts_total{verdict=\"fail\"} 1"), std::string::npos);
+  EXPECT_NE(m.body.find("epsqc_http_request_duration_seconds_bucket{route=\"POST "
+                        "/api/v1/measurements\",le=\"+Inf\"} 2"),
+            std::string::npos);
+  EXPECT_NE(m.body.find("epsqc_db_duration_seconds_count{operation=\"record_measurement\"} 2"),
+            std::string::npos);
+}
+
+TEST_F(ServerTest, EveryRequestIsOneJsonLogLineWithoutTheToken) {
+  ASSERT_EQ(Submit(SubmissionJson(GoodPulse(), "EPS-LOG")).status, 201);
+  ASSERT_EQ(Get(port(), "/api/v1/profiles", "bad-token").status, 401);
+  const std::string log = daemon_->Log();
+  EXPECT_EQ(log.find(station_), std::string::npos);
+  std::istringstream lines(log);
+  std::string line;
+  int requests = 0;
+  bool saw_submission = false, saw_401 = false;
+  while (std::getline(lines, line)) {
+    const json j = json::parse(line, nullptr, false);
+    ASSERT_TRUE(j.is_object()) << "not a JSON line: " << line;
+    EXPECT_TRUE(j.contains("ts") && j.contains("level") && j.contains("event")) << line;
+    if (j["event"] != "request") continue;
+    ++requests;
+    if (j["route"] == "POST /api/v1/measurements" && j["status"] == 201) {
+      saw_submission = true;
+      EXPECT_EQ(j["principal"], "st-l1-03");
+      EXPECT_GT(j["ms"].get<double>(), 0);
+    }
+    if (j["status"] == 401) saw_401 = true;
+  }
+  EXPECT_TRUE(saw_submission);
+  EXPECT_TRUE(saw_401);
+  EXPECT_GE(requests, 2);
+}
+
+TEST_F(ServerTest, ARestartKeepsMeasurementsResultsProfilesAndTokens) {
+  const Reply first =
+      Submit(SubmissionJson(RackFrictionPulse(), "EPS-RESTART", "L1-EOL-03", "k-r1"));
+  ASSERT_EQ(first.status, 201);
+  const int id = first.Json()["id"];
+  EXPECT_EQ(daemon_->Stop(), 0) << daemon_->Log();
+  daemon_ = std::make_unique<Daemon>(dir_.path());
+  const Reply stored = Get(port(), "/api/v1/measurements/" + std::to_string(id), viewer_);
+  ASSERT_EQ(stored.status, 200) << stored.body;
+  EXPECT_EQ(stored.Json()["result"], first.Json());
+  // The retry after the restart is still recognised; the default profile was not seeded twice.
+  const Reply again =
+      Submit(SubmissionJson(RackFrictionPulse(), "EPS-RESTART", "L1-EOL-03", "k-r1"));
+  EXPECT_EQ(again.status, 200);
+  EXPECT_EQ(again.Json(), first.Json());
+  const Reply profile = Get(port(), "/api/v1/profiles/sp-eps-paper", viewer_);
+  EXPECT_EQ(profile.Json()["versions"].size(), 1u);
+}
+
+TEST_F(ServerTest, StopFinishesTheRequestInFlightAndClosesIdleConnections) {
+  Connection idle(port());
+  ASSERT_EQ(idle.Send({bhttp::verb::get, "/healthz", "", "", "", {}}).status, 200);
+
+  // A submission whose body is still arriving when SIGTERM comes.
+  const std::string body = SubmissionJson(GoodPulse(), "EPS-INFLIGHT").dump();
+  Connection busy(port());
+  const std::string head =
+      "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + station_ +
+      "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) +
+      "\r\n\r\n";
+  net::write(busy.stream().socket(), net::buffer(head + body.substr(0, body.size() / 2)));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ::kill(daemon_->pid(), SIGTERM);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  net::write(busy.stream().socket(), net::buffer(body.substr(body.size() / 2)));
+  beast::flat_buffer buffer;
+  bhttp::response<bhttp::string_body> res;
+  bhttp::read(busy.stream(), buffer, res);
+  EXPECT_EQ(res.result_int(), 201u) << res.body();
+  EXPECT_FALSE(res.keep_alive());
+  EXPECT_TRUE(idle.ClosedByServer(std::chrono::seconds(10)));
+  EXPECT_EQ(daemon_->Stop(), 0) << daemon_->Log();
+
+  daemon_ = std::make_unique<Daemon>(dir_.path());
+  EXPECT_EQ(CountMeasurements("EPS-INFLIGHT"), 1);
+}
+
+TEST_F(ServerTest, KeepAliveServesManyRequestsOnOneConnection) {
+  Connection c(port());
+  for (int i = 0; i < 5; ++i) {
+    const Reply r = c.Send({bhttp::verb::post,
+                            "/api/v1/measurements",
+                            SubmissionJson(GoodPulse(), "EPS-KA-" + std::to_string(i)).dump(),
+                            "application/json",
+                            station_,
+                            {}});
+    EXPECT_EQ(r.status, 201) << r.body;
+  }
+  EXPECT_EQ(CountMeasurements("EPS-KA-4"), 1);
+}
+
+}  // namespace
+}  // namespace epsqc::testing
