@@ -8,6 +8,7 @@ packages=(
   libeigen3-dev libboost-dev nlohmann-json3-dev libmuparser-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
+  openssl curl  # the TLS test makes a certificate; the README sends a trace with curl
   chromium  # the headless-browser test of the HTML report
 )
 # node and npm fetch the web assets (uPlot) pinned in server/web/package-lock.json; a node

@@ -510,5 +510,233 @@ TEST_F(ServerTest, KeepAliveServesManyRequestsOnOneConnection) {
   EXPECT_EQ(CountMeasurements("EPS-KA-4"), 1);
 }
 
+// ---------------------------------------------------------------------------------------------
+// Profiles
+
+json ShippedDocument() {
+  std::ifstream in(std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json");
+  return json::parse(in);
+}
+
+TEST_F(ServerTest, ProfilesAreImportedVersionedExportedActivatedDiffedAndAudited) {
+  json doc = ShippedDocument();
+  doc["name"] = "variant-b";
+  EXPECT_EQ(Post(port(), "/api/v1/profiles", doc.dump(), viewer_).status, 403);
+  const Reply created = Post(port(), "/api/v1/profiles?comment=imported", doc.dump(), engineer_);
+  ASSERT_EQ(created.status, 201) << created.body;
+  EXPECT_EQ(created.Json()["version"]["version"], 1);
+  EXPECT_EQ(Post(port(), "/api/v1/profiles", doc.dump(), engineer_).status, 409);
+
+  // Export is the import.
+  const Reply exported = Get(port(), "/api/v1/profiles/variant-b/versions/1", viewer_);
+  ASSERT_EQ(exported.status, 200);
+  EXPECT_EQ(exported.Json(), doc);
+
+  // Version 2 with a stiffer torsion bar; not active until activated.
+  json v2 = doc;
+  v2["model"]["parameters"]["k_tb"] = 1.1 * doc["model"]["parameters"]["k_tb"].get<double>();
+  const Reply added =
+      Post(port(), "/api/v1/profiles/variant-b/versions?comment=stiffer", v2.dump(), engineer_);
+  ASSERT_EQ(added.status, 201) << added.body;
+  EXPECT_EQ(added.Json()["version"]["version"], 2);
+  EXPECT_TRUE(
+      Get(port(), "/api/v1/profiles/variant-b", viewer_).Json()["active_version"].is_null());
+  EXPECT_EQ(Get(port(), "/api/v1/profiles/variant-b/active", viewer_).status, 404);
+  // A station cannot submit against a profile without an active version.
+  json sub = SubmissionJson(GoodPulse(), "EPS-VB");
+  sub["profile"] = "variant-b";
+  EXPECT_EQ(Submit(sub).status, 409);
+  ASSERT_EQ(
+      Post(port(), "/api/v1/profiles/variant-b/activate", R"({"version": 2})", engineer_).status,
+      200);
+  EXPECT_EQ(Get(port(), "/api/v1/profiles/variant-b/active", viewer_).Json(), v2);
+  const Reply submitted = Submit(sub);
+  ASSERT_EQ(submitted.status, 201) << submitted.body;
+  EXPECT_EQ(submitted.Json()["profile_version"], 2);
+
+  const Reply diff = Get(port(), "/api/v1/profiles/variant-b/diff?from=1&to=2", viewer_);
+  ASSERT_EQ(diff.status, 200) << diff.body;
+  ASSERT_EQ(diff.Json()["changes"].size(), 1u) << diff.body;
+  EXPECT_EQ(diff.Json()["changes"][0]["path"], "/model/parameters/k_tb");
+
+  const json audit = Get(port(), "/api/v1/profiles/variant-b/audit", viewer_).Json()["audit"];
+  std::vector<std::string> actions;
+  for (const json& e : audit) actions.push_back(e["action"]);
+  EXPECT_EQ(actions, (std::vector<std::string>{"profile.create", "profile.version.add",
+                                               "profile.version.add", "profile.activate"}));
+  EXPECT_EQ(audit[0]["actor"], "eng");
+
+  // Bad documents: named field, nothing stored.
+  json broken = doc;
+  broken["model"]["parameters"]["J_sw"] = -1;
+  const Reply bad = Post(port(), "/api/v1/profiles/variant-b/versions", broken.dump(), engineer_);
+  EXPECT_EQ(bad.status, 422) << bad.body;
+  EXPECT_NE(bad.Json()["error"]["field"].get<std::string>().find("J_sw"), std::string::npos)
+      << bad.body;
+  EXPECT_EQ(Post(port(), "/api/v1/profiles/variant-b/versions", "{nope", engineer_).status, 400);
+  EXPECT_EQ(Get(port(), "/api/v1/profiles/variant-b", viewer_).Json()["latest_version"], 2);
+  EXPECT_EQ(Get(port(), "/api/v1/profiles/nope", viewer_).status, 404);
+  EXPECT_EQ(Get(port(), "/api/v1/profiles/variant-b/versions/9", viewer_).status, 404);
+}
+
+TEST_F(ServerTest, ReevaluationTellsHowManyStoredUnitsADraftWouldFailAndChangesNothing) {
+  for (std::uint64_t seed : {41, 42, 43}) {
+    ASSERT_EQ(
+        Submit(SubmissionJson(GoodPulse(seed), "EPS-RE-" + std::to_string(seed))).Json()["verdict"],
+        "pass");
+  }
+  ASSERT_EQ(Submit(SubmissionJson(RackFrictionPulse(), "EPS-RE-BAD")).Json()["verdict"], "fail");
+  // A draft with an RMS band on T_tb below the station noise (0.005 N*m): every unit fails it.
+  json draft = ShippedDocument();
+  draft["tests"]["pulse"]["bands"]["metrics"]["rms"]["T_tb"] = 0.001;
+  const Reply added =
+      Post(port(), "/api/v1/profiles/sp-eps-paper/versions?comment=tight", draft.dump(), engineer_);
+  ASSERT_EQ(added.status, 201);
+  const Reply re = Post(
+      port(), "/api/v1/profiles/sp-eps-paper/reevaluate",
+      R"({"version": 2, "from": "2026-12-14T00:00:00Z", "to": "2026-12-15T00:00:00Z"})", engineer_);
+  ASSERT_EQ(re.status, 200) << re.body;
+  const json r = re.Json();
+  EXPECT_EQ(r["measurements"], 4);
+  EXPECT_EQ(r["stored"]["pass"], 3);
+  EXPECT_EQ(r["stored"]["fail"], 1);
+  EXPECT_EQ(r["with_draft"]["fail"], 4);
+  EXPECT_EQ(r["changed"].size(), 3u);
+  EXPECT_EQ(r["changed"][0]["draft"], "fail");
+  EXPECT_GE(r["violations_by_band"]["metric:rms.T_tb"].get<int>(), 4);
+  // The same from a document not stored at all.
+  const Reply doc = Post(port(), "/api/v1/profiles/sp-eps-paper/reevaluate",
+                         json{{"document", draft}}.dump(), engineer_);
+  ASSERT_EQ(doc.status, 200) << doc.body;
+  EXPECT_EQ(doc.Json()["with_draft"], r["with_draft"]);
+  // Nothing changed: version 1 is still active and the stored verdicts stand.
+  EXPECT_EQ(Get(port(), "/api/v1/profiles/sp-eps-paper", viewer_).Json()["active_version"], 1);
+  EXPECT_EQ(Get(port(), "/api/v1/measurements?serial=EPS-RE-41", viewer_)
+                .Json()["measurements"][0]["verdict"],
+            "pass");
+  EXPECT_EQ(Post(port(), "/api/v1/profiles/sp-eps-paper/reevaluate", R"({"version": 7})", engineer_)
+                .status,
+            404);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The model lab over HTTP
+
+json WaitForJob(int port, const std::string& token, int id) {
+  for (int i = 0; i < 6000; ++i) {
+    const Reply r = Get(port, "/api/v1/lab/jobs/" + std::to_string(id), token);
+    const json j = r.Json();
+    if (j["state"] == "done" || j["state"] == "failed") return j;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ADD_FAILURE() << "job " << id << " did not finish";
+  return nullptr;
+}
+
+TEST_F(ServerTest, ALabFitRunsAsAJobAndApplyingItMakesAVersionWithItsHistory) {
+  const Reply unit = Submit(SubmissionJson(DoubleWormFrictionPulse(), "EPS-LAB"));
+  ASSERT_EQ(unit.status, 201);
+  const int id = unit.Json()["id"];
+
+  const Reply compare =
+      Post(port(), "/api/v1/lab/jobs",
+           json{{"kind", "compare"}, {"profile", "sp-eps-paper"}, {"measurement_ids", {id}}}.dump(),
+           engineer_);
+  ASSERT_EQ(compare.status, 202) << compare.body;
+  const json compared = WaitForJob(port(), engineer_, compare.Json()["id"]);
+  ASSERT_EQ(compared["state"], "done") << compared;
+  EXPECT_EQ(compared["result"]["schema"], "epsqc.compare/1");
+
+  const Reply fit = Post(port(), "/api/v1/lab/jobs",
+                         json{{"kind", "fit"},
+                              {"profile", "sp-eps-paper"},
+                              {"serials", {"EPS-LAB"}},
+                              {"free", {"lugre_worm.F_C"}}}
+                             .dump(),
+                         engineer_);
+  ASSERT_EQ(fit.status, 202) << fit.body;
+  EXPECT_EQ(fit.Header("Location"),
+            "/api/v1/lab/jobs/" + std::to_string(fit.Json()["id"].get<int>()));
+  const json done = WaitForJob(port(), engineer_, fit.Json()["id"]);
+  ASSERT_EQ(done["state"], "done") << done;
+  EXPECT_EQ(done["progress"], 1.0);
+  const double nominal = Paper().model.nominal()[Paper().model.ParameterIndex("lugre_worm.F_C")];
+  const json fitted = done["result"];
+  ASSERT_TRUE(fitted["params"].contains("lugre_worm.F_C")) << fitted.dump().substr(0, 500);
+  EXPECT_NEAR(fitted["params"]["lugre_worm.F_C"]["value"].get<double>() / nominal, 2.0, 0.1)
+      << fitted["params"];
+
+  const std::string apply_target =
+      "/api/v1/lab/jobs/" + std::to_string(done["id"].get<int>()) + "/apply";
+  EXPECT_EQ(Post(port(), apply_target, "{}", viewer_).status, 403);
+  const Reply applied = Post(port(), apply_target, "{}", engineer_);
+  ASSERT_EQ(applied.status, 201) << applied.body;
+  EXPECT_EQ(applied.Json()["version"], 2);
+  EXPECT_EQ(Post(port(), apply_target, "{}", engineer_).status, 409);
+  const json v2 = Get(port(), "/api/v1/profiles/sp-eps-paper/versions/2", viewer_).Json();
+  ASSERT_TRUE(v2.contains("history")) << v2.dump().substr(0, 300);
+  EXPECT_EQ(v2["history"].size(), 2u);
+  EXPECT_EQ(Get(port(), "/api/v1/profiles/sp-eps-paper", viewer_).Json()["active_version"], 1);
+
+  // Bad lab requests: named fields.
+  EXPECT_EQ(
+      Post(port(), "/api/v1/lab/jobs", R"({"kind": "guess", "profile": "sp-eps-paper"})", engineer_)
+          .status,
+      422);
+  EXPECT_EQ(Post(port(), "/api/v1/lab/jobs",
+                 json{{"kind", "fit"},
+                      {"profile", "sp-eps-paper"},
+                      {"measurement_ids", {id}},
+                      {"free", {"nope.x"}}}
+                     .dump(),
+                 engineer_)
+                .status,
+            422);
+  EXPECT_EQ(
+      Post(
+          port(), "/api/v1/lab/jobs",
+          json{{"kind", "compare"}, {"profile", "sp-eps-paper"}, {"measurement_ids", {999}}}.dump(),
+          engineer_)
+          .status,
+      404);
+  EXPECT_EQ(Get(port(), "/api/v1/lab/jobs/999", engineer_).status, 404);
+}
+
+// ---------------------------------------------------------------------------------------------
+// TLS
+
+TEST(ServerTls, ServesHttpsWithTheGivenCertificate) {
+  TempDir dir("epsqc_tls");
+  const std::string cert = (dir / "cert.pem").string(), key = (dir / "key.pem").string();
+  const RunResult made = RunProgram(
+      dir.path(), "/usr/bin/openssl",
+      {"req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", cert, "-days", "2",
+       "-subj", "/CN=127.0.0.1", "-addext", "subjectAltName=IP:127.0.0.1"});
+  ASSERT_EQ(made.exit_code, 0) << made.err;
+  Daemon daemon(dir.path(), {"--tls-cert", cert, "--tls-key", key});
+  ASSERT_GT(daemon.port(), 0);
+
+  net::io_context ioc;
+  net::ssl::context ctx(net::ssl::context::tls_client);
+  ctx.load_verify_file(cert);  // trust exactly this certificate
+  ctx.set_verify_mode(net::ssl::verify_peer);
+  beast::ssl_stream<beast::tcp_stream> stream(ioc, ctx);
+  beast::get_lowest_layer(stream).connect(
+      net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), daemon.port()));
+  stream.handshake(net::ssl::stream_base::client);
+  auto req = MakeRequest({bhttp::verb::get, "/healthz", "", "", "", {}}, daemon.port());
+  bhttp::write(stream, req);
+  beast::flat_buffer buffer;
+  bhttp::response<bhttp::string_body> res;
+  bhttp::read(stream, buffer, res);
+  EXPECT_EQ(res.result_int(), 200u);
+  EXPECT_NE(res.body().find("\"ok\""), std::string::npos);
+
+  // Plain HTTP to the TLS port gets no HTTP answer.
+  Connection plain(daemon.port());
+  EXPECT_THROW(plain.Send({bhttp::verb::get, "/healthz", "", "", "", {}}), std::exception);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
 }  // namespace
 }  // namespace epsqc::testing
