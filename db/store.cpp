@@ -432,7 +432,9 @@ std::optional<Result> Store::GetResult(std::int64_t measurement_id) {
 std::vector<ResultRow> Store::ListResults(Time from, Time to,
                                           const std::optional<std::string>& line) {
   Statement s(db_,
-              "SELECT m.id, m.serial, m.station, m.line, m.test, r.verdict, m.measured_at_ms "
+              "SELECT m.id, m.serial, m.station, m.line, m.test, r.verdict, m.measured_at_ms, "
+              "r.violations, CASE WHEN json_type(r.response, '$.message') = 'text' "
+              "THEN json_extract(r.response, '$.message') END "
               "FROM measurements m JOIN results r ON r.measurement_id = m.id "
               "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
               "AND (?3 IS NULL OR m.line = ?3) ORDER BY m.measured_at_ms, m.id");
@@ -448,6 +450,8 @@ std::vector<ResultRow> Store::ListResults(Time from, Time to,
     row.test = s.ColumnText(4);
     row.verdict = ParseVerdict(s.ColumnText(5)).value();
     row.measured_at = FromMs(s.ColumnInt(6));
+    row.violations = json::parse(s.ColumnText(7));  // json_valid by the CHECK constraint
+    row.message = OptionalText(s, 8).value_or("");
     out.push_back(std::move(row));
   }
   return out;

@@ -139,6 +139,12 @@ struct ResultRow {
   std::string serial, station, line, test;
   Verdict verdict = Verdict::kInvalid;
   Time measured_at{};
+  /// The result's violations as stored (an array; each normally
+  /// `{"kind", "name", "value", "limit", "t_from", "t_to", "message"}`, see core/check.hpp).
+  nlohmann::json violations = nlohmann::json::array();
+  /// The `message` of the answer the station was given, if it had a string one (for an invalid
+  /// result: why it is invalid); else empty.
+  std::string message;
 };
 
 // ---------------------------------------------------------------------------------------------

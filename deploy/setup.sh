@@ -9,6 +9,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
   chromium  # the headless-browser test of the HTML report
+  tzdata    # IANA time zones (/usr/share/zoneinfo) for the shift calendar
 )
 # node and npm fetch the web assets (uPlot) pinned in server/web/package-lock.json; a node
 # installed otherwise (it bundles npm) is fine, so the command decides, not the package.

@@ -21,8 +21,10 @@ add_custom_command(
   VERBATIM)
 
 # report: self-contained HTML documents (sections, tables, uPlot charts); knows no CLI.
-add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp ${EPSQC_ASSETS_CPP})
-target_link_libraries(epsqc_report PUBLIC epsqc_core)
+# The shift report also reads the db layer's result rows (db::ResultRow) and IANA time zones.
+add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp
+                                report/shift_report.cpp report/time_zone.cpp ${EPSQC_ASSETS_CPP})
+target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db)
 
 add_executable(epsqc cli/main.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp)
 target_link_libraries(epsqc PRIVATE epsqc_core epsqc_db epsqc_report CLI11::CLI11)

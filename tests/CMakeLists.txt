@@ -88,3 +88,9 @@ target_compile_definitions(epsqc_db_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:ep
                                                   EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(epsqc_db_tests epsqc)
 gtest_discover_tests(epsqc_db_tests DISCOVERY_TIMEOUT 60)
+
+# The shift report (server/report/): IANA time zones against glibc, the shift calendar, the
+# report's counts on a real SQLite store, and its page in a headless browser.
+add_executable(epsqc_report_tests shift_report_test.cpp time_zone_test.cpp)
+target_link_libraries(epsqc_report_tests PRIVATE epsqc_report epsqc_db GTest::gtest_main)
+gtest_discover_tests(epsqc_report_tests DISCOVERY_TIMEOUT 60)

@@ -19,13 +19,12 @@
 #include <string>
 #include <vector>
 
-#include "tests/process_util.hpp"
-
 #include "core/profile.hpp"
 #include "db/crypto.hpp"
 #include "db/schema.hpp"
 #include "db/sqlite.hpp"
 #include "db/store.hpp"
+#include "tests/process_util.hpp"
 
 namespace epsqc::db {
 namespace {
@@ -621,6 +620,41 @@ TEST_P(DbMeasurements, ResultsAreListedByTimeRangeAndLine) {
   ASSERT_EQ(line1.size(), 3u);
   for (const ResultRow& row : line1) EXPECT_EQ(row.line, "L1");
   EXPECT_TRUE(store().ListResults(At(kShiftStartMs), At(kShiftStartMs + 8 * hour), "L9").empty());
+}
+
+TEST_P(DbMeasurements, ListedResultsCarryTheirViolationsAndTheAnswersMessage) {
+  const std::int64_t version = ActiveProfileVersion();
+  const json violation = {{"kind", "envelope"},
+                          {"name", "T_tb"},
+                          {"value", 0.05},
+                          {"limit", 0.03},
+                          {"t_from", 0.1},
+                          {"t_to", 0.4},
+                          {"message", "T_tb leaves its envelope"}};
+  Result failed = PassResult(kShiftStartMs);
+  failed.verdict = Verdict::kFail;
+  failed.violations = json::array({violation});
+  store().RecordMeasurement(
+      UnitMeasurement(version, "EPS-1", kShiftStartMs), failed, [](std::int64_t id) {
+        return json{{"id", id}, {"verdict", "fail"}, {"message", "1 band(s) violated"}};
+      });
+  Result invalid = PassResult(kShiftStartMs + 1);
+  invalid.verdict = Verdict::kInvalid;
+  store().RecordMeasurement(UnitMeasurement(version, "EPS-2", kShiftStartMs + 1), invalid,
+                            [](std::int64_t id) {
+                              return json{{"id", id}, {"verdict", "invalid"}, {"message", 42}};
+                            });
+  store().RecordMeasurement(UnitMeasurement(version, "EPS-3", kShiftStartMs + 2),
+                            PassResult(kShiftStartMs + 2), Answer("pass"));
+
+  const auto rows = store().ListResults(At(kShiftStartMs), At(kShiftStartMs + 3));
+  ASSERT_EQ(rows.size(), 3u);
+  EXPECT_EQ(rows[0].violations, json::array({violation}));
+  EXPECT_EQ(rows[0].message, "1 band(s) violated");
+  EXPECT_EQ(rows[1].violations, json::array());
+  EXPECT_EQ(rows[1].message, "");  // not a string: no message
+  EXPECT_EQ(rows[2].violations, json::array());
+  EXPECT_EQ(rows[2].message, "");  // the answer has none
 }
 
 // ---------------------------------------------------------------------------------------------

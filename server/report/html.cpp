@@ -63,6 +63,14 @@ void AppendChartJson(std::string& out, const Chart& c) {
   AppendString(out, c.sync);
   out += ",\"x\":";
   AppendArray(out, c.x);
+  if (!c.x_labels.empty()) {
+    out += ",\"x_labels\":[";
+    for (std::size_t k = 0; k < c.x_labels.size(); ++k) {
+      if (k) out += ',';
+      AppendString(out, c.x_labels[k]);
+    }
+    out += ']';
+  }
   out += ",\"series\":[";
   for (std::size_t s = 0; s < c.series.size(); ++s) {
     const Series& series = c.series[s];
@@ -72,6 +80,7 @@ void AppendChartJson(std::string& out, const Chart& c) {
     out += ",\"color\":";
     AppendString(out, series.color);
     out += std::string(",\"points\":") + (series.points ? "true" : "false");
+    out += std::string(",\"markers\":") + (series.markers ? "true" : "false");
     if (!series.x.empty()) {
       out += ",\"x\":";
       AppendArray(out, series.x);
@@ -103,7 +112,7 @@ constexpr std::string_view kScript = R"js(
           opt.paths = function () { return null; };
           opt.points = {show: true, size: 4, stroke: color, fill: color};
         } else {
-          opt.points = {show: false};
+          opt.points = s.markers ? {show: true, size: 6, stroke: color, fill: color} : {show: false};
         }
         if (ownX) opt.facets = [{scale: "x", auto: true}, {scale: "y", auto: true}];
         series.push(opt);
@@ -115,6 +124,19 @@ constexpr std::string_view kScript = R"js(
         series: series,
         legend: {live: !ownX},
       };
+      if (c.x_labels) {
+        // Categories at x = 0..n-1: label every step-th so that labels keep ~56 px apart.
+        const labels = c.x_labels;
+        const step = Math.max(1, Math.ceil(labels.length * 56 / width));
+        opts.scales.x.range = [-0.5, labels.length - 0.5];
+        opts.axes[0].splits = function () {
+          return labels.map(function (l, k) { return k; }).filter(function (k) { return k % step === 0; });
+        };
+        opts.axes[0].values = function (u, splits) {
+          return splits.map(function (v) { return labels[v] === undefined ? "" : labels[v]; });
+        };
+        series[0].value = function (u, v) { return v == null || labels[v] === undefined ? "" : labels[v]; };
+      }
       let data;
       if (ownX) {
         opts.mode = 2;
@@ -142,7 +164,25 @@ table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 2px 8px; text-align: right; }
 th { background: #f3f3f3; } td:first-child, th:first-child { text-align: left; }
 caption { text-align: left; font-weight: 600; padding: 4px 0; }
+th.l, td.l { text-align: left; white-space: nowrap; } th.w, td.w { text-align: left; }
 .chart { margin: 0.8em 0; }
+.figures { display: flex; flex-wrap: wrap; gap: 0.8em; margin: 0.8em 0; }
+.figure { border: 1px solid #ccc; border-radius: 4px; padding: 0.4em 0.9em; min-width: 6em; }
+.figure .value { font-size: 1.7em; font-weight: 600; } .figure .label { color: #555; font-size: 0.85em; }
+@media print {
+  body { color: #000; background: #fff; margin: 0; max-width: none; font-size: 10pt; }
+  .subtitle, .figure .label { color: #000; }
+  h2 { border-bottom-color: #000; break-after: avoid; page-break-after: avoid; }
+  th { background: #fff; } th, td, .figure { border-color: #000; }
+  thead { display: table-header-group; }
+  tr, .figure, .figures { break-inside: avoid; page-break-inside: avoid; }
+  caption { break-after: avoid; page-break-after: avoid; }
+  .chart { break-inside: avoid; page-break-inside: avoid; }
+  .chart .uplot, .chart .u-wrap { width: 100% !important; height: auto !important; }
+  .chart canvas { width: 100% !important; height: auto !important; }
+  .u-over, .u-under, .u-cursor-x, .u-cursor-y, .u-cursor-pt, .u-select { display: none !important; }
+  .u-legend .u-value { display: none; }  /* the values at the cursor: screen only */
+}
 )css";
 
 }  // namespace
@@ -195,15 +235,35 @@ std::string RenderHtml(const Document& document) {
       } else if (const auto* t = std::get_if<Table>(&block)) {
         html += "<table>\n";
         if (!t->caption.empty()) html += "<caption>" + EscapeHtml(t->caption) + "</caption>\n";
-        html += "<tr>";
-        for (const std::string& h : t->header) html += "<th>" + EscapeHtml(h) + "</th>";
-        html += "</tr>\n";
+        const auto cell_open = [&](const char* tag, std::size_t column) {
+          const char a = column < t->align.size() ? t->align[column] : 'd';
+          return std::string("<") + tag +
+                 (a == 'l'   ? " class=\"l\">"
+                  : a == 'w' ? " class=\"w\">"
+                             : ">");
+        };
+        html += "<thead><tr>";
+        for (std::size_t c = 0; c < t->header.size(); ++c) {
+          html += cell_open("th", c) + EscapeHtml(t->header[c]) + "</th>";
+        }
+        html += "</tr></thead>\n<tbody>\n";
         for (const auto& row : t->rows) {
           html += "<tr>";
-          for (const std::string& cell : row) html += "<td>" + EscapeHtml(cell) + "</td>";
+          for (std::size_t c = 0; c < row.size(); ++c) {
+            html += cell_open("td", c) + EscapeHtml(row[c]) + "</td>";
+          }
           html += "</tr>\n";
         }
-        html += "</table>\n";
+        html += "</tbody>\n</table>\n";
+      } else if (const auto* f = std::get_if<Figures>(&block)) {
+        html += "<div class=\"figures\">\n";
+        for (const Figure& figure : f->items) {
+          html += "<div class=\"figure\"";
+          if (!figure.key.empty()) html += " data-key=\"" + EscapeHtml(figure.key) + "\"";
+          html += "><div class=\"value\">" + EscapeHtml(figure.value) +
+                  "</div><div class=\"label\">" + EscapeHtml(figure.label) + "</div></div>\n";
+        }
+        html += "</div>\n";
       } else if (const auto* c = std::get_if<Chart>(&block)) {
         if (chart_count) charts += ",\n";
         AppendChartJson(charts, *c);

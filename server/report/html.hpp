@@ -5,6 +5,9 @@
 /// All text is escaped. Generic on purpose: compare, diagnose and the model-history report
 /// (error against version) are all documents of this shape.
 ///
+/// The page prints on white with black text, each chart scaled to the page width and kept on one
+/// page, table headers repeated on each page.
+///
 /// The page sets `document.body.dataset.rendered` to the number of charts drawn (and
 /// `data-error` to the message if a script fails), which a headless browser test can read.
 
@@ -23,6 +26,9 @@ struct Table {
   std::string caption;                         ///< may be empty
   std::vector<std::string> header;             ///< column names (with units)
   std::vector<std::vector<std::string>> rows;  ///< cells, already formatted
+  /// One letter per column: 'l' text (left, kept on one line), 'w' long text (left, wraps),
+  /// 'r' number (right). Columns beyond it: the first 'l', the others 'r'.
+  std::string align = {};
 };
 
 struct Axis {
@@ -38,18 +44,33 @@ struct Series {
   std::vector<double> x;  ///< empty: the chart's x
   std::string color;      ///< CSS colour; empty: from the palette
   bool points = false;    ///< draw markers (scatter) instead of a line
+  bool markers = false;   ///< a line with a marker on each point (points = false)
 };
 
 struct Chart {
   std::string title;
   Axis x_axis, y_axis;
   std::vector<double> x;  ///< shared x of the series (ascending); empty if each has its own
+  /// Category labels: x must then be 0, 1, ..., n - 1 and the axis shows labels[x] (e.g. the
+  /// local clock hour "06:00"), thinned out when they would crowd.
+  std::vector<std::string> x_labels;
   std::vector<Series> series;
   int height = 260;  ///< [px]
   std::string sync;  ///< charts with the same non-empty key share the cursor
 };
 
-using Block = std::variant<Paragraph, Table, Chart>;
+/// A key figure shown large, e.g. {"first-pass yield", "93.8 %"}; `key` (may be empty) becomes
+/// the element's `data-key`, for scripts and tests.
+struct Figure {
+  std::string label, value, key;
+};
+
+/// A row of key figures: a report's headline.
+struct Figures {
+  std::vector<Figure> items;
+};
+
+using Block = std::variant<Paragraph, Table, Chart, Figures>;
 
 struct Section {
   std::string heading;

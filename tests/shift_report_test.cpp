@@ -1,0 +1,680 @@
+/// Tests of the shift report (server/report/shift_report.hpp): the calendar config and each of
+/// its errors, shift windows (C across midnight, Europe/Berlin on the DST nights of 2026), the
+/// report's counts on a real SQLite store (a file in a temporary directory) filled through
+/// Store::RecordMeasurement, and the page in headless chromium.
+
+#include "server/report/shift_report.hpp"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <string>
+#include <vector>
+
+#include "core/error.hpp"
+#include "db/store.hpp"
+#include "tests/process_util.hpp"
+
+namespace epsqc::report {
+namespace {
+
+using nlohmann::json;
+namespace chr = std::chrono;
+
+db::Time At(int y, unsigned mo, unsigned d, int h = 0, int mi = 0, int s = 0, int ms = 0) {
+  const chr::sys_days day{chr::year{y} / chr::month{mo} / chr::day{d}};
+  return db::Time(chr::duration_cast<chr::milliseconds>(day.time_since_epoch()) + chr::hours(h) +
+                  chr::minutes(mi) + chr::seconds(s) + chr::milliseconds(ms));
+}
+
+// Expects `f` to throw an InputError at `location` whose message contains every fragment.
+template <typename F>
+void ExpectInputError(F f, const std::string& location, const std::vector<std::string>& fragments) {
+  try {
+    f();
+    ADD_FAILURE() << "no error; expected one at " << location;
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.location(), location) << e.what();
+    for (const std::string& fragment : fragments) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos)
+          << "'" << fragment << "' not in: " << e.what();
+    }
+  }
+}
+
+json BerlinConfig() {
+  return json::parse(R"({"time_zone": "Europe/Berlin", "shifts": [
+      {"name": "C", "start": "22:00", "end": "06:00"},
+      {"name": "A", "start": "06:00", "end": "14:00"},
+      {"name": "B", "start": "14:00", "end": "22:00"}]})");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Calendar
+
+TEST(ShiftCalendar, TheDefaultIsTheInterfacesCalendarInUtc) {
+  const ShiftCalendar c;
+  ASSERT_EQ(c.shifts.size(), 3u);
+  EXPECT_EQ(c.time_zone.name(), "UTC");
+  EXPECT_EQ(c.Describe(), "A (06:00-14:00), B (14:00-22:00), C (22:00-06:00)");
+  EXPECT_EQ(ShiftCalendarJson(ParseShiftCalendar(json::object(), "plant.json")),
+            ShiftCalendarJson(c));
+}
+
+TEST(ShiftCalendar, ParsesAConfigInTheOrderOfTheDay) {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  EXPECT_EQ(c.time_zone.name(), "Europe/Berlin");
+  EXPECT_EQ(c.Describe(), "A (06:00-14:00), B (14:00-22:00), C (22:00-06:00)");
+  ASSERT_NE(c.Find("C"), nullptr);
+  EXPECT_EQ(c.Find("C")->start_minute, 22 * 60);
+  EXPECT_EQ(c.Find("C")->end_minute, 6 * 60);
+  EXPECT_EQ(c.Find("c"), nullptr);  // names are exact
+  EXPECT_EQ(ShiftCalendarJson(c)["shifts"][2],
+            json({{"name", "C"}, {"start", "22:00"}, {"end", "06:00"}}));
+  // A time zone alone keeps the default shifts; 24:00 ends a shift at midnight; gaps are fine.
+  const ShiftCalendar two = ParseShiftCalendar(
+      json::parse(R"({"shifts": [{"name": "early", "start": "06:00", "end": "14:30"},
+                                 {"name": "late_2", "start": "14:30", "end": "24:00"}]})"),
+      "plant.json");
+  EXPECT_EQ(two.Describe(), "early (06:00-14:30), late_2 (14:30-00:00)");
+  EXPECT_EQ(ParseShiftCalendar(json{{"time_zone", "America/New_York"}}, "").shifts.size(), 3u);
+  // One shift of 24 hours.
+  EXPECT_EQ(ParseShiftCalendar(json::parse(R"({"shifts": [{"name": "D", "start": "06:00",
+                                                             "end": "06:00"}]})"),
+                               "")
+                .shifts.size(),
+            1u);
+}
+
+TEST(ShiftCalendar, EveryErrorNamesTheFieldAndTheProblem) {
+  const auto parse = [](const std::string& text) {
+    return [text] { ParseShiftCalendar(json::parse(text), "plant.json"); };
+  };
+  const auto shift = [](const std::string& fields) {
+    return R"({"shifts": [{"name": "A", "start": "06:00", "end": "14:00"}, {)" + fields + "}]}";
+  };
+  ExpectInputError([] { ParseShiftCalendar(json::array(), "plant.json"); }, "",
+                   {"plant.json", "must be an object"});
+  ExpectInputError([] { ParseShiftCalendar(json::array(), "plant.json", "shift_calendar."); },
+                   "field shift_calendar", {"must be an object"});
+  ExpectInputError(parse(R"({"timezone": "UTC"})"), "field timezone",
+                   {"plant.json", "unknown key", "time_zone"});
+  ExpectInputError(parse(R"({"time_zone": 1})"), "field time_zone", {"IANA time zone name"});
+  ExpectInputError(parse(R"({"time_zone": "Europe/Berln"})"), "field time_zone",
+                   {"unknown time zone 'Europe/Berln'", "tzdata"});
+  ExpectInputError(parse(R"({"time_zone": "../../etc/passwd"})"), "field time_zone",
+                   {"not an IANA time zone name"});
+  ExpectInputError(parse(R"({"shifts": []})"), "field shifts", {"non-empty array"});
+  ExpectInputError(parse(R"({"shifts": {"A": 1}})"), "field shifts", {"non-empty array"});
+  ExpectInputError(parse(R"({"shifts": ["A"]})"), "field shifts[0]", {"must be an object"});
+  ExpectInputError(parse(shift(R"("name": "B", "start": "14:00", "end": "22:00", "len": 8)")),
+                   "field shifts[1].len", {"unknown key"});
+  ExpectInputError(parse(shift(R"("start": "14:00", "end": "22:00")")), "field shifts[1].name",
+                   {"is missing"});
+  ExpectInputError(parse(shift(R"("name": "B", "end": "22:00")")), "field shifts[1].start",
+                   {"is missing"});
+  ExpectInputError(parse(shift(R"("name": "B", "start": "14:00")")), "field shifts[1].end",
+                   {"is missing"});
+  for (const std::string bad : {R"("")", R"("late shift")", R"(7)", R"("<b>")",
+                                R"("a_name_that_is_far_too_long_for_a_shift")"}) {
+    ExpectInputError(parse(shift(R"("name": )" + bad + R"(, "start": "14:00", "end": "22:00")")),
+                     "field shifts[1].name", {"letters, digits"});
+  }
+  ExpectInputError(parse(shift(R"("name": "A", "start": "14:00", "end": "22:00")")),
+                   "field shifts[1].name", {"duplicate shift name 'A'"});
+  for (const std::string bad : {R"("6:00")", R"("24:00")", R"("23:60")", R"("25:00")",
+                                R"("14:00:00")", R"(840)", R"("14.00")", R"("")", R"(" 14:00")"}) {
+    ExpectInputError(parse(shift(R"("name": "B", "start": )" + bad + R"(, "end": "22:00")")),
+                     "field shifts[1].start", {"HH:MM", "24-hour", bad});
+  }
+  ExpectInputError(parse(shift(R"("name": "B", "start": "14:00", "end": "24:01")")),
+                   "field shifts[1].end", {"HH:MM", "24:00"});
+  // Overlaps, also across midnight and with a 24-hour shift.
+  ExpectInputError(parse(shift(R"("name": "X", "start": "13:00", "end": "15:00")")),
+                   "field shifts[1]",
+                   {"'X' (13:00-15:00) overlaps shift 'A' (06:00-14:00)", "from 13:00"});
+  ExpectInputError(parse(R"({"shifts": [{"name": "C", "start": "22:00", "end": "06:00"},
+                                        {"name": "D", "start": "05:00", "end": "07:00"}]})"),
+                   "field shifts[1]", {"overlaps shift 'C'", "from 05:00"});
+  ExpectInputError(parse(shift(R"("name": "D", "start": "20:00", "end": "20:00")")),
+                   "field shifts[1]", {"overlaps shift 'A'"});
+  // Where the calendar sits in a larger config.
+  ExpectInputError(
+      [] {
+        ParseShiftCalendar(json::parse(R"({"shifts": [{"name": "A", "start": "6", "end": "7"}]})"),
+                           "epsqc.json", "shift_calendar.");
+      },
+      "field shift_calendar.shifts[0].start", {"epsqc.json: field shift_calendar.shifts[0].start"});
+}
+
+// ---------------------------------------------------------------------------------------------
+// Shift windows
+
+TEST(ResolveShift, TheDefaultCalendarInUtcWithCAcrossMidnight) {
+  const ShiftCalendar c;
+  const ShiftWindow a = ResolveShift(c, "2026-12-14", "A");
+  EXPECT_EQ(a.from, At(2026, 12, 14, 6));
+  EXPECT_EQ(a.to, At(2026, 12, 14, 14));
+  const ShiftWindow night = ResolveShift(c, "2026-12-14", "C");
+  EXPECT_EQ(night.date, "2026-12-14");
+  EXPECT_EQ(night.from, At(2026, 12, 14, 22));
+  EXPECT_EQ(night.to, At(2026, 12, 15, 6));
+  // The calendar's year turns inside C.
+  EXPECT_EQ(ResolveShift(c, "2026-12-31", "C").to, At(2027, 1, 1, 6));
+  EXPECT_EQ(ResolveShift(c, "2028-02-29", "A").from, At(2028, 2, 29, 6));  // a leap day
+}
+
+TEST(ResolveShift, BadDatesAndUnknownShiftsNameTheQueryField) {
+  const ShiftCalendar c;
+  for (const std::string bad : {"14.12.2026", "2026-2-3", "", "2026-12-14T06:00", "2026/12/14",
+                                "20261214", " 2026-12-14", "2026-12-1x", "-026-12-14"}) {
+    ExpectInputError([&] { ResolveShift(c, bad, "A"); }, "date",
+                     {"date: must be a date YYYY-MM-DD, got '" + bad + "'"});
+  }
+  ExpectInputError([&] { ResolveShift(c, "2026-02-30", "A"); }, "date",
+                   {"'2026-02-30' is not a date", "28 days"});
+  ExpectInputError([&] { ResolveShift(c, "2026-02-29", "A"); }, "date", {"28 days"});
+  ExpectInputError([&] { ResolveShift(c, "2026-04-31", "A"); }, "date", {"30 days"});
+  ExpectInputError([&] { ResolveShift(c, "2026-13-01", "A"); }, "date", {"01..12"});
+  ExpectInputError([&] { ResolveShift(c, "2026-12-00", "A"); }, "date", {"31 days"});
+  ExpectInputError([&] { ResolveShift(c, std::string(5000, 'x'), "A"); }, "date",
+                   {"got 'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...'"});
+  for (const std::string bad : {"D", "a", "", "A "}) {
+    ExpectInputError([&] { ResolveShift(c, "2026-12-14", bad); }, "shift",
+                     {"shift: unknown shift '" + bad + "'",
+                      "A (06:00-14:00), B (14:00-22:00), C (22:00-06:00)"});
+  }
+}
+
+TEST(ResolveShift, BerlinOnTheDstNightsOf2026) {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  // Night into Sunday 29 March: 22:00 CET to 06:00 CEST is 7 hours.
+  const ShiftWindow spring = ResolveShift(c, "2026-03-28", "C");
+  EXPECT_EQ(spring.from, At(2026, 3, 28, 21));
+  EXPECT_EQ(spring.to, At(2026, 3, 29, 4));
+  // Night into Sunday 25 October: 22:00 CEST to 06:00 CET is 9 hours.
+  const ShiftWindow autumn = ResolveShift(c, "2026-10-24", "C");
+  EXPECT_EQ(autumn.from, At(2026, 10, 24, 20));
+  EXPECT_EQ(autumn.to, At(2026, 10, 25, 5));
+  // The day shifts around them are 8 hours in the new offset.
+  EXPECT_EQ(ResolveShift(c, "2026-03-29", "A").from, At(2026, 3, 29, 4));
+  EXPECT_EQ(ResolveShift(c, "2026-03-29", "A").to, At(2026, 3, 29, 12));
+  EXPECT_EQ(ResolveShift(c, "2026-10-25", "A").from, At(2026, 10, 25, 5));
+  EXPECT_EQ(ResolveShift(c, "2026-03-28", "A").from, At(2026, 3, 28, 5));  // still CET
+  EXPECT_EQ(ResolveShift(c, "2026-12-14", "A").from, At(2026, 12, 14, 5));
+}
+
+TEST(ResolveShift, ConsecutiveShiftsMeetOnEveryDayOfTheYear) {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  ShiftWindow w = ResolveShift(c, "2026-01-01", "A");
+  int short_nights = 0, long_nights = 0;
+  for (int k = 0; k < 3 * 366; ++k) {
+    const ShiftWindow next = NextShift(c, w);
+    ASSERT_EQ(next.from, w.to) << w.date << " " << w.shift.name;
+    EXPECT_EQ(PreviousShift(c, next).from, w.from);
+    const auto hours = chr::duration_cast<chr::hours>(w.to - w.from).count();
+    if (hours == 7) ++short_nights;
+    if (hours == 9) ++long_nights;
+    if (hours != 8) {
+      EXPECT_EQ(w.shift.name, "C") << w.date;
+    }
+    w = next;
+  }
+  EXPECT_EQ(short_nights, 1);
+  EXPECT_EQ(long_nights, 1);
+}
+
+TEST(ResolveShift, ABoundaryInTheSpringGapIsTheJump) {
+  // A shift starting at 02:30 local: on 29 March that wall time never shows; the shift starts
+  // when the clocks jump (01:00 UTC), and the shift before it ends there.
+  const ShiftCalendar c =
+      ParseShiftCalendar(json::parse(R"({"time_zone": "Europe/Berlin", "shifts": [
+          {"name": "N", "start": "02:30", "end": "10:30"},
+          {"name": "D", "start": "10:30", "end": "02:30"}]})"),
+                         "plant.json");
+  EXPECT_EQ(ResolveShift(c, "2026-03-29", "N").from, At(2026, 3, 29, 1));
+  EXPECT_EQ(ResolveShift(c, "2026-03-28", "D").to, At(2026, 3, 29, 1));
+  // In the autumn overlap 02:30 happens twice: the first (CEST) counts.
+  EXPECT_EQ(ResolveShift(c, "2026-10-25", "N").from, At(2026, 10, 25, 0, 30));
+}
+
+TEST(ShiftAt, FindsTheShiftOfAnInstant) {
+  const ShiftCalendar utc;
+  auto w = ShiftAt(utc, At(2026, 12, 14, 5, 59, 59, 999));
+  ASSERT_TRUE(w);
+  EXPECT_EQ(w->date, "2026-12-13");
+  EXPECT_EQ(w->shift.name, "C");
+  w = ShiftAt(utc, At(2026, 12, 14, 6));
+  ASSERT_TRUE(w);
+  EXPECT_EQ(w->shift.name, "A");
+  const ShiftCalendar berlin = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  w = ShiftAt(berlin, At(2026, 3, 29, 2));  // 04:00 CEST
+  ASSERT_TRUE(w);
+  EXPECT_EQ(w->date, "2026-03-28");
+  EXPECT_EQ(w->shift.name, "C");
+  const ShiftCalendar day_only = ParseShiftCalendar(
+      json::parse(R"({"shifts": [{"name": "A", "start": "06:00", "end": "14:00"}]})"), "");
+  EXPECT_FALSE(ShiftAt(day_only, At(2026, 12, 14, 3)));
+  EXPECT_EQ(NextShift(day_only, ResolveShift(day_only, "2026-12-14", "A")).date, "2026-12-15");
+}
+
+TEST(IsoTimes, UtcAndLocalWithOffsets) {
+  const TimeZone berlin = TimeZone::Load("Europe/Berlin");
+  EXPECT_EQ(IsoUtc(At(2026, 12, 14, 6)), "2026-12-14T06:00:00Z");
+  EXPECT_EQ(IsoUtc(At(2026, 12, 14, 6, 0, 1, 5)), "2026-12-14T06:00:01.005Z");
+  EXPECT_EQ(IsoUtc(db::Time(chr::milliseconds(-1))), "1969-12-31T23:59:59.999Z");
+  EXPECT_EQ(IsoLocal(berlin, At(2026, 3, 29, 0, 59, 59)), "2026-03-29T01:59:59+01:00");
+  EXPECT_EQ(IsoLocal(berlin, At(2026, 3, 29, 1)), "2026-03-29T03:00:00+02:00");
+  EXPECT_EQ(IsoLocal(TimeZone::Load("America/St_Johns"), At(2026, 12, 14, 12)),
+            "2026-12-14T08:30:00-03:30");
+}
+
+// ---------------------------------------------------------------------------------------------
+// The report on a real store
+
+class ShiftReportStore : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    store_ = std::make_unique<db::Store>((dir_ / "epsqc.db").string());
+    store_->CreateProfile("sp-eps-paper", "alice", At(2026, 1, 1));
+    db::NewProfileVersion v;
+    v.author = "alice";
+    v.created_at = At(2026, 1, 1);
+    version_ = store_->AddProfileVersion("sp-eps-paper", v).id;
+  }
+
+  // Stores one measurement and its result as the daemon does.
+  void Record(const std::string& serial, db::Time at, const std::string& station,
+              db::Verdict verdict, json violations = json::array(),
+              const std::string& test = "pulse", const std::string& message = "") {
+    db::Measurement m;
+    m.serial = serial;
+    m.station = station;
+    m.line = station.substr(0, station.find('-'));
+    m.test = test;
+    m.profile_version_id = version_;
+    m.measured_at = at;
+    m.received_at = at + chr::seconds(2);
+    m.trace.metadata = {{"test", test}, {"serial", serial}, {"station", station}};
+    m.trace.set_channel("t", {0.0, 0.001, 0.002});
+    m.trace.set_channel("T_in", {0.0, 0.1, 0.2});
+    db::Result r;
+    r.verdict = verdict;
+    r.violations = std::move(violations);
+    r.decided_at = at + chr::seconds(3);
+    const std::string verdict_name(db::VerdictName(verdict));
+    store_->RecordMeasurement(m, r, [&](std::int64_t id) {
+      json answer = {{"id", id}, {"verdict", verdict_name}};
+      if (!message.empty()) answer["message"] = message;
+      return answer;
+    });
+  }
+
+  static json Violation(const std::string& kind, const std::string& name,
+                        const std::string& message) {
+    return json::array({{{"kind", kind},
+                         {"name", name},
+                         {"value", 1.0},
+                         {"limit", 0.5},
+                         {"t_from", 0.0},
+                         {"t_to", 1.0},
+                         {"message", message}}});
+  }
+
+  // The shift A of 2026-12-14 (06:00-14:00 UTC) as the interface's examples use it, and its
+  // neighbours. Hand-counted below.
+  void FillShiftA() {
+    using db::Verdict;
+    Record("EPS-0", At(2026, 12, 14, 5, 59, 59, 999), "L1-EOL-01", Verdict::kPass);  // shift C
+    Record("EPS-1", At(2026, 12, 14, 6, 10), "L1-EOL-01", Verdict::kPass);
+    Record("EPS-2", At(2026, 12, 14, 6, 20), "L1-EOL-01", Verdict::kFail,
+           Violation("envelope", "T_tb", "T_tb leaves its envelope at 12 samples"));
+    Record("EPS-2", At(2026, 12, 14, 7, 5), "L1-EOL-02", Verdict::kPass);  // retest: passed
+    Record("EPS-3", At(2026, 12, 14, 8, 0), "L1-EOL-01", Verdict::kFail,
+           Violation("metric", "rms.T_tb", "rms deviation of T_tb is 0.02 N*m, limit 0.012"));
+    Record("EPS-3", At(2026, 12, 14, 8, 30), "L1-EOL-02", Verdict::kFail,
+           Violation("metric", "rms.T_tb", "rms deviation of T_tb is 0.03 N*m, limit 0.012"));
+    Record("EPS-4", At(2026, 12, 14, 9, 0), "L1-EOL-01", Verdict::kInvalid, json::array(), "pulse",
+           "T_in does not follow the excitation");
+    Record("EPS-5", At(2026, 12, 14, 9, 30), "L1-EOL-01", Verdict::kPass);
+    Record("EPS-5", At(2026, 12, 14, 10, 0), "L1-EOL-02", Verdict::kFail,
+           Violation("parameter", "lugre_worm.F_C", "lugre_worm.F_C = 2.0 N (2x nominal)"),
+           "chirp");
+    Record("EPS-6", At(2026, 12, 14, 11, 0), "L2-EOL-01", Verdict::kPass);
+    Record("EPS-7", At(2026, 12, 14, 13, 59, 59, 999), "L2-EOL-01", Verdict::kFail,
+           Violation("envelope", "T_tb", "T_tb leaves its envelope at 3 samples"));
+    Record("EPS-8", At(2026, 12, 14, 14, 0), "L1-EOL-01", Verdict::kPass);   // shift B
+    Record("EPS-3", At(2026, 12, 14, 14, 30), "L1-EOL-01", Verdict::kPass);  // B: not A's
+  }
+
+  json Report(const ShiftCalendar& c, const std::string& date, const std::string& shift,
+              const std::optional<std::string>& line = std::nullopt,
+              std::optional<db::Time> now = std::nullopt) {
+    const ShiftWindow w = ResolveShift(c, date, shift);
+    return ShiftReportJson(c, date, shift, line, store_->ListResults(w.from, w.to, line), now);
+  }
+
+  testing::TempDir dir_;
+  std::unique_ptr<db::Store> store_;
+  std::int64_t version_ = 0;
+};
+
+TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
+  FillShiftA();
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
+  EXPECT_EQ(r["schema"], "epsqc.shift_report/1");
+  EXPECT_EQ(r["date"], "2026-12-14");
+  EXPECT_EQ(r["shift"], "A");
+  EXPECT_TRUE(r["line"].is_null());
+  EXPECT_EQ(r["from"], "2026-12-14T06:00:00Z");
+  EXPECT_EQ(r["to"], "2026-12-14T14:00:00Z");
+  EXPECT_EQ(r["from_local"], "2026-12-14T06:00:00+00:00");
+  EXPECT_EQ(r["duration_s"], 8 * 3600);
+  // EPS-1..7. Passed by last result: 1, 2 (after failing), 6. Failed: 3, 5 (passed first, then
+  // failed), 7. Invalid: 4. First pass: 1, 5, 6.
+  EXPECT_EQ(r["tested"], 7);
+  EXPECT_EQ(r["passed"], 3);
+  EXPECT_EQ(r["failed"], 3);
+  EXPECT_EQ(r["invalid"], 1);
+  EXPECT_EQ(r["first_pass"], 3);
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 3.0 / 7.0);
+  EXPECT_DOUBLE_EQ(r["final_yield"].get<double>(), 3.0 / 7.0);
+  EXPECT_EQ(r["passed_after_retest"], 1);
+  EXPECT_EQ(r["results"], 10);
+  EXPECT_EQ(r["results_by_verdict"], json({{"pass", 4}, {"fail", 5}, {"invalid", 1}}));
+  EXPECT_EQ(r["retests"], json({{"serials", 3}, {"extra_results", 3}}));
+  EXPECT_EQ(r["first_result_at"], "2026-12-14T06:10:00Z");
+  EXPECT_EQ(r["last_result_at"], "2026-12-14T13:59:59.999Z");
+  EXPECT_EQ(r["notes"], json::array());
+  EXPECT_EQ(r["previous"], json({{"date", "2026-12-13"}, {"shift", "C"}}));
+  EXPECT_EQ(r["next"], json({{"date", "2026-12-14"}, {"shift", "B"}}));
+
+  // The units to act on, in the order of their last result, with its first violation.
+  const json& open = r["not_passed"];
+  ASSERT_EQ(open.size(), 4u);
+  EXPECT_EQ(open[0]["serial"], "EPS-3");
+  EXPECT_EQ(open[0]["verdict"], "fail");
+  EXPECT_EQ(open[0]["at"], "2026-12-14T08:30:00Z");
+  EXPECT_EQ(open[0]["station"], "L1-EOL-02");
+  EXPECT_EQ(open[0]["results"], 2);
+  EXPECT_EQ(open[0]["message"], "rms deviation of T_tb is 0.03 N*m, limit 0.012");
+  EXPECT_EQ(open[1]["serial"], "EPS-4");
+  EXPECT_EQ(open[1]["verdict"], "invalid");
+  EXPECT_EQ(open[1]["message"], "T_in does not follow the excitation");
+  EXPECT_EQ(open[2]["serial"], "EPS-5");
+  EXPECT_EQ(open[2]["test"], "chirp");
+  EXPECT_EQ(open[3]["serial"], "EPS-7");
+  EXPECT_EQ(open[3]["line"], "L2");
+
+  // Failure reasons, most frequent first: the T_tb envelope (2 results, 2 units), the rms
+  // metric (2 results of 1 unit), the friction parameter.
+  const json& reasons = r["failure_reasons"];
+  ASSERT_EQ(reasons.size(), 3u);
+  EXPECT_EQ(reasons[0]["kind"], "envelope");
+  EXPECT_EQ(reasons[0]["name"], "T_tb");
+  EXPECT_EQ(reasons[0]["results"], 2);
+  EXPECT_EQ(reasons[0]["serials"], 2);
+  EXPECT_EQ(reasons[0]["stations"], json({"L1-EOL-01", "L2-EOL-01"}));
+  EXPECT_EQ(reasons[0]["example"], "T_tb leaves its envelope at 3 samples");
+  EXPECT_EQ(reasons[1]["name"], "rms.T_tb");
+  EXPECT_EQ(reasons[1]["results"], 2);
+  EXPECT_EQ(reasons[1]["serials"], 1);
+  EXPECT_EQ(reasons[2]["name"], "lugre_worm.F_C");
+  EXPECT_EQ(r["failure_reasons_omitted"], 0);
+
+  // Breakdowns apply the same definitions to each subset.
+  ASSERT_EQ(r["lines"].size(), 2u);
+  EXPECT_EQ(r["lines"][0]["line"], "L1");
+  EXPECT_EQ(r["lines"][0]["tested"], 5);
+  EXPECT_EQ(r["lines"][0]["passed"], 2);
+  EXPECT_EQ(r["lines"][0]["failed"], 2);
+  EXPECT_EQ(r["lines"][0]["invalid"], 1);
+  EXPECT_DOUBLE_EQ(r["lines"][0]["first_pass_yield"].get<double>(), 0.4);
+  EXPECT_EQ(r["lines"][1]["tested"], 2);
+  EXPECT_DOUBLE_EQ(r["lines"][1]["first_pass_yield"].get<double>(), 0.5);
+  ASSERT_EQ(r["stations"].size(), 3u);
+  const json& s2 = r["stations"][1];
+  EXPECT_EQ(s2["station"], "L1-EOL-02");
+  EXPECT_EQ(s2["line"], "L1");
+  EXPECT_EQ(s2["tested"], 3);  // EPS-2, 3, 5
+  EXPECT_EQ(s2["passed"], 1);
+  EXPECT_EQ(s2["failed"], 2);
+  EXPECT_DOUBLE_EQ(s2["first_pass_yield"].get<double>(), 1.0 / 3.0);
+  EXPECT_EQ(r["stations"][0]["results"], 5);
+  ASSERT_EQ(r["tests"].size(), 2u);
+  EXPECT_EQ(r["tests"][0]["test"], "chirp");
+  EXPECT_EQ(r["tests"][0]["failed"], 1);
+  EXPECT_EQ(r["tests"][1]["test"], "pulse");
+  EXPECT_EQ(r["tests"][1]["tested"], 7);
+  EXPECT_EQ(r["tests"][1]["passed"], 4);  // EPS-5's last pulse result passed
+
+  // Hour by hour: 8 hours; FPY of the units first tested in each hour, null without any.
+  const json& hourly = r["hourly"];
+  ASSERT_EQ(hourly.size(), 8u);
+  EXPECT_EQ(hourly[0]["from_local"], "2026-12-14T06:00:00+00:00");
+  EXPECT_EQ(hourly[0]["pass"], 1);
+  EXPECT_EQ(hourly[0]["fail"], 1);
+  EXPECT_EQ(hourly[0]["units_started"], 2);
+  EXPECT_DOUBLE_EQ(hourly[0]["first_pass_yield"].get<double>(), 0.5);
+  EXPECT_EQ(hourly[1]["units_started"], 0);  // EPS-2's retest
+  EXPECT_TRUE(hourly[1]["first_pass_yield"].is_null());
+  EXPECT_EQ(hourly[2]["fail"], 2);
+  EXPECT_DOUBLE_EQ(hourly[2]["first_pass_yield"].get<double>(), 0.0);
+  EXPECT_EQ(hourly[3]["invalid"], 1);
+  EXPECT_EQ(hourly[6]["results"], 0);
+  EXPECT_EQ(hourly[7]["fail"], 1);  // 13:59:59.999
+  std::int64_t total = 0;
+  for (const json& h : hourly) total += h["results"].get<std::int64_t>();
+  EXPECT_EQ(total, 10);
+}
+
+TEST_F(ShiftReportStore, OneLineOnly) {
+  FillShiftA();
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A", "L2");
+  EXPECT_EQ(r["line"], "L2");
+  EXPECT_EQ(r["tested"], 2);
+  EXPECT_EQ(r["passed"], 1);
+  EXPECT_EQ(r["failed"], 1);
+  EXPECT_EQ(r["invalid"], 0);
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 0.5);
+  ASSERT_EQ(r["not_passed"].size(), 1u);
+  EXPECT_EQ(r["not_passed"][0]["serial"], "EPS-7");
+  ASSERT_EQ(r["lines"].size(), 1u);
+  // Rows of other lines or outside the window handed in by mistake are ignored.
+  const ShiftWindow w = ResolveShift(ShiftCalendar(), "2026-12-14", "A");
+  const json all_rows =
+      ShiftReportJson(ShiftCalendar(), "2026-12-14", "A", "L2",
+                      store_->ListResults(w.from - chr::hours(24), w.to + chr::hours(24)));
+  EXPECT_EQ(all_rows, r);
+}
+
+TEST_F(ShiftReportStore, TheNextShiftDoesNotChangeThisOne) {
+  FillShiftA();
+  const json b = Report(ShiftCalendar(), "2026-12-14", "B");
+  EXPECT_EQ(b["tested"], 2);  // EPS-8 and EPS-3's pass at 14:30
+  EXPECT_EQ(b["passed"], 2);
+  EXPECT_DOUBLE_EQ(b["first_pass_yield"].get<double>(), 1.0);  // its first result in B passed
+  const json c = Report(ShiftCalendar(), "2026-12-13", "C");
+  EXPECT_EQ(c["tested"], 1);  // EPS-0 at 05:59:59.999
+  EXPECT_EQ(c["to"], "2026-12-14T06:00:00Z");
+}
+
+TEST_F(ShiftReportStore, AnEmptyShiftIsZeroAndSaysSo) {
+  FillShiftA();
+  const json r = Report(ShiftCalendar(), "2026-12-20", "C");
+  EXPECT_EQ(r["tested"], 0);
+  EXPECT_EQ(r["passed"], 0);
+  EXPECT_EQ(r["results"], 0);
+  ASSERT_TRUE(r["first_pass_yield"].is_number());
+  EXPECT_EQ(r["first_pass_yield"].get<double>(), 0.0);
+  EXPECT_EQ(r["final_yield"].get<double>(), 0.0);
+  ASSERT_EQ(r["notes"].size(), 1u);
+  EXPECT_NE(r["notes"][0].get<std::string>().find("No unit was tested"), std::string::npos);
+  EXPECT_TRUE(r["not_passed"].empty());
+  EXPECT_TRUE(r["first_result_at"].is_null());
+  EXPECT_EQ(r["hourly"].size(), 8u);
+  EXPECT_EQ(r.dump().find("NaN"), std::string::npos);
+  EXPECT_EQ(json::parse(r.dump()), r);  // valid JSON throughout
+}
+
+TEST_F(ShiftReportStore, ARunningShiftIsMarkedIncomplete) {
+  FillShiftA();
+  const json running =
+      Report(ShiftCalendar(), "2026-12-14", "A", std::nullopt, At(2026, 12, 14, 9, 15));
+  EXPECT_EQ(running["complete"], false);
+  EXPECT_EQ(running["generated_at"], "2026-12-14T09:15:00Z");
+  ASSERT_EQ(running["notes"].size(), 1u);
+  EXPECT_NE(running["notes"][0].get<std::string>().find("still running"), std::string::npos);
+  EXPECT_EQ(
+      Report(ShiftCalendar(), "2026-12-14", "A", std::nullopt, At(2026, 12, 14, 14))["complete"],
+      true);
+  EXPECT_TRUE(Report(ShiftCalendar(), "2026-12-14", "A")["complete"].is_null());
+}
+
+TEST_F(ShiftReportStore, BerlinsSpringNightHasSevenHours) {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  Record("EPS-1", At(2026, 3, 29, 0, 59, 59), "L1-EOL-01", db::Verdict::kPass);  // 01:59:59 CET
+  Record("EPS-2", At(2026, 3, 29, 1, 0, 0), "L1-EOL-01", db::Verdict::kPass);    // 03:00 CEST
+  Record("EPS-3", At(2026, 3, 29, 4, 0, 0), "L1-EOL-01", db::Verdict::kPass);    // A's
+  const json r = Report(c, "2026-03-28", "C");
+  EXPECT_EQ(r["time_zone"], "Europe/Berlin");
+  EXPECT_EQ(r["from_local"], "2026-03-28T22:00:00+01:00");
+  EXPECT_EQ(r["to_local"], "2026-03-29T06:00:00+02:00");
+  EXPECT_EQ(r["duration_s"], 7 * 3600);
+  EXPECT_EQ(r["nominal_duration_s"], 8 * 3600);
+  EXPECT_EQ(r["tested"], 2);
+  ASSERT_EQ(r["notes"].size(), 1u);
+  EXPECT_NE(r["notes"][0].get<std::string>().find("lasted 7 h instead of 8 h"), std::string::npos);
+  std::vector<std::string> hours;
+  for (const json& h : r["hourly"])
+    hours.push_back(h["from_local"].get<std::string>().substr(11, 5));
+  EXPECT_EQ(hours, std::vector<std::string>(
+                       {"22:00", "23:00", "00:00", "01:00", "03:00", "04:00", "05:00"}));
+  EXPECT_EQ(r["hourly"][3]["results"], 1);
+  EXPECT_EQ(r["hourly"][4]["results"], 1);
+  const json autumn = Report(c, "2026-10-24", "C");
+  EXPECT_EQ(autumn["duration_s"], 9 * 3600);
+  std::vector<std::string> labels;
+  for (const json& h : autumn["hourly"]) labels.push_back(h["label"].get<std::string>());
+  EXPECT_EQ(labels, std::vector<std::string>({"22:00", "23:00", "00:00", "01:00", "02:00 CEST",
+                                              "02:00 CET", "03:00", "04:00", "05:00"}));
+}
+
+TEST_F(ShiftReportStore, ViolationsOfAnyShapeDoNotBreakTheReport) {
+  Record("EPS-1", At(2026, 12, 14, 7), "L1-EOL-01", db::Verdict::kFail,
+         json::array({"just a string", 42, json::object(), {{"message", 7}}}));
+  Record("EPS-2", At(2026, 12, 14, 8), "L1-EOL-01", db::Verdict::kFail, json::array(), "pulse",
+         "1 band(s) violated");
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
+  EXPECT_EQ(r["failed"], 2);
+  ASSERT_EQ(r["failure_reasons"].size(), 1u);
+  EXPECT_EQ(r["failure_reasons"][0]["kind"], "unspecified");
+  EXPECT_EQ(r["failure_reasons"][0]["results"], 2);
+  EXPECT_EQ(r["not_passed"][1]["message"], "1 band(s) violated");
+  EXPECT_FALSE(ShiftReportHtml(r).empty());
+}
+
+TEST(ShiftReportJson, RefusesABadQueryLikeResolveShift) {
+  ExpectInputError([] { ShiftReportJson(ShiftCalendar(), "2026-02-30", "A", std::nullopt, {}); },
+                   "date", {"28 days"});
+  ExpectInputError([] { ShiftReportJson(ShiftCalendar(), "2026-02-03", "Z", std::nullopt, {}); },
+                   "shift", {"unknown shift 'Z'"});
+}
+
+// ---------------------------------------------------------------------------------------------
+// The page
+
+// The text of the element `<div class="figure" data-key="KEY">`'s value, from a DOM dump.
+std::string FigureValue(const std::string& dom, const std::string& key) {
+  std::smatch m;
+  const std::regex re("data-key=\"" + key + "\"><div class=\"value\">([^<]*)</div>");
+  return std::regex_search(dom, m, re) ? m[1].str() : "<no figure " + key + ">";
+}
+
+TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
+  FillShiftA();
+  const std::string hostile = "<script>document.body.dataset.pwned='1'</script>&\"'";
+  Record(hostile, At(2026, 12, 14, 12, 0), "L1-EOL-01", db::Verdict::kFail,
+         Violation("envelope", "<img src=x onerror=alert(1)>", "<b>bold</b> claim"));
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
+  const std::string html = ShiftReportHtml(r);
+
+  // Offline and printable: nothing is fetched, and there is a print stylesheet.
+  for (const std::string external :
+       {"src=\"http", "href=\"http", "<link", "@import", "url(http", "src=\"//", "<iframe"}) {
+    EXPECT_EQ(html.find(external), std::string::npos) << external;
+  }
+  EXPECT_NE(html.find("@media print"), std::string::npos);
+  // The hostile strings appear only escaped.
+  EXPECT_EQ(html.find("<script>document"), std::string::npos);
+  EXPECT_EQ(html.find("<img src=x"), std::string::npos);
+  EXPECT_EQ(html.find("<b>bold"), std::string::npos);
+  EXPECT_NE(html.find("&lt;script&gt;document.body.dataset.pwned=&#39;1&#39;&lt;/script&gt;"
+                      "&amp;&quot;&#39;"),
+            std::string::npos);
+
+  const std::filesystem::path file = dir_ / "shift.html";
+  std::ofstream(file, std::ios::binary) << html;
+  bool installed = false;
+  std::string error;
+  const std::string dom = testing::RenderedDom(dir_.path(), file, &installed, &error);
+  if (!installed) GTEST_SKIP() << "chromium is not installed (deploy/setup.sh installs it)";
+  ASSERT_TRUE(error.empty()) << error;
+  std::smatch body;
+  ASSERT_TRUE(std::regex_search(dom, body, std::regex("<body[^>]*>"))) << dom.substr(0, 500);
+  EXPECT_EQ(body.str().find("data-error"), std::string::npos) << body.str();
+  EXPECT_EQ(body.str().find("pwned"), std::string::npos) << body.str();  // never ran
+  EXPECT_NE(body.str().find("data-rendered=\"2\""), std::string::npos) << body.str();
+  // Eight units now: 3 passed, 4 failed, 1 invalid; first pass 3 of 8.
+  EXPECT_EQ(FigureValue(dom, "first_pass_yield"), "37.5 %");
+  EXPECT_EQ(FigureValue(dom, "tested"), "8");
+  EXPECT_EQ(FigureValue(dom, "passed"), "3");
+  EXPECT_EQ(FigureValue(dom, "failed"), "4");
+  EXPECT_EQ(FigureValue(dom, "invalid"), "1");
+  EXPECT_EQ(FigureValue(dom, "retested"), "3");
+  EXPECT_EQ(FigureValue(dom, "results"), "11");
+  // The table of units that did not pass, with the time of their last result (cells without
+  // their alignment classes).
+  const std::string cells = std::regex_replace(dom, std::regex("<td[^>]*>"), "<td>");
+  EXPECT_NE(cells.find("<td>EPS-3</td><td>fail</td><td>08:30</td><td>L1-EOL-02</td>"),
+            std::string::npos);
+  EXPECT_NE(cells.find("<td>EPS-4</td><td>invalid</td><td>09:00</td>"), std::string::npos);
+  EXPECT_NE(dom.find("&lt;script&gt;document.body"), std::string::npos);
+  // The hour axis is labelled by the local clock.
+  EXPECT_NE(html.find("\"x_labels\":[\"06:00\",\"07:00\""), std::string::npos);
+}
+
+TEST_F(ShiftReportStore, AnEmptyShiftsPageRendersToo) {
+  const json r = Report(ShiftCalendar(), "2026-12-20", "B");
+  const std::filesystem::path file = dir_ / "empty.html";
+  std::ofstream(file, std::ios::binary) << ShiftReportHtml(r);
+  bool installed = false;
+  std::string error;
+  const std::string dom = testing::RenderedDom(dir_.path(), file, &installed, &error);
+  if (!installed) GTEST_SKIP() << "chromium is not installed (deploy/setup.sh installs it)";
+  ASSERT_TRUE(error.empty()) << error;
+  std::smatch body;
+  ASSERT_TRUE(std::regex_search(dom, body, std::regex("<body[^>]*>")));
+  EXPECT_EQ(body.str().find("data-error"), std::string::npos) << body.str();
+  EXPECT_NE(body.str().find("data-rendered=\"2\""), std::string::npos) << body.str();
+  EXPECT_EQ(FigureValue(dom, "first_pass_yield"), "0.0 %");
+  EXPECT_EQ(FigureValue(dom, "tested"), "0");
+  EXPECT_NE(dom.find("No unit was tested in this shift"), std::string::npos);
+}
+
+TEST(ShiftReportHtml, ToleratesAReportWithMissingKeys) {
+  for (const json& report : {json::object(), json::array(), json(nullptr),
+                             json{{"hourly", "x"}, {"not_passed", 3}, {"stations", {{"a", 1}}}}}) {
+    const std::string html = ShiftReportHtml(report);
+    EXPECT_NE(html.find("</html>"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace epsqc::report
