@@ -347,6 +347,9 @@ class ShiftReportStore : public ::testing::Test {
            Violation("parameter", "lugre_worm.F_C", "lugre_worm.F_C = 2.0 N (2x nominal)"),
            "chirp");
     Record("EPS-6", At(2026, 12, 14, 11, 0), "L2-EOL-01", Verdict::kPass);
+    Record("EPS-9", At(2026, 12, 14, 12, 10), "L1-EOL-01", Verdict::kFail,
+           Violation("metric", "max.theta_sw", "max deviation of theta_sw is 0.01 rad"));
+    Record("EPS-9", At(2026, 12, 14, 12, 40), "L1-EOL-02", Verdict::kPass);  // retest: passed
     Record("EPS-7", At(2026, 12, 14, 13, 59, 59, 999), "L2-EOL-01", Verdict::kFail,
            Violation("envelope", "T_tb", "T_tb leaves its envelope at 3 samples"));
     Record("EPS-8", At(2026, 12, 14, 14, 0), "L1-EOL-01", Verdict::kPass);   // shift B
@@ -376,19 +379,19 @@ TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
   EXPECT_EQ(r["to"], "2026-12-14T14:00:00Z");
   EXPECT_EQ(r["from_local"], "2026-12-14T06:00:00+00:00");
   EXPECT_EQ(r["duration_s"], 8 * 3600);
-  // EPS-1..7. Passed by last result: 1, 2 (after failing), 6. Failed: 3, 5 (passed first, then
-  // failed), 7. Invalid: 4. First pass: 1, 5, 6.
-  EXPECT_EQ(r["tested"], 7);
-  EXPECT_EQ(r["passed"], 3);
+  // EPS-1..7 and 9. Passed by last result: 1, 2 and 9 (after failing), 6. Failed: 3, 5 (passed
+  // first, then failed), 7. Invalid: 4. First pass: 1, 5, 6.
+  EXPECT_EQ(r["tested"], 8);
+  EXPECT_EQ(r["passed"], 4);
   EXPECT_EQ(r["failed"], 3);
   EXPECT_EQ(r["invalid"], 1);
   EXPECT_EQ(r["first_pass"], 3);
-  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 3.0 / 7.0);
-  EXPECT_DOUBLE_EQ(r["final_yield"].get<double>(), 3.0 / 7.0);
-  EXPECT_EQ(r["passed_after_retest"], 1);
-  EXPECT_EQ(r["results"], 10);
-  EXPECT_EQ(r["results_by_verdict"], json({{"pass", 4}, {"fail", 5}, {"invalid", 1}}));
-  EXPECT_EQ(r["retests"], json({{"serials", 3}, {"extra_results", 3}}));
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 3.0 / 8.0);
+  EXPECT_DOUBLE_EQ(r["final_yield"].get<double>(), 4.0 / 8.0);
+  EXPECT_EQ(r["passed_after_retest"], 2);
+  EXPECT_EQ(r["results"], 12);
+  EXPECT_EQ(r["results_by_verdict"], json({{"pass", 5}, {"fail", 6}, {"invalid", 1}}));
+  EXPECT_EQ(r["retests"], json({{"serials", 4}, {"extra_results", 4}}));
   EXPECT_EQ(r["first_result_at"], "2026-12-14T06:10:00Z");
   EXPECT_EQ(r["last_result_at"], "2026-12-14T13:59:59.999Z");
   EXPECT_EQ(r["notes"], json::array());
@@ -413,9 +416,9 @@ TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
   EXPECT_EQ(open[3]["line"], "L2");
 
   // Failure reasons, most frequent first: the T_tb envelope (2 results, 2 units), the rms
-  // metric (2 results of 1 unit), the friction parameter.
+  // metric (2 results of 1 unit), then the theta_sw metric and the friction parameter.
   const json& reasons = r["failure_reasons"];
-  ASSERT_EQ(reasons.size(), 3u);
+  ASSERT_EQ(reasons.size(), 4u);
   EXPECT_EQ(reasons[0]["kind"], "envelope");
   EXPECT_EQ(reasons[0]["name"], "T_tb");
   EXPECT_EQ(reasons[0]["results"], 2);
@@ -425,34 +428,41 @@ TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
   EXPECT_EQ(reasons[1]["name"], "rms.T_tb");
   EXPECT_EQ(reasons[1]["results"], 2);
   EXPECT_EQ(reasons[1]["serials"], 1);
-  EXPECT_EQ(reasons[2]["name"], "lugre_worm.F_C");
+  EXPECT_EQ(reasons[2]["name"], "max.theta_sw");
+  EXPECT_EQ(reasons[3]["name"], "lugre_worm.F_C");
+  EXPECT_EQ(reasons[3]["kind"], "parameter");
   EXPECT_EQ(r["failure_reasons_omitted"], 0);
 
   // Breakdowns apply the same definitions to each subset.
   ASSERT_EQ(r["lines"].size(), 2u);
   EXPECT_EQ(r["lines"][0]["line"], "L1");
-  EXPECT_EQ(r["lines"][0]["tested"], 5);
-  EXPECT_EQ(r["lines"][0]["passed"], 2);
+  EXPECT_EQ(r["lines"][0]["tested"], 6);
+  EXPECT_EQ(r["lines"][0]["passed"], 3);
   EXPECT_EQ(r["lines"][0]["failed"], 2);
   EXPECT_EQ(r["lines"][0]["invalid"], 1);
-  EXPECT_DOUBLE_EQ(r["lines"][0]["first_pass_yield"].get<double>(), 0.4);
+  EXPECT_DOUBLE_EQ(r["lines"][0]["first_pass_yield"].get<double>(), 2.0 / 6.0);
   EXPECT_EQ(r["lines"][1]["tested"], 2);
   EXPECT_DOUBLE_EQ(r["lines"][1]["first_pass_yield"].get<double>(), 0.5);
   ASSERT_EQ(r["stations"].size(), 3u);
   const json& s2 = r["stations"][1];
   EXPECT_EQ(s2["station"], "L1-EOL-02");
   EXPECT_EQ(s2["line"], "L1");
-  EXPECT_EQ(s2["tested"], 3);  // EPS-2, 3, 5
-  EXPECT_EQ(s2["passed"], 1);
+  EXPECT_EQ(s2["tested"], 4);  // EPS-2, 3, 5, 9
+  EXPECT_EQ(s2["passed"], 2);
   EXPECT_EQ(s2["failed"], 2);
-  EXPECT_DOUBLE_EQ(s2["first_pass_yield"].get<double>(), 1.0 / 3.0);
-  EXPECT_EQ(r["stations"][0]["results"], 5);
+  EXPECT_DOUBLE_EQ(s2["first_pass_yield"].get<double>(), 0.5);  // EPS-2 and 9 passed here first
+  const json& s1 = r["stations"][0];
+  EXPECT_EQ(s1["results"], 6);
+  EXPECT_EQ(s1["tested"], 6);
+  EXPECT_EQ(s1["passed"], 2);  // EPS-1, 5
+  EXPECT_EQ(s1["failed"], 3);  // EPS-2, 3, 9
+  EXPECT_DOUBLE_EQ(s1["first_pass_yield"].get<double>(), 2.0 / 6.0);
   ASSERT_EQ(r["tests"].size(), 2u);
   EXPECT_EQ(r["tests"][0]["test"], "chirp");
   EXPECT_EQ(r["tests"][0]["failed"], 1);
   EXPECT_EQ(r["tests"][1]["test"], "pulse");
-  EXPECT_EQ(r["tests"][1]["tested"], 7);
-  EXPECT_EQ(r["tests"][1]["passed"], 4);  // EPS-5's last pulse result passed
+  EXPECT_EQ(r["tests"][1]["tested"], 8);
+  EXPECT_EQ(r["tests"][1]["passed"], 5);  // EPS-5's last pulse result passed
 
   // Hour by hour: 8 hours; FPY of the units first tested in each hour, null without any.
   const json& hourly = r["hourly"];
@@ -467,11 +477,14 @@ TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
   EXPECT_EQ(hourly[2]["fail"], 2);
   EXPECT_DOUBLE_EQ(hourly[2]["first_pass_yield"].get<double>(), 0.0);
   EXPECT_EQ(hourly[3]["invalid"], 1);
-  EXPECT_EQ(hourly[6]["results"], 0);
+  EXPECT_EQ(hourly[5]["first_pass_yield"], 1.0);
+  EXPECT_EQ(hourly[6]["results"], 2);  // EPS-9 failed and passed
+  EXPECT_EQ(hourly[6]["units_started"], 1);
+  EXPECT_DOUBLE_EQ(hourly[6]["first_pass_yield"].get<double>(), 0.0);
   EXPECT_EQ(hourly[7]["fail"], 1);  // 13:59:59.999
   std::int64_t total = 0;
   for (const json& h : hourly) total += h["results"].get<std::int64_t>();
-  EXPECT_EQ(total, 10);
+  EXPECT_EQ(total, 12);
 }
 
 TEST_F(ShiftReportStore, OneLineOnly) {
@@ -631,14 +644,15 @@ TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
   EXPECT_EQ(body.str().find("data-error"), std::string::npos) << body.str();
   EXPECT_EQ(body.str().find("pwned"), std::string::npos) << body.str();  // never ran
   EXPECT_NE(body.str().find("data-rendered=\"2\""), std::string::npos) << body.str();
-  // Eight units now: 3 passed, 4 failed, 1 invalid; first pass 3 of 8.
-  EXPECT_EQ(FigureValue(dom, "first_pass_yield"), "37.5 %");
-  EXPECT_EQ(FigureValue(dom, "tested"), "8");
-  EXPECT_EQ(FigureValue(dom, "passed"), "3");
+  // Nine units now: 4 passed, 4 failed, 1 invalid; first pass 3 of 9.
+  EXPECT_EQ(FigureValue(dom, "first_pass_yield"), "33.3 %");
+  EXPECT_EQ(FigureValue(dom, "tested"), "9");
+  EXPECT_EQ(FigureValue(dom, "passed"), "4");
   EXPECT_EQ(FigureValue(dom, "failed"), "4");
   EXPECT_EQ(FigureValue(dom, "invalid"), "1");
-  EXPECT_EQ(FigureValue(dom, "retested"), "3");
-  EXPECT_EQ(FigureValue(dom, "results"), "11");
+  EXPECT_EQ(FigureValue(dom, "retested"), "4");
+  EXPECT_EQ(FigureValue(dom, "results"), "13");
+  EXPECT_NE(dom.find("Final yield (passed / tested) 44.4 %"), std::string::npos);
   // The table of units that did not pass, with the time of their last result (cells without
   // their alignment classes).
   const std::string cells = std::regex_replace(dom, std::regex("<td[^>]*>"), "<td>");
