@@ -21,8 +21,10 @@ add_custom_command(
   VERBATIM)
 
 # report: self-contained HTML documents (sections, tables, uPlot charts); knows no CLI.
-add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp ${EPSQC_ASSETS_CPP})
-target_link_libraries(epsqc_report PUBLIC epsqc_core)
+# The shift report also reads the db layer's result rows (db::ResultRow) and IANA time zones.
+add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp
+                                report/shift_report.cpp report/time_zone.cpp ${EPSQC_ASSETS_CPP})
+target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db)
 
 # api: the HTTP API as a pure function from request to response (routes, roles, errors,
 # metrics, lab jobs); knows no socket. http: the Beast/Asio server around it.

@@ -703,6 +703,86 @@ TEST_F(ServerTest, ALabFitRunsAsAJobAndApplyingItMakesAVersionWithItsHistory) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Shift reports
+
+TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirLastResultAndPrintsAsAPage) {
+  // Shift A of 2026-12-14 (06:00-14:00 UTC): one unit fails then passes, one passes, one fails;
+  // one unit is on another line; one is measured in shift B.
+  auto at = [](json j, const std::string& time) {
+    j["measured_at"] = time;
+    return j;
+  };
+  ASSERT_EQ(
+      Submit(at(SubmissionJson(RackFrictionPulse(), "EPS-S1"), "2026-12-14T06:10:00Z")).status,
+      201);
+  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S1"), "2026-12-14T06:40:00Z")).status, 201);
+  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S2"), "2026-12-14T07:00:00Z")).status, 201);
+  ASSERT_EQ(Submit(at(SubmissionJson(RackFrictionPulse(), "<script>alert(1)</script>"),
+                      "2026-12-14T08:00:00Z"))
+                .status,
+            201);
+  const std::string l2 = daemon_->Token("station", "st-l2", "L2-EOL-01");
+  ASSERT_EQ(
+      Submit(at(SubmissionJson(GoodPulse(), "EPS-S4", "L2-EOL-01"), "2026-12-14T09:00:00Z"), l2)
+          .status,
+      201);
+  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S5"), "2026-12-14T15:00:00Z")).status, 201);
+
+  const Reply all = Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=A", viewer_);
+  ASSERT_EQ(all.status, 200) << all.body;
+  const json r = all.Json();
+  EXPECT_EQ(r["tested"], 4);
+  EXPECT_EQ(r["passed"], 3);
+  EXPECT_EQ(r["failed"], 1);
+  EXPECT_EQ(r["invalid"], 0);
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 2.0 / 4.0);
+  const json l1 =
+      Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=A&line=L1", viewer_).Json();
+  EXPECT_EQ(l1["tested"], 3);
+  EXPECT_EQ(Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=B", viewer_).Json()["tested"],
+            1);
+
+  EXPECT_EQ(Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=A", "").status, 401);
+  const Reply bad_date = Get(port(), "/api/v1/reports/shift?date=2026-02-30&shift=A", viewer_);
+  EXPECT_EQ(bad_date.status, 400);
+  EXPECT_EQ(bad_date.Json()["error"]["field"], "date");
+  const Reply bad_shift = Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=D", viewer_);
+  EXPECT_EQ(bad_shift.status, 400);
+  EXPECT_EQ(bad_shift.Json()["error"]["field"], "shift");
+
+  // The page, as a browser gets it: without a token it is sent to /login; with the cookie it
+  // renders in headless chromium with the numbers, and the hostile serial stays text.
+  const Reply anonymous = Get(port(), "/reports/shift?date=2026-12-14&shift=A");
+  EXPECT_EQ(anonymous.status, 401);
+  EXPECT_NE(anonymous.body.find("/login"), std::string::npos);
+  const Reply login = Post(port(), "/login", "token=" + viewer_ + "&next=%2Freports%2Fshift", "",
+                           "application/x-www-form-urlencoded");
+  ASSERT_EQ(login.status, 303) << login.body;
+  EXPECT_EQ(login.Header("Location"), "/reports/shift");
+  const std::string cookie = login.Header("Set-Cookie");
+  ASSERT_NE(cookie.find("HttpOnly"), std::string::npos);
+  const Reply page = Send(port(), {bhttp::verb::get,
+                                   "/reports/shift?date=2026-12-14&shift=A",
+                                   "",
+                                   "",
+                                   "",
+                                   {{"Cookie", cookie.substr(0, cookie.find(';'))}}});
+  ASSERT_EQ(page.status, 200) << page.body.substr(0, 300);
+  EXPECT_NE(page.Header("Content-Type").find("text/html"), std::string::npos);
+  const auto html = dir_ / "shift.html";
+  std::ofstream(html) << page.body;
+  bool installed = true;
+  std::string error;
+  const std::string dom = RenderedDom(dir_.path(), html, &installed, &error);
+  if (!installed) GTEST_SKIP() << "chromium is not installed";
+  ASSERT_FALSE(dom.empty()) << error;
+  EXPECT_EQ(dom.find("data-error"), std::string::npos) << dom.substr(0, 2000);
+  EXPECT_NE(dom.find("units tested"), std::string::npos);
+  EXPECT_NE(dom.find("&lt;script&gt;alert(1)&lt;/script&gt;"), std::string::npos);
+  EXPECT_EQ(dom.find("<script>alert(1)</script>"), std::string::npos);
+}
+
+// ---------------------------------------------------------------------------------------------
 // TLS
 
 TEST(ServerTls, ServesHttpsWithTheGivenCertificate) {

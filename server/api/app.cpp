@@ -9,6 +9,7 @@
 #include "db/sqlite.hpp"
 #include "server/api/benchmark_cache.hpp"
 #include "server/api/lab_jobs.hpp"
+#include "server/report/shift_report.hpp"
 
 namespace epsqc::api {
 
@@ -193,6 +194,9 @@ App::App(AppConfig config) : config_(std::move(config)) {
     };
   }
   benchmarks_ = std::make_unique<BenchmarkCache>(metrics_);
+  // The calendar is checked before anything is opened: a bad config stops the start.
+  calendar_ = std::make_shared<const report::ShiftCalendar>(
+      report::ParseShiftCalendar(config_.shift_calendar, "config"));
   AddOperationsRoutes(routes_);
   AddMeasurementRoutes(routes_);
   AddProfileRoutes(routes_);

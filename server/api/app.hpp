@@ -21,7 +21,10 @@
 
 namespace epsqc {
 struct Profile;
+namespace report {
+struct ShiftCalendar;
 }
+}  // namespace epsqc
 
 namespace epsqc::api {
 
@@ -114,6 +117,7 @@ class App {
   Metrics& metrics() { return metrics_; }
   BenchmarkCache& benchmarks() { return *benchmarks_; }
   LabJobs& lab() { return *lab_; }
+  const report::ShiftCalendar& calendar() const { return *calendar_; }
   const std::vector<Route>& routes() const { return routes_; }
   db::Time Now() const { return config_.clock(); }
   void Log(const nlohmann::json& line) const;
@@ -133,6 +137,7 @@ class App {
   std::vector<std::unique_ptr<db::Store>> pool_;
   std::unique_ptr<BenchmarkCache> benchmarks_;
   std::unique_ptr<LabJobs> lab_;
+  std::shared_ptr<const report::ShiftCalendar> calendar_;
   std::atomic<bool> shutting_down_{false};
 };
 
