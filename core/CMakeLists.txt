@@ -21,6 +21,7 @@ add_library(epsqc_core STATIC
   model.cpp
   profile.cpp
   simulator.cpp
+  teach_in.cpp
   trace.cpp
   units.cpp
 )

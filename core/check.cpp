@@ -1,17 +1,32 @@
 #include "core/check.hpp"
 
+#include <Eigen/Dense>
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <limits>
 #include <sstream>
+#include <stdexcept>
 
 #include "core/error.hpp"
 #include "core/format.hpp"
 #include "core/lab/evaluation.hpp"
 #include "core/lab/fit_profile.hpp"
 #include "core/lab/measurements.hpp"
+#include "core/simulator.hpp"
 
 namespace epsqc {
 namespace {
+
+using nlohmann::json;
+
+// The secant of a banded parameter spans nominal +- h with h = this fraction of the band width.
+constexpr double kSecantBandFraction = 0.25;
+// ... and at least this fraction of |nominal|, so a narrow band still averages over stick-slip.
+constexpr double kMinSecantRelativeStep = 0.05;
+// A linear estimate closer than this fraction of the band width to a limit (or outside the
+// band) is confirmed by the full fit: there the verdict depends on the estimate's accuracy.
+constexpr double kEscalationMargin = 0.25;
 
 std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
 
@@ -20,24 +35,121 @@ std::string UnitOf(const std::string& channel) {
   if (channel == "x_r") return "m";
   if (channel.rfind("omega", 0) == 0) return "rad/s";
   if (channel == "v_r") return "m/s";
+  if (channel == "alpha_sw") return "rad/s^2";
   return "rad";
 }
 
+// Throws InputError naming `field` for any key of object `j` not in `allowed`.
+void RejectUnknownKeys(const json& j, std::initializer_list<const char*> allowed,
+                       const std::string& source, const std::string& field) {
+  for (const auto& [key, value] : j.items()) {
+    if (std::find_if(allowed.begin(), allowed.end(), [&](const char* a) { return key == a; }) !=
+        allowed.end()) {
+      continue;
+    }
+    std::string list;
+    for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
+    throw InputError(source, "field " + field + "." + key,
+                     "unknown key '" + key + "' (allowed: " + list + ")");
+  }
+}
+
 // [lo, hi] from a JSON pair, or InputError naming the field.
-std::pair<double, double> Range(const nlohmann::json& j, const std::string& source,
-                                const std::string& field) {
+std::array<double, 2> Range(const json& j, const std::string& source, const std::string& field) {
   if (!j.is_array() || j.size() != 2 || !j[0].is_number() || !j[1].is_number() ||
+      !std::isfinite(j[0].get<double>()) || !std::isfinite(j[1].get<double>()) ||
       !(j[0].get<double>() <= j[1].get<double>())) {
     throw InputError(source, "field " + field, "must be [lower, upper] with lower <= upper");
   }
   return {j[0].get<double>(), j[1].get<double>()};
 }
 
-double Number(const nlohmann::json& j, const std::string& source, const std::string& field) {
+double Number(const json& j, const std::string& source, const std::string& field) {
   if (!j.is_number() || !std::isfinite(j.get<double>()) || j.get<double>() < 0) {
     throw InputError(source, "field " + field, "must be a number >= 0");
   }
   return j.get<double>();
+}
+
+const json& ObjectAt(const json& parent, const char* key, const std::string& source,
+                     const std::string& field) {
+  static const json kEmpty = json::object();
+  if (!parent.contains(key)) return kEmpty;
+  const json& j = parent.at(key);
+  if (!j.is_object()) throw InputError(source, "field " + field, "must be an object");
+  return j;
+}
+
+// Channels a band may name: the model's outputs a station could measure (ComparedChannels).
+std::vector<std::string> BandChannels(const Model& model) {
+  Trace names;
+  names.channel_names = OutputChannels(model);
+  return ComparedChannels(names);
+}
+
+void RequireChannel(const std::vector<std::string>& known, const std::string& channel,
+                    const std::string& source, const std::string& field) {
+  if (std::find(known.begin(), known.end(), channel) != known.end()) return;
+  std::string list;
+  for (const std::string& c : known) list += (list.empty() ? "" : ", ") + c;
+  throw InputError(source, "field " + field,
+                   "unknown channel '" + channel + "' (a band may name: " + list + ")");
+}
+
+EnvelopeBand ParseEnvelope(const std::string& channel, const json& band, const std::string& source,
+                           const std::string& field) {
+  if (!band.is_object()) {
+    throw InputError(source, "field " + field,
+                     "must be an object {\"abs\": ..., \"rel\": ..., \"windows\": [...]}");
+  }
+  RejectUnknownKeys(band, {"abs", "rel", "windows"}, source, field);
+  EnvelopeBand e;
+  e.channel = channel;
+  e.abs = Number(band.value("abs", json(0.0)), source, field + ".abs");
+  e.rel = Number(band.value("rel", json(0.0)), source, field + ".rel");
+  if (!band.contains("windows")) return e;
+  const json& windows = band.at("windows");
+  if (!windows.is_array()) {
+    throw InputError(source, "field " + field + ".windows",
+                     "must be an array of {\"from\": s, \"to\": s, \"abs\": ..., \"rel\": ...}");
+  }
+  std::vector<std::pair<EnvelopeWindow, std::size_t>> parsed;  // with its index in the file
+  for (std::size_t i = 0; i < windows.size(); ++i) {
+    const std::string wf = field + ".windows[" + std::to_string(i) + "]";
+    const json& w = windows[i];
+    if (!w.is_object()) throw InputError(source, "field " + wf, "must be an object");
+    RejectUnknownKeys(w, {"from", "to", "abs", "rel"}, source, wf);
+    for (const char* key : {"from", "to"}) {
+      if (!w.contains(key)) {
+        throw InputError(source, "field " + wf + "." + key, "is required (a time in s)");
+      }
+    }
+    EnvelopeWindow out;
+    out.from = Number(w.at("from"), source, wf + ".from");
+    out.to = Number(w.at("to"), source, wf + ".to");
+    if (!(out.from < out.to)) {
+      throw InputError(
+          source, "field " + wf + ".to",
+          "must be greater than from (" + Num(out.from) + " s), got " + Num(out.to) + " s");
+    }
+    // A key the window omits keeps the band's value.
+    out.abs = Number(w.value("abs", json(e.abs)), source, wf + ".abs");
+    out.rel = Number(w.value("rel", json(e.rel)), source, wf + ".rel");
+    parsed.emplace_back(out, i);
+  }
+  std::sort(parsed.begin(), parsed.end(),
+            [](const auto& a, const auto& b) { return a.first.from < b.first.from; });
+  for (std::size_t i = 0; i + 1 < parsed.size(); ++i) {
+    const auto& [a, ia] = parsed[i];
+    const auto& [b, ib] = parsed[i + 1];
+    if (b.from < a.to) {
+      throw InputError(source, "field " + field + ".windows[" + std::to_string(ib) + "]",
+                       "[" + Num(b.from) + ", " + Num(b.to) + ") s overlaps windows[" +
+                           std::to_string(ia) + "] [" + Num(a.from) + ", " + Num(a.to) + ") s");
+    }
+  }
+  for (const auto& [w, i] : parsed) e.windows.push_back(w);
+  return e;
 }
 
 // Lag [s] of `measured` behind `bench` by cross-correlation over +-max_lag samples (positive:
@@ -56,11 +168,9 @@ double LagByCrossCorrelation(const std::vector<double>& bench, const std::vector
   int best_lag = 0;
   for (int lag = -max_lag; lag <= max_lag; ++lag) {
     double s = 0;
-    for (std::size_t k = 0; k < n; ++k) {
-      const long j = static_cast<long>(k) - lag;
-      if (j < 0 || j >= static_cast<long>(n)) continue;
-      s += (measured[k] - mm) * (bench[j] - mb);
-    }
+    const long lo = std::max(0L, static_cast<long>(lag));
+    const long hi = std::min(static_cast<long>(n), static_cast<long>(n) + lag);
+    for (long k = lo; k < hi; ++k) s += (measured[k] - mm) * (bench[k - lag] - mb);
     if (s > best) {
       best = s;
       best_lag = lag;
@@ -69,104 +179,292 @@ double LagByCrossCorrelation(const std::vector<double>& bench, const std::vector
   return best_lag * dt;
 }
 
-}  // namespace
+// The grid of a measured trace as the check uses it: clamped into [0, duration] (a 1 kHz clock
+// printed with 10 digits may be one rounding past either end; CheckMeasurement clamps alike).
+double ClampTime(double t, double duration) { return std::clamp(t, 0.0, duration); }
 
-CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source) {
-  CheckResult r;
-  r.test = measured.meta("test").value_or("");
-  Measurement m;
-  try {
-    m = CheckMeasurement(profile, measured, source);
-  } catch (const InputMismatchError& e) {
-    r.verdict = "invalid";
-    r.reason = "input_mismatch";
-    r.message = e.problem();
-    return r;
-  }
-  const TestSpec& spec = profile.Test(m.test, source);
-  const std::string where = "tests." + m.test + ".bands";
-  const nlohmann::json bands = spec.extra.value("bands", nlohmann::json::object());
-  if (!bands.is_object()) throw InputError(source, "field " + where, "must be an object");
-  const std::vector<Measurement> runs = {m};
-  const Evaluator evaluator(profile.model, profile, runs);
-  const Trace bench = evaluator.Simulate(profile.model.nominal()).front();
-  const std::vector<double>& t = m.trace.channel("t");
-  const std::vector<std::string> channels = ComparedChannels(m.trace);
+// ---------------------------------------------------------------------------------------------
+// Quick identification of the banded parameters.
+//
+// With r = (y - y_bench) / s_c the residual of every compared channel c weighted by its noise
+// s_c (EstimateNoise on the unit's own trace, as the lab weighs), and S the prepared secant
+// sensitivities likewise weighted, one Gauss-Newton step from nominal solves
+//
+//   (S^T S) dp = S^T r,   p = nominal + dp,
+//   Cov(p) = (S^T S)^-1 * max(1, chi2 / (n - m)),   chi2 = |r - S dp|^2,
+//
+// the lab fit's covariance (fit.hpp), so a misfit the parameters do not explain widens the
+// standard errors instead of hiding. Identifiable as in the lab: chi2 changes by more than 1
+// over the parameter's whole scale (|nominal|) and S^T S is not singular.
+struct LinearIdentification {
+  std::vector<double> value, std_error;
+  std::vector<bool> identifiable;
+  std::vector<std::string> distrust;  ///< per parameter: why not trusted, or empty
+  double chi2_nominal = 0, chi2 = 0;
+  std::size_t residuals = 0;
+};
 
-  // Envelope: |meas - bench| <= abs + rel * |bench| at every sample.
-  // (Each band object is a named local: iterating items() of a temporary would dangle.)
-  const nlohmann::json envelope = bands.value("envelope", nlohmann::json::object());
-  if (!envelope.is_object())
-    throw InputError(source, "field " + where + ".envelope", "must be an object");
-  for (const auto& [channel, band] : envelope.items()) {
-    if (!band.is_object()) {
-      throw InputError(source, "field " + where + ".envelope." + channel,
-                       "must be an object {\"abs\": ..., \"rel\": ...}");
+LinearIdentification IdentifyLinear(const Benchmark& b, const Trace& measured,
+                                    const std::vector<std::string>& channels) {
+  const std::size_t m = b.parameters.size();
+  LinearIdentification out;
+  out.value.resize(m);
+  out.std_error.assign(m, std::numeric_limits<double>::quiet_NaN());
+  out.identifiable.assign(m, false);
+  out.distrust.assign(m, "");
+  for (std::size_t j = 0; j < m; ++j) out.value[j] = b.parameters[j].nominal;
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(m, m);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(m);
+  double rr = 0;
+  std::vector<const double*> S(m);
+  for (const std::string& c : channels) {
+    const std::vector<double>& y = measured.channel(c);
+    const double s = EstimateNoise(y);
+    if (!(s > 0)) {
+      out.distrust.assign(m, "the noise of " + c +
+                                 " cannot be estimated (a constant or quantised signal), so the "
+                                 "channels cannot be weighed");
+      return out;
     }
-    const std::string field = where + ".envelope." + channel;
-    if (!m.trace.has_channel(channel)) continue;  // a band on a channel this station lacks
-    const double abs_tol = Number(band.value("abs", nlohmann::json(0.0)), source, field + ".abs");
-    const double rel_tol = Number(band.value("rel", nlohmann::json(0.0)), source, field + ".rel");
-    const auto& y = m.trace.channel(channel);
-    const auto& yb = bench.channel(channel);
-    double worst_excess = 0, worst_dev = 0, worst_allowed = 0;
-    std::size_t first = y.size(), last = 0, count = 0;
+    const double w = 1.0 / (s * s);
+    const std::vector<double>& yb = b.response.channel(c);
+    for (std::size_t j = 0; j < m; ++j) S[j] = b.parameters[j].sensitivity.at(c).data();
     for (std::size_t k = 0; k < y.size(); ++k) {
-      const double allowed = abs_tol + rel_tol * std::abs(yb[k]);
-      const double dev = std::abs(y[k] - yb[k]);
-      if (dev > allowed) {
-        ++count;
-        first = std::min(first, k);
-        last = k;
-        if (dev - allowed > worst_excess) {
-          worst_excess = dev - allowed;
-          worst_dev = dev;
-          worst_allowed = allowed;
-        }
+      const double r = y[k] - yb[k];
+      rr += w * r * r;
+      for (std::size_t i = 0; i < m; ++i) {
+        g[i] += w * S[i][k] * r;
+        for (std::size_t j = 0; j <= i; ++j) A(i, j) += w * S[i][k] * S[j][k];
       }
     }
-    r.metrics["envelope"][channel] = {{"samples_outside", count}};
-    if (count > 0) {
-      r.violations.push_back(
-          {"envelope", channel, worst_dev, worst_allowed, t[first], t[last],
-           channel + " leaves its envelope at " + std::to_string(count) + " samples between " +
-               Num(t[first]) + " and " + Num(t[last]) + " s: |deviation| up to " + Num(worst_dev) +
-               " " + UnitOf(channel) + " where " + Num(worst_allowed) + " is allowed"});
+    out.residuals += y.size();
+  }
+  for (std::size_t i = 0; i < m; ++i) {
+    for (std::size_t j = 0; j < i; ++j) A(j, i) = A(i, j);
+  }
+  out.chi2_nominal = out.chi2 = rr;
+  // Per unit of each parameter's scale, for the identifiability test.
+  Eigen::VectorXd scale(m);
+  for (std::size_t j = 0; j < m; ++j) {
+    const BenchmarkParameter& p = b.parameters[j];
+    scale[j] = std::abs(p.nominal) > 0 ? std::abs(p.nominal) : p.step;
+  }
+  const Eigen::MatrixXd As = scale.asDiagonal() * A * scale.asDiagonal();
+  bool any_seen = false;
+  for (std::size_t j = 0; j < m; ++j) {
+    if (As(j, j) > 1.0) {
+      out.identifiable[j] = true;
+      any_seen = true;
+    } else {
+      out.distrust[j] = "not identifiable from this trace: changing it by its whole scale (" +
+                        Num(scale[j]) + " " + b.parameters[j].unit +
+                        ") changes chi2 by less than 1";
     }
+  }
+  if (!any_seen) return out;
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(As);
+  if (!(eig.eigenvalues().minCoeff() > 1e-12 * eig.eigenvalues().maxCoeff())) {
+    for (std::size_t j = 0; j < m; ++j) {
+      out.identifiable[j] = false;
+      out.distrust[j] = "confounded with the other banded parameters on this trace";
+    }
+    return out;
+  }
+  const Eigen::MatrixXd Ainv = A.inverse();
+  const Eigen::VectorXd dp = Ainv * g;
+  out.chi2 = std::max(0.0, rr - g.dot(dp));
+  const double dof = std::max(1.0, static_cast<double>(out.residuals) - static_cast<double>(m));
+  const double variance_factor = std::max(1.0, out.chi2 / dof);
+  for (std::size_t j = 0; j < m; ++j) {
+    const BenchmarkParameter& p = b.parameters[j];
+    out.value[j] = p.nominal + dp[j];
+    out.std_error[j] = std::sqrt(Ainv(j, j) * variance_factor);
+    if (!out.distrust[j].empty()) continue;
+    // Trusted only inside the secant's span (an interpolation of two simulated responses, not
+    // an extrapolation) and well inside the band, where its accuracy cannot change the verdict.
+    const double margin = kEscalationMargin * (p.upper - p.lower);
+    if (std::abs(dp[j]) > p.step) {
+      out.distrust[j] = "the linear estimate " + Num(out.value[j]) + " " + p.unit +
+                        " lies outside the secant span nominal +- " + Num(p.step);
+    } else if (out.value[j] < p.lower + margin || out.value[j] > p.upper - margin) {
+      out.distrust[j] = "the linear estimate " + Num(out.value[j]) + " " + p.unit +
+                        " is outside the band or within 25 % of its width of a limit";
+    }
+  }
+  return out;
+}
+
+json NullIfNan(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+void AddParameterViolation(CheckResult& r, const std::string& name, const std::string& unit,
+                           double value, double nominal, const ParameterBand& band,
+                           const std::vector<double>& t) {
+  if (value >= band.lower && value <= band.upper) return;
+  const std::string ratio = nominal != 0 ? " (" + Num(value / nominal, 3) + "x nominal)" : "";
+  r.violations.push_back({"parameter", name, value, value < band.lower ? band.lower : band.upper,
+                          t.front(), t.back(),
+                          name + " = " + Num(value) + " " + unit + ratio + ", outside [" +
+                              Num(band.lower) + ", " + Num(band.upper) + "]"});
+}
+
+// Identifies the banded parameters on the unit's trace: linearly when that can be trusted for
+// every one of them, else by the full fit of all of them together (they share one residual).
+void CheckParameters(const Profile& profile, const Measurement& m, const Benchmark& b,
+                     const std::vector<std::string>& channels, CheckResult& r) {
+  if (b.parameters.empty()) return;
+  const std::vector<double>& t = m.trace.channel("t");
+  const LinearIdentification lin = IdentifyLinear(b, m.trace, channels);
+  const bool trusted = std::all_of(lin.distrust.begin(), lin.distrust.end(),
+                                   [](const std::string& s) { return s.empty(); });
+  json& out = r.metrics["parameters"];
+  if (trusted) {
+    for (std::size_t j = 0; j < b.parameters.size(); ++j) {
+      const BenchmarkParameter& p = b.parameters[j];
+      out[p.name] = {{"method", "linear"},   {"value", lin.value[j]},
+                     {"nominal", p.nominal}, {"std_error", NullIfNan(lin.std_error[j])},
+                     {"identifiable", true}, {"unit", p.unit}};
+      // Trusted implies well inside the band, so this never fires; the rule stays written once.
+      AddParameterViolation(r, p.name, p.unit, lin.value[j], p.nominal, {p.name, p.lower, p.upper},
+                            t);
+    }
+    return;
+  }
+  std::vector<std::string> names;
+  std::string first_reason;
+  for (std::size_t j = 0; j < b.parameters.size(); ++j) {
+    names.push_back(b.parameters[j].name);
+    if (first_reason.empty() && !lin.distrust[j].empty()) {
+      first_reason = b.parameters[j].name + ": " + lin.distrust[j];
+    }
+  }
+  const std::vector<Measurement> runs = {m};
+  const ProfileFit fit = FitProfile(profile, runs, names, 1);
+  for (std::size_t j = 0; j < fit.fit.fitted.size(); ++j) {
+    const FittedParameter& f = fit.fit.fitted[j];
+    const BenchmarkParameter& p = b.parameters[j];
+    out[p.name] = {
+        {"method", "fit"},
+        {"value", f.value},
+        {"nominal", p.nominal},
+        {"std_error", NullIfNan(f.std_error)},
+        {"identifiable", f.identifiable},
+        {"unit", p.unit},
+        {"linear", {{"value", lin.value[j]}, {"std_error", NullIfNan(lin.std_error[j])}}},
+        {"escalated",
+         lin.distrust[j].empty() ? "fitted together with " + first_reason : lin.distrust[j]}};
+    if (!f.problem.empty()) out[p.name]["problem"] = f.problem;
+    if (!f.identifiable) continue;  // the trace does not determine it: no finding
+    AddParameterViolation(r, p.name, p.unit, f.value, p.nominal, {p.name, p.lower, p.upper}, t);
+  }
+}
+
+// The envelope of one channel: one violation for the channel (as without windows), naming the
+// window of the worst sample; how many samples leave each window is in the metrics.
+void CheckEnvelope(const EnvelopeBand& band, const std::vector<double>& t,
+                   const std::vector<double>& y, const std::vector<double>& yb, CheckResult& r) {
+  std::vector<std::size_t> outside(band.windows.size(), 0);
+  std::size_t count = 0, first = 0, last = 0, worst = 0;
+  double worst_excess = -1, worst_dev = 0, worst_allowed = 0;
+  int worst_window = -1;
+  for (std::size_t k = 0; k < y.size(); ++k) {
+    const int w = band.WindowAt(t[k]);
+    const double abs_tol = w < 0 ? band.abs : band.windows[w].abs;
+    const double rel_tol = w < 0 ? band.rel : band.windows[w].rel;
+    const double allowed = abs_tol + rel_tol * std::abs(yb[k]);
+    const double dev = std::abs(y[k] - yb[k]);
+    if (!(dev > allowed)) continue;
+    if (count++ == 0) first = k;
+    last = k;
+    if (w >= 0) ++outside[w];
+    if (dev - allowed > worst_excess) {
+      worst_excess = dev - allowed;
+      worst_dev = dev;
+      worst_allowed = allowed;
+      worst = k;
+      worst_window = w;
+    }
+  }
+  json& metric = r.metrics["envelope"][band.channel];
+  metric = {{"samples_outside", count}};
+  if (!band.windows.empty()) {
+    metric["windows"] = json::array();
+    for (std::size_t w = 0; w < band.windows.size(); ++w) {
+      metric["windows"].push_back({{"from", band.windows[w].from},
+                                   {"to", band.windows[w].to},
+                                   {"samples_outside", outside[w]}});
+    }
+  }
+  if (count == 0) return;
+  std::string where;
+  if (!band.windows.empty()) {
+    const std::size_t left =
+        std::count_if(outside.begin(), outside.end(), [](std::size_t n) { return n > 0; });
+    where = " (in " + std::to_string(left) + " of its " + std::to_string(band.windows.size()) +
+            " windows)";
+  }
+  std::string at = " where ";
+  if (worst_window >= 0) {
+    const EnvelopeWindow& w = band.windows[worst_window];
+    at = " at t = " + Num(t[worst], 6) + " s in the window [" + Num(w.from) + ", " + Num(w.to) +
+         ") s, where ";
+  } else if (!band.windows.empty()) {
+    at = " at t = " + Num(t[worst], 6) + " s outside every window, where ";
+  }
+  r.violations.push_back({"envelope", band.channel, worst_dev, worst_allowed, t[first], t[last],
+                          band.channel + " leaves its envelope at " + std::to_string(count) +
+                              " samples between " + Num(t[first]) + " and " + Num(t[last]) + " s" +
+                              where + ": |deviation| up to " + Num(worst_dev) + " " +
+                              UnitOf(band.channel) + at + Num(worst_allowed) + " is allowed"});
+}
+
+// The check of a measurement already checked against the profile (CheckMeasurement).
+CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Benchmark& b) {
+  if (b.profile != profile.name || b.test != m.test) {
+    throw std::invalid_argument("CheckUnit: the benchmark was prepared for profile '" + b.profile +
+                                "' test '" + b.test + "', the trace is of profile '" +
+                                profile.name + "' test '" + m.test + "'");
+  }
+  const std::vector<double>& t = m.trace.channel("t");
+  if (t != b.t) {
+    throw std::invalid_argument("CheckUnit: the benchmark was prepared on another sample grid (" +
+                                std::to_string(b.t.size()) + " samples) than the trace's (" +
+                                std::to_string(t.size()) +
+                                "); prepare one for this grid (Benchmark::MatchesGrid)");
+  }
+  CheckResult r;
+  r.test = m.test;
+  const Trace& bench = b.response;
+  const std::vector<std::string> channels = ComparedChannels(m.trace);
+
+  // Envelope: |meas - bench| <= abs + rel * |bench| at every sample, per window.
+  for (const EnvelopeBand& band : b.bands.envelope) {
+    if (!m.trace.has_channel(band.channel)) continue;  // a band on a channel this station lacks
+    CheckEnvelope(band, t, m.trace.channel(band.channel), bench.channel(band.channel), r);
   }
 
   // Deviation metrics of every compared channel, then their limits.
+  const std::vector<Measurement> runs = {m};
   const Deviations dev = ComputeDeviations(runs, {bench}, {});
+  const double dt = (t.back() - t.front()) / std::max<std::size_t>(1, t.size() - 1);
   for (const std::string& c : channels) {
     const ChannelDeviation& d = dev.per_run[0].at(c);
     r.metrics["rms"][c] = d.rms;
     r.metrics["max"][c] = d.max_abs;
-    const double dt = (t.back() - t.front()) / std::max<std::size_t>(1, t.size() - 1);
     r.metrics["lag"][c] = LagByCrossCorrelation(bench.channel(c), m.trace.channel(c), dt,
                                                 static_cast<int>(std::lround(0.05 / dt)));
   }
-  const nlohmann::json metric_bands = bands.value("metrics", nlohmann::json::object());
-  if (!metric_bands.is_object()) {
-    throw InputError(source, "field " + where + ".metrics", "must be an object");
-  }
-  for (const char* kind : {"rms", "max", "lag"}) {
-    const nlohmann::json limits = metric_bands.value(kind, nlohmann::json::object());
-    if (!limits.is_object()) {
-      throw InputError(source, "field " + where + ".metrics." + kind,
-                       "must be an object of channel limits");
-    }
-    for (const auto& [c, limit_json] : limits.items()) {
+  for (const std::string kind : {"rms", "max", "lag"}) {
+    const auto it = b.bands.limits.find(kind);
+    if (it == b.bands.limits.end()) continue;
+    for (const auto& [c, limit] : it->second) {
       if (!r.metrics[kind].contains(c)) continue;
-      const double limit =
-          Number(limit_json, source, where + ".metrics." + std::string(kind) + "." + c);
       const double value = r.metrics[kind][c].get<double>();
       if (std::abs(value) > limit) {
-        const std::string unit = std::string(kind) == "lag" ? "s" : UnitOf(c);
+        const std::string unit = kind == "lag" ? "s" : UnitOf(c);
         r.violations.push_back(
-            {"metric", std::string(kind) + "." + c, value, limit, t.front(), t.back(),
-             std::string(kind) + " " +
-                 (std::string(kind) == "lag" ? "of " + c + " behind the benchmark"
-                                             : "deviation of " + c) +
+            {"metric", kind + "." + c, value, limit, t.front(), t.back(),
+             kind + " " +
+                 (kind == "lag" ? "of " + c + " behind the benchmark" : "deviation of " + c) +
                  " is " + Num(value) + " " + unit + ", limit " + Num(limit)});
       }
     }
@@ -197,11 +495,12 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::
     r.metrics["T_tb_peak_time"] = t_peak;
   }
   for (const char* name : {"theta_sw_final", "T_tb_peak"}) {
-    if (!metric_bands.contains(name) || !r.metrics.contains(name)) continue;
-    const auto [lo, hi] = Range(metric_bands[name], source, where + ".metrics." + name);
+    const bool final_angle = std::string(name) == "theta_sw_final";
+    const auto& range = final_angle ? b.bands.theta_sw_final : b.bands.T_tb_peak;
+    if (!range || !r.metrics.contains(name)) continue;
+    const auto [lo, hi] = *range;
     const double value = r.metrics[name].get<double>();
     if (value < lo || value > hi) {
-      const bool final_angle = std::string(name) == "theta_sw_final";
       r.violations.push_back(
           {"metric", name, value, value < lo ? lo : hi, final_angle ? t.back() - 0.2 : t.front(),
            t.back(),
@@ -212,39 +511,244 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::
   }
 
   // Physical parameters identified on the unit's own trace: says *what* is wrong.
-  const nlohmann::json parameter_bands = bands.value("parameters", nlohmann::json::object());
-  if (!parameter_bands.is_object()) {
-    throw InputError(source, "field " + where + ".parameters", "must be an object");
-  }
-  if (!parameter_bands.empty()) {
-    std::vector<std::string> names;
-    for (const auto& [name, range] : parameter_bands.items()) {
-      Range(range, source, where + ".parameters." + name);
-      profile.model.ParameterIndex(name, source, "field " + where + ".parameters." + name);
-      names.push_back(name);
-    }
-    const ProfileFit fit = FitProfile(profile, runs, names, 1);
-    for (const FittedParameter& p : fit.fit.fitted) {
-      const auto [lo, hi] = Range(parameter_bands[p.name], source, where + ".parameters." + p.name);
-      const double nominal = profile.model.nominal()[profile.model.ParameterIndex(p.name)];
-      r.metrics["parameters"][p.name] = {
-          {"value", p.value}, {"nominal", nominal}, {"identifiable", p.identifiable}};
-      if (!p.identifiable) continue;  // the trace does not determine it: no finding
-      if (p.value < lo || p.value > hi) {
-        std::string ratio = nominal != 0 ? " (" + Num(p.value / nominal, 3) + "x nominal)" : "";
-        r.violations.push_back({"parameter", p.name, p.value, p.value < lo ? lo : hi, t.front(),
-                                t.back(),
-                                p.name + " = " + Num(p.value) + " " + p.unit + ratio +
-                                    ", outside [" + Num(lo) + ", " + Num(hi) + "]"});
-      }
-    }
-  }
+  CheckParameters(profile, m, b, channels, r);
+
   r.verdict = r.violations.empty() ? "pass" : "fail";
   r.message = r.violations.empty()
                   ? "the unit is within every band of test '" + m.test + "'"
                   : std::to_string(r.violations.size()) +
                         " band(s) violated; first: " + r.violations.front().message;
   return r;
+}
+
+}  // namespace
+
+int EnvelopeBand::WindowAt(double t) const {
+  // The last window starting at or before t, if it has not ended yet.
+  const auto it = std::upper_bound(windows.begin(), windows.end(), t,
+                                   [](double v, const EnvelopeWindow& w) { return v < w.from; });
+  if (it == windows.begin()) return -1;
+  const auto w = std::prev(it);
+  return t < w->to ? static_cast<int>(w - windows.begin()) : -1;
+}
+
+TestBands ParseBands(const Profile& profile, const std::string& test, const std::string& source) {
+  const TestSpec& spec = profile.Test(test, source);
+  const std::string where = "tests." + test + ".bands";
+  TestBands out;
+  if (!spec.extra.contains("bands")) return out;
+  const json& bands = spec.extra.at("bands");
+  if (!bands.is_object()) throw InputError(source, "field " + where, "must be an object");
+  RejectUnknownKeys(bands, {"envelope", "metrics", "parameters"}, source, where);
+  const std::vector<std::string> channels = BandChannels(profile.model);
+
+  const json& envelope = ObjectAt(bands, "envelope", source, where + ".envelope");
+  for (const auto& [channel, band] : envelope.items()) {
+    const std::string field = where + ".envelope." + channel;
+    RequireChannel(channels, channel, source, field);
+    out.envelope.push_back(ParseEnvelope(channel, band, source, field));
+  }
+
+  const json& metrics = ObjectAt(bands, "metrics", source, where + ".metrics");
+  RejectUnknownKeys(metrics, {"rms", "max", "lag", "theta_sw_final", "T_tb_peak"}, source,
+                    where + ".metrics");
+  for (const char* kind : {"rms", "max", "lag"}) {
+    const std::string field = where + ".metrics." + kind;
+    if (metrics.contains(kind) && !metrics.at(kind).is_object()) {
+      throw InputError(source, "field " + field, "must be an object of channel limits");
+    }
+    const json& limits = ObjectAt(metrics, kind, source, field);
+    for (const auto& [c, limit] : limits.items()) {
+      RequireChannel(channels, c, source, field + "." + c);
+      out.limits[kind][c] = Number(limit, source, field + "." + c);
+    }
+  }
+  if (metrics.contains("theta_sw_final")) {
+    out.theta_sw_final =
+        Range(metrics.at("theta_sw_final"), source, where + ".metrics.theta_sw_final");
+  }
+  if (metrics.contains("T_tb_peak")) {
+    out.T_tb_peak = Range(metrics.at("T_tb_peak"), source, where + ".metrics.T_tb_peak");
+  }
+
+  const json& parameters = ObjectAt(bands, "parameters", source, where + ".parameters");
+  for (const auto& [name, range] : parameters.items()) {
+    const std::string field = where + ".parameters." + name;
+    const auto [lo, hi] = Range(range, source, field);
+    const std::size_t index = profile.model.ParameterIndex(name, source, "field " + field);
+    if (profile.model.ParameterSpec(index).integer) {
+      throw InputError(source, "field " + field,
+                       "is discrete (an integer such as a cogging order): it has no band");
+    }
+    out.parameters.push_back({name, lo, hi});
+  }
+  return out;
+}
+
+json BandsToJson(const TestBands& bands) {
+  json out = json::object();
+  for (const EnvelopeBand& e : bands.envelope) {
+    json band = {{"abs", e.abs}, {"rel", e.rel}};
+    if (!e.windows.empty()) {
+      band["windows"] = json::array();
+      for (const EnvelopeWindow& w : e.windows) {
+        band["windows"].push_back({{"from", w.from}, {"to", w.to}, {"abs", w.abs}, {"rel", w.rel}});
+      }
+    }
+    out["envelope"][e.channel] = band;
+  }
+  for (const auto& [kind, limits] : bands.limits) {
+    for (const auto& [c, limit] : limits) out["metrics"][kind][c] = limit;
+  }
+  if (bands.theta_sw_final) out["metrics"]["theta_sw_final"] = *bands.theta_sw_final;
+  if (bands.T_tb_peak) out["metrics"]["T_tb_peak"] = *bands.T_tb_peak;
+  for (const ParameterBand& p : bands.parameters) {
+    out["parameters"][p.name] = {p.lower, p.upper};
+  }
+  return out;
+}
+
+std::uint64_t SampleGridHash(std::span<const double> times) {
+  std::uint64_t h = 14695981039346656037ull;  // FNV-1a 64
+  for (double t : times) {
+    const std::uint64_t bits = std::bit_cast<std::uint64_t>(t);
+    for (int i = 0; i < 8; ++i) {
+      h ^= (bits >> (8 * i)) & 0xff;
+      h *= 1099511628211ull;
+    }
+  }
+  return h;
+}
+
+bool Benchmark::MatchesGrid(std::span<const double> times) const {
+  if (times.size() != t.size()) return false;
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    if (ClampTime(times[k], duration) != t[k]) return false;
+  }
+  return true;
+}
+
+Trace BenchmarkResponse(const Profile& profile, const std::string& test,
+                        const std::vector<double>& t, const std::string& source) {
+  const TestSpec& spec = profile.Test(test, source);
+  const double duration = spec.excitation.duration();
+  // The slack of CheckMeasurement: one rounding past either end.
+  const double slack = 1e-9 * std::max(1.0, duration);
+  if (t.empty()) throw InputError(source, "t", "the sample grid is empty");
+  std::vector<double> grid(t.size());
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    if (!std::isfinite(t[k]) || t[k] < -slack || t[k] > duration + slack) {
+      throw InputError(source, "t",
+                       "sample time " + Num(t[k], 10) + " s is outside the duration of test '" +
+                           test + "' [0, " + Num(duration) + "] s");
+    }
+    if (k > 0 && !(t[k] > t[k - 1])) {
+      throw InputError(source, "t",
+                       "sample times must increase strictly (at t = " + Num(t[k], 10) + " s)");
+    }
+    grid[k] = ClampTime(t[k], duration);
+  }
+  const Model& model = profile.model;
+  Simulation sim(model, model.nominal(), spec.excitation, grid, LabSimulationOptions());
+  sim.Run();
+  return sim.Output();
+}
+
+// Why a secant and not a derivative: with LuGre stick-slip the response is not smooth in the
+// friction parameters. Whether and when the pinion sticks changes at thresholds, so a
+// derivative from a tiny step (the fit's 1e-3 of scale) sees local kinks and integrator jitter
+// and can be off by a large factor from how the response changes over a tolerance band. The
+// linear estimate is trusted only in the band's interior (kEscalationMargin = a quarter width
+// inside each limit) and within the secant's span, so the slope that matters is the chord over
+// that region: a central secant over nominal +- h with h a quarter of the band width (for the
+// shipped F_C band [0.6, 1.6] N: +-0.25 N around 1 N), at least 5 % of |nominal| so that a narrow
+// taught band still averages over stick-slip. Central, so the curvature cancels to first order.
+std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const std::string& test,
+                                                  const std::vector<double>& t,
+                                                  const std::string& source) {
+  auto b = std::make_shared<Benchmark>();
+  b->profile = profile.name;
+  b->test = test;
+  b->bands = ParseBands(profile, test, source);
+  b->response = BenchmarkResponse(profile, test, t, source);
+  b->t = b->response.channel("t");
+  b->duration = profile.Test(test, source).excitation.duration();
+  b->grid_hash = SampleGridHash(t);
+  const Model& model = profile.model;
+  const std::vector<std::string> channels = ComparedChannels(b->response);
+  const Excitation& excitation = profile.Test(test, source).excitation;
+  for (const ParameterBand& band : b->bands.parameters) {
+    BenchmarkParameter p;
+    p.name = band.name;
+    p.index = model.ParameterIndex(band.name);
+    const ParamSpec& spec = model.ParameterSpec(p.index);
+    p.unit = spec.unit;
+    p.nominal = model.nominal()[p.index];
+    p.lower = band.lower;
+    p.upper = band.upper;
+    double h = std::max(kSecantBandFraction * (band.upper - band.lower),
+                        kMinSecantRelativeStep * std::abs(p.nominal));
+    if (!(h > 0)) h = 1e-3;  // a zero-width band at a zero nominal: any small step
+    // Keep both ends admissible (an open lower bound of 0 stays excluded).
+    if (std::isfinite(spec.lower)) h = std::min(h, 0.999 * (p.nominal - spec.lower));
+    if (std::isfinite(spec.upper)) h = std::min(h, spec.upper - p.nominal);
+    if (!(h > 0)) {
+      throw InputError(source, "field tests." + test + ".bands.parameters." + band.name,
+                       "its nominal value " + Num(p.nominal) + " " + p.unit +
+                           " sits on a bound of the parameter, so it cannot be varied");
+    }
+    p.step = h;
+    std::vector<double> lo = model.nominal(), hi = model.nominal();
+    lo[p.index] -= h;
+    hi[p.index] += h;
+    Simulation sim_lo(model, lo, excitation, b->t, LabSimulationOptions());
+    Simulation sim_hi(model, hi, excitation, b->t, LabSimulationOptions());
+    sim_lo.Run();
+    sim_hi.Run();
+    const Trace y_lo = sim_lo.Output(), y_hi = sim_hi.Output();
+    for (const std::string& c : channels) {
+      const std::vector<double>& a = y_lo.channel(c);
+      const std::vector<double>& z = y_hi.channel(c);
+      std::vector<double>& s = p.sensitivity[c];
+      s.resize(a.size());
+      for (std::size_t k = 0; k < a.size(); ++k) s[k] = (z[k] - a[k]) / (2 * h);
+    }
+    b->parameters.push_back(std::move(p));
+  }
+  return b;
+}
+
+CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Benchmark& benchmark,
+                      const std::string& source) {
+  CheckResult r;
+  r.test = measured.meta("test").value_or("");
+  Measurement m;
+  try {
+    m = CheckMeasurement(profile, measured, source);
+  } catch (const InputMismatchError& e) {
+    r.verdict = "invalid";
+    r.reason = "input_mismatch";
+    r.message = e.problem();
+    return r;
+  }
+  return CheckMeasured(profile, m, benchmark);
+}
+
+CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source) {
+  CheckResult r;
+  r.test = measured.meta("test").value_or("");
+  Measurement m;
+  try {
+    m = CheckMeasurement(profile, measured, source);
+  } catch (const InputMismatchError& e) {
+    r.verdict = "invalid";
+    r.reason = "input_mismatch";
+    r.message = e.problem();
+    return r;
+  }
+  const std::shared_ptr<const Benchmark> b =
+      PrepareBenchmark(profile, m.test, m.trace.channel("t"), source);
+  return CheckMeasured(profile, m, *b);
 }
 
 nlohmann::json CheckResultToJson(const CheckResult& r) {

@@ -1,24 +1,40 @@
 #pragma once
 /// The end-of-line verdict for one measured trace of one unit against the tolerance bands of its
-/// profile test (`epsqc check`, and later the daemon).
+/// profile test (`epsqc check`, and the daemon for every station submission).
 ///
 /// Bands live in the profile, per test (`tests.NAME.bands`), all SI:
 ///
-///   {"envelope": {"T_tb": {"abs": 0.03, "rel": 0.05}, ...},   // |meas - bench| <= abs +
-///   rel*|bench|
+///   {"envelope": {"T_tb": {"abs": 0.03, "rel": 0.05,        // |meas - bench| <= abs + rel*|bench|
+///                          "windows": [{"from": 0.0, "to": 0.5, "abs": 0.01, "rel": 0}]}, ...},
 ///    "metrics": {"rms": {"T_tb": 0.012}, "max": {"theta_sw": 0.004},  // of meas - bench
 ///                "lag": {"T_tb": 0.003},                  // |lag| by cross-correlation [s]
 ///                "theta_sw_final": [0.29, 0.33],          // mean over the last 0.2 s [rad]
 ///                "T_tb_peak": [1.7, 2.1]},                // max |T_tb| [N*m]
-///    "parameters": {"lugre_worm.F_C": [0.5, 2.0]}}        // fitted on the unit's own trace
+///    "parameters": {"lugre_worm.F_C": [0.5, 2.0]}}        // identified on the unit's own trace
+///
+/// An envelope window overrides the band's abs/rel (a key it omits keeps the band's value) for
+/// the samples with from <= t < to; windows must not overlap.
 ///
 /// bench = the benchmark response: the profile's model simulated on the test at the trace's
 /// sample times, sensor effects applied. The verdict is "pass", "fail" (a band is violated: the
 /// unit is out of tolerance) or "invalid" (the station did not apply the test's excitation:
 /// reason "input_mismatch"; not a unit failure). Every violation names the channel or metric,
 /// the value, the limit and the time range.
+///
+/// Speed: what does not depend on the unit (the benchmark response, the bands, the parameter
+/// sensitivities) is prepared once per profile version x test x sample grid (PrepareBenchmark)
+/// and shared; a good unit then costs no simulation at all. Its banded parameters are identified
+/// by one weighted linear least-squares step from nominal on the prepared sensitivities; only an
+/// estimate near or outside its band, or one the linearisation cannot be trusted for, is
+/// confirmed by the full nonlinear fit (FitProfile).
 
+#include <array>
+#include <cstdint>
+#include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -27,10 +43,100 @@
 
 namespace epsqc {
 
+/// One time window of an envelope band: its abs/rel hold for samples with from <= t < to.
+struct EnvelopeWindow {
+  double from = 0, to = 0;  ///< [s]
+  double abs = 0;           ///< [channel unit, SI]
+  double rel = 0;           ///< [-], of |bench|
+};
+
+/// The envelope of one channel: |meas - bench| <= abs + rel * |bench| at every sample.
+struct EnvelopeBand {
+  std::string channel;
+  double abs = 0, rel = 0;              ///< where no window holds
+  std::vector<EnvelopeWindow> windows;  ///< sorted by `from`, not overlapping
+  /// Index of the window that holds time t [s], or -1 (the band's own abs/rel).
+  int WindowAt(double t) const;
+};
+
+/// A limit [lower, upper] on a physical parameter of the unit, by address ("lugre_worm.F_C").
+struct ParameterBand {
+  std::string name;
+  double lower = 0, upper = 0;  ///< [the parameter's unit, SI]
+};
+
+/// The bands of one test, parsed and validated.
+struct TestBands {
+  std::vector<EnvelopeBand> envelope;
+  /// "rms", "max", "lag" -> channel -> largest allowed |value| [channel unit; lag: s].
+  std::map<std::string, std::map<std::string, double>> limits;
+  std::optional<std::array<double, 2>> theta_sw_final;  ///< [rad]
+  std::optional<std::array<double, 2>> T_tb_peak;       ///< [N*m]
+  std::vector<ParameterBand> parameters;
+};
+
+/// Parses `tests.TEST.bands` of the profile (absent: no bands). Throws InputError naming the
+/// field (e.g. "tests.pulse.bands.envelope.T_tb.windows[1].from") for anything malformed: a
+/// negative or non-numeric tolerance, a range with lower > upper, a window with from >= to or
+/// overlapping another, an unknown key, an unknown or discrete parameter.
+TestBands ParseBands(const Profile& profile, const std::string& test, const std::string& source);
+
+/// The bands as profile JSON (what ParseBands reads back).
+nlohmann::json BandsToJson(const TestBands& bands);
+
+/// A banded parameter, prepared for the quick linear identification.
+struct BenchmarkParameter {
+  std::string name, unit;
+  std::size_t index = 0;        ///< in the model's parameter vector
+  double nominal = 0;           ///< the profile's value [unit]
+  double step = 0;              ///< secant half-step h [unit] (see PrepareBenchmark)
+  double lower = 0, upper = 0;  ///< its band [unit]
+  /// Secant sensitivity of every compared channel at every sample,
+  /// (y(nominal + h) - y(nominal - h)) / 2h [channel unit / parameter unit].
+  std::map<std::string, std::vector<double>> sensitivity;
+};
+
+/// Everything the check of one unit needs that does not depend on the unit: prepared once per
+/// profile version x test x sample grid and shared, read-only, by any number of threads.
+struct Benchmark {
+  std::string profile;    ///< profile name
+  std::string test;       ///< profile test
+  double duration = 0;    ///< of the test's excitation [s]
+  std::vector<double> t;  ///< the sample grid [s], clamped into [0, duration] as measured traces
+  std::uint64_t grid_hash = 0;  ///< SampleGridHash of the grid as given to PrepareBenchmark
+  Trace response;  ///< the benchmark response at t, sensor effects applied (all model channels)
+  TestBands bands;
+  std::vector<BenchmarkParameter> parameters;  ///< the banded parameters, in band order
+
+  /// True if a measured trace with sample times `times` (as read, before clamping) is checked
+  /// on exactly this grid, i.e. this benchmark may be reused for it.
+  bool MatchesGrid(std::span<const double> times) const;
+};
+
+/// A hash of sample times (FNV-1a over their bit patterns), for caching benchmarks by grid;
+/// equal hashes are confirmed with Benchmark::MatchesGrid.
+std::uint64_t SampleGridHash(std::span<const double> times);
+
+/// The benchmark response of `test` at sample times `t`: the profile's model at its nominal
+/// parameters, simulated as the lab does (LabSimulationOptions), sensor effects applied. Throws
+/// InputError for an unknown test or a bad grid (empty, not increasing, outside the test's
+/// duration), NumericalError if the model diverges.
+Trace BenchmarkResponse(const Profile& profile, const std::string& test,
+                        const std::vector<double>& t, const std::string& source);
+
+/// Prepares the check of `test` on sample grid `t`: the benchmark response, the parsed bands
+/// and, for each banded parameter, secant sensitivities of every channel from two more
+/// simulations at nominal +- h. h is a quarter of the band width, at least 5 % of |nominal|
+/// (shrunk to keep nominal +- h within the parameter's bounds); see check.cpp for why a secant
+/// and not a derivative. Throws as BenchmarkResponse and ParseBands.
+std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const std::string& test,
+                                                  const std::vector<double>& t,
+                                                  const std::string& source);
+
 struct Violation {
   std::string kind;  ///< "envelope", "metric", "parameter"
   std::string name;  ///< channel, metric ("rms.T_tb", "theta_sw_final") or parameter address
-  double value = 0;  ///< the measured value (envelope: the largest excess |dev| - allowed)
+  double value = 0;  ///< the measured value (envelope: the largest |dev| outside the band)
   double limit = 0;  ///< the limit it broke (envelope: the allowed |dev| at the worst sample)
   double t_from = 0, t_to = 0;  ///< time range [s] (the whole trace for a metric)
   std::string message;          ///< in words, with units, e.g. "worm friction F_C = 2.1x nominal"
@@ -42,13 +148,24 @@ struct CheckResult {
   std::string message;  ///< one sentence
   std::string test;
   std::vector<Violation> violations;
-  nlohmann::json metrics = nlohmann::json::object();  ///< every computed metric, SI
+  /// Every computed metric, SI. metrics.parameters.NAME = {method: "linear" | "fit", value,
+  /// nominal, std_error, identifiable, unit}; a "fit" also carries the linear estimate and why
+  /// it was not trusted (`linear`, `escalated`).
+  nlohmann::json metrics = nlohmann::json::object();
 };
 
-/// Checks one measured trace (its `# test:` names the profile test). Throws InputError for bad
-/// input (no test, unknown test, missing channel, too few samples); a T_in that does not follow
-/// the excitation is the verdict "invalid", not an error. Throws InputError naming the field if
-/// the test's bands are malformed.
+/// Checks one measured trace (its `# test:` names the profile test) against a benchmark
+/// prepared from the same profile for that test and the trace's grid. Safe to call from many
+/// threads at once on one Benchmark. Throws InputError for bad input (no test, unknown test,
+/// missing channel, too few samples); a T_in that does not follow the excitation is the verdict
+/// "invalid", not an error. Throws std::invalid_argument if the benchmark belongs to another
+/// profile or test or another grid (MatchesGrid): a caller's mistake, not the unit's.
+CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Benchmark& benchmark,
+                      const std::string& source);
+
+/// Convenience: prepares the benchmark for the trace's test and grid, then checks (what
+/// `epsqc check` does for one file). Also throws InputError naming the field if the test's bands
+/// are malformed.
 CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source);
 
 nlohmann::json CheckResultToJson(const CheckResult& r);

@@ -24,6 +24,6 @@ add_custom_command(
 add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp ${EPSQC_ASSETS_CPP})
 target_link_libraries(epsqc_report PUBLIC epsqc_core)
 
-add_executable(epsqc cli/main.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp)
+add_executable(epsqc cli/main.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp cli/teach_in.cpp)
 target_link_libraries(epsqc PRIVATE epsqc_core epsqc_db epsqc_report CLI11::CLI11)
 set_target_properties(epsqc PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

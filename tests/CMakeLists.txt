@@ -39,7 +39,7 @@ if(EPSQC_BUILD_BENCHMARKS)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
-add_executable(epsqc_lab_tests check_test.cpp compare_test.cpp fit_test.cpp)
+add_executable(epsqc_lab_tests check_test.cpp compare_test.cpp fit_test.cpp teach_in_test.cpp)
 target_link_libraries(epsqc_lab_tests PRIVATE epsqc_core GTest::gtest_main)
 target_compile_definitions(epsqc_lab_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                    EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")

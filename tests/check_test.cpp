@@ -1,10 +1,17 @@
 /// The EOL verdict (`epsqc check`) with the shipped profile's bands: the paper model plus sensor
 /// noise passes; units with a clear defect fail with violations that say what is wrong; a
-/// station that applied the wrong excitation gets "invalid", not "fail".
+/// station that applied the wrong excitation gets "invalid", not "fail". A prepared benchmark
+/// is shared by threads and gives the verdict of the one-call check; a good unit's parameters
+/// come from the linear path, a defective one's from the fit; envelope windows.
 
 #include "core/check.hpp"
 
 #include <gtest/gtest.h>
+
+#include <cmath>
+#include <regex>
+#include <stdexcept>
+#include <thread>
 
 #include "core/error.hpp"
 #include "tests/lab_util.hpp"
@@ -23,17 +30,132 @@ bool HasViolation(const CheckResult& r, const std::string& kind, const std::stri
   return false;
 }
 
-TEST(CheckTest, ThePaperModelWithSensorNoisePassesBothTests) {
+// The benchmark of `test` of `profile` on the grid of a synthetic trace.
+std::shared_ptr<const Benchmark> Prepared(const Profile& profile, const std::string& test) {
+  const TestSpec& spec = profile.Test(test);
+  return PrepareBenchmark(profile, test, SampleTimes(spec.excitation.duration(), spec.sample_rate),
+                          "test");
+}
+
+const nlohmann::json& Parameter(const CheckResult& r, const std::string& name) {
+  return r.metrics.at("parameters").at(name);
+}
+
+TEST(CheckTest, ThePaperModelWithSensorNoisePassesBothTestsOnTheLinearPath) {
   const Profile& profile = PaperProfile();
-  for (std::uint64_t seed : {71u, 72u, 73u}) {
-    for (const char* test : {"pulse", "chirp"}) {
+  for (const char* test : {"pulse", "chirp"}) {
+    const auto bench = Prepared(profile, test);
+    for (std::uint64_t seed : {71u, 72u, 73u}) {
       const Measurement m = SyntheticMeasurement(profile, profile.model, test, seed);
-      const CheckResult r = CheckUnit(profile, m.trace, m.source);
+      const CheckResult r = CheckUnit(profile, m.trace, *bench, m.source);
       EXPECT_EQ(r.verdict, "pass") << test << " seed " << seed << "\n" << CheckResultText(r);
       EXPECT_TRUE(r.violations.empty());
       EXPECT_TRUE(r.metrics.contains("rms"));
+      const nlohmann::json& p = Parameter(r, "lugre_worm.F_C");
+      EXPECT_EQ(p.at("method"), "linear") << p.dump();
+      EXPECT_NEAR(p.at("value").get<double>(), 1.0, 0.05) << p.dump();
+      EXPECT_DOUBLE_EQ(p.at("nominal").get<double>(), 1.0);
+      EXPECT_GT(p.at("std_error").get<double>(), 0.0);
+      EXPECT_LT(p.at("std_error").get<double>(), 0.05);
     }
   }
+}
+
+TEST(CheckTest, TenPercentMoreWormFrictionIsEstimatedByTheLinearPath) {
+  const Profile& profile = PaperProfile();
+  const Model unit = testing::WithParameter(profile.model, "lugre_worm.F_C", 1.1);
+  for (const char* test : {"pulse", "chirp"}) {
+    const auto bench = Prepared(profile, test);
+    for (std::uint64_t seed : {91u, 92u}) {
+      const Measurement m = SyntheticMeasurement(profile, unit, test, seed);
+      const CheckResult r = CheckUnit(profile, m.trace, *bench, m.source);
+      // (Not a verdict test: the shipped 1 mrad rms band on theta_sw already fails this unit.)
+      const nlohmann::json& p = Parameter(r, "lugre_worm.F_C");
+      EXPECT_EQ(p.at("method"), "linear") << test << " " << p.dump();
+      // Within 3 % of the truth, and the truth within 4 standard errors of the estimate.
+      EXPECT_NEAR(p.at("value").get<double>(), 1.1, 0.033) << test << " " << p.dump();
+      EXPECT_LT(std::abs(p.at("value").get<double>() - 1.1),
+                4 * p.at("std_error").get<double>() + 0.01)
+          << test << " " << p.dump();
+    }
+  }
+}
+
+// The secant half-step: a quarter of the shipped band [0.6, 1.6] N, and its sensitivities are
+// physical: more worm friction holds the wheel back, so theta_sw falls after the pulse.
+TEST(CheckTest, PreparedBenchmarkHoldsTheResponseBandsAndSecantSensitivities) {
+  const Profile& profile = PaperProfile();
+  const auto bench = Prepared(profile, "pulse");
+  EXPECT_EQ(bench->test, "pulse");
+  EXPECT_EQ(bench->t.size(), 2001u);
+  ASSERT_EQ(bench->parameters.size(), 1u);
+  const BenchmarkParameter& p = bench->parameters[0];
+  EXPECT_EQ(p.name, "lugre_worm.F_C");
+  EXPECT_DOUBLE_EQ(p.step, 0.25);
+  EXPECT_DOUBLE_EQ(p.lower, 0.6);
+  EXPECT_DOUBLE_EQ(p.upper, 1.6);
+  ASSERT_TRUE(p.sensitivity.contains("theta_sw"));
+  ASSERT_TRUE(p.sensitivity.contains("T_tb"));
+  EXPECT_LT(p.sensitivity.at("theta_sw").back(), 0.0);
+  EXPECT_EQ(bench->bands.envelope.size(), 2u);
+  EXPECT_TRUE(bench->bands.theta_sw_final.has_value());
+}
+
+TEST(CheckTest, PreparedAndOneCallChecksAgreeAndTheGridDecidesReuse) {
+  const Profile& profile = PaperProfile();
+  const auto bench = Prepared(profile, "pulse");
+  const Model defect =
+      testing::WithEffect(profile.model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}});
+  for (const Model* unit : {&profile.model, &defect}) {
+    const Measurement m = SyntheticMeasurement(profile, *unit, "pulse", 93);
+    EXPECT_TRUE(bench->MatchesGrid(m.trace.channel("t")));
+    EXPECT_EQ(bench->grid_hash, SampleGridHash(m.trace.channel("t")));
+    EXPECT_EQ(CheckResultToJson(CheckUnit(profile, m.trace, *bench, m.source)).dump(),
+              CheckResultToJson(CheckUnit(profile, m.trace, m.source)).dump());
+  }
+  // Another grid (500 Hz) does not match, and checking on the wrong benchmark is refused.
+  const std::vector<double> coarse = SampleTimes(2.0, 500.0);
+  EXPECT_FALSE(bench->MatchesGrid(coarse));
+  EXPECT_NE(bench->grid_hash, SampleGridHash(coarse));
+  std::vector<double> shifted = bench->t;
+  shifted[1000] += 1e-6;
+  EXPECT_FALSE(bench->MatchesGrid(shifted));
+  Trace other = SyntheticMeasurement(profile, profile.model, "pulse", 94).trace;
+  other.channel("t")[1000] += 1e-6;
+  EXPECT_THROW(CheckUnit(profile, other, *bench, "unit.csv"), std::invalid_argument);
+  const Measurement chirp = SyntheticMeasurement(profile, profile.model, "chirp", 95);
+  EXPECT_THROW(CheckUnit(profile, chirp.trace, *bench, chirp.source), std::invalid_argument);
+}
+
+// The daemon checks on many threads with one shared benchmark: the same verdicts as one thread.
+TEST(CheckTest, OneBenchmarkServesManyThreadsAtOnce) {
+  const Profile& profile = PaperProfile();
+  const auto bench = Prepared(profile, "pulse");
+  Model friction = profile.model;
+  friction.SetParameter(friction.ParameterIndex("lugre_worm.F_S"), 3.0);
+  friction.SetParameter(friction.ParameterIndex("lugre_worm.F_C"), 2.0);
+  std::vector<Measurement> units;
+  for (std::uint64_t seed = 0; seed < 6; ++seed) {
+    units.push_back(
+        SyntheticMeasurement(profile, seed == 2 ? friction : profile.model, "pulse", 100 + seed));
+  }
+  std::vector<std::string> serial, parallel(units.size());
+  for (const Measurement& m : units) {
+    serial.push_back(CheckResultToJson(CheckUnit(profile, m.trace, *bench, m.source)).dump());
+  }
+  std::vector<std::thread> threads;
+  for (int w = 0; w < 3; ++w) {
+    threads.emplace_back([&, w] {
+      for (std::size_t u = w; u < units.size(); u += 3) {
+        parallel[u] = CheckResultToJson(CheckUnit(profile, units[u].trace, *bench, "x")).dump();
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  for (std::size_t u = 0; u < units.size(); ++u) {
+    EXPECT_EQ(parallel[u], serial[u]) << "unit " << u;
+  }
+  EXPECT_NE(serial[2].find("\"fail\""), std::string::npos);
 }
 
 TEST(CheckTest, RackFrictionOf40NFailsWithEnvelopeAndTimeRange) {
@@ -81,8 +203,16 @@ TEST(CheckTest, DoubleWormFrictionIsNamedInPhysicalTerms) {
     if (v.kind != "parameter") continue;
     EXPECT_NEAR(v.value, 2.0, 0.2);
     EXPECT_DOUBLE_EQ(v.limit, 1.6);
-    EXPECT_NE(v.message.find("nominal"), std::string::npos) << v.message;
+    EXPECT_TRUE(std::regex_search(
+        v.message,
+        std::regex(
+            R"(^lugre_worm\.F_C = [12](\.\d+)? N \([12](\.\d+)?x nominal\), outside \[0\.6, 1\.6\]$)")))
+        << v.message;
   }
+  // Far outside the band: the linear estimate is confirmed by the full fit, which is reported.
+  const nlohmann::json& p = Parameter(r, "lugre_worm.F_C");
+  EXPECT_EQ(p.at("method"), "fit") << p.dump();
+  EXPECT_TRUE(p.contains("linear") && p.contains("escalated")) << p.dump();
 }
 
 TEST(CheckTest, TheWrongExcitationIsInvalidNotAFailure) {
@@ -109,6 +239,92 @@ TEST(CheckTest, MalformedBandsAreInputErrorsNamingTheField) {
   }
   profile.tests.at("pulse").extra["bands"] = {{"envelope", {{"T_tb", 0.03}}}};
   EXPECT_THROW(CheckUnit(profile, m.trace, "unit.csv"), InputError);
+}
+
+// A window overrides the band's abs/rel for from <= t < to, in both directions: tighter where
+// the unit must be exact, looser where the benchmark is known to be rough.
+TEST(CheckTest, EnvelopeWindowsOverrideTheBandAndNameTheirTimeRange) {
+  Profile profile = PaperProfile();
+  nlohmann::json& envelope = profile.tests.at("pulse").extra["bands"]["envelope"];
+  // 1e-3 N*m is a fifth of the station noise: the window must be violated, the rest not.
+  envelope["T_tb"]["windows"] = {{{"from", 0.1}, {"to", 0.2}, {"abs", 0.001}, {"rel", 0.0}}};
+  const Measurement m = SyntheticMeasurement(profile, profile.model, "pulse", 96);
+  const CheckResult tight = CheckUnit(profile, m.trace, m.source);
+  EXPECT_EQ(tight.verdict, "fail");
+  int in_window = 0;
+  for (const Violation& v : tight.violations) {
+    if (v.kind != "envelope") continue;
+    EXPECT_EQ(v.name, "T_tb") << v.message;
+    EXPECT_GE(v.t_from, 0.1);
+    EXPECT_LT(v.t_to, 0.2);
+    EXPECT_NEAR(v.limit, 0.001, 1e-12);
+    EXPECT_NE(v.message.find("in the window [0.1, 0.2) s"), std::string::npos) << v.message;
+    EXPECT_NE(v.message.find("(in 1 of its 1 windows)"), std::string::npos) << v.message;
+    ++in_window;
+  }
+  EXPECT_EQ(in_window, 1) << CheckResultText(tight);
+  const nlohmann::json& windows = tight.metrics.at("envelope").at("T_tb").at("windows");
+  ASSERT_EQ(windows.size(), 1u);
+  EXPECT_GT(windows[0].at("samples_outside").get<int>(), 10);
+
+  // A rack friction of 40 N leaves the theta_sw envelope; a window of 1 rad over the whole
+  // trace forgives it (the metric bands still fail the unit).
+  Profile loose = PaperProfile();
+  const Model defect =
+      testing::WithEffect(loose.model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}});
+  const Measurement bad = SyntheticMeasurement(loose, defect, "pulse", 97);
+  ASSERT_TRUE(HasViolation(CheckUnit(loose, bad.trace, bad.source), "envelope", "theta_sw"));
+  loose.tests.at("pulse").extra["bands"]["envelope"]["theta_sw"]["windows"] = {
+      {{"from", 0.0}, {"to", 2.5}, {"abs", 1.0}}};
+  const CheckResult forgiven = CheckUnit(loose, bad.trace, bad.source);
+  EXPECT_FALSE(HasViolation(forgiven, "envelope", "theta_sw")) << CheckResultText(forgiven);
+}
+
+TEST(CheckTest, MalformedWindowsAreInputErrorsNamingTheField) {
+  const Measurement m = SyntheticMeasurement(PaperProfile(), PaperProfile().model, "pulse", 98);
+  const std::string at = "tests.pulse.bands.envelope.T_tb.";
+  const std::vector<std::pair<nlohmann::json, std::string>> cases = {
+      {{{{"from", 0.5}, {"to", 0.5}}}, at + "windows[0].to"},
+      {{{{"from", 0.6}, {"to", 0.5}}}, at + "windows[0].to"},
+      {{{{"from", -0.1}, {"to", 0.5}}}, at + "windows[0].from"},
+      {{{{"from", 0.0}, {"to", 0.5}, {"abs", -1.0}}}, at + "windows[0].abs"},
+      {{{{"from", 0.0}, {"to", 0.5}, {"rel", "big"}}}, at + "windows[0].rel"},
+      {{{{"from", 0.0}}}, at + "windows[0].to"},
+      {{{{"from", 0.0}, {"to", 0.5}, {"abss", 0.1}}}, at + "windows[0].abss"},
+      {{{{"from", 0.0}, {"to", 0.5}}, {{"from", 0.4}, {"to", 1.0}}}, at + "windows[1]"},
+      {{{{"from", 1.0}, {"to", 2.0}}, {{"from", 0.0}, {"to", 1.5}}}, at + "windows[0]"},
+      {{{"from", 0.0}, {"to", 0.5}}, at + "windows"},  // an object, not an array
+      {{1, 2}, at + "windows[0]"},
+  };
+  for (const auto& [windows, field] : cases) {
+    Profile profile = PaperProfile();
+    profile.tests.at("pulse").extra["bands"]["envelope"]["T_tb"]["windows"] = windows;
+    try {
+      CheckUnit(profile, m.trace, "unit.csv");
+      ADD_FAILURE() << windows.dump() << " was accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
+          << windows.dump() << ": " << e.what();
+    }
+    EXPECT_THROW(Prepared(profile, "pulse"), InputError) << windows.dump();
+  }
+  // Windows that touch are fine.
+  Profile touching = PaperProfile();
+  touching.tests.at("pulse").extra["bands"]["envelope"]["T_tb"]["windows"] = {
+      {{"from", 0.0}, {"to", 0.5}}, {{"from", 0.5}, {"to", 2.1}}};
+  EXPECT_EQ(CheckUnit(touching, m.trace, m.source).verdict, "pass");
+}
+
+TEST(CheckTest, WindowLookupIsHalfOpen) {
+  EnvelopeBand band;
+  band.windows = {{0.0, 0.5, 1, 0}, {0.5, 1.0, 2, 0}, {1.5, 2.0, 3, 0}};
+  EXPECT_EQ(band.WindowAt(0.0), 0);
+  EXPECT_EQ(band.WindowAt(0.4999), 0);
+  EXPECT_EQ(band.WindowAt(0.5), 1);
+  EXPECT_EQ(band.WindowAt(1.0), -1);
+  EXPECT_EQ(band.WindowAt(1.2), -1);
+  EXPECT_EQ(band.WindowAt(1.5), 2);
+  EXPECT_EQ(band.WindowAt(2.0), -1);
 }
 
 }  // namespace

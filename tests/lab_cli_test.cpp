@@ -490,3 +490,92 @@ TEST_F(LabCliTest, CheckExitCodesAndJsonVerdicts) {
 
 }  // namespace
 }  // namespace epsqc
+
+namespace epsqc {
+namespace {
+
+// `epsqc teach-in` (interface: exit 0 written, 2 bad input with nothing written): bands taught
+// from 6 good pulse files (F_C and J_pg within +-3 %), then `epsqc check` with them.
+TEST_F(LabCliTest, TeachInWritesBandsThatCheckUses) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> spread(0.97, 1.03);
+  std::vector<Measurement> good;
+  for (std::uint64_t seed = 700; seed < 707; ++seed) {
+    Model unit = testing::WithParameter(Paper().model, "lugre_worm.F_C", spread(rng));
+    unit = testing::WithParameter(std::move(unit), "J_pg", 0.5 * spread(rng));
+    good.push_back(testing::SyntheticMeasurement(Paper(), unit, "pulse", seed));
+  }
+  const std::vector<std::string> files = testing::WriteMeasurements(good, dir_);
+  const std::vector<std::string> teach(files.begin(), files.begin() + 6);  // the 7th is held out
+  const std::string taught = (dir_ / "taught.json").string();
+
+  const RunResult r = Run(Cat({"teach-in", "--profile", kProfile, "--k", "4", "--out-profile",
+                               taught, "--json", "--threads", "2"},
+                              Measured(teach)));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_EQ(j.at("test"), "pulse");
+  EXPECT_EQ(j.at("units"), 6);
+  EXPECT_FALSE(j.at("limits").empty());
+  const json written = json::parse(ReadFile(taught));
+  EXPECT_EQ(written.at("tests").at("pulse").at("bands"), j.at("bands"));
+  EXPECT_EQ(
+      written.at("tests").at("pulse").at("bands").at("envelope").at("T_tb").at("windows").size(),
+      21u);
+  // The other test's bands and the model are untouched.
+  const json original = json::parse(ReadFile(kProfile));
+  EXPECT_EQ(written.at("tests").at("chirp"), original.at("tests").at("chirp"));
+  EXPECT_EQ(written.at("model"), original.at("model"));
+
+  // The held-out good unit passes the taught bands; a rack friction of 40 N fails them.
+  const RunResult pass = Run({"check", "--profile", taught, "--measured", files[6], "--json"});
+  EXPECT_EQ(pass.exit_code, 0) << pass.out;
+  const std::vector<std::string> bad = testing::WriteMeasurements(
+      {testing::SyntheticMeasurement(
+          Paper(), testing::WithEffect(Paper().model, Effect("rack_coulomb", {{"F", 40.0}})),
+          "pulse", 710)},
+      dir_);
+  const RunResult fail = Run({"check", "--profile", taught, "--measured", bad[0]});
+  EXPECT_EQ(fail.exit_code, 1) << fail.out;
+
+  // Text output names the items and the file written.
+  const RunResult text = Run(Cat(
+      {"teach-in", "--profile", kProfile, "--out-profile", (dir_ / "taught-text.json").string()},
+      Measured(teach)));
+  EXPECT_EQ(text.exit_code, 0) << text.err;
+  EXPECT_NE(text.out.find("parameters.lugre_worm.F_C"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("wrote "), std::string::npos) << text.out;
+}
+
+TEST_F(LabCliTest, TeachInBadInputIsOneLineAndWritesNothing) {
+  std::vector<Measurement> units;
+  for (std::uint64_t seed = 720; seed < 725; ++seed) {
+    units.push_back(testing::SyntheticMeasurement(Paper(), Paper().model, "pulse", seed));
+  }
+  units.push_back(testing::SyntheticMeasurement(Paper(), Paper().model, "chirp", 725));
+  const std::vector<std::string> files = testing::WriteMeasurements(units, dir_);
+  const std::string out = (dir_ / "taught.json").string();
+  // Four units.
+  ExpectInputError(Cat({"teach-in", "--profile", kProfile, "--out-profile", out},
+                       Measured({files.begin(), files.begin() + 4})),
+                   {"at least 5"});
+  // A chirp file among the pulse files: named.
+  ExpectInputError(Cat({"teach-in", "--profile", kProfile, "--out-profile", out}, Measured(files)),
+                   {files[5], "chirp"});
+  // A bad k.
+  ExpectInputError(Cat({"teach-in", "--profile", kProfile, "--k", "-1", "--out-profile", out},
+                       Measured({files.begin(), files.begin() + 5})),
+                   {"k"});
+  // No --out-profile: a usage error.
+  const RunResult usage = Run(Cat({"teach-in", "--profile", kProfile}, Measured(files)));
+  EXPECT_EQ(usage.exit_code, 2);
+  EXPECT_FALSE(fs::exists(out));
+  const RunResult help = Run({"teach-in", "--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  for (const char* o : {"--profile", "--measured", "--out-profile", "--k", "--window", "--json"}) {
+    EXPECT_NE(help.out.find(o), std::string::npos) << o;
+  }
+}
+
+}  // namespace
+}  // namespace epsqc

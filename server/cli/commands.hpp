@@ -28,6 +28,8 @@ void AddBackupCommand(CLI::App& app);
 
 /// `epsqc check`: the EOL verdict for one measured file against its profile's bands.
 void AddCheckCommand(CLI::App& app);
+/// `epsqc teach-in`: a test's bands derived from known-good units, written into a profile.
+void AddTeachInCommand(CLI::App& app);
 
 /// Runs the action of the (deepest) subcommand that was parsed; returns the exit code.
 int RunSelected(CLI::App& app);

@@ -21,6 +21,8 @@ int main(int argc, char** argv) {
       "compare:  --profile P.json --measured F.csv [--measured F2.csv]... [--json] [--html "
       "R.html]\n"
       "check:    --profile P.json --measured F.csv [--json]   (exit 0 pass, 1 fail/invalid)\n"
+      "teach-in: --profile P.json --measured F.csv... [--k 4] [--window 0.1] [--test NAME]\n"
+      "          --out-profile P2.json [--json]\n"
       "diagnose: --profile P.json --measured F.csv... [--json] [--html R.html] [--no-parameters]\n"
       "          [--apply-best --out-profile P2.json]\n"
       "fit:      --profile P.json --measured F.csv... --free NAME[,NAME...] [--json]\n"
@@ -37,6 +39,7 @@ int main(int argc, char** argv) {
   epsqc::cli::AddSimulateCommand(app);
   epsqc::cli::AddCompareCommand(app);
   epsqc::cli::AddCheckCommand(app);
+  epsqc::cli::AddTeachInCommand(app);
   epsqc::cli::AddDiagnoseCommand(app);
   epsqc::cli::AddFitCommand(app);
   epsqc::cli::AddHistoryCommand(app);

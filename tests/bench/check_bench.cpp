@@ -1,0 +1,104 @@
+// Speed of the EOL check the daemon runs for every station submission (target: >= 200 checked
+// and stored submissions/s on 2 cores): a good 2 s pulse unit at 1 kHz (station noise) checked
+// against the shipped profile on a prepared benchmark (the linear parameter path, no
+// simulation), a unit with double worm friction (the fit path), the one-call check, and the
+// preparation itself (three simulations), and a good chirp unit. Reports time per call; asserts
+// nothing.
+//
+//   build/release/tests/bench/epsqc_bench --benchmark_filter='BM_(Check|Prepare)'
+
+#include <benchmark/benchmark.h>
+
+#include "core/check.hpp"
+#include "tests/lab_util.hpp"
+
+namespace epsqc {
+namespace {
+
+const Profile& CheckProfile() {
+  static const Profile p =
+      LoadProfile(std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json");
+  return p;
+}
+
+const Measurement& GoodPulseUnit() {
+  static const Measurement m =
+      testing::SyntheticMeasurement(CheckProfile(), CheckProfile().model, "pulse", 81);
+  return m;
+}
+
+const Measurement& DoubleFrictionPulseUnit() {
+  static const Measurement m = [] {
+    Model unit = CheckProfile().model;
+    unit.SetParameter(unit.ParameterIndex("lugre_worm.F_S"), 3.0);
+    unit.SetParameter(unit.ParameterIndex("lugre_worm.F_C"), 2.0);
+    return testing::SyntheticMeasurement(CheckProfile(), unit, "pulse", 82);
+  }();
+  return m;
+}
+
+// One benchmark of the pulse test on the 1 kHz grid, shared by every thread.
+const Benchmark& PulseBenchmark() {
+  static const std::shared_ptr<const Benchmark> b =
+      PrepareBenchmark(CheckProfile(), "pulse", GoodPulseUnit().trace.channel("t"), "bench");
+  return *b;
+}
+
+void Checked(benchmark::State& state, const Measurement& m) {
+  const Profile& profile = CheckProfile();
+  const Benchmark& bench = PulseBenchmark();
+  std::string method;
+  for (auto _ : state) {
+    const CheckResult r = CheckUnit(profile, m.trace, bench, m.source);
+    benchmark::DoNotOptimize(r.verdict.data());
+    method = r.metrics["parameters"]["lugre_worm.F_C"]["method"].get<std::string>();
+  }
+  state.SetLabel("method " + method);
+}
+
+void BM_CheckUnitPrepared(benchmark::State& s) { Checked(s, GoodPulseUnit()); }
+void BM_CheckUnitPreparedFitPath(benchmark::State& s) { Checked(s, DoubleFrictionPulseUnit()); }
+
+// The chirp (10 s at 1 kHz, five times the samples) for comparison.
+void BM_CheckUnitPreparedChirp(benchmark::State& state) {
+  const Profile& profile = CheckProfile();
+  static const Measurement m = testing::SyntheticMeasurement(profile, profile.model, "chirp", 83);
+  const std::shared_ptr<const Benchmark> bench =
+      PrepareBenchmark(profile, "chirp", m.trace.channel("t"), "bench");
+  std::string method;
+  for (auto _ : state) {
+    const CheckResult r = CheckUnit(profile, m.trace, *bench, m.source);
+    benchmark::DoNotOptimize(r.verdict.data());
+    method = r.metrics["parameters"]["lugre_worm.F_C"]["method"].get<std::string>();
+  }
+  state.SetLabel("method " + method);
+}
+
+void BM_PrepareBenchmark(benchmark::State& state) {
+  const Profile& profile = CheckProfile();
+  const std::vector<double>& t = GoodPulseUnit().trace.channel("t");
+  for (auto _ : state) {
+    const std::shared_ptr<const Benchmark> bench = PrepareBenchmark(profile, "pulse", t, "bench");
+    benchmark::DoNotOptimize(bench.get());
+  }
+}
+
+void BM_CheckUnitOneCall(benchmark::State& state) {
+  const Profile& profile = CheckProfile();
+  const Measurement& m = GoodPulseUnit();
+  for (auto _ : state) {
+    const CheckResult r = CheckUnit(profile, m.trace, m.source);
+    benchmark::DoNotOptimize(r.verdict.data());
+  }
+}
+
+BENCHMARK(BM_CheckUnitPrepared)->Unit(benchmark::kMillisecond);
+// Two threads share one benchmark, as the daemon's workers do on 2 cores.
+BENCHMARK(BM_CheckUnitPrepared)->Unit(benchmark::kMillisecond)->Threads(2)->UseRealTime();
+BENCHMARK(BM_CheckUnitPreparedFitPath)->Unit(benchmark::kMillisecond)->Iterations(5);
+BENCHMARK(BM_CheckUnitPreparedChirp)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PrepareBenchmark)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_CheckUnitOneCall)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace epsqc
