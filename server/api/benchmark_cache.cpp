@@ -1,6 +1,7 @@
 #include "server/api/benchmark_cache.hpp"
 
 #include <algorithm>
+#include <chrono>
 
 #include "server/api/metrics.hpp"
 
@@ -29,6 +30,38 @@ std::shared_ptr<const CachedVersion> BenchmarkCache::Version(const db::ProfileVe
     order_.pop_back();
   }
   return parsed;
+}
+
+std::shared_ptr<const Benchmark> BenchmarkCache::Prepared(const CachedVersion& version,
+                                                          const std::string& test,
+                                                          const std::vector<double>& t) {
+  const BenchmarkKey key{version.version.id, test, SampleGridHash(t)};
+  const auto start = std::chrono::steady_clock::now();
+  {
+    std::lock_guard lock(mutex_);
+    if (auto it = benchmarks_.find(key); it != benchmarks_.end() && it->second->MatchesGrid(t)) {
+      benchmark_order_.remove(key);
+      benchmark_order_.push_front(key);
+      metrics_.ObserveBenchmark(true, 0);
+      return it->second;
+    }
+  }
+  // Simulated outside the lock (a few ms): other versions and tests are not held up; two
+  // requests that miss at once both simulate, with the same result.
+  auto prepared = PrepareBenchmark(version.profile, test, t,
+                                   version.version.profile_name + " version " +
+                                       std::to_string(version.version.version));
+  metrics_.ObserveBenchmark(
+      false, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  std::lock_guard lock(mutex_);
+  benchmarks_[key] = prepared;
+  benchmark_order_.remove(key);
+  benchmark_order_.push_front(key);
+  while (benchmark_order_.size() > 4 * capacity_) {
+    benchmarks_.erase(benchmark_order_.back());
+    benchmark_order_.pop_back();
+  }
+  return prepared;
 }
 
 }  // namespace epsqc::api

@@ -8,6 +8,7 @@
 #include <mutex>
 #include <unordered_map>
 
+#include "core/check.hpp"
 #include "core/profile.hpp"
 #include "db/store.hpp"
 
@@ -30,7 +31,28 @@ class BenchmarkCache {
   /// does not parse (a version stored by an older epsqc with another schema).
   std::shared_ptr<const CachedVersion> Version(const db::ProfileVersion& version);
 
+  /// The prepared benchmark of `test` of a version on the sample grid `t` (simulating it on
+  /// first use: ~2 ms for a 2 s pulse). Stations of one line sample on one grid, so a version
+  /// and test usually have one entry; a few grids per test are kept.
+  std::shared_ptr<const Benchmark> Prepared(const CachedVersion& version, const std::string& test,
+                                            const std::vector<double>& t);
+
  private:
+  struct BenchmarkKey {
+    std::int64_t version_id;
+    std::string test;
+    std::uint64_t grid_hash;
+    bool operator==(const BenchmarkKey&) const = default;
+  };
+  struct KeyHash {
+    std::size_t operator()(const BenchmarkKey& k) const {
+      return std::hash<std::int64_t>()(k.version_id) ^ (std::hash<std::string>()(k.test) << 1) ^
+             (k.grid_hash << 2);
+    }
+  };
+  std::list<BenchmarkKey> benchmark_order_;  // most recently used first
+  std::unordered_map<BenchmarkKey, std::shared_ptr<const Benchmark>, KeyHash> benchmarks_;
+
   Metrics& metrics_;
   std::size_t capacity_;
   std::mutex mutex_;

@@ -80,7 +80,11 @@ Response Submit(Context& ctx) {
                        " has no test '" + s.test + "' (its tests: " + tests + ")",
                    "test");
   }
-  const CheckResult check = CheckUnit(cached->profile, s.trace, "measurement");
+  // The benchmark of this version, test and sample grid is simulated once and shared. A grid
+  // the test cannot be checked on (too short, outside the test) is the trace's problem: 422.
+  const auto benchmark =
+      ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"));
+  const CheckResult check = CheckUnit(cached->profile, s.trace, *benchmark, "measurement");
 
   db::Measurement m;
   m.serial = s.serial;

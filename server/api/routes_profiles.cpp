@@ -14,6 +14,9 @@
 //                                                                 draft: {"version": N} or
 //                                                                 {"document": {...}}, filters
 
+#include <cmath>
+#include <map>
+
 #include "core/check.hpp"
 #include "core/error.hpp"
 #include "core/profile.hpp"
@@ -68,7 +71,17 @@ void ValidateDocument(const json& doc, const std::string& name) {
   }
   json named = doc;
   named["name"] = name;
-  ParseProfile(named, "profile '" + name + "'");
+  const Profile profile = ParseProfile(named, "profile '" + name + "'");
+  // Each test's benchmark is simulated once on its nominal grid, with its bands parsed and its
+  // banded parameters' sensitivities: a version that cannot check a unit (malformed bands, a
+  // model that diverges) is refused at upload, not at the first station submission.
+  for (const auto& [test, spec] : profile.tests) {
+    const double rate = spec.sample_rate, duration = spec.excitation.duration();
+    std::vector<double> grid;
+    for (long k = 0; k <= std::lround(duration * rate); ++k) grid.push_back(k / rate);
+    if (grid.size() < 2) continue;
+    PrepareBenchmark(profile, test, grid, "profile '" + name + "'");
+  }
 }
 
 db::NewProfileVersion NewVersion(const Context& ctx, const json& doc) {
@@ -310,6 +323,8 @@ Response Reevaluate(Context& ctx) {
   json counts_draft = counts_now;
   json changed = json::array();
   json reasons = json::object();
+  // Benchmarks of the draft by test and grid, for this request only (a draft is not cached).
+  std::map<std::pair<std::string, std::uint64_t>, std::shared_ptr<const Benchmark>> prepared;
   for (const auto& row : rows) {
     const auto m = ctx.store().GetMeasurement(row.id);
     std::string verdict;
@@ -318,7 +333,13 @@ Response Reevaluate(Context& ctx) {
       verdict = "invalid";
       first = "the draft has no test '" + row.test + "'";
     } else {
-      const CheckResult r = CheckUnit(draft, m->trace, "measurement " + std::to_string(row.id));
+      const std::string source = "measurement " + std::to_string(row.id);
+      const std::vector<double>& t = m->trace.channel("t");
+      auto& benchmark = prepared[{row.test, SampleGridHash(t)}];
+      if (!benchmark || !benchmark->MatchesGrid(t)) {
+        benchmark = PrepareBenchmark(draft, row.test, t, source);
+      }
+      const CheckResult r = CheckUnit(draft, m->trace, *benchmark, source);
       verdict = r.verdict;
       if (!r.violations.empty()) {
         first = r.violations.front().message;
