@@ -619,6 +619,45 @@ TEST_F(ServerTest, ReevaluationTellsHowManyStoredUnitsADraftWouldFailAndChangesN
             404);
 }
 
+TEST_F(ServerTest, TeachInDerivesBandsFromKnownGoodUnitsThatPassGoodAndFailDefectiveOnes) {
+  // Ten good units with a little unit-to-unit spread in worm friction.
+  std::vector<int> ids;
+  const double fc = Paper().model.nominal()[Paper().model.ParameterIndex("lugre_worm.F_C")];
+  for (int u = 0; u < 10; ++u) {
+    const Model truth = WithParameter(Paper().model, "lugre_worm.F_C", fc * (0.98 + 0.004 * u));
+    const Trace t = SyntheticMeasurement(Paper(), truth, "pulse", 500 + u).trace;
+    const Reply r = Submit(SubmissionJson(t, "EPS-GOLD-" + std::to_string(u)));
+    ASSERT_EQ(r.status, 201) << r.body;
+    ids.push_back(r.Json()["id"]);
+  }
+  EXPECT_EQ(Post(port(), "/api/v1/profiles/sp-eps-paper/teach-in",
+                 json{{"test", "pulse"}, {"measurement_ids", {ids[0], ids[1]}}}.dump(), engineer_)
+                .status,
+            422);  // too few units
+  EXPECT_EQ(Post(port(), "/api/v1/profiles/sp-eps-paper/teach-in",
+                 json{{"test", "pulse"}, {"measurement_ids", ids}}.dump(), viewer_)
+                .status,
+            403);
+  const Reply taught =
+      Post(port(), "/api/v1/profiles/sp-eps-paper/teach-in",
+           json{{"test", "pulse"}, {"measurement_ids", ids}, {"activate", true}}.dump(), engineer_);
+  ASSERT_EQ(taught.status, 201) << taught.body;
+  EXPECT_EQ(taught.Json()["version"], 2);
+  EXPECT_EQ(taught.Json()["units"], 10);
+  const json bands = Get(port(), "/api/v1/profiles/sp-eps-paper/active", viewer_)
+                         .Json()["tests"]["pulse"]["bands"];
+  EXPECT_TRUE(bands["envelope"]["T_tb"].contains("windows")) << bands.dump().substr(0, 300);
+
+  // Held-out units: a good one passes against version 2, defective ones fail.
+  const Reply good = Submit(SubmissionJson(GoodPulse(77), "EPS-HELD-GOOD"));
+  ASSERT_EQ(good.status, 201);
+  EXPECT_EQ(good.Json()["profile_version"], 2);
+  EXPECT_EQ(good.Json()["verdict"], "pass") << good.body;
+  EXPECT_EQ(Submit(SubmissionJson(RackFrictionPulse(), "EPS-HELD-RACK")).Json()["verdict"], "fail");
+  EXPECT_EQ(Submit(SubmissionJson(DoubleWormFrictionPulse(), "EPS-HELD-WORM")).Json()["verdict"],
+            "fail");
+}
+
 // ---------------------------------------------------------------------------------------------
 // The model lab over HTTP
 

@@ -48,9 +48,9 @@ std::shared_ptr<const Benchmark> BenchmarkCache::Prepared(const CachedVersion& v
   }
   // Simulated outside the lock (a few ms): other versions and tests are not held up; two
   // requests that miss at once both simulate, with the same result.
-  auto prepared = PrepareBenchmark(version.profile, test, t,
-                                   version.version.profile_name + " version " +
-                                       std::to_string(version.version.version));
+  auto prepared = PrepareBenchmark(
+      version.profile, test, t,
+      version.version.profile_name + " version " + std::to_string(version.version.version));
   metrics_.ObserveBenchmark(
       false, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   std::lock_guard lock(mutex_);

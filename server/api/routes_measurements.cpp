@@ -82,8 +82,7 @@ Response Submit(Context& ctx) {
   }
   // The benchmark of this version, test and sample grid is simulated once and shared. A grid
   // the test cannot be checked on (too short, outside the test) is the trace's problem: 422.
-  const auto benchmark =
-      ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"));
+  const auto benchmark = ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"));
   const CheckResult check = CheckUnit(cached->profile, s.trace, *benchmark, "measurement");
 
   db::Measurement m;

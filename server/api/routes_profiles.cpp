@@ -13,6 +13,10 @@
 //   POST /api/v1/profiles/{name}/reevaluate             engineer+ stored measurements against a
 //                                                                 draft: {"version": N} or
 //                                                                 {"document": {...}}, filters
+//   POST /api/v1/profiles/{name}/teach-in               engineer+ {"test", "measurement_ids" |
+//                                                                 "serials", "k"?, "window"?,
+//                                                                 "version"?, "activate"?}:
+//                                                                 bands from known-good units
 
 #include <cmath>
 #include <map>
@@ -20,6 +24,7 @@
 #include "core/check.hpp"
 #include "core/error.hpp"
 #include "core/profile.hpp"
+#include "core/teach_in.hpp"
 #include "server/api/app.hpp"
 #include "server/api/benchmark_cache.hpp"
 
@@ -372,6 +377,103 @@ Response Reevaluate(Context& ctx) {
                        {"violations_by_band", reasons}});
 }
 
+// Teach-in: the bands of one test derived from known-good stored units, as a new version of
+// the profile (not active unless asked).
+Response TeachInRoute(Context& ctx) {
+  const db::ProfileSummary p = RequireProfile(ctx);
+  const json body = ctx.JsonBody();
+  auto invalid = [](const std::string& field, const std::string& message) {
+    return ApiError(http::status::unprocessable_entity, "invalid_input", field + ": " + message,
+                    field);
+  };
+  if (!body.is_object()) throw invalid("body", "must be an object");
+  if (!body.contains("test") || !body["test"].is_string()) throw invalid("test", "is required");
+  const std::string test = body["test"];
+  db::ProfileVersion base;
+  if (body.contains("version")) {
+    if (!body["version"].is_number_integer()) throw invalid("version", "must be an integer");
+    base = RequireVersion(ctx, body["version"], "version");
+  } else {
+    const auto active = ctx.store().ActiveVersion(p.name);
+    if (!active) {
+      throw ApiError(http::status::conflict, "no_active_version",
+                     "profile '" + p.name + "' has no active version; give \"version\"", "version");
+    }
+    base = *active;
+  }
+  Profile profile = ctx.app.benchmarks().Version(base)->profile;
+  if (!profile.tests.contains(test)) {
+    throw ApiError(http::status::not_found, "unknown_test",
+                   "version " + std::to_string(base.version) + " has no test '" + test + "'",
+                   "test");
+  }
+  db::MeasurementQuery q;
+  q.profile = p.name;
+  q.test = test;
+  q.limit = 1001;
+  if (body.contains("measurement_ids")) {
+    if (!body["measurement_ids"].is_array()) throw invalid("measurement_ids", "must be an array");
+    for (const json& id : body["measurement_ids"]) {
+      if (!id.is_number_integer()) throw invalid("measurement_ids", "must be integers");
+      q.ids.push_back(id);
+    }
+  }
+  if (body.contains("serials")) {
+    if (!body["serials"].is_array()) throw invalid("serials", "must be an array of strings");
+    for (const json& serial : body["serials"]) {
+      if (!serial.is_string()) throw invalid("serials", "must be an array of strings");
+      q.serials.push_back(serial);
+    }
+  }
+  if (q.ids.empty() && q.serials.empty()) {
+    throw invalid("measurement_ids", "name the known-good units: measurement_ids or serials");
+  }
+  const auto rows = ctx.store().ListMeasurements(q);
+  if (rows.size() > 1000) throw invalid("measurement_ids", "at most 1000 units");
+  std::vector<Trace> good;
+  std::vector<std::string> sources;
+  for (const auto& row : rows) {
+    good.push_back(ctx.store().GetMeasurement(row.id)->trace);
+    sources.push_back("measurement " + std::to_string(row.id) + " (" + row.serial + ")");
+  }
+  TeachInOptions options;
+  if (body.contains("k")) {
+    if (!body["k"].is_number() || !(body["k"].get<double>() > 0)) throw invalid("k", "must be > 0");
+    options.k = body["k"];
+  }
+  if (body.contains("window")) {
+    if (!body["window"].is_number() || !(body["window"].get<double>() > 0)) {
+      throw invalid("window", "must be > 0 seconds");
+    }
+    options.window = body["window"];
+  }
+  // Fewer than kMinTeachInUnits units, a unit of another grid or one that is not good input:
+  // InputError naming the unit, answered 422.
+  const TeachInResult taught = TeachIn(profile, test, good, sources, options);
+  profile.tests.at(test).extra["bands"] = taught.bands;
+  db::NewProfileVersion v = db::NewProfileVersion::FromDocument(ProfileToJson(profile));
+  v.author = ctx.actor();
+  v.comment = body.value(
+      "comment", "teach-in of test '" + test + "' from " + std::to_string(rows.size()) + " units");
+  v.created_at = ctx.now;
+  db::Store& store = ctx.store();
+  db::Transaction tx(store.database());
+  const db::ProfileVersion stored = store.AddProfileVersion(p.name, v);
+  const bool activate = body.value("activate", false);
+  if (activate) store.ActivateVersion(p.name, stored.version, ctx.actor(), ctx.now);
+  tx.Commit();
+  Response res = JsonResponse(ctx.request, http::status::created,
+                              {{"profile", p.name},
+                               {"version", stored.version},
+                               {"based_on", base.version},
+                               {"active", activate},
+                               {"units", rows.size()},
+                               {"teach_in", TeachInToJson(taught)}});
+  res.set(http::field::location,
+          "/api/v1/profiles/" + p.name + "/versions/" + std::to_string(stored.version));
+  return res;
+}
+
 }  // namespace
 
 void AddProfileRoutes(std::vector<Route>& routes) {
@@ -396,6 +498,8 @@ void AddProfileRoutes(std::vector<Route>& routes) {
       {get, "/api/v1/profiles/{name}/audit", Role::kViewer, Audit, false, "the audit log"});
   routes.push_back({post, "/api/v1/profiles/{name}/reevaluate", Role::kEngineer, Reevaluate, false,
                     "re-check stored measurements against a draft"});
+  routes.push_back({post, "/api/v1/profiles/{name}/teach-in", Role::kEngineer, TeachInRoute, false,
+                    "derive a test's bands from known-good units (a new version)"});
 }
 
 }  // namespace epsqc::api
