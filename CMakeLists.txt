@@ -22,6 +22,7 @@ add_compile_options(-Wall -Wextra -Wpedantic)
 if(EPSQC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  add_compile_definitions(EPSQC_SANITIZE_BUILD)  # fewer fixed-size kernels (core/simulator.cpp)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

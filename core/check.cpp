@@ -14,6 +14,7 @@
 #include "core/lab/fit_profile.hpp"
 #include "core/lab/measurements.hpp"
 #include "core/simulator.hpp"
+#include "core/units.hpp"
 
 namespace epsqc {
 namespace {
@@ -30,13 +31,10 @@ constexpr double kEscalationMargin = 0.25;
 
 std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
 
+// The SI unit of a channel (model-spec §6), for messages.
 std::string UnitOf(const std::string& channel) {
-  if (channel == "T_tb") return "N*m";
-  if (channel == "x_r") return "m";
-  if (channel.rfind("omega", 0) == 0) return "rad/s";
-  if (channel == "v_r") return "m/s";
-  if (channel == "alpha_sw") return "rad/s^2";
-  return "rad";
+  const ChannelInfo* info = FindChannel(channel);
+  return info ? std::string(info->si_unit) : "";
 }
 
 // Throws InputError naming `field` for any key of object `j` not in `allowed`.
@@ -735,20 +733,12 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Bench
 }
 
 CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source) {
-  CheckResult r;
-  r.test = measured.meta("test").value_or("");
-  Measurement m;
-  try {
-    m = CheckMeasurement(profile, measured, source);
-  } catch (const InputMismatchError& e) {
-    r.verdict = "invalid";
-    r.reason = "input_mismatch";
-    r.message = e.problem();
-    return r;
-  }
+  const auto test = measured.meta("test");
+  // No or an unknown test: CheckMeasurement throws the InputError that names it.
+  if (!test || !profile.tests.contains(*test)) CheckMeasurement(profile, measured, source);
   const std::shared_ptr<const Benchmark> b =
-      PrepareBenchmark(profile, m.test, m.trace.channel("t"), source);
-  return CheckMeasured(profile, m, *b);
+      PrepareBenchmark(profile, *test, measured.channel("t"), source);
+  return CheckUnit(profile, measured, *b, source);
 }
 
 nlohmann::json CheckResultToJson(const CheckResult& r) {

@@ -352,6 +352,13 @@ class Dynamics {
 // and N = Eigen::Dynamic (fixed capacity kMaxStates) otherwise.
 template <class F>
 void WithStateCount(int n, F&& f) {
+#ifdef EPSQC_SANITIZE_BUILD
+  // The sanitizer build instantiates the nominal 9-state kernel and the dynamic one only: the
+  // 8-, 10- and 11-state kernels are the same template code, and five instantiations under
+  // ASan+UBSan are the longest compile of the whole suite.
+  if (n == 9) return f(std::integral_constant<int, 9>{});
+  return f(std::integral_constant<int, Eigen::Dynamic>{});
+#else
   switch (n) {
     case 8:
       return f(std::integral_constant<int, 8>{});
@@ -364,6 +371,7 @@ void WithStateCount(int n, F&& f) {
     default:
       return f(std::integral_constant<int, Eigen::Dynamic>{});
   }
+#endif
 }
 
 // ---------------------------------------------------------------------------------------------

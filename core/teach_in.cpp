@@ -17,6 +17,7 @@
 #include "core/lab/fit.hpp"
 #include "core/lab/fit_profile.hpp"
 #include "core/lab/measurements.hpp"
+#include "core/units.hpp"
 
 namespace epsqc {
 namespace {
@@ -40,13 +41,10 @@ double MinimumOf(const std::map<std::string, double>& minimums, const std::strin
   return it == minimums.end() ? 0.0 : it->second;
 }
 
+// The SI unit of a channel (model-spec §6), for messages.
 std::string UnitOf(const std::string& channel) {
-  if (channel == "T_tb") return "N*m";
-  if (channel == "x_r") return "m";
-  if (channel.rfind("omega", 0) == 0) return "rad/s";
-  if (channel == "v_r") return "m/s";
-  if (channel == "alpha_sw") return "rad/s^2";
-  return "rad";
+  const ChannelInfo* info = FindChannel(channel);
+  return info ? std::string(info->si_unit) : "";
 }
 
 // The chance that the sensor noise alone exceeds a taught max limit on one trace.

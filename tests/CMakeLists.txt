@@ -99,7 +99,13 @@ target_compile_definitions(epsqc_server_tests PRIVATE EPSQC_BINARY="$<TARGET_FIL
                                                       EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                       EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
 add_dependencies(epsqc_server_tests epsqc)
-gtest_discover_tests(epsqc_server_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+if(EPSQC_SANITIZE)
+  set(EPSQC_SERVER_FILTER "-ServerTest.ADiagnoseJob*")
+else()
+  set(EPSQC_SERVER_FILTER "*")
+endif()
+gtest_discover_tests(epsqc_server_tests DISCOVERY_TIMEOUT 60 TEST_FILTER ${EPSQC_SERVER_FILTER}
+                     PROPERTIES TIMEOUT 300)
 
 # The shift report (server/report/): IANA time zones against glibc, the shift calendar, the
 # report's counts on a real SQLite store, and its page in a headless browser.

@@ -312,6 +312,49 @@ TEST(ServerLimits, ABodyOverTheLimitIs413AndTheDaemonKeepsServing) {
   EXPECT_EQ(daemon.Stop(), 0);
 }
 
+TEST(ServerLimits, AConnectionThatSendsNothingIsClosedAfterTheReadTimeout) {
+  TempDir dir("epsqc_server");
+  Daemon daemon(dir.path(), {"--read-timeout", "0.5"});
+  Connection silent(daemon.port());
+  EXPECT_TRUE(silent.ClosedByServer(std::chrono::seconds(20)));
+  // A half-sent request is dropped the same way; the daemon serves the next client.
+  Connection half(daemon.port());
+  net::write(half.stream().socket(),
+             net::buffer(std::string("POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\n")));
+  EXPECT_TRUE(half.ClosedByServer(std::chrono::seconds(20)));
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+TEST(ServerConfig, AConfigFileSetsTheListenAddressAndABadOneStopsTheStartWithItsField) {
+  TempDir dir("epsqc_server");
+  std::ofstream(dir / "good.json") << R"({"body_limit": 65536, "time_zone": "Europe/Berlin"})";
+  Daemon daemon(dir.path(), {"--config", (dir / "good.json").string()});
+  const std::string token = daemon.Token("station", "s");
+  EXPECT_EQ(Post(daemon.port(), "/api/v1/measurements", SubmissionJson(GoodPulse(), "EPS-C").dump(),
+                 token)
+                .status,
+            413);
+  const std::string viewer = daemon.Token("viewer", "v");
+  const Reply report = Get(daemon.port(), "/api/v1/reports/shift?date=2026-03-29&shift=C", viewer);
+  ASSERT_EQ(report.status, 200) << report.body;
+  EXPECT_EQ(report.Json()["time_zone"], "Europe/Berlin");
+  EXPECT_EQ(daemon.Stop(), 0);
+
+  std::ofstream(dir / "bad.json") << R"({"listen": "127.0.0.1:0", "bodylimit": 1})";
+  const RunResult bad = RunProgram(
+      dir.path(), EPSQC_BINARY,
+      {"serve", "--db", (dir / "x.db").string(), "--config", (dir / "bad.json").string()});
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("bodylimit"), std::string::npos) << bad.err;
+  std::ofstream(dir / "zone.json") << R"({"listen": "127.0.0.1:0", "time_zone": "Mars/Olympus"})";
+  const RunResult zone = RunProgram(
+      dir.path(), EPSQC_BINARY,
+      {"serve", "--db", (dir / "y.db").string(), "--config", (dir / "zone.json").string()});
+  EXPECT_EQ(zone.exit_code, 2);
+  EXPECT_NE(zone.err.find("time_zone"), std::string::npos) << zone.err;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Access: every route x every role
 
@@ -739,6 +782,51 @@ TEST_F(ServerTest, ALabFitRunsAsAJobAndApplyingItMakesAVersionWithItsHistory) {
           .status,
       404);
   EXPECT_EQ(Get(port(), "/api/v1/lab/jobs/999", engineer_).status, 404);
+}
+
+// A diagnosis takes seconds in release and minutes under the sanitizers: release only (see
+// tests/CMakeLists.txt).
+TEST_F(ServerTest, ADiagnoseJobReportsProgressFindsTheMissingEffectAndAppliesIt) {
+  const Model truth =
+      WithEffect(Paper().model, {{"type", "column_coulomb"}, {"params", {{"T", 0.02}}}});
+  std::vector<int> ids;
+  for (const Measurement& m : SyntheticUnit(Paper(), truth, 900)) {
+    const Reply r = Submit(SubmissionJson(m.trace, "EPS-DIAG"));
+    ASSERT_EQ(r.status, 201) << r.body;
+    ids.push_back(r.Json()["id"]);
+  }
+  const Reply started = Post(
+      port(), "/api/v1/lab/jobs",
+      json{{"kind", "diagnose"}, {"profile", "sp-eps-paper"}, {"serials", {"EPS-DIAG"}}}.dump(),
+      engineer_);
+  ASSERT_EQ(started.status, 202) << started.body;
+  const int id = started.Json()["id"];
+  bool saw_progress = false;
+  json done;
+  for (int i = 0; i < 12000; ++i) {
+    done = Get(port(), "/api/v1/lab/jobs/" + std::to_string(id), engineer_).Json();
+    if (done["state"] == "running" && done["progress"].get<double>() > 0 &&
+        done["progress"].get<double>() < 1) {
+      saw_progress = true;
+      EXPECT_NE(done["progress_text"].get<std::string>().find("candidate"), std::string::npos);
+    }
+    if (done["state"] == "done" || done["state"] == "failed") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  }
+  ASSERT_EQ(done["state"], "done") << done.dump().substr(0, 500);
+  EXPECT_TRUE(saw_progress);
+  EXPECT_EQ(done["measurement_ids"].size(), 2u);
+  const json& d = done["result"];
+  EXPECT_EQ(d["verdict"], "explained") << d.dump().substr(0, 800);
+  EXPECT_EQ(d["candidates"][0]["effect"], "column_coulomb");
+  const Reply applied = Post(port(), "/api/v1/lab/jobs/" + std::to_string(id) + "/apply",
+                             R"({"activate": true})", engineer_);
+  ASSERT_EQ(applied.status, 201) << applied.body;
+  const json v2 = Get(port(), "/api/v1/profiles/sp-eps-paper/active", viewer_).Json();
+  bool has_effect = false;
+  for (const json& e : v2["model"]["effects"]) has_effect |= e["type"] == "column_coulomb";
+  EXPECT_TRUE(has_effect);
+  EXPECT_EQ(v2["history"].size(), 2u);
 }
 
 // ---------------------------------------------------------------------------------------------

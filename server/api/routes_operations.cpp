@@ -10,6 +10,7 @@
 
 #include "db/schema.hpp"
 #include "server/api/app.hpp"
+#include "server/report/html.hpp"
 
 namespace epsqc::api {
 namespace {
@@ -48,32 +49,6 @@ Response RouteList(Context& ctx) {
       {{"service", "epsqc"}, {"openapi", "server/openapi.yaml"}, {"routes", routes}});
 }
 
-std::string Escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '&':
-        out += "&amp;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      case '\'':
-        out += "&#39;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
-}
-
 // Only a local path may be the page to go to after login (no open redirect to another host).
 std::string SafeNext(const std::map<std::string, std::string>& q) {
   const auto it = q.find("next");
@@ -94,7 +69,7 @@ Response LoginPage(Context& ctx) {
       "<h1>epsqc</h1><p>Paste your token (ask an admin: <code>epsqc token create</code>). "
       "It is kept in a cookie for this site only.</p>"
       "<form method=post action=\"/login\"><input type=hidden name=next value=\"" +
-          Escape(next) +
+          report::EscapeHtml(next) +
           "\"><label>Token <input name=token type=password autocomplete=off "
           "autofocus></label><button>Log in</button></form></html>");
 }
