@@ -28,3 +28,7 @@ add_library(epsqc_core STATIC
 target_include_directories(epsqc_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(epsqc_core PUBLIC Eigen3::Eigen Boost::headers nlohmann_json::nlohmann_json
                                  PRIVATE muparser::muparser)
+
+# The headers almost every file of core parses: precompiled once, not 30 times (build time).
+target_precompile_headers(epsqc_core PRIVATE <nlohmann/json.hpp> <Eigen/Core> <map> <string>
+                                             <vector> <memory> <functional>)

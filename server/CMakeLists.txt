@@ -45,6 +45,10 @@ add_library(epsqc_api STATIC
 )
 target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report Boost::headers
                                        Threads::Threads)
+# Beast and nlohmann_json dominate every route file's compile: precompiled once per target.
+target_precompile_headers(epsqc_api PRIVATE <boost/beast/http.hpp> <nlohmann/json.hpp>
+                                            <map> <string> <vector> <memory>)
+target_precompile_headers(epsqc_report PRIVATE <nlohmann/json.hpp> <map> <string> <vector>)
 
 # The default profile, embedded so `epsqc serve` can seed an empty database anywhere.
 set(EPSQC_DEFAULT_PROFILE ${PROJECT_SOURCE_DIR}/profiles/sp-eps-paper.json)
@@ -60,4 +64,5 @@ add_executable(epsqc cli/main.cpp cli/serve.cpp http/server.cpp
                ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp cli/teach_in.cpp)
 target_link_libraries(epsqc PRIVATE epsqc_core epsqc_db epsqc_report epsqc_api CLI11::CLI11
                                     OpenSSL::SSL OpenSSL::Crypto)
+target_precompile_headers(epsqc PRIVATE <CLI/CLI.hpp> <nlohmann/json.hpp> <map> <string> <vector>)
 set_target_properties(epsqc PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -13,6 +13,7 @@ add_executable(epsqc_tests
   trace_test.cpp
 )
 target_link_libraries(epsqc_tests PRIVATE epsqc_core GTest::gtest_main GTest::gmock)
+target_precompile_headers(epsqc_tests PRIVATE <gtest/gtest.h> <nlohmann/json.hpp> <Eigen/Core>)
 target_compile_definitions(epsqc_tests PRIVATE EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}"
                                                EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(epsqc_tests DISCOVERY_TIMEOUT 60)
@@ -41,6 +42,7 @@ endif()
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
 add_executable(epsqc_lab_tests check_test.cpp compare_test.cpp fit_test.cpp teach_in_test.cpp)
 target_link_libraries(epsqc_lab_tests PRIVATE epsqc_core GTest::gtest_main)
+target_precompile_headers(epsqc_lab_tests PRIVATE <gtest/gtest.h> <nlohmann/json.hpp> <Eigen/Core>)
 target_compile_definitions(epsqc_lab_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                                    EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
 gtest_discover_tests(epsqc_lab_tests DISCOVERY_TIMEOUT 60)
