@@ -475,6 +475,9 @@ std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
   json ids = json::array(), serials = json::array();
   for (std::int64_t id : q.ids) ids.push_back(id);
   for (const std::string& serial : q.serials) serials.push_back(serial);
+  // Two constant SQL texts, not one built from input: the order is a flag.
+  const std::string order = q.newest_first ? "ORDER BY m.measured_at_ms DESC, m.id DESC "
+                                           : "ORDER BY m.measured_at_ms, m.id ";
   Statement s(db_,
               "SELECT m.id, m.serial, m.station, m.line, m.test, p.name, v.version, v.id, "
               "m.measured_at_ms, r.verdict FROM measurements m "
@@ -486,8 +489,8 @@ std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
               "AND (?3 IS NULL OR p.name = ?3) AND (?4 IS NULL OR m.test = ?4) "
               "AND (?5 IS NULL OR m.line = ?5) AND (?6 IS NULL OR m.station = ?6) "
               "AND (?7 IS NULL OR m.measured_at_ms >= ?7) "
-              "AND (?8 IS NULL OR m.measured_at_ms < ?8) "
-              "ORDER BY m.measured_at_ms, m.id LIMIT ?9");
+              "AND (?8 IS NULL OR m.measured_at_ms < ?8) " +
+                  order + "LIMIT ?9");
   BindOptionalText(s, 1, q.ids.empty() ? std::nullopt : std::optional(ids.dump()));
   BindOptionalText(s, 2, q.serials.empty() ? std::nullopt : std::optional(serials.dump()));
   BindOptionalText(s, 3, q.profile);

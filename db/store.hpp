@@ -157,6 +157,7 @@ struct MeasurementQuery {
   std::optional<std::string> profile, test, line, station;
   std::optional<Time> from, to;  ///< measured_at in [from, to)
   std::size_t limit = 1000;
+  bool newest_first = false;  ///< order by time descending (the latest `limit` rows)
 };
 
 /// One row of a shift report: a unit's result.
@@ -247,7 +248,8 @@ class Store {
   std::optional<Result> GetResult(std::int64_t measurement_id);
   /// How many measurements of this serial and test are stored: a retest is number 2, 3, ...
   int CountAttempts(const std::string& serial, const std::string& test);
-  /// Measurements matching the query, oldest first (time, then id), at most `limit`.
+  /// Measurements matching the query, oldest first (time, then id) or newest first, at most
+  /// `limit`.
   std::vector<MeasurementRow> ListMeasurements(const MeasurementQuery& query);
 
   /// Results of units measured in [from, to), of one line or of all, in measurement order

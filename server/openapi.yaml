@@ -5,9 +5,10 @@ info:
   description: |
     The HTTP API of `epsqc serve`, the end-of-line quality checker for electric power steering
     units. A station POSTs each unit's measured trace and gets the verdict against the active
-    profile's tolerance bands; engineers manage profiles (immutable versions) and run the model
-    lab on stored measurements; admins manage tokens. The guide with examples is
-    `docs/http-api.md`; this file is kept to the route tables in `server/api/routes_*.cpp`.
+    profile's tolerance bands; line leads read the shift report; engineers manage profiles
+    (immutable versions, by hand or by teach-in from known-good units) and run the model lab on
+    stored measurements; admins manage tokens. The guide with examples is `docs/http-api.md`;
+    this file is kept to the route tables in `server/api/routes_*.cpp`.
 
     **Authentication.** Every `/api/v1/...` route except `GET /api/v1` needs
     `Authorization: Bearer TOKEN` (tokens come from `epsqc token create` or `POST /api/v1/tokens`).
@@ -15,20 +16,29 @@ info:
     description *or higher* (the `x-epsqc-role` extension says the same, machine-readably).
     `GET /healthz`, `GET /metrics`, `GET /api/v1` and `/login` are public.
 
+    **Pages.** Routes for people in a browser (`GET /reports/shift`) accept the token from the
+    Bearer header or, without that header, from the `epsqc_token` cookie that `POST /login` sets
+    (`cookieAuth`). A page opened without any token answers 401 with a small HTML page that
+    redirects to `/login?next=PATH`. API routes never read the cookie.
+
     **Errors.** Every error is JSON, `{"error": {"code", "message", "field"}}`, where `code` is a
     stable word (listed per status below and in docs/http-api.md), `message` a sentence for a
     person and `field` the JSON field, query parameter, header or CSV location at fault (or
     null). Answers every route can give: `400 malformed_query` (a bad percent escape in the query
     string), `400 malformed_http` (not HTTP/1.1), `413 body_too_large` (the body exceeds
-    `body_limit`, 32 MiB by default; the connection is closed; see PayloadTooLarge for the
-    Content-Length case), `500 internal` (a bug or the
-    database failing; the daemon logs the cause). A path no route knows answers
-    `404 not_found`; a known path with another method answers `405 method_not_allowed` with an
-    `Allow` header.
+    `body_limit`, 32 MiB by default: a `Content-Length` over it is refused as soon as the header
+    is read, field `Content-Length`, before the body is sent if the client asked
+    `Expect: 100-continue`; a chunked body when it passes the limit, field `body`; the
+    connection is closed), `500 internal` (a bug or the database failing; the daemon logs the
+    cause). A path no route knows answers `404 not_found`; a known path with another method
+    answers `405 method_not_allowed` with an `Allow` header.
 
-    **Not in this build.** The shift report of shared/interface.md
-    (`GET /api/v1/reports/shift`, the page `/reports/shift`) is not wired yet
-    (`server/api/routes_reports.cpp` is empty): those paths answer 404.
+    **JSON bodies.** A field of the wrong JSON type is `422 invalid_input`, never a 500: routes
+    name the field they check (`field`), and any other mistyped field is answered the same with
+    `field` null and nlohmann's message ("type must be string, but is number"). A submission
+    names its fields itself (`422 invalid_trace`). A version number in a body (`activate`,
+    `reevaluate`, `teach-in`, lab jobs) must be an integer from 1 to 1000000, else
+    `422 invalid_input` (field `version`).
 servers:
   - url: http://127.0.0.1:8080
     description: the default `epsqc serve --listen`
@@ -38,7 +48,9 @@ tags:
   - name: measurements
     description: station submissions, stored measurements and units
   - name: profiles
-    description: benchmark profiles and their immutable versions
+    description: benchmark profiles and their immutable versions, re-evaluation, teach-in
+  - name: reports
+    description: the shift report (JSON and the printable page)
   - name: lab
     description: the model lab (compare, diagnose, fit) as background jobs
   - name: tokens
@@ -54,8 +66,9 @@ paths:
       operationId: health
       summary: Readiness
       description: |
-        Public. 200 once the database answers a query on a pooled connection. A database that
-        fails answers `500 internal` (not 503).
+        Public. 200 once the database answers a query on a pooled connection (`status` is
+        `stopping` during a graceful stop). When the database does not answer, 503 with
+        `{"status": "unavailable", "error": "..."}`, so a load balancer or a watchdog sees it.
       security: []
       x-epsqc-role: none
       responses:
@@ -66,6 +79,11 @@ paths:
               schema: {$ref: '#/components/schemas/Health'}
         '400': {$ref: '#/components/responses/BadRequest'}
         '500': {$ref: '#/components/responses/Internal'}
+        '503':
+          description: the database does not answer
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/HealthUnavailable'}
 
   /metrics:
     get:
@@ -76,8 +94,11 @@ paths:
         Public. Prometheus text exposition format 0.0.4: `epsqc_http_requests_total{route,status}`,
         `epsqc_http_request_duration_seconds{route}` (histogram), `epsqc_verdicts_total{verdict}`,
         `epsqc_db_duration_seconds{operation}` (histogram: `authenticate`,
-        `record_measurement`), `epsqc_benchmark_prepare_seconds` (histogram),
-        `epsqc_benchmark_cache_hits_total`, `epsqc_lab_jobs_total{state}`.
+        `record_measurement`), `epsqc_benchmark_prepare_seconds` (histogram: simulating a
+        submission's benchmark on a cache miss; the daemon caches the prepared benchmark per
+        profile version x test x sample grid), `epsqc_benchmark_cache_hits_total` (submissions
+        whose benchmark was cached), `epsqc_lab_jobs_total{state}`. Requests answered before
+        they reach the API (413, malformed HTTP) are not counted.
       security: []
       x-epsqc-role: none
       responses:
@@ -113,8 +134,8 @@ paths:
       summary: Log-in page for browsers
       description: |
         Public. An HTML form where a person pastes a token; it posts to `POST /login`. Pages
-        (routes marked as pages) accept the token from the `epsqc_token` cookie this sets, since a
-        browser cannot send a Bearer header on a link. This build serves no page route yet.
+        (`GET /reports/shift`) accept the token from the `epsqc_token` cookie this sets, since a
+        browser cannot send a Bearer header on a link.
       security: []
       x-epsqc-role: none
       parameters:
@@ -149,8 +170,9 @@ paths:
       responses:
         '303':
           description: |
-            Logged in: `Set-Cookie: epsqc_token=TOKEN; Path=/; HttpOnly; SameSite=Strict` and a
-            redirect to `next`.
+            Logged in: `Set-Cookie: epsqc_token=TOKEN; Path=/; HttpOnly; SameSite=Strict` (with
+            `; Secure` added when the daemon serves TLS) and a redirect to `next` (a local path;
+            default `/reports/shift`).
           headers:
             Location: {schema: {type: string}}
             Set-Cookie: {schema: {type: string}}
@@ -175,8 +197,9 @@ paths:
         may submit only for that station.
 
         **Idempotency.** With an `idempotency_key` (unique per station) a retry of the same
-        submission answers `200` with the *first* answer and stores nothing; the same key with a
-        different serial, test or samples is `409 idempotency_conflict`.
+        submission answers `200` with the *first* answer and stores nothing. The repeat is
+        compared with the stored measurement on serial, profile, test and trace (channels and
+        samples, in SI); any difference is `409 idempotency_conflict`.
 
         **Retests.** Every submission is stored; `attempt` counts the submissions of this serial
         and test so far (1 for the first), `retest` is `attempt > 1`.
@@ -245,8 +268,8 @@ paths:
         '409':
           description: |
             `no_active_version` (field `profile`): the profile has no active version;
-            `idempotency_conflict` (field `idempotency_key`): the key was used for another
-            measurement of this station.
+            `idempotency_conflict` (field `idempotency_key`): the station used the key for a
+            measurement with another serial, profile, test or trace.
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -278,8 +301,9 @@ paths:
       summary: List measurements
       description: |
         Role: **viewer** or higher. Filters combine with AND. Ordered by `measured_at`, then id,
-        **oldest first**; `limit` (default 1000, at most 100000, larger values are clamped)
-        keeps the first rows of that order.
+        **newest first** by default (`order=asc`: oldest first); `limit` (default 1000, at most
+        100000, larger values are clamped) keeps the first rows of that order, so by default the
+        latest.
       x-epsqc-role: viewer
       parameters:
         - {name: serial, in: query, schema: {type: string}}
@@ -298,6 +322,10 @@ paths:
         - name: limit
           in: query
           schema: {type: integer, minimum: 1, maximum: 100000, default: 1000}
+        - name: order
+          in: query
+          description: '`asc` for oldest first; anything else (or none) is newest first'
+          schema: {type: string, enum: [asc, desc], default: desc}
       responses:
         '200':
           description: the measurements
@@ -604,7 +632,7 @@ paths:
               type: object
               required: [version]
               properties:
-                version: {type: integer, minimum: 1}
+                version: {$ref: '#/components/schemas/VersionNumber'}
       responses:
         '200':
           description: activated
@@ -622,7 +650,9 @@ paths:
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422':
-          description: '`invalid_input` (field `version`): an integer is required'
+          description: |
+            `invalid_input` (field `version`): the body is not an object, or `version` is not an
+            integer from 1 to 1000000
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -737,12 +767,144 @@ paths:
         '422':
           description: |
             `invalid_input`: the body is not an object, names neither `version` nor `document`,
-            or `from`/`to` is not an ISO-8601 time with a zone; `invalid_profile` or
-            `invalid_input`: the draft document does not validate; `too_many_measurements`
-            (field `from`): more than 5000 match; `numerical_failure`.
+            `version` is not an integer from 1 to 1000000 (field `version`), `from`/`to` is not
+            an ISO-8601 time with a zone, or `line`/`test` is not a string (field naming the
+            filter); `invalid_profile` or `invalid_input`: the draft document does not validate;
+            `too_many_measurements` (field `from`): more than 5000 match; `numerical_failure`.
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
+        '500': {$ref: '#/components/responses/Internal'}
+
+  /api/v1/profiles/{name}/teach-in:
+    post:
+      tags: [profiles]
+      operationId: teachIn
+      summary: Derive a test's bands from known-good units (a new version)
+      description: |
+        Role **engineer** or higher. Teaches the bands of one test from stored known-good
+        measurements of this profile and test (`epsqc teach-in`; method in docs/check.md
+        "Teach-in": mean + k sigma per band item, never narrower than a minimum width) and
+        stores the result as a new version: the base version (default the active one) with that
+        test's `bands` replaced, the model, the other tests and keys such as `history` kept. Not
+        active unless `"activate": true`; audited as any new version. Runs inside the request
+        (one parameter fit per unit).
+      x-epsqc-role: engineer
+      parameters:
+        - $ref: '#/components/parameters/ProfileName'
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: {$ref: '#/components/schemas/TeachInRequest'}
+      responses:
+        '201':
+          description: the new version
+          headers:
+            Location:
+              description: /api/v1/profiles/{name}/versions/{version}
+              schema: {type: string}
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/TeachInCreated'}
+        '400': {$ref: '#/components/responses/MalformedJson'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '404':
+          description: |
+            `unknown_profile` (field `name`); `unknown_version` (field `version`);
+            `unknown_test` (field `test`): the base version has no such test
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '409':
+          description: '`no_active_version` (field `version`): no `version` given and none is active'
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '413': {$ref: '#/components/responses/PayloadTooLarge'}
+        '415': {$ref: '#/components/responses/UnsupportedMediaType'}
+        '422':
+          description: |
+            `invalid_input`: the body is not an object; `test` missing or not a string;
+            neither `measurement_ids` nor `serials`, or not an array of integers / strings;
+            more than 1000 units; `k` or `window` not a number > 0; `version` not an integer
+            from 1 to 1000000; `activate` not a boolean or `comment` not a string (field null).
+            Also what the teach-in refuses, naming the unit where one is at fault: fewer than 5
+            units, units on different sample grids or with different channels, a unit whose
+            T_in does not follow the excitation, a parameter the fit cannot identify on a unit.
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '500': {$ref: '#/components/responses/Internal'}
+
+  /api/v1/reports/shift:
+    get:
+      tags: [reports]
+      operationId: shiftReport
+      summary: The shift report (JSON)
+      description: |
+        Role **viewer** or higher. What a line lead reads at shift handover: units tested,
+        passed, failed, invalid, first-pass and final yield, retests, the units that did not
+        pass and why, per hour, line, station and test (definitions and every key:
+        docs/shift-reports.md). The shifts and the plant's time zone are the config keys
+        `shifts` and `time_zone` (default A 06:00-14:00, B 14:00-22:00, C 22:00-06:00, UTC).
+        Without `date` and `shift`: the shift running now.
+      x-epsqc-role: viewer
+      parameters:
+        - $ref: '#/components/parameters/ShiftDate'
+        - $ref: '#/components/parameters/ShiftName'
+        - $ref: '#/components/parameters/ShiftLine'
+      responses:
+        '200':
+          description: the report
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/ShiftReport'}
+        '400': {$ref: '#/components/responses/ShiftBadQuery'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '500': {$ref: '#/components/responses/Internal'}
+
+  /reports/shift:
+    get:
+      tags: [reports]
+      operationId: shiftReportPage
+      summary: The shift report as a printable page
+      description: |
+        Role **viewer** or higher; a *page*: the token comes from the Bearer header or the
+        `epsqc_token` cookie set by `POST /login`. The same report as `GET
+        /api/v1/reports/shift` (same query), rendered from its JSON as one self-contained HTML
+        page (charts inlined, opens offline, prints on white paper). Errors are JSON, as on the
+        API route.
+      x-epsqc-role: viewer
+      security:
+        - bearerAuth: []
+        - cookieAuth: []
+      parameters:
+        - $ref: '#/components/parameters/ShiftDate'
+        - $ref: '#/components/parameters/ShiftName'
+        - $ref: '#/components/parameters/ShiftLine'
+      responses:
+        '200':
+          description: the page
+          content:
+            text/html:
+              schema: {type: string}
+        '400': {$ref: '#/components/responses/ShiftBadQuery'}
+        '401':
+          description: |
+            Without any token: an HTML page that redirects to `/login?next=/reports/shift`
+            (with `WWW-Authenticate: Bearer realm="epsqc"`). With an unknown or revoked token:
+            the JSON `unauthorized`.
+          headers:
+            WWW-Authenticate: {schema: {type: string}}
+          content:
+            text/html:
+              schema: {type: string}
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '403': {$ref: '#/components/responses/Forbidden'}
         '500': {$ref: '#/components/responses/Internal'}
 
   /api/v1/lab/jobs:
@@ -755,7 +917,8 @@ paths:
         measurements of one profile, in the background (`lab_workers` threads). The measurements
         are read and checked against the job's profile version when it is submitted. Jobs live
         in the daemon's memory: a restart forgets them (queued ones are cancelled on SIGTERM, the
-        running one finishes).
+        running one finishes). At most 200 jobs are kept: submitting beyond that forgets the
+        oldest finished ones (done, failed, cancelled) first; queued and running jobs are kept.
       x-epsqc-role: engineer
       requestBody:
         required: true
@@ -791,9 +954,10 @@ paths:
         '415': {$ref: '#/components/responses/UnsupportedMediaType'}
         '422':
           description: |
-            `invalid_input`: `kind`, `profile`, `version`, `measurement_ids`, `serials`, `free`
-            or `parameters` is missing or malformed; more than 50 measurements; a free parameter
-            the model does not have; a stored trace the version cannot check.
+            `invalid_input`: `kind`, `profile`, `version` (an integer from 1 to 1000000),
+            `measurement_ids`, `serials`, `free` or `parameters` is missing or malformed; more
+            than 50 measurements; a free parameter the model does not have; a stored trace the
+            version cannot check.
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -915,7 +1079,9 @@ paths:
         '422':
           description: |
             `invalid_input` (field `candidate` or `body`): no such candidate, or the body is not
-            an object; `not_decisive` (field `candidate`): pass `"force": true` to apply it anyway
+            an object; `invalid_input` (field null): `candidate` not an integer, `activate` or
+            `force` not a boolean; `not_decisive` (field `candidate`): pass `"force": true` to
+            apply it anyway
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -1040,9 +1206,9 @@ components:
       in: cookie
       name: epsqc_token
       description: |
-        Set by `POST /login`; accepted instead of the Bearer header on page routes only (none
-        in this build). A page route without a token answers 401 with an HTML page that
-        redirects to /login.
+        Set by `POST /login` (`HttpOnly; SameSite=Strict`, and `Secure` over TLS); accepted
+        instead of the Bearer header on page routes only (`GET /reports/shift`). A page route
+        without a token answers 401 with an HTML page that redirects to /login.
 
   parameters:
     IdPath:
@@ -1071,6 +1237,23 @@ components:
       in: query
       description: anything but `0` or `false` adds Content-Disposition (a file to save)
       schema: {type: string, example: '1'}
+    ShiftDate:
+      name: date
+      in: query
+      description: |
+        the plant-local date the shift starts on (a night shift belongs to the date it starts
+        on); with `shift`, or neither (the shift running now)
+      schema: {type: string, format: date, example: '2026-12-14'}
+    ShiftName:
+      name: shift
+      in: query
+      description: a shift name of the calendar (exact match); with `date`, or neither
+      schema: {type: string, example: A}
+    ShiftLine:
+      name: line
+      in: query
+      description: only this line's results (default, or empty, all lines)
+      schema: {type: string, example: L1}
 
   responses:
     BadRequest:
@@ -1109,9 +1292,19 @@ components:
           schema: {$ref: '#/components/schemas/Error'}
     PayloadTooLarge:
       description: |
-        `body_too_large` (field `body`): larger than `body_limit`; the connection is closed
-        after the answer. In this build only a chunked body gets it: a `Content-Length` over
-        the limit is answered `400 malformed_http` ("body limit exceeded").
+        `body_too_large`: larger than `body_limit` (32 MiB by default); the connection is closed
+        after the answer. A `Content-Length` over the limit is refused as soon as the header is
+        read (field `Content-Length`; before the body is sent if the client asked
+        `Expect: 100-continue`); a chunked body when it passes the limit (field `body`).
+      content:
+        application/json:
+          schema: {$ref: '#/components/schemas/Error'}
+    ShiftBadQuery:
+      description: |
+        `bad_parameter` (field `date`): not a real date `YYYY-MM-DD`; `bad_parameter` (field
+        `shift`): the calendar has no such shift (the message lists its shifts);
+        `missing_parameter` (field `date` or `shift`): only one of the two given, or neither
+        while no shift is running now (a gap in the calendar); `malformed_query`
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -1191,6 +1384,14 @@ components:
           message: 'channels.T_tb: has 1999 samples but t has 2001 (ragged channels)'
           field: channels.T_tb
 
+    VersionNumber:
+      type: integer
+      minimum: 1
+      maximum: 1000000
+      description: |
+        a profile version number; in a body anything else (a string, a fraction, 0, null) is
+        `422 invalid_input` (field `version`)
+
     Health:
       type: object
       required: [status, schema_version, active_profiles, time]
@@ -1205,6 +1406,13 @@ components:
               profile: {type: string}
               version: {type: integer}
         time: {type: string, format: date-time}
+
+    HealthUnavailable:
+      type: object
+      required: [status, error]
+      properties:
+        status: {type: string, enum: [unavailable]}
+        error: {type: string, description: why the database did not answer}
 
     RouteList:
       type: object
@@ -1317,8 +1525,12 @@ components:
           additionalProperties: true
           description: |
             every computed metric, SI: rms, max, lag (per channel), envelope (samples_outside per
-            channel), theta_sw_final, T_tb_peak, T_tb_peak_time, parameters (value, nominal,
-            identifiable)
+            channel), theta_sw_final, T_tb_peak, T_tb_peak_time, parameters (per banded
+            parameter: method, value, nominal, std_error, identifiable, unit). `method` is
+            `linear` (one Gauss-Newton step on the prepared sensitivities) or `fit` (the full
+            fit, run only for an estimate near or outside a limit or one the linear step cannot
+            be trusted for; then also `linear` {value, std_error} and `escalated`, the reason);
+            docs/check.md
         serial: {type: string}
         station: {type: string}
         line: {type: string}
@@ -1448,12 +1660,15 @@ components:
       type: object
       description: '`version` (a stored version) or `document` (a draft, not stored); filters optional'
       properties:
-        version: {type: integer, minimum: 1}
-        document: {$ref: '#/components/schemas/ProfileDocument'}
-        from: {type: string, format: date-time}
-        to: {type: string, format: date-time}
-        line: {type: string}
-        test: {type: string}
+        version: {$ref: '#/components/schemas/VersionNumber'}
+        document:
+          allOf:
+            - $ref: '#/components/schemas/ProfileDocument'
+          description: a draft, validated as an import is; wins over `version` when both are given
+        from: {type: string, format: date-time, description: 'measured at or after (with a zone)'}
+        to: {type: string, format: date-time, description: 'measured before (with a zone)'}
+        line: {type: string, description: a string; another JSON type is 422}
+        test: {type: string, description: a string; another JSON type is 422}
 
     ReevaluateResult:
       type: object
@@ -1500,7 +1715,10 @@ components:
       properties:
         kind: {type: string, enum: [compare, diagnose, fit]}
         profile: {type: string}
-        version: {type: integer, description: default the active version}
+        version:
+          allOf:
+            - $ref: '#/components/schemas/VersionNumber'
+          description: default the active version
         measurement_ids:
           type: array
           items: {type: integer, minimum: 1}
@@ -1516,6 +1734,238 @@ components:
           type: boolean
           default: true
           description: diagnose only - also try the base parameters
+
+    TeachInRequest:
+      type: object
+      required: [test]
+      description: |
+        name the known-good units by `measurement_ids` or `serials` (with both, a measurement
+        must match both): stored measurements of this profile and test, at least 5, at most
+        1000; ids or serials that name no such measurement are ignored
+      properties:
+        test: {type: string, example: pulse, description: the test whose bands are taught}
+        measurement_ids:
+          type: array
+          items: {type: integer}
+        serials:
+          type: array
+          items: {type: string}
+        k:
+          type: number
+          exclusiveMinimum: true
+          minimum: 0
+          default: 4
+          description: band = mean + k sigma of the good units
+        window:
+          type: number
+          exclusiveMinimum: true
+          minimum: 0
+          default: 0.1
+          description: envelope time window [s]
+        version:
+          allOf:
+            - $ref: '#/components/schemas/VersionNumber'
+          description: the base version (its model and other tests are kept); default the active one
+        activate: {type: boolean, default: false, description: activate the new version at once}
+        comment:
+          type: string
+          description: stored with the version; default "teach-in of test 'T' from N units"
+
+    TeachInCreated:
+      type: object
+      required: [profile, version, based_on, active, units, teach_in]
+      properties:
+        profile: {type: string}
+        version: {type: integer, description: the new version}
+        based_on: {type: integer, description: the base version}
+        active: {type: boolean}
+        units: {type: integer, description: how many measurements were taught from}
+        teach_in: {$ref: '#/components/schemas/TeachInResult'}
+
+    TeachInResult:
+      type: object
+      description: TeachInToJson (core/teach_in.cpp), as `epsqc teach-in --json`
+      required: [test, units, bands, limits, warnings]
+      properties:
+        test: {type: string}
+        units: {type: integer}
+        bands:
+          type: object
+          additionalProperties: true
+          description: the new `tests.TEST.bands` (envelope, metrics, parameters; docs/check.md)
+        limits:
+          type: array
+          description: how each band item was chosen
+          items:
+            type: object
+            required: [item, unit, mean, sigma, upper, minimum_governed]
+            properties:
+              item:
+                type: string
+                example: metrics.rms.T_tb
+                description: '"envelope.T_tb.windows[3]", "metrics.rms.T_tb", "parameters.lugre_worm.F_C"'
+              unit: {type: string, example: N*m}
+              mean:
+                type: number
+                description: |
+                  mean over the units of what the limit is taught from (for an envelope window
+                  the |mean deviation| at its governing sample; for rms the excess over the noise)
+              sigma: {type: number, description: its sample standard deviation (N - 1)}
+              lower: {type: number, description: two-sided items only}
+              upper: {type: number, description: 'the limit (envelope: abs)'}
+              minimum_governed:
+                type: boolean
+                description: the minimum width, not the spread, set the limit
+              noise: {type: number, description: 'rms items only: the sensor noise added in quadrature'}
+        warnings:
+          type: array
+          items: {type: string}
+          description: e.g. a per-unit fit that did not converge
+
+    ShiftCounts:
+      type: object
+      description: the counts of docs/shift-reports.md "Definitions", over the shift or a breakdown
+      required: [tested, passed, failed, invalid, first_pass, first_pass_yield, final_yield,
+                 passed_after_retest, results, results_by_verdict, retests]
+      properties:
+        tested: {type: integer, description: distinct serials with at least one result}
+        passed: {type: integer, description: serials whose last result passed}
+        failed: {type: integer}
+        invalid: {type: integer}
+        first_pass: {type: integer, description: serials whose first result passed}
+        first_pass_yield:
+          type: number
+          minimum: 0
+          maximum: 1
+          description: first_pass / tested (0 when nothing was tested)
+        final_yield: {type: number, minimum: 0, maximum: 1, description: passed / tested}
+        passed_after_retest: {type: integer}
+        results: {type: integer}
+        results_by_verdict: {$ref: '#/components/schemas/VerdictCounts'}
+        retests:
+          type: object
+          required: [serials, extra_results]
+          properties:
+            serials: {type: integer, description: serials with more than one result}
+            extra_results: {type: integer, description: the results beyond each first}
+
+    ShiftRef:
+      type: object
+      required: [date, shift]
+      properties:
+        date: {type: string, format: date}
+        shift: {type: string}
+
+    ShiftReport:
+      description: schema `epsqc.shift_report/1` (docs/shift-reports.md)
+      allOf:
+        - $ref: '#/components/schemas/ShiftCounts'
+        - type: object
+          required: [schema, date, shift, line, time_zone, shift_start, shift_end, from, to,
+                     from_local, to_local, duration_s, nominal_duration_s, generated_at,
+                     complete, first_result_at, last_result_at, hourly, lines, stations, tests,
+                     failure_reasons, failure_reasons_omitted, not_passed, previous, next, notes]
+          properties:
+            schema: {type: string, enum: [epsqc.shift_report/1]}
+            date: {type: string, format: date, example: '2026-12-14'}
+            shift: {type: string, example: A}
+            line: {type: string, nullable: true, description: null for all lines}
+            time_zone: {type: string, example: Europe/Berlin}
+            shift_start: {type: string, example: '06:00'}
+            shift_end: {type: string, example: '14:00'}
+            from: {type: string, format: date-time, example: '2026-12-14T05:00:00Z'}
+            to: {type: string, format: date-time}
+            from_local: {type: string, example: '2026-12-14T06:00:00+01:00'}
+            to_local: {type: string}
+            duration_s: {type: integer, description: differs from nominal_duration_s on a DST night}
+            nominal_duration_s: {type: integer}
+            generated_at: {type: string, format: date-time, nullable: true}
+            complete:
+              type: boolean
+              nullable: true
+              description: false while the shift is still running
+            first_result_at: {type: string, format: date-time, nullable: true}
+            last_result_at: {type: string, format: date-time, nullable: true}
+            hourly:
+              type: array
+              items:
+                type: object
+                properties:
+                  from: {type: string, format: date-time}
+                  from_local: {type: string}
+                  label: {type: string, example: '06:00'}
+                  results: {type: integer}
+                  pass: {type: integer}
+                  fail: {type: integer}
+                  invalid: {type: integer}
+                  units_started: {type: integer}
+                  first_pass: {type: integer}
+                  first_pass_yield:
+                    type: number
+                    nullable: true
+                    description: null when no unit was first tested in that hour
+            lines:
+              type: array
+              items:
+                allOf:
+                  - $ref: '#/components/schemas/ShiftCounts'
+                  - type: object
+                    properties:
+                      line: {type: string}
+            stations:
+              type: array
+              items:
+                allOf:
+                  - $ref: '#/components/schemas/ShiftCounts'
+                  - type: object
+                    properties:
+                      station: {type: string}
+                      line: {type: string}
+            tests:
+              type: array
+              items:
+                allOf:
+                  - $ref: '#/components/schemas/ShiftCounts'
+                  - type: object
+                    properties:
+                      test: {type: string}
+            failure_reasons:
+              type: array
+              description: violations of failed results by (kind, name), most frequent first (top 10)
+              items:
+                type: object
+                properties:
+                  kind: {type: string, example: envelope}
+                  name: {type: string, example: T_tb}
+                  results: {type: integer}
+                  serials: {type: integer}
+                  stations:
+                    type: array
+                    items: {type: string}
+                  example: {type: string, description: the latest message}
+            failure_reasons_omitted: {type: integer}
+            not_passed:
+              type: array
+              description: units whose last result in the shift is not a pass
+              items:
+                type: object
+                properties:
+                  serial: {type: string}
+                  verdict: {type: string, enum: [fail, invalid]}
+                  at: {type: string, format: date-time}
+                  at_local: {type: string}
+                  station: {type: string}
+                  line: {type: string}
+                  test: {type: string}
+                  measurement_id: {type: integer}
+                  results: {type: integer}
+                  violations: {type: integer}
+                  message: {type: string, description: 'its first violation, or the invalid reason'}
+            previous: {$ref: '#/components/schemas/ShiftRef'}
+            next: {$ref: '#/components/schemas/ShiftRef'}
+            notes:
+              type: array
+              items: {type: string}
 
     LabJob:
       type: object

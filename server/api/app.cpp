@@ -9,6 +9,7 @@
 #include "db/sqlite.hpp"
 #include "server/api/benchmark_cache.hpp"
 #include "server/api/lab_jobs.hpp"
+#include "server/report/html.hpp"
 #include "server/report/shift_report.hpp"
 
 namespace epsqc::api {
@@ -174,6 +175,16 @@ std::int64_t ParseId(const std::string& text, const std::string& field) {
     throw ApiError(http::status::bad_request, "bad_parameter", "must be a positive integer", field);
   }
   return value;
+}
+
+int VersionField(const json& value, const std::string& field) {
+  if (!value.is_number_integer() || value.get<std::int64_t>() < 1 ||
+      value.get<std::int64_t>() > 1000000) {
+    throw ApiError(
+        http::status::unprocessable_entity, "invalid_input",
+        field + ": a version number (an integer from 1) is required, got " + value.dump(), field);
+  }
+  return static_cast<int>(value.get<std::int64_t>());
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -366,7 +377,7 @@ Response App::Dispatch(Context& ctx, std::string& route_name) {
         Response res =
             TextResponse(ctx.request, http::status::unauthorized, "text/html",
                          "<!doctype html><meta http-equiv=refresh content=\"0; url=/login?next=" +
-                             std::string(path) + "\"><a href=/login>log in</a>");
+                             report::EscapeHtml(path) + "\"><a href=/login>log in</a>");
         res.set(http::field::www_authenticate, "Bearer realm=\"epsqc\"");
         return res;
       }
@@ -409,6 +420,11 @@ Response App::Handle(const Request& request, const std::string& peer) {
     if (field.rfind("field ", 0) == 0) field = field.substr(6);
     res = ErrorResponse(request, http::status::unprocessable_entity, "invalid_input", e.what(),
                         field);
+  } catch (const nlohmann::json::exception& e) {
+    // A field of the wrong JSON type that a handler read without checking: the request's
+    // fault, named by nlohmann's message ("type must be string, but is number").
+    res = ErrorResponse(request, http::status::unprocessable_entity, "invalid_input",
+                        std::string("a field has the wrong JSON type: ") + e.what());
   } catch (const db::NotFoundError& e) {
     res = ErrorResponse(request, http::status::not_found, "not_found", e.what());
   } catch (const db::ConflictError& e) {

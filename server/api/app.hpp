@@ -36,6 +36,8 @@ struct AppConfig {
   nlohmann::json shift_calendar = nlohmann::json::object();
   /// Seeds an empty database with this profile document (version 1, active); null: none.
   nlohmann::json default_profile;
+  /// Served over TLS: the login cookie gets the Secure attribute.
+  bool tls = false;
   /// Threads of the lab job runner (diagnose and fit use both cores themselves).
   int lab_workers = 1;
   /// The clock (UTC); tests may fix it.
@@ -156,5 +158,8 @@ std::string FormatTime(db::Time t);
 std::optional<db::Time> ParseTime(std::string_view text);
 /// A positive integer path or query value; ApiError 400 naming `field` otherwise.
 std::int64_t ParseId(const std::string& text, const std::string& field);
+/// A profile version number from a JSON body: an integer 1..1000000; ApiError 422 naming
+/// `field` otherwise (never a silent wrap-around of a huge number).
+int VersionField(const nlohmann::json& value, const std::string& field);
 
 }  // namespace epsqc::api

@@ -53,6 +53,13 @@ std::int64_t LabJobs::Submit(std::shared_ptr<LabJob> job) {
       throw ApiError(http::status::service_unavailable, "stopping",
                      "the daemon is stopping; submit the job again after it restarts");
     }
+    // Finished jobs are kept for their results, up to kKeptJobs; the oldest finished go first.
+    constexpr std::size_t kKeptJobs = 200;
+    for (auto it = jobs_.begin(); jobs_.size() >= kKeptJobs && it != jobs_.end();) {
+      const std::string& state = it->second->state;
+      it = state == "done" || state == "failed" || state == "cancelled" ? jobs_.erase(it)
+                                                                        : std::next(it);
+    }
     id = next_id_++;
     job->id = id;
     job->state = "queued";

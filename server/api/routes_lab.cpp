@@ -62,8 +62,7 @@ Response Submit(Context& ctx) {
   }
   std::optional<db::ProfileVersion> version;
   if (body.contains("version")) {
-    if (!body["version"].is_number_integer()) Invalid("version", "must be an integer");
-    version = store.GetVersion(profile, body["version"].get<int>());
+    version = store.GetVersion(profile, VersionField(body["version"], "version"));
     if (!version) {
       throw ApiError(http::status::not_found, "unknown_version",
                      "profile '" + profile + "' has no version " + body["version"].dump(),

@@ -1,7 +1,8 @@
 // Station submissions and the measurements stored from them.
 //
 //   POST /api/v1/measurements         station+  check a unit's trace, store it, answer the verdict
-//   GET  /api/v1/measurements         viewer+   list (serial, line, station, test, from, to, limit)
+//   GET  /api/v1/measurements         viewer+   list, newest first (serial, line, station, test,
+//                                               profile, from, to, limit, order=asc)
 //   GET  /api/v1/measurements/{id}    viewer+   one measurement with its result (?trace=1: samples)
 //   GET  /api/v1/units/{serial}       viewer+   every test of one unit, retests counted
 
@@ -25,6 +26,7 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 // Whether a retried request carries the same unit and the same samples as the stored one.
 bool SameMeasurement(const db::Measurement& stored, const Submission& s) {
   return stored.serial == s.serial && stored.test == s.test &&
+         stored.trace.meta("profile") == s.trace.meta("profile") &&
          stored.trace.channel_names == s.trace.channel_names &&
          stored.trace.columns == s.trace.columns;
 }
@@ -35,7 +37,7 @@ Response Repeat(Context& ctx, const db::Recorded& first, const Submission& s) {
     throw ApiError(http::status::conflict, "idempotency_conflict",
                    "idempotency_key '" + *s.idempotency_key + "' of station '" + s.station +
                        "' was used for measurement " + std::to_string(first.measurement_id) +
-                       " with a different serial, test or trace; use a new key for a new "
+                       " with a different serial, profile, test or trace; use a new key for a new "
                        "measurement",
                    "idempotency_key");
   }
@@ -165,6 +167,8 @@ Response List(Context& ctx) {
   if (ctx.query.contains("from")) q.from = QueryTime(ctx, "from");
   if (ctx.query.contains("to")) q.to = QueryTime(ctx, "to");
   q.limit = 1000;
+  // Newest first by default (what a person looking at a line wants); order=asc for a replay.
+  q.newest_first = !(ctx.query.contains("order") && ctx.query.at("order") == "asc");
   if (ctx.query.contains("limit")) {
     q.limit = static_cast<std::size_t>(
         std::min<std::int64_t>(ParseId(ctx.query.at("limit"), "limit"), 100000));

@@ -18,8 +18,15 @@ namespace {
 using nlohmann::json;
 
 Response Health(Context& ctx) {
-  // Ready means the database answers a query on a pooled connection.
-  const auto profiles = ctx.store().ListProfiles();
+  // Ready means the database answers a query on a pooled connection; if it does not, 503 so a
+  // load balancer or a watchdog sees it.
+  std::vector<db::ProfileSummary> profiles;
+  try {
+    profiles = ctx.store().ListProfiles();
+  } catch (const std::exception& e) {
+    return JsonResponse(ctx.request, http::status::service_unavailable,
+                        {{"status", "unavailable"}, {"error", e.what()}});
+  }
   json active = json::array();
   for (const auto& p : profiles) {
     if (p.active_version) active.push_back({{"profile", p.name}, {"version", *p.active_version}});
@@ -85,8 +92,9 @@ Response Login(Context& ctx) {
   Response res = TextResponse(ctx.request, http::status::see_other, "text/plain", "");
   res.set(http::field::location, SafeNext(form));
   // HttpOnly: scripts on the page never see it; SameSite=Strict: no other site sends it.
-  res.set(http::field::set_cookie,
-          "epsqc_token=" + token->second + "; Path=/; HttpOnly; SameSite=Strict");
+  res.set(http::field::set_cookie, "epsqc_token=" + token->second +
+                                       "; Path=/; HttpOnly; SameSite=Strict" +
+                                       (ctx.app.config().tls ? "; Secure" : ""));
   return res;
 }
 

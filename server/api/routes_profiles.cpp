@@ -217,11 +217,11 @@ Response GetActive(Context& ctx) {
 Response Activate(Context& ctx) {
   const db::ProfileSummary p = RequireProfile(ctx);
   const json body = ctx.JsonBody();
-  if (!body.is_object() || !body.contains("version") || !body["version"].is_number_integer()) {
+  if (!body.is_object()) {
     throw ApiError(http::status::unprocessable_entity, "invalid_input",
-                   "version: an integer is required", "version");
+                   "the body is {\"version\": N}", "version");
   }
-  const int version = body["version"];
+  const int version = VersionField(body.value("version", json()), "version");
   RequireVersion(ctx, version, "version");
   ctx.store().ActivateVersion(p.name, version, ctx.actor(), ctx.now);
   return JsonResponse(ctx.request, http::status::ok, SummaryJson(*ctx.store().GetProfile(p.name)));
@@ -291,8 +291,9 @@ Response Reevaluate(Context& ctx) {
     doc["name"] = p.name;
     draft = ParseProfile(doc, "document");
     draft_label = "document";
-  } else if (body.contains("version") && body["version"].is_number_integer()) {
-    const db::ProfileVersion v = RequireVersion(ctx, body["version"], "version");
+  } else if (body.contains("version")) {
+    const db::ProfileVersion v =
+        RequireVersion(ctx, VersionField(body["version"], "version"), "version");
     draft = ctx.app.benchmarks().Version(v)->profile;
     draft_label = v.version;
   } else {
@@ -313,8 +314,14 @@ Response Reevaluate(Context& ctx) {
   };
   q.from = time_field("from");
   q.to = time_field("to");
-  if (body.contains("line") && body["line"].is_string()) q.line = body["line"].get<std::string>();
-  if (body.contains("test") && body["test"].is_string()) q.test = body["test"].get<std::string>();
+  for (const std::string key : {"line", "test"}) {
+    if (!body.contains(key)) continue;
+    if (!body[key].is_string()) {
+      throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                     key + ": must be a string", key);
+    }
+    (key == "line" ? q.line : q.test) = body[key].get<std::string>();
+  }
   constexpr std::size_t kMaxUnits = 5000;
   q.limit = kMaxUnits + 1;
   const auto rows = ctx.store().ListMeasurements(q);
@@ -391,8 +398,7 @@ Response TeachInRoute(Context& ctx) {
   const std::string test = body["test"];
   db::ProfileVersion base;
   if (body.contains("version")) {
-    if (!body["version"].is_number_integer()) throw invalid("version", "must be an integer");
-    base = RequireVersion(ctx, body["version"], "version");
+    base = RequireVersion(ctx, VersionField(body["version"], "version"), "version");
   } else {
     const auto active = ctx.store().ActiveVersion(p.name);
     if (!active) {

@@ -24,10 +24,10 @@ struct Submission {
   Trace trace;  ///< SI; metadata test, serial, station, profile (and line) set
 };
 
-/// Reads a submission. 415 for a content type other than JSON or CSV, 400 for a body that does
-/// not parse (with the offset, or the CSV line and column), 422 for a well-formed but invalid
-/// trace: a missing or non-string field, ragged channels, a non-number or non-finite sample,
-/// t not strictly increasing, an unknown channel or unit.
+/// Reads a submission. 415 for a content type other than JSON or CSV, 400 for a JSON body that
+/// does not parse (with the offset), 422 for a CSV problem (with its line and column) and for a
+/// well-formed but invalid trace: a missing or non-string field, ragged channels, a non-number or
+/// non-finite sample, t not strictly increasing, an unknown channel or unit.
 Submission ParseSubmission(const Request& request);
 
 /// The line a station belongs to when the submission names none: the part of the station name

@@ -117,6 +117,7 @@ int RunServe(const ServeArgs& a) {
   const std::string key =
       !a.tls_key.empty() ? a.tls_key : ConfigValue<std::string>(config, "tls_key", cfg, "");
   if (!cert.empty()) options.tls_cert = cert;
+  app_config.tls = !cert.empty();
   if (!key.empty()) options.tls_key = key;
   app_config.lab_workers = ConfigValue<int>(config, "lab_workers", cfg, 1);
   if (config.contains("time_zone")) app_config.shift_calendar["time_zone"] = config["time_zone"];
@@ -153,6 +154,8 @@ int RunServe(const ServeArgs& a) {
           return app->Handle(request, peer);
         },
         log_event);
+  } catch (const std::invalid_argument& e) {
+    throw InputError("", "--tls-cert/--tls-key", e.what());  // the certificate or key
   } catch (const std::runtime_error& e) {
     throw InputError("", "--listen", e.what());
   }

@@ -236,7 +236,7 @@ Server::Server(ServerOptions options, Handler handler, EventLog log)
     : impl_(std::make_unique<Impl>(std::move(options), std::move(handler), std::move(log))) {
   ServerOptions& o = impl_->options;
   if (o.tls_cert.has_value() != o.tls_key.has_value()) {
-    throw std::runtime_error("TLS needs both --tls-cert and --tls-key");
+    throw std::invalid_argument("TLS needs both --tls-cert and --tls-key");
   }
   if (o.tls_cert) {
     impl_->ssl.emplace(asio::ssl::context::tls_server);
@@ -246,13 +246,14 @@ Server::Server(ServerOptions options, Handler handler, EventLog log)
     error_code ec;
     impl_->ssl->use_certificate_chain_file(*o.tls_cert, ec);
     if (ec)
-      throw std::runtime_error(*o.tls_cert + ": cannot load the TLS certificate: " + ec.message());
+      throw std::invalid_argument(*o.tls_cert +
+                                  ": cannot load the TLS certificate: " + ec.message());
     impl_->ssl->use_private_key_file(*o.tls_key, asio::ssl::context::pem, ec);
-    if (ec) throw std::runtime_error(*o.tls_key + ": cannot load the TLS key: " + ec.message());
+    if (ec) throw std::invalid_argument(*o.tls_key + ": cannot load the TLS key: " + ec.message());
   }
   error_code ec;
   const auto address = asio::ip::make_address(o.address, ec);
-  if (ec) throw std::runtime_error("--listen: '" + o.address + "' is not an IP address");
+  if (ec) throw std::runtime_error("'" + o.address + "' is not an IP address");
   const tcp::endpoint endpoint(address, o.port);
   auto& acceptor = impl_->acceptor;
   acceptor.open(endpoint.protocol(), ec);
