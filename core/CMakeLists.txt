@@ -17,6 +17,7 @@ add_library(epsqc_core STATIC
   lab/fit_profile.cpp
   lab/history.cpp
   lab/measurements.cpp
+  lab/screening.cpp
   lab/signatures.cpp
   model.cpp
   profile.cpp

@@ -56,4 +56,12 @@ class NumericalError : public std::runtime_error {
   std::string state_;
 };
 
+/// A piece of work ran past its deadline (SimulationOptions::deadline, a diagnosis's
+/// --deadline): not numerical trouble and not bad input. Whoever set the deadline catches it and
+/// reports what was finished before it ("partial").
+class DeadlineExceeded : public std::runtime_error {
+ public:
+  explicit DeadlineExceeded(const std::string& what) : std::runtime_error(what) {}
+};
+
 }  // namespace epsqc

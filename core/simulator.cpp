@@ -442,6 +442,14 @@ struct Simulation::Impl {
     int column = 0;
   };
 
+  // Throws DeadlineExceeded once the caller's wall-clock budget is spent.
+  void CheckDeadline(double t) const {
+    if (options.deadline != std::chrono::steady_clock::time_point::max() &&
+        std::chrono::steady_clock::now() >= options.deadline) {
+      throw DeadlineExceeded("simulation stopped at t = " + Num(t) + " s: deadline reached");
+    }
+  }
+
   // Records the output row of query q at time t.
   void Record(std::size_t q, double t, const double* x) {
     dynamics.Channels(t, x, rows.data() + q * channel_names.size());
@@ -491,6 +499,7 @@ void Simulation::Impl::RunRk4Sized() {
   while (q < queries.size() && queries[q] <= 0.0) Record(q++, 0.0, x.data());
   const long steps = static_cast<long>(std::ceil(t_end / h - 1e-9));
   for (long k = 0; k < steps; ++k) {
+    if (k % 64 == 0) CheckDeadline(k * h);
     const double t0 = k * h;  // times from the step count: no drift
     const double t1 = std::min((k + 1) * h, t_end);
     const double hk = t1 - t0;
@@ -658,6 +667,7 @@ void Simulation::Impl::RunAutoSized() {
     bool f0_valid = false;    // f(t, x) on this segment
     bool rate_valid = false;  // stiffest effect rate at (t, x)
     while (t < seg_end) {
+      if (((stats.steps + stats.rejected_steps) & 63) == 0) CheckDeadline(t);
       const double span = seg_end - t;
       h = std::min(h, options.max_step);
       // Land exactly on the segment end rather than leave a sliver.

@@ -13,6 +13,7 @@
 /// physically impossible, or the step size collapses: no output is ever produced from a
 /// diverged run.
 
+#include <chrono>
 #include <span>
 #include <string>
 #include <vector>
@@ -36,6 +37,9 @@ struct SimulationOptions {
   /// default keeps the paper's tests within 2e-7 rad and 3e-6 N*m of the references.
   double tolerance = 3e-9;
   double max_step = 5e-3;  ///< auto: largest step [s]
+  /// Wall-clock time after which Run() stops with DeadlineExceeded (checked every 64 steps, so
+  /// within ~50 us of it). A stiff or runaway model cannot hold a core past its caller's budget.
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
 };
 
 struct SimulationStats {

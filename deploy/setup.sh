@@ -7,6 +7,7 @@ packages=(
   g++ cmake ninja-build pkg-config
   libeigen3-dev libboost-dev nlohmann-json3-dev libmuparser-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libnlopt-cxx-dev  # core/lab: global (MLSL/CRS2/DIRECT) and bounded local optimisers for the diagnosis fits
   libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
   openssl curl  # the TLS test makes a certificate; the README sends a trace with curl
   chromium  # the headless-browser test of the HTML report

@@ -12,6 +12,12 @@ SimulationOptions LabSimulationOptions() {
   return o;
 }
 
+SimulationOptions ScreeningSimulationOptions() {
+  SimulationOptions o = LabSimulationOptions();
+  o.tolerance = 1e-7;
+  return o;
+}
+
 Evaluator::Evaluator(const Model& model, const Profile& profile,
                      const std::vector<Measurement>& runs, SimulationOptions options)
     : model_(model), runs_(&runs), options_(options) {

@@ -20,6 +20,11 @@ namespace epsqc {
 /// noise (1e-8 of a radian) but cheaper than the reference-grade default.
 SimulationOptions LabSimulationOptions();
 
+/// Simulation settings of a screening or a global search, where only chi2 values are compared
+/// (no finite differences): 1e-7, whose error (~1e-6 rad) is far below a station's noise
+/// (5e-4 rad) and which takes about a third of the steps of 1e-8 on a chirp.
+SimulationOptions ScreeningSimulationOptions();
+
 /// Simulates one model on a fixed set of measurements. Thread-safe: Simulate() is const and each
 /// call owns its runs, so candidates can be evaluated in parallel on one Evaluator.
 class Evaluator {

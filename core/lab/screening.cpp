@@ -1,0 +1,552 @@
+#include "core/lab/screening.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <optional>
+#include <set>
+#include <thread>
+
+#include "core/effect_registry.hpp"
+#include "core/error.hpp"
+#include "core/format.hpp"
+
+namespace epsqc {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+std::vector<double> LogGrid(double lo, double hi, int n) {
+  std::vector<double> g;
+  for (int k = 0; k < n; ++k) g.push_back(lo * std::pow(hi / lo, k / double(n - 1)));
+  return g;
+}
+
+std::vector<std::vector<double>> Single(const std::vector<double>& values) {
+  std::vector<std::vector<double>> out;
+  for (double v : values) out.push_back({v});
+  return out;
+}
+
+SearchDim LogDim(std::string name, double lo, double hi, double scale) {
+  return {std::move(name), lo, hi, true, false, scale};
+}
+
+}  // namespace
+
+std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
+                                           const std::vector<Measurement>& runs,
+                                           const std::map<std::string, double>& noise,
+                                           bool parameters,
+                                           const std::vector<std::string>& extra_parameters) {
+  const Model& model = profile.model;
+  std::vector<CandidateSpec> out;
+  auto absent = [&](const std::string& type) { return model.FindEffect(type) < 0; };
+  auto effect = [&](const std::string& type, std::vector<SearchDim> dims,
+                    std::vector<std::vector<double>> design) {
+    CandidateSpec c;
+    c.kind = "effect";
+    c.label = type;
+    c.effect = {{"type", type}};
+    c.dims = std::move(dims);
+    c.design = std::move(design);
+    return c;
+  };
+  // The search boxes: from far below anything a station could see (at the noise of a 1 kHz EOL
+  // trace) to far beyond a unit that would still assemble.
+  if (absent("column_coulomb")) {  // T [N*m]: column bearing / seal friction
+    out.push_back(effect("column_coulomb", {LogDim("T", 1e-4, 1.0, 0.01)},
+                         Single(LogGrid(3e-4, 0.3, 7))));
+  }
+  if (absent("load_dependent_friction") && !absent("lugre_worm")) {  // kappa [1/(N*m)]
+    out.push_back(effect("load_dependent_friction", {LogDim("kappa", 0.01, 100, 1.0)},
+                         Single(LogGrid(0.03, 30, 7))));
+  }
+  if (absent("lugre_worm")) {  // a frictionless profile: the worm friction itself
+    CandidateSpec c = effect("lugre_worm",
+                             {LogDim("F_C", 0.01, 100, 1.0), LogDim("F_S", 0.01, 150, 1.0),
+                              SearchDim{"sigma2", 0.0, 10.0, false, false, 0.4}},
+                             {});
+    for (double F : LogGrid(0.1, 10, 5)) c.design.push_back({F, 1.5 * F, 0.4});
+    out.push_back(std::move(c));
+  }
+  if (absent("motor_cogging")) {  // A [N*m] at the motor, phi [rad]; N searched
+    CandidateSpec c = effect("motor_cogging",
+                             {LogDim("A", 1e-4, 0.2, 0.01),
+                              SearchDim{"phi", -std::numbers::pi, std::numbers::pi, false, true,
+                                        1.0}},
+                             {});
+    c.search_orders = true;
+    out.push_back(std::move(c));
+  }
+  if (absent("rack_backlash")) {  // b [rad] of pinion angle, total width of the dead zone
+    out.push_back(effect("rack_backlash", {LogDim("b", 1e-5, 0.05, 1e-3)},
+                         Single(LogGrid(3e-5, 2e-2, 8))));
+  }
+  if (absent("rack_coulomb")) {  // F [N] on the rack
+    out.push_back(effect("rack_coulomb", {LogDim("F", 0.1, 1e4, 10.0)},
+                         Single(LogGrid(0.3, 3e3, 9))));
+  }
+  // Sensor effects, once per measured channel that has none of that type yet.
+  std::vector<std::string> channels;
+  for (const Measurement& m : runs) {
+    for (const std::string& ch : ComparedChannels(m.trace)) {
+      if (std::find(channels.begin(), channels.end(), ch) == channels.end()) channels.push_back(ch);
+    }
+  }
+  for (const std::string& type : {std::string("sensor_delay"), std::string("sensor_gain")}) {
+    for (const std::string& ch : channels) {
+      bool present = false;
+      for (const auto& e : model.effects()) {
+        present |= e->type() == type && e->sensed_channel() == ch;
+      }
+      if (present) continue;
+      const double sigma = noise.contains(ch) && noise.at(ch) > 0 ? noise.at(ch) : 1.0;
+      CandidateSpec c =
+          type == "sensor_delay"  // tau [s]: from a tenth of a sample at 1 kHz to 50 ms
+              ? effect(type, {LogDim("tau", 5e-5, 0.05, 1e-3)}, Single(LogGrid(1e-4, 0.03, 8)))
+              : effect(type,  // gain [-], offset [channel unit]
+                       {SearchDim{"gain", -0.5, 0.5, false, false, 0.01},
+                        SearchDim{"offset", -100 * sigma, 100 * sigma, false, false, sigma}},
+                       {{0.0, 0.0}});
+      c.linear_gain = type == "sensor_gain";
+      c.channel = ch;
+      c.effect["channel"] = ch;
+      c.effect["name"] = type + "_" + ch;
+      out.push_back(std::move(c));
+    }
+  }
+  // Library effects without a tailored box above (a built-in effect added later): every
+  // continuous parameter free, the first searched over decades inside its bounds.
+  static const std::set<std::string_view> kTailored = {
+      "column_coulomb", "expression",    "load_dependent_friction",
+      "lugre_worm",     "motor_cogging", "rack_backlash",
+      "rack_coulomb",   "sensor_delay",  "sensor_gain"};
+  for (const EffectType& type : EffectTypes()) {
+    if (kTailored.contains(type.name) || !absent(std::string(type.name))) continue;
+    const nlohmann::json j = {{"type", std::string(type.name)}};
+    std::shared_ptr<const Effect> probe;
+    try {
+      probe = MakeEffect({j, "candidate", ""});
+    } catch (const InputError&) {
+      continue;  // needs options the lab cannot guess
+    }
+    CandidateSpec c = effect(std::string(type.name), {}, {});
+    std::vector<double> defaults;
+    for (const ParamSpec& ps : probe->params()) {
+      if (ps.integer) continue;
+      const double s = std::abs(ps.default_value) > 0 ? std::abs(ps.default_value) : 1.0;
+      const double lo = std::isfinite(ps.lower) ? ps.lower : -1e6 * s;
+      const double hi = std::isfinite(ps.upper) ? ps.upper : 1e6 * s;
+      c.dims.push_back({ps.name, lo, hi, false, false, s});
+      defaults.push_back(ps.default_value);
+    }
+    if (c.dims.empty()) continue;
+    for (int e = -6; e <= 6; ++e) {
+      std::vector<double> start = defaults;
+      start[0] = std::pow(10.0, e);
+      if (start[0] >= c.dims[0].lo && start[0] <= c.dims[0].hi) c.design.push_back(start);
+    }
+    if (c.design.empty()) c.design.push_back(defaults);
+    out.push_back(std::move(c));
+  }
+  std::vector<std::string> drifts;
+  if (parameters) {
+    for (const ParamSpec& spec : BaseParamSpecs()) drifts.push_back(spec.name);
+  }
+  for (const std::string& address : extra_parameters) {
+    if (std::find(drifts.begin(), drifts.end(), address) == drifts.end()) drifts.push_back(address);
+  }
+  {  // a drift of a parameter: factors 0.2..5 of the profile's value
+    for (const std::string& address : drifts) {
+      const std::size_t index = model.ParameterIndex(address);
+      const ParamSpec& spec = model.ParameterSpec(index);
+      if (spec.integer) continue;
+      const double v = model.nominal()[index];
+      CandidateSpec c;
+      c.kind = "parameter";
+      c.label = address;
+      if (v > 0) {
+        c.dims = {LogDim(address, 0.2 * v, 5 * v, v)};
+        for (double factor : {0.5, 0.75, 4.0 / 3.0, 2.0}) c.design.push_back({factor * v});
+      } else {  // a parameter at 0 (or negative): a linear box around it
+        const double s = std::abs(v) > 0 ? std::abs(v) : 1.0;
+        c.dims = {SearchDim{address, v - 4 * s, v + 4 * s, false, false, s}};
+        for (double d : {-1.0, -0.3, 0.3, 1.0}) c.design.push_back({v + d * s});
+      }
+      // Keep the box inside the parameter's own bounds.
+      c.dims[0].lo = std::max(c.dims[0].lo, std::isfinite(spec.lower) ? spec.lower : -kInf);
+      c.dims[0].hi = std::min(c.dims[0].hi, std::isfinite(spec.upper) ? spec.upper : kInf);
+      out.push_back(std::move(c));
+    }
+  }
+  return out;
+}
+
+Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& instance,
+                     std::vector<std::string>& addresses, std::vector<FreeParameter>& free) {
+  Model model = base;
+  instance.clear();
+  if (spec.kind == "effect") {
+    model = model.With(
+        std::shared_ptr<const Effect>(MakeEffect({spec.effect, "candidate " + spec.label, ""})));
+    instance = model.effects().back()->name();
+  }
+  addresses.clear();
+  free.clear();
+  for (const SearchDim& d : spec.dims) {
+    addresses.push_back(spec.kind == "effect" ? instance + "." + d.name : d.name);
+    free.push_back({model.ParameterIndex(addresses.back()), d.scale});
+  }
+  return model;
+}
+
+double CandidateChi2(const ResidualFunction& f, const Model& model,
+                     const std::vector<FreeParameter>& free, const std::vector<double>& values,
+                     std::size_t order_index, int order) {
+  std::vector<double> p = model.nominal();
+  for (std::size_t j = 0; j < free.size(); ++j) p[free[j].index] = values[j];
+  if (order > 0) p[order_index] = order;
+  return ChiSquare(f, p);
+}
+
+std::string DescribePoint(const ScreenedCandidate& c, const Model& model,
+                          const ScreenPoint& point) {
+  std::string s;
+  if (point.order > 0) s = "N = " + std::to_string(point.order);
+  for (std::size_t j = 0; j < c.addresses.size() && j < point.values.size(); ++j) {
+    const std::size_t index = model.ParameterIndex(c.addresses[j]);
+    s += (s.empty() ? "" : ", ") + c.spec.dims[j].name + " = " +
+         FormatNumber(point.values[j], 3) + " " + model.ParameterSpec(index).unit;
+  }
+  return s;
+}
+
+namespace {
+
+// Cogging orders scored by the chi2 a small-amplitude linear fit removes (see the file
+// comment), with the amplitude and phase that fit predicts.
+struct OrderScore {
+  int order = 0;
+  double removed = 0;  // chi2 the linear fit removes
+  double A = 0, phi = 0;
+};
+
+std::vector<OrderScore> ScoreOrders(const ResidualFunction& f, const Model& model,
+                                    const std::string& instance, int max_order,
+                                    const std::vector<double>& r0, int& evaluations) {
+  const std::vector<double> base = model.nominal();
+  const std::size_t iA = model.ParameterIndex(instance + ".A");
+  const std::size_t iN = model.ParameterIndex(instance + ".N");
+  const std::size_t iphi = model.ParameterIndex(instance + ".phi");
+  constexpr double kProbe = 1e-3;  // [N*m] small enough to stay linear, large against rounding
+  std::vector<double> rs, rc;
+  std::vector<OrderScore> scores;
+  for (int N = 1; N <= max_order; ++N) {
+    std::vector<double> p = base;
+    p[iA] = kProbe;
+    p[iN] = N;
+    p[iphi] = 0;
+    evaluations += 2;
+    try {
+      f.Evaluate(p, rs);
+      p[iphi] = std::numbers::pi / 2;
+      f.Evaluate(p, rc);
+    } catch (const NumericalError&) {
+      continue;
+    }
+    // r(a, b) ~ r0 - a*ds - b*dc with ds = r0 - rs, dc = r0 - rc: least squares in (a, b);
+    // A sin(N i theta + phi) = A cos(phi) sin(.) + A sin(phi) cos(.), so a = A cos(phi) / probe
+    // and b = A sin(phi) / probe.
+    Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
+    Eigen::Vector2d g = Eigen::Vector2d::Zero();
+    for (std::size_t k = 0; k < r0.size(); ++k) {
+      const Eigen::Vector2d d(r0[k] - rs[k], r0[k] - rc[k]);
+      M += d * d.transpose();
+      g += d * r0[k];
+    }
+    if (!(M.determinant() > 0)) continue;
+    const Eigen::Vector2d ab = M.ldlt().solve(g);
+    scores.push_back({N, g.dot(ab), kProbe * std::hypot(ab[0], ab[1]), std::atan2(ab[1], ab[0])});
+  }
+  std::sort(scores.begin(), scores.end(),
+            [](const OrderScore& a, const OrderScore& b) { return a.removed > b.removed; });
+  return scores;
+}
+
+// sensor_gain in closed form: over the channel's samples r = r0 - (gain * y_model + offset) /
+// sigma, a linear least-squares problem in (gain, offset).
+ScreenPoint LinearGain(const CandidateSpec& spec, const std::vector<Measurement>& runs,
+                       const std::vector<Trace>& model_out, double sigma, double chi2_0) {
+  Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d g = Eigen::Vector2d::Zero();
+  for (std::size_t r = 0; r < runs.size(); ++r) {
+    if (!runs[r].trace.has_channel(spec.channel)) continue;
+    const std::vector<double>& y = runs[r].trace.channel(spec.channel);
+    const std::vector<double>& ym = model_out[r].channel(spec.channel);
+    for (std::size_t k = 0; k < y.size(); ++k) {
+      const Eigen::Vector2d d(ym[k] / sigma, 1.0 / sigma);
+      M += d * d.transpose();
+      g += d * ((y[k] - ym[k]) / sigma);
+    }
+  }
+  ScreenPoint p;
+  p.values = {0.0, 0.0};
+  p.chi2 = chi2_0;
+  if (!(M.determinant() > 0)) return p;
+  Eigen::Vector2d x = M.ldlt().solve(g);
+  x[0] = std::clamp(x[0], spec.dims[0].lo, spec.dims[0].hi);
+  x[1] = std::clamp(x[1], spec.dims[1].lo, spec.dims[1].hi);
+  // chi2(x) = chi2_0 - 2 g.x + x' M x (exact: the model is linear in (gain, offset)).
+  p.values = {x[0], x[1]};
+  p.chi2 = chi2_0 - 2 * g.dot(x) + x.dot(M * x);
+  return p;
+}
+
+// The vertex of the parabola through the best 1-D point and its neighbours, in the search's
+// coordinate (log(p) for a log dim); nullopt at an edge or for a non-convex triple.
+std::optional<double> ParabolicStep(const SearchDim& dim, std::vector<ScreenPoint> points) {
+  if (points.size() < 3) return std::nullopt;
+  auto x = [&](const ScreenPoint& p) { return dim.log ? std::log(p.values[0]) : p.values[0]; };
+  std::sort(points.begin(), points.end(),
+            [&](const ScreenPoint& a, const ScreenPoint& b) { return x(a) < x(b); });
+  std::size_t k = 0;
+  for (std::size_t j = 1; j < points.size(); ++j) {
+    if (points[j].chi2 < points[k].chi2) k = j;
+  }
+  if (k == 0 || k + 1 == points.size()) return std::nullopt;
+  const double x0 = x(points[k - 1]), x1 = x(points[k]), x2 = x(points[k + 1]);
+  const double y0 = points[k - 1].chi2, y1 = points[k].chi2, y2 = points[k + 1].chi2;
+  const double den = (x0 - x1) * (x0 - x2) * (x1 - x2);
+  const double a = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den;
+  const double b = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den;
+  if (!(a > 0)) return std::nullopt;
+  const double v = std::clamp(-b / (2 * a), x0, x2);
+  return dim.log ? std::exp(v) : v;
+}
+
+void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<Measurement>& runs,
+               const std::map<std::string, double>& noise, const ScreenOptions& options,
+               const std::vector<Trace>& baseline_out, const std::vector<double>& r0,
+               double chi2_0) {
+  const CandidateSpec& spec = c.spec;
+  std::vector<FreeParameter> free;
+  const Model model = CandidateModel(spec, profile.model, c.instance, c.addresses, free);
+  if (spec.linear_gain) {
+    c.points = {LinearGain(spec, runs, baseline_out, noise.at(spec.channel), chi2_0)};
+    c.screened = true;
+    return;
+  }
+  SimulationOptions so = options.simulation;
+  so.deadline = options.deadline;
+  const Evaluator evaluator(model, profile, runs, so);
+  const ResidualFunction f(evaluator, noise);
+  std::string problem;
+  std::size_t order_index = 0;
+  auto eval = [&](const std::vector<double>& values, int order) {
+    ++c.evaluations;
+    try {
+      c.points.push_back({values, order, CandidateChi2(f, model, free, values, order_index, order)});
+    } catch (const NumericalError& e) {
+      problem = e.what();
+    }
+  };
+  try {
+    if (spec.search_orders) {
+      order_index = model.ParameterIndex(c.instance + ".N");
+      const std::vector<OrderScore> orders =
+          ScoreOrders(f, model, c.instance, options.max_cogging_order, r0, c.evaluations);
+      for (std::size_t k = 0; k < orders.size() && k < 3; ++k) {
+        for (double factor : {1.0, 1.0 / 3.0, 3.0}) {
+          const double A = std::clamp(factor * orders[k].A, spec.dims[0].lo, spec.dims[0].hi);
+          eval({A, orders[k].phi}, orders[k].order);
+        }
+      }
+    } else {
+      for (const std::vector<double>& point : spec.design) eval(point, 0);
+      if (spec.dims.size() == 1) {
+        std::vector<ScreenPoint> with_base = c.points;
+        if (spec.kind == "parameter") {  // the profile's own value is a point of the curve
+          with_base.push_back({{model.nominal()[free[0].index]}, 0, chi2_0});
+        }
+        if (const auto v = ParabolicStep(spec.dims[0], with_base)) eval({*v}, 0);
+      }
+    }
+  } catch (const DeadlineExceeded&) {
+    // what was evaluated stands; the caller marks the screening partial
+  }
+  c.screened = !c.points.empty();
+  if (c.points.empty() && !problem.empty()) c.problem = problem;
+}
+
+}  // namespace
+
+Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
+                 const std::map<std::string, double>& noise, const ScreenOptions& options) {
+  Screening s;
+  SimulationOptions so = options.simulation;
+  so.deadline = options.deadline;
+  const Evaluator evaluator(profile.model, profile, runs, so);
+  const ResidualFunction f(evaluator, noise);  // InputError for a channel without noise
+  s.residuals = f.size();
+  std::vector<Trace> baseline_out;
+  std::vector<double> r0;
+  try {
+    baseline_out = evaluator.Simulate(profile.model.nominal());
+    f.Evaluate(profile.model.nominal(), r0);
+  } catch (const DeadlineExceeded&) {
+    s.partial = true;
+  }
+  s.evaluations = 2;
+  s.baseline_chi2 = 0;
+  for (double v : r0) s.baseline_chi2 += v * v;
+  for (CandidateSpec& spec :
+       BuildCandidates(profile, runs, noise, options.parameters, options.extra_parameters)) {
+    ScreenedCandidate c;
+    c.spec = std::move(spec);
+    s.candidates.push_back(std::move(c));
+  }
+  if (!s.partial) {
+    // The costly ones (the cogging order search) first, so the pool does not end on them.
+    std::vector<int> order(s.candidates.size());
+    for (std::size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+      return s.candidates[a].spec.search_orders > s.candidates[b].spec.search_orders;
+    });
+    const int threads = options.threads > 0
+                            ? options.threads
+                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    ParallelFor(static_cast<int>(order.size()), threads, [&](int n) {
+      if (std::chrono::steady_clock::now() >= options.deadline) return;
+      ScreenOne(s.candidates[order[n]], profile, runs, noise, options, baseline_out, r0,
+                s.baseline_chi2);
+    });
+  }
+  const double excess = s.baseline_chi2 - static_cast<double>(s.residuals);
+  for (ScreenedCandidate& c : s.candidates) {
+    s.evaluations += c.evaluations;
+    std::sort(c.points.begin(), c.points.end(),
+              [](const ScreenPoint& a, const ScreenPoint& b) { return a.chi2 < b.chi2; });
+    c.chi2 = c.points.empty() ? kInf : c.points.front().chi2;
+    c.explained =
+        excess > 0 && std::isfinite(c.chi2)
+            ? std::clamp((s.baseline_chi2 - c.chi2) / excess, 0.0, 1.0)
+            : 0.0;
+    if (!c.screened) s.partial = true;
+  }
+  std::stable_sort(s.candidates.begin(), s.candidates.end(),
+                   [](const ScreenedCandidate& a, const ScreenedCandidate& b) {
+                     if (a.screened != b.screened) return a.screened;
+                     return a.chi2 < b.chi2;
+                   });
+  return s;
+}
+
+std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
+                                              const std::vector<Measurement>& runs,
+                                              const ProbableCauseOptions& options) {
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point start = Clock::now();
+  const auto budget = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(std::max(0.0, options.budget_seconds)));
+  const Clock::time_point deadline = start + budget;
+  std::vector<ProbableCause> causes;
+  std::map<std::string, double> noise;
+  try {
+    noise = EstimateNoise(runs);
+    ScreenOptions so;
+    so.threads = options.threads;
+    so.max_cogging_order = 24;  // a line check: the common orders, half the probes
+    so.extra_parameters = options.extra_parameters;
+    so.deadline = start + budget * 6 / 10;  // the rest for the local fits
+    const Screening s = Screen(profile, runs, noise, so);
+    const double n = static_cast<double>(s.residuals);
+    const double excess = s.baseline_chi2 - n;
+    // A unit within ~3 sigma of chi2's own scatter (sqrt(2n)) has nothing to explain.
+    if (!(excess > 3 * std::sqrt(2 * n))) return {};
+    for (const ScreenedCandidate& c : s.candidates) {
+      if (static_cast<int>(causes.size()) >= options.keep) break;
+      if (!c.screened || c.points.empty() || c.explained < options.min_explained) continue;
+      std::string instance;
+      std::vector<std::string> addresses;
+      std::vector<FreeParameter> free;
+      Model model = CandidateModel(c.spec, profile.model, instance, addresses, free);
+      const ScreenPoint& best = c.points.front();
+      std::vector<double> p = model.nominal();
+      for (std::size_t j = 0; j < free.size(); ++j) p[free[j].index] = best.values[j];
+      std::size_t order_index = 0;
+      if (best.order > 0) {
+        order_index = model.ParameterIndex(instance + ".N");
+        p[order_index] = best.order;
+      }
+      double chi2 = best.chi2;
+      if (!c.spec.linear_gain && Clock::now() < deadline) {
+        SimulationOptions sim = LabSimulationOptions();
+        sim.deadline = deadline;
+        const Evaluator evaluator(model, profile, runs, sim);
+        const ResidualFunction f(evaluator, noise);
+        try {
+          FitOptions fo;
+          fo.max_evaluations = 8;
+          const FitResult fit = FitParameters(f, p, free, fo);
+          if (fit.status != FitStatus::kNumericalFailure && fit.chi2 < chi2) {
+            p = fit.params;
+            chi2 = fit.chi2;
+          }
+        } catch (const DeadlineExceeded&) {
+          // the screened point stands
+        }
+      }
+      ProbableCause cause;
+      cause.kind = c.spec.kind;
+      cause.label = c.spec.label;
+      cause.channel = c.spec.channel;
+      if (best.order > 0) cause.params["N"] = best.order;
+      for (std::size_t j = 0; j < free.size(); ++j) {
+        cause.params[c.spec.dims[j].name] = p[free[j].index];
+        cause.units[c.spec.dims[j].name] = model.ParameterSpec(free[j].index).unit;
+      }
+      cause.explained = std::clamp((s.baseline_chi2 - chi2) / excess, 0.0, 1.0);
+      cause.residual_ratio = std::sqrt(std::max(chi2, 0.0) / n);
+      std::string values;
+      for (const auto& [k, v] : cause.params) {
+        values += (values.empty() ? "" : ", ") + k + " = " + FormatNumber(v, 3) +
+                  (cause.units.contains(k) ? " " + cause.units.at(k) : "");
+      }
+      cause.description = (cause.kind == "parameter" ? "parameter " : "") + cause.label +
+                          (cause.channel.empty() ? "" : " on " + cause.channel) + " (" + values +
+                          ") explains " + FormatNumber(100 * cause.explained, 3) +
+                          " % of the deviation";
+      causes.push_back(std::move(cause));
+    }
+  } catch (const InputError&) {
+    return {};  // a channel without a noise estimate: nothing to weigh a cause by
+  } catch (const NumericalError&) {
+    return {};
+  } catch (const DeadlineExceeded&) {
+  }
+  std::stable_sort(causes.begin(), causes.end(), [](const ProbableCause& a, const ProbableCause& b) {
+    return a.explained > b.explained;
+  });
+  return causes;
+}
+
+nlohmann::json ProbableCausesToJson(const std::vector<ProbableCause>& causes) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const ProbableCause& c : causes) {
+    nlohmann::json j = {{"kind", c.kind},
+                        {c.kind == "parameter" ? "parameter" : "effect", c.label},
+                        {"params", c.params},
+                        {"units", c.units},
+                        {"explained", c.explained},
+                        {"residual_ratio", c.residual_ratio},
+                        {"description", c.description}};
+    if (!c.channel.empty()) j["channel"] = c.channel;
+    out.push_back(std::move(j));
+  }
+  return out;
+}
+
+}  // namespace epsqc
