@@ -38,7 +38,7 @@ CompareReport RunCompare(const Profile& profile, const std::vector<Measurement>&
   report.gear_ratio = model.nominal()[model.ParameterIndex("i")];
 
   // The model at every trace's sample times, and the residual statistics of evaluation.hpp.
-  const Evaluator evaluator(model, profile, runs);
+  const Evaluator evaluator(model, profile, runs, options.simulation);
   std::vector<Trace> outputs = evaluator.Simulate(model.nominal());
   report.noise = EstimateNoise(runs);
   const Deviations deviations = ComputeDeviations(runs, outputs, report.noise);

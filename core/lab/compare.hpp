@@ -30,6 +30,7 @@ struct CompareOptions {
   ChirpOptions chirp;
   std::size_t max_lag = 20;        ///< [samples] autocorrelation / cross-correlation lags
   std::size_t loop_points = 2000;  ///< decimation of the hysteresis loop for plots
+  SimulationOptions simulation = LabSimulationOptions();  ///< of the model run (its deadline)
 };
 
 /// One compared channel of one trace.

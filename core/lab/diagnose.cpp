@@ -2,10 +2,13 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <mutex>
+#include <nlopt.hpp>
 #include <numbers>
 #include <optional>
 #include <set>
@@ -16,204 +19,21 @@
 #include "core/error.hpp"
 #include "core/format.hpp"
 #include "core/lab/compare.hpp"
+#include "core/lab/screening.hpp"
 
 namespace epsqc {
+
+double WorstRatio(const Deviations& d) {
+  double worst = 0;
+  for (const auto& run : d.per_run) {
+    for (const auto& [c, dev] : run) worst = std::max(worst, dev.ratio);
+  }
+  return worst;
+}
+
 namespace {
 
 std::string Num(double v, int digits = 3) { return FormatNumber(v, digits); }
-
-// What a candidate is before it is fitted.
-struct CandidateSpec {
-  std::string kind, label, channel;
-  nlohmann::json effect;          // effects: the JSON description, params at defaults
-  std::vector<std::string> free;  // bare names within the effect, or the parameter's address
-  std::vector<double> scales;     // typical magnitude of each free parameter
-  // Start points to search (each a value per free parameter); the best by chi2 is refined.
-  std::vector<std::vector<double>> starts;
-  bool search_orders = false;  // motor_cogging: search the order N first (SearchOrders)
-};
-
-std::vector<double> LogGrid(double lo, double hi, int n) {
-  std::vector<double> g;
-  for (int k = 0; k < n; ++k) g.push_back(lo * std::pow(hi / lo, k / double(n - 1)));
-  return g;
-}
-
-std::vector<std::vector<double>> Single(const std::vector<double>& values) {
-  std::vector<std::vector<double>> out;
-  for (double v : values) out.push_back({v});
-  return out;
-}
-
-// Cogging orders N (cycles per motor revolution) worth fitting, best first. For a small
-// amplitude the response to a cogging torque is linear in (A cos phi, A sin phi), so each order
-// is scored by two probe simulations (phi = 0 and pi/2 at a small A): the chi2 that the best
-// combination of the two response changes removes from the residual. With roughly one motor
-// revolution of travel an order spectrum over angle resolves no better than a few orders; this
-// search separates neighbouring orders through their full dynamic response. (A cogging torque
-// large against the worm friction traps the motor in its detents, which is far from linear;
-// then the orders found here are only starts, and the fit may not reach the noise.)
-std::vector<int> SearchOrders(const ResidualFunction& f, const Model& model,
-                              const std::string& instance, int max_order, int keep,
-                              int& evaluations) {
-  std::vector<double> base = model.nominal();
-  const std::size_t iA = model.ParameterIndex(instance + ".A");
-  const std::size_t iN = model.ParameterIndex(instance + ".N");
-  const std::size_t iphi = model.ParameterIndex(instance + ".phi");
-  constexpr double kProbe = 1e-3;  // [N*m] small enough to stay linear, large against rounding
-  std::vector<double> r0, rs, rc;
-  f.Evaluate(base, r0);
-  ++evaluations;
-  std::vector<std::pair<double, int>> scores;
-  for (int N = 1; N <= max_order; ++N) {
-    std::vector<double> p = base;
-    p[iA] = kProbe;
-    p[iN] = N;
-    p[iphi] = 0;
-    evaluations += 2;
-    try {
-      f.Evaluate(p, rs);
-      p[iphi] = std::numbers::pi / 2;
-      f.Evaluate(p, rc);
-    } catch (const NumericalError&) {
-      continue;
-    }
-    // r(a, b) ~ r0 - a*ds - b*dc with ds = r0 - rs, dc = r0 - rc: least squares in (a, b).
-    Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
-    Eigen::Vector2d g = Eigen::Vector2d::Zero();
-    for (std::size_t k = 0; k < r0.size(); ++k) {
-      const Eigen::Vector2d d(r0[k] - rs[k], r0[k] - rc[k]);
-      A += d * d.transpose();
-      g += d * r0[k];
-    }
-    if (!(A.determinant() > 0)) continue;
-    scores.push_back({g.dot(A.ldlt().solve(g)), N});
-  }
-  std::sort(scores.begin(), scores.end(), std::greater<>());
-  std::vector<int> out;
-  for (std::size_t k = 0; k < scores.size() && static_cast<int>(k) < keep; ++k) {
-    out.push_back(scores[k].second);
-  }
-  return out;
-}
-
-std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
-                                           const std::vector<Measurement>& runs,
-                                           const std::map<std::string, double>& noise,
-                                           bool parameters) {
-  const Model& model = profile.model;
-  std::vector<CandidateSpec> out;
-  auto absent = [&](const std::string& type) { return model.FindEffect(type) < 0; };
-  auto effect = [&](const std::string& type, std::vector<std::string> free,
-                    std::vector<double> scales, std::vector<std::vector<double>> starts) {
-    CandidateSpec c;
-    c.kind = "effect";
-    c.label = type;
-    c.effect = {{"type", type}};
-    c.free = std::move(free);
-    c.scales = std::move(scales);
-    c.starts = std::move(starts);
-    return c;
-  };
-  if (absent("column_coulomb")) {
-    out.push_back(effect("column_coulomb", {"T"}, {0.01}, Single(LogGrid(1e-3, 0.3, 6))));
-  }
-  if (absent("load_dependent_friction") && !absent("lugre_worm")) {
-    out.push_back(effect("load_dependent_friction", {"kappa"}, {1.0}, Single(LogGrid(0.1, 30, 6))));
-  }
-  if (absent("lugre_worm")) {
-    CandidateSpec c = effect("lugre_worm", {"F_C", "F_S", "sigma2"}, {1.0, 1.0, 0.4}, {});
-    for (double F : LogGrid(0.1, 10, 5)) c.starts.push_back({F, 1.5 * F, 0.4});
-    out.push_back(std::move(c));
-  }
-  if (absent("motor_cogging")) {
-    CandidateSpec c = effect("motor_cogging", {"A", "phi"}, {0.01, 1.0}, {});
-    for (double A : {0.001, 0.005, 0.02}) {
-      for (double phi : {-0.75 * std::numbers::pi, -0.25 * std::numbers::pi,
-                         0.25 * std::numbers::pi, 0.75 * std::numbers::pi}) {
-        c.starts.push_back({A, phi});
-      }
-    }
-    c.search_orders = true;
-    out.push_back(std::move(c));
-  }
-  if (absent("rack_backlash")) {
-    out.push_back(effect("rack_backlash", {"b"}, {1e-3}, Single(LogGrid(5e-5, 2e-2, 8))));
-  }
-  if (absent("rack_coulomb")) {
-    out.push_back(effect("rack_coulomb", {"F"}, {10.0}, Single(LogGrid(0.3, 3e3, 9))));
-  }
-  // Sensor effects, once per measured channel that has none of that type yet.
-  std::vector<std::string> channels;
-  for (const Measurement& m : runs) {
-    for (const std::string& ch : ComparedChannels(m.trace)) {
-      if (std::find(channels.begin(), channels.end(), ch) == channels.end()) channels.push_back(ch);
-    }
-  }
-  for (const std::string& type : {std::string("sensor_delay"), std::string("sensor_gain")}) {
-    for (const std::string& ch : channels) {
-      bool present = false;
-      for (const auto& e : model.effects()) {
-        present |= e->type() == type && e->sensed_channel() == ch;
-      }
-      if (present) continue;
-      CandidateSpec c = type == "sensor_delay"
-                            ? effect(type, {"tau"}, {1e-3}, Single(LogGrid(2e-4, 0.05, 8)))
-                            : effect(type, {"gain", "offset"}, {0.01, noise.at(ch)}, {{0.0, 0.0}});
-      c.channel = ch;
-      c.effect["channel"] = ch;
-      c.effect["name"] = type + "_" + ch;
-      out.push_back(std::move(c));
-    }
-  }
-  // Library effects without a tailored search above (a built-in effect added later): every
-  // continuous parameter free, the first searched over decades inside its bounds.
-  static const std::set<std::string_view> kTailored = {
-      "column_coulomb", "expression",    "load_dependent_friction",
-      "lugre_worm",     "motor_cogging", "rack_backlash",
-      "rack_coulomb",   "sensor_delay",  "sensor_gain"};
-  for (const EffectType& type : EffectTypes()) {
-    if (kTailored.contains(type.name) || !absent(std::string(type.name))) continue;
-    const nlohmann::json j = {{"type", std::string(type.name)}};
-    std::shared_ptr<const Effect> probe;
-    try {
-      probe = MakeEffect({j, "candidate", ""});
-    } catch (const InputError&) {
-      continue;  // needs options the lab cannot guess
-    }
-    CandidateSpec c = effect(std::string(type.name), {}, {}, {});
-    std::vector<double> defaults;
-    for (const ParamSpec& ps : probe->params()) {
-      if (ps.integer) continue;
-      c.free.push_back(ps.name);
-      c.scales.push_back(std::abs(ps.default_value) > 0 ? std::abs(ps.default_value) : 1.0);
-      defaults.push_back(ps.default_value);
-    }
-    if (c.free.empty()) continue;
-    const ParamSpec& first = *std::find_if(probe->params().begin(), probe->params().end(),
-                                           [](const ParamSpec& ps) { return !ps.integer; });
-    for (int e = -6; e <= 6; ++e) {
-      std::vector<double> start = defaults;
-      start[0] = std::pow(10.0, e);
-      if (CheckParamValue(first, start[0]).empty()) c.starts.push_back(start);
-    }
-    if (c.starts.empty()) c.starts.push_back(defaults);
-    out.push_back(std::move(c));
-  }
-  if (parameters) {
-    for (const ParamSpec& spec : BaseParamSpecs()) {
-      CandidateSpec c;
-      c.kind = "parameter";
-      c.label = spec.name;
-      c.free = {spec.name};
-      const double v = model.nominal()[model.ParameterIndex(spec.name)];
-      c.scales = {std::abs(v) > 0 ? std::abs(v) : 1.0};
-      c.starts = {{v}};
-      out.push_back(std::move(c));
-    }
-  }
-  return out;
-}
 
 std::string FormatValue(const FittedParameter& p) {
   std::string s = p.name + " = " + Num(p.value);
@@ -344,76 +164,165 @@ std::string Evidence(const CandidateOutcome& o, const Diagnosis& d, const Compar
   return s + ".";
 }
 
-// Where the data are not yet explained, the residual may depend non-smoothly on a parameter (a
-// grazing contact in a dead zone, stick or slip decided by a hair): a gradient method then
-// stalls between branches. Scans around the best point in shrinking spans, one parameter at a
-// time, and refines again from the best point found. Returns the evaluations spent.
-int ScanRefine(const ResidualFunction& f, const Model& model,
-               const std::vector<FreeParameter>& free, FitResult& fit) {
+// ---------------------------------------------------------------------------------------------
+// Stage 2: the global fit of one candidate.
+
+using Clock = std::chrono::steady_clock;
+
+// The candidate's search coordinates u (one per dim, in [0, 1] across the box; log(p) for a
+// log dim) <-> its parameter values.
+double ToValue(const SearchDim& d, double u) {
+  if (d.periodic) {  // wrapped into [lo, hi)
+    const double period = d.hi - d.lo;
+    return d.lo + std::fmod(std::fmod((d.hi - d.lo) * u, period) + period, period);
+  }
+  if (d.log) return d.lo * std::pow(d.hi / d.lo, std::clamp(u, 0.0, 1.0));
+  return d.lo + (d.hi - d.lo) * std::clamp(u, 0.0, 1.0);
+}
+double ToSearch(const SearchDim& d, double v) {
+  if (d.log) return std::log(std::max(v, d.lo) / d.lo) / std::log(d.hi / d.lo);
+  return (v - d.lo) / (d.hi - d.lo);
+}
+
+// chi2 of a candidate at search coordinates u, with the best point seen kept: whatever stops a
+// local search (its budget, the deadline, a divergence), the best point it saw stands.
+struct SearchObjective {
+  const ResidualFunction& f;
+  const Model& model;
+  const std::vector<FreeParameter>& free;
+  const std::vector<SearchDim>& dims;
+  std::size_t order_index = 0;
+  int order = 0;
+  double penalty = 1e300;  // chi2 of a point that cannot be simulated
   int evaluations = 0;
-  std::vector<double> p = fit.params;
-  double chi2 = fit.chi2;
-  for (double span : {0.3, 0.08, 0.02, 0.005}) {
-    for (std::size_t j = 0; j < free.size(); ++j) {
-      const ParamSpec& ps = model.ParameterSpec(free[j].index);
-      const double center = p[free[j].index];
-      const double width = span * std::max(std::abs(center), free[j].scale);
-      for (int q = -4; q <= 4; ++q) {
-        if (q == 0) continue;
-        std::vector<double> trial = p;
-        double v = center + q * width / 4;
-        if (std::isfinite(ps.lower)) v = std::max(v, ps.lower);
-        if (std::isfinite(ps.upper)) v = std::min(v, ps.upper);
-        trial[free[j].index] = v;
-        ++evaluations;
-        try {
-          const double c = ChiSquare(f, trial);
-          if (c < chi2) {
-            chi2 = c;
-            p = trial;
-          }
-        } catch (const NumericalError&) {
+  bool deadline_hit = false;
+  double best_chi2 = std::numeric_limits<double>::infinity();
+  std::vector<double> best_values;
+  int best_order = 0;
+
+  std::vector<double> Values(const double* u) const {
+    std::vector<double> v(dims.size());
+    for (std::size_t j = 0; j < dims.size(); ++j) v[j] = ToValue(dims[j], u[j]);
+    return v;
+  }
+  double operator()(const double* u) {
+    if (deadline_hit) return penalty;
+    const std::vector<double> v = Values(u);
+    ++evaluations;
+    try {
+      const double c = CandidateChi2(f, model, free, v, order_index, order);
+      if (c < best_chi2) {
+        best_chi2 = c;
+        best_values = v;
+        best_order = order;
+      }
+      return c;
+    } catch (const NumericalError&) {
+      return penalty;
+    } catch (const DeadlineExceeded&) {
+      deadline_hit = true;
+      return penalty;
+    }
+  }
+};
+
+double NloptObjective(unsigned n, const double* u, double* grad, void* data) {
+  (void)n;
+  (void)grad;  // derivative-free methods only
+  auto* obj = static_cast<SearchObjective*>(data);
+  return (*obj)(u);
+}
+
+// A local search from one screened point: a refined scan of the bracket between the
+// neighbouring design points for one dim; NLopt's BOBYQA over the box for several (a
+// periodic dim may run a half period past either end of its box, ToValue wraps it).
+void LocalSearch(SearchObjective& obj, const ScreenPoint& start, const CandidateSpec& spec,
+                 int max_evaluations) {
+  const std::size_t d = spec.dims.size();
+  std::vector<double> u(d);
+  for (std::size_t j = 0; j < d; ++j) u[j] = ToSearch(spec.dims[j], start.values[j]);
+  obj.order = start.order;
+  if (d == 1) {
+    // The bracket: the neighbouring design points (the box's ends beyond the outermost).
+    double lo = 0, hi = 1;
+    for (const std::vector<double>& point : spec.design) {
+      const double x = ToSearch(spec.dims[0], point[0]);
+      if (x < u[0] - 1e-9) lo = std::max(lo, x);
+      if (x > u[0] + 1e-9) hi = std::min(hi, x);
+    }
+    if (spec.kind == "parameter") {  // the profile's value is a design point too
+      const double x = ToSearch(spec.dims[0], obj.model.nominal()[obj.free[0].index]);
+      if (x < u[0] - 1e-9) lo = std::max(lo, x);
+      if (x > u[0] + 1e-9) hi = std::min(hi, x);
+    }
+    // A scan refined in three levels (7 points each): the chi2 of a dead zone or of stick-slip
+    // jumps between branches on fine scales, where a bracketing method (Brent) is trapped by
+    // the first jump; a scan sees the coarse shape at every level. ~0.3 % of the bracket.
+    const int levels = std::max(1, std::min(3, max_evaluations / 7));
+    double best_x = u[0];
+    double best_value = std::numeric_limits<double>::infinity();
+    for (int level = 0; level < levels && !obj.deadline_hit; ++level) {
+      const double width = hi - lo;
+      for (int q = 0; q < 7; ++q) {
+        double x = lo + width * (q + 0.5) / 7.0;
+        const double value = obj(&x);
+        if (value < best_value) {
+          best_value = value;
+          best_x = x;
         }
       }
+      lo = std::max(0.0, best_x - width / 7.0);
+      hi = std::min(1.0, best_x + width / 7.0);
     }
+    return;
   }
-  if (chi2 < fit.chi2) {
-    FitOptions fo;
-    fo.max_evaluations = 40;
-    FitResult again = FitParameters(f, p, free, fo);
-    evaluations += again.evaluations;
-    if (again.chi2 <= chi2) {
-      fit = std::move(again);
-    } else {  // the scan's point, with the uncertainty analysis done there
-      fit = FitParameters(f, p, free, FitOptions{.max_evaluations = 0});
-    }
+  nlopt::opt opt(nlopt::LN_BOBYQA, static_cast<unsigned>(d));
+  std::vector<double> lower(d), upper(d), step(d);
+  for (std::size_t j = 0; j < d; ++j) {
+    lower[j] = spec.dims[j].periodic ? -0.5 : 0.0;
+    upper[j] = spec.dims[j].periodic ? 1.5 : 1.0;
+    step[j] = spec.dims[j].periodic ? 0.08 : 0.05;
+    u[j] = std::clamp(u[j], lower[j], upper[j]);
   }
-  return evaluations;
+  opt.set_lower_bounds(lower);
+  opt.set_upper_bounds(upper);
+  opt.set_initial_step(step);
+  opt.set_min_objective(NloptObjective, &obj);
+  opt.set_maxeval(max_evaluations);
+  opt.set_xtol_abs(1e-4);
+  opt.set_ftol_abs(0.05);  // chi2 units: far below the ln(n) ~ 10 a parameter must pay
+  double value = 0;
+  try {
+    opt.optimize(u, value);
+  } catch (const std::exception&) {
+    // NLopt's roundoff or forced-stop exceptions: the best point seen stands (obj.best_*)
+  }
 }
 
-// The candidate's model (the profile's, plus the effect at its defaults) and free parameters.
-Model CandidateModel(const CandidateSpec& spec, const Profile& profile, CandidateOutcome& o,
-                     std::vector<FreeParameter>& free) {
-  Model model = profile.model;
-  if (spec.kind == "effect") {
-    model = model.With(
-        std::shared_ptr<const Effect>(MakeEffect({spec.effect, "candidate " + spec.label, ""})));
-    o.instance = model.effects().back()->name();
+// The candidate as a fit result at a point with no uncertainty analysis (the deadline came
+// before the local polish).
+FitResult UnpolishedFit(const Model& model, const std::vector<FreeParameter>& free,
+                        const std::vector<double>& params, double chi2, std::size_t n,
+                        const std::string& why) {
+  FitResult r;
+  r.status = FitStatus::kMaxEvaluations;
+  r.message = why;
+  r.params = params;
+  r.chi2 = r.chi2_start = chi2;
+  r.residuals = n;
+  for (const FreeParameter& fp : free) {
+    FittedParameter p;
+    p.name = model.ParameterName(fp.index);
+    p.unit = model.ParameterSpec(fp.index).unit;
+    p.value = p.start = params[fp.index];
+    p.std_error = std::numeric_limits<double>::quiet_NaN();
+    r.fitted.push_back(std::move(p));
   }
-  o.free.clear();
-  o.original.clear();
-  free.clear();
-  for (std::size_t j = 0; j < spec.free.size(); ++j) {
-    const std::string address =
-        spec.kind == "effect" ? o.instance + "." + spec.free[j] : spec.free[j];
-    o.free.push_back(address);
-    free.push_back({model.ParameterIndex(address), spec.scales[j]});
-    o.original.push_back(model.nominal()[free.back().index]);
-  }
-  return model;
+  r.warnings.push_back(why);
+  return r;
 }
 
-// After a fit: the fitted model, its deviations, whether it is usable, its BIC.
+// After a fit: the fitted model, its deviations, whether it is usable, its BIC, its self-check.
 void FinishOutcome(CandidateOutcome& o, Model model, const std::vector<FreeParameter>& free,
                    const Evaluator& evaluator, const ResidualFunction& f,
                    const std::vector<Measurement>& runs,
@@ -431,102 +340,136 @@ void FinishOutcome(CandidateOutcome& o, Model model, const std::vector<FreeParam
     } catch (const NumericalError& e) {
       o.ok = false;
       o.fit.warnings.push_back(std::string("the fitted model diverges: ") + e.what());
+    } catch (const DeadlineExceeded&) {
+      o.worst_ratio = std::sqrt(o.fit.chi2 / static_cast<double>(f.size()));  // pooled estimate
+      o.fit.warnings.push_back("deadline reached before the residual per trace was computed");
     }
   }
+  const double n = static_cast<double>(f.size());
   const double k = static_cast<double>(free.size() + o.discrete.size());
-  o.bic = o.fit.chi2 + k * std::log(static_cast<double>(f.size()));
+  o.bic = o.fit.chi2 + k * std::log(n);
+  o.noise_z = (o.fit.chi2 - n) / std::sqrt(2 * n);
 }
 
-// Search the start points (and discrete choices), fit from the best of each discrete choice,
-// keep the best fit.
-CandidateOutcome RunCandidate(const CandidateSpec& spec, const Profile& profile,
-                              const std::vector<Measurement>& runs,
-                              const std::map<std::string, double>& noise) {
+struct FitContext {
+  const Profile* profile;  // the model the candidate is added to
+  const std::vector<Measurement>& runs;
+  const std::map<std::string, double>& noise;
+  Clock::time_point deadline;
+  std::vector<std::string> joint;  // addresses refitted together with the candidate
+};
+
+// Stage 2 for one candidate: local searches from its best distinct screened points, then LM.
+CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx, int starts,
+                              int budget_per_start, int& evaluations) {
+  const CandidateSpec& spec = c.spec;
   CandidateOutcome o;
   o.kind = spec.kind;
   o.label = spec.label;
   o.channel = spec.channel;
   std::vector<FreeParameter> free;
-  const Model model = CandidateModel(spec, profile, o, free);
-  const Evaluator evaluator(model, profile, runs);
-  const ResidualFunction f(evaluator, noise);
-  int evaluations = 0;
-  std::vector<int> orders = {0};
-  int order_index = -1;
-  if (spec.search_orders) {
-    order_index = static_cast<int>(model.ParameterIndex(o.instance + ".N"));
-    orders = SearchOrders(f, model, o.instance, 48, 3, evaluations);
-    if (orders.empty()) orders = {static_cast<int>(model.nominal()[order_index])};
-  }
-  bool have = false;
-  for (int N : orders) {
-    std::vector<double> base = model.nominal();
-    if (order_index >= 0) base[order_index] = N;
-    double best_chi2 = std::numeric_limits<double>::infinity();
-    std::vector<double> best = base;
-    for (const std::vector<double>& start : spec.starts) {
-      std::vector<double> p = base;
-      for (std::size_t j = 0; j < free.size(); ++j) p[free[j].index] = start[j];
-      ++evaluations;
-      try {
-        const double chi2 = ChiSquare(f, p);
-        if (chi2 < best_chi2) {
-          best_chi2 = chi2;
-          best = p;
-        }
-      } catch (const NumericalError&) {
-        // a start that diverges is not a start
+  std::vector<std::string> addresses;
+  const Model model = CandidateModel(spec, ctx.profile->model, o.instance, addresses, free);
+  o.free = addresses;
+  for (const FreeParameter& fp : free) o.original.push_back(model.nominal()[fp.index]);
+  SimulationOptions screening = ScreeningSimulationOptions(), lab = LabSimulationOptions();
+  screening.deadline = lab.deadline = ctx.deadline;
+  const Evaluator coarse(model, *ctx.profile, ctx.runs, screening);
+  const ResidualFunction fc(coarse, ctx.noise);
+  SearchObjective obj{fc, model, free, spec.dims};
+  if (spec.search_orders) obj.order_index = model.ParameterIndex(o.instance + ".N");
+  // Distinct starts: a cogging order once; 1-D points more than a design step apart.
+  std::vector<ScreenPoint> chosen;
+  for (const ScreenPoint& p : c.points) {
+    if (static_cast<int>(chosen.size()) >= starts) break;
+    bool distinct = true;
+    for (const ScreenPoint& q : chosen) {
+      if (spec.search_orders) {
+        distinct &= p.order != q.order;
+      } else if (spec.dims.size() == 1) {
+        distinct &= std::abs(ToSearch(spec.dims[0], p.values[0]) -
+                             ToSearch(spec.dims[0], q.values[0])) >
+                    1.5 / std::max<double>(1.0, static_cast<double>(spec.design.size()));
       }
     }
-    FitOptions fo;
-    fo.max_evaluations = 40;
-    FitResult fit = FitParameters(f, best, free, fo);
-    evaluations += fit.evaluations;
-    if (!have || fit.chi2 < o.fit.chi2) {
-      o.fit = std::move(fit);
-      if (order_index >= 0) o.discrete = {{"N", N}};
-      have = true;
+    if (distinct) chosen.push_back(p);
+  }
+  // The screened best stands even if no local search can run.
+  if (!c.points.empty()) {
+    obj.best_chi2 = c.points.front().chi2;
+    obj.best_values = c.points.front().values;
+    obj.best_order = c.points.front().order;
+  }
+  if (!spec.linear_gain) {
+    for (const ScreenPoint& p : chosen) {
+      if (Clock::now() >= ctx.deadline) break;
+      LocalSearch(obj, p, spec, budget_per_start);
     }
   }
-  o.fit.evaluations = evaluations;
-  FinishOutcome(o, model, free, evaluator, f, runs, noise);
+  evaluations += obj.evaluations;
+  std::vector<double> params = model.nominal();
+  for (std::size_t j = 0; j < free.size(); ++j) params[free[j].index] = obj.best_values[j];
+  if (obj.best_order > 0) {
+    params[obj.order_index] = obj.best_order;
+    o.discrete = {{"N", obj.best_order}};
+  }
+  // The polish: LM at the lab's tolerance, with earlier lab changes free too.
+  std::vector<FreeParameter> polish = free;
+  for (const std::string& name : ctx.joint) {
+    const std::size_t index = model.ParameterIndex(name);
+    if (std::any_of(polish.begin(), polish.end(),
+                    [&](const FreeParameter& fp) { return fp.index == index; })) {
+      continue;
+    }
+    const double v = params[index];
+    polish.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
+    o.refitted.push_back(name);
+  }
+  const Evaluator fine(model, *ctx.profile, ctx.runs, lab);
+  const ResidualFunction f(fine, ctx.noise);
+  try {
+    if (Clock::now() >= ctx.deadline) throw DeadlineExceeded("before the polish");
+    FitOptions fo;
+    fo.max_evaluations = 15 + 10 * static_cast<int>(polish.size());
+    o.fit = FitParameters(f, params, polish, fo);
+  } catch (const DeadlineExceeded&) {
+    o.fit = UnpolishedFit(model, polish, params, obj.best_chi2, f.size(),
+                          "deadline reached before the local polish: no standard errors");
+  }
+  evaluations += o.fit.evaluations;
+  o.fit.evaluations = c.evaluations + evaluations;
+  FinishOutcome(o, model, polish, fine, f, ctx.runs, ctx.noise);
   return o;
 }
 
-// Second pass for a promising candidate that is not yet down to the noise (see ScanRefine).
-void RefineCandidate(CandidateOutcome& o, const CandidateSpec& spec, const Profile& profile,
-                     const std::vector<Measurement>& runs,
-                     const std::map<std::string, double>& noise) {
+// A candidate that got only the first look, as an outcome (ranked after the fitted ones).
+CandidateOutcome ScreenedOutcome(const ScreenedCandidate& c, const Profile& profile,
+                                 std::size_t n) {
+  CandidateOutcome o;
+  o.kind = c.spec.kind;
+  o.label = c.spec.label;
+  o.channel = c.spec.channel;
+  o.stage = "screened";
   std::vector<FreeParameter> free;
-  Model model = CandidateModel(spec, profile, o, free);
-  if (!o.discrete.empty())
-    model.SetParameter(model.ParameterIndex(o.instance + ".N"), o.discrete.at("N"));
-  const Evaluator evaluator(model, profile, runs);
-  const ResidualFunction f(evaluator, noise);
-  int evaluations = o.fit.evaluations;
-  // Earlier lab changes refitted together with the candidate.
-  const std::vector<std::string> refit = LabParameters(profile);
-  if (!refit.empty()) {
-    std::vector<FreeParameter> joint = free;
-    for (const std::string& name : refit) {
-      const std::size_t index = model.ParameterIndex(name);
-      const double v = o.fit.params[index];
-      joint.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
-    }
-    FitOptions fo;
-    fo.max_evaluations = 20 * static_cast<int>(joint.size());
-    FitResult fit = FitParameters(f, o.fit.params, joint, fo);
-    evaluations += fit.evaluations;
-    if (fit.status != FitStatus::kNumericalFailure && fit.chi2 < o.fit.chi2) {
-      o.fit = std::move(fit);
-      o.refitted = refit;
-      free = std::move(joint);
-    }
+  std::vector<std::string> addresses;
+  o.model = CandidateModel(c.spec, profile.model, o.instance, addresses, free);
+  o.free = addresses;
+  std::vector<double> params = o.model.nominal();
+  for (const FreeParameter& fp : free) o.original.push_back(params[fp.index]);
+  if (!c.points.empty()) {
+    for (std::size_t j = 0; j < free.size(); ++j) params[free[j].index] = c.points.front().values[j];
+    if (c.points.front().order > 0) o.discrete = {{"N", c.points.front().order}};
   }
-  const double explained_chi2 = kExplainedRatio * kExplainedRatio * f.size();
-  if (o.fit.chi2 > explained_chi2) evaluations += ScanRefine(f, model, free, o.fit);
-  o.fit.evaluations = evaluations;
-  FinishOutcome(o, model, free, evaluator, f, runs, noise);
+  o.fit = UnpolishedFit(o.model, free, params, c.chi2, n,
+                        c.problem.empty() ? "screened only: not among the most promising"
+                                          : "every screened point diverged: " + c.problem);
+  o.fit.evaluations = c.evaluations;
+  o.ok = false;
+  o.worst_ratio = std::isfinite(c.chi2) ? std::sqrt(c.chi2 / static_cast<double>(n)) : c.chi2;
+  o.explained = c.explained;
+  o.bic = c.chi2 + static_cast<double>(free.size() + o.discrete.size()) *
+                       std::log(static_cast<double>(n));
+  return o;
 }
 
 }  // namespace
@@ -535,125 +478,279 @@ bool IsDecisive(const Diagnosis& d, const CandidateOutcome& o) {
   return o.ok && o.delta_bic < -std::max(kDecisiveBic, kMaterialChi2Fraction * d.baseline_chi2);
 }
 
-double WorstRatio(const Deviations& d) {
-  double worst = 0;
-  for (const auto& run : d.per_run) {
-    for (const auto& [c, dev] : run) worst = std::max(worst, dev.ratio);
-  }
-  return worst;
-}
 
 Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                    const DiagnoseOptions& options) {
-  Diagnosis d;
-  d.noise = EstimateNoise(runs);
-  const Evaluator evaluator(profile.model, profile, runs);
-  const ResidualFunction f(evaluator, d.noise);
-  d.residuals = f.size();
-  const std::vector<Trace> model_out = evaluator.Simulate(profile.model.nominal());
-  d.baseline = ComputeDeviations(runs, model_out, d.noise);
-  d.baseline_worst_ratio = WorstRatio(d.baseline);
-  d.baseline_chi2 = ChiSquare(f, profile.model.nominal());
-  d.baseline_bic = d.baseline_chi2;
-  d.evaluations = 2;
-
-  const std::vector<CandidateSpec> specs =
-      BuildCandidates(profile, runs, d.noise, options.parameters);
-  std::vector<CandidateOutcome> outcomes(specs.size());
-  std::mutex progress_mutex;
-  DiagnoseProgress progress;
-  progress.total = static_cast<int>(specs.size());
-  double best_bic = d.baseline_bic;
+  const Clock::time_point start = Clock::now();
+  if (!(options.deadline_seconds > 0) || !(options.deadline_seconds <= kMaxDiagnoseDeadline)) {
+    throw InputError("", "--deadline",
+                     "must be in (0, " + Num(kMaxDiagnoseDeadline) + "] seconds, got " +
+                         Num(options.deadline_seconds));
+  }
+  const auto span = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(options.deadline_seconds));
+  // Stage ends as shares of the deadline; what a stage leaves unused goes to the next. The last
+  // 4 % is kept for the evidence (one simulation of the profile model) and the verdict.
+  auto at = [&](double share) {
+    return start + std::chrono::duration_cast<Clock::duration>(span * share);
+  };
+  const Clock::time_point screening_end = at(0.35), fitting_end = at(0.75),
+                          search_end = at(0.96);
   const int threads = options.threads > 0
                           ? options.threads
                           : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  // Candidates are independent: the expensive ones (several parameters, searched orders) first
-  // so the pool does not end on a long tail.
-  std::vector<int> order(specs.size());
-  for (std::size_t k = 0; k < specs.size(); ++k) order[k] = static_cast<int>(k);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-    auto cost = [&](int k) {
-      return specs[k].starts.size() + (specs[k].search_orders ? 100 : 0) +
-             10 * specs[k].free.size();
-    };
-    return cost(a) > cost(b);
-  });
-  ParallelFor(static_cast<int>(specs.size()), threads, [&](int n) {
-    const int k = order[n];
-    outcomes[k] = RunCandidate(specs[k], profile, runs, d.noise);
+  Diagnosis d;
+  d.deadline_seconds = options.deadline_seconds;
+  d.noise = EstimateNoise(runs);
+  SimulationOptions lab = LabSimulationOptions();
+  lab.deadline = search_end;
+  const Evaluator evaluator(profile.model, profile, runs, lab);
+  const ResidualFunction f(evaluator, d.noise);  // InputError: a channel without noise
+  d.residuals = f.size();
+  const double n = static_cast<double>(d.residuals);
+  auto finish = [&](Diagnosis& out) {
+    out.elapsed_seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  };
+  try {
+    const std::vector<Trace> model_out = evaluator.Simulate(profile.model.nominal());
+    d.baseline = ComputeDeviations(runs, model_out, d.noise);
+    d.baseline_chi2 = ChiSquare(f, profile.model.nominal());
+  } catch (const DeadlineExceeded&) {
+    d.verdict = "undetermined";
+    d.partial = true;
+    d.summary = "The deadline of " + Num(options.deadline_seconds) +
+                " s came before the profile's model could be simulated on the measurements; "
+                "nothing was tried.";
+    d.not_tried.push_back("every candidate (the profile model itself did not finish)");
+    finish(d);
+    return d;
+  }
+  d.baseline_worst_ratio = WorstRatio(d.baseline);
+  d.baseline_bic = d.baseline_chi2;
+  d.evaluations = 2;
+  const double excess = d.baseline_chi2 - n;
+  auto share = [&](double chi2) {
+    return excess > 0 ? std::clamp((d.baseline_chi2 - chi2) / excess, 0.0, 1.0) : 0.0;
+  };
+  DiagnoseProgress progress;
+  std::mutex progress_mutex;
+  auto report = [&](const std::string& stage, const std::string& last) {
+    if (!options.progress) return;
     std::lock_guard lock(progress_mutex);
+    progress.stage = stage;
+    progress.last = last;
     ++progress.done;
-    progress.last = outcomes[k].label;
-    if (outcomes[k].ok && outcomes[k].bic < best_bic) {
-      best_bic = outcomes[k].bic;
-      progress.best = outcomes[k].label + " (residual " + Num(outcomes[k].worst_ratio) + "x noise)";
-    }
-    if (options.progress) options.progress(progress);
+    options.progress(progress);
+  };
+
+  // Stage 1: screening.
+  ScreenOptions so;
+  so.threads = threads;
+  so.parameters = options.parameters;
+  so.deadline = screening_end;
+  const Screening screening = Screen(profile, runs, d.noise, so);
+  d.evaluations += screening.evaluations;
+  progress.total = static_cast<int>(screening.candidates.size()) + kFullFits;
+  progress.done = static_cast<int>(screening.candidates.size()) - 1;
+  report("screening", "screening");
+  for (const ScreenedCandidate& c : screening.candidates) {
+    if (!c.screened && c.problem.empty()) d.not_tried.push_back(c.spec.Name() + " (not screened)");
+  }
+
+  // Stage 2: the promising ones, fully. A candidate is promising when its first look lowers
+  // chi2 at all; the best kFullFits by screened chi2 are fitted.
+  std::vector<int> promising;
+  for (std::size_t k = 0; k < screening.candidates.size(); ++k) {
+    const ScreenedCandidate& c = screening.candidates[k];
+    if (!c.screened || !std::isfinite(c.chi2)) continue;
+    if (static_cast<int>(promising.size()) >= kFullFits) break;
+    if (c.chi2 < screening.baseline_chi2 - kDecisiveBic) promising.push_back(static_cast<int>(k));
+  }
+  std::vector<CandidateOutcome> outcomes(screening.candidates.size());
+  std::vector<char> fitted(screening.candidates.size(), 0);
+  FitContext ctx{&profile, runs, d.noise, fitting_end, LabParameters(profile)};
+  std::atomic<int> fit_evaluations{0};
+  ParallelFor(static_cast<int>(promising.size()), threads, [&](int j) {
+    const int k = promising[j];
+    if (Clock::now() >= fitting_end) return;
+    int evaluations = 0;
+    outcomes[k] = FitCandidate(screening.candidates[k], ctx, 2, 30, evaluations);
+    fit_evaluations += evaluations;
+    fitted[k] = 1;
+    report("fitting", outcomes[k].label);
   });
-  // Second pass: the most promising candidates that are not yet down to the noise get a scan
-  // for a better branch of a non-smooth residual (ScanRefine).
-  {
-    std::vector<int> by_bic;
+  d.evaluations += fit_evaluations;
+  for (std::size_t k = 0; k < screening.candidates.size(); ++k) {
+    const ScreenedCandidate& c = screening.candidates[k];
+    if (fitted[k]) continue;
+    outcomes[k] = ScreenedOutcome(c, profile, d.residuals);
+    if (std::find(promising.begin(), promising.end(), static_cast<int>(k)) != promising.end()) {
+      d.not_tried.push_back(c.spec.Name() + " (screened, not fitted: deadline)");
+      outcomes[k].fit.warnings.insert(outcomes[k].fit.warnings.begin(),
+                                      "deadline reached before its full fit");
+    }
+  }
+  auto best_fitted = [&]() -> int {
+    int best = -1;
     for (std::size_t k = 0; k < outcomes.size(); ++k) {
-      if (outcomes[k].fit.status != FitStatus::kNumericalFailure) by_bic.push_back(int(k));
+      if (!fitted[k] || !outcomes[k].ok) continue;
+      if (best < 0 || outcomes[k].bic < outcomes[best].bic) best = static_cast<int>(k);
     }
-    std::sort(by_bic.begin(), by_bic.end(),
-              [&](int a, int b) { return outcomes[a].bic < outcomes[b].bic; });
-    std::vector<int> refine;
-    for (int k : by_bic) {
-      if (refine.size() == 3) break;
-      if (outcomes[k].worst_ratio > kExplainedRatio && outcomes[k].bic < d.baseline_bic) {
-        refine.push_back(k);
-      }
+    return best;
+  };
+
+  // Stage 3: the self-check of the best, and the look-ahead.
+  auto decisive = [&](const CandidateOutcome& o) {
+    return o.ok && o.bic - d.baseline_bic < -std::max(kDecisiveBic,
+                                                       kMaterialChi2Fraction * d.baseline_chi2);
+  };
+  int best = best_fitted();
+  bool deeper_done = false;
+  if (best >= 0 && decisive(outcomes[best]) && outcomes[best].worst_ratio > kExplainedRatio &&
+      Clock::now() < search_end) {
+    // Under-fitted or structurally wrong? Search again from every screened point of the best
+    // (and of the runner-up), with a larger budget, and keep what is better.
+    std::vector<int> again = {best};
+    for (int k : promising) {
+      if (k != best && fitted[k] && outcomes[k].ok && again.size() < 2) again.push_back(k);
     }
-    ParallelFor(static_cast<int>(refine.size()), threads, [&](int n) {
-      RefineCandidate(outcomes[refine[n]], specs[refine[n]], profile, runs, d.noise);
+    FitContext deep = ctx;
+    deep.deadline = search_end;
+    ParallelFor(static_cast<int>(again.size()), threads, [&](int j) {
+      const int k = again[j];
+      if (Clock::now() >= search_end) return;
+      int evaluations = 0;
+      CandidateOutcome o = FitCandidate(screening.candidates[k], deep, 6, 60, evaluations);
+      fit_evaluations += evaluations;
+      if (o.ok && o.bic < outcomes[k].bic) outcomes[k] = std::move(o);
+      report("self-check", outcomes[k].label);
     });
+    d.evaluations = 2 + screening.evaluations + fit_evaluations;
+    deeper_done = true;
+    best = best_fitted();
   }
-  for (CandidateOutcome& o : outcomes) {
-    o.delta_bic = o.bic - d.baseline_bic;
-    d.evaluations += o.fit.evaluations;
+  for (std::size_t k = 0; k < outcomes.size(); ++k) {
+    outcomes[k].delta_bic = outcomes[k].bic - d.baseline_bic;
+    if (fitted[k]) outcomes[k].explained = share(outcomes[k].fit.chi2);
   }
-  // Usable candidates by BIC, then the others (failed fits, unidentifiable parameters).
+  // The look-ahead: is what the best leaves another library effect?
+  bool look_ahead_done = false;
+  if (best >= 0 && decisive(outcomes[best]) && outcomes[best].worst_ratio > kExplainedRatio &&
+      Clock::now() < search_end) {
+    Profile next = profile;
+    next.model = outcomes[best].model;
+    ScreenOptions so2 = so;
+    so2.deadline = Clock::now() + (search_end - Clock::now()) * 6 / 10;
+    try {
+      const Screening second = Screen(next, runs, d.noise, so2);
+      d.evaluations += second.evaluations;
+      const ScreenedCandidate* pick = nullptr;
+      for (const ScreenedCandidate& c : second.candidates) {
+        if (c.screened && std::isfinite(c.chi2) && c.spec.Name() != screening.candidates[best].spec.Name()) {
+          pick = &c;
+          break;
+        }
+      }
+      if (pick != nullptr && Clock::now() < search_end) {
+        FitContext both = ctx;
+        both.profile = &next;
+        both.deadline = search_end;
+        both.joint = LabParameters(profile);
+        for (const std::string& a : outcomes[best].free) both.joint.push_back(a);
+        int evaluations = 0;
+        const CandidateOutcome o = FitCandidate(*pick, both, 2, 30, evaluations);
+        d.evaluations += evaluations;
+        LookAhead la;
+        la.label = o.label;
+        la.channel = o.channel;
+        for (const auto& [k, v] : o.discrete) la.params[k] = v;
+        for (const FittedParameter& p : o.fit.fitted) {
+          if (std::find(o.refitted.begin(), o.refitted.end(), p.name) != o.refitted.end()) continue;
+          la.params[p.name.substr(p.name.find('.') + 1)] = p.value;
+        }
+        la.worst_ratio = o.worst_ratio;
+        la.reaches_noise = o.ok && o.worst_ratio <= kExplainedRatio;
+        d.look_ahead = la;
+        look_ahead_done = true;
+      }
+    } catch (const DeadlineExceeded&) {
+    }
+  }
+  if (best >= 0 && decisive(outcomes[best]) && outcomes[best].worst_ratio > kExplainedRatio) {
+    if (!deeper_done) d.not_tried.push_back("self-check of " + outcomes[best].label + " (deadline)");
+    if (!look_ahead_done) d.not_tried.push_back("look-ahead for a second effect (deadline)");
+  }
+  d.partial = !d.not_tried.empty() || screening.partial;
+
+  // Usable candidates by BIC, then the others (screened only, failed fits, unidentifiable).
   std::stable_sort(outcomes.begin(), outcomes.end(),
                    [](const CandidateOutcome& a, const CandidateOutcome& b) {
                      if (a.ok != b.ok) return a.ok;
                      return a.bic < b.bic;
                    });
-  // The profile model's residual signatures, for the evidence sentences.
-  std::optional<CompareReport> report;
-  try {
-    report = RunCompare(profile, runs);
-  } catch (const NumericalError&) {
+  std::optional<CompareReport> compare;
+  if (Clock::now() < at(0.99)) {
+    try {
+      CompareOptions co;
+      co.simulation.deadline = at(0.99);
+      compare = RunCompare(profile, runs, co);
+    } catch (const NumericalError&) {
+    } catch (const DeadlineExceeded&) {
+    }
   }
-  for (CandidateOutcome& o : outcomes) o.evidence = Evidence(o, d, report ? &*report : nullptr);
+  for (CandidateOutcome& o : outcomes) o.evidence = Evidence(o, d, compare ? &*compare : nullptr);
   d.candidates = std::move(outcomes);
 
-  const CandidateOutcome* best =
+  const CandidateOutcome* top =
       !d.candidates.empty() && d.candidates.front().ok ? &d.candidates.front() : nullptr;
-  const bool best_decisive = best != nullptr && IsDecisive(d, *best);
-  if (d.baseline_worst_ratio <= kAdequateRatio && !best_decisive) {
+  const bool top_decisive = top != nullptr && IsDecisive(d, *top);
+  const std::string partial_note =
+      d.partial ? " (partial: the deadline of " + Num(options.deadline_seconds) +
+                      " s was reached; not tried: " + std::to_string(d.not_tried.size()) + ")"
+                : "";
+  auto name = [](const CandidateOutcome& o) {
+    return o.kind == "parameter" ? "the right value of " + o.label
+                                 : o.label + (o.channel.empty() ? std::string() : " on " + o.channel);
+  };
+  if (d.baseline_worst_ratio <= kAdequateRatio && !top_decisive) {
     d.verdict = "adequate";
     d.summary = "The model explains the data down to the noise (worst trace and channel at " +
                 Num(d.baseline_worst_ratio) + "x the noise); no candidate is decisively better.";
-  } else if (best != nullptr && best_decisive && best->worst_ratio <= kExplainedRatio) {
+  } else if (top_decisive && top->worst_ratio <= kExplainedRatio) {
     d.verdict = "explained";
-    d.summary =
-        "The model misses " +
-        (best->kind == "parameter"
-             ? "the right value of " + best->label
-             : best->label + (best->channel.empty() ? std::string() : " on " + best->channel)) +
-        ": with it the residual falls from " + Num(d.baseline_worst_ratio) + "x to " +
-        Num(best->worst_ratio) + "x the noise.";
+    d.summary = "The model misses " + name(*top) + ": with it the residual falls from " +
+                Num(d.baseline_worst_ratio) + "x to " + Num(top->worst_ratio) + "x the noise.";
+  } else if (top_decisive && ((d.look_ahead && d.look_ahead->reaches_noise) ||
+                              (!d.look_ahead && top->explained >= kPartlyExplainedShare))) {
+    d.verdict = "partly_explained";
+    d.summary = "The model misses " + name(*top) + ", and more: with it the residual falls from " +
+                Num(d.baseline_worst_ratio) + "x to " + Num(top->worst_ratio) +
+                "x the noise (it removes " + Num(100 * top->explained) +
+                " % of the excess over the noise). Apply it and diagnose again";
+    if (d.look_ahead) {
+      d.summary += ": with " + d.look_ahead->label +
+                   (d.look_ahead->channel.empty() ? "" : " on " + d.look_ahead->channel) +
+                   " also added, the residual reaches " + Num(d.look_ahead->worst_ratio) +
+                   "x the noise.";
+    } else {
+      d.summary += ".";
+    }
   } else {
     d.verdict = "unexplained";
-    d.summary = "No candidate brings the residual to the noise: it is " +
+    d.summary = "No library candidate brings the residual to the noise: it is " +
                 Num(d.baseline_worst_ratio) + "x the noise" +
-                (best != nullptr ? ", and the best candidate (" + best->label + ") gets it to " +
-                                       Num(best->worst_ratio) + "x"
-                                 : std::string()) +
+                (top != nullptr ? ", and the best candidate (" + top->label + ") gets it to " +
+                                      Num(top->worst_ratio) + "x, removing " +
+                                      Num(100 * top->explained) + " % of the excess"
+                                : std::string()) +
+                (d.look_ahead ? "; no second library effect on top of it reaches the noise either"
+                                " (best: " + d.look_ahead->label + ", " +
+                                    Num(d.look_ahead->worst_ratio) + "x)"
+                              : std::string()) +
                 ". The missing effect is not in the library: write an expression effect.";
   }
+  d.summary += partial_note;
+  finish(d);
   return d;
 }
 
@@ -715,12 +812,30 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
     c["bic"] = o.bic;
     c["delta_bic"] = o.delta_bic;
     c["ok"] = o.ok;
+    c["stage"] = o.stage;
+    c["explained"] = o.explained;  // share of the profile model's excess chi2 it removes
+    c["self_check"] = {{"chi2", o.fit.chi2},
+                       {"expected", static_cast<double>(d.residuals)},
+                       {"z", o.noise_z}};
     c["fit"] = {{"status", o.fit.message}, {"evaluations", o.fit.evaluations}};
     c["warnings"] = o.fit.warnings;
     c["evidence"] = o.evidence;
     j["candidates"].push_back(std::move(c));
   }
   j["evaluations"] = d.evaluations;
+  j["partial"] = d.partial;
+  j["not_tried"] = d.not_tried;
+  j["elapsed_seconds"] = d.elapsed_seconds;
+  j["deadline_seconds"] = d.deadline_seconds;
+  if (d.look_ahead) {
+    j["look_ahead"] = {{"effect", d.look_ahead->label},
+                       {"params", d.look_ahead->params},
+                       {"worst_ratio", d.look_ahead->worst_ratio},
+                       {"reaches_noise", d.look_ahead->reaches_noise}};
+    if (!d.look_ahead->channel.empty()) j["look_ahead"]["channel"] = d.look_ahead->channel;
+  } else {
+    j["look_ahead"] = nullptr;
+  }
   return j;
 }
 
@@ -762,7 +877,11 @@ void ApplyCandidate(Profile& profile, const Diagnosis& d, const CandidateOutcome
 
 std::string DiagnosisText(const Diagnosis& d) {
   std::ostringstream s;
-  s << "verdict: " << d.verdict << "\n" << d.summary << "\n\nnoise (estimated from the data):";
+  s << "verdict: " << d.verdict << (d.partial ? " (partial)" : "") << "\n"
+    << d.summary << "\n";
+  for (const std::string& t : d.not_tried) s << "  not tried: " << t << "\n";
+  s << "(" << Num(d.elapsed_seconds) << " s of a " << Num(d.deadline_seconds)
+    << " s deadline, " << d.evaluations << " model evaluations)\n\nnoise (estimated from the data):";
   for (const auto& [c, v] : d.noise) s << "  " << c << " " << Num(v);
   s << "\nprofile model: worst residual " << Num(d.baseline_worst_ratio) << "x the noise\n\n";
   s << "rank  candidate                      BIC change  worst ratio  fitted\n";

@@ -2,23 +2,43 @@
 /// Diagnosis: which physical effect (or which drifted base parameter) the model is missing.
 ///
 /// Candidates are every library effect not yet in the profile (sensor effects once per measured
-/// channel) and every base parameter. Each is fitted to all given traces by bounded
-/// Levenberg-Marquardt (core/lab/fit.hpp) from start values found in the data (a search over a
-/// grid of magnitudes; the cogging order N from the residual's order spectrum against motor
-/// angle), then ranked by the Bayesian information criterion
+/// channel) and every base parameter (core/lab/screening.hpp). The search runs in stages, all
+/// within one wall-clock deadline (DiagnoseOptions::deadline_seconds, default 30 s):
+///
+///  1. screening: every candidate gets a cheap first look over its whole search box (a coarse
+///     design, the cogging orders by linear probes), all in parallel (Screen);
+///  2. global fit of the promising ones (up to kFullFits): from each of the best distinct screened
+///     points (basins), a bounded local search over the box in the search coordinates (log(p)
+///     for magnitudes; in 1-D a scan refined three times on the bracket between the neighbouring
+///     design points, robust to a chi2 that jumps (backlash, stick-slip); NLopt's BOBYQA in 2-D, a phase left free to wrap), then Levenberg-Marquardt at the
+///     lab's tolerance for the standard errors, with the parameters of earlier lab changes free
+///     too (a joint refit: an effect accepted in round 1 cannot keep absorbing part of the next);
+///  3. self-check: a decisive best candidate that is not down to the noise is compared with what
+///     its own model says the noise should give (chi2 ~ n +- sqrt(2n)) and searched again from
+///     every screened point (a structurally right but under-fitted candidate must not read as
+///     "unexplained"); if still above, a look-ahead screens the library again on top of it to
+///     tell a second library effect (partly_explained) from one outside the library.
+///
+/// Candidates are ranked by the Bayesian information criterion
 ///
 ///   BIC = chi2 + k * ln(n)      (chi2 noise-weighted, k fitted parameters, n residuals)
 ///
 /// so an extra parameter must lower chi2 by ln(n) ~ 10 to pay for itself. Verdict:
-///   adequate     the profile's model is within kAdequateRatio of the noise on every trace and
-///                channel, and no candidate lowers BIC decisively (by more than kDecisiveBic and
-///                kMaterialChi2Fraction of chi2);
-///   explained    the best candidate brings every trace and channel within kExplainedRatio of
-///                the noise;
-///   unexplained  none does (the output says how far the best gets).
+///   adequate          the profile's model is within kAdequateRatio of the noise on every trace
+///                     and channel, and no candidate lowers BIC decisively;
+///   explained         the best candidate is decisive and brings every trace and channel within
+///                     kExplainedRatio of the noise;
+///   partly_explained  the best candidate is decisive and removes most of the error but not all,
+///                     and a second library effect on top of it reaches the noise (or, when the
+///                     deadline left no time to look, it removes kPartlyExplainedShare of the
+///                     excess): apply it and diagnose again;
+///   unexplained       no library candidate explains the data: write an expression effect.
+/// When the deadline is reached, the answer is the best found so far with `partial` set and the
+/// candidates not tried (or not fully fitted) named.
 
 #include <functional>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -42,6 +62,11 @@ inline constexpr double kDecisiveBic = 10.0;
 /// non-smoothly on its parameters, so a tiny change of any parameter can flip it onto a slightly
 /// better branch and "win" by a few tens of BIC units without meaning anything physical.
 inline constexpr double kMaterialChi2Fraction = 0.02;
+/// Candidates that get the full global fit after screening (the best by screened chi2).
+inline constexpr int kFullFits = 6;
+/// Without a look-ahead (deadline), the share of the excess chi2 over the noise a decisive
+/// candidate must remove to be reported as partly explaining the data.
+inline constexpr double kPartlyExplainedShare = 0.75;
 
 struct CandidateOutcome {
   std::string kind;              ///< "effect" or "parameter"
@@ -59,11 +84,26 @@ struct CandidateOutcome {
   double worst_ratio = 0;         ///< largest residual/noise over traces and channels after the fit
   double bic = 0, delta_bic = 0;  ///< BIC, and BIC minus the profile model's BIC
   bool ok = false;                ///< fit ran and every fitted parameter is identifiable
+  std::string stage = "fitted";   ///< "fitted" (global fit), or "screened" (first look only)
+  double explained = 0;           ///< share of the profile model's excess chi2 it removes
+  /// Self-check: chi2 against what the candidate's own model says the noise gives, in standard
+  /// deviations of chi2 under pure noise: z = (chi2 - n) / sqrt(2 n).
+  double noise_z = 0;
   std::string evidence;           ///< one sentence a person can check against the compare plots
 };
 
+/// A second library effect fitted on top of the best candidate (the look-ahead of stage 3).
+struct LookAhead {
+  std::string label, channel;
+  std::map<std::string, double> params;  ///< bare names
+  double worst_ratio = 0;                ///< both together, residual / noise
+  bool reaches_noise = false;            ///< worst_ratio <= kExplainedRatio
+};
+
 struct Diagnosis {
-  std::string verdict;  ///< "adequate", "explained" or "unexplained"
+  /// "adequate", "explained", "partly_explained" or "unexplained" ("undetermined" only when the
+  /// deadline came before the profile model itself could be simulated)
+  std::string verdict;
   std::string summary;  ///< one sentence
   std::map<std::string, double> noise;
   Deviations baseline;
@@ -72,16 +112,26 @@ struct Diagnosis {
   std::size_t residuals = 0;
   std::vector<CandidateOutcome> candidates;  ///< best first (ok ones by BIC, then the others)
   int evaluations = 0;                       ///< model evaluations spent
+  bool partial = false;                      ///< the deadline stopped the search
+  std::vector<std::string> not_tried;        ///< candidates the deadline left out, and how far
+  double elapsed_seconds = 0;                ///< wall clock
+  double deadline_seconds = 0;               ///< the deadline it ran under
+  std::optional<LookAhead> look_ahead;       ///< partly_explained: what else is missing
 };
 
 struct DiagnoseProgress {
   int done = 0, total = 0;
   std::string last;  ///< label of the candidate just finished
   std::string best;  ///< best so far, in words
+  std::string stage;  ///< "screening", "fitting", "self-check"
 };
+
+/// Longest deadline a caller may ask for (CLI and HTTP): no input makes a diagnosis run longer.
+inline constexpr double kMaxDiagnoseDeadline = 600.0;
 
 struct DiagnoseOptions {
   int threads = 0;                                        ///< 0: all hardware threads
+  double deadline_seconds = 30.0;  ///< whole diagnosis, wall clock, in (0, kMaxDiagnoseDeadline]
   bool parameters = true;                                 ///< also try every base parameter
   std::function<void(const DiagnoseProgress&)> progress;  ///< called after each candidate
 };

@@ -58,11 +58,11 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
   // trace) to far beyond a unit that would still assemble.
   if (absent("column_coulomb")) {  // T [N*m]: column bearing / seal friction
     out.push_back(effect("column_coulomb", {LogDim("T", 1e-4, 1.0, 0.01)},
-                         Single(LogGrid(3e-4, 0.3, 7))));
+                         Single(LogGrid(3e-4, 0.3, 10))));
   }
   if (absent("load_dependent_friction") && !absent("lugre_worm")) {  // kappa [1/(N*m)]
     out.push_back(effect("load_dependent_friction", {LogDim("kappa", 0.01, 100, 1.0)},
-                         Single(LogGrid(0.03, 30, 7))));
+                         Single(LogGrid(0.03, 30, 10))));
   }
   if (absent("lugre_worm")) {  // a frictionless profile: the worm friction itself
     CandidateSpec c = effect("lugre_worm",
@@ -83,11 +83,11 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
   }
   if (absent("rack_backlash")) {  // b [rad] of pinion angle, total width of the dead zone
     out.push_back(effect("rack_backlash", {LogDim("b", 1e-5, 0.05, 1e-3)},
-                         Single(LogGrid(3e-5, 2e-2, 8))));
+                         Single(LogGrid(3e-5, 2e-2, 12))));
   }
   if (absent("rack_coulomb")) {  // F [N] on the rack
     out.push_back(effect("rack_coulomb", {LogDim("F", 0.1, 1e4, 10.0)},
-                         Single(LogGrid(0.3, 3e3, 9))));
+                         Single(LogGrid(0.3, 3e3, 14))));
   }
   // Sensor effects, once per measured channel that has none of that type yet.
   std::vector<std::string> channels;
@@ -106,7 +106,7 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
       const double sigma = noise.contains(ch) && noise.at(ch) > 0 ? noise.at(ch) : 1.0;
       CandidateSpec c =
           type == "sensor_delay"  // tau [s]: from a tenth of a sample at 1 kHz to 50 ms
-              ? effect(type, {LogDim("tau", 5e-5, 0.05, 1e-3)}, Single(LogGrid(1e-4, 0.03, 8)))
+              ? effect(type, {LogDim("tau", 5e-5, 0.05, 1e-3)}, Single(LogGrid(1e-4, 0.03, 10)))
               : effect(type,  // gain [-], offset [channel unit]
                        {SearchDim{"gain", -0.5, 0.5, false, false, 0.01},
                         SearchDim{"offset", -100 * sigma, 100 * sigma, false, false, sigma}},

@@ -35,6 +35,7 @@ struct LabJob {
   std::vector<Measurement> runs;  ///< the stored traces, checked against the profile
   std::vector<std::string> free;  ///< fit: the parameters
   bool parameters = true;         ///< diagnose: also try base parameters
+  double deadline_seconds = 30;   ///< diagnose: wall-clock limit (0, kMaxDiagnoseDeadline]
   // State, guarded by LabJobs::mutex_.
   std::string state = "queued";  ///< queued, running, done, failed, cancelled
   double progress = 0;           ///< 0..1

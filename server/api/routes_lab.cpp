@@ -2,7 +2,7 @@
 //
 //   POST /api/v1/lab/jobs              engineer+ {"kind": "compare"|"diagnose"|"fit", "profile",
 //                                                 "version"?, "measurement_ids"? | "serials"?,
-//                                                 "free"? (fit), "parameters"? (diagnose)}
+//                                                 "free"? (fit), "parameters"?, "deadline"? (diagnose)}
 //   GET  /api/v1/lab/jobs              engineer+ all jobs, newest first
 //   GET  /api/v1/lab/jobs/{id}         engineer+ state, progress, and the result when done
 //   POST /api/v1/lab/jobs/{id}/apply   engineer+ {"candidate"?: 0, "activate"?: false,
@@ -129,6 +129,15 @@ Response Submit(Context& ctx) {
   if (body.contains("parameters")) {
     if (!body["parameters"].is_boolean()) Invalid("parameters", "must be true or false");
     job->parameters = body["parameters"];
+  }
+  if (body.contains("deadline")) {  // seconds; bounded so no request can hold a core longer
+    const json& v = body["deadline"];
+    if (!v.is_number() || !(v.get<double>() > 0) || !(v.get<double>() <= kMaxDiagnoseDeadline)) {
+      Invalid("deadline", "must be a number of seconds in (0, " +
+                              std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) + "]");
+    }
+    if (job->kind != JobKind::kDiagnose) Invalid("deadline", "applies to diagnose jobs only");
+    job->deadline_seconds = v.get<double>();
   }
   const std::int64_t id = ctx.app.lab().Submit(job);
   Response res =

@@ -34,9 +34,15 @@ std::vector<std::string> SplitNames(const std::vector<std::string>& args) {
 struct DiagnoseArgs {
   std::string profile, out_profile, html;
   std::vector<std::string> measured;
-  bool json = false, apply_best = false, no_parameters = false;
+  bool json = false, apply_best = false, no_parameters = false, until_adequate = false;
   int threads = 0;
+  int rounds = 1;
+  double deadline = 30.0;
 };
+
+// Most rounds --until-adequate runs: every round adds one effect, and a unit missing more than
+// this many is better modelled by hand.
+constexpr int kMaxRounds = 6;
 
 int RunDiagnose(const DiagnoseArgs& a) {
   if (a.apply_best && a.out_profile.empty()) {
@@ -46,42 +52,76 @@ int RunDiagnose(const DiagnoseArgs& a) {
   if (!a.out_profile.empty() && !a.apply_best) {
     throw InputError("", "--out-profile", "is written only with --apply-best");
   }
+  if ((a.rounds > 1 || a.until_adequate) && !a.apply_best) {
+    throw InputError("", a.until_adequate ? "--until-adequate" : "--rounds",
+                     "runs rounds of diagnose-and-apply: needs --apply-best");
+  }
+  if (a.rounds > 1 && a.until_adequate) {
+    throw InputError("", "--until-adequate", "and --rounds exclude each other");
+  }
   Profile profile = LoadProfile(a.profile);
   ProfileHistory(profile, a.profile);  // a malformed history is bad input, found before any work
   const std::vector<Measurement> runs = LoadMeasurements(profile, a.measured);
   DiagnoseOptions options;
   options.threads = a.threads;
   options.parameters = !a.no_parameters;
+  options.deadline_seconds = a.deadline;
   // Progress on a terminal only: scripts and --json pipelines stay quiet.
   if (isatty(STDERR_FILENO)) {
     options.progress = [](const DiagnoseProgress& p) {
-      std::cerr << "\rcandidate " << p.done << " of " << p.total << " (" << p.last << ")"
-                << (p.best.empty() ? "" : ", best so far: " + p.best) << "\x1b[K" << std::flush;
-      if (p.done == p.total) std::cerr << "\n";
+      std::cerr << "\r" << p.stage << ": " << p.done << " of " << p.total << " (" << p.last
+                << ")" << (p.best.empty() ? "" : ", best so far: " + p.best) << "\x1b[K"
+                << std::flush;
     };
   }
-  const Diagnosis d = Diagnose(profile, runs, options);
-  if (!a.html.empty()) {
-    report::WriteHtmlFile(
-        report::BuildDiagnosisDocument(profile.name, d, ProfileHistory(profile, a.profile)),
-        a.html);
+  const int rounds = a.until_adequate ? kMaxRounds : a.rounds;
+  nlohmann::json all = nlohmann::json::array();
+  bool wrote = false;
+  for (int round = 1; round <= rounds; ++round) {
+    const Diagnosis d = Diagnose(profile, runs, options);
+    if (isatty(STDERR_FILENO)) std::cerr << "\r\x1b[K" << std::flush;
+    if (!a.html.empty()) {  // the last round's report (with the history of the rounds before)
+      report::WriteHtmlFile(
+          report::BuildDiagnosisDocument(profile.name, d, ProfileHistory(profile, a.profile)),
+          a.html);
+    }
+    nlohmann::json entry = {{"round", round}, {"diagnosis", DiagnosisToJson(d)},
+                            {"applied", nullptr}};
+    if (!a.json) {
+      if (rounds > 1) std::cout << (round > 1 ? "\n" : "") << "== round " << round << "\n";
+      std::cout << DiagnosisText(d);
+    }
+    // Only a decisive candidate of a verdict that trusts it is applied: the best library fit of
+    // an unexplained misfit would put the wrong physics into the profile.
+    const bool applicable = !d.candidates.empty() && IsDecisive(d, d.candidates.front()) &&
+                            (d.verdict == "explained" || d.verdict == "partly_explained");
+    if (a.apply_best && applicable) {
+      ApplyCandidate(profile, d, d.candidates.front(), runs);
+      SaveProfile(profile, a.out_profile);
+      wrote = true;
+      entry["applied"] = CandidateChange(d.candidates.front());
+      if (!a.json) {
+        std::cout << "\napplied: " << CandidateChange(d.candidates.front()) << "\nwrote "
+                  << a.out_profile << "\n";
+      }
+    }
+    all.push_back(std::move(entry));
+    const bool more = a.apply_best && applicable &&
+                      (a.until_adequate || d.verdict == "partly_explained" || round < rounds);
+    if (!more || round == rounds) {
+      if (a.apply_best && !applicable && !a.json) {
+        std::cerr << "epsqc: diagnose: " << (wrote ? "round " + std::to_string(round) + ": " : "")
+                  << "no candidate to apply (verdict " << d.verdict << ")"
+                  << (wrote ? "" : "; " + a.out_profile + " not written") << "\n";
+      }
+      break;
+    }
   }
   if (a.json) {
-    std::cout << DiagnosisToJson(d).dump(2) << "\n";
-  } else {
-    std::cout << DiagnosisText(d);
-  }
-  if (a.apply_best) {
-    if (d.candidates.empty() || !IsDecisive(d, d.candidates.front())) {
-      std::cerr << "epsqc: diagnose: no candidate improves the model decisively; " << a.out_profile
-                << " not written\n";
-      return 0;
-    }
-    ApplyCandidate(profile, d, d.candidates.front(), runs);
-    SaveProfile(profile, a.out_profile);
-    if (!a.json) {
-      std::cout << "\napplied: " << CandidateChange(d.candidates.front()) << "\nwrote "
-                << a.out_profile << "\n";
+    if (rounds == 1) {
+      std::cout << all.front()["diagnosis"].dump(2) << "\n";
+    } else {
+      std::cout << nlohmann::json{{"rounds", all}}.dump(2) << "\n";
     }
   }
   return 0;
@@ -139,7 +179,8 @@ void AddDiagnoseCommand(CLI::App& app) {
       "diagnose",
       "Find which physical effect (or drifted base parameter) the model is missing: fit every\n"
       "library effect not in the profile and every base parameter to the measurements, rank\n"
-      "them by BIC and say whether the model is adequate, the misfit explained or unexplained.");
+      "them by BIC and say whether the model is adequate, the misfit explained, partly explained\n"
+      "(apply the best and diagnose again) or unexplained (write an expression effect).");
   cmd->add_option("--profile", args->profile, "profile JSON file")->required();
   cmd->add_option("--measured", args->measured,
                   "measured trace CSV (its '# test:' names the profile test); repeatable, e.g.\n"
@@ -152,6 +193,17 @@ void AddDiagnoseCommand(CLI::App& app) {
                 "write the profile with the best candidate applied (needs --out-profile)");
   cmd->add_option("--out-profile", args->out_profile,
                   "where --apply-best writes the improved profile (with its model history)");
+  cmd->add_option("--deadline", args->deadline,
+                  "wall-clock limit of each diagnosis in seconds (default 30, at most 600); when\n"
+                  "it is reached the answer is the best so far, marked partial")
+      ->check(CLI::Range(0.1, kMaxDiagnoseDeadline));
+  cmd->add_option("--rounds", args->rounds,
+                  "with --apply-best: up to N rounds of diagnose and apply (each round's change\n"
+                  "joins the model history); stops early when nothing more is to be applied")
+      ->check(CLI::Range(1, kMaxRounds));
+  cmd->add_flag("--until-adequate", args->until_adequate,
+                "with --apply-best: rounds until the model is adequate or nothing more is to be\n"
+                "applied (at most " + std::to_string(kMaxRounds) + ")");
   cmd->add_flag("--no-parameters", args->no_parameters,
                 "try the library effects only, not the base parameters");
   cmd->add_option("--threads", args->threads, "worker threads (default: all cores)")
@@ -161,7 +213,9 @@ void AddDiagnoseCommand(CLI::App& app) {
       "  epsqc diagnose --profile profiles/sp-eps-paper.json --measured pulse.csv --measured "
       "chirp.csv\n"
       "  epsqc diagnose --profile P.json --measured pulse.csv --measured chirp.csv --apply-best "
-      "--out-profile P2.json\n"
+      "--out-profile P2.json --until-adequate\n"
+      "With --json and more than one round the output is {\"rounds\": [{round, diagnosis,\n"
+      "applied}, ...]}.\n"
       "Exit codes: 0 a diagnosis was made (whatever the verdict); 2 bad input.");
   Actions()[cmd] = [args] { return RunDiagnose(*args); };
 }
