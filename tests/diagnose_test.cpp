@@ -296,7 +296,8 @@ TEST(DiagnoseTest, TwoHiddenEffectsAreFoundInTwoRounds) {
   ASSERT_FALSE(first.candidates.empty());
   const std::string found_first = first.candidates.front().label;
   EXPECT_TRUE(hidden.contains(found_first)) << DiagnosisText(first);
-  EXPECT_NE(first.verdict, "adequate");
+  // Round 1 tells the truth: one library effect found, another still missing.
+  EXPECT_EQ(first.verdict, "partly_explained") << DiagnosisText(first);
   Profile once = profile;
   ApplyCandidate(once, first, first.candidates.front(), runs);
 
@@ -312,6 +313,62 @@ TEST(DiagnoseTest, TwoHiddenEffectsAreFoundInTwoRounds) {
   const std::vector<HistoryEntry> history = ProfileHistory(twice);
   ASSERT_EQ(history.size(), 3u);
   EXPECT_EQ(history[2].version, 3);
+}
+
+// The case: rack friction and cogging at once. Round 1 must not call it unexplained
+// (the look-ahead finds the second effect on top of the first), round 2 must find the other
+// one (not a sensor delay), with the first refitted jointly.
+TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
+  const Profile& profile = PaperProfile();
+  const Model truth = testing::WithEffect(
+      testing::WithEffect(profile.model, Effect("rack_coulomb", {{"F", 40.0}})),
+      Effect("motor_cogging", {{"A", 0.004}, {"N", 6}, {"phi", 0.7}}));
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 61);
+  const std::set<std::string> hidden = {"rack_coulomb", "motor_cogging"};
+
+  const Diagnosis first = Diagnose(profile, runs);
+  ASSERT_FALSE(first.candidates.empty());
+  EXPECT_EQ(first.verdict, "partly_explained") << DiagnosisText(first);
+  const std::string found_first = first.candidates.front().label;
+  EXPECT_TRUE(hidden.contains(found_first)) << DiagnosisText(first);
+  ASSERT_TRUE(first.look_ahead.has_value()) << DiagnosisText(first);
+  EXPECT_TRUE(hidden.contains(first.look_ahead->label)) << DiagnosisText(first);
+  EXPECT_NE(first.look_ahead->label, found_first);
+  EXPECT_FALSE(first.partial);
+
+  Profile once = profile;
+  ApplyCandidate(once, first, first.candidates.front(), runs);
+  const Diagnosis second = Diagnose(once, runs);
+  ASSERT_FALSE(second.candidates.empty());
+  EXPECT_EQ(second.verdict, "explained") << DiagnosisText(second);
+  const CandidateOutcome& best = second.candidates.front();
+  EXPECT_TRUE(hidden.contains(best.label) && best.label != found_first) << DiagnosisText(second);
+  EXPECT_FALSE(best.refitted.empty()) << "the first round's effect is refitted with the second";
+  Profile twice = once;
+  ApplyCandidate(twice, second, best, runs);
+  ExpectResidualWithinNoise(twice, runs, 1.3, "rack friction and cogging");
+}
+
+// The deadline bounds the whole diagnosis: a deadline far too short for the search still gives
+// an answer, marked partial, naming what was not tried; a deadline outside (0, 600] s is bad
+// input.
+TEST(DiagnoseTest, ADeadlineGivesAPartialAnswerNamingWhatWasNotTried) {
+  const Profile& profile = PaperProfile();
+  const Model truth = testing::WithEffect(profile.model, Effect("rack_backlash", {{"b", 1e-3}}));
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 71);
+  DiagnoseOptions options;
+  options.deadline_seconds = 0.2;  // a few dozen model evaluations of the ~600 a search needs
+  const Diagnosis d = Diagnose(profile, runs, options);
+  EXPECT_TRUE(d.partial) << DiagnosisText(d);
+  EXPECT_FALSE(d.not_tried.empty());
+  EXPECT_NE(d.verdict, "adequate") << "a misfit of " << d.baseline_worst_ratio << "x noise";
+  const nlohmann::json j = DiagnosisToJson(d);
+  EXPECT_TRUE(j.at("partial").get<bool>());
+  EXPECT_FALSE(j.at("not_tried").empty());
+  for (double bad : {0.0, -1.0, 601.0, std::nan("")}) {
+    options.deadline_seconds = bad;
+    EXPECT_THROW(Diagnose(profile, runs, options), InputError) << bad;
+  }
 }
 
 // A spring from the rack to ground is in no library effect: the diagnosis must say so, and an

@@ -345,6 +345,39 @@ TEST_F(LabCliTest, FitFindsAnExpressionEffectsParameter) {
   EXPECT_LT(TotalRatio(written["history"][1]), TotalRatio(written["history"][0]));
 }
 
+// --until-adequate runs the rounds itself: two hidden effects (column friction, then rack
+// friction) are applied one per round, the rounds are in the JSON, and the history shows each.
+TEST_F(LabCliTest, UntilAdequateRunsTheRoundsAndTheHistoryShowsEach) {
+  const auto files = Unit(
+      testing::WithEffect(
+          testing::WithEffect(Paper().model, Effect("column_coulomb", {{"T", 0.01}})),
+          Effect("rack_coulomb", {{"F", 40.0}})),
+      66);
+  const fs::path p2 = dir_ / "P2.json";
+  const RunResult r = Run(Cat({"diagnose", "--profile", kProfile, "--no-parameters", "--json",
+                               "--apply-best", "--until-adequate", "--out-profile", p2.string()},
+                              Measured(files)));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const json d = json::parse(r.out);
+  ASSERT_TRUE(d["rounds"].is_array()) << r.out.substr(0, 400);
+  ASSERT_GE(d["rounds"].size(), 2u);
+  EXPECT_EQ(d["rounds"][0]["diagnosis"]["verdict"], "partly_explained");
+  EXPECT_TRUE(d["rounds"][0]["applied"].is_string());
+  EXPECT_TRUE(d["rounds"][1]["applied"].is_string());
+  const json& last = d["rounds"].back();
+  const std::string final_verdict = last["diagnosis"]["verdict"];
+  EXPECT_TRUE(final_verdict == "adequate" || final_verdict == "explained") << final_verdict;
+  const json written = json::parse(ReadFile(p2));
+  EXPECT_TRUE(FindEffect(written, "column_coulomb").is_object()) << written["model"].dump();
+  EXPECT_TRUE(FindEffect(written, "rack_coulomb").is_object()) << written["model"].dump();
+  const RunResult h = Run({"history", "--profile", p2.string(), "--json"});
+  ASSERT_EQ(h.exit_code, 0) << h.err;
+  const json history = json::parse(h.out);
+  ASSERT_EQ(history.size(), 3u) << history.dump(1);
+  EXPECT_LT(TotalRatio(history[1]), TotalRatio(history[0]));
+  EXPECT_LT(TotalRatio(history[2]), TotalRatio(history[1]));
+}
+
 TEST_F(LabCliTest, BadInputExitsTwoWithOneLineAndWritesNothing) {
   const auto files = Unit(Paper().model, 65);  // pulse, chirp
   const std::string out = (dir_ / "out.json").string();
@@ -397,6 +430,8 @@ TEST_F(LabCliTest, BadInputExitsTwoWithOneLineAndWritesNothing) {
   ExpectInputError(diagnose((dir_ / "missing.csv").string()), {"missing.csv"});
   ExpectInputError(Cat({"diagnose", "--profile", kProfile, "--apply-best"}, Measured(files)),
                    {"--apply-best", "--out-profile"});
+  ExpectInputError(Cat({"diagnose", "--profile", kProfile, "--rounds", "3"}, Measured(files)),
+                   {"--rounds", "--apply-best"});
 
   // fit: an unknown parameter, and a discrete one.
   ExpectInputError(
