@@ -39,6 +39,14 @@ if(EPSQC_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
 
+# The diagnosis scorecard's ci subset (one unit per class at seed 7, docs/scorecard.md): release
+# only, a few minutes of diagnoses that would take an hour under ASan+UBSan.
+if(TARGET epsqc_scorecard AND NOT EPSQC_SANITIZE)
+  add_test(NAME DiagnosisScorecard.CiSubset
+           COMMAND epsqc_scorecard --seed 7 --subset ci)
+  set_tests_properties(DiagnosisScorecard.CiSubset PROPERTIES TIMEOUT 900)
+endif()
+
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
 add_executable(epsqc_lab_tests check_test.cpp compare_test.cpp fit_test.cpp teach_in_test.cpp)
 target_link_libraries(epsqc_lab_tests PRIVATE epsqc_core GTest::gtest_main)

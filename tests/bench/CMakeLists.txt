@@ -9,3 +9,11 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 add_executable(epsqc_load load.cpp)
 target_link_libraries(epsqc_load PRIVATE epsqc_core CLI11::CLI11 Threads::Threads)
+
+# epsqc_scorecard: the diagnosis on a randomized, seeded matrix of synthetic units, judged
+# against the hidden truth (docs/scorecard.md). A benchmark tool: it reports times, never asserts
+# them; tests/CMakeLists.txt runs its ci subset.
+add_executable(epsqc_scorecard scorecard.cpp)
+target_link_libraries(epsqc_scorecard PRIVATE epsqc_core CLI11::CLI11)
+target_compile_definitions(epsqc_scorecard PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                                   EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
