@@ -51,12 +51,14 @@
 //   outside  verdict `unexplained`, and the same expression form with its parameter(s) at 0,
 //            fitted with FitProfile (core/lab/fit_profile.hpp), within 1.3x the injected noise.
 // Times: each unit's Diagnose() call(s) (both rounds for a pair) on a steady clock; reported,
-// never judged. Exit 0 when every class run reaches kTargetShare (the ci subset: every unit
+// never judged. Each unit runs in a child process: one that has not finished after
+// --unit-timeout seconds (default 600) is killed and counted wrong, with the timeout as its time. Exit 0 when every class run reaches kTargetShare (the ci subset: every unit
 // right), 1 otherwise, 2 for bad options.
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -71,6 +73,9 @@
 #include <sstream>
 #include <string>
 #include <system_error>
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 #include <vector>
 
@@ -884,8 +889,8 @@ json CandidateJson(const CandidateOutcome& o) {
   return j;
 }
 
-json ResultJson(const Result& r) {
-  const Unit& u = *r.unit;
+// What the matrix says of a unit (also the start of a result that never came back).
+json UnitJson(const Unit& u) {
   json j;
   j["id"] = u.id;
   j["class"] = ClassName(u.cls);
@@ -896,10 +901,18 @@ json ResultJson(const Result& r) {
   j["noise_seed"] = u.noise_seed;
   j["visibility"] = u.visibility;
   j["draws"] = u.draws;
+  return j;
+}
+
+double Finite(double v) { return std::isfinite(v) ? v : 1e300; }
+
+json ResultJson(const Result& r) {
+  json j = UnitJson(*r.unit);
   j["rounds"] = json::array();
   for (const Round& round : r.rounds) {
     const Diagnosis& d = round.diagnosis;
-    json rj = {{"verdict", d.verdict}, {"summary", d.summary}, {"seconds", round.seconds},
+    json rj = {{"verdict", d.verdict}, {"best", BestText(d)}, {"summary", d.summary},
+               {"seconds", round.seconds},
                {"evaluations", d.evaluations}, {"baseline_worst_ratio", d.baseline_worst_ratio},
                {"noise_estimated", d.noise}};
     rj["candidates"] = json::array();
@@ -911,7 +924,9 @@ json ResultJson(const Result& r) {
   j["params"] = json::array();
   for (const ParamCheck& p : r.params) j["params"].push_back(ParamJson(p));
   j["residual_ratio"] = RatiosJson(r.residual);
+  j["residual_worst"] = Finite(Worst(r.residual));
   j["truth_residual_ratio"] = RatiosJson(r.truth_residual);
+  j["truth_residual_worst"] = Finite(Worst(r.truth_residual));
   j["seconds"] = r.seconds;
   if (r.expression_fit) {
     j["expression_fit"] = ProfileFitToJson(*r.expression_fit);
@@ -922,32 +937,117 @@ json ResultJson(const Result& r) {
   return j;
 }
 
-void PrintUnit(const Result& r) {
-  const Unit& u = *r.unit;
+void PrintUnit(const json& r) {
   std::string verdicts, best;
-  for (const Round& round : r.rounds) {
-    verdicts += (verdicts.empty() ? "" : " / ") + round.diagnosis.verdict;
-    best += (best.empty() ? "" : " / ") + BestText(round.diagnosis);
+  for (const json& round : r["rounds"]) {
+    verdicts += (verdicts.empty() ? "" : " / ") + round["verdict"].get<std::string>();
+    best += (best.empty() ? "" : " / ") + round["best"].get<std::string>();
   }
-  std::printf("%-11s %-7s %s  [noise %.2gx %.2gx, %s, vis %.3gx]\n", u.id.c_str(),
-              ClassName(u.cls).c_str(), u.truth_text.c_str(), u.noise.T_tb / kStationSigmaTtb,
-              u.noise.theta_sw / kStationSigmaTheta, u.degrees ? "deg" : "rad", u.visibility);
+  std::printf("%-11s %-7s %s  [noise %.2gx %.2gx, %s, vis %.3gx]\n",
+              r["id"].get<std::string>().c_str(), r["class"].get<std::string>().c_str(),
+              r["truth"].get<std::string>().c_str(),
+              r["noise"]["T_tb"].get<double>() / kStationSigmaTtb,
+              r["noise"]["theta_sw"].get<double>() / kStationSigmaTheta,
+              r["angle_unit"].get<std::string>().c_str(), r["visibility"].get<double>());
   std::printf("            verdict %s, best %s\n", verdicts.empty() ? "-" : verdicts.c_str(),
               best.empty() ? "-" : best.c_str());
-  if (!r.params.empty()) {
+  if (!r["params"].empty()) {
     std::string s;
-    for (const ParamCheck& p : r.params) {
-      s += (s.empty() ? "" : ", ") + p.name + " " + Fmt(p.fitted, 4) + "/" + Fmt(p.truth, 4) +
-           (p.ok ? "" : " !");
+    for (const json& p : r["params"]) {
+      s += (s.empty() ? "" : ", ") + p["name"].get<std::string>() + " " +
+           (p["fitted"].is_number() ? Fmt(p["fitted"].get<double>(), 4) : "-") + "/" +
+           Fmt(p["true"].get<double>(), 4) + (p["ok"].get<bool>() ? "" : " !");
     }
     std::printf("            fitted/true: %s\n", s.c_str());
   }
-  std::printf("            residual %.3gx injected noise (truth model %.3gx), time %.2f s%s -> %s\n",
-              Worst(r.residual), Worst(r.truth_residual), r.seconds,
-              r.expression_fit ? (", expression fit " + Fmt(r.fit_seconds, 3) + " s").c_str() : "",
-              r.right ? "RIGHT" : "WRONG");
-  for (const std::string& w : r.why) std::printf("            why: %s\n", w.c_str());
+  const std::string fit = r.contains("expression_fit_seconds")
+                              ? ", expression fit " +
+                                    Fmt(r["expression_fit_seconds"].get<double>(), 3) + " s"
+                              : "";
+  auto ratio = [](const json& v) {
+    return v.get<double>() < 1e300 ? Fmt(v.get<double>(), 3) + "x" : std::string("-");
+  };
+  std::printf("            residual %s injected noise (truth model %s), time %.2f s%s -> %s\n",
+              ratio(r["residual_worst"]).c_str(), ratio(r["truth_residual_worst"]).c_str(),
+              r["seconds"].get<double>(), fit.c_str(), r["right"].get<bool>() ? "RIGHT" : "WRONG");
+  for (const json& w : r["why"]) std::printf("            why: %s\n", w.get<std::string>().c_str());
   std::fflush(stdout);
+}
+
+// Runs a unit in a child process, so that a diagnosis that does not return cannot stop the
+// scorecard: after `timeout` seconds the child is killed and the unit is wrong ("did not
+// finish"), with the timeout as its time. The parent has no threads when it forks (the
+// diagnosis's threads live in the child). timeout <= 0: in this process, no limit.
+json RunUnitGuarded(const Profile& profile, const Unit& u, const std::filesystem::path& dir,
+                    const Settings& s, double timeout) {
+  if (timeout <= 0) return ResultJson(RunUnit(profile, u, dir, s));
+  int fds[2];
+  if (::pipe(fds) != 0) throw std::system_error(errno, std::generic_category(), "pipe");
+  std::fflush(stdout);
+  std::fflush(stderr);
+  const pid_t pid = ::fork();
+  if (pid < 0) throw std::system_error(errno, std::generic_category(), "fork");
+  if (pid == 0) {
+    ::close(fds[0]);
+    int rc = 0;
+    try {
+      const std::string text = ResultJson(RunUnit(profile, u, dir, s)).dump();
+      std::size_t done = 0;
+      while (done < text.size()) {
+        const ssize_t n = ::write(fds[1], text.data() + done, text.size() - done);
+        if (n <= 0) break;
+        done += static_cast<std::size_t>(n);
+      }
+    } catch (...) {
+      rc = 3;
+    }
+    std::fflush(stdout);
+    ::_exit(rc);
+  }
+  ::close(fds[1]);
+  std::string text;
+  const auto t0 = Clock::now();
+  bool timed_out = false;
+  char buf[65536];
+  while (true) {
+    const double left = timeout - std::chrono::duration<double>(Clock::now() - t0).count();
+    if (left <= 0) {
+      timed_out = true;
+      break;
+    }
+    pollfd p{fds[0], POLLIN, 0};
+    const int ready = ::poll(&p, 1, static_cast<int>(std::min(left * 1000.0, 1e9)) + 1);
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready <= 0) continue;  // re-check the time left
+    const ssize_t n = ::read(fds[0], buf, sizeof buf);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;  // EOF: the child is done
+    text.append(buf, static_cast<std::size_t>(n));
+  }
+  ::close(fds[0]);
+  if (timed_out) ::kill(pid, SIGKILL);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  if (!timed_out) {
+    try {
+      return json::parse(text);
+    } catch (const json::exception&) {
+    }
+  }
+  json j = UnitJson(u);
+  j["rounds"] = json::array();
+  j["params"] = json::array();
+  j["residual_worst"] = 1e300;
+  j["truth_residual_worst"] = 1e300;
+  j["seconds"] = timed_out ? timeout : std::chrono::duration<double>(Clock::now() - t0).count();
+  j["right"] = false;
+  j["timed_out"] = timed_out;
+  j["why"] = {timed_out ? "did not finish within " + Fmt(timeout, 4) + " s (killed)"
+                        : "the unit's process failed (" +
+                              (WIFSIGNALED(status) ? "signal " + std::to_string(WTERMSIG(status))
+                                                   : "exit " + std::to_string(WEXITSTATUS(status))) +
+                              ")"};
+  return j;
 }
 
 double Median(std::vector<double> v) {
@@ -978,6 +1078,11 @@ int Main(int argc, char** argv) {
   app.add_option("--limit", limit, "at most K units of each class (the first K)")
       ->check(CLI::PositiveNumber);
   app.add_option("--profile", profile_path, "profile the matrix is built on");
+  double unit_timeout = 600;
+  app.add_option("--unit-timeout", unit_timeout,
+                 "kill a unit's diagnosis after this many seconds and count it wrong (0: never, "
+                 "and run it in this process)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--csv-dir", csv_dir, "keep the station CSV files here (default: a temp dir)");
   app.add_flag("--verbose", s.verbose, "print every diagnosis and expression fit");
   bool list = false;
@@ -1038,9 +1143,9 @@ int Main(int argc, char** argv) {
     return 0;
   }
 
-  std::vector<Result> results;
+  std::vector<json> results;
   for (const Unit& u : units) {
-    results.push_back(RunUnit(profile, u, dir, s));
+    results.push_back(RunUnitGuarded(profile, u, dir, s, unit_timeout));
     PrintUnit(results.back());
   }
   if (temp) {
@@ -1056,10 +1161,10 @@ int Main(int argc, char** argv) {
   for (const auto& [c, name] : kClasses) {
     std::vector<double> times;
     int right = 0;
-    for (const Result& r : results) {
-      if (r.unit->cls != c) continue;
-      times.push_back(r.seconds);
-      right += r.right;
+    for (const json& r : results) {
+      if (r["class"] != name) continue;
+      times.push_back(r["seconds"].get<double>());
+      right += r["right"].get<bool>();
     }
     if (times.empty()) continue;
     const double share = double(right) / double(times.size());
@@ -1073,7 +1178,7 @@ int Main(int argc, char** argv) {
                      {"worst_seconds", worst}};
   }
   std::vector<double> all;
-  for (const Result& r : results) all.push_back(r.seconds);
+  for (const json& r : results) all.push_back(r["seconds"].get<double>());
   if (!all.empty()) {
     std::printf("%-8s %4zu %6s %8s %10.2f %10.2f\n", "all", all.size(), "", "", Median(all),
                 *std::max_element(all.begin(), all.end()));
@@ -1098,7 +1203,8 @@ int Main(int argc, char** argv) {
                        {"offset_noise_tolerance", kOffsetNoiseTolerance},
                        {"min_visibility", kMinVisibility}};
     j["units"] = json::array();
-    for (const Result& r : results) j["units"].push_back(ResultJson(r));
+    j["unit_timeout_seconds"] = unit_timeout;
+    for (const json& r : results) j["units"].push_back(r);
     j["summary"] = summary;
     j["pass"] = pass;
     std::ofstream f(json_path);
