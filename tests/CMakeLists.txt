@@ -40,10 +40,11 @@ if(EPSQC_BUILD_BENCHMARKS)
 endif()
 
 # The diagnosis scorecard's ci subset (one unit per class at seed 7, docs/scorecard.md): release
-# only, a few minutes of diagnoses that would take an hour under ASan+UBSan.
+# only, a few minutes of diagnoses that would take an hour under ASan+UBSan. A unit still running
+# after 120 s is killed and counted wrong, so the test ends within its timeout.
 if(TARGET epsqc_scorecard AND NOT EPSQC_SANITIZE)
   add_test(NAME DiagnosisScorecard.CiSubset
-           COMMAND epsqc_scorecard --seed 7 --subset ci)
+           COMMAND epsqc_scorecard --seed 7 --subset ci --unit-timeout 120)
   set_tests_properties(DiagnosisScorecard.CiSubset PROPERTIES TIMEOUT 900)
 endif()
 
