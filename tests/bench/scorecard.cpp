@@ -714,6 +714,15 @@ Round RunDiagnose(const Profile& profile, const std::vector<Measurement>& runs,
                   const Settings& s) {
   DiagnoseOptions options;
   options.threads = s.threads;
+  if (s.verbose) {
+    const auto t0 = Clock::now();
+    options.progress = [t0](const DiagnoseProgress& p) {
+      std::printf("  [%2d/%2d %6.1f s] %s done; best so far: %s\n", p.done, p.total,
+                  std::chrono::duration<double>(Clock::now() - t0).count(), p.last.c_str(),
+                  p.best.empty() ? "-" : p.best.c_str());
+      std::fflush(stdout);
+    };
+  }
   // TODO(deadline): pass s.deadline as options.deadline_seconds once DiagnoseOptions has it
   // (being added on main); until then --deadline is parsed and reported but not used.
   Round r;
