@@ -1734,6 +1734,16 @@ components:
           type: boolean
           default: true
           description: diagnose only - also try the base parameters
+        deadline:
+          type: number
+          minimum: 0
+          exclusiveMinimum: true
+          maximum: 600
+          default: 30
+          description: >-
+            diagnose only - wall-clock limit of the diagnosis in seconds; when it is reached the
+            result is the best found so far with "partial": true and "not_tried" naming what was
+            left out. 422 (field deadline) outside (0, 600] or on another kind of job.
 
     TeachInRequest:
       type: object

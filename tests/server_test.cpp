@@ -795,10 +795,25 @@ TEST_F(ServerTest, ADiagnoseJobReportsProgressFindsTheMissingEffectAndAppliesIt)
     ASSERT_EQ(r.status, 201) << r.body;
     ids.push_back(r.Json()["id"]);
   }
-  const Reply started = Post(
-      port(), "/api/v1/lab/jobs",
-      json{{"kind", "diagnose"}, {"profile", "sp-eps-paper"}, {"serials", {"EPS-DIAG"}}}.dump(),
-      engineer_);
+  // The deadline is bounded: no request can make a diagnosis hold the cores longer than 600 s.
+  for (const json& bad : {json(0), json(-5), json(601), json("30")}) {
+    const Reply refused = Post(port(), "/api/v1/lab/jobs",
+                               json{{"kind", "diagnose"},
+                                    {"profile", "sp-eps-paper"},
+                                    {"serials", {"EPS-DIAG"}},
+                                    {"deadline", bad}}
+                                   .dump(),
+                               engineer_);
+    EXPECT_EQ(refused.status, 422) << bad.dump() << " " << refused.body;
+    EXPECT_EQ(refused.Json()["error"]["field"], "deadline") << refused.body;
+  }
+  const Reply started = Post(port(), "/api/v1/lab/jobs",
+                             json{{"kind", "diagnose"},
+                                  {"profile", "sp-eps-paper"},
+                                  {"serials", {"EPS-DIAG"}},
+                                  {"deadline", 120}}
+                                 .dump(),
+                             engineer_);
   ASSERT_EQ(started.status, 202) << started.body;
   const int id = started.Json()["id"];
   bool saw_progress = false;
@@ -818,6 +833,8 @@ TEST_F(ServerTest, ADiagnoseJobReportsProgressFindsTheMissingEffectAndAppliesIt)
   EXPECT_EQ(done["measurement_ids"].size(), 2u);
   const json& d = done["result"];
   EXPECT_EQ(d["verdict"], "explained") << d.dump().substr(0, 800);
+  EXPECT_EQ(d["deadline_seconds"], 120);
+  EXPECT_FALSE(d["partial"].get<bool>());
   EXPECT_EQ(d["candidates"][0]["effect"], "column_coulomb");
   const Reply applied = Post(port(), "/api/v1/lab/jobs/" + std::to_string(id) + "/apply",
                              R"({"activate": true})", engineer_);

@@ -105,7 +105,7 @@ void LabJobs::Run(LabJob& job) {
         options.progress = [this, &job](const DiagnoseProgress& p) {
           std::lock_guard lock(mutex_);
           job.progress = p.total > 0 ? static_cast<double>(p.done) / p.total : 0;
-          job.progress_text = p.stage + " " + std::to_string(p.done) + " of " +
+          job.progress_text = p.stage + ": candidate " + std::to_string(p.done) + " of " +
                               std::to_string(p.total) + " (" + p.last + ")" +
                               (p.best.empty() ? "" : ", best so far: " + p.best);
         };

@@ -723,8 +723,7 @@ Round RunDiagnose(const Profile& profile, const std::vector<Measurement>& runs,
       std::fflush(stdout);
     };
   }
-  // TODO(deadline): pass s.deadline as options.deadline_seconds once DiagnoseOptions has it
-  // (being added on main); until then --deadline is parsed and reported but not used.
+  options.deadline_seconds = s.deadline;
   Round r;
   const auto t0 = Clock::now();
   r.diagnosis = Diagnose(profile, runs, options);
@@ -1122,8 +1121,7 @@ int Main(int argc, char** argv) {
                                      {Class::kDrift, kDrifts},
                                      {Class::kOutside, kOutsides},
                                      {Class::kClean, kCleans}};
-  std::printf("epsqc_scorecard: seed %llu, subset %s%s%s, deadline %g s (TODO: not yet passed to "
-              "the diagnosis), threads %d\n\n",
+  std::printf("epsqc_scorecard: seed %llu, subset %s%s%s, deadline %g s, threads %d\n\n",
               static_cast<unsigned long long>(seed), subset.c_str(),
               only.empty() ? "" : (", only " + only).c_str(),
               limit > 0 ? (", limit " + std::to_string(limit)).c_str() : "", s.deadline,
@@ -1203,7 +1201,6 @@ int Main(int argc, char** argv) {
     j["only"] = only;
     j["limit"] = limit;
     j["deadline_seconds"] = s.deadline;
-    j["deadline_applied"] = false;  // TODO(deadline): true once passed to the diagnosis
     j["threads"] = s.threads;
     j["thresholds"] = {{"target_share", kTargetShare},
                        {"residual_factor", kResidualFactor},
