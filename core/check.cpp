@@ -415,8 +415,88 @@ void CheckEnvelope(const EnvelopeBand& band, const std::vector<double>& t,
                               UnitOf(band.channel) + at + Num(worst_allowed) + " is allowed"});
 }
 
+// What a cause is in the words of the line: "rack friction", "worm friction", ... (the
+// effect's or parameter's physics, not its type name); "" if there is nothing to add.
+std::string PhysicalName(const Profile& profile, const ProbableCause& c) {
+  static const std::map<std::string, std::string> kEffects = {
+      {"column_coulomb", "column friction"},
+      {"load_dependent_friction", "load-dependent worm friction"},
+      {"lugre_worm", "worm friction"},
+      {"motor_cogging", "motor cogging"},
+      {"rack_backlash", "rack backlash"},
+      {"rack_coulomb", "rack friction"},
+      {"sensor_delay", "sensor delay"},
+      {"sensor_gain", "sensor gain/offset error"}};
+  if (c.kind == "effect") {
+    const auto it = kEffects.find(c.label);
+    return it != kEffects.end() ? it->second : "";
+  }
+  // A parameter: its own one-line doc, with the effect it belongs to for a worm friction one
+  // ("lugre_worm.F_C" -> "worm friction: Coulomb friction force").
+  std::string doc;
+  try {
+    doc = profile.model.ParameterSpec(profile.model.ParameterIndex(c.label)).doc;
+  } catch (const InputError&) {
+    return "";
+  }
+  const std::size_t dot = c.label.find('.');
+  if (dot != std::string::npos) {
+    const std::string effect = c.label.substr(0, dot);
+    const int e = profile.model.FindEffect(effect);
+    const std::string type = e >= 0 ? std::string(profile.model.effects()[e]->type()) : effect;
+    const auto it = kEffects.find(type);
+    if (it != kEffects.end()) return it->second + " " + doc;
+  }
+  return doc;
+}
+
+// "rack friction rack_coulomb F = 52 N": the physics, the name an engineer types, the values.
+std::string CauseInWords(const Profile& profile, const ProbableCause& c) {
+  const std::string physics = PhysicalName(profile, c);
+  std::string s = physics.empty() ? "" : physics + " ";
+  s += c.label + (c.channel.empty() ? "" : " on " + c.channel);
+  std::string values;
+  for (const auto& [name, value] : c.params) {
+    const auto unit = c.units.find(name);
+    // A parameter cause's one value is the parameter itself: "lugre_worm.F_C = 2.1 N".
+    const std::string label = c.kind == "parameter" && c.params.size() == 1 ? "" : name + " ";
+    values += (values.empty() ? "" : ", ") + label + "= " + Num(value, 3) +
+              (unit != c.units.end() && !unit->second.empty() && unit->second != "-"
+                   ? " " + unit->second
+                   : "");
+  }
+  if (!values.empty()) s += " " + values;
+  return s;
+}
+
+// The probable causes of a failed unit, and what they change in its messages: the verdict
+// leads with the top cause, and a parameter violation that is not the top cause says it was
+// fitted alone. Why: the unit's fit frees only the banded parameters, so a unit with high rack
+// friction fits a high worm F_C (the only friction it may move) and would be reported as "worm
+// friction high". The screening lets every library effect and base parameter compete with the
+// banded parameters on the same noise-weighted chi2.
+void AddProbableCauses(const Profile& profile, const Measurement& m, const Benchmark& b,
+                       const CheckOptions& options, CheckResult& r) {
+  ProbableCauseOptions po;
+  po.budget_seconds = options.cause_budget_seconds;
+  po.threads = std::max(1, options.cause_threads);
+  for (const ParameterBand& p : b.bands.parameters) po.extra_parameters.push_back(p.name);
+  r.probable_causes = FindProbableCauses(profile, {m}, po, &r.cause_search);
+  r.causes_searched = true;
+  r.cause_budget_seconds = po.budget_seconds;
+  if (r.probable_causes.empty()) return;
+  const ProbableCause& top = r.probable_causes.front();
+  for (Violation& v : r.violations) {
+    if (v.kind != "parameter") continue;
+    if (top.kind == "parameter" && top.label == v.name) continue;
+    v.message += " (fitted alone; the top probable cause is " + top.label +
+                 (top.channel.empty() ? "" : " on " + top.channel) + ")";
+  }
+}
+
 // The check of a measurement already checked against the profile (CheckMeasurement).
-CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Benchmark& b) {
+CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Benchmark& b,
+                          const CheckOptions& options) {
   if (b.profile != profile.name || b.test != m.test) {
     throw std::invalid_argument("CheckUnit: the benchmark was prepared for profile '" + b.profile +
                                 "' test '" + b.test + "', the trace is of profile '" +
@@ -512,10 +592,25 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
   CheckParameters(profile, m, b, channels, r);
 
   r.verdict = r.violations.empty() ? "pass" : "fail";
-  r.message = r.violations.empty()
-                  ? "the unit is within every band of test '" + m.test + "'"
-                  : std::to_string(r.violations.size()) +
-                        " band(s) violated; first: " + r.violations.front().message;
+  // Only a failed unit is searched: the pass path stays free of simulations.
+  if (r.verdict == "fail" && options.probable_causes) AddProbableCauses(profile, m, b, options, r);
+  if (r.violations.empty()) {
+    r.message = "the unit is within every band of test '" + m.test + "'";
+  } else {
+    r.message = std::to_string(r.violations.size()) +
+                " band(s) violated; first: " + r.violations.front().message;
+    if (!r.probable_causes.empty()) {
+      const ProbableCause& top = r.probable_causes.front();
+      const std::string cut_short =
+          r.cause_search.partial
+              ? " [search cut short by its " + Num(r.cause_budget_seconds, 3) + " s budget: " +
+                    std::to_string(r.cause_search.screened) + " of " +
+                    std::to_string(r.cause_search.candidates) + " candidates screened]"
+              : "";
+      r.message = "probable cause" + cut_short + ": " + CauseInWords(profile, top) + " (explains " +
+                  std::to_string(std::lround(100 * top.explained)) + " % of the deviation); " + r.message;
+    }
+  }
   return r;
 }
 
@@ -717,7 +812,7 @@ std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const 
 }
 
 CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Benchmark& benchmark,
-                      const std::string& source) {
+                      const std::string& source, const CheckOptions& options) {
   CheckResult r;
   r.test = measured.meta("test").value_or("");
   Measurement m;
@@ -729,16 +824,17 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Bench
     r.message = e.problem();
     return r;
   }
-  return CheckMeasured(profile, m, benchmark);
+  return CheckMeasured(profile, m, benchmark, options);
 }
 
-CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source) {
+CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source,
+                      const CheckOptions& options) {
   const auto test = measured.meta("test");
   // No or an unknown test: CheckMeasurement throws the InputError that names it.
   if (!test || !profile.tests.contains(*test)) CheckMeasurement(profile, measured, source);
   const std::shared_ptr<const Benchmark> b =
       PrepareBenchmark(profile, *test, measured.channel("t"), source);
-  return CheckUnit(profile, measured, *b, source);
+  return CheckUnit(profile, measured, *b, source, options);
 }
 
 nlohmann::json CheckResultToJson(const CheckResult& r) {
@@ -755,6 +851,14 @@ nlohmann::json CheckResultToJson(const CheckResult& r) {
                                {"message", v.message}});
   }
   j["metrics"] = r.metrics;
+  j["probable_causes"] = ProbableCausesToJson(r.probable_causes);
+  if (r.causes_searched) {
+    j["probable_cause_search"] = {{"partial", r.cause_search.partial},
+                                  {"candidates", r.cause_search.candidates},
+                                  {"screened", r.cause_search.screened},
+                                  {"refined", r.cause_search.refined},
+                                  {"budget_s", r.cause_budget_seconds}};
+  }
   return j;
 }
 
@@ -763,6 +867,13 @@ std::string CheckResultText(const CheckResult& r) {
   s << "verdict: " << r.verdict << (r.reason.empty() ? "" : " (" + r.reason + ")") << "\n"
     << r.message << "\n";
   for (const Violation& v : r.violations) s << "  - " << v.message << "\n";
+  if (!r.probable_causes.empty()) {
+    s << "probable causes (share of the deviation each explains alone):\n";
+    for (const ProbableCause& c : r.probable_causes) s << "  - " << c.description << "\n";
+  } else if (r.causes_searched) {
+    s << "probable causes: none found (no library effect or parameter explains a material share "
+         "of the deviation)\n";
+  }
   return s.str();
 }
 

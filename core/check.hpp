@@ -38,6 +38,7 @@
 #include <string>
 #include <vector>
 
+#include "core/lab/screening.hpp"
 #include "core/profile.hpp"
 #include "core/trace.hpp"
 
@@ -142,6 +143,19 @@ struct Violation {
   std::string message;          ///< in words, with units, e.g. "worm friction F_C = 2.1x nominal"
 };
 
+/// How much work the check may spend on a failed unit.
+struct CheckOptions {
+  /// Search the probable causes of a failed unit (FindProbableCauses). Off where many stored
+  /// units are re-checked at once (a draft profile's replay, teach-in): there the verdict and
+  /// the bands matter, and 1 s per failed unit would not.
+  bool probable_causes = true;
+  /// Wall-clock bound of that search [s] (ProbableCauseOptions::budget_seconds): what was
+  /// screened when it runs out stands. A line check uses ~1 s; tests and benchmarks that must
+  /// give the same causes on a loaded machine give it more.
+  double cause_budget_seconds = 1.0;
+  int cause_threads = 1;  ///< threads of that search (the daemon checks units in parallel)
+};
+
 struct CheckResult {
   std::string verdict;  ///< "pass", "fail", "invalid"
   std::string reason;   ///< for "invalid": "input_mismatch"; else empty
@@ -152,6 +166,18 @@ struct CheckResult {
   /// nominal, std_error, identifiable, unit}; a "fit" also carries the linear estimate and why
   /// it was not trusted (`linear`, `escalated`).
   nlohmann::json metrics = nlohmann::json::object();
+  /// verdict "fail" only (pass and invalid: always empty): the effects or parameter drifts that
+  /// best explain the unit's deviation from its benchmark, best first, from a screening of the
+  /// model library on the unit's own trace (FindProbableCauses) with the test's banded
+  /// parameters as competing candidates. Empty for a failed unit when nothing in the library
+  /// explains a material share (>= 25 %) of the deviation, or the search was switched off.
+  std::vector<ProbableCause> probable_causes;
+  /// How that search went (searched = false: no search, i.e. not a failed unit or switched
+  /// off). A `partial` search ran out of its budget: the causes come from the candidates it
+  /// reached, and the message says so.
+  bool causes_searched = false;
+  ProbableCauseSearch cause_search;
+  double cause_budget_seconds = 0;  ///< the search's budget [s] (CheckOptions::cause_budget_seconds)
 };
 
 /// Checks one measured trace (its `# test:` names the profile test) against a benchmark
@@ -160,14 +186,25 @@ struct CheckResult {
 /// missing channel, too few samples); a T_in that does not follow the excitation is the verdict
 /// "invalid", not an error. Throws std::invalid_argument if the benchmark belongs to another
 /// profile or test or another grid (MatchesGrid): a caller's mistake, not the unit's.
+///
+/// A failed unit also gets its probable causes (CheckOptions): the message then leads with the
+/// top cause in physical terms, and a parameter violation whose parameter is not the top cause
+/// says so (its value comes from a fit that frees only the banded parameters, which soaks up
+/// whatever else is wrong with the unit). A passing unit costs no more than without.
 CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Benchmark& benchmark,
-                      const std::string& source);
+                      const std::string& source, const CheckOptions& options = {});
 
 /// Convenience: prepares the benchmark for the trace's test and grid, then checks (what
 /// `epsqc check` does for one file). Also throws InputError naming the field if the test's bands
 /// are malformed.
-CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source);
+CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source,
+                      const CheckOptions& options = {});
 
+/// {"verdict", "test", "message", "reason"?, "violations", "metrics", "probable_causes"}:
+/// probable_causes is always an array (ProbableCausesToJson), empty unless the verdict is fail;
+/// a searched (failed) unit also has "probable_cause_search": {"partial", "candidates",
+/// "screened", "refined", "budget_s"} (no wall-clock time: the JSON of a complete search is
+/// reproducible).
 nlohmann::json CheckResultToJson(const CheckResult& r);
 std::string CheckResultText(const CheckResult& r);
 

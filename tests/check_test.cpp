@@ -37,6 +37,14 @@ std::shared_ptr<const Benchmark> Prepared(const Profile& profile, const std::str
                           "test");
 }
 
+// A budget no loaded test machine runs out of, so that the causes (and the JSON compared
+// below) are those of the complete search; the line's 1 s is the default (CheckOptions).
+CheckOptions Complete() {
+  CheckOptions o;
+  o.cause_budget_seconds = 60;
+  return o;
+}
+
 const nlohmann::json& Parameter(const CheckResult& r, const std::string& name) {
   return r.metrics.at("parameters").at(name);
 }
@@ -110,8 +118,8 @@ TEST(CheckTest, PreparedAndOneCallChecksAgreeAndTheGridDecidesReuse) {
     const Measurement m = SyntheticMeasurement(profile, *unit, "pulse", 93);
     EXPECT_TRUE(bench->MatchesGrid(m.trace.channel("t")));
     EXPECT_EQ(bench->grid_hash, SampleGridHash(m.trace.channel("t")));
-    EXPECT_EQ(CheckResultToJson(CheckUnit(profile, m.trace, *bench, m.source)).dump(),
-              CheckResultToJson(CheckUnit(profile, m.trace, m.source)).dump());
+    EXPECT_EQ(CheckResultToJson(CheckUnit(profile, m.trace, *bench, m.source, Complete())).dump(),
+              CheckResultToJson(CheckUnit(profile, m.trace, m.source, Complete())).dump());
   }
   // Another grid (500 Hz) does not match, and checking on the wrong benchmark is refused.
   const std::vector<double> coarse = SampleTimes(2.0, 500.0);
@@ -141,13 +149,15 @@ TEST(CheckTest, OneBenchmarkServesManyThreadsAtOnce) {
   }
   std::vector<std::string> serial, parallel(units.size());
   for (const Measurement& m : units) {
-    serial.push_back(CheckResultToJson(CheckUnit(profile, m.trace, *bench, m.source)).dump());
+    serial.push_back(
+        CheckResultToJson(CheckUnit(profile, m.trace, *bench, "x", Complete())).dump());
   }
   std::vector<std::thread> threads;
   for (int w = 0; w < 3; ++w) {
     threads.emplace_back([&, w] {
       for (std::size_t u = w; u < units.size(); u += 3) {
-        parallel[u] = CheckResultToJson(CheckUnit(profile, units[u].trace, *bench, "x")).dump();
+        parallel[u] =
+            CheckResultToJson(CheckUnit(profile, units[u].trace, *bench, "x", Complete())).dump();
       }
     });
   }
@@ -206,7 +216,7 @@ TEST(CheckTest, DoubleWormFrictionIsNamedInPhysicalTerms) {
     EXPECT_TRUE(std::regex_search(
         v.message,
         std::regex(
-            R"(^lugre_worm\.F_C = [12](\.\d+)? N \([12](\.\d+)?x nominal\), outside \[0\.6, 1\.6\]$)")))
+            R"(^lugre_worm\.F_C = [12](\.\d+)? N \([12](\.\d+)?x nominal\), outside \[0\.6, 1\.6\])")))
         << v.message;
   }
   // Far outside the band: the linear estimate is confirmed by the full fit, which is reported.
@@ -325,6 +335,137 @@ TEST(CheckTest, WindowLookupIsHalfOpen) {
   EXPECT_EQ(band.WindowAt(1.2), -1);
   EXPECT_EQ(band.WindowAt(1.5), 2);
   EXPECT_EQ(band.WindowAt(2.0), -1);
+}
+
+// --- Probable causes of a failed unit (FindProbableCauses through the check) ---------------
+
+const ProbableCause& TopCause(const CheckResult& r) {
+  static const ProbableCause kNone;
+  return r.probable_causes.empty() ? kNone : r.probable_causes.front();
+}
+
+// The issue's case: high rack friction fails the shipped profile's F_C band, because the unit's
+// fit frees only F_C, the one friction it may move. The causes put the rack first, with its
+// force, and the F_C violation says it was fitted alone.
+TEST(ProbableCauseTest, HighRackFrictionIsBlamedOnTheRackNotOnWormFriction) {
+  const Profile& profile = PaperProfile();
+  const Model unit =
+      testing::WithEffect(profile.model, {{"type", "rack_coulomb"}, {"params", {{"F", 52.0}}}});
+  const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 74);
+  const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
+  ASSERT_EQ(r.verdict, "fail");
+  ASSERT_TRUE(HasViolation(r, "parameter", "lugre_worm.F_C")) << CheckResultText(r);
+  ASSERT_FALSE(r.probable_causes.empty()) << CheckResultText(r);
+  const ProbableCause& top = TopCause(r);
+  EXPECT_EQ(top.kind, "effect") << CheckResultText(r);
+  EXPECT_EQ(top.label, "rack_coulomb") << CheckResultText(r);
+  EXPECT_NEAR(top.params.at("F"), 52.0, 0.3 * 52.0);
+  EXPECT_EQ(top.units.at("F"), "N");
+  EXPECT_GT(top.explained, 0.9);
+  EXPECT_LT(top.residual_ratio, 1.3);  // the unit at the noise once the cause is applied
+  for (const ProbableCause& c : r.probable_causes) EXPECT_NE(c.label, "lugre_worm.F_C");
+  EXPECT_EQ(r.message.rfind("probable cause: rack friction rack_coulomb F = ", 0), 0u) << r.message;
+  EXPECT_NE(r.message.find("% of the deviation"), std::string::npos) << r.message;
+  for (const Violation& v : r.violations) {
+    if (v.kind != "parameter") continue;
+    EXPECT_NE(v.message.find("(fitted alone; the top probable cause is rack_coulomb)"),
+              std::string::npos)
+        << v.message;
+  }
+  const nlohmann::json j = CheckResultToJson(r);
+  ASSERT_TRUE(j.at("probable_causes").is_array());
+  EXPECT_EQ(j.at("probable_causes")[0].at("effect"), "rack_coulomb");
+  EXPECT_EQ(j.at("probable_cause_search").at("partial"), false);
+  EXPECT_NE(CheckResultText(r).find("probable causes"), std::string::npos);
+}
+
+TEST(ProbableCauseTest, DoubleWormFrictionIsBlamedOnWormFriction) {
+  const Profile& profile = PaperProfile();
+  Model unit = profile.model;
+  unit.SetParameter(unit.ParameterIndex("lugre_worm.F_C"), 2.0);
+  const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 76);
+  const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
+  ASSERT_EQ(r.verdict, "fail");
+  const ProbableCause& top = TopCause(r);
+  const bool worm = (top.kind == "parameter" && top.label == "lugre_worm.F_C") ||
+                    top.label == "load_dependent_friction";
+  EXPECT_TRUE(worm) << CheckResultText(r);
+  if (top.label == "lugre_worm.F_C") {
+    EXPECT_NEAR(top.params.at("lugre_worm.F_C"), 2.0, 0.2);
+    EXPECT_EQ(r.message.rfind("probable cause: worm friction", 0), 0u) << r.message;
+    // The band's finding and the cause agree: no "fitted alone" note.
+    for (const Violation& v : r.violations) {
+      EXPECT_EQ(v.message.find("fitted alone"), std::string::npos) << v.message;
+    }
+  }
+}
+
+TEST(ProbableCauseTest, MotorCoggingIsBlamedOnCoggingWithItsOrder) {
+  const Profile& profile = PaperProfile();
+  const Model unit = testing::WithEffect(
+      profile.model, {{"type", "motor_cogging"}, {"params", {{"A", 0.005}, {"N", 6}, {"phi", 0.5}}}});
+  const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 79);
+  const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
+  ASSERT_EQ(r.verdict, "fail");
+  const ProbableCause& top = TopCause(r);
+  EXPECT_EQ(top.label, "motor_cogging") << CheckResultText(r);
+  ASSERT_TRUE(top.params.contains("N")) << CheckResultText(r);
+  EXPECT_EQ(top.params.at("N"), 6.0);
+  EXPECT_NEAR(std::abs(top.params.at("A")), 0.005, 0.3 * 0.005);
+  EXPECT_EQ(r.message.rfind("probable cause: motor cogging motor_cogging", 0), 0u) << r.message;
+}
+
+// Passing and invalid units carry none, and a passing unit is not searched at all (the pass
+// path stays free of simulations).
+TEST(ProbableCauseTest, PassingAndInvalidUnitsCarryNone) {
+  const Profile& profile = PaperProfile();
+  const Measurement good = SyntheticMeasurement(profile, profile.model, "pulse", 71);
+  const CheckResult pass = CheckUnit(profile, good.trace, good.source);
+  ASSERT_EQ(pass.verdict, "pass");
+  EXPECT_TRUE(pass.probable_causes.empty());
+  EXPECT_FALSE(pass.causes_searched);
+  const nlohmann::json j = CheckResultToJson(pass);
+  EXPECT_EQ(j.at("probable_causes"), nlohmann::json::array());
+  EXPECT_FALSE(j.contains("probable_cause_search"));
+
+  Measurement wrong = good;
+  wrong.trace.set_meta("test", "chirp");
+  const CheckResult invalid = CheckUnit(profile, wrong.trace, wrong.source);
+  ASSERT_EQ(invalid.verdict, "invalid");
+  EXPECT_EQ(CheckResultToJson(invalid).at("probable_causes"), nlohmann::json::array());
+}
+
+// Switched off (a replay of stored units): the verdict and violations as before, no search.
+TEST(ProbableCauseTest, TheSearchCanBeSwitchedOff) {
+  const Profile& profile = PaperProfile();
+  const Model unit =
+      testing::WithEffect(profile.model, {{"type", "rack_coulomb"}, {"params", {{"F", 52.0}}}});
+  const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 74);
+  CheckOptions off;
+  off.probable_causes = false;
+  const CheckResult r = CheckUnit(profile, m.trace, m.source, off);
+  EXPECT_EQ(r.verdict, "fail");
+  EXPECT_TRUE(r.probable_causes.empty());
+  EXPECT_EQ(r.message.rfind("probable cause", 0), std::string::npos);
+  EXPECT_FALSE(CheckResultToJson(r).contains("probable_cause_search"));
+}
+
+// The line's default budget (1 s): whatever the machine's load, the answer is well formed, and
+// a search that completed names the rack (no wall-clock assertion: only what was reached).
+TEST(ProbableCauseTest, TheDefaultBudgetGivesAWellFormedAnswer) {
+  const Profile& profile = PaperProfile();
+  const Model unit =
+      testing::WithEffect(profile.model, {{"type", "rack_coulomb"}, {"params", {{"F", 52.0}}}});
+  const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 74);
+  const CheckResult r = CheckUnit(profile, m.trace, m.source);
+  ASSERT_EQ(r.verdict, "fail");
+  EXPECT_TRUE(r.causes_searched);
+  EXPECT_LE(r.cause_search.screened, r.cause_search.candidates);
+  if (!r.cause_search.partial) {
+    EXPECT_EQ(TopCause(r).label, "rack_coulomb") << CheckResultText(r);
+  } else {
+    EXPECT_NE(r.message.find("search cut short"), std::string::npos) << r.message;
+  }
 }
 
 }  // namespace

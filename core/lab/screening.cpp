@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <numbers>
 #include <optional>
@@ -444,14 +445,87 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
   return s;
 }
 
+namespace {
+
+// Golden-section search of a 1-D candidate's chi2 in its search coordinate (log(p) for a log
+// dim) over [a, b], from the bracketing screened points around the best one. Why not the local
+// least-squares fit alone: a Coulomb force or a backlash width changes whether and when parts
+// stick, so chi2 over such a parameter has kinks and small jumps, and finite differences from
+// a coarse grid point (the screening's log grid has steps of 3x) can stall far from the
+// optimum (a rack friction of 40 N screened at 30 N and left there). Golden section needs no
+// derivative and shrinks the bracket by 0.618 an evaluation: 10 evaluations narrow a 10x
+// bracket to within 1 % in p. Returns the best (value, chi2) seen, `best` if none was better.
+std::pair<double, double> GoldenSection(const std::function<double(double)>& chi2_of,
+                                        const SearchDim& dim, double a, double b,
+                                        std::pair<double, double> best, int evaluations) {
+  auto to_x = [&](double v) { return dim.log ? std::log(v) : v; };
+  auto to_v = [&](double x) { return dim.log ? std::exp(x) : x; };
+  constexpr double kInvPhi = 0.6180339887498949;  // (sqrt(5) - 1) / 2
+  double lo = to_x(a), hi = to_x(b);
+  double x1 = hi - kInvPhi * (hi - lo), x2 = lo + kInvPhi * (hi - lo);
+  auto eval = [&](double x) {
+    const double v = std::clamp(to_v(x), dim.lo, dim.hi);
+    const double c = chi2_of(v);
+    if (c < best.second) best = {v, c};
+    return c;
+  };
+  double f1 = eval(x1), f2 = eval(x2);
+  for (int k = 2; k < evaluations; ++k) {
+    if (f1 < f2) {
+      hi = x2;
+      x2 = x1;
+      f2 = f1;
+      x1 = hi - kInvPhi * (hi - lo);
+      f1 = eval(x1);
+    } else {
+      lo = x1;
+      x1 = x2;
+      f1 = f2;
+      x2 = lo + kInvPhi * (hi - lo);
+      f2 = eval(x2);
+    }
+  }
+  return best;
+}
+
+// The screened points of a 1-D candidate just below and above its best one (in p), or the
+// search box's edge where the best is the smallest or largest point.
+std::pair<double, double> Bracket(const ScreenedCandidate& c, double best) {
+  double a = c.spec.dims[0].lo, b = c.spec.dims[0].hi;
+  for (const ScreenPoint& p : c.points) {
+    const double v = p.values[0];
+    if (v < best) a = std::max(a, v);
+    if (v > best) b = std::min(b, v);
+  }
+  return {a, b};
+}
+
+}  // namespace
+
 std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
                                               const std::vector<Measurement>& runs,
-                                              const ProbableCauseOptions& options) {
+                                              const ProbableCauseOptions& options,
+                                              ProbableCauseSearch* search) {
   using Clock = std::chrono::steady_clock;
   const Clock::time_point start = Clock::now();
+  ProbableCauseSearch report;
+  // Fills *search on every way out (the early returns too).
+  struct Report {
+    ProbableCauseSearch& r;
+    ProbableCauseSearch* out;
+    Clock::time_point start;
+    ~Report() {
+      r.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      if (out) *out = r;
+    }
+  } filled{report, search, start};
   const auto budget = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(std::max(0.0, options.budget_seconds)));
   const Clock::time_point deadline = start + budget;
+  // Candidates refined after the screening: more than `keep`, because a coarse screening can
+  // rank the true cause below look-alikes (a rack friction below a rack damping on a pulse,
+  // where the rack moves one way) until both are refined.
+  const int refine = std::max(options.keep, 1) + 5;
   std::vector<ProbableCause> causes;
   std::map<std::string, double> noise;
   try {
@@ -460,15 +534,20 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     so.threads = options.threads;
     so.max_cogging_order = 24;  // a line check: the common orders, half the probes
     so.extra_parameters = options.extra_parameters;
-    so.deadline = start + budget * 6 / 10;  // the rest for the local fits
+    so.deadline = start + budget * 6 / 10;  // the rest for the refinement
     const Screening s = Screen(profile, runs, noise, so);
+    report.partial = s.partial;
+    report.candidates = static_cast<int>(s.candidates.size());
+    for (const ScreenedCandidate& c : s.candidates) report.screened += c.screened ? 1 : 0;
     const double n = static_cast<double>(s.residuals);
     const double excess = s.baseline_chi2 - n;
     // A unit within ~3 sigma of chi2's own scatter (sqrt(2n)) has nothing to explain.
     if (!(excess > 3 * std::sqrt(2 * n))) return {};
+    int refined = 0;
     for (const ScreenedCandidate& c : s.candidates) {
-      if (static_cast<int>(causes.size()) >= options.keep) break;
+      if (refined >= refine) break;
       if (!c.screened || c.points.empty() || c.explained < options.min_explained) continue;
+      ++refined;
       std::string instance;
       std::vector<std::string> addresses;
       std::vector<FreeParameter> free;
@@ -482,21 +561,46 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
         p[order_index] = best.order;
       }
       double chi2 = best.chi2;
+      if (!c.spec.linear_gain && Clock::now() >= deadline) report.partial = true;
       if (!c.spec.linear_gain && Clock::now() < deadline) {
+        ++report.refined;
         SimulationOptions sim = LabSimulationOptions();
         sim.deadline = deadline;
         const Evaluator evaluator(model, profile, runs, sim);
         const ResidualFunction f(evaluator, noise);
         try {
-          FitOptions fo;
-          fo.max_evaluations = 8;
-          const FitResult fit = FitParameters(f, p, free, fo);
-          if (fit.status != FitStatus::kNumericalFailure && fit.chi2 < chi2) {
-            p = fit.params;
-            chi2 = fit.chi2;
+          // The screened point again at the refinement's accuracy: what "better" compares to.
+          chi2 = ChiSquare(f, p);
+          if (free.size() == 1 && best.order == 0) {
+            const auto [a, b] = Bracket(c, best.values[0]);
+            const auto chi2_of = [&](double v) {
+              std::vector<double> q = p;
+              q[free[0].index] = v;
+              try {
+                return ChiSquare(f, q);
+              } catch (const NumericalError&) {
+                return kInf;
+              }
+            };
+            const auto [v, c2] =
+                GoldenSection(chi2_of, c.spec.dims[0], a, b, {best.values[0], chi2}, 10);
+            p[free[0].index] = v;
+            chi2 = c2;
+          } else {
+            FitOptions fo;
+            fo.max_evaluations = 8;
+            const FitResult fit = FitParameters(f, p, free, fo);
+            if (fit.status != FitStatus::kNumericalFailure && fit.chi2 < chi2) {
+              p = fit.params;
+              chi2 = fit.chi2;
+            }
           }
         } catch (const DeadlineExceeded&) {
-          // the screened point stands
+          // the screened point stands (at its screening chi2)
+          report.partial = true;
+          chi2 = std::min(chi2, best.chi2);
+        } catch (const NumericalError&) {
+          chi2 = best.chi2;
         }
       }
       ProbableCause cause;
@@ -510,15 +614,6 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
       }
       cause.explained = std::clamp((s.baseline_chi2 - chi2) / excess, 0.0, 1.0);
       cause.residual_ratio = std::sqrt(std::max(chi2, 0.0) / n);
-      std::string values;
-      for (const auto& [k, v] : cause.params) {
-        values += (values.empty() ? "" : ", ") + k + " = " + FormatNumber(v, 3) +
-                  (cause.units.contains(k) ? " " + cause.units.at(k) : "");
-      }
-      cause.description = (cause.kind == "parameter" ? "parameter " : "") + cause.label +
-                          (cause.channel.empty() ? "" : " on " + cause.channel) + " (" + values +
-                          ") explains " + FormatNumber(100 * cause.explained, 3) +
-                          " % of the deviation";
       causes.push_back(std::move(cause));
     }
   } catch (const InputError&) {
@@ -526,10 +621,27 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
   } catch (const NumericalError&) {
     return {};
   } catch (const DeadlineExceeded&) {
+    report.partial = true;
   }
+  // Ranked by the chi2 left (equivalently the share explained), best first; ties keep the
+  // screening's order. Then the `keep` best, each above the floor after refinement too.
   std::stable_sort(causes.begin(), causes.end(), [](const ProbableCause& a, const ProbableCause& b) {
-    return a.explained > b.explained;
+    return a.residual_ratio < b.residual_ratio;
   });
+  std::erase_if(causes, [&](const ProbableCause& c) { return c.explained < options.min_explained; });
+  if (static_cast<int>(causes.size()) > options.keep) causes.resize(std::max(options.keep, 0));
+  for (ProbableCause& cause : causes) {
+    std::string values;
+    for (const auto& [k, v] : cause.params) {
+      values += (values.empty() ? "" : ", ") + k + " = " + FormatNumber(v, 3) +
+                (cause.units.contains(k) ? " " + cause.units.at(k) : "");
+    }
+    cause.description = (cause.kind == "parameter" ? "parameter " : "") + cause.label +
+                        (cause.channel.empty() ? "" : " on " + cause.channel) + " (" + values +
+                        ") explains " + FormatNumber(100 * cause.explained, 3) +
+                        " % of the deviation, residual " + FormatNumber(cause.residual_ratio, 3) +
+                        "x the noise";
+  }
   return causes;
 }
 

@@ -140,13 +140,26 @@ struct ProbableCauseOptions {
   std::vector<std::string> extra_parameters;  ///< e.g. the test's banded parameters
 };
 
+/// How a FindProbableCauses search went: whether the budget cut it short (then a cause it
+/// names was chosen from the candidates screened so far, and the true one may not have been
+/// reached), and how far it got.
+struct ProbableCauseSearch {
+  bool partial = false;  ///< the budget ran out before every candidate was screened and refined
+  int candidates = 0;    ///< effects and parameters in the library for this unit
+  int screened = 0;      ///< of those, screened before the deadline
+  int refined = 0;       ///< the best screened ones refined (golden section or local fit)
+  double seconds = 0;    ///< wall-clock time of the search
+};
+
 /// The top causes of one unit's deviation (a measured trace of one test of the profile): a
 /// screening of the library (Screen) within the budget, then a short local fit of the best few.
 /// Best first. Empty when nothing explains a material share (or the unit is at the noise).
 /// Never throws for numerical trouble or the budget.
+/// `search`, if given, receives how the search went.
 std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
                                               const std::vector<Measurement>& runs,
-                                              const ProbableCauseOptions& options = {});
+                                              const ProbableCauseOptions& options = {},
+                                              ProbableCauseSearch* search = nullptr);
 
 nlohmann::json ProbableCausesToJson(const std::vector<ProbableCause>& causes);
 
