@@ -531,7 +531,9 @@ std::vector<ResultRow> Store::ListResults(Time from, Time to,
   Statement s(db_,
               "SELECT m.id, m.serial, m.station, m.line, m.test, r.verdict, m.measured_at_ms, "
               "r.violations, CASE WHEN json_type(r.response, '$.message') = 'text' "
-              "THEN json_extract(r.response, '$.message') END "
+              "THEN json_extract(r.response, '$.message') END, "
+              "CASE WHEN json_type(r.response, '$.probable_causes') = 'array' "
+              "THEN json_extract(r.response, '$.probable_causes') END "
               "FROM measurements m JOIN results r ON r.measurement_id = m.id "
               "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
               "AND (?3 IS NULL OR m.line = ?3) ORDER BY m.measured_at_ms, m.id");
@@ -549,6 +551,7 @@ std::vector<ResultRow> Store::ListResults(Time from, Time to,
     row.measured_at = FromMs(s.ColumnInt(6));
     row.violations = json::parse(s.ColumnText(7));  // json_valid by the CHECK constraint
     row.message = OptionalText(s, 8).value_or("");
+    if (const auto causes = OptionalText(s, 9)) row.probable_causes = json::parse(*causes);
     out.push_back(std::move(row));
   }
   return out;

@@ -172,6 +172,10 @@ struct ResultRow {
   /// The `message` of the answer the station was given, if it had a string one (for an invalid
   /// result: why it is invalid); else empty.
   std::string message;
+  /// The `probable_causes` of that answer if it had an array (each normally
+  /// `{"kind", "effect" | "parameter", "params", "units", "explained", ...}`, see
+  /// core/lab/screening.hpp), else empty: results stored before causes were searched have none.
+  nlohmann::json probable_causes = nlohmann::json::array();
 };
 
 // ---------------------------------------------------------------------------------------------
