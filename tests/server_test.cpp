@@ -157,6 +157,53 @@ TEST_F(ServerTest, AGoodUnitPassesAndADefectiveOneFailsSayingWhatIsWrong) {
             GoodPulse().channel("T_tb"));
 }
 
+// A failed unit's answer names its probable cause (the search runs on the daemon's worker
+// pool, off the I/O threads), and the stored result returns it. The daemon gets a generous
+// budget so that a loaded test machine gives the complete search's answer.
+TEST(ServerCauses, AFailedUnitsAnswerAndItsStoredResultCarryItsProbableCauses) {
+  TempDir dir("epsqc_server_causes");
+  Daemon daemon(dir.path(), {"--cause-budget", "60", "--workers", "2"});
+  ASSERT_GT(daemon.port(), 0);
+  const std::string station = daemon.Token("station", "st-l1-03", "L1-EOL-03");
+  const std::string viewer = daemon.Token("viewer", "lead");
+  auto submit = [&](const Trace& t, const std::string& serial) {
+    return Post(daemon.port(), "/api/v1/measurements", SubmissionJson(t, serial).dump(), station);
+  };
+  const Reply rack = submit(RackFrictionPulse(), "EPS-CAUSE-1");
+  ASSERT_EQ(rack.status, 201) << rack.body;
+  const json r = rack.Json();
+  ASSERT_EQ(r["verdict"], "fail");
+  ASSERT_TRUE(r["probable_causes"].is_array() && !r["probable_causes"].empty()) << rack.body;
+  const json& top = r["probable_causes"][0];
+  EXPECT_EQ(top["kind"], "effect") << top;
+  EXPECT_EQ(top["effect"], "rack_coulomb") << top;
+  EXPECT_NEAR(top["params"]["F"].get<double>(), 40.0, 12.0) << top;
+  EXPECT_EQ(top["units"]["F"], "N");
+  EXPECT_GT(top["explained"].get<double>(), 0.9);
+  EXPECT_EQ(r["message"].get<std::string>().rfind("probable cause: rack friction", 0), 0u)
+      << r["message"];
+  EXPECT_EQ(r["probable_cause_search"]["partial"], false) << r["probable_cause_search"];
+
+  // GET returns the stored answer, causes included, verbatim.
+  const Reply stored =
+      Get(daemon.port(), "/api/v1/measurements/" + std::to_string(r["id"].get<int>()), viewer);
+  ASSERT_EQ(stored.status, 200) << stored.body;
+  EXPECT_EQ(stored.Json()["result"]["probable_causes"], r["probable_causes"]);
+  EXPECT_EQ(stored.Json()["result"], r);
+
+  // A passing unit carries an empty list and was not searched.
+  const Reply good = submit(GoodPulse(), "EPS-CAUSE-2");
+  ASSERT_EQ(good.status, 201) << good.body;
+  EXPECT_EQ(good.Json()["probable_causes"], json::array());
+  EXPECT_FALSE(good.Json().contains("probable_cause_search"));
+
+  // The search is counted in the metrics.
+  const Reply metrics = Get(daemon.port(), "/metrics", viewer);
+  ASSERT_EQ(metrics.status, 200);
+  EXPECT_NE(metrics.body.find("epsqc_cause_search_seconds_count 1"), std::string::npos)
+      << metrics.body.substr(0, 2000);
+}
+
 TEST_F(ServerTest, ACsvTraceGetsTheSameVerdictAsItsJson) {
   const Reply csv = Post(port(), "/api/v1/measurements",
                          SubmissionCsv(DoubleWormFrictionPulse(), "EPS-CSV"), station_, "text/csv");

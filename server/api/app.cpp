@@ -335,6 +335,17 @@ std::optional<std::string> TokenOf(const Request& request, bool page) {
 
 }  // namespace
 
+bool App::Offloaded(const Request& request) const {
+  const auto segments = Segments(PathOf(Sv(request.target())));
+  for (const Route& route : routes_) {
+    std::map<std::string, std::string> captures;
+    if (route.method == request.method() && Match(route.pattern, segments, captures)) {
+      return route.heavy;
+    }
+  }
+  return false;
+}
+
 Response App::Dispatch(Context& ctx, std::string& route_name) {
   const std::string_view path = PathOf(Sv(ctx.request.target()));
   const auto segments = Segments(path);

@@ -40,6 +40,10 @@ struct AppConfig {
   bool tls = false;
   /// Threads of the lab job runner (diagnose and fit use both cores themselves).
   int lab_workers = 1;
+  /// Wall-clock budget [s] of the probable-cause search of a failed submission
+  /// (CheckOptions::cause_budget_seconds; 0: no search). It bounds a failed unit's check: the
+  /// submission runs on the server's worker pool, never on an I/O thread.
+  double cause_budget_seconds = 1.0;
   /// The clock (UTC); tests may fix it.
   std::function<db::Time()> clock;
   /// Receives one JSON line per request and per event; default: stdout.
@@ -86,6 +90,9 @@ struct Route {
   Handler handler;
   bool page = false;
   std::string summary;  ///< one line, for the route list
+  /// Simulates (a unit's check with its probable causes, a replay, a teach-in): the server
+  /// runs it on its worker pool, never on an I/O thread (App::Offloaded).
+  bool heavy = false;
 };
 
 /// A JSON response with `status`.
@@ -110,6 +117,9 @@ class App {
   /// Answers one request. Never throws: every failure is a JSON error response (500 only for
   /// a bug, logged with its message). `peer` is the client's address, for the log.
   Response Handle(const Request& request, const std::string& peer = "");
+  /// Whether the request's route is `heavy` (by method and path only: cheap, no database):
+  /// the server's ServerOptions::offload.
+  bool Offloaded(const Request& request) const;
 
   /// Stops accepting lab jobs and cancels queued ones; running ones finish.
   void BeginShutdown();

@@ -61,6 +61,12 @@ void Metrics::ObserveBenchmark(bool cache_hit, double seconds) {
   }
 }
 
+void Metrics::ObserveCauseSearch(double seconds, bool partial) {
+  std::lock_guard lock(mutex_);
+  cause_search_.Observe(seconds);
+  if (partial) ++cause_search_partial_;
+}
+
 void Metrics::CountJob(const std::string& state) {
   std::lock_guard lock(mutex_);
   ++jobs_[state];
@@ -112,6 +118,12 @@ std::string Metrics::Exposition() const {
   out << "# HELP epsqc_benchmark_cache_hits_total Submissions whose benchmark was cached.\n"
       << "# TYPE epsqc_benchmark_cache_hits_total counter\n"
       << "epsqc_benchmark_cache_hits_total " << benchmark_hits_ << "\n";
+  out << "# HELP epsqc_cause_search_seconds Probable-cause search of a failed unit.\n"
+      << "# TYPE epsqc_cause_search_seconds histogram\n";
+  histogram("epsqc_cause_search_seconds", "", cause_search_);
+  out << "# HELP epsqc_cause_search_partial_total Cause searches cut short by their budget.\n"
+      << "# TYPE epsqc_cause_search_partial_total counter\n"
+      << "epsqc_cause_search_partial_total " << cause_search_partial_ << "\n";
   out << "# HELP epsqc_lab_jobs_total Lab jobs by the state they reached.\n"
       << "# TYPE epsqc_lab_jobs_total counter\n";
   for (const auto& [state, n] : jobs_) {

@@ -23,6 +23,9 @@ class Metrics {
   void ObserveDatabase(const std::string& operation, double seconds);
   /// Time to prepare a benchmark (simulate the profile's test) [s], and cache hits.
   void ObserveBenchmark(bool cache_hit, double seconds);
+  /// The probable-cause search of a failed unit: its time [s] and whether its budget cut it
+  /// short (then the causes come from the candidates it reached).
+  void ObserveCauseSearch(double seconds, bool partial);
   /// A lab job changed state ("queued", "running", "done", "failed").
   void CountJob(const std::string& state);
 
@@ -48,6 +51,8 @@ class Metrics {
   Histogram benchmark_prepare_;
   std::uint64_t benchmark_hits_ = 0;
   std::map<std::string, std::uint64_t> jobs_;
+  Histogram cause_search_;
+  std::uint64_t cause_search_partial_ = 0;
 };
 
 }  // namespace epsqc::api

@@ -85,7 +85,17 @@ Response Submit(Context& ctx) {
   // The benchmark of this version, test and sample grid is simulated once and shared. A grid
   // the test cannot be checked on (too short, outside the test) is the trace's problem: 422.
   const auto benchmark = ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"));
-  const CheckResult check = CheckUnit(cached->profile, s.trace, *benchmark, "measurement");
+  // A failed unit also gets its probable causes, within the configured budget (~1 s, one
+  // thread: the daemon checks units in parallel). This route is `heavy`: the server runs it on
+  // its worker pool with a bounded queue, so the search never holds an I/O thread.
+  CheckOptions options;
+  options.cause_budget_seconds = ctx.app.config().cause_budget_seconds;
+  options.probable_causes = options.cause_budget_seconds > 0;
+  const CheckResult check =
+      CheckUnit(cached->profile, s.trace, *benchmark, "measurement", options);
+  if (check.causes_searched) {
+    ctx.app.metrics().ObserveCauseSearch(check.cause_search.seconds, check.cause_search.partial);
+  }
 
   db::Measurement m;
   m.serial = s.serial;
@@ -237,7 +247,7 @@ Response Unit(Context& ctx) {
 
 void AddMeasurementRoutes(std::vector<Route>& routes) {
   routes.push_back({http::verb::post, "/api/v1/measurements", db::Role::kStation, Submit, false,
-                    "submit a unit's trace; answers the verdict"});
+                    "submit a unit's trace; answers the verdict", true});
   routes.push_back({http::verb::get, "/api/v1/measurements", db::Role::kViewer, List, false,
                     "list measurements"});
   routes.push_back({http::verb::get, "/api/v1/measurements/{id}", db::Role::kViewer, Get, false,

@@ -351,7 +351,11 @@ Response Reevaluate(Context& ctx) {
       if (!benchmark || !benchmark->MatchesGrid(t)) {
         benchmark = PrepareBenchmark(draft, row.test, t, source);
       }
-      const CheckResult r = CheckUnit(draft, m->trace, *benchmark, source);
+      // Verdicts and bands only: a probable-cause search (~1 s a failed unit) over up to
+      // 5000 stored units would hold this request for an hour.
+      CheckOptions verdict_only;
+      verdict_only.probable_causes = false;
+      const CheckResult r = CheckUnit(draft, m->trace, *benchmark, source, verdict_only);
       verdict = r.verdict;
       if (!r.violations.empty()) {
         first = r.violations.front().message;
@@ -503,9 +507,9 @@ void AddProfileRoutes(std::vector<Route>& routes) {
   routes.push_back(
       {get, "/api/v1/profiles/{name}/audit", Role::kViewer, Audit, false, "the audit log"});
   routes.push_back({post, "/api/v1/profiles/{name}/reevaluate", Role::kEngineer, Reevaluate, false,
-                    "re-check stored measurements against a draft"});
+                    "re-check stored measurements against a draft", true});
   routes.push_back({post, "/api/v1/profiles/{name}/teach-in", Role::kEngineer, TeachInRoute, false,
-                    "derive a test's bands from known-good units (a new version)"});
+                    "derive a test's bands from known-good units (a new version)", true});
 }
 
 }  // namespace epsqc::api

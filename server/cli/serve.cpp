@@ -30,6 +30,8 @@ struct ServeArgs {
   int threads = -1;
   long long body_limit = -1;
   double read_timeout = -1, write_timeout = -1;
+  double cause_budget = -1;
+  int workers = -1;
   bool no_default_profile = false;
 };
 
@@ -65,7 +67,8 @@ json ReadConfig(const std::string& path) {
   if (!config.is_object()) throw InputError(path, "", "must be a JSON object");
   static const std::set<std::string> known = {
       "db",       "listen",  "threads",         "body_limit", "read_timeout", "write_timeout",
-      "tls_cert", "tls_key", "default_profile", "time_zone",  "shifts",       "lab_workers"};
+      "tls_cert", "tls_key", "default_profile", "time_zone",  "shifts",       "lab_workers",
+      "workers",  "max_queued",      "cause_budget"};
   for (const auto& [key, value] : config.items()) {
     if (!known.contains(key)) {
       std::string list;
@@ -120,6 +123,14 @@ int RunServe(const ServeArgs& a) {
   app_config.tls = !cert.empty();
   if (!key.empty()) options.tls_key = key;
   app_config.lab_workers = ConfigValue<int>(config, "lab_workers", cfg, 1);
+  app_config.cause_budget_seconds = a.cause_budget >= 0
+                                        ? a.cause_budget
+                                        : ConfigValue<double>(config, "cause_budget", cfg, 1.0);
+  if (!(app_config.cause_budget_seconds >= 0) || app_config.cause_budget_seconds > 60) {
+    throw InputError(a.cause_budget >= 0 ? "" : cfg,
+                     a.cause_budget >= 0 ? "--cause-budget" : "field cause_budget",
+                     "must be 0..60 seconds (0: no probable causes)");
+  }
   if (config.contains("time_zone")) app_config.shift_calendar["time_zone"] = config["time_zone"];
   if (config.contains("shifts")) app_config.shift_calendar["shifts"] = config["shifts"];
   const bool load_default =
@@ -146,6 +157,11 @@ int RunServe(const ServeArgs& a) {
               {"event", event},
               {"detail", detail}});
   };
+  // A unit's check (~1 s for a failed one: its probable causes) runs on the worker pool.
+  options.workers = a.workers >= 0 ? a.workers : ConfigValue<int>(config, "workers", cfg, 0);
+  options.max_queued =
+      static_cast<std::size_t>(std::max(1, ConfigValue<int>(config, "max_queued", cfg, 32)));
+  options.offload = [&app](const api::Request& request) { return app->Offloaded(request); };
   std::unique_ptr<http_server::Server> server;
   try {
     server = std::make_unique<http_server::Server>(
@@ -167,6 +183,8 @@ int RunServe(const ServeArgs& a) {
             {"tls", server->tls()},
             {"db", app_config.db_path},
             {"threads", options.threads},
+            {"workers", options.workers},
+            {"max_queued", options.max_queued},
             {"url", std::string(server->tls() ? "https" : "http") + "://" + options.address + ":" +
                         std::to_string(server->port())}});
   server->Run(/*handle_signals=*/true);
@@ -193,8 +211,13 @@ void AddServeCommand(CLI::App& app) {
   cmd->add_option("--config", args->config,
                   "JSON config file with the same keys (db, listen, threads, body_limit,\n"
                   "read_timeout, write_timeout, tls_cert, tls_key, default_profile, time_zone,\n"
-                  "shifts, lab_workers); flags win");
-  cmd->add_option("--threads", args->threads, "request threads (default: one per core)");
+                  "shifts, lab_workers, workers, max_queued, cause_budget); flags win");
+  cmd->add_option("--threads", args->threads, "I/O threads (default: one per core)");
+  cmd->add_option("--workers", args->workers,
+                  "threads that check submitted units, off the I/O threads (default: one per "
+                  "core)");
+  cmd->add_option("--cause-budget", args->cause_budget,
+                  "seconds a failed unit's probable-cause search may take (default 1; 0: none)");
   cmd->add_option("--body-limit", args->body_limit,
                   "largest request body [bytes] (default 32 MiB)");
   cmd->add_option("--read-timeout", args->read_timeout, "seconds to read a request (default 30)");

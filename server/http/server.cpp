@@ -10,6 +10,7 @@
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/ssl.hpp>
 #include <boost/asio/strand.hpp>
+#include <boost/asio/thread_pool.hpp>
 #include <boost/asio/use_awaitable.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
@@ -78,9 +79,62 @@ struct Server::Impl {
   std::atomic<bool> stopping{false};
   std::mutex connections_mutex;
   std::list<std::weak_ptr<Connection>> connections;
+  // The worker pool of offloaded requests, and how many are waiting or running on it.
+  asio::thread_pool workers;
+  std::atomic<std::size_t> offloaded{0};
+
+  static std::size_t WorkerCount(int n) {
+    return static_cast<std::size_t>(
+        n > 0 ? n : static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  }
 
   explicit Impl(ServerOptions o, Handler h, EventLog l)
-      : options(std::move(o)), handler(std::move(h)), log(std::move(l)) {}
+      : options(std::move(o)),
+        handler(std::move(h)),
+        log(std::move(l)),
+        workers(WorkerCount(options.workers)) {}
+
+  // Answers a request: inline on this I/O thread, or (offload) on the worker pool while the
+  // connection's coroutine is suspended, so a ~1 s check never blocks the other connections
+  // served by this thread. The queue is bounded by max_queued (then 503 at once) and by
+  // queue_timeout (a request that waited longer is answered 503 without running).
+  asio::awaitable<api::Response> Answer(const api::Request& request, const std::string& peer) {
+    if (!options.offload || !options.offload(request)) co_return handler(request, peer);
+    if (offloaded.fetch_add(1) >= options.max_queued) {
+      offloaded.fetch_sub(1);
+      log("busy", "offloaded requests at the limit of " + std::to_string(options.max_queued));
+      api::Response res = EarlyError(http::status::service_unavailable, "busy",
+                                     "the daemon is checking " +
+                                         std::to_string(options.max_queued) +
+                                         " units already; retry in a second with the same "
+                                         "idempotency_key",
+                                     "");
+      res.set(http::field::retry_after, "1");
+      co_return res;
+    }
+    const auto queued_at = std::chrono::steady_clock::now();
+    api::Response res = co_await asio::co_spawn(
+        workers.get_executor(),
+        [&]() -> asio::awaitable<api::Response> {
+          struct Release {
+            std::atomic<std::size_t>& n;
+            ~Release() { n.fetch_sub(1); }
+          } release{offloaded};
+          if (std::chrono::steady_clock::now() - queued_at > options.queue_timeout) {
+            api::Response busy = EarlyError(
+                http::status::service_unavailable, "busy",
+                "the request waited longer than " +
+                    std::to_string(options.queue_timeout.count()) +
+                    " ms for a worker and was not run; retry with the same idempotency_key",
+                "");
+            busy.set(http::field::retry_after, "1");
+            co_return busy;
+          }
+          co_return handler(request, peer);
+        },
+        asio::use_awaitable);
+    co_return res;
+  }
 
   void Track(const std::shared_ptr<Connection>& c) {
     std::lock_guard lock(connections_mutex);
@@ -154,7 +208,7 @@ struct Server::Impl {
       }
       if (ec) break;  // timeout or the peer went away mid-request: nothing to answer
       api::Request request = parser.release();
-      api::Response res = handler(request, peer);
+      api::Response res = co_await Answer(request, peer);
       const bool keep_alive = request.keep_alive() && !stopping;
       res.keep_alive(keep_alive);
       beast::get_lowest_layer(stream).expires_after(options.write_timeout);
@@ -291,6 +345,8 @@ void Server::Run(bool handle_signals) {
   for (int i = 1; i < threads; ++i) pool.emplace_back([&impl] { impl.ioc.run(); });
   impl.ioc.run();
   for (auto& t : pool) t.join();
+  // Every connection is closed, so no offloaded request is left: the workers may go.
+  impl.workers.join();
 }
 
 void Server::Stop() {

@@ -1,6 +1,9 @@
 #pragma once
 /// The HTTP(S) server around the API: Boost.Beast over Boost.Asio with C++20 coroutines, one
 /// io_context run by a pool of threads (one per core), a strand per connection, keep-alive,
+/// heavy requests (ServerOptions::offload: a unit's check, which may search its probable causes
+/// for ~1 s) handed to a separate pool of worker threads with a bounded queue so that they never
+/// hold an I/O thread,
 /// read and write timeouts, a body limit, and a graceful stop: the acceptor closes, idle
 /// connections are closed, requests in flight are answered (with `Connection: close`), then
 /// Run() returns.
@@ -25,6 +28,16 @@ struct ServerOptions {
   std::chrono::milliseconds write_timeout{30000};  ///< a whole response
   std::size_t body_limit = 32u * 1024 * 1024;      ///< [bytes] larger: 413 and close
   std::optional<std::string> tls_cert, tls_key;    ///< PEM files; both or none
+  /// Requests for which this returns true run on the worker pool, not on an I/O thread (the
+  /// connection's coroutine waits without holding its thread). Empty: every request inline.
+  std::function<bool(const api::Request&)> offload;
+  int workers = 0;  ///< threads of the worker pool; 0: one per hardware thread
+  /// Offloaded requests waiting or running at once; one more is answered 503 `busy` at once
+  /// (with Retry-After), not queued: a station retries with its idempotency key.
+  std::size_t max_queued = 32;
+  /// An offloaded request that waited longer than this for a worker is answered 503 `busy`
+  /// without running: its station has likely given up, and the queue must drain.
+  std::chrono::milliseconds queue_timeout{10000};
 };
 
 /// The request handler: the API. Called on a pool thread; must not throw.
