@@ -292,7 +292,8 @@ class ShiftReportStore : public ::testing::Test {
   // Stores one measurement and its result as the daemon does.
   void Record(const std::string& serial, db::Time at, const std::string& station,
               db::Verdict verdict, json violations = json::array(),
-              const std::string& test = "pulse", const std::string& message = "") {
+              const std::string& test = "pulse", const std::string& message = "",
+              const json& causes = nullptr) {
     db::Measurement m;
     m.serial = serial;
     m.station = station;
@@ -312,6 +313,7 @@ class ShiftReportStore : public ::testing::Test {
     store_->RecordMeasurement(m, r, [&](std::int64_t id) {
       json answer = {{"id", id}, {"verdict", verdict_name}};
       if (!message.empty()) answer["message"] = message;
+      if (!causes.is_null()) answer["probable_causes"] = causes;  // as CheckResultToJson
       return answer;
     });
   }
@@ -591,6 +593,81 @@ TEST_F(ShiftReportStore, ViolationsOfAnyShapeDoNotBreakTheReport) {
   EXPECT_EQ(r["failure_reasons"][0]["results"], 2);
   EXPECT_EQ(r["not_passed"][1]["message"], "1 band(s) violated");
   EXPECT_FALSE(ShiftReportHtml(r).empty());
+}
+
+// A probable cause as the check stores it (core/lab/screening.hpp ProbableCausesToJson).
+json Cause(const std::string& kind, const std::string& label, const json& params,
+           const std::string& channel = "") {
+  json c = {{"kind", kind},
+            {kind == "parameter" ? "parameter" : "effect", label},
+            {"params", params},
+            {"units", json::object()},
+            {"explained", 0.97},
+            {"residual_ratio", 1.05},
+            {"description", label + " explains 97 % of the deviation"}};
+  if (!channel.empty()) c["channel"] = channel;
+  return json::array({c});
+}
+
+// The failed results of the shift by their top probable cause, most frequent first, with share
+// and cumulative share over the failed results, and the bands each cause's results failed.
+TEST_F(ShiftReportStore, FailuresAreGroupedByProbableCauseInAPareto) {
+  const json rack = Cause("effect", "rack_coulomb", {{"F", 52.0}});
+  json both = Violation("envelope", "theta_sw", "theta_sw leaves its envelope");
+  both.push_back(Violation("parameter", "lugre_worm.F_C", "F_C high (fitted alone)")[0]);
+  Record("EPS-10", At(2026, 12, 14, 7, 0), "L1-EOL-01", db::Verdict::kFail, both, "pulse", "", rack);
+  Record("EPS-11", At(2026, 12, 14, 7, 10), "L1-EOL-01", db::Verdict::kFail,
+         Violation("envelope", "theta_sw", "x"), "pulse", "", rack);
+  Record("EPS-12", At(2026, 12, 14, 7, 20), "L1-EOL-02", db::Verdict::kFail,
+         Violation("envelope", "theta_sw", "x"), "pulse", "", rack);
+  Record("EPS-13", At(2026, 12, 14, 7, 30), "L1-EOL-01", db::Verdict::kFail,
+         Violation("metric", "rms.T_tb", "x"), "pulse", "",
+         Cause("effect", "motor_cogging", {{"A", 0.005}, {"N", 6}, {"phi", 0.5}}));
+  // A result stored before causes were searched, and one whose search found nothing.
+  Record("EPS-14", At(2026, 12, 14, 7, 40), "L1-EOL-01", db::Verdict::kFail,
+         Violation("metric", "rms.T_tb", "x"));
+  Record("EPS-15", At(2026, 12, 14, 7, 50), "L1-EOL-01", db::Verdict::kFail,
+         Violation("metric", "rms.T_tb", "x"), "pulse", "", json::array());
+  Record("EPS-16", At(2026, 12, 14, 8, 0), "L1-EOL-01", db::Verdict::kFail,
+         Violation("metric", "lag.T_tb", "x"), "pulse", "",
+         Cause("effect", "sensor_delay", {{"tau", 0.004}}, "T_tb"));
+  Record("EPS-17", At(2026, 12, 14, 8, 10), "L1-EOL-01", db::Verdict::kPass, json::array(), "pulse",
+         "", json::array());
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
+  const json& p = r["probable_causes"];
+  EXPECT_EQ(p["failed_results"], 7);
+  ASSERT_EQ(p["causes"].size(), 4u) << p.dump(1);
+  const json& c = p["causes"];
+  EXPECT_EQ(c[0]["cause"], "rack_coulomb");
+  EXPECT_EQ(c[0]["kind"], "effect");
+  EXPECT_EQ(c[0]["results"], 3);
+  EXPECT_EQ(c[0]["serials"], 3);
+  EXPECT_DOUBLE_EQ(c[0]["share"].get<double>(), 3.0 / 7.0);
+  EXPECT_DOUBLE_EQ(c[0]["cumulative_share"].get<double>(), 3.0 / 7.0);
+  ASSERT_EQ(c[0]["bands"].size(), 2u);
+  EXPECT_EQ(c[0]["bands"][0], json({{"kind", "envelope"}, {"name", "theta_sw"}, {"results", 3}}));
+  EXPECT_EQ(c[0]["bands"][1],
+            json({{"kind", "parameter"}, {"name", "lugre_worm.F_C"}, {"results", 1}}));
+  EXPECT_EQ(c[0]["example"], "rack_coulomb explains 97 % of the deviation");
+  EXPECT_EQ(c[1]["cause"], "no probable cause found");
+  EXPECT_TRUE(c[1]["kind"].is_null());
+  EXPECT_EQ(c[1]["results"], 2);
+  EXPECT_DOUBLE_EQ(c[1]["cumulative_share"].get<double>(), 5.0 / 7.0);
+  EXPECT_EQ(c[2]["cause"], "motor_cogging");
+  EXPECT_EQ(c[3]["cause"], "sensor_delay@T_tb");
+  EXPECT_DOUBLE_EQ(c[3]["cumulative_share"].get<double>(), 1.0);
+  // Next to the failure reasons by band, which are unchanged.
+  EXPECT_EQ(r["failure_reasons"][0]["name"], "theta_sw");
+  const std::string html = ShiftReportHtml(r);
+  EXPECT_NE(html.find("Failed results by probable cause (Pareto)"), std::string::npos);
+  EXPECT_NE(html.find("sensor_delay@T_tb"), std::string::npos);
+  EXPECT_NE(html.find("envelope theta_sw (3), parameter lugre_worm.F_C (1)"), std::string::npos);
+}
+
+TEST_F(ShiftReportStore, AShiftWithoutFailuresHasAnEmptyPareto) {
+  Record("EPS-1", At(2026, 12, 14, 7), "L1-EOL-01", db::Verdict::kPass);
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
+  EXPECT_EQ(r["probable_causes"], json({{"failed_results", 0}, {"causes", json::array()}}));
 }
 
 TEST(ShiftReportJson, RefusesABadQueryLikeResolveShift) {

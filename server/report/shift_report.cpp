@@ -289,6 +289,87 @@ json FailureReasons(const std::vector<const db::ResultRow*>& rows, std::int64_t*
   return out;
 }
 
+// The top probable cause of a failed result as the Pareto groups it: the effect type (with its
+// channel for a sensor effect, "sensor_delay@T_tb") or the parameter address; its kind and the
+// description of the check. A result without one is kNoCause.
+constexpr const char* kNoCause = "no probable cause found";
+struct TopCause {
+  std::string cause = kNoCause, kind, description;
+};
+TopCause TopCauseOf(const db::ResultRow& row) {
+  TopCause top;
+  if (!row.probable_causes.is_array() || row.probable_causes.empty()) return top;
+  const json& c = row.probable_causes.front();
+  top.kind = StringField(c, "kind");
+  std::string label = StringField(c, top.kind == "parameter" ? "parameter" : "effect");
+  if (label.empty()) return TopCause{};
+  const std::string channel = StringField(c, "channel");
+  top.cause = label + (channel.empty() ? "" : "@" + channel);
+  top.description = StringField(c, "description");
+  return top;
+}
+
+// Failed results grouped by their top probable cause, most frequent first, with the share of
+// the failed results each group is and the running (cumulative) share: the Pareto a quality
+// engineer works down. Each cause lists the bands its results failed (one count per result and
+// band), so "rack_coulomb: theta_sw envelope and lugre_worm.F_C" reads at a glance.
+json ProbableCausePareto(const std::vector<const db::ResultRow*>& rows) {
+  struct Group {
+    std::string kind, example;
+    std::int64_t results = 0;
+    std::set<std::string> serials;
+    std::map<std::pair<std::string, std::string>, std::int64_t> bands;
+  };
+  std::map<std::string, Group> groups;
+  std::int64_t failed = 0;
+  for (const db::ResultRow* row : rows) {
+    if (row->verdict != db::Verdict::kFail) continue;
+    ++failed;
+    const TopCause top = TopCauseOf(*row);
+    Group& g = groups[top.cause];
+    g.kind = top.kind;
+    if (!top.description.empty()) g.example = top.description;  // the latest
+    ++g.results;
+    g.serials.insert(row->serial);
+    std::set<std::pair<std::string, std::string>> seen;
+    if (row->violations.is_array()) {
+      for (const json& v : row->violations) {
+        std::pair<std::string, std::string> key{StringField(v, "kind"), StringField(v, "name")};
+        if (key.first.empty() && key.second.empty()) key.first = "unspecified";
+        if (seen.insert(key).second) ++g.bands[key];
+      }
+    }
+    if (seen.empty()) ++g.bands[{"unspecified", ""}];
+  }
+  std::vector<std::pair<std::string, Group>> sorted(groups.begin(), groups.end());
+  std::stable_sort(sorted.begin(), sorted.end(), [](const auto& a, const auto& b) {
+    if (a.second.results != b.second.results) return a.second.results > b.second.results;
+    return a.second.serials.size() > b.second.serials.size();
+  });
+  json causes = json::array();
+  std::int64_t running = 0;
+  for (const auto& [cause, g] : sorted) {
+    running += g.results;
+    std::vector<std::pair<std::pair<std::string, std::string>, std::int64_t>> bands(g.bands.begin(),
+                                                                                    g.bands.end());
+    std::stable_sort(bands.begin(), bands.end(),
+                     [](const auto& a, const auto& b) { return a.second > b.second; });
+    json band_list = json::array();
+    for (const auto& [key, n] : bands) {
+      band_list.push_back({{"kind", key.first}, {"name", key.second}, {"results", n}});
+    }
+    causes.push_back({{"cause", cause},
+                      {"kind", g.kind.empty() ? json(nullptr) : json(g.kind)},
+                      {"results", g.results},
+                      {"serials", g.serials.size()},
+                      {"share", Ratio(g.results, failed)},
+                      {"cumulative_share", Ratio(running, failed)},
+                      {"bands", band_list},
+                      {"example", g.example}});
+  }
+  return {{"failed_results", failed}, {"causes", causes}};
+}
+
 std::string LineKey(const db::ResultRow& r) { return r.line; }
 std::string TestKey(const db::ResultRow& r) { return r.test; }
 std::pair<std::string, std::string> StationKey(const db::ResultRow& r) {
@@ -613,6 +694,7 @@ json ShiftReportJson(const ShiftCalendar& calendar, const std::string& date,
   std::int64_t omitted = 0;
   j["failure_reasons"] = FailureReasons(in, &omitted);
   j["failure_reasons_omitted"] = omitted;
+  j["probable_causes"] = ProbableCausePareto(in);
 
   // The units to act on: not passed by their last result, in the order of that result.
   std::vector<const db::ResultRow*> open;
@@ -851,6 +933,41 @@ Document BuildShiftDocument(const json& report) {
     reasons.blocks.push_back(Paragraph{"No failed results."});
   }
   doc.sections.push_back(std::move(reasons));
+
+  // The same failed results by their top probable cause: a Pareto.
+  Section pareto{"Failed results by probable cause (Pareto)", {}};
+  const json& causes = Get(Get(report, "probable_causes"), "causes");
+  if (causes.is_array() && !causes.empty()) {
+    Table t{"",
+            {"probable cause", "results", "units", "share", "cumulative", "bands that failed",
+             "latest cause found"},
+            {},
+            "lrrrrww"};
+    for (const json& c : causes) {
+      std::string bands;
+      for (const json& b : Get(c, "bands").is_array() ? Get(c, "bands") : json::array()) {
+        std::string what = Text(Get(b, "kind"));
+        if (Get(b, "name").is_string() && !Get(b, "name").get<std::string>().empty()) {
+          what += " " + Text(Get(b, "name"));
+        }
+        bands += (bands.empty() ? "" : ", ") + what + " (" + Text(Get(b, "results")) + ")";
+      }
+      t.rows.push_back({Text(Get(c, "cause")), Text(Get(c, "results")), Text(Get(c, "serials")),
+                        Percent(Get(c, "share")), Percent(Get(c, "cumulative_share")), bands,
+                        Get(c, "example").is_string() && !Get(c, "example").get<std::string>().empty()
+                            ? Text(Get(c, "example"))
+                            : "-"});
+    }
+    pareto.blocks.push_back(std::move(t));
+    pareto.blocks.push_back(Paragraph{
+        "Each failed result counts once, under the top probable cause its check found (the "
+        "library effect or parameter drift that explains most of its deviation from the "
+        "benchmark); \"" + std::string(kNoCause) + "\": nothing in the library explains a "
+        "material share, or the result predates the search."});
+  } else {
+    pareto.blocks.push_back(Paragraph{"No failed results."});
+  }
+  doc.sections.push_back(std::move(pareto));
 
   Section by_station{"By station", {}};
   by_station.blocks.push_back(
