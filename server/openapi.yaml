@@ -1501,11 +1501,41 @@ components:
           type: string
           example: 'lugre_worm.F_C = 2.001 N (2x nominal), outside [0.6, 1.6]'
 
+    ProbableCause:
+      type: object
+      required: [kind, params, units, explained, residual_ratio, description]
+      properties:
+        kind: {type: string, enum: [effect, parameter]}
+        effect: {type: string, description: 'kind effect: the effect type', example: rack_coulomb}
+        parameter:
+          type: string
+          description: 'kind parameter: the parameter address'
+          example: lugre_worm.F_C
+        channel: {type: string, description: 'sensor effects: the channel, e.g. T_tb'}
+        params:
+          type: object
+          additionalProperties: {type: number}
+          description: fitted values by bare name, SI (motor_cogging also N)
+          example: {F: 52.2}
+        units:
+          type: object
+          additionalProperties: {type: string}
+          example: {F: N}
+        explained:
+          type: number
+          description: share (0..1) of the deviation (chi2 excess over the noise) it removes alone
+        residual_ratio:
+          type: number
+          description: residual RMS / noise with it applied, pooled over the channels (1 = at the noise)
+        description:
+          type: string
+          example: rack_coulomb (F = 52.2 N) explains 100 % of the deviation, residual 1x the noise
+
     Verdict:
       type: object
       description: the check result, as stored and as repeated for an idempotent retry
-      required: [id, verdict, test, message, violations, metrics, serial, station, line, profile,
-                 profile_version, measured_at, received_at, attempt, retest]
+      required: [id, verdict, test, message, violations, metrics, probable_causes, serial, station,
+                 line, profile, profile_version, measured_at, received_at, attempt, retest]
       properties:
         id: {type: integer, description: the measurement id}
         verdict:
@@ -1520,6 +1550,25 @@ components:
         violations:
           type: array
           items: {$ref: '#/components/schemas/Violation'}
+        probable_causes:
+          type: array
+          description: |
+            fail only (pass and invalid: always []): the library effects or parameter drifts
+            that best explain the unit's deviation from its benchmark, best first (at most 3),
+            from a screening of the model library on the unit's own trace within the daemon's
+            cause_budget (default 1 s); the banded parameters compete as candidates. Empty for a
+            failed unit when nothing explains at least 25 % of the deviation. The message leads
+            with the first. Results stored before this field existed have none.
+          items: {$ref: '#/components/schemas/ProbableCause'}
+        probable_cause_search:
+          type: object
+          description: fail only. How the search went; partial = its budget cut it short
+          properties:
+            partial: {type: boolean}
+            candidates: {type: integer, description: effects and parameters in the library}
+            screened: {type: integer}
+            refined: {type: integer}
+            budget_s: {type: number}
         metrics:
           type: object
           additionalProperties: true
@@ -1943,6 +1992,37 @@ components:
                     type: array
                     items: {type: string}
                   example: {type: string, description: the latest message}
+            probable_causes:
+              type: object
+              description: |
+                failed results by their top probable cause (a Pareto), most frequent first;
+                a failed result without one counts as "no probable cause found"
+              properties:
+                failed_results: {type: integer}
+                causes:
+                  type: array
+                  items:
+                    type: object
+                    properties:
+                      cause:
+                        type: string
+                        description: effect type (sensor effects with @channel), parameter address, or "no probable cause found"
+                        example: rack_coulomb
+                      kind: {type: string, enum: [effect, parameter], nullable: true}
+                      results: {type: integer}
+                      serials: {type: integer}
+                      share: {type: number, description: results / failed_results}
+                      cumulative_share: {type: number}
+                      bands:
+                        type: array
+                        description: the bands these results failed, one count per result and band
+                        items:
+                          type: object
+                          properties:
+                            kind: {type: string}
+                            name: {type: string}
+                            results: {type: integer}
+                      example: {type: string, description: the latest cause's description}
             failure_reasons_omitted: {type: integer}
             not_passed:
               type: array
