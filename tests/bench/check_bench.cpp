@@ -44,12 +44,17 @@ const Benchmark& PulseBenchmark() {
   return *b;
 }
 
-void Checked(benchmark::State& state, const Measurement& m) {
+void Checked(benchmark::State& state, const Measurement& m, bool causes = false) {
   const Profile& profile = CheckProfile();
   const Benchmark& bench = PulseBenchmark();
+  // The verdict's own cost unless asked: a failed unit's probable-cause search (~0.3 s on the
+  // pulse) is BM_CheckUnitFailedWithCauses. The whole search: a budget it never reaches.
+  CheckOptions options;
+  options.probable_causes = causes;
+  options.cause_budget_seconds = 60;
   std::string method;
   for (auto _ : state) {
-    const CheckResult r = CheckUnit(profile, m.trace, bench, m.source);
+    const CheckResult r = CheckUnit(profile, m.trace, bench, m.source, options);
     benchmark::DoNotOptimize(r.verdict.data());
     method = r.metrics["parameters"]["lugre_worm.F_C"]["method"].get<std::string>();
   }
@@ -58,6 +63,9 @@ void Checked(benchmark::State& state, const Measurement& m) {
 
 void BM_CheckUnitPrepared(benchmark::State& s) { Checked(s, GoodPulseUnit()); }
 void BM_CheckUnitPreparedFitPath(benchmark::State& s) { Checked(s, DoubleFrictionPulseUnit()); }
+void BM_CheckUnitFailedWithCauses(benchmark::State& s) {
+  Checked(s, DoubleFrictionPulseUnit(), true);
+}
 
 // The chirp (10 s at 1 kHz, five times the samples) for comparison.
 void BM_CheckUnitPreparedChirp(benchmark::State& state) {
@@ -96,6 +104,7 @@ BENCHMARK(BM_CheckUnitPrepared)->Unit(benchmark::kMillisecond);
 // Two threads share one benchmark, as the daemon's workers do on 2 cores.
 BENCHMARK(BM_CheckUnitPrepared)->Unit(benchmark::kMillisecond)->Threads(2)->UseRealTime();
 BENCHMARK(BM_CheckUnitPreparedFitPath)->Unit(benchmark::kMillisecond)->Iterations(5);
+BENCHMARK(BM_CheckUnitFailedWithCauses)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK(BM_CheckUnitPreparedChirp)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PrepareBenchmark)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CheckUnitOneCall)->Unit(benchmark::kMillisecond);
