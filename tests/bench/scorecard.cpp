@@ -248,14 +248,16 @@ struct OutsideEffect {
 //                    isolated bench): tau_em += T_in - c*omega_em with c = J_em/T - h_em makes
 //                    (h_em + c)*omega_em the lagged T_in; tau_pg += i*g*((h_em+c)*omega_em - T_in)
 //                                                               g  [0.05, 1]
-//   assist_gain       tau_pg += i*g*T_in                        g  +-[0.02, 0.3]
+//   column_crosstalk  tau_sw += g*T_in                          g  +-[0.02, 0.3]
+//                    (not on tau_pg: i*g*T_in there is, to within the noise, a drift of the
+//                    base parameter i, which is in the library: seed 11 found it as i)
 //   column_spring     tau_sw += -k*theta_sw                     k  [0.05, 5] N*m/rad
 //   column_quad_drag  tau_sw += -c*omega_sw*|omega_sw|          c  [5e-3, 0.5] N*m*s^2/rad^2
 // Bounds of the fitted parameters are wide (decades beyond the range): the engineer knows the
 // form, not the magnitude.
 std::vector<std::string> OutsideForms() {
   return {"rack_spring",      "rack_quad_drag", "rack_periodic", "rack_cubic_spring",
-          "column_stiffness", "torsion_damper", "assist_lag",    "assist_gain",
+          "column_stiffness", "torsion_damper", "assist_lag",    "column_crosstalk",
           "column_spring",    "column_quad_drag"};
 }
 
@@ -334,10 +336,9 @@ OutsideEffect DrawOutside(const std::string& form, const Model& model, Rng& rng)
     o.truth = {{form + ".g", g}};
     o.what = "assist through a " + Fmt(T * 1e3, 3) + " ms first-order lag";
     o.unit = "-";
-  } else if (form == "assist_gain") {
-    one("tau_pg", Fmt(i) + " * g * T_in", "g", RandomSign(rng) * LogUniform(rng, 0.02, 0.3),
-        {-1, 10});
-    o.what = "assist torque error proportional to T_in";
+  } else if (form == "column_crosstalk") {
+    one("tau_sw", "g * T_in", "g", RandomSign(rng) * LogUniform(rng, 0.02, 0.3), {-10, 10});
+    o.what = "torque proportional to T_in on the steering column";
     o.unit = "-";
   } else if (form == "column_spring") {
     one("tau_sw", "-k * theta_sw", "k", LogUniform(rng, 0.05, 5), {0, 1e5});
