@@ -718,13 +718,13 @@ Round RunDiagnose(const Profile& profile, const std::vector<Measurement>& runs,
   if (s.verbose) {
     const auto t0 = Clock::now();
     options.progress = [t0](const DiagnoseProgress& p) {
-      std::printf("  [%2d/%2d %6.1f s] %s done; best so far: %s\n", p.done, p.total,
-                  std::chrono::duration<double>(Clock::now() - t0).count(), p.last.c_str(),
+      std::printf("  [%s %2d/%2d %6.1f s] %s done; best so far: %s\n", p.stage.c_str(), p.done,
+                  p.total, std::chrono::duration<double>(Clock::now() - t0).count(), p.last.c_str(),
                   p.best.empty() ? "-" : p.best.c_str());
       std::fflush(stdout);
     };
   }
-  options.deadline_seconds = s.deadline;
+  options.deadline_seconds = s.deadline;  // per Diagnose() call: a pair has two
   Round r;
   const auto t0 = Clock::now();
   r.diagnosis = Diagnose(profile, runs, options);
@@ -921,7 +921,7 @@ json ResultJson(const Result& r) {
   for (const Round& round : r.rounds) {
     const Diagnosis& d = round.diagnosis;
     json rj = {{"verdict", d.verdict}, {"best", BestText(d)}, {"summary", d.summary},
-               {"seconds", round.seconds},
+               {"seconds", round.seconds}, {"partial", d.partial}, {"not_tried", d.not_tried},
                {"evaluations", d.evaluations}, {"baseline_worst_ratio", d.baseline_worst_ratio},
                {"noise_estimated", d.noise}};
     rj["candidates"] = json::array();
@@ -949,7 +949,8 @@ json ResultJson(const Result& r) {
 void PrintUnit(const json& r) {
   std::string verdicts, best;
   for (const json& round : r["rounds"]) {
-    verdicts += (verdicts.empty() ? "" : " / ") + round["verdict"].get<std::string>();
+    verdicts += (verdicts.empty() ? "" : " / ") + round["verdict"].get<std::string>() +
+                (round.value("partial", false) ? " (partial: deadline)" : "");
     best += (best.empty() ? "" : " / ") + round["best"].get<std::string>();
   }
   std::printf("%-11s %-7s %s  [noise %.2gx %.2gx, %s, vis %.3gx]\n",
@@ -1078,8 +1079,8 @@ int Main(int argc, char** argv) {
   app.add_option("--subset", subset, "full: the whole matrix; ci: the first unit of each class")
       ->check(CLI::IsMember({"full", "ci"}));
   app.add_option("--json", json_path, "write every unit's result and the summary to FILE");
-  app.add_option("--deadline", s.deadline, "deadline of each diagnosis [s]")
-      ->check(CLI::PositiveNumber);
+  app.add_option("--deadline", s.deadline, "deadline of each diagnosis [s] (DiagnoseOptions)")
+      ->check(CLI::Range(1e-3, kMaxDiagnoseDeadline));
   app.add_option("--threads", s.threads, "threads of the diagnosis (0: all)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--only", only, "run only this class")
@@ -1122,7 +1123,7 @@ int Main(int argc, char** argv) {
                                      {Class::kDrift, kDrifts},
                                      {Class::kOutside, kOutsides},
                                      {Class::kClean, kCleans}};
-  std::printf("epsqc_scorecard: seed %llu, subset %s%s%s, deadline %g s, threads %d\n\n",
+  std::printf("epsqc_scorecard: seed %llu, subset %s%s%s, deadline %g s per diagnosis, threads %d\n\n",
               static_cast<unsigned long long>(seed), subset.c_str(),
               only.empty() ? "" : (", only " + only).c_str(),
               limit > 0 ? (", limit " + std::to_string(limit)).c_str() : "", s.deadline,
