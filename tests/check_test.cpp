@@ -363,7 +363,7 @@ TEST(ProbableCauseTest, HighRackFrictionIsBlamedOnTheRackNotOnWormFriction) {
   EXPECT_EQ(top.units.at("F"), "N");
   EXPECT_GT(top.explained, 0.9);
   EXPECT_LT(top.residual_ratio, 1.3);  // the unit at the noise once the cause is applied
-  for (const ProbableCause& c : r.probable_causes) EXPECT_NE(c.label, "lugre_worm.F_C");
+  for (const ProbableCause& c : r.probable_causes) EXPECT_NE(c.label, "lugre_worm.F_C") << CheckResultText(r);
   EXPECT_EQ(r.message.rfind("probable cause: rack friction rack_coulomb F = ", 0), 0u) << r.message;
   EXPECT_NE(r.message.find("% of the deviation"), std::string::npos) << r.message;
   for (const Violation& v : r.violations) {

@@ -47,21 +47,9 @@ void ExpectResidualWithinNoise(const Profile& profile, const std::vector<Measure
 // Largest RMS change (in noise levels) the truth makes against the profile model, noise-free:
 // the data must carry the effect for the test to mean anything.
 double EffectSize(const Profile& profile, const Model& truth) {
-  const StationNoise none{0.0, 0.0}, injected;
-  const auto a = SyntheticUnit(profile, profile.model, 1, none);
-  const auto b = SyntheticUnit(profile, truth, 1, none);
-  double worst = 0;
-  for (std::size_t r = 0; r < a.size(); ++r) {
-    for (const auto& [channel, sigma] :
-         {std::pair{"T_tb", injected.T_tb}, std::pair{"theta_sw", injected.theta_sw}}) {
-      const auto& ya = a[r].trace.channel(channel);
-      const auto& yb = b[r].trace.channel(channel);
-      double ss = 0;
-      for (std::size_t k = 0; k < ya.size(); ++k) ss += (ya[k] - yb[k]) * (ya[k] - yb[k]);
-      worst = std::max(worst, std::sqrt(ss / ya.size()) / sigma);
-    }
-  }
-  return worst;
+  const StationNoise none{0.0, 0.0};
+  return testing::WorstRmsInNoise(SyntheticUnit(profile, profile.model, 1, none),
+                                  SyntheticUnit(profile, truth, 1, none));
 }
 
 // Sum over tests and channels of residual RMS / noise of a history version.

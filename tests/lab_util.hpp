@@ -3,6 +3,8 @@
 // hidden effects or changed parameters) simulated on the profile's tests at 1 kHz, with seeded
 // Gaussian noise on the measured channels, as a station would record it.
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <random>
 #include <string>
@@ -62,6 +64,26 @@ inline std::vector<Measurement> SyntheticUnit(const Profile& profile, const Mode
                                               std::uint64_t seed, StationNoise noise = {}) {
   return {SyntheticMeasurement(profile, truth, "pulse", seed, noise),
           SyntheticMeasurement(profile, truth, "chirp", seed + 1, noise)};
+}
+
+// Largest RMS difference over runs and station channels (T_tb, theta_sw) between two sets of
+// runs of the same unit, in units of that channel's noise sigma: how far apart two simulations
+// are against what a station can see. Non-finite (a diverged run) counts as infinite.
+inline double WorstRmsInNoise(const std::vector<Measurement>& a, const std::vector<Measurement>& b,
+                              StationNoise noise = {}) {
+  double worst = 0;
+  for (std::size_t r = 0; r < a.size() && r < b.size(); ++r) {
+    for (const auto& [channel, sigma] :
+         {std::pair{"T_tb", noise.T_tb}, std::pair{"theta_sw", noise.theta_sw}}) {
+      const auto& ya = a[r].trace.channel(channel);
+      const auto& yb = b[r].trace.channel(channel);
+      double ss = 0;
+      for (std::size_t k = 0; k < ya.size(); ++k) ss += (ya[k] - yb[k]) * (ya[k] - yb[k]);
+      const double v = std::sqrt(ss / static_cast<double>(ya.size())) / sigma;
+      worst = std::max(worst, std::isfinite(v) ? v : INFINITY);
+    }
+  }
+  return worst;
 }
 
 // Writes the measurements as CSV files into `dir` (created); returns their paths.

@@ -534,12 +534,17 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   };
   DiagnoseProgress progress;
   std::mutex progress_mutex;
-  auto report = [&](const std::string& stage, const std::string& last) {
+  double best_bic = d.baseline_bic;
+  auto report = [&](const std::string& stage, const CandidateOutcome* o) {
     if (!options.progress) return;
     std::lock_guard lock(progress_mutex);
     progress.stage = stage;
-    progress.last = last;
+    progress.last = o != nullptr ? o->label : stage;
     ++progress.done;
+    if (o != nullptr && o->ok && o->bic < best_bic) {
+      best_bic = o->bic;
+      progress.best = o->label + " (residual " + Num(o->worst_ratio) + "x noise)";
+    }
     options.progress(progress);
   };
 
@@ -552,7 +557,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   d.evaluations += screening.evaluations;
   progress.total = static_cast<int>(screening.candidates.size()) + kFullFits;
   progress.done = static_cast<int>(screening.candidates.size()) - 1;
-  report("screening", "screening");
+  report("screening", nullptr);
   for (const ScreenedCandidate& c : screening.candidates) {
     if (!c.screened && c.problem.empty()) d.not_tried.push_back(c.spec.Name() + " (not screened)");
   }
@@ -577,7 +582,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     outcomes[k] = FitCandidate(screening.candidates[k], ctx, 2, 30, evaluations);
     fit_evaluations += evaluations;
     fitted[k] = 1;
-    report("fitting", outcomes[k].label);
+    report("fitting", &outcomes[k]);
   });
   d.evaluations += fit_evaluations;
   for (std::size_t k = 0; k < screening.candidates.size(); ++k) {
@@ -623,7 +628,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       CandidateOutcome o = FitCandidate(screening.candidates[k], deep, 6, 60, evaluations);
       fit_evaluations += evaluations;
       if (o.ok && o.bic < outcomes[k].bic) outcomes[k] = std::move(o);
-      report("self-check", outcomes[k].label);
+      report("self-check", &outcomes[k]);
     });
     d.evaluations = 2 + screening.evaluations + fit_evaluations;
     deeper_done = true;

@@ -155,7 +155,14 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
   }
   std::vector<std::string> drifts;
   if (parameters) {
-    for (const ParamSpec& spec : BaseParamSpecs()) drifts.push_back(spec.name);
+    // Design constants are not drift candidates: the gear ratio, the C-factor, the worm radius
+    // and lead angle are set by the drawing and checked at incoming inspection, and every one of
+    // them scales the friction torque or the travel, so a "drifted" r_worm or gamma would soak
+    // up any friction effect (a rack friction read as r_worm = 1.09x) and hide the real cause.
+    static const std::set<std::string> kDesignConstants = {"i", "r", "r_worm", "gamma"};
+    for (const ParamSpec& spec : BaseParamSpecs()) {
+      if (!kDesignConstants.contains(spec.name)) drifts.push_back(spec.name);
+    }
   }
   for (const std::string& address : extra_parameters) {
     if (std::find(drifts.begin(), drifts.end(), address) == drifts.end()) drifts.push_back(address);
@@ -211,18 +218,6 @@ double CandidateChi2(const ResidualFunction& f, const Model& model,
   for (std::size_t j = 0; j < free.size(); ++j) p[free[j].index] = values[j];
   if (order > 0) p[order_index] = order;
   return ChiSquare(f, p);
-}
-
-std::string DescribePoint(const ScreenedCandidate& c, const Model& model,
-                          const ScreenPoint& point) {
-  std::string s;
-  if (point.order > 0) s = "N = " + std::to_string(point.order);
-  for (std::size_t j = 0; j < c.addresses.size() && j < point.values.size(); ++j) {
-    const std::size_t index = model.ParameterIndex(c.addresses[j]);
-    s += (s.empty() ? "" : ", ") + c.spec.dims[j].name + " = " +
-         FormatNumber(point.values[j], 3) + " " + model.ParameterSpec(index).unit;
-  }
-  return s;
 }
 
 namespace {
@@ -528,6 +523,7 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
   const int refine = std::max(options.keep, 1) + 5;
   std::vector<ProbableCause> causes;
   std::map<std::string, double> noise;
+  double residuals = 0;  // n, once screened
   try {
     noise = EstimateNoise(runs);
     ScreenOptions so;
@@ -540,6 +536,7 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     report.candidates = static_cast<int>(s.candidates.size());
     for (const ScreenedCandidate& c : s.candidates) report.screened += c.screened ? 1 : 0;
     const double n = static_cast<double>(s.residuals);
+    residuals = n;
     const double excess = s.baseline_chi2 - n;
     // A unit within ~3 sigma of chi2's own scatter (sqrt(2n)) has nothing to explain.
     if (!(excess > 3 * std::sqrt(2 * n))) return {};
@@ -629,6 +626,19 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     return a.residual_ratio < b.residual_ratio;
   });
   std::erase_if(causes, [&](const ProbableCause& c) { return c.explained < options.min_explained; });
+  // A cause after the first is listed only while the data cannot tell it from the first: what
+  // it leaves unexplained, chi2 - n = n (ratio^2 - 1), is within 4x of what the first leaves, or
+  // of chi2's own scatter 3 sqrt(2n) when the first is at the noise. A worm friction that
+  // leaves 1.9x the noise beside a rack friction at 1.0x is not a probable cause.
+  if (!causes.empty() && residuals > 0) {
+    auto left = [&](const ProbableCause& c) {
+      return residuals * (c.residual_ratio * c.residual_ratio - 1);
+    };
+    const double limit = 4 * std::max(left(causes.front()), 3 * std::sqrt(2 * residuals));
+    causes.erase(std::remove_if(causes.begin() + 1, causes.end(),
+                                [&](const ProbableCause& c) { return left(c) > limit; }),
+                 causes.end());
+  }
   if (static_cast<int>(causes.size()) > options.keep) causes.resize(std::max(options.keep, 0));
   for (ProbableCause& cause : causes) {
     std::string values;

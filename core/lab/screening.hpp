@@ -115,10 +115,6 @@ double CandidateChi2(const ResidualFunction& f, const Model& model,
                      const std::vector<FreeParameter>& free, const std::vector<double>& values,
                      std::size_t order_index, int order);
 
-/// The value of a parameter of candidate `c` as a readable "name = value unit".
-std::string DescribePoint(const ScreenedCandidate& c, const Model& model,
-                          const ScreenPoint& point);
-
 /// A probable cause of a unit's deviation from its benchmark: an effect the unit has that the
 /// profile's model lacks, or a parameter of the unit off its profile value.
 struct ProbableCause {

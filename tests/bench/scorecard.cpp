@@ -385,19 +385,7 @@ std::optional<std::vector<Measurement>> CleanRuns(const Profile& profile, const 
 // units of the unit's noise (EffectSize of tests/diagnose_test.cpp, per unit's sigma).
 double Visibility(const std::vector<Measurement>& a, const std::vector<Measurement>& b,
                   const testing::StationNoise& noise) {
-  double worst = 0;
-  for (std::size_t r = 0; r < a.size(); ++r) {
-    for (const auto& [channel, sigma] :
-         {std::pair{"T_tb", noise.T_tb}, std::pair{"theta_sw", noise.theta_sw}}) {
-      const auto& ya = a[r].trace.channel(channel);
-      const auto& yb = b[r].trace.channel(channel);
-      double ss = 0;
-      for (std::size_t k = 0; k < ya.size(); ++k) ss += (ya[k] - yb[k]) * (ya[k] - yb[k]);
-      const double v = std::sqrt(ss / ya.size()) / sigma;
-      worst = std::max(worst, std::isfinite(v) ? v : INFINITY);
-    }
-  }
-  return worst;
+  return testing::WorstRmsInNoise(a, b, noise);
 }
 
 std::string EffectText(const TrueEffect& e) {
