@@ -199,6 +199,9 @@ struct SearchObjective {
   double best_chi2 = std::numeric_limits<double>::infinity();
   std::vector<double> best_values;
   int best_order = 0;
+  /// < 1: the search minimises the chi2 over the first `horizon` of every run (ChiSquareWithin)
+  /// while the best point is still judged on the whole test.
+  double horizon = 1.0;
 
   std::vector<double> Values(const double* u) const {
     std::vector<double> v(dims.size());
@@ -210,13 +213,14 @@ struct SearchObjective {
     const std::vector<double> v = Values(u);
     ++evaluations;
     try {
-      const double c = CandidateChi2(f, model, free, v, order_index, order);
+      double early = 0;
+      const double c = CandidateChi2(f, model, free, v, order_index, order, &early, horizon);
       if (c < best_chi2) {
         best_chi2 = c;
         best_values = v;
         best_order = order;
       }
-      return c;
+      return horizon < 1.0 ? early : c;
     } catch (const NumericalError&) {
       return penalty;
     } catch (const DeadlineExceeded&) {
@@ -236,44 +240,94 @@ double NloptObjective(unsigned n, const double* u, double* grad, void* data) {
 // A local search from one screened point: a refined scan of the bracket between the
 // neighbouring design points for one dim; NLopt's BOBYQA over the box for several (a
 // periodic dim may run a half period past either end of its box, ToValue wraps it).
+// The bracket of a 1-D screened point u in search coordinates: its neighbouring design points
+// (the box's ends beyond the outermost).
+std::pair<double, double> Bracket(const SearchObjective& obj, const CandidateSpec& spec, double u) {
+  double lo = 0, hi = 1;
+  auto take = [&](double x) {
+    if (x < u - 1e-9) lo = std::max(lo, x);
+    if (x > u + 1e-9) hi = std::min(hi, x);
+  };
+  for (const std::vector<double>& point : spec.design) take(ToSearch(spec.dims[0], point[0]));
+  if (spec.kind == "parameter") {  // the profile's value is a design point too
+    take(ToSearch(spec.dims[0], obj.model.nominal()[obj.free[0].index]));
+  }
+  return {lo, hi};
+}
+
+// A 1-D scan of [lo, hi] with `points` points a level, refined `levels` times around the best
+// (each level's window is two of the previous level's spacings wide). Returns the best x.
+double Scan(SearchObjective& obj, double lo, double hi, int points, int levels) {
+  double best_x = 0.5 * (lo + hi);
+  double best_value = std::numeric_limits<double>::infinity();
+  for (int level = 0; level < levels && !obj.deadline_hit; ++level) {
+    const double width = hi - lo;
+    for (int q = 0; q < points; ++q) {
+      double x = lo + width * (q + 0.5) / points;
+      const double value = obj(&x);
+      if (value < best_value) {
+        best_value = value;
+        best_x = x;
+      }
+    }
+    lo = std::max(0.0, best_x - width / points);
+    hi = std::min(1.0, best_x + width / points);
+  }
+  return best_x;
+}
+
+// The continuation search of a 1-D candidate whose whole-test chi2 is rough (a dead zone: when
+// each impact in the gap happens, and everything after it, jumps with the width, so the chi2
+// over the whole test changes by tens of noise levels for 0.5 % of b, and only the true width
+// reaches the noise). Over the first part of each run the trajectories have not parted yet and
+// the chi2 is smooth with its minimum near the true value (shallow for a narrow gap, as little
+// happens in it early). The search grows the horizon while it narrows the window: the first 20 %
+// of the runs over the bracket (two scan levels), then 30 % over +-6 % in p (two levels), 45 %
+// over +-2 %, 70 % over +-1 %, and the whole test over +-0.4 % (two levels; 9 points each, ~70
+// simulations).
+// The best point over the whole test seen on the way stands (SearchObjective).
+//
+// The last level runs on `fine` (the lab's tolerance): 0.05 % off the true width, the whole
+// test's chi2 at the screening tolerance and at the lab's can differ by several noise levels.
+void ContinuationSearch(SearchObjective& obj, SearchObjective& fine, const ScreenPoint& start,
+                        const CandidateSpec& spec) {
+  const double u0 = ToSearch(spec.dims[0], start.values[0]);
+  const auto [lo, hi] = Bracket(obj, spec, u0);
+  obj.order = start.order;
+  const double per_percent =  // 1 % of p in search coordinates
+      spec.dims[0].log ? std::log(1.01) / std::log(spec.dims[0].hi / spec.dims[0].lo)
+                       : 0.01 * std::abs(start.values[0]) / (spec.dims[0].hi - spec.dims[0].lo);
+  obj.horizon = kEarlyHorizon;
+  double u = Scan(obj, lo, hi, 7, 2);
+  struct Level {
+    double horizon, half_window_percent;
+    int levels;
+  };
+  for (const Level& l : {Level{0.3, 6.0, 2}, Level{0.45, 2.0, 1}, Level{0.7, 1.0, 1},
+                         Level{1.0, 0.4, 2}}) {
+    if (obj.deadline_hit) break;
+    SearchObjective& o = l.horizon < 1.0 ? obj : fine;
+    o.order = start.order;
+    o.horizon = l.horizon;
+    const double w = l.half_window_percent * per_percent;
+    u = Scan(o, std::max(0.0, u - w), std::min(1.0, u + w), 9, l.levels);
+  }
+  obj.horizon = 1.0;
+}
+
 void LocalSearch(SearchObjective& obj, const ScreenPoint& start, const CandidateSpec& spec,
                  int max_evaluations) {
   const std::size_t d = spec.dims.size();
   std::vector<double> u(d);
   for (std::size_t j = 0; j < d; ++j) u[j] = ToSearch(spec.dims[j], start.values[j]);
   obj.order = start.order;
+  obj.horizon = 1.0;
   if (d == 1) {
-    // The bracket: the neighbouring design points (the box's ends beyond the outermost).
-    double lo = 0, hi = 1;
-    for (const std::vector<double>& point : spec.design) {
-      const double x = ToSearch(spec.dims[0], point[0]);
-      if (x < u[0] - 1e-9) lo = std::max(lo, x);
-      if (x > u[0] + 1e-9) hi = std::min(hi, x);
-    }
-    if (spec.kind == "parameter") {  // the profile's value is a design point too
-      const double x = ToSearch(spec.dims[0], obj.model.nominal()[obj.free[0].index]);
-      if (x < u[0] - 1e-9) lo = std::max(lo, x);
-      if (x > u[0] + 1e-9) hi = std::min(hi, x);
-    }
     // A scan refined in three levels (7 points each): the chi2 of a dead zone or of stick-slip
     // jumps between branches on fine scales, where a bracketing method (Brent) is trapped by
     // the first jump; a scan sees the coarse shape at every level. ~0.3 % of the bracket.
-    const int levels = std::max(1, std::min(3, max_evaluations / 7));
-    double best_x = u[0];
-    double best_value = std::numeric_limits<double>::infinity();
-    for (int level = 0; level < levels && !obj.deadline_hit; ++level) {
-      const double width = hi - lo;
-      for (int q = 0; q < 7; ++q) {
-        double x = lo + width * (q + 0.5) / 7.0;
-        const double value = obj(&x);
-        if (value < best_value) {
-          best_value = value;
-          best_x = x;
-        }
-      }
-      lo = std::max(0.0, best_x - width / 7.0);
-      hi = std::min(1.0, best_x + width / 7.0);
-    }
+    const auto [lo, hi] = Bracket(obj, spec, u[0]);
+    Scan(obj, lo, hi, 7, std::max(1, std::min(3, max_evaluations / 7)));
     return;
   }
   nlopt::opt opt(nlopt::LN_BOBYQA, static_cast<unsigned>(d));
@@ -378,6 +432,9 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   const ResidualFunction fc(coarse, ctx.noise);
   SearchObjective obj{fc, model, free, spec.dims};
   if (spec.search_orders) obj.order_index = model.ParameterIndex(o.instance + ".N");
+  const Evaluator fine(model, *ctx.profile, ctx.runs, lab);
+  const ResidualFunction f(fine, ctx.noise);
+  SearchObjective fine_obj{f, model, free, spec.dims};
   // Distinct starts: a cogging order once; 1-D points more than a design step apart.
   std::vector<ScreenPoint> chosen;
   for (const ScreenPoint& p : c.points) {
@@ -405,10 +462,31 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
       if (Clock::now() >= ctx.deadline) break;
       LocalSearch(obj, p, spec, budget_per_start);
     }
+    // 1-D: also the continuation from the point best over the first part of the runs.
+    const auto early = std::min_element(
+        c.points.begin(), c.points.end(),
+        [](const ScreenPoint& a, const ScreenPoint& b) { return a.early_chi2 < b.early_chi2; });
+    if (spec.dims.size() == 1 && early != c.points.end() && std::isfinite(early->early_chi2) &&
+        Clock::now() < ctx.deadline) {
+      ContinuationSearch(obj, fine_obj, *early, spec);
+    }
   }
-  evaluations += obj.evaluations;
+  evaluations += obj.evaluations + fine_obj.evaluations;
   std::vector<double> params = model.nominal();
   for (std::size_t j = 0; j < free.size(); ++j) params[free[j].index] = obj.best_values[j];
+  if (std::isfinite(fine_obj.best_chi2) && Clock::now() < ctx.deadline) {
+    // The continuation's last level judged its points at the lab's tolerance; the coarse
+    // search's best is judged there too, and the better one is polished.
+    try {
+      ++evaluations;
+      if (fine_obj.best_chi2 < ChiSquare(f, params)) {
+        for (std::size_t j = 0; j < free.size(); ++j) params[free[j].index] = fine_obj.best_values[j];
+        obj.best_chi2 = fine_obj.best_chi2;
+      }
+    } catch (const NumericalError&) {
+    } catch (const DeadlineExceeded&) {
+    }
+  }
   if (obj.best_order > 0) {
     params[obj.order_index] = obj.best_order;
     o.discrete = {{"N", obj.best_order}};
@@ -425,8 +503,6 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     polish.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
     o.refitted.push_back(name);
   }
-  const Evaluator fine(model, *ctx.profile, ctx.runs, lab);
-  const ResidualFunction f(fine, ctx.noise);
   try {
     if (Clock::now() >= ctx.deadline) throw DeadlineExceeded("before the polish");
     FitOptions fo;
@@ -570,6 +646,19 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     if (!c.screened || !std::isfinite(c.chi2)) continue;
     if (static_cast<int>(promising.size()) >= kFullFits) break;
     if (c.chi2 < screening.baseline_chi2 - kDecisiveBic) promising.push_back(static_cast<int>(k));
+  }
+  // And up to two whose whole-test chi2 is rough but which explain most of the first part of
+  // the runs (a wide dead zone: its screened grid points all miss the narrow whole-test minimum).
+  int rough = 0;
+  for (std::size_t k = 0; k < screening.candidates.size() && rough < 2; ++k) {
+    const ScreenedCandidate& c = screening.candidates[k];
+    if (!c.screened || c.spec.dims.size() != 1 || !(c.early_explained >= 0.5) ||
+        !(screening.baseline_early_chi2 - c.early_chi2 > kDecisiveBic) ||
+        std::find(promising.begin(), promising.end(), static_cast<int>(k)) != promising.end()) {
+      continue;
+    }
+    promising.push_back(static_cast<int>(k));
+    ++rough;
   }
   std::vector<CandidateOutcome> outcomes(screening.candidates.size());
   std::vector<char> fitted(screening.candidates.size(), 0);

@@ -54,8 +54,20 @@ ResidualFunction::ResidualFunction(const Evaluator& evaluator, std::map<std::str
                              "cannot be weighed in a fit");
       }
       size_ += m.trace.num_samples();
+      const std::vector<double>& t = m.trace.channel("t");
+      const double t_last = t.empty() || !(t.back() > 0) ? 1.0 : t.back();
+      for (double ti : t) progress_.push_back(std::clamp(ti / t_last, 0.0, 1.0));
     }
   }
+}
+
+double ChiSquareWithin(const std::vector<double>& r, const std::vector<double>& progress,
+                       double horizon) {
+  double s = 0;
+  for (std::size_t k = 0; k < r.size() && k < progress.size(); ++k) {
+    if (progress[k] <= horizon) s += r[k] * r[k];
+  }
+  return s;
 }
 
 std::vector<Trace> ResidualFunction::Outputs(std::span<const double> params) const {

@@ -68,12 +68,23 @@ class ResidualFunction {
   std::vector<Trace> Outputs(std::span<const double> params) const;
   const Evaluator& evaluator() const { return evaluator_; }
   const std::map<std::string, double>& noise() const { return noise_; }
+  /// For each residual, how far into its run's test it lies: t / t_last of the run, in [0, 1].
+  const std::vector<double>& progress() const { return progress_; }
 
  private:
   const Evaluator& evaluator_;
   std::map<std::string, double> noise_;
   std::size_t size_ = 0;
+  std::vector<double> progress_;
 };
+
+/// Sum of r_k^2 over the residuals with progress_k <= horizon: the chi2 of the first part of
+/// every run. A model whose trajectory is sensitive to a parameter (a gear rattling in a dead
+/// zone: when each impact happens, and so everything after it, jumps with the width) has a chi2
+/// that is rough over the whole test but smooth over its first part, where the trajectories
+/// have not yet parted.
+double ChiSquareWithin(const std::vector<double>& r, const std::vector<double>& progress,
+                       double horizon);
 
 struct FitOptions {
   int max_evaluations = 60;          ///< model evaluations (each simulates every run)

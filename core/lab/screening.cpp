@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <nlopt.hpp>
 #include <numbers>
 #include <optional>
 #include <set>
@@ -213,11 +214,16 @@ Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& 
 
 double CandidateChi2(const ResidualFunction& f, const Model& model,
                      const std::vector<FreeParameter>& free, const std::vector<double>& values,
-                     std::size_t order_index, int order) {
+                     std::size_t order_index, int order, double* early, double horizon) {
   std::vector<double> p = model.nominal();
   for (std::size_t j = 0; j < free.size(); ++j) p[free[j].index] = values[j];
   if (order > 0) p[order_index] = order;
-  return ChiSquare(f, p);
+  std::vector<double> r;
+  f.Evaluate(p, r);
+  if (early != nullptr) *early = ChiSquareWithin(r, f.progress(), horizon);
+  double s = 0;
+  for (double v : r) s += v * v;
+  return s;
 }
 
 namespace {
@@ -344,7 +350,9 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
   auto eval = [&](const std::vector<double>& values, int order) {
     ++c.evaluations;
     try {
-      c.points.push_back({values, order, CandidateChi2(f, model, free, values, order_index, order)});
+      double early = kInf;
+      const double chi2 = CandidateChi2(f, model, free, values, order_index, order, &early);
+      c.points.push_back({values, order, chi2, early});
     } catch (const NumericalError& e) {
       problem = e.what();
     }
@@ -354,11 +362,49 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
       order_index = model.ParameterIndex(c.instance + ".N");
       const std::vector<OrderScore> orders =
           ScoreOrders(f, model, c.instance, options.max_cogging_order, r0, c.evaluations);
-      for (std::size_t k = 0; k < orders.size() && k < 3; ++k) {
-        for (double factor : {1.0, 1.0 / 3.0, 3.0}) {
-          const double A = std::clamp(factor * orders[k].A, spec.dims[0].lo, spec.dims[0].hi);
-          eval({A, orders[k].phi}, orders[k].order);
+      // The linear probes rank the orders, but a strong cogging torque traps the motor in its
+      // detents and the linear prediction of (A, phi) is then far off; and over the fraction of
+      // a motor revolution a test travels, orders N and N +- 1 differ little at first order.
+      // So each of the best few orders gets a short bounded local search of its own (NLopt
+      // BOBYQA in (log A, phi) from the predicted point), every point it evaluates kept.
+      const SearchDim& a_dim = spec.dims[0];
+      for (std::size_t k = 0; k < orders.size() && static_cast<int>(k) < options.cogging_orders_refined;
+           ++k) {
+        const int order = orders[k].order;
+        const double A0 = std::clamp(orders[k].A, a_dim.lo, a_dim.hi);
+        nlopt::opt opt(nlopt::LN_BOBYQA, 2);
+        opt.set_lower_bounds({std::log(a_dim.lo), -10.0});
+        opt.set_upper_bounds({std::log(a_dim.hi), 10.0});
+        opt.set_initial_step({1.0, 1.0});
+        opt.set_maxeval(options.cogging_refine_evaluations);
+        struct Probe {
+          std::function<void(const std::vector<double>&, int)> eval;
+          const std::vector<ScreenPoint>* points;
+          int order;
+          bool deadline_hit = false;
+        } probe{eval, &c.points, order};
+        opt.set_min_objective(
+            [](unsigned, const double* u, double*, void* data) {
+              Probe& pr = *static_cast<Probe*>(data);
+              if (pr.deadline_hit) return 1e300;
+              const std::size_t before = pr.points->size();
+              try {
+                pr.eval({std::exp(u[0]), std::remainder(u[1], 2 * std::numbers::pi)}, pr.order);
+              } catch (const DeadlineExceeded&) {
+                pr.deadline_hit = true;
+              }
+              // a point that could not be simulated (or was not) ranks last
+              return pr.points->size() == before ? 1e300 : pr.points->back().chi2;
+            },
+            &probe);
+        std::vector<double> u = {std::log(A0), orders[k].phi};
+        double value = 0;
+        try {
+          opt.optimize(u, value);
+        } catch (const std::exception&) {
+          // NLopt's roundoff or failure codes: the points it evaluated stand
         }
+        if (probe.deadline_hit) throw DeadlineExceeded("screening deadline");
       }
     } else {
       for (const std::vector<double>& point : spec.design) eval(point, 0);
@@ -398,6 +444,8 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
   s.evaluations = 2;
   s.baseline_chi2 = 0;
   for (double v : r0) s.baseline_chi2 += v * v;
+  s.baseline_early_chi2 = ChiSquareWithin(r0, f.progress(), kEarlyHorizon);
+  for (double q : f.progress()) s.early_residuals += q <= kEarlyHorizon ? 1 : 0;
   for (CandidateSpec& spec :
        BuildCandidates(profile, runs, noise, options.parameters, options.extra_parameters)) {
     ScreenedCandidate c;
@@ -426,6 +474,14 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
     std::sort(c.points.begin(), c.points.end(),
               [](const ScreenPoint& a, const ScreenPoint& b) { return a.chi2 < b.chi2; });
     c.chi2 = c.points.empty() ? kInf : c.points.front().chi2;
+    c.early_chi2 = kInf;
+    for (const ScreenPoint& p : c.points) c.early_chi2 = std::min(c.early_chi2, p.early_chi2);
+    const double early_excess =
+        s.baseline_early_chi2 - static_cast<double>(s.early_residuals);
+    c.early_explained =
+        early_excess > 0 && std::isfinite(c.early_chi2)
+            ? std::clamp((s.baseline_early_chi2 - c.early_chi2) / early_excess, 0.0, 1.0)
+            : 0.0;
     c.explained =
         excess > 0 && std::isfinite(c.chi2)
             ? std::clamp((s.baseline_chi2 - c.chi2) / excess, 0.0, 1.0)
@@ -528,7 +584,9 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     noise = EstimateNoise(runs);
     ScreenOptions so;
     so.threads = options.threads;
-    so.max_cogging_order = 24;  // a line check: the common orders, half the probes
+    so.max_cogging_order = 24;  // a line check: the common orders, half the probes,
+    so.cogging_orders_refined = 3;  // and a short local search for the best three only
+    so.cogging_refine_evaluations = 8;
     so.extra_parameters = options.extra_parameters;
     so.deadline = start + budget * 6 / 10;  // the rest for the refinement
     const Screening s = Screen(profile, runs, noise, so);

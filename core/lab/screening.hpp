@@ -11,8 +11,9 @@
 ///                     best grid point and its neighbours;
 ///   base parameters   the factors 0.5, 0.75, 1.33, 2 of the profile value, then the parabola;
 ///   motor_cogging     every order N = 1..max_order scored by two small-amplitude probes (the
-///                     response is linear in (A cos phi, A sin phi) there), then the best orders
-///                     at the amplitude and phase the linear fit predicts, and at 1/3 and 3x it;
+///                     response is linear in (A cos phi, A sin phi) there), then the best few
+///                     orders each by a short bounded local search (BOBYQA in log A and phi)
+///                     from the amplitude and phase the linear fit predicts;
 ///   sensor_gain       closed form: the measured channel is (1 + gain) * y + offset, linear in
 ///                     (gain, offset), so the least-squares values need no simulation.
 ///
@@ -22,6 +23,7 @@
 /// stage of Diagnose (core/lab/diagnose.hpp), which fits only the promising candidates fully.
 
 #include <chrono>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -73,7 +75,15 @@ struct ScreenPoint {
   std::vector<double> values;  ///< a value per SearchDim
   int order = 0;               ///< motor_cogging: the order N, else 0
   double chi2 = 0;
+  /// chi2 over the first kEarlyHorizon of every run (ChiSquareWithin), from the same simulation
+  double early_chi2 = std::numeric_limits<double>::infinity();
 };
+
+/// The share of each run over which a point's early chi2 is taken. Over the first fifth of the
+/// paper's tests (0.4 s of the pulse, 2 s of the chirp) a dead zone of any width up to 5 mrad
+/// has a smooth, single-minimum chi2 whose minimum lies within ~1 % of the width's value over
+/// the whole test; the whole test's chi2 is rough on a 0.2 % scale (docs/model-lab.md).
+inline constexpr double kEarlyHorizon = 0.2;
 
 struct ScreenedCandidate {
   CandidateSpec spec;
@@ -82,6 +92,8 @@ struct ScreenedCandidate {
   std::vector<ScreenPoint> points;     ///< every finite point evaluated, best first
   double chi2 = 0;                     ///< best point's chi2 (infinity: nothing finite)
   double explained = 0;  ///< (chi2_0 - chi2) / (chi2_0 - n), clamped to [0, 1]
+  double early_chi2 = 0;  ///< the best point's early chi2 over all points (kEarlyHorizon)
+  double early_explained = 0;  ///< the same share over the first kEarlyHorizon of the runs
   bool screened = false;  ///< false: the deadline came first
   std::string problem;    ///< why no finite point (every point diverged), else ""
   int evaluations = 0;
@@ -90,6 +102,8 @@ struct ScreenedCandidate {
 struct Screening {
   double baseline_chi2 = 0;   ///< the profile model's chi2
   std::size_t residuals = 0;  ///< n
+  double baseline_early_chi2 = 0;   ///< over the first kEarlyHorizon of every run
+  std::size_t early_residuals = 0;  ///< residuals in that part
   std::vector<ScreenedCandidate> candidates;  ///< screened ones by chi2, then the others
   bool partial = false;                       ///< the deadline stopped it
   int evaluations = 0;
@@ -99,6 +113,8 @@ struct ScreenOptions {
   int threads = 0;          ///< 0: all hardware threads
   bool parameters = true;   ///< also the base parameters
   int max_cogging_order = 48;
+  int cogging_orders_refined = 12;     ///< best orders (linear probes) given a local search each
+  int cogging_refine_evaluations = 14;  ///< simulations of each such search
   std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   SimulationOptions simulation = ScreeningSimulationOptions();
@@ -111,9 +127,11 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
                  const std::map<std::string, double>& noise, const ScreenOptions& options = {});
 
 /// chi2 of a candidate at one point in its search dims (order > 0 sets the cogging order).
+/// With `early`, also the chi2 over the first `horizon` of every run (ChiSquareWithin).
 double CandidateChi2(const ResidualFunction& f, const Model& model,
                      const std::vector<FreeParameter>& free, const std::vector<double>& values,
-                     std::size_t order_index, int order);
+                     std::size_t order_index, int order, double* early = nullptr,
+                     double horizon = kEarlyHorizon);
 
 /// A probable cause of a unit's deviation from its benchmark: an effect the unit has that the
 /// profile's model lacks, or a parameter of the unit off its profile value.

@@ -1084,6 +1084,8 @@ int Main(int argc, char** argv) {
   app.add_option("--csv-dir", csv_dir, "keep the station CSV files here (default: a temp dir)");
   app.add_flag("--verbose", s.verbose, "print every diagnosis and expression fit");
   bool list = false;
+  std::vector<std::string> unit_ids;
+  app.add_option("--unit", unit_ids, "run only these units (ids as --list prints them)");
   app.add_flag("--list", list, "generate and print the matrix only (no diagnosis)");
   try {
     app.parse(argc, argv);
@@ -1123,7 +1125,13 @@ int Main(int argc, char** argv) {
       if (!only.empty() && only != name) continue;
       int n = subset == "ci" ? 1 : full.at(c);
       if (limit > 0) n = std::min(n, limit);
-      for (Unit& u : gen.Units(c, n)) units.push_back(std::move(u));
+      for (Unit& u : gen.Units(c, n)) {
+        if (!unit_ids.empty() &&
+            std::find(unit_ids.begin(), unit_ids.end(), u.id) == unit_ids.end()) {
+          continue;
+        }
+        units.push_back(std::move(u));
+      }
     }
   } catch (const std::exception& e) {
     std::cerr << "epsqc_scorecard: generating the matrix: " << e.what() << "\n";
