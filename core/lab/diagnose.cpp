@@ -199,8 +199,8 @@ struct SearchObjective {
   double best_chi2 = std::numeric_limits<double>::infinity();
   std::vector<double> best_values;
   int best_order = 0;
-  /// < 1: the search minimises the chi2 over the first `horizon` of every run (ChiSquareWithin)
-  /// while the best point is still judged on the whole test.
+  /// < 1: the chi2 over the first `horizon` of every run only (the simulations stop there; such
+  /// points do not count for the best, which is judged on the whole test).
   double horizon = 1.0;
 
   std::vector<double> Values(const double* u) const {
@@ -213,14 +213,14 @@ struct SearchObjective {
     const std::vector<double> v = Values(u);
     ++evaluations;
     try {
-      double early = 0;
-      const double c = CandidateChi2(f, model, free, v, order_index, order, &early, horizon);
+      if (horizon < 1.0) return CandidateChi2Within(f, model, free, v, order_index, order, horizon);
+      const double c = CandidateChi2(f, model, free, v, order_index, order);
       if (c < best_chi2) {
         best_chi2 = c;
         best_values = v;
         best_order = order;
       }
-      return horizon < 1.0 ? early : c;
+      return c;
     } catch (const NumericalError&) {
       return penalty;
     } catch (const DeadlineExceeded&) {
@@ -438,7 +438,8 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   // Distinct starts: a cogging order once; 1-D points more than a design step apart.
   std::vector<ScreenPoint> chosen;
   for (const ScreenPoint& p : c.points) {
-    if (static_cast<int>(chosen.size()) >= starts) break;
+    // cogging: twice the starts, as each start is one order and its neighbours fit almost alike
+    if (static_cast<int>(chosen.size()) >= (spec.search_orders ? 2 * starts : starts)) break;
     bool distinct = true;
     for (const ScreenPoint& q : chosen) {
       if (spec.search_orders) {
@@ -727,33 +728,68 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     outcomes[k].delta_bic = outcomes[k].bic - d.baseline_bic;
     if (fitted[k]) outcomes[k].explained = share(outcomes[k].fit.chi2);
   }
-  // The look-ahead: is what the best leaves another library effect?
+  // The look-ahead: is what the best leaves another library effect? Asked of the best and of
+  // up to two runners-up that remove at least half as much (a strong effect has several
+  // near-equivalent stand-ins: a load-dependent friction, a theta_sw gain and h_pg all bend the
+  // pulse alike): the first effect of the pair that reaches the lowest chi2 jointly is the one
+  // reported first, since only the true first lets the second reach the noise.
   bool look_ahead_done = false;
+  int promoted = -1;
+  std::string promoted_note;
   if (best >= 0 && decisive(outcomes[best]) && outcomes[best].worst_ratio > kExplainedRatio &&
       Clock::now() < search_end) {
-    Profile next = profile;
-    next.model = outcomes[best].model;
-    ScreenOptions so2 = so;
-    so2.deadline = Clock::now() + (search_end - Clock::now()) * 6 / 10;
-    try {
-      const Screening second = Screen(next, runs, d.noise, so2);
-      d.evaluations += second.evaluations;
-      const ScreenedCandidate* pick = nullptr;
-      for (const ScreenedCandidate& c : second.candidates) {
-        if (c.screened && std::isfinite(c.chi2) && c.spec.Name() != screening.candidates[best].spec.Name()) {
-          pick = &c;
-          break;
-        }
+    std::vector<int> firsts = {best};
+    {
+      std::vector<int> others;
+      for (std::size_t k = 0; k < outcomes.size(); ++k) {
+        if (static_cast<int>(k) == best || !fitted[k] || !decisive(outcomes[k])) continue;
+        if (outcomes[k].bic - d.baseline_bic > 0.5 * (outcomes[best].bic - d.baseline_bic)) continue;
+        others.push_back(static_cast<int>(k));
       }
-      if (pick != nullptr && Clock::now() < search_end) {
+      std::sort(others.begin(), others.end(),
+                [&](int x, int y) { return outcomes[x].bic < outcomes[y].bic; });
+      for (int k : others) {
+        if (firsts.size() < 3) firsts.push_back(k);
+      }
+    }
+    double best_pair_chi2 = std::numeric_limits<double>::infinity();
+    int best_first = best;
+    for (std::size_t j = 0; j < firsts.size(); ++j) {
+      const Clock::time_point now = Clock::now();
+      if (now >= search_end) break;
+      const int first = firsts[j];
+      const auto left = search_end - now;
+      const Clock::time_point this_end =
+          now + left / static_cast<long>(firsts.size() - j);  // an equal share of what is left
+      Profile next = profile;
+      next.model = outcomes[first].model;
+      ScreenOptions so2 = so;
+      so2.deadline = now + (this_end - now) * 6 / 10;
+      so2.cogging_orders_refined = 4;  // a second effect is smaller: the linear probes rank well
+      so2.cogging_refine_evaluations = 8;
+      try {
+        const Screening second = Screen(next, runs, d.noise, so2);
+        d.evaluations += second.evaluations;
+        const ScreenedCandidate* pick = nullptr;
+        for (const ScreenedCandidate& c : second.candidates) {
+          if (c.screened && std::isfinite(c.chi2) &&
+              c.spec.Name() != screening.candidates[first].spec.Name()) {
+            pick = &c;
+            break;
+          }
+        }
+        if (pick == nullptr || Clock::now() >= this_end) continue;
         FitContext both = ctx;
         both.profile = &next;
-        both.deadline = search_end;
+        both.deadline = this_end;
         both.joint = LabParameters(profile);
-        for (const std::string& a : outcomes[best].free) both.joint.push_back(a);
+        for (const std::string& a : outcomes[first].free) both.joint.push_back(a);
         int evaluations = 0;
         const CandidateOutcome o = FitCandidate(*pick, both, 2, 30, evaluations);
         d.evaluations += evaluations;
+        if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
+        best_pair_chi2 = o.fit.chi2;
+        best_first = first;
         LookAhead la;
         la.label = o.label;
         la.channel = o.channel;
@@ -766,8 +802,18 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
         la.reaches_noise = o.ok && o.worst_ratio <= kExplainedRatio;
         d.look_ahead = la;
         look_ahead_done = true;
+        report("look-ahead", &o);
+      } catch (const DeadlineExceeded&) {
       }
-    } catch (const DeadlineExceeded&) {
+    }
+    if (best_first != best && d.look_ahead && d.look_ahead->reaches_noise) {
+      // The runner-up goes first: ranked ahead of the best, whose BIC alone is lower.
+      promoted = best_first;
+      promoted_note = " It is ranked first although " + outcomes[best].label +
+                      " alone lowers BIC more: with " + d.look_ahead->label +
+                      " on top of it the residual reaches the noise, on top of " +
+                      outcomes[best].label + " the best second effect does not.";
+      best = best_first;
     }
   }
   if (best >= 0 && decisive(outcomes[best]) && outcomes[best].worst_ratio > kExplainedRatio) {
@@ -777,11 +823,19 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   d.partial = !d.not_tried.empty() || screening.partial;
 
   // Usable candidates by BIC, then the others (screened only, failed fits, unidentifiable).
+  const std::string promoted_name =
+      promoted >= 0 ? outcomes[promoted].label + "@" + outcomes[promoted].channel : "";
   std::stable_sort(outcomes.begin(), outcomes.end(),
                    [](const CandidateOutcome& a, const CandidateOutcome& b) {
                      if (a.ok != b.ok) return a.ok;
                      return a.bic < b.bic;
                    });
+  if (promoted >= 0) {
+    const auto it = std::find_if(outcomes.begin(), outcomes.end(), [&](const CandidateOutcome& o) {
+      return o.label + "@" + o.channel == promoted_name;
+    });
+    if (it != outcomes.end()) std::rotate(outcomes.begin(), it, it + 1);
+  }
   std::optional<CompareReport> compare;
   if (Clock::now() < at(0.99)) {
     try {
@@ -793,6 +847,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     }
   }
   for (CandidateOutcome& o : outcomes) o.evidence = Evidence(o, d, compare ? &*compare : nullptr);
+  if (promoted >= 0 && !outcomes.empty()) outcomes.front().evidence += promoted_note;
   d.candidates = std::move(outcomes);
 
   const CandidateOutcome* top =

@@ -27,11 +27,21 @@ Evaluator::Evaluator(const Model& model, const Profile& profile,
   }
 }
 
-std::vector<Trace> Evaluator::Simulate(std::span<const double> params) const {
+std::vector<Trace> Evaluator::Simulate(std::span<const double> params, double horizon) const {
   std::vector<Trace> out;
   out.reserve(runs_->size());
   for (std::size_t r = 0; r < runs_->size(); ++r) {
-    Simulation sim(model_, params, excitations_[r], sample_times_[r], options_);
+    const std::vector<double>& t = sample_times_[r];
+    if (horizon < 1.0 && !t.empty()) {
+      const double end = horizon * t.back();
+      const std::vector<double> prefix(
+          t.begin(), std::upper_bound(t.begin(), t.end(), end));
+      Simulation sim(model_, params, excitations_[r], prefix, options_);
+      sim.Run();
+      out.push_back(sim.Output());
+      continue;
+    }
+    Simulation sim(model_, params, excitations_[r], t, options_);
     sim.Run();
     out.push_back(sim.Output());
   }

@@ -35,7 +35,9 @@ class Evaluator {
   const std::vector<Measurement>& runs() const { return *runs_; }
   /// Model output (sensor effects applied) at each run's sample times, one Trace per run, in run
   /// order. Throws NumericalError when a simulation diverges.
-  std::vector<Trace> Simulate(std::span<const double> params) const;
+  /// horizon < 1: only the samples with t <= horizon * (the run's last sample time), so the
+  /// simulation stops there (the traces are that much shorter).
+  std::vector<Trace> Simulate(std::span<const double> params, double horizon = 1.0) const;
 
  private:
   Model model_;

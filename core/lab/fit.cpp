@@ -89,6 +89,24 @@ void ResidualFunction::Evaluate(std::span<const double> params, std::vector<doub
   }
 }
 
+void ResidualFunction::EvaluateWithin(std::span<const double> params, double horizon,
+                                      std::vector<double>& r) const {
+  const std::vector<Trace> out = evaluator_.Simulate(params, horizon);
+  r.assign(size_, 0.0);
+  std::size_t k = 0;
+  for (std::size_t run = 0; run < out.size(); ++run) {
+    const Trace& measured = evaluator_.runs()[run].trace;
+    for (const std::string& c : ComparedChannels(measured)) {
+      const double inv_noise = 1.0 / noise_.at(c);
+      const std::vector<double>& y = measured.channel(c);
+      const std::vector<double>& ym = out[run].channel(c);
+      for (std::size_t i = 0; i < y.size(); ++i, ++k) {
+        if (i < ym.size() && progress_[k] <= horizon) r[k] = (y[i] - ym[i]) * inv_noise;
+      }
+    }
+  }
+}
+
 double ChiSquare(const ResidualFunction& f, std::span<const double> params) {
   std::vector<double> r;
   f.Evaluate(params, r);

@@ -64,6 +64,9 @@ class ResidualFunction {
   /// r = (measured - model) / noise, concatenated run by run, channel by channel. Throws
   /// NumericalError if a simulation diverges.
   void Evaluate(std::span<const double> params, std::vector<double>& r) const;
+  /// Only the residuals with progress() <= horizon, from a simulation that stops there; the
+  /// others are set to 0 (r has size() entries).
+  void EvaluateWithin(std::span<const double> params, double horizon, std::vector<double>& r) const;
   /// The same, with the model outputs kept (for reports).
   std::vector<Trace> Outputs(std::span<const double> params) const;
   const Evaluator& evaluator() const { return evaluator_; }

@@ -212,12 +212,30 @@ Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& 
   return model;
 }
 
-double CandidateChi2(const ResidualFunction& f, const Model& model,
-                     const std::vector<FreeParameter>& free, const std::vector<double>& values,
-                     std::size_t order_index, int order, double* early, double horizon) {
+namespace {
+std::vector<double> CandidateParameters(const Model& model, const std::vector<FreeParameter>& free,
+                                        const std::vector<double>& values,
+                                        std::size_t order_index, int order) {
   std::vector<double> p = model.nominal();
   for (std::size_t j = 0; j < free.size(); ++j) p[free[j].index] = values[j];
   if (order > 0) p[order_index] = order;
+  return p;
+}
+}  // namespace
+
+double CandidateChi2Within(const ResidualFunction& f, const Model& model,
+                           const std::vector<FreeParameter>& free,
+                           const std::vector<double>& values, std::size_t order_index, int order,
+                           double horizon) {
+  std::vector<double> r;
+  f.EvaluateWithin(CandidateParameters(model, free, values, order_index, order), horizon, r);
+  return ChiSquareWithin(r, f.progress(), horizon);
+}
+
+double CandidateChi2(const ResidualFunction& f, const Model& model,
+                     const std::vector<FreeParameter>& free, const std::vector<double>& values,
+                     std::size_t order_index, int order, double* early, double horizon) {
+  const std::vector<double> p = CandidateParameters(model, free, values, order_index, order);
   std::vector<double> r;
   f.Evaluate(p, r);
   if (early != nullptr) *early = ChiSquareWithin(r, f.progress(), horizon);
@@ -376,7 +394,8 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
         opt.set_lower_bounds({std::log(a_dim.lo), -10.0});
         opt.set_upper_bounds({std::log(a_dim.hi), 10.0});
         opt.set_initial_step({1.0, 1.0});
-        opt.set_maxeval(options.cogging_refine_evaluations);
+        // the best four by the probes get twice the budget: a trapped motor needs it
+        opt.set_maxeval(options.cogging_refine_evaluations * (k < 4 ? 2 : 1));
         struct Probe {
           std::function<void(const std::vector<double>&, int)> eval;
           const std::vector<ScreenPoint>* points;

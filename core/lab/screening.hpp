@@ -113,8 +113,8 @@ struct ScreenOptions {
   int threads = 0;          ///< 0: all hardware threads
   bool parameters = true;   ///< also the base parameters
   int max_cogging_order = 48;
-  int cogging_orders_refined = 12;     ///< best orders (linear probes) given a local search each
-  int cogging_refine_evaluations = 14;  ///< simulations of each such search
+  int cogging_orders_refined = 10;     ///< best orders (linear probes) given a local search each
+  int cogging_refine_evaluations = 10;  ///< simulations of each such search (2x: the best 4)
   std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   SimulationOptions simulation = ScreeningSimulationOptions();
@@ -132,6 +132,12 @@ double CandidateChi2(const ResidualFunction& f, const Model& model,
                      const std::vector<FreeParameter>& free, const std::vector<double>& values,
                      std::size_t order_index, int order, double* early = nullptr,
                      double horizon = kEarlyHorizon);
+
+/// chi2 of a candidate over the first `horizon` of every run only (the simulations stop there).
+double CandidateChi2Within(const ResidualFunction& f, const Model& model,
+                           const std::vector<FreeParameter>& free,
+                           const std::vector<double>& values, std::size_t order_index, int order,
+                           double horizon);
 
 /// A probable cause of a unit's deviation from its benchmark: an effect the unit has that the
 /// profile's model lacks, or a parameter of the unit off its profile value.
