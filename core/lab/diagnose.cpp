@@ -588,8 +588,11 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   auto finish = [&](Diagnosis& out) {
     out.elapsed_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   };
+  double simulation_seconds = 0;  // one evaluation of the profile model at the lab's tolerance
   try {
+    const Clock::time_point t0 = Clock::now();
     const std::vector<Trace> model_out = evaluator.Simulate(profile.model.nominal());
+    simulation_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
     d.baseline = ComputeDeviations(runs, model_out, d.noise);
     d.baseline_chi2 = ChiSquare(f, profile.model.nominal());
   } catch (const DeadlineExceeded&) {
@@ -665,11 +668,24 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   std::vector<char> fitted(screening.candidates.size(), 0);
   FitContext ctx{&profile, runs, d.noise, fitting_end, LabParameters(profile)};
   std::atomic<int> fit_evaluations{0};
+  // Each candidate's fit also has a budget of its own, of ~150 evaluations of the profile
+  // model (at least 2 s): a candidate whose simulations turn slow inside its box (a light rack
+  // makes the model stiff) must not hold the stage for the others; it keeps what it reached.
+  const auto fit_budget = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(std::max(2.0, 150 * simulation_seconds)));
   ParallelFor(static_cast<int>(promising.size()), threads, [&](int j) {
     const int k = promising[j];
-    if (Clock::now() >= fitting_end) return;
+    const Clock::time_point now = Clock::now();
+    if (now >= fitting_end) return;
+    FitContext own = ctx;
+    own.deadline = std::min(fitting_end, now + fit_budget);
     int evaluations = 0;
-    outcomes[k] = FitCandidate(screening.candidates[k], ctx, 2, 30, evaluations);
+    outcomes[k] = FitCandidate(screening.candidates[k], own, 2, 30, evaluations);
+    if (Clock::now() >= own.deadline && own.deadline < fitting_end) {
+      outcomes[k].fit.warnings.push_back(
+          "its fit stopped at its own time budget (its simulations are slow in part of its "
+          "box): the value is the best reached");
+    }
     fit_evaluations += evaluations;
     fitted[k] = 1;
     report("fitting", &outcomes[k]);
@@ -713,9 +729,12 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     deep.deadline = search_end;
     ParallelFor(static_cast<int>(again.size()), threads, [&](int j) {
       const int k = again[j];
-      if (Clock::now() >= search_end) return;
+      const Clock::time_point now = Clock::now();
+      if (now >= search_end) return;
+      FitContext own = deep;
+      own.deadline = std::min(search_end, now + 2 * fit_budget);  // twice the budget, as above
       int evaluations = 0;
-      CandidateOutcome o = FitCandidate(screening.candidates[k], deep, 6, 60, evaluations);
+      CandidateOutcome o = FitCandidate(screening.candidates[k], own, 6, 60, evaluations);
       fit_evaluations += evaluations;
       if (o.ok && o.bic < outcomes[k].bic) outcomes[k] = std::move(o);
       report("self-check", &outcomes[k]);
