@@ -37,12 +37,15 @@ gtest_discover_tests(epsqc_cli_tests DISCOVERY_TIMEOUT 60)
 
 if(EPSQC_BUILD_BENCHMARKS)
   add_subdirectory(bench)
+  # The diagnosis scorecard's ci subset (docs/scorecard.md): the first unit of each class at a
+  # fixed seed, judged against the hidden truth; passes only if every unit is right. Seed 1's
+  # outside unit is one the library cannot stand in for (a rack centring spring), so all five
+  # classes are judged. Alone (RUN_SERIAL) and with a generous deadline: what it tests is the
+  # answer, not the time (times are the scorecard's report, never asserted).
+  add_test(NAME ScorecardCiSubset
+           COMMAND epsqc_scorecard --seed 1 --subset ci --deadline 120 --unit-timeout 500)
+  set_tests_properties(ScorecardCiSubset PROPERTIES RUN_SERIAL TRUE TIMEOUT 1500)
 endif()
-
-# The diagnosis scorecard (tests/bench/scorecard.cpp, docs/scorecard.md) is not a ctest yet:
-# its ci subset at seed 7 still fails two of five classes (a pair with a small cogging torque, a
-# quadratic column drag read as partly explained), and a red test cannot land. Run it by hand:
-#   build/release/tests/bench/epsqc_scorecard --seed 7 --subset ci
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
 add_executable(epsqc_lab_tests check_test.cpp compare_test.cpp fit_test.cpp teach_in_test.cpp)

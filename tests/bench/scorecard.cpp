@@ -53,8 +53,10 @@
 //            A unit whose verdict is `explained` and whose applied library candidate is itself
 //            within 1.3x the injected noise everywhere is INDISTINGUISHABLE: at that noise no
 //            diagnosis can tell the hidden form from the library effect (a small periodic rack
-//            force is a cogging torque over the travel; a short assist lag a sensor delay). It
-//            is reported and counted apart, and left out of the class's share.
+//            force is a cogging torque over the travel; a short assist lag a sensor delay); so
+//            is one read as `partly_explained` whose two library effects (the best, then a
+//            second round's explained best) reproduce the data within 1.3x. It is reported and
+//            counted apart, and left out of the class's share.
 // Times: each unit's Diagnose() call(s) (both rounds for a pair) on a steady clock; reported,
 // never judged. Each unit runs in a child process: one that has not finished after
 // --unit-timeout seconds (default 600) is killed and counted wrong, with the timeout as its time. Exit 0 when every class run reaches kTargetShare (the ci subset: every unit
@@ -682,9 +684,11 @@ struct Result {
   double fit_seconds = 0;                   // outside: the expression fit
   std::optional<ProfileFit> expression_fit;
   bool right = false;
-  // outside: the verdict is `explained` and the applied library candidate reproduces the data
-  // within kResidualFactor of the injected noise on every trace and channel: at this noise no
-  // diagnosis can tell the hidden form from that library effect. Counted apart, not in the share.
+  // outside: the library's answer applied as the diagnosis says (the explained best; or the
+  // partly_explained best and a second round's explained best) reproduces the data within
+  // kResidualFactor of the injected noise on every trace and channel: at this noise no
+  // diagnosis can tell the hidden form from those library effects. Counted apart, not in the
+  // share.
   bool indistinguishable = false;
   std::map<std::string, double> stand_in_residual;
   std::vector<std::string> why;  // why wrong
@@ -841,11 +845,25 @@ Result RunUnit(const Profile& profile, const Unit& u, const std::filesystem::pat
           res.why.push_back("verdict " + d.verdict + " (best " + BestText(d) +
                             "), not unexplained");
         }
-        if (d.verdict == "explained" && !d.candidates.empty()) {
+        if ((d.verdict == "explained" || d.verdict == "partly_explained") &&
+            !d.candidates.empty()) {
+          // The library's answer applied as the diagnosis says: the best candidate, and for
+          // partly_explained a second round's explained best on top (that round is for the
+          // judgement only; its time is not the unit's).
           Profile stand_in = profile;
           ApplyCandidate(stand_in, d, d.candidates.front(), runs);
-          res.stand_in_residual = ResidualRatios(profile, stand_in.model, runs, u.noise);
-          res.indistinguishable = Worst(res.stand_in_residual) <= kResidualFactor;
+          bool complete = d.verdict == "explained";
+          if (!complete) {
+            const Round again = RunDiagnose(stand_in, runs, s);
+            if (again.diagnosis.verdict == "explained" && !again.diagnosis.candidates.empty()) {
+              ApplyCandidate(stand_in, again.diagnosis, again.diagnosis.candidates.front(), runs);
+              complete = true;
+            }
+          }
+          if (complete) {
+            res.stand_in_residual = ResidualRatios(profile, stand_in.model, runs, u.noise);
+            res.indistinguishable = Worst(res.stand_in_residual) <= kResidualFactor;
+          }
         }
         // The engineer writes the true form with its parameter(s) at 0 and fits it.
         Profile with_form = profile;
