@@ -786,6 +786,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       so2.deadline = now + (this_end - now) * 6 / 10;
       so2.cogging_orders_refined = 4;  // a second effect is smaller: the linear probes rank well
       so2.cogging_refine_evaluations = 8;
+      so2.cogging_extend = false;
       try {
         const Screening second = Screen(next, runs, d.noise, so2);
         d.evaluations += second.evaluations;

@@ -75,18 +75,7 @@ std::vector<Trace> ResidualFunction::Outputs(std::span<const double> params) con
 }
 
 void ResidualFunction::Evaluate(std::span<const double> params, std::vector<double>& r) const {
-  const std::vector<Trace> out = evaluator_.Simulate(params);
-  r.resize(size_);
-  std::size_t k = 0;
-  for (std::size_t run = 0; run < out.size(); ++run) {
-    const Trace& measured = evaluator_.runs()[run].trace;
-    for (const std::string& c : ComparedChannels(measured)) {
-      const double inv_noise = 1.0 / noise_.at(c);
-      const std::vector<double>& y = measured.channel(c);
-      const std::vector<double>& ym = out[run].channel(c);
-      for (std::size_t i = 0; i < y.size(); ++i) r[k++] = (y[i] - ym[i]) * inv_noise;
-    }
-  }
+  EvaluateWithin(params, 1.0, r);  // every progress value is <= 1: the whole runs
 }
 
 void ResidualFunction::EvaluateWithin(std::span<const double> params, double horizon,

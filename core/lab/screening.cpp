@@ -386,8 +386,23 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
       // So each of the best few orders gets a short bounded local search of its own (NLopt
       // BOBYQA in (log A, phi) from the predicted point), every point it evaluates kept.
       const SearchDim& a_dim = spec.dims[0];
-      for (std::size_t k = 0; k < orders.size() && static_cast<int>(k) < options.cogging_orders_refined;
-           ++k) {
+      // When the refined orders leave cogging removing most of the excess but not down to the
+      // noise, the linear ranking may have missed the order (at orders of ~10 and more the
+      // response is mostly the detents' static shift of where the motor rests, which any order
+      // mimics at first order): the next orders are refined too, a batch at a time, up to all.
+      const double n = static_cast<double>(f.size());
+      auto cogging_unresolved = [&]() {
+        double best = kInf;
+        for (const ScreenPoint& p : c.points) best = std::min(best, p.chi2);
+        return options.cogging_extend && chi2_0 > n && best > 1.2 * n &&
+               (chi2_0 - best) > 0.8 * (chi2_0 - n);
+      };
+      int refined = options.cogging_orders_refined;
+      for (std::size_t k = 0; k < orders.size(); ++k) {
+        if (static_cast<int>(k) >= refined) {
+          if (!cogging_unresolved()) break;
+          refined += options.cogging_orders_refined;
+        }
         const int order = orders[k].order;
         const double A0 = std::clamp(orders[k].A, a_dim.lo, a_dim.hi);
         nlopt::opt opt(nlopt::LN_BOBYQA, 2);
@@ -606,6 +621,7 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     so.max_cogging_order = 24;  // a line check: the common orders, half the probes,
     so.cogging_orders_refined = 3;  // and a short local search for the best three only
     so.cogging_refine_evaluations = 8;
+    so.cogging_extend = false;
     so.extra_parameters = options.extra_parameters;
     so.deadline = start + budget * 6 / 10;  // the rest for the refinement
     const Screening s = Screen(profile, runs, noise, so);

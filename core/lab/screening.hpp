@@ -115,6 +115,8 @@ struct ScreenOptions {
   int max_cogging_order = 48;
   int cogging_orders_refined = 10;     ///< best orders (linear probes) given a local search each
   int cogging_refine_evaluations = 10;  ///< simulations of each such search (2x: the best 4)
+  /// While cogging removes > 80 % of the excess but leaves > 1.2 n, refine the next orders too
+  bool cogging_extend = true;
   std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   SimulationOptions simulation = ScreeningSimulationOptions();
