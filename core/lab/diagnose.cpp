@@ -790,39 +790,52 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       try {
         const Screening second = Screen(next, runs, d.noise, so2);
         d.evaluations += second.evaluations;
-        const ScreenedCandidate* pick = nullptr;
+        // The two best second candidates (the screening of the second on top of a first that
+        // is not yet refitted jointly ranks them roughly), each fitted jointly with the first.
+        std::vector<const ScreenedCandidate*> picks;
         for (const ScreenedCandidate& c : second.candidates) {
-          if (c.screened && std::isfinite(c.chi2) &&
+          if (picks.size() < 2 && c.screened && std::isfinite(c.chi2) &&
               c.spec.Name() != screening.candidates[first].spec.Name()) {
-            pick = &c;
-            break;
+            picks.push_back(&c);
           }
         }
-        if (pick == nullptr || Clock::now() >= this_end) continue;
         FitContext both = ctx;
         both.profile = &next;
         both.deadline = this_end;
         both.joint = LabParameters(profile);
         for (const std::string& a : outcomes[first].free) both.joint.push_back(a);
-        int evaluations = 0;
-        const CandidateOutcome o = FitCandidate(*pick, both, 2, 30, evaluations);
-        d.evaluations += evaluations;
-        if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
-        best_pair_chi2 = o.fit.chi2;
-        best_first = first;
-        LookAhead la;
-        la.label = o.label;
-        la.channel = o.channel;
-        for (const auto& [k, v] : o.discrete) la.params[k] = v;
-        for (const FittedParameter& p : o.fit.fitted) {
-          if (std::find(o.refitted.begin(), o.refitted.end(), p.name) != o.refitted.end()) continue;
-          la.params[p.name.substr(p.name.find('.') + 1)] = p.value;
+        std::vector<CandidateOutcome> pairs(picks.size());
+        std::atomic<int> pair_evaluations{0};
+        ParallelFor(static_cast<int>(picks.size()), threads, [&](int q) {
+          if (Clock::now() >= this_end) return;
+          int evaluations = 0;
+          pairs[q] = FitCandidate(*picks[q], both, 2, 30, evaluations);
+          pair_evaluations += evaluations;
+        });
+        d.evaluations += pair_evaluations;
+        for (const CandidateOutcome& o : pairs) {
+          if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
+          best_pair_chi2 = o.fit.chi2;
+          best_first = first;
+          LookAhead la;
+          la.label = o.label;
+          la.channel = o.channel;
+          for (const auto& [k, v] : o.discrete) la.params[k] = v;
+          for (const FittedParameter& p : o.fit.fitted) {
+            if (std::find(o.refitted.begin(), o.refitted.end(), p.name) != o.refitted.end()) {
+              continue;
+            }
+            la.params[p.name.substr(p.name.find('.') + 1)] = p.value;
+          }
+          la.worst_ratio = o.worst_ratio;
+          la.reaches_noise = o.ok && o.worst_ratio <= kExplainedRatio;
+          const double rest = outcomes[first].fit.chi2 - n;
+          la.explained_of_rest =
+              rest > 0 ? std::clamp((outcomes[first].fit.chi2 - o.fit.chi2) / rest, 0.0, 1.0) : 0.0;
+          d.look_ahead = la;
+          look_ahead_done = true;
+          report("look-ahead", &o);
         }
-        la.worst_ratio = o.worst_ratio;
-        la.reaches_noise = o.ok && o.worst_ratio <= kExplainedRatio;
-        d.look_ahead = la;
-        look_ahead_done = true;
-        report("look-ahead", &o);
       } catch (const DeadlineExceeded&) {
       }
     }
@@ -900,7 +913,8 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       d.summary += ": with " + d.look_ahead->label +
                    (d.look_ahead->channel.empty() ? "" : " on " + d.look_ahead->channel) +
                    " also added, the residual reaches " + Num(d.look_ahead->worst_ratio) +
-                   "x the noise.";
+                   "x the noise" +
+                   ".";
     } else {
       d.summary += ".";
     }
@@ -914,7 +928,9 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                                 : std::string()) +
                 (d.look_ahead ? "; no second library effect on top of it reaches the noise either"
                                 " (best: " + d.look_ahead->label + ", " +
-                                    Num(d.look_ahead->worst_ratio) + "x)"
+                                    Num(d.look_ahead->worst_ratio) + "x, removing " +
+                                    Num(100 * d.look_ahead->explained_of_rest) +
+                                    " % of what the first leaves)"
                               : std::string()) +
                 ". The missing effect is not in the library: write an expression effect.";
   }
@@ -1000,7 +1016,8 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
     j["look_ahead"] = {{"effect", d.look_ahead->label},
                        {"params", d.look_ahead->params},
                        {"worst_ratio", d.look_ahead->worst_ratio},
-                       {"reaches_noise", d.look_ahead->reaches_noise}};
+                       {"reaches_noise", d.look_ahead->reaches_noise},
+                       {"explained_of_rest", d.look_ahead->explained_of_rest}};
     if (!d.look_ahead->channel.empty()) j["look_ahead"]["channel"] = d.look_ahead->channel;
   } else {
     j["look_ahead"] = nullptr;

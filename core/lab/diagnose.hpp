@@ -98,6 +98,9 @@ struct LookAhead {
   std::map<std::string, double> params;  ///< bare names
   double worst_ratio = 0;                ///< both together, residual / noise
   bool reaches_noise = false;            ///< worst_ratio <= kExplainedRatio
+  /// share of what the first leaves over the noise that the pair removes:
+  /// (chi2_first - chi2_pair) / (chi2_first - n), in [0, 1]
+  double explained_of_rest = 0;
 };
 
 struct Diagnosis {
