@@ -599,16 +599,20 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
   } else {
     r.message = std::to_string(r.violations.size()) +
                 " band(s) violated; first: " + r.violations.front().message;
+    const std::string cut_short =
+        r.cause_search.partial
+            ? "[search cut short by its " + Num(r.cause_budget_seconds, 3) + " s budget: " +
+                  std::to_string(r.cause_search.screened) + " of " +
+                  std::to_string(r.cause_search.candidates) + " candidates screened]"
+            : "";
     if (!r.probable_causes.empty()) {
       const ProbableCause& top = r.probable_causes.front();
-      const std::string cut_short =
-          r.cause_search.partial
-              ? " [search cut short by its " + Num(r.cause_budget_seconds, 3) + " s budget: " +
-                    std::to_string(r.cause_search.screened) + " of " +
-                    std::to_string(r.cause_search.candidates) + " candidates screened]"
-              : "";
-      r.message = "probable cause" + cut_short + ": " + CauseInWords(profile, top) + " (explains " +
+      r.message = "probable cause" + (cut_short.empty() ? "" : " " + cut_short) + ": " +
+                  CauseInWords(profile, top) + " (explains " +
                   std::to_string(std::lround(100 * top.explained)) + " % of the deviation); " + r.message;
+    } else if (r.causes_searched && r.cause_search.partial) {
+      // Nothing named, and the budget stopped the search: say so, or "no cause" reads as "none".
+      r.message = "no probable cause named " + cut_short + "; " + r.message;
     }
   }
   return r;

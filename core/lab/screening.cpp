@@ -405,6 +405,14 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
         }
         const int order = orders[k].order;
         const double A0 = std::clamp(orders[k].A, a_dim.lo, a_dim.hi);
+        if (options.cogging_refine_evaluations <= 0) {
+          // No local search (the line's probable causes, ~1 s): the predicted point, and the
+          // amplitude at 1/3 and 3x it.
+          for (double factor : {1.0, 1.0 / 3.0, 3.0}) {
+            eval({std::clamp(factor * A0, a_dim.lo, a_dim.hi), orders[k].phi}, order);
+          }
+          continue;
+        }
         nlopt::opt opt(nlopt::LN_BOBYQA, 2);
         opt.set_lower_bounds({std::log(a_dim.lo), -10.0});
         opt.set_upper_bounds({std::log(a_dim.hi), 10.0});
@@ -619,8 +627,8 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     ScreenOptions so;
     so.threads = options.threads;
     so.max_cogging_order = 24;  // a line check: the common orders, half the probes,
-    so.cogging_orders_refined = 3;  // and a short local search for the best three only
-    so.cogging_refine_evaluations = 8;
+    so.cogging_orders_refined = 3;  // and the best three at three amplitudes, no local search
+    so.cogging_refine_evaluations = 0;
     so.cogging_extend = false;
     so.extra_parameters = options.extra_parameters;
     so.deadline = start + budget * 6 / 10;  // the rest for the refinement

@@ -114,7 +114,9 @@ struct ScreenOptions {
   bool parameters = true;   ///< also the base parameters
   int max_cogging_order = 48;
   int cogging_orders_refined = 10;     ///< best orders (linear probes) given a local search each
-  int cogging_refine_evaluations = 10;  ///< simulations of each such search (2x: the best 4)
+  /// simulations of each such search (2x: the best 4); 0: no search, the predicted point at
+  /// 1/3, 1 and 3x its amplitude
+  int cogging_refine_evaluations = 10;
   /// While cogging removes > 80 % of the excess but leaves > 1.2 n, refine the next orders too
   bool cogging_extend = true;
   std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
