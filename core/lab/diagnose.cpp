@@ -1058,7 +1058,19 @@ std::string CandidateChange(const CandidateOutcome& o) {
 
 void ApplyCandidate(Profile& profile, const Diagnosis& d, const CandidateOutcome& o,
                     const std::vector<Measurement>& runs) {
-  RecordModelChange(profile, o.model, CandidateChange(o), runs, d.noise, d.baseline, o.after);
+  // A candidate whose per-trace residual the deadline left out (FinishOutcome) has no
+  // deviations per run: the history needs them, so they are computed here, without a deadline.
+  Deviations after = o.after;
+  if (after.per_run.size() != runs.size()) {
+    const Evaluator evaluator(o.model, profile, runs, LabSimulationOptions());
+    after = ComputeDeviations(runs, evaluator.Simulate(o.model.nominal()), d.noise);
+  }
+  Deviations before = d.baseline;
+  if (before.per_run.size() != runs.size()) {
+    const Evaluator evaluator(profile.model, profile, runs, LabSimulationOptions());
+    before = ComputeDeviations(runs, evaluator.Simulate(profile.model.nominal()), d.noise);
+  }
+  RecordModelChange(profile, o.model, CandidateChange(o), runs, d.noise, before, after);
 }
 
 std::string DiagnosisText(const Diagnosis& d) {

@@ -58,7 +58,7 @@ std::vector<HistoryEntry> ProfileHistory(const Profile& profile, const std::stri
 std::map<std::string, std::map<std::string, double>> ErrorByTest(
     const std::vector<Measurement>& runs, const Deviations& d) {
   std::map<std::string, std::map<std::string, std::pair<double, std::size_t>>> acc;
-  for (std::size_t r = 0; r < runs.size(); ++r) {
+  for (std::size_t r = 0; r < runs.size() && r < d.per_run.size(); ++r) {
     for (const auto& [c, dev] : d.per_run[r]) {
       auto& a = acc[runs[r].test][c];
       a.first += dev.rms * dev.rms * static_cast<double>(dev.samples);
