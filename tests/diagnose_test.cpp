@@ -337,6 +337,39 @@ TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
   ExpectResidualWithinNoise(twice, runs, 1.3, "rack friction and cogging");
 }
 
+// A dead zone on top of a Coulomb rack friction: round 1 fits the friction alone, a little off
+// (it stands in for part of the backlash). The backlash's whole-test chi2 is too rough for a
+// local fit to move the friction back, so round 2 must refit both jointly where the chi2 is
+// smooth (the joint continuation) and reach the noise with both values right.
+TEST(DiagnoseTest, ABacklashOnTopOfARackFrictionGetsTheFrictionRefitted) {
+  const Profile& profile = PaperProfile();
+  const double F = 6.0, b = 1.4e-3;
+  const Model truth = testing::WithEffect(
+      testing::WithEffect(profile.model, Effect("rack_coulomb", {{"F", F}})),
+      Effect("rack_backlash", {{"b", b}}));
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 73);
+  const std::set<std::string> hidden = {"rack_coulomb", "rack_backlash"};
+
+  const Diagnosis first = Diagnose(profile, runs);
+  ASSERT_FALSE(first.candidates.empty());
+  const std::string found_first = first.candidates.front().label;
+  EXPECT_TRUE(hidden.contains(found_first)) << DiagnosisText(first);
+  EXPECT_EQ(first.verdict, "partly_explained") << DiagnosisText(first);
+  Profile once = profile;
+  ApplyCandidate(once, first, first.candidates.front(), runs);
+
+  const Diagnosis second = Diagnose(once, runs);
+  ASSERT_FALSE(second.candidates.empty());
+  const CandidateOutcome& best = second.candidates.front();
+  EXPECT_TRUE(hidden.contains(best.label) && best.label != found_first) << DiagnosisText(second);
+  EXPECT_EQ(second.verdict, "explained") << DiagnosisText(second);
+  EXPECT_NEAR(Fitted(best, "F"), F, 0.02 * F) << DiagnosisText(second);
+  EXPECT_NEAR(Fitted(best, "b"), b, 0.02 * b) << DiagnosisText(second);
+  Profile twice = once;
+  ApplyCandidate(twice, second, best, runs);
+  ExpectResidualWithinNoise(twice, runs, 1.3, "rack friction and backlash");
+}
+
 // The deadline bounds the whole diagnosis: a deadline far too short for the search still gives
 // an answer, marked partial, naming what was not tried; a deadline outside (0, 600] s is bad
 // input.

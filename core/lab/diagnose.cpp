@@ -187,6 +187,9 @@ double ToSearch(const SearchDim& d, double v) {
 // chi2 of a candidate at search coordinates u, with the best point seen kept: whatever stops a
 // local search (its budget, the deadline, a divergence), the best point it saw stands.
 struct SearchObjective {
+  SearchObjective(const ResidualFunction& f_, const Model& model_,
+                  const std::vector<FreeParameter>& free_, const std::vector<SearchDim>& dims_)
+      : f(f_), model(model_), free(free_), dims(dims_) {}
   const ResidualFunction& f;
   const Model& model;
   const std::vector<FreeParameter>& free;
@@ -289,30 +292,40 @@ double Scan(SearchObjective& obj, double lo, double hi, int points, int levels) 
 //
 // The last level runs on `fine` (the lab's tolerance): 0.05 % off the true width, the whole
 // test's chi2 at the screening tolerance and at the lab's can differ by several noise levels.
+struct ContinuationLevel {
+  double horizon, half_window_percent;
+  int levels;
+};
+constexpr ContinuationLevel kContinuationLevels[] = {
+    {0.3, 6.0, 2}, {0.45, 2.0, 1}, {0.7, 1.0, 1}, {1.0, 0.4, 2}};
+
+// The continuation's levels from `first` on, each a scan around u (search coordinates); the
+// whole-test level runs on `fine`.
+void ContinueLevels(SearchObjective& obj, SearchObjective& fine, const CandidateSpec& spec,
+                    double u, double value, int order, std::size_t first) {
+  const double per_percent =  // 1 % of p in search coordinates
+      spec.dims[0].log ? std::log(1.01) / std::log(spec.dims[0].hi / spec.dims[0].lo)
+                       : 0.01 * std::abs(value) / (spec.dims[0].hi - spec.dims[0].lo);
+  for (std::size_t k = first; k < std::size(kContinuationLevels); ++k) {
+    const ContinuationLevel& l = kContinuationLevels[k];
+    if (obj.deadline_hit || fine.deadline_hit) break;
+    SearchObjective& o = l.horizon < 1.0 ? obj : fine;
+    o.order = order;
+    o.horizon = l.horizon;
+    const double w = l.half_window_percent * per_percent;
+    u = Scan(o, std::max(0.0, u - w), std::min(1.0, u + w), 9, l.levels);
+  }
+  obj.horizon = fine.horizon = 1.0;
+}
+
 void ContinuationSearch(SearchObjective& obj, SearchObjective& fine, const ScreenPoint& start,
                         const CandidateSpec& spec) {
   const double u0 = ToSearch(spec.dims[0], start.values[0]);
   const auto [lo, hi] = Bracket(obj, spec, u0);
   obj.order = start.order;
-  const double per_percent =  // 1 % of p in search coordinates
-      spec.dims[0].log ? std::log(1.01) / std::log(spec.dims[0].hi / spec.dims[0].lo)
-                       : 0.01 * std::abs(start.values[0]) / (spec.dims[0].hi - spec.dims[0].lo);
   obj.horizon = kEarlyHorizon;
-  double u = Scan(obj, lo, hi, 7, 2);
-  struct Level {
-    double horizon, half_window_percent;
-    int levels;
-  };
-  for (const Level& l : {Level{0.3, 6.0, 2}, Level{0.45, 2.0, 1}, Level{0.7, 1.0, 1},
-                         Level{1.0, 0.4, 2}}) {
-    if (obj.deadline_hit) break;
-    SearchObjective& o = l.horizon < 1.0 ? obj : fine;
-    o.order = start.order;
-    o.horizon = l.horizon;
-    const double w = l.half_window_percent * per_percent;
-    u = Scan(o, std::max(0.0, u - w), std::min(1.0, u + w), 9, l.levels);
-  }
-  obj.horizon = 1.0;
+  const double u = Scan(obj, lo, hi, 7, 2);
+  ContinueLevels(obj, fine, spec, u, ToValue(spec.dims[0], u), start.order, 0);
 }
 
 void LocalSearch(SearchObjective& obj, const ScreenPoint& start, const CandidateSpec& spec,
@@ -458,6 +471,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     obj.best_values = c.points.front().values;
     obj.best_order = c.points.front().order;
   }
+  bool continued = false;
   if (!spec.linear_gain) {
     for (const ScreenPoint& p : chosen) {
       if (Clock::now() >= ctx.deadline) break;
@@ -470,6 +484,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     if (spec.dims.size() == 1 && early != c.points.end() && std::isfinite(early->early_chi2) &&
         Clock::now() < ctx.deadline) {
       ContinuationSearch(obj, fine_obj, *early, spec);
+      continued = true;
     }
   }
   evaluations += obj.evaluations + fine_obj.evaluations;
@@ -503,6 +518,41 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     const double v = params[index];
     polish.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
     o.refitted.push_back(name);
+  }
+  if (continued && polish.size() > free.size() && Clock::now() < ctx.deadline) {
+    // The joint continuation. The search above moved the candidate alone, the effects accepted
+    // before it held at values fitted without it (a rack friction fitted before the backlash is
+    // off by what it stood in for); the whole-test chi2 of a dead zone is too rough for LM to
+    // move them from there. Over the first quarter, then half, of every run the chi2 is smooth
+    // in all of them: LM there moves them all, then the candidate's continuation resumes from
+    // the 45 % level with the others at their new values, and the better of the two ends (at
+    // the lab's tolerance) is polished.
+    try {
+      int used = 0;
+      std::vector<double> joint = params;
+      const int budget = 8 + 4 * static_cast<int>(polish.size());
+      for (double horizon : {0.25, 0.5}) joint = FitWithin(fc, joint, polish, horizon, budget, used);
+      Model moved = model;
+      for (const FreeParameter& fp : polish) moved.SetParameter(fp.index, joint[fp.index]);
+      SearchObjective again{fc, moved, free, spec.dims}, again_fine{f, moved, free, spec.dims};
+      again.order_index = obj.order_index;
+      const double v = joint[free[0].index];
+      ContinueLevels(again, again_fine, spec, ToSearch(spec.dims[0], v), v, obj.best_order, 1);
+      used += again.evaluations + again_fine.evaluations;
+      const SearchObjective& end =
+          again_fine.best_chi2 <= again.best_chi2 ? again_fine : again;  // judged at the lab's
+      if (std::isfinite(end.best_chi2)) {
+        std::vector<double> candidate = joint;
+        candidate[free[0].index] = end.best_values[0];
+        ++used;
+        const double chi2_moved = ChiSquare(f, candidate);
+        ++used;
+        if (chi2_moved < ChiSquare(f, params)) params = std::move(candidate);
+      }
+      evaluations += used;
+    } catch (const NumericalError&) {
+    } catch (const DeadlineExceeded&) {
+    }
   }
   try {
     if (Clock::now() >= ctx.deadline) throw DeadlineExceeded("before the polish");

@@ -183,6 +183,7 @@ struct LmFunctor {
   std::vector<double> base;  // full parameter vector, free entries overwritten
   int threads;
   int budget;
+  double horizon = 1.0;  // < 1: the residuals of the first part of every run only
   mutable std::atomic<int> evaluations{0};
   mutable double last_good_chi2 = 0;
   mutable bool budget_exhausted = false;
@@ -203,7 +204,7 @@ struct LmFunctor {
     std::vector<double> r;
     ++evaluations;
     try {
-      f.Evaluate(Params(u), r);
+      f.EvaluateWithin(Params(u), horizon, r);
     } catch (const NumericalError&) {
       ++diverged;
       const double level = std::sqrt(1e6 * std::max(last_good_chi2, 1.0) / values());
@@ -249,6 +250,46 @@ struct LmFunctor {
 };
 
 }  // namespace
+
+std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
+                              const std::vector<FreeParameter>& free, double horizon,
+                              int max_evaluations, int& evaluations) {
+  const Model& model = f.evaluator().model();
+  std::vector<Transform> transforms;
+  for (const FreeParameter& fp : free) {
+    const ParamSpec& spec = model.ParameterSpec(fp.index);
+    double p = start[fp.index];
+    const double margin = 1e-3 * fp.scale;  // strictly inside, where the transforms have a slope
+    if (std::isfinite(spec.lower)) p = std::max(p, spec.lower + margin);
+    if (std::isfinite(spec.upper)) p = std::min(p, spec.upper - margin);
+    start[fp.index] = p;
+    transforms.push_back(Transform::For(spec, p, fp.scale));
+  }
+  LmFunctor functor{f, free, transforms, start, 1, max_evaluations};
+  functor.horizon = horizon;
+  auto chi2_at = [&](const std::vector<double>& p) {
+    std::vector<double> r;
+    ++functor.evaluations;
+    f.EvaluateWithin(p, horizon, r);
+    return ChiSquareWithin(r, f.progress(), horizon);
+  };
+  const double chi2_start = chi2_at(start);  // NumericalError, DeadlineExceeded: to the caller
+  functor.last_good_chi2 = chi2_start;
+  Eigen::VectorXd u(static_cast<Eigen::Index>(free.size()));
+  for (std::size_t j = 0; j < free.size(); ++j) u[j] = transforms[j].ToInternal(start[free[j].index]);
+  Eigen::LevenbergMarquardt<LmFunctor> lm(functor);
+  lm.parameters.ftol = lm.parameters.xtol = 1e-4;
+  lm.parameters.maxfev = max_evaluations;
+  lm.minimize(u);
+  std::vector<double> reached = functor.Params(u);
+  double chi2_reached = std::numeric_limits<double>::infinity();
+  try {
+    chi2_reached = chi2_at(reached);
+  } catch (const NumericalError&) {
+  }
+  evaluations += functor.evaluations;
+  return chi2_reached < chi2_start ? reached : start;  // never a worse point than the start
+}
 
 FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
                         const std::vector<FreeParameter>& free, const FitOptions& options) {

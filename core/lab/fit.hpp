@@ -100,6 +100,16 @@ struct FitOptions {
 FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
                         const std::vector<FreeParameter>& free, const FitOptions& options = {});
 
+/// Levenberg-Marquardt over the residuals of the first `horizon` (in (0, 1]) of every run only,
+/// the simulations stopping there, with no uncertainty analysis: the start of a whole-test fit
+/// whose chi2 is rough (a dead zone's impacts part the trajectories late in a run; early, the
+/// chi2 is smooth in every parameter). Returns the best point reached (`start` if none is
+/// better); `evaluations` grows by the simulations made. NumericalError at the start point and
+/// DeadlineExceeded propagate.
+std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
+                              const std::vector<FreeParameter>& free, double horizon,
+                              int max_evaluations, int& evaluations);
+
 /// chi2 of a parameter set (NumericalError propagates).
 double ChiSquare(const ResidualFunction& f, std::span<const double> params);
 

@@ -110,7 +110,11 @@ std::vector<std::string> LabParameters(const Profile& profile) {
           first_params[name].get<double>() != model.nominal()[k]) {
         out.push_back(name);
       }
-    } else if (!first_effects.contains(name.substr(0, dot))) {
+    } else if (!first_effects.contains(name.substr(0, dot)) &&
+               model.nominal()[k] != model.ParameterSpec(k).default_value) {
+      // An effect's parameter still at its default was not fitted when the effect was added
+      // (a regularisation width such as rack_coulomb.v_eps): freeing it later adds a direction
+      // the data hardly see, confounded with the ones they do.
       out.push_back(name);
     }
   }

@@ -47,7 +47,8 @@ void RecordModelChange(Profile& profile, const Model& new_model, const std::stri
                        const Deviations& after);
 
 /// Parameters the lab has added or changed since the profile's first recorded version: every
-/// continuous parameter of an effect not in version 1's model, and every base parameter whose
+/// continuous parameter of an effect not in version 1's model (unless still at its default, so
+/// never fitted), and every base parameter whose
 /// value differs from version 1's. Empty without a history. A diagnosis refits these together
 /// with its best candidates, so an effect applied in an earlier round (fitted while another was
 /// still missing) can settle once the other is found.
