@@ -370,6 +370,79 @@ TEST(DiagnoseTest, ABacklashOnTopOfARackFrictionGetsTheFrictionRefitted) {
   ExpectResidualWithinNoise(twice, runs, 1.3, "rack friction and backlash");
 }
 
+// Two effects whose first has near-equivalent stand-ins. Round 1 must name one of the true
+// effects first, with the other as the look-ahead's second (not a stand-in such as a
+// load-dependent friction with whatever second gets closest on top of it), and round 2 must
+// find the other with the first refitted, down to the noise.
+struct StandInCase {
+  std::string id;
+  nlohmann::json first, second;
+  std::uint64_t seed;
+};
+
+void ExpectTwoRoundsFindBoth(const StandInCase& c) {
+  const Profile& profile = PaperProfile();
+  const Model truth = testing::WithEffect(testing::WithEffect(profile.model, c.first), c.second);
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, c.seed);
+  auto name = [](const nlohmann::json& e) {
+    return e.at("type").get<std::string>() + "@" + e.value("channel", std::string());
+  };
+  const std::set<std::string> hidden = {name(c.first), name(c.second)};
+  auto found = [](const std::string& label, const std::string& channel) {
+    return label + "@" + channel;
+  };
+
+  const Diagnosis first = Diagnose(profile, runs);
+  ASSERT_FALSE(first.candidates.empty());
+  const CandidateOutcome& top = first.candidates.front();
+  EXPECT_TRUE(hidden.contains(found(top.label, top.channel))) << c.id << "\n" << DiagnosisText(first);
+  EXPECT_EQ(first.verdict, "partly_explained") << c.id << "\n" << DiagnosisText(first);
+  ASSERT_TRUE(first.look_ahead.has_value());
+  EXPECT_TRUE(hidden.contains(found(first.look_ahead->label, first.look_ahead->channel)));
+  Profile once = profile;
+  ApplyCandidate(once, first, top, runs);
+
+  const Diagnosis second = Diagnose(once, runs);
+  ASSERT_FALSE(second.candidates.empty());
+  const CandidateOutcome& best = second.candidates.front();
+  EXPECT_TRUE(hidden.contains(found(best.label, best.channel)) &&
+              found(best.label, best.channel) != found(top.label, top.channel))
+      << c.id << "\n" << DiagnosisText(second);
+  EXPECT_EQ(second.verdict, "explained") << c.id << "\n" << DiagnosisText(second);
+  Profile twice = once;
+  ApplyCandidate(twice, second, best, runs);
+  ExpectResidualWithinNoise(twice, runs, 1.3, c.id);
+}
+
+// A column friction with a theta_sw gain error: on top of the column friction, h_pg and other
+// stand-ins for the gain get close to the noise; the gain itself, its closed form solved with
+// the column friction readjusted, reaches it.
+TEST(DiagnoseTest, AColumnFrictionWithASensorGainErrorIsFoundInTwoRounds) {
+  ExpectTwoRoundsFindBoth({"column_friction_and_gain",
+                           Effect("sensor_gain", {{"gain", -0.03}, {"offset", 5e-4}}, "theta_sw"),
+                           Effect("column_coulomb", {{"T", 0.012}}), 83});
+}
+
+// A theta_sw gain error under a weaker column friction: a load-dependent friction, a rack
+// friction and h_r stand in for the gain about as well as it explains itself, and on top of
+// them the column friction gets close to the noise but not to it; the first given the second
+// (the column friction held) finds the gain.
+TEST(DiagnoseTest, ASensorGainUnderStandInsIsFoundFirstGivenTheColumnFriction) {
+  ExpectTwoRoundsFindBoth({"gain_under_stand_ins",
+                           Effect("sensor_gain", {{"gain", -0.04}, {"offset", 6e-4}}, "theta_sw"),
+                           Effect("column_coulomb", {{"T", 0.009}}), 97});
+}
+
+// A strong rack friction with a load-dependent worm friction: round 1 fits the rack friction
+// alone, too high (it takes the load-dependent part); on top of it the load-dependent friction
+// explains little until the rack friction gives that part back, which the round-2 screening
+// ranks by (the joint readjustment).
+TEST(DiagnoseTest, ALoadDependentFrictionUnderAStrongRackFrictionIsFoundInRoundTwo) {
+  ExpectTwoRoundsFindBoth({"rack_and_load_dependent_friction",
+                           Effect("rack_coulomb", {{"F", 45.0}}),
+                           Effect("load_dependent_friction", {{"kappa", 2.0}}), 91});
+}
+
 // The deadline bounds the whole diagnosis: a deadline far too short for the search still gives
 // an answer, marked partial, naming what was not tried; a deadline outside (0, 600] s is bad
 // input.

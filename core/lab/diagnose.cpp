@@ -601,6 +601,32 @@ CandidateOutcome ScreenedOutcome(const ScreenedCandidate& c, const Profile& prof
 
 }  // namespace
 
+namespace {
+
+// The look-ahead's account of a pair's joint fit: the second effect's own parameters (the
+// addresses `second` of the pair's model; bare names) and discrete values, the pair's residual,
+// and the share of what the first alone (chi2 `first_chi2`) leaves over the noise it removes.
+LookAhead MakeLookAhead(const CandidateOutcome& pair, const std::vector<std::string>& second,
+                        const std::map<std::string, double>& discrete, double first_chi2,
+                        double n) {
+  LookAhead la;
+  la.label = pair.label;
+  la.channel = pair.channel;
+  for (const auto& [k, v] : discrete) la.params[k] = v;
+  for (const FittedParameter& p : pair.fit.fitted) {
+    if (std::find(second.begin(), second.end(), p.name) == second.end()) continue;
+    la.params[p.name.substr(p.name.find('.') + 1)] = p.value;
+  }
+  la.worst_ratio = pair.worst_ratio;
+  la.reaches_noise = pair.ok && pair.worst_ratio <= kExplainedRatio;
+  const double rest = first_chi2 - n;
+  la.explained_of_rest =
+      rest > 0 ? std::clamp((first_chi2 - pair.fit.chi2) / rest, 0.0, 1.0) : 0.0;
+  return la;
+}
+
+}  // namespace
+
 bool IsDecisive(const Diagnosis& d, const CandidateOutcome& o) {
   return o.ok && o.delta_bic < -std::max(kDecisiveBic, kMaterialChi2Fraction * d.baseline_chi2);
 }
@@ -683,6 +709,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   so.threads = threads;
   so.parameters = options.parameters;
   so.deadline = screening_end;
+  so.joint = LabParameters(profile);
   const Screening screening = Screen(profile, runs, d.noise, so);
   d.evaluations += screening.evaluations;
   progress.total = static_cast<int>(screening.candidates.size()) + kFullFits;
@@ -823,6 +850,8 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     }
     double best_pair_chi2 = std::numeric_limits<double>::infinity();
     int best_first = best;
+    std::optional<CandidateOutcome> best_pair;  // the best pair's joint fit, and its second
+    const ScreenedCandidate* best_second = nullptr;
     for (std::size_t j = 0; j < firsts.size(); ++j) {
       const Clock::time_point now = Clock::now();
       if (now >= search_end) break;
@@ -837,6 +866,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       so2.cogging_orders_refined = 4;  // a second effect is smaller: the linear probes rank well
       so2.cogging_refine_evaluations = 8;
       so2.cogging_extend = false;
+      for (const std::string& a : outcomes[first].free) so2.joint.push_back(a);
       try {
         const Screening second = Screen(next, runs, d.noise, so2);
         d.evaluations += second.evaluations;
@@ -863,30 +893,80 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
           pair_evaluations += evaluations;
         });
         d.evaluations += pair_evaluations;
-        for (const CandidateOutcome& o : pairs) {
+        for (std::size_t q = 0; q < pairs.size(); ++q) {
+          const CandidateOutcome& o = pairs[q];
           if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
           best_pair_chi2 = o.fit.chi2;
           best_first = first;
-          LookAhead la;
-          la.label = o.label;
-          la.channel = o.channel;
-          for (const auto& [k, v] : o.discrete) la.params[k] = v;
-          for (const FittedParameter& p : o.fit.fitted) {
-            if (std::find(o.refitted.begin(), o.refitted.end(), p.name) != o.refitted.end()) {
-              continue;
-            }
-            la.params[p.name.substr(p.name.find('.') + 1)] = p.value;
-          }
-          la.worst_ratio = o.worst_ratio;
-          la.reaches_noise = o.ok && o.worst_ratio <= kExplainedRatio;
-          const double rest = outcomes[first].fit.chi2 - n;
-          la.explained_of_rest =
-              rest > 0 ? std::clamp((outcomes[first].fit.chi2 - o.fit.chi2) / rest, 0.0, 1.0) : 0.0;
-          d.look_ahead = la;
+          best_pair = o;
+          const auto it = std::find_if(
+              screening.candidates.begin(), screening.candidates.end(),
+              [&](const ScreenedCandidate& c) { return c.spec.Name() == picks[q]->spec.Name(); });
+          best_second = it != screening.candidates.end() ? &*it : nullptr;
+          d.look_ahead = MakeLookAhead(o, o.free, o.discrete, outcomes[first].fit.chi2, n);
           look_ahead_done = true;
           report("look-ahead", &o);
         }
       } catch (const DeadlineExceeded&) {
+      }
+    }
+    // The first given the second: a second effect found on top of a stand-in for the first
+    // (a theta_sw gain standing in for a rack friction) may not reach the noise there, yet
+    // reach it on top of the true first. So when no pair reaches the noise, the best pair's
+    // second is held (at its joint value) and the two best decisive candidates not tried as
+    // firsts are fitted on top of it, jointly with it.
+    if (best_pair && best_second != nullptr && !d.look_ahead->reaches_noise &&
+        Clock::now() < search_end) {
+      Profile held = profile;
+      std::string instance;
+      std::vector<std::string> addresses;
+      std::vector<FreeParameter> held_free;
+      held.model = CandidateModel(best_second->spec, profile.model, instance, addresses, held_free);
+      for (std::size_t j = 0; j < held.model.num_parameters(); ++j) {
+        const std::string name = held.model.ParameterName(j);
+        const bool own = std::find(addresses.begin(), addresses.end(), name) != addresses.end() ||
+                         (!instance.empty() && name.starts_with(instance + "."));
+        if (own) held.model.SetParameter(j, best_pair->model.nominal()[best_pair->model.ParameterIndex(name)]);
+      }
+      std::vector<int> swaps;
+      for (std::size_t k = 0; k < outcomes.size(); ++k) {
+        const std::string name = screening.candidates[k].spec.Name();
+        if (!fitted[k] || !decisive(outcomes[k]) || name == best_second->spec.Name() ||
+            std::find(firsts.begin(), firsts.end(), static_cast<int>(k)) != firsts.end()) {
+          continue;
+        }
+        swaps.push_back(static_cast<int>(k));
+      }
+      std::sort(swaps.begin(), swaps.end(),
+                [&](int x, int y) { return outcomes[x].bic < outcomes[y].bic; });
+      if (swaps.size() > 2) swaps.resize(2);
+      FitContext on_second = ctx;
+      on_second.profile = &held;
+      on_second.joint = LabParameters(profile);
+      for (const std::string& a : addresses) on_second.joint.push_back(a);
+      std::vector<CandidateOutcome> swapped(swaps.size());
+      std::atomic<int> swap_evaluations{0};
+      ParallelFor(static_cast<int>(swaps.size()), threads, [&](int q) {
+        const Clock::time_point now = Clock::now();
+        if (now >= search_end) return;
+        FitContext own = on_second;
+        own.deadline = std::min(search_end, now + fit_budget);
+        int evaluations = 0;
+        swapped[q] = FitCandidate(screening.candidates[swaps[q]], own, 2, 30, evaluations);
+        swap_evaluations += evaluations;
+      });
+      d.evaluations += swap_evaluations;
+      for (std::size_t q = 0; q < swaps.size(); ++q) {
+        const CandidateOutcome& o = swapped[q];
+        if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
+        best_pair_chi2 = o.fit.chi2;
+        best_first = swaps[q];
+        LookAhead la = MakeLookAhead(o, addresses, best_pair->discrete,
+                                     outcomes[swaps[q]].fit.chi2, n);
+        la.label = best_second->spec.label;
+        la.channel = best_second->spec.channel;
+        d.look_ahead = la;
+        report("look-ahead", &o);
       }
     }
     if (best_first != best && d.look_ahead && d.look_ahead->reaches_noise) {

@@ -299,7 +299,8 @@ std::vector<OrderScore> ScoreOrders(const ResidualFunction& f, const Model& mode
 // sensor_gain in closed form: over the channel's samples r = r0 - (gain * y_model + offset) /
 // sigma, a linear least-squares problem in (gain, offset).
 ScreenPoint LinearGain(const CandidateSpec& spec, const std::vector<Measurement>& runs,
-                       const std::vector<Trace>& model_out, double sigma, double chi2_0) {
+                       const std::vector<Trace>& model_out, double sigma, double chi2_0,
+                       const Eigen::MatrixXd& joint_basis, const std::vector<double>& r0) {
   Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
   Eigen::Vector2d g = Eigen::Vector2d::Zero();
   for (std::size_t r = 0; r < runs.size(); ++r) {
@@ -315,6 +316,30 @@ ScreenPoint LinearGain(const CandidateSpec& spec, const std::vector<Measurement>
   ScreenPoint p;
   p.values = {0.0, 0.0};
   p.chi2 = chi2_0;
+  if (joint_basis.cols() > 0) {
+    // With the joint parameters readjusted too: the gain's and offset's columns and r0 in the
+    // residual vector's layout (run by run, channel by channel), projected off their span Q.
+    const Eigen::Index n = static_cast<Eigen::Index>(r0.size());
+    Eigen::MatrixXd G = Eigen::MatrixXd::Zero(n, 2);
+    Eigen::Index k = 0;
+    for (std::size_t r = 0; r < runs.size(); ++r) {
+      for (const std::string& c : ComparedChannels(runs[r].trace)) {
+        const std::vector<double>& ym = model_out[r].channel(c);
+        const std::size_t samples = runs[r].trace.channel(c).size();
+        for (std::size_t i = 0; i < samples && k < n; ++i, ++k) {
+          if (c != spec.channel) continue;
+          G(k, 0) = (i < ym.size() ? ym[i] : 0.0) / sigma;
+          G(k, 1) = 1.0 / sigma;
+        }
+      }
+    }
+    const Eigen::Map<const Eigen::VectorXd> rv(r0.data(), n);
+    const Eigen::VectorXd rp = rv - joint_basis * (joint_basis.transpose() * rv);
+    const Eigen::MatrixXd Gp = G - joint_basis * (joint_basis.transpose() * G);
+    M = Gp.transpose() * Gp;
+    g = Gp.transpose() * rp;
+    chi2_0 = rp.squaredNorm();
+  }
   if (!(M.determinant() > 0)) return p;
   Eigen::Vector2d x = M.ldlt().solve(g);
   x[0] = std::clamp(x[0], spec.dims[0].lo, spec.dims[0].hi);
@@ -350,12 +375,13 @@ std::optional<double> ParabolicStep(const SearchDim& dim, std::vector<ScreenPoin
 void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<Measurement>& runs,
                const std::map<std::string, double>& noise, const ScreenOptions& options,
                const std::vector<Trace>& baseline_out, const std::vector<double>& r0,
-               double chi2_0) {
+               double chi2_0, const Eigen::MatrixXd& joint_basis) {
   const CandidateSpec& spec = c.spec;
   std::vector<FreeParameter> free;
   const Model model = CandidateModel(spec, profile.model, c.instance, c.addresses, free);
   if (spec.linear_gain) {
-    c.points = {LinearGain(spec, runs, baseline_out, noise.at(spec.channel), chi2_0)};
+    c.points = {LinearGain(spec, runs, baseline_out, noise.at(spec.channel), chi2_0,
+                           joint_basis, r0)};
     c.screened = true;
     return;
   }
@@ -369,7 +395,17 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
     ++c.evaluations;
     try {
       double early = kInf;
-      const double chi2 = CandidateChi2(f, model, free, values, order_index, order, &early);
+      double chi2 = 0;
+      if (joint_basis.cols() == 0) {
+        chi2 = CandidateChi2(f, model, free, values, order_index, order, &early);
+      } else {
+        std::vector<double> r;
+        f.Evaluate(CandidateParameters(model, free, values, order_index, order), r);
+        const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
+        // chi2 after the joint parameters' best linear readjustment: |r|^2 - |Q^T r|^2
+        chi2 = std::max(0.0, rv.squaredNorm() - (joint_basis.transpose() * rv).squaredNorm());
+        early = ChiSquareWithin(r, f.progress(), kEarlyHorizon);
+      }
       c.points.push_back({values, order, chi2, early});
     } catch (const NumericalError& e) {
       problem = e.what();
@@ -487,6 +523,39 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
   s.baseline_chi2 = 0;
   for (double v : r0) s.baseline_chi2 += v * v;
   s.baseline_early_chi2 = ChiSquareWithin(r0, f.progress(), kEarlyHorizon);
+  // The joint parameters' sensitivities at the profile's point, orthonormalised (thin QR): a
+  // forward difference of 1 % of each value (well above the screening tolerance's jitter).
+  Eigen::MatrixXd joint_basis(static_cast<Eigen::Index>(r0.size()), 0);
+  if (!s.partial && !options.joint.empty()) {
+    std::vector<Eigen::VectorXd> columns;
+    for (const std::string& name : options.joint) {
+      std::vector<double> p = profile.model.nominal();
+      const std::size_t index = profile.model.ParameterIndex(name);
+      const double h = 1e-2 * (std::abs(p[index]) > 0 ? std::abs(p[index]) : 1.0);
+      p[index] += h;
+      std::vector<double> r;
+      ++s.evaluations;
+      try {
+        f.Evaluate(p, r);
+      } catch (const NumericalError&) {
+        continue;  // not readjusted along this one
+      } catch (const DeadlineExceeded&) {
+        s.partial = true;
+        break;
+      }
+      Eigen::VectorXd column(static_cast<Eigen::Index>(r.size()));
+      for (std::size_t k = 0; k < r.size(); ++k) column[static_cast<Eigen::Index>(k)] = (r[k] - r0[k]) / h;
+      if (column.norm() > 0) columns.push_back(std::move(column));
+    }
+    if (!columns.empty()) {
+      Eigen::MatrixXd J(static_cast<Eigen::Index>(r0.size()), static_cast<Eigen::Index>(columns.size()));
+      for (std::size_t j = 0; j < columns.size(); ++j) J.col(static_cast<Eigen::Index>(j)) = columns[j];
+      const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(J);
+      const Eigen::Index rank = qr.rank();
+      const Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(J.rows(), J.cols());
+      joint_basis = Q.leftCols(rank);
+    }
+  }
   for (double q : f.progress()) s.early_residuals += q <= kEarlyHorizon ? 1 : 0;
   for (CandidateSpec& spec :
        BuildCandidates(profile, runs, noise, options.parameters, options.extra_parameters)) {
@@ -507,7 +576,7 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
     ParallelFor(static_cast<int>(order.size()), threads, [&](int n) {
       if (std::chrono::steady_clock::now() >= options.deadline) return;
       ScreenOne(s.candidates[order[n]], profile, runs, noise, options, baseline_out, r0,
-                s.baseline_chi2);
+                s.baseline_chi2, joint_basis);
     });
   }
   const double excess = s.baseline_chi2 - static_cast<double>(s.residuals);

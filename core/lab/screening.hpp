@@ -120,6 +120,15 @@ struct ScreenOptions {
   /// While cogging removes > 80 % of the excess but leaves > 1.2 n, refine the next orders too
   bool cogging_extend = true;
   std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
+  /// Addresses the diagnosis refits together with each candidate (the effects accepted in
+  /// earlier rounds). Every screened point's chi2 is then the one left after the best linear
+  /// readjustment of these (the residual projected off the span of their sensitivities at the
+  /// profile's point, one simulation each): a candidate that explains the data only once an
+  /// accepted effect gives back what it stood in for (a load-dependent friction under a rack
+  /// friction fitted alone) is ranked by what the joint fit will reach, not by the little it
+  /// adds on top. The sensor_gain closed form solves for the readjustment with its gain and
+  /// offset.
+  std::vector<std::string> joint;
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   SimulationOptions simulation = ScreeningSimulationOptions();
 };
