@@ -50,6 +50,32 @@ TEST(FitTest, RecoversTwoDriftedParametersWithStandardErrorsAndCorrelation) {
   EXPECT_GT(f.before.pooled.at("theta_sw").ratio, 2.0);
 }
 
+// A user's expression effect in two parts that act together, both parameters at 0: a stiffness
+// in parallel with the torsion bar, one end on the steering wheel and the reaction on the
+// pinion. Started one at a time, one end alone (a torque with no reaction) picks a decade
+// that says nothing of the pair, and the fit stalls there; the common decade starts it right.
+TEST(FitTest, TwoEndsOfOneSpringAtZeroAreStartedTogetherAndFound) {
+  const Profile& profile = PaperProfile();
+  auto end = [](const std::string& name, const std::string& target, const std::string& expr,
+                double dk) {
+    return nlohmann::json{{"type", "expression"}, {"name", name},          {"target", target},
+                          {"expr", expr},          {"params", {{"dk", dk}}},
+                          {"bounds", {{"dk", {-140.0, 1e4}}}}};
+  };
+  const double dk = 25.0;  // N*m/rad, against k_tb = 149
+  const auto sw = [&](double v) { return end("stiff_sw", "tau_sw", "-dk * (theta_sw - theta_pg)", v); };
+  const auto pg = [&](double v) { return end("stiff_pg", "tau_pg", "dk * (theta_sw - theta_pg)", v); };
+  const Model truth = testing::WithEffect(testing::WithEffect(profile.model, sw(dk)), pg(dk));
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 67);
+  Profile user = profile;
+  user.model = testing::WithEffect(testing::WithEffect(profile.model, sw(0.0)), pg(0.0));
+  const ProfileFit f = FitProfile(user, runs, {"stiff_sw.dk", "stiff_pg.dk"});
+  EXPECT_NEAR(Get(f, "stiff_sw.dk").value, dk, 0.05 * dk) << ProfileFitText(f);
+  // The reaction end is seen mainly through its sum with the other (correlation ~ -0.98).
+  EXPECT_NEAR(Get(f, "stiff_pg.dk").value, dk, 0.2 * dk) << ProfileFitText(f);
+  for (const auto& [c, after] : f.after.pooled) EXPECT_LT(after.ratio, 1.1) << c;
+}
+
 TEST(FitTest, AParameterTheDataDoNotSeeIsReportedNotIdentifiable) {
   // The motor DOF (J_em, h_em) is not coupled to T_tb or theta_sw in the isolated bench model.
   const Profile& profile = PaperProfile();

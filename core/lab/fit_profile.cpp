@@ -91,10 +91,92 @@ ProfileFit FitProfile(const Profile& profile, const std::vector<Measurement>& ru
     start[p.index] = best_value;
     if (best_value != 0) p.scale = std::abs(best_value);
   }
+  // More starts for the parameters at 0: the chi2 of a strong user effect over its magnitude can
+  // have several basins (a stiffness in parallel with the torsion bar: 10x too stiff a coupling
+  // hides the twist T_tb measures, which scores better than a wrong phase), and parameters that
+  // act together (the two ends of one spring, tau_sw += -dk*(theta_sw - theta_pg) and tau_pg +=
+  // dk*(...)) are mis-started one at a time (one end alone is a torque with no reaction). So the
+  // same decade for all of them at once is scanned too, and LM runs from the one-at-a-time start
+  // and from the three lowest local minima of that scan (each sign a sequence of decades), each
+  // refined on a finer ladder; the fit with the lowest chi2 stands.
+  std::vector<std::size_t> zero;
+  for (const FreeParameter& p : fp) {
+    if (model.nominal()[p.index] == 0) zero.push_back(p.index);
+  }
+  std::vector<std::vector<double>> starts = {start};
+  if (!zero.empty()) {
+    struct Point {
+      double chi2;
+      std::vector<double> params;
+    };
+    std::vector<Point> minima;
+    for (double sign : {1.0, -1.0}) {
+      std::vector<Point> run;
+      for (int e = -9; e <= 9; ++e) {
+        const double v = sign * std::pow(10.0, e);
+        std::vector<double> trial = start;
+        bool inside = true;
+        for (std::size_t index : zero) {
+          inside = inside && CheckParamValue(model.ParameterSpec(index), v).empty();
+          trial[index] = v;
+        }
+        if (!inside) continue;
+        try {
+          run.push_back({ChiSquare(f, trial), std::move(trial)});
+        } catch (const NumericalError&) {
+        }
+      }
+      for (std::size_t k = 0; k < run.size(); ++k) {
+        const bool below_left = k == 0 || run[k].chi2 < run[k - 1].chi2;
+        const bool below_right = k + 1 == run.size() || run[k].chi2 < run[k + 1].chi2;
+        if (below_left && below_right) minima.push_back(run[k]);
+      }
+    }
+    std::sort(minima.begin(), minima.end(),
+              [](const Point& x, const Point& y) { return x.chi2 < y.chi2; });
+    if (minima.size() > 3) minima.resize(3);
+    // Each minimum refined on a finer ladder around it (0.25..4x, the decade's neighbours are
+    // already worse): a basin narrower than a decade (a force strong enough to trap the rack in
+    // its wells) is entered from inside, not from its rim.
+    for (Point& m : minima) {
+      const double v = m.params[zero.front()];
+      for (double factor : {0.25, 0.5, 2.0, 4.0}) {
+        std::vector<double> trial = m.params;
+        bool inside = true;
+        for (std::size_t index : zero) {
+          inside = inside && CheckParamValue(model.ParameterSpec(index), factor * v).empty();
+          trial[index] = factor * v;
+        }
+        if (!inside) continue;
+        try {
+          const double c = ChiSquare(f, trial);
+          if (c < m.chi2) m = {c, std::move(trial)};
+        } catch (const NumericalError&) {
+        }
+      }
+      if (m.params != start) starts.push_back(m.params);
+    }
+  }
   FitOptions options;
   options.threads = threads;
   options.max_evaluations = 60 * static_cast<int>(fp.size());
-  out.fit = FitParameters(f, start, fp, options);
+  bool have_fit = false;
+  for (const std::vector<double>& from : starts) {
+    std::vector<FreeParameter> scaled = fp;
+    for (FreeParameter& p : scaled) {
+      if (model.nominal()[p.index] == 0 && from[p.index] != 0) p.scale = std::abs(from[p.index]);
+    }
+    FitResult fit = FitParameters(f, from, scaled, options);
+    const bool usable = fit.status != FitStatus::kNumericalFailure;
+    if (!have_fit || (usable && !(out.fit.chi2 <= fit.chi2))) {
+      const int used = have_fit ? out.fit.evaluations : 0;
+      out.fit = std::move(fit);
+      out.fit.evaluations += used;
+      have_fit = have_fit || usable;
+    } else {
+      out.fit.evaluations += fit.evaluations;
+    }
+  }
   out.model = model;
   for (const FreeParameter& p : fp) out.model.SetParameter(p.index, out.fit.params[p.index]);
   try {
