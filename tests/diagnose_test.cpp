@@ -272,37 +272,6 @@ TEST(DiagnoseTest, ModelPlusNoiseOnlyIsAdequate) {
   }
 }
 
-TEST(DiagnoseTest, TwoHiddenEffectsAreFoundInTwoRounds) {
-  const Profile& profile = PaperProfile();
-  const Model truth = testing::WithEffect(
-      testing::WithEffect(profile.model, Effect("column_coulomb", {{"T", 0.01}})),
-      Effect("sensor_delay", {{"tau", 0.003}}, "T_tb"));
-  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 41);
-  const std::set<std::string> hidden = {"column_coulomb", "sensor_delay"};
-
-  const Diagnosis first = Diagnose(profile, runs);
-  ASSERT_FALSE(first.candidates.empty());
-  const std::string found_first = first.candidates.front().label;
-  EXPECT_TRUE(hidden.contains(found_first)) << DiagnosisText(first);
-  // Round 1 tells the truth: one library effect found, another still missing.
-  EXPECT_EQ(first.verdict, "partly_explained") << DiagnosisText(first);
-  Profile once = profile;
-  ApplyCandidate(once, first, first.candidates.front(), runs);
-
-  const Diagnosis second = Diagnose(once, runs);
-  ASSERT_FALSE(second.candidates.empty());
-  const std::string found_second = second.candidates.front().label;
-  EXPECT_TRUE(hidden.contains(found_second)) << DiagnosisText(second);
-  EXPECT_NE(found_first, found_second);
-  EXPECT_EQ(second.verdict, "explained") << DiagnosisText(second);
-  Profile twice = once;
-  ApplyCandidate(twice, second, second.candidates.front(), runs);
-  ExpectResidualWithinNoise(twice, runs, 1.3, "two rounds");
-  const std::vector<HistoryEntry> history = ProfileHistory(twice);
-  ASSERT_EQ(history.size(), 3u);
-  EXPECT_EQ(history[2].version, 3);
-}
-
 // The case: rack friction and cogging at once. Round 1 must not call it unexplained
 // (the look-ahead finds the second effect on top of the first), round 2 must find the other
 // one (not a sensor delay), with the first refitted jointly.
@@ -337,50 +306,18 @@ TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
   ExpectResidualWithinNoise(twice, runs, 1.3, "rack friction and cogging");
 }
 
-// A dead zone on top of a Coulomb rack friction: round 1 fits the friction alone, a little off
-// (it stands in for part of the backlash). The backlash's whole-test chi2 is too rough for a
-// local fit to move the friction back, so round 2 must refit both jointly where the chi2 is
-// smooth (the joint continuation) and reach the noise with both values right.
-TEST(DiagnoseTest, ABacklashOnTopOfARackFrictionGetsTheFrictionRefitted) {
-  const Profile& profile = PaperProfile();
-  const double F = 6.0, b = 1.4e-3;
-  const Model truth = testing::WithEffect(
-      testing::WithEffect(profile.model, Effect("rack_coulomb", {{"F", F}})),
-      Effect("rack_backlash", {{"b", b}}));
-  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 73);
-  const std::set<std::string> hidden = {"rack_coulomb", "rack_backlash"};
-
-  const Diagnosis first = Diagnose(profile, runs);
-  ASSERT_FALSE(first.candidates.empty());
-  const std::string found_first = first.candidates.front().label;
-  EXPECT_TRUE(hidden.contains(found_first)) << DiagnosisText(first);
-  EXPECT_EQ(first.verdict, "partly_explained") << DiagnosisText(first);
-  Profile once = profile;
-  ApplyCandidate(once, first, first.candidates.front(), runs);
-
-  const Diagnosis second = Diagnose(once, runs);
-  ASSERT_FALSE(second.candidates.empty());
-  const CandidateOutcome& best = second.candidates.front();
-  EXPECT_TRUE(hidden.contains(best.label) && best.label != found_first) << DiagnosisText(second);
-  EXPECT_EQ(second.verdict, "explained") << DiagnosisText(second);
-  EXPECT_NEAR(Fitted(best, "F"), F, 0.02 * F) << DiagnosisText(second);
-  EXPECT_NEAR(Fitted(best, "b"), b, 0.02 * b) << DiagnosisText(second);
-  Profile twice = once;
-  ApplyCandidate(twice, second, best, runs);
-  ExpectResidualWithinNoise(twice, runs, 1.3, "rack friction and backlash");
-}
-
-// Two effects whose first has near-equivalent stand-ins. Round 1 must name one of the true
-// effects first, with the other as the look-ahead's second (not a stand-in such as a
-// load-dependent friction with whatever second gets closest on top of it), and round 2 must
-// find the other with the first refitted, down to the noise.
-struct StandInCase {
+// Two hidden library effects, found in two rounds. Round 1 must name one of the true effects
+// first and tell the truth (`partly_explained`), with the other as the look-ahead's second (not
+// a stand-in, such as a load-dependent friction with whatever second gets closest on top of
+// it); round 2 must find the other, `explained`, and the two applied must leave the data at the
+// noise.
+struct TwoEffectCase {
   std::string id;
   nlohmann::json first, second;
   std::uint64_t seed;
 };
 
-void ExpectTwoRoundsFindBoth(const StandInCase& c) {
+void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = nullptr) {
   const Profile& profile = PaperProfile();
   const Model truth = testing::WithEffect(testing::WithEffect(profile.model, c.first), c.second);
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, c.seed);
@@ -412,6 +349,7 @@ void ExpectTwoRoundsFindBoth(const StandInCase& c) {
   Profile twice = once;
   ApplyCandidate(twice, second, best, runs);
   ExpectResidualWithinNoise(twice, runs, 1.3, c.id);
+  if (second_round != nullptr) *second_round = second;
 }
 
 // A column friction with a theta_sw gain error: on top of the column friction, h_pg and other
@@ -431,6 +369,28 @@ TEST(DiagnoseTest, ASensorGainUnderStandInsIsFoundFirstGivenTheColumnFriction) {
   ExpectTwoRoundsFindBoth({"gain_under_stand_ins",
                            Effect("sensor_gain", {{"gain", -0.04}, {"offset", 6e-4}}, "theta_sw"),
                            Effect("column_coulomb", {{"T", 0.009}}), 97});
+}
+
+// A dead zone on top of a Coulomb rack friction: round 1 fits the friction alone, a little off
+// (it stands in for part of the backlash). The backlash's whole-test chi2 is too rough for a
+// local fit to move the friction back, so round 2 must refit both jointly where the chi2 is
+// smooth (the joint continuation) and reach the noise with both values right.
+TEST(DiagnoseTest, ABacklashOnTopOfARackFrictionGetsTheFrictionRefitted) {
+  const double F = 6.0, b = 1.4e-3;
+  Diagnosis second;
+  ExpectTwoRoundsFindBoth({"rack_friction_and_backlash", Effect("rack_coulomb", {{"F", F}}),
+                           Effect("rack_backlash", {{"b", b}}), 73},
+                          &second);
+  ASSERT_FALSE(second.candidates.empty());
+  const CandidateOutcome& best = second.candidates.front();
+  EXPECT_NEAR(Fitted(best, "F"), F, 0.02 * F) << DiagnosisText(second);
+  EXPECT_NEAR(Fitted(best, "b"), b, 0.02 * b) << DiagnosisText(second);
+}
+
+// A column friction and a delay on the torsion-bar torque sensor.
+TEST(DiagnoseTest, TwoHiddenEffectsAreFoundInTwoRounds) {
+  ExpectTwoRoundsFindBoth({"column_friction_and_delay", Effect("column_coulomb", {{"T", 0.01}}),
+                           Effect("sensor_delay", {{"tau", 0.003}}, "T_tb"), 41});
 }
 
 // A strong rack friction with a load-dependent worm friction: round 1 fits the rack friction
