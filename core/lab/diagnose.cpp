@@ -914,7 +914,8 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     // (a theta_sw gain standing in for a rack friction) may not reach the noise there, yet
     // reach it on top of the true first. So when no pair reaches the noise, the best pair's
     // second is held (at its joint value) and the two best decisive candidates not tried as
-    // firsts are fitted on top of it, jointly with it.
+    // firsts are fitted on top of it, jointly with it; one that reaches the noise there is
+    // ranked first (below).
     if (best_pair && best_second != nullptr && !d.look_ahead->reaches_noise &&
         Clock::now() < search_end) {
       Profile held = profile;
@@ -956,9 +957,11 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
         swap_evaluations += evaluations;
       });
       d.evaluations += swap_evaluations;
+      // Taken only when it reaches the noise: short of it the verdict stays unexplained, and the
+      // look-ahead keeps describing what was found on top of the best.
       for (std::size_t q = 0; q < swaps.size(); ++q) {
         const CandidateOutcome& o = swapped[q];
-        if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
+        if (!o.ok || !(o.fit.chi2 < best_pair_chi2) || !(o.worst_ratio <= kExplainedRatio)) continue;
         best_pair_chi2 = o.fit.chi2;
         best_first = swaps[q];
         LookAhead la = MakeLookAhead(o, addresses, best_pair->discrete,
