@@ -166,6 +166,30 @@ INSTANTIATE_TEST_SUITE_P(
                    {{"A", 0.005}, {"N", 6}, {"phi", -1.2}},
                    {"N"},
                    14},
+        // Under the worm's stiction the linear probes misrank these orders (the order-8 one
+        // 20th of 48 at the 1 mN*m probe: found as N = 20 at 2x the noise by the probes'
+        // ranking alone, this test's failure without the scan), or mispredict their phase (the
+        // order-12 one's 1 rad off at both probes, which its noise at seed 2718, the
+        // scorecard's single-26, turned into N = 10; at this seed the old search found it too):
+        // the scan at the predicted points and the phase scan find them.
+        HiddenCase{"cogging_order8_under_stiction",
+                   Effect("motor_cogging", {{"A", 0.0042}, {"N", 8}, {"phi", -1.42}}),
+                   "",
+                   0,
+                   "motor_cogging",
+                   "",
+                   {{"A", 0.0042}, {"N", 8}, {"phi", -1.42}},
+                   {"N"},
+                   15},
+        HiddenCase{"cogging_weak_order12",
+                   Effect("motor_cogging", {{"A", 0.001}, {"N", 12}, {"phi", -2.72}}),
+                   "",
+                   0,
+                   "motor_cogging",
+                   "",
+                   {{"A", 0.001}, {"N", 12}, {"phi", -2.72}},
+                   {"N"},
+                   16},
         HiddenCase{"rack_coulomb_small",
                    Effect("rack_coulomb", {{"F", 5.0}}),
                    "",

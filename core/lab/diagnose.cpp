@@ -863,7 +863,10 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       next.model = outcomes[first].model;
       ScreenOptions so2 = so;
       so2.deadline = now + (this_end - now) * 6 / 10;
-      so2.cogging_orders_refined = 4;  // a second effect is smaller: the linear probes rank well
+      // a second effect is smaller: 8 orders phase-scanned, 4 searched (the full search of the
+      // first screening brings a strong cogging torque on top of a delay from 3.2x to 1.7x the
+      // noise, not to it, for 3 s more a round)
+      so2.cogging_orders_refined = 4;
       so2.cogging_refine_evaluations = 8;
       so2.cogging_extend = false;
       for (const std::string& a : outcomes[first].free) so2.joint.push_back(a);

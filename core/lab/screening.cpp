@@ -2,9 +2,11 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <map>
 #include <nlopt.hpp>
 #include <numbers>
 #include <optional>
@@ -247,52 +249,65 @@ double CandidateChi2(const ResidualFunction& f, const Model& model,
 namespace {
 
 // Cogging orders scored by the chi2 a small-amplitude linear fit removes (see the file
-// comment), with the amplitude and phase that fit predicts.
+// comment), with the amplitude and phase that fit predicts, once per probe amplitude.
 struct OrderScore {
   int order = 0;
-  double removed = 0;  // chi2 the linear fit removes
-  double A = 0, phi = 0;
+  double removed = 0;  // the most chi2 a linear fit removes, over the probe amplitudes
+  std::vector<std::pair<double, double>> predicted;  // (A [N*m], phi [rad]) per probe amplitude
 };
 
 std::vector<OrderScore> ScoreOrders(const ResidualFunction& f, const Model& model,
                                     const std::string& instance, int max_order,
-                                    const std::vector<double>& r0, int& evaluations) {
+                                    const std::vector<double>& probes,
+                                    const std::vector<double>& r0, int threads,
+                                    int& evaluations) {
   const std::vector<double> base = model.nominal();
   const std::size_t iA = model.ParameterIndex(instance + ".A");
   const std::size_t iN = model.ParameterIndex(instance + ".N");
   const std::size_t iphi = model.ParameterIndex(instance + ".phi");
-  constexpr double kProbe = 1e-3;  // [N*m] small enough to stay linear, large against rounding
-  std::vector<double> rs, rc;
+  std::vector<OrderScore> by_order(static_cast<std::size_t>(std::max(0, max_order)));
+  std::atomic<int> count{0};
+  ParallelFor(max_order, threads, [&](int k) {
+    const int N = k + 1;
+    OrderScore& score = by_order[static_cast<std::size_t>(k)];
+    score.order = N;
+    std::vector<double> rs, rc;
+    for (const double probe : probes) {
+      std::vector<double> p = base;
+      p[iA] = probe;
+      p[iN] = N;
+      p[iphi] = 0;
+      count += 2;
+      try {
+        f.Evaluate(p, rs);
+        p[iphi] = std::numbers::pi / 2;
+        f.Evaluate(p, rc);
+      } catch (const NumericalError&) {
+        continue;
+      }
+      // r(a, b) ~ r0 - a*ds - b*dc with ds = r0 - rs, dc = r0 - rc: least squares in (a, b);
+      // A sin(N i theta + phi) = A cos(phi) sin(.) + A sin(phi) cos(.), so a = A cos(phi) /
+      // probe and b = A sin(phi) / probe.
+      Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
+      Eigen::Vector2d g = Eigen::Vector2d::Zero();
+      for (std::size_t j = 0; j < r0.size(); ++j) {
+        const Eigen::Vector2d d(r0[j] - rs[j], r0[j] - rc[j]);
+        M += d * d.transpose();
+        g += d * r0[j];
+      }
+      if (!(M.determinant() > 0)) continue;
+      const Eigen::Vector2d ab = M.ldlt().solve(g);
+      score.removed = std::max(score.removed, g.dot(ab));
+      score.predicted.emplace_back(probe * std::hypot(ab[0], ab[1]), std::atan2(ab[1], ab[0]));
+    }
+  });
+  evaluations += count;
   std::vector<OrderScore> scores;
-  for (int N = 1; N <= max_order; ++N) {
-    std::vector<double> p = base;
-    p[iA] = kProbe;
-    p[iN] = N;
-    p[iphi] = 0;
-    evaluations += 2;
-    try {
-      f.Evaluate(p, rs);
-      p[iphi] = std::numbers::pi / 2;
-      f.Evaluate(p, rc);
-    } catch (const NumericalError&) {
-      continue;
-    }
-    // r(a, b) ~ r0 - a*ds - b*dc with ds = r0 - rs, dc = r0 - rc: least squares in (a, b);
-    // A sin(N i theta + phi) = A cos(phi) sin(.) + A sin(phi) cos(.), so a = A cos(phi) / probe
-    // and b = A sin(phi) / probe.
-    Eigen::Matrix2d M = Eigen::Matrix2d::Zero();
-    Eigen::Vector2d g = Eigen::Vector2d::Zero();
-    for (std::size_t k = 0; k < r0.size(); ++k) {
-      const Eigen::Vector2d d(r0[k] - rs[k], r0[k] - rc[k]);
-      M += d * d.transpose();
-      g += d * r0[k];
-    }
-    if (!(M.determinant() > 0)) continue;
-    const Eigen::Vector2d ab = M.ldlt().solve(g);
-    scores.push_back({N, g.dot(ab), kProbe * std::hypot(ab[0], ab[1]), std::atan2(ab[1], ab[0])});
+  for (OrderScore& score : by_order) {
+    if (!score.predicted.empty()) scores.push_back(std::move(score));
   }
-  std::sort(scores.begin(), scores.end(),
-            [](const OrderScore& a, const OrderScore& b) { return a.removed > b.removed; });
+  std::stable_sort(scores.begin(), scores.end(),
+                   [](const OrderScore& a, const OrderScore& b) { return a.removed > b.removed; });
   return scores;
 }
 
@@ -372,6 +387,239 @@ std::optional<double> ParabolicStep(const SearchDim& dim, std::vector<ScreenPoin
   return dim.log ? std::exp(v) : v;
 }
 
+// One screened point of a candidate: its chi2 (after the joint parameters' readjustment when
+// there are any) and early chi2, appended to `out`; a point that cannot be simulated leaves
+// `problem`. Thread-safe (const; writes only its arguments).
+struct PointEvaluator {
+  const ResidualFunction& f;
+  const Model& model;
+  const std::vector<FreeParameter>& free;
+  const Eigen::MatrixXd& joint_basis;
+  std::size_t order_index;  // motor_cogging: index of N, else 0
+
+  void operator()(const std::vector<double>& values, int order, std::vector<ScreenPoint>& out,
+                  std::string& problem) const {
+    try {
+      double early = kInf;
+      double chi2 = 0;
+      if (joint_basis.cols() == 0) {
+        chi2 = CandidateChi2(f, model, free, values, order_index, order, &early);
+      } else {
+        std::vector<double> r;
+        f.Evaluate(CandidateParameters(model, free, values, order_index, order), r);
+        const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
+        // chi2 after the joint parameters' best linear readjustment: |r|^2 - |Q^T r|^2
+        chi2 = std::max(0.0, rv.squaredNorm() - (joint_basis.transpose() * rv).squaredNorm());
+        early = ChiSquareWithin(r, f.progress(), kEarlyHorizon);
+      }
+      out.push_back({values, order, chi2, early});
+    } catch (const NumericalError& e) {
+      problem = e.what();
+    }
+  }
+};
+
+// The motor_cogging search over its orders (see the file comment), the orders' work spread
+// over the threads; every point evaluated is added to c.points. Throws DeadlineExceeded after
+// adding what was evaluated.
+void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
+                         const ScreenOptions& options, const std::vector<double>& r0,
+                         double chi2_0, std::string& problem) {
+  const CandidateSpec& spec = c.spec;
+  const SearchDim& a_dim = spec.dims[0];
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  std::vector<OrderScore> orders =
+      ScoreOrders(evaluate.f, evaluate.model, c.instance, options.max_cogging_order,
+                  options.cogging_probes, r0, threads, c.evaluations);
+  if (options.cogging_refine_evaluations <= 0) {
+    // No scan and no local search (the line's probable causes, ~1 s): the best orders by the
+    // probes, each at its predicted point and at 1/3 and 3x its amplitude.
+    const int k_end = std::min<int>(options.cogging_orders_refined, static_cast<int>(orders.size()));
+    for (int k = 0; k < k_end; ++k) {
+      const auto [A, phi] = orders[k].predicted.front();
+      for (double factor : {1.0, 1.0 / 3.0, 3.0}) {
+        ++c.evaluations;
+        evaluate({std::clamp(factor * A, a_dim.lo, a_dim.hi), phi}, orders[k].order, c.points,
+                 problem);
+      }
+    }
+    return;
+  }
+  // Each order's points, evaluations and problem, filled by one thread at a time.
+  struct OrderWork {
+    std::vector<ScreenPoint> points;
+    int evaluations = 0;
+    std::string problem;
+    double best_chi2() const {
+      double b = kInf;
+      for (const ScreenPoint& p : points) b = std::min(b, p.chi2);
+      return b;
+    }
+    const ScreenPoint* best() const {
+      const ScreenPoint* b = nullptr;
+      for (const ScreenPoint& p : points) {
+        if (b == nullptr || p.chi2 < b->chi2) b = &p;
+      }
+      return b;
+    }
+  };
+  std::map<int, OrderWork> work;
+  for (const OrderScore& s : orders) work[s.order];
+  auto eval = [&](OrderWork& w, const std::vector<double>& values, int order) {
+    ++w.evaluations;
+    evaluate(values, order, w.points, w.problem);
+  };
+  auto merge = [&] {
+    for (auto& [order, w] : work) {
+      c.points.insert(c.points.end(), w.points.begin(), w.points.end());
+      c.evaluations += w.evaluations;
+      if (!w.problem.empty()) problem = w.problem;
+    }
+  };
+  try {
+    // The scan. Friction makes the response to a cogging torque non-linear even at a probe's
+    // amplitude: while the motor sticks in the worm's friction a small torque moves nothing,
+    // and the probes' prediction of the amplitude (and, at the larger probe, of the phase) can
+    // be far off; the linear "removed" then ranks the true order below others (a 4 mN*m
+    // order-8 cogging under the paper's friction ranked 20th at a 1 mN*m probe). So every
+    // order is simulated at each probe's predicted phase at 1x and 3x its predicted amplitude,
+    // and ranked by the chi2 that reaches as well as by the probes' "removed".
+    ParallelFor(static_cast<int>(orders.size()), threads, [&](int k) {
+      const OrderScore& s = orders[static_cast<std::size_t>(k)];
+      OrderWork& w = work.at(s.order);
+      for (const auto& [A, phi] : s.predicted) {
+        for (double factor : {1.0, 3.0}) {
+          eval(w, {std::clamp(factor * A, a_dim.lo, a_dim.hi), phi}, s.order);
+        }
+      }
+    });
+    // Neither ranking is safe alone: under stiction the probes can mispredict the phase too (a
+    // 1 mN*m order-12 cogging: both probes' phases 1 rad off, its scan poor, while its "removed"
+    // was among the best). So the orders are taken from both rankings in turn, the scan's first.
+    std::vector<OrderScore> by_scan = orders;  // `orders` is by the probes' "removed"
+    std::stable_sort(by_scan.begin(), by_scan.end(), [&](const OrderScore& x, const OrderScore& y) {
+      return work.at(x.order).best_chi2() < work.at(y.order).best_chi2();
+    });
+    std::vector<int> ranked;
+    for (std::size_t k = 0; k < orders.size(); ++k) {
+      for (const int order : {by_scan[k].order, orders[k].order}) {
+        if (std::find(ranked.begin(), ranked.end(), order) == ranked.end()) ranked.push_back(order);
+      }
+    }
+    // A strong cogging torque traps the motor in its detents and no linear prediction holds;
+    // and over the fraction of a motor revolution a test travels, orders N and N +- 1 differ
+    // little at first order. So the best orders so ranked, a batch at a time, get
+    //  - a phase scan: 12 phases 30 degrees apart at the amplitude of the order's best point,
+    //    a global look along the narrow direction (the chi2 valley is broad in log A and ~0.5
+    //    rad wide in phi; a probe's phase can be 1 rad off); for the best ten by then
+    //  - an amplitude scan at the best phase (below), and then
+    //  - a short bounded local search each (NLopt BOBYQA in (log A, phi) from the order's best
+    //    point), the best four of the first batch by then with twice the budget (a trapped
+    //    motor needs it).
+    // The first batch is twice the size of the later ones for the phase scan, which is cheap
+    // next to the local searches. When a batch leaves cogging removing most of the excess but
+    // not down to the noise, the ranking may have missed the order (at orders of ~10 and more
+    // the response is mostly the detents' static shift of where the motor rests, which any
+    // order mimics at first order): the next batch is refined too, up to all.
+    const double n = static_cast<double>(evaluate.f.size());
+    auto cogging_unresolved = [&]() {
+      double best = kInf;
+      for (const auto& [order, w] : work) best = std::min(best, w.best_chi2());
+      return options.cogging_extend && chi2_0 > n && best > 1.2 * n &&
+             (chi2_0 - best) > 0.8 * (chi2_0 - n);
+    };
+    constexpr int kPhases = 12;
+    const std::size_t batch_size =
+        static_cast<std::size_t>(std::max(1, options.cogging_orders_refined));
+    for (std::size_t first = 0; first < ranked.size();) {
+      if (first > 0 && !cogging_unresolved()) break;
+      const std::size_t scanned = first == 0 ? 2 * batch_size : batch_size;
+      std::vector<int> batch;
+      for (std::size_t k = first; k < std::min(ranked.size(), first + scanned); ++k) {
+        if (work.at(ranked[k]).best() != nullptr) batch.push_back(ranked[k]);  // else all diverged
+      }
+      first += scanned;
+      ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
+        const int order = batch[static_cast<std::size_t>(k)];
+        OrderWork& w = work.at(order);
+        const std::vector<double> best = w.best()->values;
+        for (int j = 1; j < kPhases; ++j) {
+          eval(w,
+               {best[0], std::remainder(best[1] + 2 * std::numbers::pi * j / kPhases,
+                                        2 * std::numbers::pi)},
+               order);
+        }
+      });
+      std::stable_sort(batch.begin(), batch.end(), [&](int x, int y) {
+        return work.at(x).best_chi2() < work.at(y).best_chi2();
+      });
+      batch.resize(std::min(batch.size(), batch_size));
+      // The amplitude scan, at the best phase: 0.5x..4x the best amplitude in steps of sqrt(2).
+      // A strong cogging torque traps the motor once it exceeds what the worm's friction and
+      // the drive hold, and its basin in A is narrow (+-20 % around 10 mN*m at order 12) behind
+      // a step in chi2 that a local search from half the amplitude does not cross.
+      ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
+        const int order = batch[static_cast<std::size_t>(k)];
+        OrderWork& w = work.at(order);
+        const std::vector<double> best = w.best()->values;
+        for (int j = -2; j <= 4; ++j) {
+          const double A = best[0] * std::pow(2.0, 0.5 * j);
+          if (j == 0 || A < a_dim.lo || A > a_dim.hi) continue;
+          eval(w, {A, best[1]}, order);
+        }
+      });
+      std::stable_sort(batch.begin(), batch.end(), [&](int x, int y) {
+        return work.at(x).best_chi2() < work.at(y).best_chi2();
+      });
+      const bool first_batch = scanned == 2 * batch_size;
+      ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
+        const int order = batch[static_cast<std::size_t>(k)];
+        OrderWork& w = work.at(order);
+        const std::vector<double> start = w.best()->values;
+        nlopt::opt opt(nlopt::LN_BOBYQA, 2);
+        opt.set_lower_bounds({std::log(a_dim.lo), -10.0});
+        opt.set_upper_bounds({std::log(a_dim.hi), 10.0});
+        // a phase step of a third of the phase scan's spacing: the scan bracketed the valley
+        opt.set_initial_step({1.0, 2 * std::numbers::pi / kPhases / 3});
+        opt.set_maxeval(options.cogging_refine_evaluations * (first_batch && k < 4 ? 2 : 1));
+        struct Probe {
+          std::function<void(const std::vector<double>&)> eval;
+          const std::vector<ScreenPoint>* points;
+          bool deadline_hit = false;
+        } probe{[&](const std::vector<double>& v) { eval(w, v, order); }, &w.points};
+        opt.set_min_objective(
+            [](unsigned, const double* u, double*, void* data) {
+              Probe& pr = *static_cast<Probe*>(data);
+              if (pr.deadline_hit) return 1e300;
+              const std::size_t before = pr.points->size();
+              try {
+                pr.eval({std::exp(u[0]), std::remainder(u[1], 2 * std::numbers::pi)});
+              } catch (const DeadlineExceeded&) {
+                pr.deadline_hit = true;
+              }
+              // a point that could not be simulated (or was not) ranks last
+              return pr.points->size() == before ? 1e300 : pr.points->back().chi2;
+            },
+            &probe);
+        std::vector<double> u = {std::log(start[0]), start[1]};
+        double value = 0;
+        try {
+          opt.optimize(u, value);
+        } catch (const std::exception&) {
+          // NLopt's roundoff or failure codes: the points it evaluated stand
+        }
+        if (probe.deadline_hit) throw DeadlineExceeded("screening deadline");
+      });
+    }
+  } catch (const DeadlineExceeded&) {
+    merge();
+    throw;
+  }
+  merge();
+}
+
 void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<Measurement>& runs,
                const std::map<std::string, double>& noise, const ScreenOptions& options,
                const std::vector<Trace>& baseline_out, const std::vector<double>& r0,
@@ -390,100 +638,15 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
   const Evaluator evaluator(model, profile, runs, so);
   const ResidualFunction f(evaluator, noise);
   std::string problem;
-  std::size_t order_index = 0;
+  const PointEvaluator evaluate{f, model, free, joint_basis,
+                                spec.search_orders ? model.ParameterIndex(c.instance + ".N") : 0};
   auto eval = [&](const std::vector<double>& values, int order) {
     ++c.evaluations;
-    try {
-      double early = kInf;
-      double chi2 = 0;
-      if (joint_basis.cols() == 0) {
-        chi2 = CandidateChi2(f, model, free, values, order_index, order, &early);
-      } else {
-        std::vector<double> r;
-        f.Evaluate(CandidateParameters(model, free, values, order_index, order), r);
-        const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
-        // chi2 after the joint parameters' best linear readjustment: |r|^2 - |Q^T r|^2
-        chi2 = std::max(0.0, rv.squaredNorm() - (joint_basis.transpose() * rv).squaredNorm());
-        early = ChiSquareWithin(r, f.progress(), kEarlyHorizon);
-      }
-      c.points.push_back({values, order, chi2, early});
-    } catch (const NumericalError& e) {
-      problem = e.what();
-    }
+    evaluate(values, order, c.points, problem);
   };
   try {
     if (spec.search_orders) {
-      order_index = model.ParameterIndex(c.instance + ".N");
-      const std::vector<OrderScore> orders =
-          ScoreOrders(f, model, c.instance, options.max_cogging_order, r0, c.evaluations);
-      // The linear probes rank the orders, but a strong cogging torque traps the motor in its
-      // detents and the linear prediction of (A, phi) is then far off; and over the fraction of
-      // a motor revolution a test travels, orders N and N +- 1 differ little at first order.
-      // So each of the best few orders gets a short bounded local search of its own (NLopt
-      // BOBYQA in (log A, phi) from the predicted point), every point it evaluates kept.
-      const SearchDim& a_dim = spec.dims[0];
-      // When the refined orders leave cogging removing most of the excess but not down to the
-      // noise, the linear ranking may have missed the order (at orders of ~10 and more the
-      // response is mostly the detents' static shift of where the motor rests, which any order
-      // mimics at first order): the next orders are refined too, a batch at a time, up to all.
-      const double n = static_cast<double>(f.size());
-      auto cogging_unresolved = [&]() {
-        double best = kInf;
-        for (const ScreenPoint& p : c.points) best = std::min(best, p.chi2);
-        return options.cogging_extend && chi2_0 > n && best > 1.2 * n &&
-               (chi2_0 - best) > 0.8 * (chi2_0 - n);
-      };
-      int refined = options.cogging_orders_refined;
-      for (std::size_t k = 0; k < orders.size(); ++k) {
-        if (static_cast<int>(k) >= refined) {
-          if (!cogging_unresolved()) break;
-          refined += options.cogging_orders_refined;
-        }
-        const int order = orders[k].order;
-        const double A0 = std::clamp(orders[k].A, a_dim.lo, a_dim.hi);
-        if (options.cogging_refine_evaluations <= 0) {
-          // No local search (the line's probable causes, ~1 s): the predicted point, and the
-          // amplitude at 1/3 and 3x it.
-          for (double factor : {1.0, 1.0 / 3.0, 3.0}) {
-            eval({std::clamp(factor * A0, a_dim.lo, a_dim.hi), orders[k].phi}, order);
-          }
-          continue;
-        }
-        nlopt::opt opt(nlopt::LN_BOBYQA, 2);
-        opt.set_lower_bounds({std::log(a_dim.lo), -10.0});
-        opt.set_upper_bounds({std::log(a_dim.hi), 10.0});
-        opt.set_initial_step({1.0, 1.0});
-        // the best four by the probes get twice the budget: a trapped motor needs it
-        opt.set_maxeval(options.cogging_refine_evaluations * (k < 4 ? 2 : 1));
-        struct Probe {
-          std::function<void(const std::vector<double>&, int)> eval;
-          const std::vector<ScreenPoint>* points;
-          int order;
-          bool deadline_hit = false;
-        } probe{eval, &c.points, order};
-        opt.set_min_objective(
-            [](unsigned, const double* u, double*, void* data) {
-              Probe& pr = *static_cast<Probe*>(data);
-              if (pr.deadline_hit) return 1e300;
-              const std::size_t before = pr.points->size();
-              try {
-                pr.eval({std::exp(u[0]), std::remainder(u[1], 2 * std::numbers::pi)}, pr.order);
-              } catch (const DeadlineExceeded&) {
-                pr.deadline_hit = true;
-              }
-              // a point that could not be simulated (or was not) ranks last
-              return pr.points->size() == before ? 1e300 : pr.points->back().chi2;
-            },
-            &probe);
-        std::vector<double> u = {std::log(A0), orders[k].phi};
-        double value = 0;
-        try {
-          opt.optimize(u, value);
-        } catch (const std::exception&) {
-          // NLopt's roundoff or failure codes: the points it evaluated stand
-        }
-        if (probe.deadline_hit) throw DeadlineExceeded("screening deadline");
-      }
+      SearchCoggingOrders(c, evaluate, options, r0, chi2_0, problem);
     } else {
       for (const std::vector<double>& point : spec.design) eval(point, 0);
       if (spec.dims.size() == 1) {
@@ -698,6 +861,7 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     so.max_cogging_order = 24;  // a line check: the common orders, half the probes,
     so.cogging_orders_refined = 3;  // and the best three at three amplitudes, no local search
     so.cogging_refine_evaluations = 0;
+    so.cogging_probes = {1e-3};  // one probe pair per order
     so.cogging_extend = false;
     so.extra_parameters = options.extra_parameters;
     so.deadline = start + budget * 6 / 10;  // the rest for the refinement

@@ -10,10 +10,13 @@
 ///   1-D candidates    a log grid over the box, then one parabolic step in log(p) through the
 ///                     best grid point and its neighbours;
 ///   base parameters   the factors 0.5, 0.75, 1.33, 2 of the profile value, then the parabola;
-///   motor_cogging     every order N = 1..max_order scored by two small-amplitude probes (the
-///                     response is linear in (A cos phi, A sin phi) there), then the best few
-///                     orders each by a short bounded local search (BOBYQA in log A and phi)
-///                     from the amplitude and phase the linear fit predicts;
+///   motor_cogging     every order N = 1..max_order probed at two small amplitudes (a sin and
+///                     a cos probe each; the response is near linear in (A cos phi, A sin phi)
+///                     there), each probe predicting (A, phi); every order then simulated at
+///                     the predicted phases at 1x and 3x the predicted amplitude (the scan),
+///                     the orders ranked by what the scan reaches, and the best few each given
+///                     a short bounded local search (BOBYQA in log A and phi) from its best
+///                     scanned point;
 ///   sensor_gain       closed form: the measured channel is (1 + gain) * y + offset, linear in
 ///                     (gain, offset), so the least-squares values need no simulation.
 ///
@@ -113,9 +116,13 @@ struct ScreenOptions {
   int threads = 0;          ///< 0: all hardware threads
   bool parameters = true;   ///< also the base parameters
   int max_cogging_order = 48;
-  int cogging_orders_refined = 10;     ///< best orders (linear probes) given a local search each
-  /// simulations of each such search (2x: the best 4); 0: no search, the predicted point at
-  /// 1/3, 1 and 3x its amplitude
+  /// Amplitudes [N*m] of the linear probes of every order, each a (sin, cos) pair and a
+  /// predicted (A, phi). The small one stays linear under the worm's stiction; the larger one
+  /// sees past it.
+  std::vector<double> cogging_probes = {1e-4, 1e-3};
+  int cogging_orders_refined = 10;     ///< best orders (by the scan) given a local search each
+  /// simulations of each such search (2x: the best 4); 0: no scan and no search, the best
+  /// orders by the probes at their predicted point and 1/3 and 3x its amplitude
   int cogging_refine_evaluations = 10;
   /// While cogging removes > 80 % of the excess but leaves > 1.2 n, refine the next orders too
   bool cogging_extend = true;
