@@ -490,14 +490,17 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   evaluations += obj.evaluations + fine_obj.evaluations;
   std::vector<double> params = model.nominal();
   for (std::size_t j = 0; j < free.size(); ++j) params[free[j].index] = obj.best_values[j];
+  double params_chi2 = std::numeric_limits<double>::infinity();  // chi2 of `params` at the lab's
+                                                                 // tolerance, once known
   if (std::isfinite(fine_obj.best_chi2) && Clock::now() < ctx.deadline) {
     // The continuation's last level judged its points at the lab's tolerance; the coarse
     // search's best is judged there too, and the better one is polished.
     try {
       ++evaluations;
-      if (fine_obj.best_chi2 < ChiSquare(f, params)) {
+      params_chi2 = ChiSquare(f, params);
+      if (fine_obj.best_chi2 < params_chi2) {
         for (std::size_t j = 0; j < free.size(); ++j) params[free[j].index] = fine_obj.best_values[j];
-        obj.best_chi2 = fine_obj.best_chi2;
+        obj.best_chi2 = params_chi2 = fine_obj.best_chi2;
       }
     } catch (const NumericalError&) {
     } catch (const DeadlineExceeded&) {
@@ -546,8 +549,11 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
         candidate[free[0].index] = end.best_values[0];
         ++used;
         const double chi2_moved = ChiSquare(f, candidate);
-        ++used;
-        if (chi2_moved < ChiSquare(f, params)) params = std::move(candidate);
+        if (!std::isfinite(params_chi2)) {
+          ++used;
+          params_chi2 = ChiSquare(f, params);
+        }
+        if (chi2_moved < params_chi2) params = std::move(candidate);
       }
       evaluations += used;
     } catch (const NumericalError&) {
@@ -567,6 +573,28 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   o.fit.evaluations = c.evaluations + evaluations;
   FinishOutcome(o, model, polish, fine, f, ctx.runs, ctx.noise);
   return o;
+}
+
+// The look-ahead's fits of candidates on top of an effect held in ctx.profile (2 starts, 30
+// evaluations each), in parallel: each until `stop`, or `budget` from its own start when given;
+// one not started before `stop` is left default (not ok). Adds their evaluations.
+std::vector<CandidateOutcome> FitOnTop(const std::vector<const ScreenedCandidate*>& candidates,
+                                       const FitContext& ctx, Clock::time_point stop,
+                                       std::optional<Clock::duration> budget, int threads,
+                                       int& evaluations) {
+  std::vector<CandidateOutcome> out(candidates.size());
+  std::atomic<int> used{0};
+  ParallelFor(static_cast<int>(candidates.size()), threads, [&](int q) {
+    const Clock::time_point now = Clock::now();
+    if (now >= stop) return;
+    FitContext own = ctx;
+    own.deadline = budget ? std::min(stop, now + *budget) : stop;
+    int e = 0;
+    out[q] = FitCandidate(*candidates[q], own, 2, 30, e);
+    used += e;
+  });
+  evaluations += used;
+  return out;
 }
 
 // A candidate that got only the first look, as an outcome (ranked after the fitted ones).
@@ -887,15 +915,8 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
         both.deadline = this_end;
         both.joint = LabParameters(profile);
         for (const std::string& a : outcomes[first].free) both.joint.push_back(a);
-        std::vector<CandidateOutcome> pairs(picks.size());
-        std::atomic<int> pair_evaluations{0};
-        ParallelFor(static_cast<int>(picks.size()), threads, [&](int q) {
-          if (Clock::now() >= this_end) return;
-          int evaluations = 0;
-          pairs[q] = FitCandidate(*picks[q], both, 2, 30, evaluations);
-          pair_evaluations += evaluations;
-        });
-        d.evaluations += pair_evaluations;
+        const std::vector<CandidateOutcome> pairs =
+            FitOnTop(picks, both, this_end, std::nullopt, threads, d.evaluations);
         for (std::size_t q = 0; q < pairs.size(); ++q) {
           const CandidateOutcome& o = pairs[q];
           if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
@@ -948,18 +969,10 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       on_second.profile = &held;
       on_second.joint = LabParameters(profile);
       for (const std::string& a : addresses) on_second.joint.push_back(a);
-      std::vector<CandidateOutcome> swapped(swaps.size());
-      std::atomic<int> swap_evaluations{0};
-      ParallelFor(static_cast<int>(swaps.size()), threads, [&](int q) {
-        const Clock::time_point now = Clock::now();
-        if (now >= search_end) return;
-        FitContext own = on_second;
-        own.deadline = std::min(search_end, now + fit_budget);
-        int evaluations = 0;
-        swapped[q] = FitCandidate(screening.candidates[swaps[q]], own, 2, 30, evaluations);
-        swap_evaluations += evaluations;
-      });
-      d.evaluations += swap_evaluations;
+      std::vector<const ScreenedCandidate*> swap_candidates;
+      for (int k : swaps) swap_candidates.push_back(&screening.candidates[k]);
+      const std::vector<CandidateOutcome> swapped =
+          FitOnTop(swap_candidates, on_second, search_end, fit_budget, threads, d.evaluations);
       // Taken only when it reaches the noise: short of it the verdict stays unexplained, and the
       // look-ahead keeps describing what was found on top of the best.
       for (std::size_t q = 0; q < swaps.size(); ++q) {

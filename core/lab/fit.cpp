@@ -249,22 +249,29 @@ struct LmFunctor {
   }
 };
 
-}  // namespace
-
-std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
-                              const std::vector<FreeParameter>& free, double horizon,
-                              int max_evaluations, int& evaluations) {
-  const Model& model = f.evaluator().model();
+// Moves each free parameter of `start` strictly inside its bounds (1e-3 of its scale), where
+// the bound transforms have a slope, and returns the transforms LM works in.
+std::vector<Transform> InsideBounds(const Model& model, const std::vector<FreeParameter>& free,
+                                    std::vector<double>& start) {
   std::vector<Transform> transforms;
   for (const FreeParameter& fp : free) {
     const ParamSpec& spec = model.ParameterSpec(fp.index);
     double p = start[fp.index];
-    const double margin = 1e-3 * fp.scale;  // strictly inside, where the transforms have a slope
+    const double margin = 1e-3 * fp.scale;
     if (std::isfinite(spec.lower)) p = std::max(p, spec.lower + margin);
     if (std::isfinite(spec.upper)) p = std::min(p, spec.upper - margin);
     start[fp.index] = p;
     transforms.push_back(Transform::For(spec, p, fp.scale));
   }
+  return transforms;
+}
+
+}  // namespace
+
+std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
+                              const std::vector<FreeParameter>& free, double horizon,
+                              int max_evaluations, int& evaluations) {
+  const std::vector<Transform> transforms = InsideBounds(f.evaluator().model(), free, start);
   LmFunctor functor{f, free, transforms, start, 1, max_evaluations};
   functor.horizon = horizon;
   auto chi2_at = [&](const std::vector<double>& p) {
@@ -297,17 +304,7 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
   const std::size_t m = free.size();
   FitResult result;
   result.residuals = f.size();
-  std::vector<Transform> transforms;
-  for (const FreeParameter& fp : free) {
-    const ParamSpec& spec = model.ParameterSpec(fp.index);
-    double p = start[fp.index];
-    // Start strictly inside the bounds, where the transforms have a slope.
-    const double margin = 1e-3 * fp.scale;
-    if (std::isfinite(spec.lower)) p = std::max(p, spec.lower + margin);
-    if (std::isfinite(spec.upper)) p = std::min(p, spec.upper - margin);
-    start[fp.index] = p;
-    transforms.push_back(Transform::For(spec, p, fp.scale));
-  }
+  const std::vector<Transform> transforms = InsideBounds(model, free, start);
   try {
     result.chi2_start = ChiSquare(f, start);
   } catch (const NumericalError& e) {

@@ -17,10 +17,16 @@ std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
 
 // Candidate start magnitudes for a parameter at 0: decades inside its bounds, both signs if
 // allowed. A user's new expression parameter has no natural scale, so the data choose one.
+// The decades searched, 1e-9..1e9, times `sign`, in increasing magnitude.
+std::vector<double> SignedDecades(double sign) {
+  std::vector<double> out;
+  for (int e = -9; e <= 9; ++e) out.push_back(sign * std::pow(10.0, e));
+  return out;
+}
+
 std::vector<double> DecadeStarts(const ParamSpec& spec) {
   std::vector<double> out;
-  for (int e = -9; e <= 9; ++e) {
-    const double v = std::pow(10.0, e);
+  for (const double v : SignedDecades(1.0)) {
     if (v <= spec.upper && (v > spec.lower || (v == spec.lower && !spec.lower_open))) {
       out.push_back(v);
     }
@@ -112,8 +118,7 @@ ProfileFit FitProfile(const Profile& profile, const std::vector<Measurement>& ru
     std::vector<Point> minima;
     for (double sign : {1.0, -1.0}) {
       std::vector<Point> run;
-      for (int e = -9; e <= 9; ++e) {
-        const double v = sign * std::pow(10.0, e);
+      for (const double v : SignedDecades(sign)) {
         std::vector<double> trial = start;
         bool inside = true;
         for (std::size_t index : zero) {
