@@ -190,6 +190,19 @@ INSTANTIATE_TEST_SUITE_P(
                    {{"A", 0.001}, {"N", 12}, {"phi", -2.72}},
                    {"N"},
                    16},
+        // Its phase scan found the phase, at 1.6x the amplitude: 2.3x the noise there, 12th of
+        // the orders; the amplitude scan of all the phase-scanned orders takes it to the local
+        // search (seed 5150's single-19, found as N = 9 at 1.28x the noise without it; this
+        // test fails without it too: N = 11).
+        HiddenCase{"cogging_weak_order12_amplitude",
+                   Effect("motor_cogging", {{"A", 0.0006}, {"N", 12}, {"phi", -0.2}}),
+                   "",
+                   0,
+                   "motor_cogging",
+                   "",
+                   {{"A", 0.0006}, {"N", 12}, {"phi", -0.2}},
+                   {"N"},
+                   17},
         HiddenCase{"rack_coulomb_small",
                    Effect("rack_coulomb", {{"F", 5.0}}),
                    "",

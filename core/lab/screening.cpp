@@ -513,12 +513,12 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
     // little at first order. So the best orders so ranked, a batch at a time, get
     //  - a phase scan: 12 phases 30 degrees apart at the amplitude of the order's best point,
     //    a global look along the narrow direction (the chi2 valley is broad in log A and ~0.5
-    //    rad wide in phi; a probe's phase can be 1 rad off); for the best ten by then
-    //  - an amplitude scan at the best phase (below), and then
+    //    rad wide in phi; a probe's phase can be 1 rad off), and
+    //  - an amplitude scan at the best phase (below); then the best ten by then
     //  - a short bounded local search each (NLopt BOBYQA in (log A, phi) from the order's best
     //    point), the best four of the first batch by then with twice the budget (a trapped
     //    motor needs it).
-    // The first batch is twice the size of the later ones for the phase scan, which is cheap
+    // The first batch is twice the size of the later ones for the two scans, which are cheap
     // next to the local searches. When a batch leaves cogging removing most of the excess but
     // not down to the noise, the ranking may have missed the order (at orders of ~10 and more
     // the response is mostly the detents' static shift of where the motor rests, which any
@@ -552,10 +552,6 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
                order);
         }
       });
-      std::stable_sort(batch.begin(), batch.end(), [&](int x, int y) {
-        return work.at(x).best_chi2() < work.at(y).best_chi2();
-      });
-      batch.resize(std::min(batch.size(), batch_size));
       // The amplitude scan, at the best phase: 0.5x..4x the best amplitude in steps of sqrt(2).
       // A strong cogging torque traps the motor once it exceeds what the worm's friction and
       // the drive hold, and its basin in A is narrow (+-20 % around 10 mN*m at order 12) behind
@@ -573,6 +569,7 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
       std::stable_sort(batch.begin(), batch.end(), [&](int x, int y) {
         return work.at(x).best_chi2() < work.at(y).best_chi2();
       });
+      batch.resize(std::min(batch.size(), batch_size));
       const bool first_batch = scanned == 2 * batch_size;
       ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
         const int order = batch[static_cast<std::size_t>(k)];
