@@ -14,9 +14,10 @@
 ///                     a cos probe each; the response is near linear in (A cos phi, A sin phi)
 ///                     there), each probe predicting (A, phi); every order then simulated at
 ///                     the predicted phases at 1x and 3x the predicted amplitude (the scan),
-///                     the orders ranked by what the scan reaches, and the best few each given
-///                     a short bounded local search (BOBYQA in log A and phi) from its best
-///                     scanned point;
+///                     the orders ranked by what the scan reaches and by the probes in turn,
+///                     the best 2k each given a 12-phase scan and an amplitude scan (0.5..4x),
+///                     and the best k by then a short bounded local search (BOBYQA in log A and
+///                     phi) from its best point; the orders' work spread over the threads;
 ///   sensor_gain       closed form: the measured channel is (1 + gain) * y + offset, linear in
 ///                     (gain, offset), so the least-squares values need no simulation.
 ///
@@ -120,7 +121,7 @@ struct ScreenOptions {
   /// predicted (A, phi). The small one stays linear under the worm's stiction; the larger one
   /// sees past it.
   std::vector<double> cogging_probes = {1e-4, 1e-3};
-  int cogging_orders_refined = 10;     ///< best orders (by the scan) given a local search each
+  int cogging_orders_refined = 10;  ///< k: best orders given a local search each (2k: the scans)
   /// simulations of each such search (2x: the best 4); 0: no scan and no search, the best
   /// orders by the probes at their predicted point and 1/3 and 3x its amplitude
   int cogging_refine_evaluations = 10;
