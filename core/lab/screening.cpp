@@ -452,11 +452,6 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
     std::vector<ScreenPoint> points;
     int evaluations = 0;
     std::string problem;
-    double best_chi2() const {
-      double b = kInf;
-      for (const ScreenPoint& p : points) b = std::min(b, p.chi2);
-      return b;
-    }
     const ScreenPoint* best() const {
       const ScreenPoint* b = nullptr;
       for (const ScreenPoint& p : points) {
@@ -464,6 +459,7 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
       }
       return b;
     }
+    double best_chi2() const { return best() != nullptr ? best()->chi2 : kInf; }
   };
   std::map<int, OrderWork> work;
   for (const OrderScore& s : orders) work[s.order];
@@ -540,37 +536,41 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
       for (std::size_t k = first; k < std::min(ranked.size(), first + scanned); ++k) {
         if (work.at(ranked[k]).best() != nullptr) batch.push_back(ranked[k]);  // else all diverged
       }
-      first += scanned;
-      ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
-        const int order = batch[static_cast<std::size_t>(k)];
-        OrderWork& w = work.at(order);
-        const std::vector<double> best = w.best()->values;
+      // Points around each order's best point, `around(best)`, evaluated for every order of
+      // the batch in parallel.
+      auto scan_batch = [&](const std::function<std::vector<std::vector<double>>(
+                                const std::vector<double>&)>& around) {
+        ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
+          const int order = batch[static_cast<std::size_t>(k)];
+          OrderWork& w = work.at(order);
+          for (const std::vector<double>& v : around(w.best()->values)) eval(w, v, order);
+        });
+      };
+      scan_batch([&](const std::vector<double>& best) {
+        std::vector<std::vector<double>> out;
         for (int j = 1; j < kPhases; ++j) {
-          eval(w,
-               {best[0], std::remainder(best[1] + 2 * std::numbers::pi * j / kPhases,
-                                        2 * std::numbers::pi)},
-               order);
+          out.push_back({best[0], std::remainder(best[1] + 2 * std::numbers::pi * j / kPhases,
+                                                 2 * std::numbers::pi)});
         }
+        return out;
       });
       // The amplitude scan, at the best phase: 0.5x..4x the best amplitude in steps of sqrt(2).
       // A strong cogging torque traps the motor once it exceeds what the worm's friction and
       // the drive hold, and its basin in A is narrow (+-20 % around 10 mN*m at order 12) behind
       // a step in chi2 that a local search from half the amplitude does not cross.
-      ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
-        const int order = batch[static_cast<std::size_t>(k)];
-        OrderWork& w = work.at(order);
-        const std::vector<double> best = w.best()->values;
+      scan_batch([&](const std::vector<double>& best) {
+        std::vector<std::vector<double>> out;
         for (int j = -2; j <= 4; ++j) {
           const double A = best[0] * std::pow(2.0, 0.5 * j);
-          if (j == 0 || A < a_dim.lo || A > a_dim.hi) continue;
-          eval(w, {A, best[1]}, order);
+          if (j != 0 && A >= a_dim.lo && A <= a_dim.hi) out.push_back({A, best[1]});
         }
+        return out;
       });
       std::stable_sort(batch.begin(), batch.end(), [&](int x, int y) {
         return work.at(x).best_chi2() < work.at(y).best_chi2();
       });
       batch.resize(std::min(batch.size(), batch_size));
-      const bool first_batch = scanned == 2 * batch_size;
+      const bool first_batch = first == 0;
       ParallelFor(static_cast<int>(batch.size()), threads, [&](int k) {
         const int order = batch[static_cast<std::size_t>(k)];
         OrderWork& w = work.at(order);
@@ -609,6 +609,7 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
         }
         if (probe.deadline_hit) throw DeadlineExceeded("screening deadline");
       });
+      first += scanned;
     }
   } catch (const DeadlineExceeded&) {
     merge();
