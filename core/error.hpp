@@ -64,4 +64,12 @@ class DeadlineExceeded : public std::runtime_error {
   explicit DeadlineExceeded(const std::string& what) : std::runtime_error(what) {}
 };
 
+/// A piece of work used up its deterministic work budget (SimulationOptions::work). A kind of
+/// DeadlineExceeded, so whatever stops at a deadline stops here too; unlike it, where it stops
+/// does not depend on the machine's load.
+class WorkBudgetExceeded : public DeadlineExceeded {
+ public:
+  explicit WorkBudgetExceeded(const std::string& what) : DeadlineExceeded(what) {}
+};
+
 }  // namespace epsqc

@@ -442,13 +442,30 @@ struct Simulation::Impl {
     int column = 0;
   };
 
-  // Throws DeadlineExceeded once the caller's wall-clock budget is spent.
-  void CheckDeadline(double t) const {
+  // Throws DeadlineExceeded once the caller's wall-clock budget is spent, WorkBudgetExceeded
+  // once its work budget is (after charging the steps done since the last call).
+  void CheckDeadline(double t) {
     if (options.deadline != std::chrono::steady_clock::time_point::max() &&
         std::chrono::steady_clock::now() >= options.deadline) {
       throw DeadlineExceeded("simulation stopped at t = " + Num(t) + " s: deadline reached");
     }
+    if (options.work != nullptr && ChargeWork() > options.work->limit) {
+      throw WorkBudgetExceeded("simulation stopped at t = " + Num(t) + " s: work budget of " +
+                               std::to_string(options.work->limit) + " steps reached");
+    }
   }
+
+  // Adds the work done since the last charge to options.work; returns its total (0 without one).
+  long ChargeWork() {
+    if (options.work == nullptr) return 0;
+    const long done = stats.steps + stats.rejected_steps +
+                      (kRosenbrockStepWork - 1) * stats.jacobians;  // a RODAS4 step is a step too
+    const long delta = done - charged_work;
+    charged_work = done;
+    return options.work->used.fetch_add(delta) + delta;
+  }
+  long charged_work = 0;  // of this run's work, what ChargeWork has added to options.work
+  long next_check = 0;    // auto: attempted steps at which CheckDeadline runs next
 
   // Records the output row of query q at time t.
   void Record(std::size_t q, double t, const double* x) {
@@ -667,7 +684,10 @@ void Simulation::Impl::RunAutoSized() {
     bool f0_valid = false;    // f(t, x) on this segment
     bool rate_valid = false;  // stiffest effect rate at (t, x)
     while (t < seg_end) {
-      if (((stats.steps + stats.rejected_steps) & 63) == 0) CheckDeadline(t);
+      if (stats.steps + stats.rejected_steps >= next_check) {  // every 64 attempted steps
+        CheckDeadline(t);
+        next_check = stats.steps + stats.rejected_steps + 64;
+      }
       const double span = seg_end - t;
       h = std::min(h, options.max_step);
       // Land exactly on the segment end rather than leave a sliver.
@@ -816,6 +836,7 @@ void Simulation::Run() {
   } else {
     impl_->RunAuto();
   }
+  impl_->ChargeWork();
   impl_->stats.rhs_evaluations = impl_->dynamics.rhs_evaluations();
 }
 

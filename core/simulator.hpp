@@ -13,7 +13,9 @@
 /// physically impossible, or the step size collapses: no output is ever produced from a
 /// diverged run.
 
+#include <atomic>
 #include <chrono>
+#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -29,6 +31,23 @@ enum class IntegratorKind { kRk4, kAuto };
 /// "rk4" or "auto"; throws InputError(source "--integrator") otherwise.
 IntegratorKind ParseIntegrator(const std::string& name);
 
+/// A deterministic work budget shared by the runs of one piece of work (a candidate's fit in the
+/// lab): every run adds the work it does, in integrator steps (accepted and rejected; a RODAS4
+/// step, with its Jacobian and LU factorisation, counts kRosenbrockStepWork), and the run that
+/// takes the total past `limit` stops with WorkBudgetExceeded. Unlike a wall-clock deadline,
+/// where it stops does not depend on the machine's load: the same input gives the same answer.
+struct WorkMeter {
+  explicit WorkMeter(long limit_steps = std::numeric_limits<long>::max()) : limit(limit_steps) {}
+  std::atomic<long> used{0};  ///< steps charged so far (all runs; checked every 64 steps)
+  long limit;                 ///< steps after which a run stops
+};
+
+/// Cost of one RODAS4 step (Jacobian, LU of the reduced system, six stages) in explicit
+/// Dormand-Prince steps, for WorkMeter. Measured on the paper's model with friction (pulse and
+/// chirp; rack mass, stiffness and worm friction varied): ~0.5 us an attempted step plus ~0.75
+/// us a Jacobian, i.e. ~2.4 steps; rounded down.
+inline constexpr long kRosenbrockStepWork = 2;
+
 struct SimulationOptions {
   IntegratorKind integrator = IntegratorKind::kAuto;
   double step = 1e-4;  ///< rk4: fixed step [s]
@@ -40,6 +59,8 @@ struct SimulationOptions {
   /// Wall-clock time after which Run() stops with DeadlineExceeded (checked every 64 steps, so
   /// within ~50 us of it). A stiff or runaway model cannot hold a core past its caller's budget.
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+  /// Optional deterministic work budget (not owned; it must outlive the run).
+  WorkMeter* work = nullptr;
 };
 
 struct SimulationStats {

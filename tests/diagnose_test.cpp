@@ -71,6 +71,18 @@ double Fitted(const CandidateOutcome& o, const std::string& name) {
   return NAN;
 }
 
+// The diagnosis when no deadline cuts it: the fits' budgets are work (integrator steps), not
+// seconds, so this is the answer an idle machine gives at the default deadline; a loaded test
+// machine must not turn it into a partial one (the deadline itself has its own test).
+Diagnosis DiagnoseToTheEnd(const Profile& profile, const std::vector<Measurement>& runs,
+                           DiagnoseOptions options = {}) {
+  options.deadline_seconds = kMaxDiagnoseDeadline;
+  Diagnosis d = Diagnose(profile, runs, options);
+  EXPECT_FALSE(d.partial) << d.not_tried.size() << " not tried, first: "
+                          << (d.not_tried.empty() ? "" : d.not_tried.front());
+  return d;
+}
+
 struct HiddenCase {
   std::string id;
   nlohmann::json effect;  // the hidden effect, or null for a drifted parameter
@@ -95,7 +107,7 @@ TEST_P(HiddenEffectTest, DiagnoseRanksItFirstFitsItAndExplainsTheData) {
   ASSERT_GE(EffectSize(profile, truth), 2.0) << "the hidden effect must show in the data";
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, c.seed);
 
-  const Diagnosis d = Diagnose(profile, runs);
+  const Diagnosis d = DiagnoseToTheEnd(profile, runs);
   ASSERT_FALSE(d.candidates.empty());
   const CandidateOutcome& best = d.candidates.front();
   EXPECT_EQ(d.verdict, "explained") << DiagnosisText(d);
@@ -300,7 +312,7 @@ INSTANTIATE_TEST_SUITE_P(
 TEST(DiagnoseTest, ModelPlusNoiseOnlyIsAdequate) {
   const Profile& profile = PaperProfile();
   for (std::uint64_t seed : {31u, 32u}) {
-    const Diagnosis d = Diagnose(profile, SyntheticUnit(profile, profile.model, seed));
+    const Diagnosis d = DiagnoseToTheEnd(profile, SyntheticUnit(profile, profile.model, seed));
     EXPECT_EQ(d.verdict, "adequate") << "seed " << seed << "\n" << DiagnosisText(d);
     EXPECT_LE(d.baseline_worst_ratio, kAdequateRatio);
     // The noise estimated from the data is the injected one (within a few per cent).
@@ -320,7 +332,7 @@ TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 61);
   const std::set<std::string> hidden = {"rack_coulomb", "motor_cogging"};
 
-  const Diagnosis first = Diagnose(profile, runs);
+  const Diagnosis first = DiagnoseToTheEnd(profile, runs);
   ASSERT_FALSE(first.candidates.empty());
   EXPECT_EQ(first.verdict, "partly_explained") << DiagnosisText(first);
   const std::string found_first = first.candidates.front().label;
@@ -332,7 +344,7 @@ TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
 
   Profile once = profile;
   ApplyCandidate(once, first, first.candidates.front(), runs);
-  const Diagnosis second = Diagnose(once, runs);
+  const Diagnosis second = DiagnoseToTheEnd(once, runs);
   ASSERT_FALSE(second.candidates.empty());
   EXPECT_EQ(second.verdict, "explained") << DiagnosisText(second);
   const CandidateOutcome& best = second.candidates.front();
@@ -366,7 +378,7 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
     return label + "@" + channel;
   };
 
-  const Diagnosis first = Diagnose(profile, runs);
+  const Diagnosis first = DiagnoseToTheEnd(profile, runs);
   ASSERT_FALSE(first.candidates.empty());
   const CandidateOutcome& top = first.candidates.front();
   EXPECT_TRUE(hidden.contains(found(top.label, top.channel))) << c.id << "\n" << DiagnosisText(first);
@@ -376,7 +388,7 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
   Profile once = profile;
   ApplyCandidate(once, first, top, runs);
 
-  const Diagnosis second = Diagnose(once, runs);
+  const Diagnosis second = DiagnoseToTheEnd(once, runs);
   ASSERT_FALSE(second.candidates.empty());
   const CandidateOutcome& best = second.candidates.front();
   EXPECT_TRUE(hidden.contains(found(best.label, best.channel)) &&
@@ -462,6 +474,36 @@ TEST(DiagnoseTest, ADeadlineGivesAPartialAnswerNamingWhatWasNotTried) {
   }
 }
 
+// Same input, same answer: the fits stop at work budgets (integrator steps), not at shares of
+// the wall clock, so neither the number of threads nor the machine's load changes a diagnosis
+// that the deadline did not cut. A cogging torque on top of a rack friction makes every stage
+// run: the order search in parallel, the fits, the self-check and the look-ahead.
+TEST(DiagnoseTest, TheAnswerDoesNotDependOnThreadsOrLoad) {
+  const Profile& profile = PaperProfile();
+  const Model truth =
+      testing::WithEffect(testing::WithEffect(profile.model, Effect("rack_coulomb", {{"F", 30.0}})),
+                          Effect("motor_cogging", {{"A", 0.004}, {"N", 9}, {"phi", 1.1}}));
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 72);
+  DiagnoseOptions one, two;
+  one.threads = 1;
+  two.threads = 2;
+  const Diagnosis a = DiagnoseToTheEnd(profile, runs, one);
+  const Diagnosis b = DiagnoseToTheEnd(profile, runs, two);
+  EXPECT_TRUE(a.look_ahead.has_value()) << DiagnosisText(a);  // every stage ran
+  EXPECT_EQ(a.verdict, b.verdict);
+  EXPECT_EQ(a.evaluations, b.evaluations);
+  ASSERT_EQ(a.candidates.size(), b.candidates.size());
+  for (std::size_t k = 0; k < a.candidates.size(); ++k) {
+    const CandidateOutcome &x = a.candidates[k], &y = b.candidates[k];
+    EXPECT_EQ(x.label + "@" + x.channel, y.label + "@" + y.channel) << k;
+    EXPECT_EQ(x.fit.chi2, y.fit.chi2) << x.label;  // bit for bit
+    EXPECT_EQ(x.fit.params, y.fit.params) << x.label;
+  }
+  ASSERT_TRUE(b.look_ahead.has_value());
+  EXPECT_EQ(a.look_ahead->label, b.look_ahead->label);
+  EXPECT_EQ(a.look_ahead->worst_ratio, b.look_ahead->worst_ratio);
+}
+
 // A spring from the rack to ground is in no library effect: the diagnosis must say so, and an
 // expression effect written for it, fitted, must explain the data.
 TEST(DiagnoseTest, AnEffectOutsideTheLibraryIsUnexplainedAndAnExpressionFixesIt) {
@@ -475,7 +517,7 @@ TEST(DiagnoseTest, AnEffectOutsideTheLibraryIsUnexplainedAndAnExpressionFixesIt)
   ASSERT_GE(EffectSize(profile, truth), 2.0);
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 51);
 
-  const Diagnosis d = Diagnose(profile, runs);
+  const Diagnosis d = DiagnoseToTheEnd(profile, runs);
   EXPECT_EQ(d.verdict, "unexplained") << DiagnosisText(d);
   ASSERT_FALSE(d.candidates.empty());
   EXPECT_GT(d.candidates.front().worst_ratio, kExplainedRatio);

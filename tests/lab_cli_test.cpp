@@ -84,6 +84,10 @@ class LabCliTest : public ::testing::Test {
     }
     return out;
   }
+  // A diagnosis's fits stop at work budgets, not at shares of the wall clock: with the longest
+  // deadline no share of it cuts them on a loaded test machine, and the answer is the one an
+  // idle machine gives at the default (the deadline has tests of its own).
+  static constexpr const char* kToTheEnd = "--deadline=600";
   static std::vector<std::string> Cat(std::vector<std::string> a,
                                       const std::vector<std::string>& b) {
     a.insert(a.end(), b.begin(), b.end());
@@ -141,7 +145,7 @@ class LabCliTest : public ::testing::Test {
   }
 
   // Renders `html` in headless chromium; expects the body to report `charts` drawn charts and no
-  // script error. Returns false when chromium is not installed (the caller skips).
+  // script error. Returns false when chromium is not installed (the caller fails).
   bool ExpectRenders(const fs::path& html, int charts) {
     bool installed = false;
     std::string error;
@@ -188,7 +192,8 @@ TEST_F(LabCliTest, DiagnoseJsonFindsAHiddenColumnCoulomb) {
   const auto files =
       Unit(testing::WithEffect(Paper().model, Effect("column_coulomb", {{"T", 0.01}})), 61);
   // The full diagnosis: every library effect and every base parameter.
-  const RunResult r = Run(Cat({"diagnose", "--profile", kProfile, "--json"}, Measured(files)));
+  const RunResult r =
+      Run(Cat({"diagnose", kToTheEnd, "--profile", kProfile, "--json"}, Measured(files)));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(r.err.empty()) << "no progress output when stderr is not a terminal: " << r.err;
   const json j = json::parse(r.out);  // one JSON object, nothing else (parse rejects the rest)
@@ -231,8 +236,8 @@ TEST_F(LabCliTest, ApplyBestWritesAProfileWhoseHistoryShowsTheErrorFalling) {
   const auto files =
       Unit(testing::WithEffect(Paper().model, Effect("column_coulomb", {{"T", 0.01}})), 62);
   const fs::path p2 = dir_ / "P2.json";
-  const RunResult r = Run(Cat({"diagnose", "--profile", kProfile, "--no-parameters", "--json",
-                               "--apply-best", "--out-profile", p2.string()},
+  const RunResult r = Run(Cat({"diagnose", kToTheEnd, "--profile", kProfile, "--no-parameters",
+                               "--json", "--apply-best", "--out-profile", p2.string()},
                               Measured(files)));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json d = json::parse(r.out);  // --apply-best keeps stdout one JSON object
@@ -274,8 +279,9 @@ TEST_F(LabCliTest, ApplyBestWritesAProfileWhoseHistoryShowsTheErrorFalling) {
   EXPECT_FALSE(json::accept(text.out));
 
   // The improved profile explains the data: a second diagnosis finds it adequate.
-  const RunResult again = Run(
-      Cat({"diagnose", "--profile", p2.string(), "--no-parameters", "--json"}, Measured(files)));
+  const RunResult again =
+      Run(Cat({"diagnose", kToTheEnd, "--profile", p2.string(), "--no-parameters", "--json"},
+              Measured(files)));
   ASSERT_EQ(again.exit_code, 0) << again.err;
   const json d2 = json::parse(again.out);
   EXPECT_EQ(d2["verdict"], "adequate") << d2.value("summary", "");
@@ -288,16 +294,18 @@ TEST_F(LabCliTest, ApplyBestWritesAProfileWhoseHistoryShowsTheErrorFalling) {
   ASSERT_FALSE(page.empty());
   EXPECT_FALSE(std::regex_search(page, std::regex(R"((src|href)\s*=\s*["']?(https?:)?//)")))
       << "the report must be self-contained";
-  if (!ExpectRenders(html, 1)) GTEST_SKIP() << "chromium is not installed";
+  if (!ExpectRenders(html, 1))
+    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
+              "skips)";
 }
 
 TEST_F(LabCliTest, DiagnoseHtmlReportRendersInAHeadlessBrowser) {
   const auto files =
       Unit(testing::WithEffect(Paper().model, Effect("column_coulomb", {{"T", 0.01}})), 63);
   const fs::path html = dir_ / "R.html";
-  const RunResult r =
-      Run(Cat({"diagnose", "--profile", kProfile, "--no-parameters", "--html", html.string()},
-              Measured(files)));
+  const RunResult r = Run(Cat(
+      {"diagnose", kToTheEnd, "--profile", kProfile, "--no-parameters", "--html", html.string()},
+      Measured(files)));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("column_coulomb"), std::string::npos) << r.out;  // the text summary
   EXPECT_FALSE(json::accept(r.out));
@@ -307,7 +315,9 @@ TEST_F(LabCliTest, DiagnoseHtmlReportRendersInAHeadlessBrowser) {
   EXPECT_FALSE(std::regex_search(page, std::regex(R"((src|href)\s*=\s*["']?(https?:)?//)")))
       << "the report must be self-contained";
   // No history in the paper profile: the candidates chart only.
-  if (!ExpectRenders(html, 1)) GTEST_SKIP() << "chromium is not installed";
+  if (!ExpectRenders(html, 1))
+    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
+              "skips)";
 }
 
 TEST_F(LabCliTest, FitFindsAnExpressionEffectsParameter) {
@@ -354,9 +364,10 @@ TEST_F(LabCliTest, UntilAdequateRunsTheRoundsAndTheHistoryShowsEach) {
           Effect("rack_coulomb", {{"F", 40.0}})),
       66);
   const fs::path p2 = dir_ / "P2.json";
-  const RunResult r = Run(Cat({"diagnose", "--profile", kProfile, "--no-parameters", "--json",
-                               "--apply-best", "--until-adequate", "--out-profile", p2.string()},
-                              Measured(files)));
+  const RunResult r =
+      Run(Cat({"diagnose", kToTheEnd, "--profile", kProfile, "--no-parameters", "--json",
+               "--apply-best", "--until-adequate", "--out-profile", p2.string()},
+              Measured(files)));
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const json d = json::parse(r.out);
   ASSERT_TRUE(d["rounds"].is_array()) << r.out.substr(0, 400);
@@ -364,6 +375,9 @@ TEST_F(LabCliTest, UntilAdequateRunsTheRoundsAndTheHistoryShowsEach) {
   EXPECT_EQ(d["rounds"][0]["diagnosis"]["verdict"], "partly_explained");
   EXPECT_TRUE(d["rounds"][0]["applied"].is_string());
   EXPECT_TRUE(d["rounds"][1]["applied"].is_string());
+  for (const json& round : d["rounds"]) {
+    EXPECT_FALSE(round["diagnosis"]["partial"].get<bool>()) << round["diagnosis"]["not_tried"];
+  }
   const json& last = d["rounds"].back();
   const std::string final_verdict = last["diagnosis"]["verdict"];
   EXPECT_TRUE(final_verdict == "adequate" || final_verdict == "explained") << final_verdict;

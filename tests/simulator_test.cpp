@@ -129,5 +129,43 @@ TEST(Simulation, StatsCountTheWork) {
   EXPECT_EQ(stats.steps, 100000);
 }
 
+// A work budget stops a run at the same step on any machine: the meter charges attempted steps
+// (a RODAS4 step counts kRosenbrockStepWork), a run past the limit throws WorkBudgetExceeded
+// (a DeadlineExceeded), and a meter that does not stop the run leaves its output untouched.
+TEST(Simulation, AWorkBudgetStopsTheRunAtTheSameStepEveryTime) {
+  const Model& model = PaperProfile().model;
+  const TestSpec& chirp = PaperProfile().Test("chirp");
+  const std::vector<double> times = SampleTimes(chirp.excitation.duration(), 1000);
+  auto run = [&](WorkMeter* meter) {
+    SimulationOptions o;
+    o.work = meter;
+    Simulation sim(model, model.nominal(), chirp.excitation, times, o);
+    sim.Run();
+    return std::pair{sim.Output(), sim.stats()};
+  };
+  WorkMeter unlimited;
+  const auto [metered, stats] = run(&unlimited);
+  const auto [plain, plain_stats] = run(nullptr);
+  EXPECT_EQ(metered.columns, plain.columns);
+  EXPECT_GT(stats.jacobians, 0);  // the friction makes it switch to RODAS4 at low speed
+  EXPECT_EQ(unlimited.used.load(),
+            stats.steps + stats.rejected_steps + (kRosenbrockStepWork - 1) * stats.jacobians);
+  // Half the work: stopped, at a point that does not change from one run to the next.
+  std::vector<long> stopped_at;
+  for (int k = 0; k < 2; ++k) {
+    WorkMeter half(unlimited.used / 2);
+    EXPECT_THROW(run(&half), WorkBudgetExceeded);
+    EXPECT_GT(half.used.load(), half.limit);
+    // checked every 64 attempted steps (the steps rejected on the way count too)
+    EXPECT_LE(half.used.load(), half.limit + 2 * 64 * kRosenbrockStepWork);
+    stopped_at.push_back(half.used);
+  }
+  EXPECT_EQ(stopped_at[0], stopped_at[1]);
+  // Several runs share one meter: the second starts with what the first used.
+  WorkMeter shared(unlimited.used + unlimited.used / 2);
+  run(&shared);
+  EXPECT_THROW(run(&shared), DeadlineExceeded);
+}
+
 }  // namespace
 }  // namespace epsqc

@@ -424,6 +424,10 @@ struct FitContext {
   const std::map<std::string, double>& noise;
   Clock::time_point deadline;
   std::vector<std::string> joint;  // addresses refitted together with the candidate
+  /// The fit's deterministic work budget [integrator steps] (WorkMeter), 0 for none: a
+  /// candidate whose simulations turn slow inside its box (a light rack makes the model stiff)
+  /// stops at the same point on any machine, at any load, and keeps what it reached.
+  long work_limit = 0;
 };
 
 // Stage 2 for one candidate: local searches from its best distinct screened points, then LM.
@@ -441,6 +445,11 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   for (const FreeParameter& fp : free) o.original.push_back(model.nominal()[fp.index]);
   SimulationOptions screening = ScreeningSimulationOptions(), lab = LabSimulationOptions();
   screening.deadline = lab.deadline = ctx.deadline;
+  // The residual per trace of the result is computed past the work budget (one simulation).
+  const Evaluator unmetered(model, *ctx.profile, ctx.runs, lab);
+  WorkMeter meter(ctx.work_limit > 0 ? ctx.work_limit : std::numeric_limits<long>::max());
+  screening.work = lab.work = &meter;
+  auto stopped = [&] { return meter.used >= meter.limit || Clock::now() >= ctx.deadline; };
   const Evaluator coarse(model, *ctx.profile, ctx.runs, screening);
   const ResidualFunction fc(coarse, ctx.noise);
   SearchObjective obj{fc, model, free, spec.dims};
@@ -474,7 +483,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   bool continued = false;
   if (!spec.linear_gain) {
     for (const ScreenPoint& p : chosen) {
-      if (Clock::now() >= ctx.deadline) break;
+      if (stopped()) break;
       LocalSearch(obj, p, spec, budget_per_start);
     }
     // 1-D: also the continuation from the point best over the first part of the runs.
@@ -482,7 +491,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
         c.points.begin(), c.points.end(),
         [](const ScreenPoint& a, const ScreenPoint& b) { return a.early_chi2 < b.early_chi2; });
     if (spec.dims.size() == 1 && early != c.points.end() && std::isfinite(early->early_chi2) &&
-        Clock::now() < ctx.deadline) {
+        !stopped()) {
       ContinuationSearch(obj, fine_obj, *early, spec);
       continued = true;
     }
@@ -492,7 +501,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   for (std::size_t j = 0; j < free.size(); ++j) params[free[j].index] = obj.best_values[j];
   double params_chi2 = std::numeric_limits<double>::infinity();  // chi2 of `params` at the lab's
                                                                  // tolerance, once known
-  if (std::isfinite(fine_obj.best_chi2) && Clock::now() < ctx.deadline) {
+  if (std::isfinite(fine_obj.best_chi2) && !stopped()) {
     // The continuation's last level judged its points at the lab's tolerance; the coarse
     // search's best is judged there too, and the better one is polished.
     try {
@@ -522,7 +531,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     polish.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
     o.refitted.push_back(name);
   }
-  if (continued && polish.size() > free.size() && Clock::now() < ctx.deadline) {
+  if (continued && polish.size() > free.size() && !stopped()) {
     // The joint continuation. The search above moved the candidate alone, the effects accepted
     // before it held at values fitted without it (a rack friction fitted before the backlash is
     // off by what it stood in for); the whole-test chi2 of a dead zone is too rough for LM to
@@ -561,36 +570,45 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     }
   }
   try {
-    if (Clock::now() >= ctx.deadline) throw DeadlineExceeded("before the polish");
+    if (stopped()) throw DeadlineExceeded("before the polish");
     FitOptions fo;
     fo.max_evaluations = 15 + 10 * static_cast<int>(polish.size());
     o.fit = FitParameters(f, params, polish, fo);
   } catch (const DeadlineExceeded&) {
     o.fit = UnpolishedFit(model, polish, params, obj.best_chi2, f.size(),
-                          "deadline reached before the local polish: no standard errors");
+                          meter.used >= meter.limit
+                              ? "work budget reached before the local polish: no standard errors"
+                              : "deadline reached before the local polish: no standard errors");
   }
   evaluations += o.fit.evaluations;
   o.fit.evaluations = c.evaluations + evaluations;
-  FinishOutcome(o, model, polish, fine, f, ctx.runs, ctx.noise);
+  if (meter.used >= meter.limit) {
+    o.fit.warnings.push_back("its fit stopped at its work budget of " +
+                             std::to_string(meter.limit) +
+                             " integrator steps (its simulations are slow in part of its box): "
+                             "the value is the best reached");
+  }
+  FinishOutcome(o, model, polish, unmetered, f, ctx.runs, ctx.noise);
+  // The wall clock may have cut it short: then the answer depends on the machine's load, and
+  // the diagnosis says so (partial).
+  o.cut_by_deadline = Clock::now() >= ctx.deadline;
   return o;
 }
 
 // The look-ahead's fits of candidates on top of an effect held in ctx.profile (2 starts, 30
-// evaluations each), in parallel: each until `stop`, or `budget` from its own start when given;
-// one not started before `stop` is left default (not ok). Adds their evaluations.
+// evaluations each, ctx's work budget each), in parallel, until ctx.deadline; one not started
+// before it is left default (not ok) and marked cut_by_deadline. Adds their evaluations.
 std::vector<CandidateOutcome> FitOnTop(const std::vector<const ScreenedCandidate*>& candidates,
-                                       const FitContext& ctx, Clock::time_point stop,
-                                       std::optional<Clock::duration> budget, int threads,
-                                       int& evaluations) {
+                                       const FitContext& ctx, int threads, int& evaluations) {
   std::vector<CandidateOutcome> out(candidates.size());
   std::atomic<int> used{0};
   ParallelFor(static_cast<int>(candidates.size()), threads, [&](int q) {
-    const Clock::time_point now = Clock::now();
-    if (now >= stop) return;
-    FitContext own = ctx;
-    own.deadline = budget ? std::min(stop, now + *budget) : stop;
+    if (Clock::now() >= ctx.deadline) {
+      out[q].cut_by_deadline = true;
+      return;
+    }
     int e = 0;
-    out[q] = FitCandidate(*candidates[q], own, 2, 30, e);
+    out[q] = FitCandidate(*candidates[q], ctx, 2, 30, e);
     used += e;
   });
   evaluations += used;
@@ -692,11 +710,15 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   auto finish = [&](Diagnosis& out) {
     out.elapsed_seconds = std::chrono::duration<double>(Clock::now() - start).count();
   };
-  double simulation_seconds = 0;  // one evaluation of the profile model at the lab's tolerance
+  long simulation_work = 0;  // integrator steps of one evaluation of the profile model at the
+                             // lab's tolerance (WorkMeter)
   try {
-    const Clock::time_point t0 = Clock::now();
-    const std::vector<Trace> model_out = evaluator.Simulate(profile.model.nominal());
-    simulation_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    WorkMeter baseline_work;
+    SimulationOptions metered = lab;
+    metered.work = &baseline_work;
+    const std::vector<Trace> model_out =
+        Evaluator(profile.model, profile, runs, metered).Simulate(profile.model.nominal());
+    simulation_work = baseline_work.used;
     d.baseline = ComputeDeviations(runs, model_out, d.noise);
     d.baseline_chi2 = ChiSquare(f, profile.model.nominal());
   } catch (const DeadlineExceeded&) {
@@ -745,6 +767,9 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   report("screening", nullptr);
   for (const ScreenedCandidate& c : screening.candidates) {
     if (!c.screened && c.problem.empty()) d.not_tried.push_back(c.spec.Name() + " (not screened)");
+    if (c.screened && c.cut_by_deadline) {
+      d.not_tried.push_back(c.spec.Name() + " (its screening cut by the deadline)");
+    }
   }
 
   // Stage 2: the promising ones, fully. A candidate is promising when its first look lowers
@@ -771,26 +796,27 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   }
   std::vector<CandidateOutcome> outcomes(screening.candidates.size());
   std::vector<char> fitted(screening.candidates.size(), 0);
-  FitContext ctx{&profile, runs, d.noise, fitting_end, LabParameters(profile)};
+  // Each candidate's fit has a work budget of its own, of kFitWork evaluations of the profile
+  // model: a candidate whose simulations turn slow inside its box (a light rack makes the model
+  // stiff) must not hold the stage for the others; it keeps what it reached. The budget is in
+  // integrator steps, not seconds, so that the answer does not depend on the machine's load.
+  const long fit_work = kFitWork * std::max(1L, simulation_work);
+  FitContext ctx{&profile, runs, d.noise, fitting_end, LabParameters(profile), fit_work};
   std::atomic<int> fit_evaluations{0};
-  // Each candidate's fit also has a budget of its own, of ~150 evaluations of the profile
-  // model (at least 2 s): a candidate whose simulations turn slow inside its box (a light rack
-  // makes the model stiff) must not hold the stage for the others; it keeps what it reached.
-  const auto fit_budget = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(std::max(2.0, 150 * simulation_seconds)));
+  // What the wall clock cut short, for not_tried (the answer is then partial).
+  std::vector<std::string> cut;
+  std::mutex cut_mutex;
+  auto note_cut = [&](const CandidateOutcome& o, const std::string& what) {
+    if (!o.cut_by_deadline) return;
+    std::lock_guard lock(cut_mutex);
+    cut.push_back(what + " (cut by the deadline)");
+  };
   ParallelFor(static_cast<int>(promising.size()), threads, [&](int j) {
     const int k = promising[j];
-    const Clock::time_point now = Clock::now();
-    if (now >= fitting_end) return;
-    FitContext own = ctx;
-    own.deadline = std::min(fitting_end, now + fit_budget);
+    if (Clock::now() >= fitting_end) return;
     int evaluations = 0;
-    outcomes[k] = FitCandidate(screening.candidates[k], own, 2, 30, evaluations);
-    if (Clock::now() >= own.deadline && own.deadline < fitting_end) {
-      outcomes[k].fit.warnings.push_back(
-          "its fit stopped at its own time budget (its simulations are slow in part of its "
-          "box): the value is the best reached");
-    }
+    outcomes[k] = FitCandidate(screening.candidates[k], ctx, 2, 30, evaluations);
+    note_cut(outcomes[k], "the full fit of " + screening.candidates[k].spec.Name());
     fit_evaluations += evaluations;
     fitted[k] = 1;
     report("fitting", &outcomes[k]);
@@ -832,14 +858,17 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     }
     FitContext deep = ctx;
     deep.deadline = search_end;
+    deep.work_limit = 2 * fit_work;  // twice the budget, as above
     ParallelFor(static_cast<int>(again.size()), threads, [&](int j) {
       const int k = again[j];
-      const Clock::time_point now = Clock::now();
-      if (now >= search_end) return;
-      FitContext own = deep;
-      own.deadline = std::min(search_end, now + 2 * fit_budget);  // twice the budget, as above
+      if (Clock::now() >= search_end) {
+        std::lock_guard lock(cut_mutex);
+        cut.push_back("the self-check of " + screening.candidates[k].spec.Name() + " (deadline)");
+        return;
+      }
       int evaluations = 0;
-      CandidateOutcome o = FitCandidate(screening.candidates[k], own, 6, 60, evaluations);
+      CandidateOutcome o = FitCandidate(screening.candidates[k], deep, 6, 60, evaluations);
+      note_cut(o, "the self-check of " + screening.candidates[k].spec.Name());
       fit_evaluations += evaluations;
       if (o.ok && o.bic < outcomes[k].bic) outcomes[k] = std::move(o);
       report("self-check", &outcomes[k]);
@@ -882,8 +911,11 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     const ScreenedCandidate* best_second = nullptr;
     for (std::size_t j = 0; j < firsts.size(); ++j) {
       const Clock::time_point now = Clock::now();
-      if (now >= search_end) break;
       const int first = firsts[j];
+      if (now >= search_end) {
+        cut.push_back("the look-ahead on top of " + outcomes[first].label + " (deadline)");
+        continue;
+      }
       const auto left = search_end - now;
       const Clock::time_point this_end =
           now + left / static_cast<long>(firsts.size() - j);  // an equal share of what is left
@@ -901,6 +933,9 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       try {
         const Screening second = Screen(next, runs, d.noise, so2);
         d.evaluations += second.evaluations;
+        if (second.partial) {
+          cut.push_back("the screening on top of " + outcomes[first].label + " (deadline)");
+        }
         // The two best second candidates (the screening of the second on top of a first that
         // is not yet refitted jointly ranks them roughly), each fitted jointly with the first.
         std::vector<const ScreenedCandidate*> picks;
@@ -915,10 +950,12 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
         both.deadline = this_end;
         both.joint = LabParameters(profile);
         for (const std::string& a : outcomes[first].free) both.joint.push_back(a);
-        const std::vector<CandidateOutcome> pairs =
-            FitOnTop(picks, both, this_end, std::nullopt, threads, d.evaluations);
+        both.work_limit = fit_work;
+        const std::vector<CandidateOutcome> pairs = FitOnTop(picks, both, threads, d.evaluations);
         for (std::size_t q = 0; q < pairs.size(); ++q) {
           const CandidateOutcome& o = pairs[q];
+          note_cut(o,
+                   "the fit of " + picks[q]->spec.Name() + " on top of " + outcomes[first].label);
           if (!o.ok || !(o.fit.chi2 < best_pair_chi2)) continue;
           best_pair_chi2 = o.fit.chi2;
           best_first = first;
@@ -932,6 +969,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
           report("look-ahead", &o);
         }
       } catch (const DeadlineExceeded&) {
+        cut.push_back("the look-ahead on top of " + outcomes[first].label + " (deadline)");
       }
     }
     // The first given the second: a second effect found on top of a stand-in for the first
@@ -971,12 +1009,15 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       for (const std::string& a : addresses) on_second.joint.push_back(a);
       std::vector<const ScreenedCandidate*> swap_candidates;
       for (int k : swaps) swap_candidates.push_back(&screening.candidates[k]);
+      on_second.deadline = search_end;
       const std::vector<CandidateOutcome> swapped =
-          FitOnTop(swap_candidates, on_second, search_end, fit_budget, threads, d.evaluations);
+          FitOnTop(swap_candidates, on_second, threads, d.evaluations);
       // Taken only when it reaches the noise: short of it the verdict stays unexplained, and the
       // look-ahead keeps describing what was found on top of the best.
       for (std::size_t q = 0; q < swaps.size(); ++q) {
         const CandidateOutcome& o = swapped[q];
+        note_cut(o, "the fit of " + swap_candidates[q]->spec.Name() + " under " +
+                        best_second->spec.Name());
         if (!o.ok || !(o.fit.chi2 < best_pair_chi2) || !(o.worst_ratio <= kExplainedRatio)) continue;
         best_pair_chi2 = o.fit.chi2;
         best_first = swaps[q];
@@ -1002,6 +1043,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     if (!deeper_done) d.not_tried.push_back("self-check of " + outcomes[best].label + " (deadline)");
     if (!look_ahead_done) d.not_tried.push_back("look-ahead for a second effect (deadline)");
   }
+  d.not_tried.insert(d.not_tried.end(), cut.begin(), cut.end());
   d.partial = !d.not_tried.empty() || screening.partial;
 
   // Usable candidates by BIC, then the others (screened only, failed fits, unidentifiable).

@@ -64,6 +64,9 @@ inline constexpr double kDecisiveBic = 10.0;
 inline constexpr double kMaterialChi2Fraction = 0.02;
 /// Candidates that get the full global fit after screening (the best by screened chi2).
 inline constexpr int kFullFits = 6;
+/// Work budget of one candidate's full fit, in evaluations of the profile model (counted in
+/// integrator steps, WorkMeter; the self-check gets twice it).
+inline constexpr long kFitWork = 150;
 /// Without a look-ahead (deadline), the share of the excess chi2 over the noise a decisive
 /// candidate must remove to be reported as partly explaining the data.
 inline constexpr double kPartlyExplainedShare = 0.75;
@@ -90,6 +93,9 @@ struct CandidateOutcome {
   /// deviations of chi2 under pure noise: z = (chi2 - n) / sqrt(2 n).
   double noise_z = 0;
   std::string evidence;           ///< one sentence a person can check against the compare plots
+  /// The wall-clock deadline (not its deterministic work budget) may have cut its fit short:
+  /// the diagnosis is then partial, as a rerun on an idle machine may go further.
+  bool cut_by_deadline = false;
 };
 
 /// A second library effect fitted on top of the best candidate (the look-ahead of stage 3).

@@ -656,7 +656,8 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
       }
     }
   } catch (const DeadlineExceeded&) {
-    // what was evaluated stands; the caller marks the screening partial
+    // what was evaluated stands; the screening is partial
+    c.cut_by_deadline = true;
   }
   c.screened = !c.points.empty();
   if (c.points.empty() && !problem.empty()) c.problem = problem;
@@ -758,7 +759,7 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
         excess > 0 && std::isfinite(c.chi2)
             ? std::clamp((s.baseline_chi2 - c.chi2) / excess, 0.0, 1.0)
             : 0.0;
-    if (!c.screened) s.partial = true;
+    if (!c.screened || c.cut_by_deadline) s.partial = true;
   }
   std::stable_sort(s.candidates.begin(), s.candidates.end(),
                    [](const ScreenedCandidate& a, const ScreenedCandidate& b) {

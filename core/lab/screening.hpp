@@ -99,6 +99,7 @@ struct ScreenedCandidate {
   double early_chi2 = 0;  ///< the best point's early chi2 over all points (kEarlyHorizon)
   double early_explained = 0;  ///< the same share over the first kEarlyHorizon of the runs
   bool screened = false;  ///< false: the deadline came first
+  bool cut_by_deadline = false;  ///< the deadline stopped its screening part-way (partial)
   std::string problem;    ///< why no finite point (every point diverged), else ""
   int evaluations = 0;
 };
