@@ -1200,17 +1200,29 @@ int Main(int argc, char** argv) {
     std::filesystem::remove_all(dir, ec);
   }
 
-  // Summary per class.
-  std::printf("\n%-8s %4s %6s %7s %8s %10s %10s\n", "class", "n", "right", "indist", "share",
-              "median s", "worst s");
+  // Summary per class. A unit's time is all its rounds (a pair's two diagnoses); "worst diag"
+  // is the longest single diagnosis (one round), what the deadline bounds.
+  auto longest_round = [](const json& r) {
+    double longest = 0;
+    if (r.contains("rounds") && r["rounds"].is_array()) {
+      for (const json& round : r["rounds"]) {
+        if (round.contains("seconds")) longest = std::max(longest, round["seconds"].get<double>());
+      }
+    }
+    return longest > 0 ? longest : r["seconds"].get<double>();
+  };
+  std::printf("\n%-8s %4s %6s %7s %8s %10s %10s %11s\n", "class", "n", "right", "indist",
+              "share", "median s", "worst s", "worst diag");
   bool pass = true;
   json summary = json::object();
   for (const auto& [c, name] : kClasses) {
     std::vector<double> times;
+    double worst_diagnosis = 0;
     int right = 0, indistinguishable = 0;
     for (const json& r : results) {
       if (r["class"] != name) continue;
       times.push_back(r["seconds"].get<double>());
+      worst_diagnosis = std::max(worst_diagnosis, longest_round(r));
       right += r["right"].get<bool>();
       indistinguishable += !r["right"].get<bool>() && r.value("indistinguishable", false);
     }
@@ -1222,19 +1234,24 @@ int Main(int argc, char** argv) {
     const double target = subset == "ci" ? 1.0 : kTargetShare;
     pass = pass && share >= target;
     const double worst = *std::max_element(times.begin(), times.end());
-    std::printf("%-8s %4zu %6d %7d %7.1f%% %10.2f %10.2f%s\n", name.c_str(), times.size(), right,
-                indistinguishable, 100 * share, Median(times), worst,
+    std::printf("%-8s %4zu %6d %7d %7.1f%% %10.2f %10.2f %11.2f%s\n", name.c_str(), times.size(),
+                right, indistinguishable, 100 * share, Median(times), worst, worst_diagnosis,
                 share >= target ? "" : "  < target");
     summary[name] = {{"n", times.size()},   {"right", right},
                      {"indistinguishable", indistinguishable},
                      {"share", share},      {"target", target},
-                     {"median_seconds", Median(times)}, {"worst_seconds", worst}};
+                     {"median_seconds", Median(times)}, {"worst_seconds", worst},
+                     {"worst_diagnosis_seconds", worst_diagnosis}};
   }
   std::vector<double> all;
-  for (const json& r : results) all.push_back(r["seconds"].get<double>());
+  double worst_diagnosis = 0;
+  for (const json& r : results) {
+    all.push_back(r["seconds"].get<double>());
+    worst_diagnosis = std::max(worst_diagnosis, longest_round(r));
+  }
   if (!all.empty()) {
-    std::printf("%-8s %4zu %6s %7s %8s %10.2f %10.2f\n", "all", all.size(), "", "", "", Median(all),
-                *std::max_element(all.begin(), all.end()));
+    std::printf("%-8s %4zu %6s %7s %8s %10.2f %10.2f %11.2f\n", "all", all.size(), "", "", "",
+                Median(all), *std::max_element(all.begin(), all.end()), worst_diagnosis);
   }
   std::printf("\n%s\n", pass ? "PASS: every class reaches its target"
                              : "FAIL: a class is below its target");
