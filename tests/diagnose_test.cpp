@@ -340,6 +340,7 @@ TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
   ASSERT_TRUE(first.look_ahead.has_value()) << DiagnosisText(first);
   EXPECT_TRUE(hidden.contains(first.look_ahead->label)) << DiagnosisText(first);
   EXPECT_NE(first.look_ahead->label, found_first);
+  EXPECT_EQ(first.look_ahead->on_top_of, found_first);  // the pair's first is ranked first
   EXPECT_FALSE(first.partial);
 
   Profile once = profile;
@@ -385,6 +386,8 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
   EXPECT_EQ(first.verdict, "partly_explained") << c.id << "\n" << DiagnosisText(first);
   ASSERT_TRUE(first.look_ahead.has_value());
   EXPECT_TRUE(hidden.contains(found(first.look_ahead->label, first.look_ahead->channel)));
+  EXPECT_EQ(first.look_ahead->on_top_of,
+            top.label + (top.channel.empty() ? "" : " on " + top.channel));
   Profile once = profile;
   ApplyCandidate(once, first, top, runs);
 

@@ -649,6 +649,11 @@ CandidateOutcome ScreenedOutcome(const ScreenedCandidate& c, const Profile& prof
 
 namespace {
 
+// A candidate as the summary names it: "rack_coulomb", "sensor_gain on theta_sw", "h_pg".
+std::string CandidateName(const CandidateOutcome& o) {
+  return o.label + (o.channel.empty() ? std::string() : " on " + o.channel);
+}
+
 // The look-ahead's account of a pair's joint fit: the second effect's own parameters (the
 // addresses `second` of the pair's model; bare names) and discrete values, the pair's residual,
 // and the share of what the first alone (chi2 `first_chi2`) leaves over the noise it removes.
@@ -965,6 +970,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
               [&](const ScreenedCandidate& c) { return c.spec.Name() == picks[q]->spec.Name(); });
           best_second = it != screening.candidates.end() ? &*it : nullptr;
           d.look_ahead = MakeLookAhead(o, o.free, o.discrete, outcomes[first].fit.chi2, n);
+          d.look_ahead->on_top_of = CandidateName(outcomes[first]);
           look_ahead_done = true;
           report("look-ahead", &o);
         }
@@ -1025,6 +1031,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                                      outcomes[swaps[q]].fit.chi2, n);
         la.label = best_second->spec.label;
         la.channel = best_second->spec.channel;
+        la.on_top_of = CandidateName(outcomes[swaps[q]]);
         d.look_ahead = la;
         report("look-ahead", &o);
       }
@@ -1117,9 +1124,10 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                                       Num(top->worst_ratio) + "x, removing " +
                                       Num(100 * top->explained) + " % of the excess"
                                 : std::string()) +
-                (d.look_ahead ? "; no second library effect on top of it reaches the noise either"
-                                " (best: " + d.look_ahead->label + ", " +
-                                    Num(d.look_ahead->worst_ratio) + "x, removing " +
+                (d.look_ahead ? "; no pair of library effects reaches the noise either"
+                                " (best: " +
+                                    d.look_ahead->label + " on top of " + d.look_ahead->on_top_of +
+                                    ", " + Num(d.look_ahead->worst_ratio) + "x, removing " +
                                     Num(100 * d.look_ahead->explained_of_rest) +
                                     " % of what the first leaves)"
                               : std::string()) +
@@ -1205,6 +1213,7 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
   j["deadline_seconds"] = d.deadline_seconds;
   if (d.look_ahead) {
     j["look_ahead"] = {{"effect", d.look_ahead->label},
+                       {"on_top_of", d.look_ahead->on_top_of},
                        {"params", d.look_ahead->params},
                        {"worst_ratio", d.look_ahead->worst_ratio},
                        {"reaches_noise", d.look_ahead->reaches_noise},

@@ -101,6 +101,9 @@ struct CandidateOutcome {
 /// A second library effect fitted on top of the best candidate (the look-ahead of stage 3).
 struct LookAhead {
   std::string label, channel;
+  /// The candidate it was fitted on top of, as named in the summary (the best, or a runner-up
+  /// whose pair reaches a lower chi2): "load_dependent_friction", "sensor_gain on theta_sw".
+  std::string on_top_of;
   std::map<std::string, double> params;  ///< bare names
   double worst_ratio = 0;                ///< both together, residual / noise
   bool reaches_noise = false;            ///< worst_ratio <= kExplainedRatio
