@@ -40,6 +40,8 @@ struct WorkMeter {
   explicit WorkMeter(long limit_steps = std::numeric_limits<long>::max()) : limit(limit_steps) {}
   std::atomic<long> used{0};  ///< steps charged so far (all runs; checked every 64 steps)
   long limit;                 ///< steps after which a run stops
+  /// Nothing more should start: the budget is used up (a run past it has stopped or will).
+  bool spent() const { return used >= limit; }
 };
 
 /// Cost of one RODAS4 step (Jacobian, LU of the reduced system, six stages) in explicit

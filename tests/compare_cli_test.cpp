@@ -148,9 +148,7 @@ TEST_F(CompareCliTest, HtmlReportRendersInAHeadlessBrowser) {
   bool installed = false;
   std::string error;
   const std::string dom = testing::RenderedDom(dir_, html, &installed, &error);
-  if (!installed)
-    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
-              "skips)";
+  if (!installed) FAIL() << testing::kNoChromium;
   ASSERT_TRUE(error.empty()) << error;
   std::smatch body;
   ASSERT_TRUE(std::regex_search(dom, body, std::regex("<body[^>]*>"))) << dom.substr(0, 500);

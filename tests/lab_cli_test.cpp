@@ -294,9 +294,7 @@ TEST_F(LabCliTest, ApplyBestWritesAProfileWhoseHistoryShowsTheErrorFalling) {
   ASSERT_FALSE(page.empty());
   EXPECT_FALSE(std::regex_search(page, std::regex(R"((src|href)\s*=\s*["']?(https?:)?//)")))
       << "the report must be self-contained";
-  if (!ExpectRenders(html, 1))
-    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
-              "skips)";
+  if (!ExpectRenders(html, 1)) FAIL() << testing::kNoChromium;
 }
 
 TEST_F(LabCliTest, DiagnoseHtmlReportRendersInAHeadlessBrowser) {
@@ -315,9 +313,7 @@ TEST_F(LabCliTest, DiagnoseHtmlReportRendersInAHeadlessBrowser) {
   EXPECT_FALSE(std::regex_search(page, std::regex(R"((src|href)\s*=\s*["']?(https?:)?//)")))
       << "the report must be self-contained";
   // No history in the paper profile: the candidates chart only.
-  if (!ExpectRenders(html, 1))
-    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
-              "skips)";
+  if (!ExpectRenders(html, 1)) FAIL() << testing::kNoChromium;
 }
 
 TEST_F(LabCliTest, FitFindsAnExpressionEffectsParameter) {

@@ -86,9 +86,14 @@ inline RunResult RunProgram(const std::filesystem::path& dir, const std::string&
   return r;
 }
 
+// What a browser test says when chromium is missing: it fails, it never skips.
+inline constexpr const char* kNoChromium =
+    "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never skips)";
+
 // The DOM of a local HTML file after its scripts ran, from headless Debian chromium (the flags
 // keep it off the network and out of any user profile). Sets *installed = false when chromium is
-// not installed (the test should skip); when chromium fails, returns "" with its stderr in *error.
+// not installed (the test fails with kNoChromium); when chromium fails, returns "" with its
+// stderr in *error.
 inline std::string RenderedDom(const std::filesystem::path& dir, const std::filesystem::path& html,
                                bool* installed, std::string* error) {
   const std::string chromium = "/usr/bin/chromium";

@@ -965,9 +965,7 @@ TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirLastResultAndPrintsAsAPage) {
   bool installed = true;
   std::string error;
   const std::string dom = RenderedDom(dir_.path(), html, &installed, &error);
-  if (!installed)
-    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
-              "skips)";
+  if (!installed) FAIL() << testing::kNoChromium;
   ASSERT_FALSE(dom.empty()) << error;
   EXPECT_EQ(dom.find("data-error"), std::string::npos) << dom.substr(0, 2000);
   EXPECT_NE(dom.find("units tested"), std::string::npos);

@@ -714,9 +714,7 @@ TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
   bool installed = false;
   std::string error;
   const std::string dom = testing::RenderedDom(dir_.path(), file, &installed, &error);
-  if (!installed)
-    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
-              "skips)";
+  if (!installed) FAIL() << testing::kNoChromium;
   ASSERT_TRUE(error.empty()) << error;
   std::smatch body;
   ASSERT_TRUE(std::regex_search(dom, body, std::regex("<body[^>]*>"))) << dom.substr(0, 500);
@@ -750,9 +748,7 @@ TEST_F(ShiftReportStore, AnEmptyShiftsPageRendersToo) {
   bool installed = false;
   std::string error;
   const std::string dom = testing::RenderedDom(dir_.path(), file, &installed, &error);
-  if (!installed)
-    FAIL() << "chromium is not installed (deploy/setup.sh installs it; a browser test fails, never "
-              "skips)";
+  if (!installed) FAIL() << testing::kNoChromium;
   ASSERT_TRUE(error.empty()) << error;
   std::smatch body;
   ASSERT_TRUE(std::regex_search(dom, body, std::regex("<body[^>]*>")));

@@ -449,7 +449,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   const Evaluator unmetered(model, *ctx.profile, ctx.runs, lab);
   WorkMeter meter(ctx.work_limit > 0 ? ctx.work_limit : std::numeric_limits<long>::max());
   screening.work = lab.work = &meter;
-  auto stopped = [&] { return meter.used >= meter.limit || Clock::now() >= ctx.deadline; };
+  auto stopped = [&] { return meter.spent() || Clock::now() >= ctx.deadline; };
   const Evaluator coarse(model, *ctx.profile, ctx.runs, screening);
   const ResidualFunction fc(coarse, ctx.noise);
   SearchObjective obj{fc, model, free, spec.dims};
@@ -576,13 +576,13 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     o.fit = FitParameters(f, params, polish, fo);
   } catch (const DeadlineExceeded&) {
     o.fit = UnpolishedFit(model, polish, params, obj.best_chi2, f.size(),
-                          meter.used >= meter.limit
+                          meter.spent()
                               ? "work budget reached before the local polish: no standard errors"
                               : "deadline reached before the local polish: no standard errors");
   }
   evaluations += o.fit.evaluations;
   o.fit.evaluations = c.evaluations + evaluations;
-  if (meter.used >= meter.limit) {
+  if (meter.spent()) {
     o.fit.warnings.push_back("its fit stopped at its work budget of " +
                              std::to_string(meter.limit) +
                              " integrator steps (its simulations are slow in part of its box): "
@@ -1089,8 +1089,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                       " s was reached; not tried: " + std::to_string(d.not_tried.size()) + ")"
                 : "";
   auto name = [](const CandidateOutcome& o) {
-    return o.kind == "parameter" ? "the right value of " + o.label
-                                 : o.label + (o.channel.empty() ? std::string() : " on " + o.channel);
+    return o.kind == "parameter" ? "the right value of " + o.label : CandidateName(o);
   };
   if (d.baseline_worst_ratio <= kAdequateRatio && !top_decisive) {
     d.verdict = "adequate";
