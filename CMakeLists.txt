@@ -25,6 +25,15 @@ if(EPSQC_SANITIZE)
   add_compile_definitions(EPSQC_SANITIZE_BUILD)  # fewer fixed-size kernels (core/simulator.cpp)
 endif()
 
+# The sanitizer build keeps the preset's -O1 for core/ (the simulations and fits the tests run
+# would be ~10x slower at -O0) and compiles the I/O code of db/, server/ and tests/ at -O0:
+# ASan and UBSan check every access either way, and -O0 halves the compile of the Beast,
+# Asio-coroutine and JSON templates that dominate the CI's build time.
+set(EPSQC_IO_OPTIMIZE "")
+if(EPSQC_SANITIZE)
+  set(EPSQC_IO_OPTIMIZE -O0)
+endif()
+
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Boost 1.74 REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)

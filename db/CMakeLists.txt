@@ -1,6 +1,7 @@
 # db: SQLite storage (profiles, measurements, results, tokens, audit log). Knows nothing of HTTP;
 # uses core/ only for Trace.
 find_package(SQLite3 REQUIRED)
+add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
 find_package(OpenSSL REQUIRED)
 
 add_library(epsqc_db STATIC crypto.cpp schema.cpp sqlite.cpp store.cpp)

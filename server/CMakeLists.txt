@@ -1,5 +1,6 @@
 # server: the epsqc executable (CLI now, the daemon later); wires core (and db) together.
 find_package(CLI11 REQUIRED)
+add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
 
 # Web assets (uPlot) from npm, embedded into the binary so HTML reports open offline.
 set(EPSQC_UPLOT_DIR ${CMAKE_CURRENT_SOURCE_DIR}/web/node_modules/uplot/dist)

@@ -1,4 +1,5 @@
 include(GoogleTest)
+add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
 set(EPSQC_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
 # Unit and physics tests on the real pipeline (core library).
@@ -45,6 +46,15 @@ if(EPSQC_BUILD_BENCHMARKS)
   add_test(NAME ScorecardCiSubset
            COMMAND epsqc_scorecard --seed 1 --subset ci --deadline 120 --unit-timeout 500)
   set_tests_properties(ScorecardCiSubset PROPERTIES RUN_SERIAL TRUE TIMEOUT 1500)
+  # Units the full scorecard diagnosed wrong until a fix made them right, kept as they were
+  # drawn (docs/scorecard.md): a column friction with a wide backlash whose look-ahead pair was
+  # ranked by a stale chi2 (seed 4711), and a cogging torque on a load-dependent friction whose
+  # joint refit stopped at 1.37x the noise (seed 6021).
+  add_test(NAME ScorecardFoundUnits4711
+           COMMAND epsqc_scorecard --seed 4711 --unit pair-03 --deadline 120 --unit-timeout 500)
+  add_test(NAME ScorecardFoundUnits6021
+           COMMAND epsqc_scorecard --seed 6021 --unit pair-01 --deadline 120 --unit-timeout 500)
+  set_tests_properties(ScorecardFoundUnits4711 ScorecardFoundUnits6021 PROPERTIES TIMEOUT 1500)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.

@@ -388,6 +388,11 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
   EXPECT_TRUE(hidden.contains(found(first.look_ahead->label, first.look_ahead->channel)));
   EXPECT_EQ(first.look_ahead->on_top_of,
             top.label + (top.channel.empty() ? "" : " on " + top.channel));
+  // A pair at the noise removes nearly all of what the first leaves over it: its chi2 and its
+  // residual per trace describe the same point.
+  if (first.look_ahead->reaches_noise) {
+    EXPECT_GT(first.look_ahead->explained_of_rest, 0.9) << c.id << "\n" << DiagnosisText(first);
+  }
   Profile once = profile;
   ApplyCandidate(once, first, top, runs);
 

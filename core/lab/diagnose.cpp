@@ -562,7 +562,39 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
           ++used;
           params_chi2 = ChiSquare(f, params);
         }
-        if (chi2_moved < params_chi2) params = std::move(candidate);
+        if (chi2_moved < params_chi2) {
+          params = std::move(candidate);
+          params_chi2 = chi2_moved;
+        }
+      }
+      evaluations += used;
+    } catch (const NumericalError&) {
+    } catch (const DeadlineExceeded&) {
+    }
+  }
+  if (!continued && polish.size() > free.size() && !stopped()) {
+    // The same joint start for a candidate of two or more parameters (a cogging torque's A and
+    // phi on top of a load-dependent friction): the search above held the earlier effects where
+    // they were fitted without it, and over the whole test a stick-slip's chi2 is rough enough to
+    // trap LM there. LM over the first quarter, then half, of every run moves them all together;
+    // the polish starts from whichever of the two points is better over the whole test.
+    try {
+      int used = 0;
+      std::vector<double> joint = params;
+      const int budget = 8 + 4 * static_cast<int>(polish.size());
+      for (double horizon : {0.25, 0.5})
+        joint = FitWithin(fc, joint, polish, horizon, budget, used);
+      if (joint != params) {
+        if (!std::isfinite(params_chi2)) {
+          ++used;
+          params_chi2 = ChiSquare(f, params);
+        }
+        ++used;
+        const double chi2_joint = ChiSquare(f, joint);
+        if (chi2_joint < params_chi2) {
+          params = std::move(joint);
+          params_chi2 = chi2_joint;
+        }
       }
       evaluations += used;
     } catch (const NumericalError&) {
@@ -575,10 +607,11 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     fo.max_evaluations = 15 + 10 * static_cast<int>(polish.size());
     o.fit = FitParameters(f, params, polish, fo);
   } catch (const DeadlineExceeded&) {
-    o.fit = UnpolishedFit(model, polish, params, obj.best_chi2, f.size(),
-                          meter.spent()
-                              ? "work budget reached before the local polish: no standard errors"
-                              : "deadline reached before the local polish: no standard errors");
+    // The chi2 of the point kept: the search's best may have been replaced by a joint start.
+    o.fit = UnpolishedFit(
+        model, polish, params, std::isfinite(params_chi2) ? params_chi2 : obj.best_chi2, f.size(),
+        meter.spent() ? "work budget reached before the local polish: no standard errors"
+                      : "deadline reached before the local polish: no standard errors");
   }
   evaluations += o.fit.evaluations;
   o.fit.evaluations = c.evaluations + evaluations;
