@@ -28,7 +28,10 @@ endif()
 # The sanitizer build keeps the preset's -O1 for core/ (the simulations and fits the tests run
 # would be ~10x slower at -O0) and compiles the I/O code of db/, server/ and tests/ at -O0:
 # ASan and UBSan check every access either way, and -O0 halves the compile of the Beast,
-# Asio-coroutine and JSON templates that dominate the CI's build time.
+# Asio-coroutine and JSON templates that dominate the CI's build time. Those directories are
+# also unity builds there (set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE}) in each): a JSON or Beast
+# template is compiled once per batch of files, not once per file. The release build stays one
+# file at a time, so a missing include or a clash of file-local names still fails there.
 set(EPSQC_IO_OPTIMIZE "")
 if(EPSQC_SANITIZE)
   set(EPSQC_IO_OPTIMIZE -O0)

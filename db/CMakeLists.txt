@@ -2,6 +2,7 @@
 # uses core/ only for Trace.
 find_package(SQLite3 REQUIRED)
 add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
+set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 find_package(OpenSSL REQUIRED)
 
 add_library(epsqc_db STATIC crypto.cpp schema.cpp sqlite.cpp store.cpp)

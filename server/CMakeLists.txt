@@ -1,6 +1,7 @@
 # server: the epsqc executable (CLI now, the daemon later); wires core (and db) together.
 find_package(CLI11 REQUIRED)
 add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
+set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 
 # Web assets (uPlot) from npm, embedded into the binary so HTML reports open offline.
 set(EPSQC_UPLOT_DIR ${CMAKE_CURRENT_SOURCE_DIR}/web/node_modules/uplot/dist)
@@ -46,6 +47,8 @@ add_library(epsqc_api STATIC
 )
 target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report Boost::headers
                                        Threads::Threads)
+# Its route files each define Submit, List, ... in an anonymous namespace: no unity build.
+set_target_properties(epsqc_api PROPERTIES UNITY_BUILD OFF)
 # Beast and nlohmann_json dominate every route file's compile: precompiled once per target.
 target_precompile_headers(epsqc_api PRIVATE <boost/beast/http.hpp> <nlohmann/json.hpp>
                                             <map> <string> <vector> <memory>)

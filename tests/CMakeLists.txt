@@ -1,5 +1,6 @@
 include(GoogleTest)
 add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
+set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 set(EPSQC_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
 
 # Unit and physics tests on the real pipeline (core library).

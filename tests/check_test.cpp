@@ -20,15 +20,9 @@
 namespace epsqc {
 namespace {
 
+using testing::HasViolation;
 using testing::PaperProfile;
 using testing::SyntheticMeasurement;
-
-bool HasViolation(const CheckResult& r, const std::string& kind, const std::string& name) {
-  for (const Violation& v : r.violations) {
-    if (v.kind == kind && v.name == name) return true;
-  }
-  return false;
-}
 
 // The benchmark of `test` of `profile` on the grid of a synthetic trace.
 std::shared_ptr<const Benchmark> Prepared(const Profile& profile, const std::string& test) {

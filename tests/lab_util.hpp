@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "core/check.hpp"
 #include "core/effect_registry.hpp"
 #include "core/lab/measurements.hpp"
 #include "core/simulator.hpp"
@@ -22,6 +23,14 @@ struct StationNoise {
   double T_tb = 0.005;
   double theta_sw = 0.0005;
 };
+
+// Whether a check result has a violation of this kind ("band", "metric", ...) and name.
+inline bool HasViolation(const CheckResult& r, const std::string& kind, const std::string& name) {
+  for (const Violation& v : r.violations) {
+    if (v.kind == kind && v.name == name) return true;
+  }
+  return false;
+}
 
 // `model` with one more effect, from its JSON description (as in a profile).
 inline Model WithEffect(const Model& model, const nlohmann::json& effect) {

@@ -19,6 +19,7 @@
 namespace epsqc {
 namespace {
 
+using testing::HasViolation;
 using testing::PaperProfile;
 using testing::SyntheticMeasurement;
 
@@ -41,13 +42,6 @@ std::vector<Trace> Traces(std::uint64_t first, int count) {
   std::vector<Trace> out;
   for (int u = 0; u < count; ++u) out.push_back(GoodUnit(first + u).trace);
   return out;
-}
-
-bool HasViolation(const CheckResult& r, const std::string& kind, const std::string& name) {
-  for (const Violation& v : r.violations) {
-    if (v.kind == kind && v.name == name) return true;
-  }
-  return false;
 }
 
 class TeachInTest : public ::testing::Test {

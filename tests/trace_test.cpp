@@ -424,12 +424,12 @@ TEST(ReadTraceCsv, ReportsUnopenableFile) {
     EXPECT_EQ(e.source(), path);
     EXPECT_NE(std::string(e.what()).find("cannot open file"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(ReadTraceCsv(testing::TempDir()), InputError);
+  EXPECT_THROW(ReadTraceCsv(::testing::TempDir()), InputError);
 }
 
 TEST(ReadTraceCsv, WriteFileThenReadNamesPathInErrors) {
   const std::string path =
-      (std::filesystem::path(testing::TempDir()) / "epsqc_trace_test.csv").string();
+      (std::filesystem::path(::testing::TempDir()) / "epsqc_trace_test.csv").string();
   Trace trace;
   trace.set_meta("test", "pulse");
   trace.set_channel("t", {0.0, 0.25});

@@ -24,10 +24,6 @@ constexpr std::int64_t kDaySeconds = 86400;
 constexpr std::int64_t kHourMs = 3600000;
 constexpr int kMinutesPerDay = 1440;
 
-std::int64_t FloorDiv(std::int64_t a, std::int64_t b) {
-  return a / b - ((a % b != 0) && ((a < 0) != (b < 0)) ? 1 : 0);
-}
-
 // User input quoted in a message: at most 40 characters, so a message stays one short line.
 std::string Quoted(std::string_view text) {
   std::string out = "'";

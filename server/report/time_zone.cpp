@@ -45,10 +45,6 @@ struct PosixRule {
   std::int64_t start_time = 7200, end_time = 7200;  // [s] after local midnight, -167 h..167 h
 };
 
-std::int64_t FloorDiv(std::int64_t a, std::int64_t b) {
-  return a / b - ((a % b != 0) && ((a < 0) != (b < 0)) ? 1 : 0);
-}
-
 std::int64_t DaysOf(chr::year_month_day ymd) {
   return chr::sys_days(ymd).time_since_epoch().count();
 }

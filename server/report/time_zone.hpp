@@ -64,4 +64,10 @@ class TimeZone {
   std::shared_ptr<const Data> data_;
 };
 
+/// a / b rounded towards minus infinity (b != 0): the day or second an instant before 1970 falls
+/// in, where C++'s division would round towards zero.
+inline std::int64_t FloorDiv(std::int64_t a, std::int64_t b) {
+  return a / b - ((a % b != 0) && ((a < 0) != (b < 0)) ? 1 : 0);
+}
+
 }  // namespace epsqc::report
