@@ -531,70 +531,55 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     polish.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
     o.refitted.push_back(name);
   }
-  if (continued && polish.size() > free.size() && !stopped()) {
-    // The joint continuation. The search above moved the candidate alone, the effects accepted
-    // before it held at values fitted without it (a rack friction fitted before the backlash is
-    // off by what it stood in for); the whole-test chi2 of a dead zone is too rough for LM to
-    // move them from there. Over the first quarter, then half, of every run the chi2 is smooth
-    // in all of them: LM there moves them all, then the candidate's continuation resumes from
-    // the 45 % level with the others at their new values, and the better of the two ends (at
-    // the lab's tolerance) is polished.
+  if (polish.size() > free.size() && !stopped()) {
+    // The joint start. The search above moved the candidate alone, the effects accepted before
+    // it held at values fitted without it (a rack friction fitted before the backlash is off by
+    // what it stood in for; a load-dependent friction under a cogging torque); over the whole
+    // test a dead zone's or a stick-slip's chi2 is too rough for LM to move them from there.
+    // Over the first quarter, then half, of every run the chi2 is smooth in all of them: LM
+    // there moves them all together. A 1-D candidate's continuation then resumes from the 45 %
+    // level with the others at their new values; a candidate of more parameters keeps the LM
+    // point. The polish starts from whichever point is better over the whole test (at the lab's
+    // tolerance).
     try {
       int used = 0;
-      std::vector<double> joint = params;
-      const int budget = 8 + 4 * static_cast<int>(polish.size());
-      for (double horizon : {0.25, 0.5}) joint = FitWithin(fc, joint, polish, horizon, budget, used);
-      Model moved = model;
-      for (const FreeParameter& fp : polish) moved.SetParameter(fp.index, joint[fp.index]);
-      SearchObjective again{fc, moved, free, spec.dims}, again_fine{f, moved, free, spec.dims};
-      again.order_index = obj.order_index;
-      const double v = joint[free[0].index];
-      ContinueLevels(again, again_fine, spec, ToSearch(spec.dims[0], v), v, obj.best_order, 1);
-      used += again.evaluations + again_fine.evaluations;
-      const SearchObjective& end =
-          again_fine.best_chi2 <= again.best_chi2 ? again_fine : again;  // judged at the lab's
-      if (std::isfinite(end.best_chi2)) {
-        std::vector<double> candidate = joint;
-        candidate[free[0].index] = end.best_values[0];
-        ++used;
-        const double chi2_moved = ChiSquare(f, candidate);
+      auto chi2_of_params = [&] {  // computed once, when first needed
         if (!std::isfinite(params_chi2)) {
           ++used;
           params_chi2 = ChiSquare(f, params);
         }
-        if (chi2_moved < params_chi2) {
-          params = std::move(candidate);
-          params_chi2 = chi2_moved;
-        }
-      }
-      evaluations += used;
-    } catch (const NumericalError&) {
-    } catch (const DeadlineExceeded&) {
-    }
-  }
-  if (!continued && polish.size() > free.size() && !stopped()) {
-    // The same joint start for a candidate of two or more parameters (a cogging torque's A and
-    // phi on top of a load-dependent friction): the search above held the earlier effects where
-    // they were fitted without it, and over the whole test a stick-slip's chi2 is rough enough to
-    // trap LM there. LM over the first quarter, then half, of every run moves them all together;
-    // the polish starts from whichever of the two points is better over the whole test.
-    try {
-      int used = 0;
+        return params_chi2;
+      };
+      auto adopt = [&](std::vector<double> better, double chi2) {
+        params = std::move(better);
+        params_chi2 = chi2;
+      };
       std::vector<double> joint = params;
       const int budget = 8 + 4 * static_cast<int>(polish.size());
       for (double horizon : {0.25, 0.5})
         joint = FitWithin(fc, joint, polish, horizon, budget, used);
-      if (joint != params) {
-        if (!std::isfinite(params_chi2)) {
+      if (continued) {
+        Model moved = model;
+        for (const FreeParameter& fp : polish) moved.SetParameter(fp.index, joint[fp.index]);
+        SearchObjective again{fc, moved, free, spec.dims}, again_fine{f, moved, free, spec.dims};
+        again.order_index = obj.order_index;
+        const double v = joint[free[0].index];
+        ContinueLevels(again, again_fine, spec, ToSearch(spec.dims[0], v), v, obj.best_order, 1);
+        used += again.evaluations + again_fine.evaluations;
+        const SearchObjective& end =
+            again_fine.best_chi2 <= again.best_chi2 ? again_fine : again;  // judged at the lab's
+        if (std::isfinite(end.best_chi2)) {
+          std::vector<double> candidate = joint;
+          candidate[free[0].index] = end.best_values[0];
           ++used;
-          params_chi2 = ChiSquare(f, params);
+          const double chi2_moved = ChiSquare(f, candidate);
+          if (chi2_moved < chi2_of_params()) adopt(std::move(candidate), chi2_moved);
         }
+      } else if (joint != params) {
+        const double before = chi2_of_params();
         ++used;
         const double chi2_joint = ChiSquare(f, joint);
-        if (chi2_joint < params_chi2) {
-          params = std::move(joint);
-          params_chi2 = chi2_joint;
-        }
+        if (chi2_joint < before) adopt(std::move(joint), chi2_joint);
       }
       evaluations += used;
     } catch (const NumericalError&) {
