@@ -50,12 +50,18 @@ if(EPSQC_BUILD_BENCHMARKS)
   # Units the full scorecard diagnosed wrong until a fix made them right, kept as they were
   # drawn (docs/scorecard.md): a column friction with a wide backlash whose look-ahead pair was
   # ranked by a stale chi2 (seed 4711), and a cogging torque on a load-dependent friction whose
-  # joint refit stopped at 1.37x the noise (seed 6021).
+  # joint refit stopped at 1.37x the noise (seed 6021), and two weak cogging torques (0.67 and
+  # 0.71 mN*m, order 7) whose phase wells the scans stepped over, found at orders 14 and 9 until
+  # the phase continuation (seeds 6021 and 9004).
   add_test(NAME ScorecardFoundUnits4711
            COMMAND epsqc_scorecard --seed 4711 --unit pair-03 --deadline 120 --unit-timeout 500)
   add_test(NAME ScorecardFoundUnits6021
-           COMMAND epsqc_scorecard --seed 6021 --unit pair-01 --deadline 120 --unit-timeout 500)
-  set_tests_properties(ScorecardFoundUnits4711 ScorecardFoundUnits6021 PROPERTIES TIMEOUT 1500)
+           COMMAND epsqc_scorecard --seed 6021 --unit pair-01 single-05 --deadline 120
+                   --unit-timeout 500)
+  add_test(NAME ScorecardFoundUnits9004
+           COMMAND epsqc_scorecard --seed 9004 --unit single-14 --deadline 120 --unit-timeout 500)
+  set_tests_properties(ScorecardFoundUnits4711 ScorecardFoundUnits6021 ScorecardFoundUnits9004
+                       PROPERTIES TIMEOUT 1500)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.

@@ -2,11 +2,16 @@
 /// readable outcomes of fit trouble (a parameter the data do not see, a bound, a discrete or
 /// unknown name).
 
+#include "core/lab/fit.hpp"
+
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
 #include <cmath>
+#include <map>
 
 #include "core/error.hpp"
+#include "core/lab/evaluation.hpp"
 #include "core/lab/fit_profile.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/test_util.hpp"
@@ -48,6 +53,57 @@ TEST(FitTest, RecoversTwoDriftedParametersWithStandardErrorsAndCorrelation) {
     EXPECT_GT(f.before.pooled.at(c).rms, after.rms * 0.999) << c;
   }
   EXPECT_GT(f.before.pooled.at("theta_sw").ratio, 2.0);
+}
+
+// FitWithin with a basis: the residual projected off a held parameter's sensitivity is what is
+// left after that parameter's best linear readjustment (the screening's joint parameters). A
+// theta_sw gain error and h_pg bend the pulse alike, so on a unit with both h_pg fitted alone
+// stands in for part of the gain; fitted off the gain's sensitivity it lands near its own
+// value (to first order in the gain).
+TEST(FitTest, FitWithinOffABasisFitsAsIfTheHeldParameterWereReadjusted) {
+  const Profile& profile = PaperProfile();
+  auto gain_effect = [](double gain) {
+    return nlohmann::json{{"type", "sensor_gain"},
+                          {"channel", "theta_sw"},
+                          {"params", {{"gain", gain}, {"offset", 0.0}}}};
+  };
+  const nlohmann::json gain_error = gain_effect(0.03);
+  const Model truth =
+      testing::WithParameter(testing::WithEffect(profile.model, gain_error), "h_pg", 0.55);
+  const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 71);
+  const std::map<std::string, double> noise = EstimateNoise(runs);
+  // The model fitted: the profile's, with the gain effect at zero (held there).
+  const Model model = testing::WithEffect(profile.model, gain_effect(0.0));
+  const Evaluator evaluator(model, profile, runs, LabSimulationOptions());
+  const ResidualFunction f(evaluator, noise);
+  const std::vector<double> start = model.nominal();
+  const std::size_t i_h = model.ParameterIndex("h_pg");
+  std::size_t i_gain = model.num_parameters();
+  for (std::size_t j = 0; j < model.num_parameters(); ++j) {
+    if (model.ParameterName(j).ends_with(".gain")) i_gain = j;
+  }
+  ASSERT_LT(i_gain, model.num_parameters());
+  // the gain's sensitivity at the start: a forward difference of 0.01, normalised
+  std::vector<double> r0, r1;
+  f.Evaluate(start, r0);
+  std::vector<double> bumped = start;
+  bumped[i_gain] += 0.01;
+  f.Evaluate(bumped, r1);
+  Eigen::MatrixXd basis(static_cast<Eigen::Index>(r0.size()), 1);
+  for (std::size_t k = 0; k < r0.size(); ++k)
+    basis(static_cast<Eigen::Index>(k), 0) = r1[k] - r0[k];
+  ASSERT_GT(basis.norm(), 0);
+  basis /= basis.norm();
+  const std::vector<FreeParameter> free = {{i_h, 0.5}};
+  int evaluations = 0;
+  const std::vector<double> alone = FitWithin(f, start, free, 1.0, 40, evaluations);
+  const std::vector<double> readjusted = FitWithin(f, start, free, 1.0, 40, evaluations, &basis);
+  const double error_alone = std::abs(alone[i_h] - 0.55);
+  const double error_readjusted = std::abs(readjusted[i_h] - 0.55);
+  EXPECT_GT(error_alone, 0.01) << "h_pg alone " << alone[i_h] << " does not stand in for the gain";
+  EXPECT_LT(error_readjusted, 0.25 * error_alone)
+      << "alone " << alone[i_h] << ", readjusted " << readjusted[i_h];
+  EXPECT_DOUBLE_EQ(readjusted[i_gain], 0.0);  // held, not fitted
 }
 
 // A user's expression effect in two parts that act together, both parameters at 0: a stiffness

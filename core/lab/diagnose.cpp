@@ -912,6 +912,8 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   bool look_ahead_done = false;
   int promoted = -1;
   std::string promoted_note;
+  bool refound_order = false;  // the first's cogging order found again under the second
+  std::string refound_note;
   if (best >= 0 && decisive(outcomes[best]) && outcomes[best].worst_ratio > kExplainedRatio &&
       Clock::now() < search_end) {
     std::vector<int> firsts = {best};
@@ -952,6 +954,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       so2.cogging_orders_refined = 4;
       so2.cogging_refine_evaluations = 8;
       so2.cogging_extend = false;
+      so2.cogging_continuation = false;
       for (const std::string& a : outcomes[first].free) so2.joint.push_back(a);
       try {
         const Screening second = Screen(next, runs, d.noise, so2);
@@ -1001,7 +1004,10 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     // reach it on top of the true first. So when no pair reaches the noise, the best pair's
     // second is held (at its joint value) and the two best decisive candidates not tried as
     // firsts are fitted on top of it, jointly with it; one that reaches the noise there is
-    // ranked first (below).
+    // ranked first (below). So are the other firsts (not the pair's): the look-ahead's cheaper
+    // search of the second on top of them can miss what the best pair found (seed 8128: a
+    // 0.84 mN*m order-6 cogging torque found on top of h_pg, a stand-in for a theta_sw gain,
+    // but not on top of the gain).
     if (best_pair && best_second != nullptr && !d.look_ahead->reaches_noise &&
         Clock::now() < search_end) {
       Profile held = profile;
@@ -1015,18 +1021,21 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                          (!instance.empty() && name.starts_with(instance + "."));
         if (own) held.model.SetParameter(j, best_pair->model.nominal()[best_pair->model.ParameterIndex(name)]);
       }
-      std::vector<int> swaps;
+      std::vector<int> swaps, tried;  // not tried as firsts; tried, but not the pair's first
       for (std::size_t k = 0; k < outcomes.size(); ++k) {
         const std::string name = screening.candidates[k].spec.Name();
         if (!fitted[k] || !decisive(outcomes[k]) || name == best_second->spec.Name() ||
-            std::find(firsts.begin(), firsts.end(), static_cast<int>(k)) != firsts.end()) {
+            static_cast<int>(k) == best_first) {
           continue;
         }
-        swaps.push_back(static_cast<int>(k));
+        const bool first =
+            std::find(firsts.begin(), firsts.end(), static_cast<int>(k)) != firsts.end();
+        (first ? tried : swaps).push_back(static_cast<int>(k));
       }
       std::sort(swaps.begin(), swaps.end(),
                 [&](int x, int y) { return outcomes[x].bic < outcomes[y].bic; });
       if (swaps.size() > 2) swaps.resize(2);
+      swaps.insert(swaps.end(), tried.begin(), tried.end());  // at most two more
       FitContext on_second = ctx;
       on_second.profile = &held;
       on_second.joint = LabParameters(profile);
@@ -1053,8 +1062,100 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
         d.look_ahead = la;
         report("look-ahead", &o);
       }
+      // The first's order again, given the second. A weak cogging torque fitted alone settles
+      // at an order that stands in for the other effect (seed 8128's 0.84 mN*m order-6 torque
+      // under a 2.6 % theta_sw gain, fitted as order 2), and every joint refit after that frees
+      // its A and phi, never N. So when the pair still misses the noise and its first is a
+      // cogging torque, the order search runs again in full (with its phase continuation) on
+      // top of the held second, readjusted linearly, and that pair is fitted jointly. When it
+      // reaches the noise, round 1's cogging is refitted alone from the pair's point at the
+      // pair's order: what --apply-best applies is then the first of a pair that reaches the
+      // noise, not the stand-in.
+      const int first_now = best_first;
+      if (!d.look_ahead->reaches_noise && screening.candidates[first_now].spec.search_orders &&
+          Clock::now() < search_end) {
+        ScreenOptions again_options = so;
+        again_options.only = {screening.candidates[first_now].spec.Name()};
+        again_options.joint = addresses;
+        again_options.deadline = search_end;
+        const std::string what = screening.candidates[first_now].spec.Name() + "'s order under " +
+                                 best_second->spec.Name();
+        try {
+          const Screening again = Screen(held, runs, d.noise, again_options);
+          d.evaluations += again.evaluations;
+          if (again.partial) cut.push_back("the search of " + what + " (deadline)");
+          if (!again.candidates.empty() && again.candidates.front().screened) {
+            const ScreenedCandidate& cogging = again.candidates.front();
+            const CandidateOutcome o =
+                FitOnTop({&cogging}, on_second, threads, d.evaluations).front();
+            note_cut(o, "the fit of " + what);
+            if (o.ok && o.fit.chi2 < best_pair_chi2 && o.worst_ratio <= kExplainedRatio) {
+              ScreenedCandidate carried = screening.candidates[first_now];
+              std::vector<FreeParameter> alone_free;
+              std::string alone_instance;
+              std::vector<std::string> alone_addresses;
+              const Model alone_model = CandidateModel(carried.spec, profile.model, alone_instance,
+                                                       alone_addresses, alone_free);
+              std::vector<double> values;
+              for (const std::string& a : alone_addresses) {
+                values.push_back(o.model.nominal()[o.model.ParameterIndex(a)]);
+              }
+              const int order = static_cast<int>(
+                  std::lround(o.model.nominal()[o.model.ParameterIndex(o.instance + ".N")]));
+              SimulationOptions sim = ScreeningSimulationOptions();
+              sim.deadline = search_end;
+              const Evaluator alone_evaluator(alone_model, profile, runs, sim);
+              const ResidualFunction alone_f(alone_evaluator, d.noise);
+              ScreenPoint point{values, order, 0.0, 0.0};
+              point.chi2 = CandidateChi2(alone_f, alone_model, alone_free, values,
+                                         alone_model.ParameterIndex(alone_instance + ".N"), order,
+                                         &point.early_chi2);
+              ++d.evaluations;
+              carried.points = {point};
+              FitContext alone_ctx = ctx;
+              alone_ctx.deadline = search_end;
+              int e = 0;
+              CandidateOutcome alone = FitCandidate(carried, alone_ctx, 1, 30, e);
+              d.evaluations += e;
+              note_cut(alone, "the refit of " + what);
+              if (alone.ok) {
+                alone.delta_bic = alone.bic - d.baseline_bic;
+                alone.explained = share(alone.fit.chi2);
+                const Model& lone = outcomes[first_now].model;
+                const std::string stand_in =
+                    "order " +
+                    std::to_string(std::lround(
+                        lone.nominal()[lone.ParameterIndex(outcomes[first_now].instance + ".N")]));
+                outcomes[first_now] = std::move(alone);
+                best_pair_chi2 = o.fit.chi2;
+                best_first = first_now;
+                LookAhead la = MakeLookAhead(o, addresses, best_pair->discrete,
+                                             outcomes[first_now].fit.chi2, n);
+                la.label = best_second->spec.label;
+                la.channel = best_second->spec.channel;
+                la.on_top_of = CandidateName(outcomes[first_now]);
+                d.look_ahead = la;
+                refound_order = true;
+                refound_note = " It is fitted at the order N = " + std::to_string(order) +
+                               " with which " + la.label + " on top reaches the noise; alone, " +
+                               stand_in + " lowers BIC more by standing in for " + la.label + ".";
+                report("look-ahead", &o);
+              }
+            }
+          }
+        } catch (const DeadlineExceeded&) {
+          cut.push_back("the search of " + what + " (deadline)");
+        } catch (const NumericalError&) {
+          // the carried point cannot be simulated alone: the look-ahead stays as it was
+        }
+      }
     }
-    if (best_first != best && d.look_ahead && d.look_ahead->reaches_noise) {
+    if (refound_order && d.look_ahead->reaches_noise) {
+      // The refitted cogging torque goes first, whatever its BIC alone.
+      promoted = best_first;
+      promoted_note = refound_note;
+      best = best_first;
+    } else if (best_first != best && d.look_ahead && d.look_ahead->reaches_noise) {
       // The runner-up goes first: ranked ahead of the best, whose BIC alone is lower.
       promoted = best_first;
       promoted_note = " It is ranked first although " + outcomes[best].label +

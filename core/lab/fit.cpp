@@ -184,6 +184,7 @@ struct LmFunctor {
   int threads;
   int budget;
   double horizon = 1.0;  // < 1: the residuals of the first part of every run only
+  const Eigen::MatrixXd* basis = nullptr;  // the residuals projected off its span (FitWithin)
   mutable std::atomic<int> evaluations{0};
   mutable double last_good_chi2 = 0;
   mutable bool budget_exhausted = false;
@@ -212,6 +213,7 @@ struct LmFunctor {
       return false;
     }
     fvec = Eigen::Map<Eigen::VectorXd>(r.data(), static_cast<Eigen::Index>(r.size()));
+    if (basis != nullptr) fvec -= *basis * (basis->transpose() * fvec);
     return true;
   }
 
@@ -270,15 +272,19 @@ std::vector<Transform> InsideBounds(const Model& model, const std::vector<FreePa
 
 std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
                               const std::vector<FreeParameter>& free, double horizon,
-                              int max_evaluations, int& evaluations) {
+                              int max_evaluations, int& evaluations, const Eigen::MatrixXd* basis) {
   const std::vector<Transform> transforms = InsideBounds(f.evaluator().model(), free, start);
   LmFunctor functor{f, free, transforms, start, 1, max_evaluations};
   functor.horizon = horizon;
+  functor.basis = basis;
   auto chi2_at = [&](const std::vector<double>& p) {
     std::vector<double> r;
     ++functor.evaluations;
     f.EvaluateWithin(p, horizon, r);
-    return ChiSquareWithin(r, f.progress(), horizon);
+    if (basis == nullptr) return ChiSquareWithin(r, f.progress(), horizon);
+    const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
+    // r is zero past the horizon, and so is every column of the basis
+    return std::max(0.0, rv.squaredNorm() - (basis->transpose() * rv).squaredNorm());
   };
   const double chi2_start = chi2_at(start);  // NumericalError, DeadlineExceeded: to the caller
   functor.last_good_chi2 = chi2_start;

@@ -11,6 +11,7 @@
 /// evaluated model is admissible. Standard errors and correlations come from the Jacobian in
 /// physical units at the solution: Cov = (J^T J)^-1 * max(1, chi2 / (n - m)).
 
+#include <Eigen/Core>
 #include <functional>
 #include <map>
 #include <span>
@@ -105,10 +106,14 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
 /// whose chi2 is rough (a dead zone's impacts part the trajectories late in a run; early, the
 /// chi2 is smooth in every parameter). Returns the best point reached (`start` if none is
 /// better); `evaluations` grows by the simulations made. NumericalError at the start point and
-/// DeadlineExceeded propagate.
+/// DeadlineExceeded propagate. With `basis` (orthonormal columns over the residual vector's
+/// layout, zero past the horizon), the residuals are projected off its span first: the chi2
+/// left after the best linear readjustment of the parameters it spans (the screening's joint
+/// parameters, core/lab/screening.hpp).
 std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
                               const std::vector<FreeParameter>& free, double horizon,
-                              int max_evaluations, int& evaluations);
+                              int max_evaluations, int& evaluations,
+                              const Eigen::MatrixXd* basis = nullptr);
 
 /// chi2 of a parameter set (NumericalError propagates).
 double ChiSquare(const ResidualFunction& f, std::span<const double> params);

@@ -419,6 +419,153 @@ struct PointEvaluator {
   }
 };
 
+// One cogging order's points, evaluations and problem, filled by one thread at a time.
+struct OrderWork {
+  std::vector<ScreenPoint> points;
+  int evaluations = 0;
+  std::string problem;
+  const ScreenPoint* best() const {
+    const ScreenPoint* b = nullptr;
+    for (const ScreenPoint& p : points) {
+      if (b == nullptr || p.chi2 < b->chi2) b = &p;
+    }
+    return b;
+  }
+  double best_chi2() const { return best() != nullptr ? best()->chi2 : kInf; }
+};
+
+// The phase continuation of the cogging search (see the file comment): for a weak cogging
+// torque (~1 mN*m) the chi2's well in phi is narrow over the whole test (<15-30 degrees at
+// orders 6-7, narrower than the phase scan's 30-degree spacing, with stick-slip roughness
+// around it that traps a local search) but ~90 degrees wide over the first quarter of every
+// run, where the trajectories have not yet parted; early on, though, the orders are not yet
+// told apart. So every order gets a 12-phase scan over the first 25 % of the runs at the
+// amplitude of the best point so far, Levenberg-Marquardt in (A, phi) from its two best phases
+// over the first 25 % and then 40 % (FitWithin, kLevelEvaluations simulations a level, the
+// simulations stopping at the horizon); the kContinued orders best over 40 % follow their
+// point as the horizon grows to the whole test (55, 70, 85, 100 %), each ending with one
+// whole-test point added to its work. Measured on the scratch prototype of this stage: a
+// 0.67 mN*m order-7 cogging and a 0.84 mN*m order-6 one, both of which the scans and BOBYQA
+// missed (found as orders 14 and 8), ranked first at 1.00x the noise from starting amplitudes
+// 0.5x-2x the truth, the true order second or first over 25 % and first from 40 % on.
+// Deterministic (fixed budgets, each order on one thread); DeadlineExceeded propagates.
+void ContinueCoggingPhases(std::map<int, OrderWork>& work, const PointEvaluator& evaluate,
+                           const SearchDim& a_dim, const Eigen::MatrixXd& joint_basis,
+                           int threads) {
+  constexpr int kPhases = 12;
+  constexpr int kStarts = 2;
+  constexpr int kLevelEvaluations = 12;
+  constexpr std::size_t kContinued = 8;
+  const std::vector<double> early_levels = {0.25, 0.4};
+  const std::vector<double> late_levels = {0.55, 0.7, 0.85, 1.0};
+  const ResidualFunction& f = evaluate.f;
+  // The joint basis restricted to the samples within each horizon, orthonormalised again.
+  std::map<double, Eigen::MatrixXd> bases;
+  if (joint_basis.cols() > 0) {
+    for (const std::vector<double>* levels : {&early_levels, &late_levels}) {
+      for (const double h : *levels) {
+        Eigen::MatrixXd B = joint_basis;
+        for (Eigen::Index k = 0; k < B.rows(); ++k) {
+          if (f.progress()[static_cast<std::size_t>(k)] > h) B.row(k).setZero();
+        }
+        const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(B);
+        const Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(B.rows(), B.cols());
+        bases[h] = Q.leftCols(qr.rank());
+      }
+    }
+  }
+  auto basis_at = [&](double h) -> const Eigen::MatrixXd* {
+    const auto it = bases.find(h);
+    return it == bases.end() ? nullptr : &it->second;
+  };
+  // chi2 over the first h of the runs at (A, phi), after the joint readjustment
+  auto chi2_within = [&](const std::vector<double>& p, double h) {
+    std::vector<double> r;
+    f.EvaluateWithin(p, h, r);
+    const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
+    const Eigen::MatrixXd* B = basis_at(h);
+    return std::max(0.0,
+                    rv.squaredNorm() - (B != nullptr ? (B->transpose() * rv).squaredNorm() : 0.0));
+  };
+  double A0 = a_dim.lo;
+  double best = kInf;
+  for (const auto& [order, w] : work) {
+    if (w.best() != nullptr && w.best()->chi2 < best) {
+      best = w.best()->chi2;
+      A0 = w.best()->values[0];
+    }
+  }
+  A0 = std::clamp(A0, a_dim.lo, a_dim.hi);
+  struct Track {
+    int order = 0;
+    std::vector<double> params;  // the model's parameter vector of the point followed
+    double chi2 = kInf;          // over the last level reached
+  };
+  std::vector<int> orders;
+  for (const auto& [order, w] : work) orders.push_back(order);
+  std::vector<Track> tracks(orders.size());
+  auto follow = [&](OrderWork& w, std::vector<double> p, const std::vector<double>& levels,
+                    double& chi2) {
+    chi2 = kInf;
+    for (const double h : levels) {
+      p = FitWithin(f, p, evaluate.free, h, kLevelEvaluations, w.evaluations, basis_at(h));
+      ++w.evaluations;
+      chi2 = chi2_within(p, h);
+    }
+    return p;
+  };
+  ParallelFor(static_cast<int>(orders.size()), threads, [&](int k) {
+    const int order = orders[static_cast<std::size_t>(k)];
+    OrderWork& w = work.at(order);
+    Track& t = tracks[static_cast<std::size_t>(k)];
+    t.order = order;
+    std::vector<std::pair<double, double>> scan;  // (chi2 over 25 %, phi)
+    for (int j = 0; j < kPhases; ++j) {
+      const double phi = -std::numbers::pi + 2 * std::numbers::pi * j / kPhases;
+      ++w.evaluations;
+      try {
+        scan.emplace_back(chi2_within(CandidateParameters(evaluate.model, evaluate.free, {A0, phi},
+                                                          evaluate.order_index, order),
+                                      early_levels.front()),
+                          phi);
+      } catch (const NumericalError&) {
+      }
+    }
+    std::sort(scan.begin(), scan.end());
+    for (std::size_t s = 0; s < std::min<std::size_t>(kStarts, scan.size()); ++s) {
+      try {
+        double chi2 = kInf;
+        std::vector<double> p =
+            follow(w,
+                   CandidateParameters(evaluate.model, evaluate.free, {A0, scan[s].second},
+                                       evaluate.order_index, order),
+                   early_levels, chi2);
+        if (chi2 < t.chi2) {
+          t.chi2 = chi2;
+          t.params = std::move(p);
+        }
+      } catch (const NumericalError&) {
+      }
+    }
+  });
+  std::erase_if(tracks, [](const Track& t) { return t.params.empty(); });
+  std::stable_sort(tracks.begin(), tracks.end(),
+                   [](const Track& a, const Track& b) { return a.chi2 < b.chi2; });
+  tracks.resize(std::min(tracks.size(), kContinued));
+  ParallelFor(static_cast<int>(tracks.size()), threads, [&](int k) {
+    Track& t = tracks[static_cast<std::size_t>(k)];
+    OrderWork& w = work.at(t.order);
+    try {
+      t.params = follow(w, t.params, late_levels, t.chi2);
+    } catch (const NumericalError&) {
+    }
+    const double A = t.params[evaluate.free[0].index];
+    const double phi = std::remainder(t.params[evaluate.free[1].index], 2 * std::numbers::pi);
+    ++w.evaluations;
+    evaluate({A, phi}, t.order, w.points, w.problem);  // the whole-test point, as the search ranks
+  });
+}
+
 // The motor_cogging search over its orders (see the file comment), the orders' work spread
 // over the threads; every point evaluated is added to c.points. Throws DeadlineExceeded after
 // adding what was evaluated.
@@ -447,20 +594,6 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
     }
     return;
   }
-  // Each order's points, evaluations and problem, filled by one thread at a time.
-  struct OrderWork {
-    std::vector<ScreenPoint> points;
-    int evaluations = 0;
-    std::string problem;
-    const ScreenPoint* best() const {
-      const ScreenPoint* b = nullptr;
-      for (const ScreenPoint& p : points) {
-        if (b == nullptr || p.chi2 < b->chi2) b = &p;
-      }
-      return b;
-    }
-    double best_chi2() const { return best() != nullptr ? best()->chi2 : kInf; }
-  };
   std::map<int, OrderWork> work;
   for (const OrderScore& s : orders) work[s.order];
   auto eval = [&](OrderWork& w, const std::vector<double>& values, int order) {
@@ -611,6 +744,14 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
       });
       first += scanned;
     }
+    // A cogging torque that removes most of the excess but stops short of the noise (5 % over
+    // it in rms) may be a weak one whose phase well the scans stepped over: the continuation.
+    double best = kInf;
+    for (const auto& [order, w] : work) best = std::min(best, w.best_chi2());
+    if (options.cogging_continuation && chi2_0 > n && best > 1.05 * 1.05 * n &&
+        (chi2_0 - best) > 0.5 * (chi2_0 - n)) {
+      ContinueCoggingPhases(work, evaluate, a_dim, evaluate.joint_basis, threads);
+    }
   } catch (const DeadlineExceeded&) {
     merge();
     throw;
@@ -721,6 +862,10 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
   for (double q : f.progress()) s.early_residuals += q <= kEarlyHorizon ? 1 : 0;
   for (CandidateSpec& spec :
        BuildCandidates(profile, runs, noise, options.parameters, options.extra_parameters)) {
+    if (!options.only.empty() &&
+        std::find(options.only.begin(), options.only.end(), spec.Name()) == options.only.end()) {
+      continue;
+    }
     ScreenedCandidate c;
     c.spec = std::move(spec);
     s.candidates.push_back(std::move(c));
@@ -862,6 +1007,7 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     so.cogging_refine_evaluations = 0;
     so.cogging_probes = {1e-3};  // one probe pair per order
     so.cogging_extend = false;
+    so.cogging_continuation = false;
     so.extra_parameters = options.extra_parameters;
     so.deadline = start + budget * 6 / 10;  // the rest for the refinement
     const Screening s = Screen(profile, runs, noise, so);

@@ -18,6 +18,9 @@
 ///                     the best 2k each given a 12-phase scan and an amplitude scan (0.5..4x),
 ///                     and the best k by then a short bounded local search (BOBYQA in log A and
 ///                     phi) from its best point; the orders' work spread over the threads;
+///                     when that leaves cogging short of the noise, a phase continuation
+///                     (every order's phase found over the first 25 % of the runs, where its
+///                     well is wide, and followed by LM as the horizon grows to the whole test);
 ///   sensor_gain       closed form: the measured channel is (1 + gain) * y + offset, linear in
 ///                     (gain, offset), so the least-squares values need no simulation.
 ///
@@ -128,7 +131,13 @@ struct ScreenOptions {
   int cogging_refine_evaluations = 10;
   /// While cogging removes > 80 % of the excess but leaves > 1.2 n, refine the next orders too
   bool cogging_extend = true;
+  /// When the search leaves cogging removing > 50 % of the excess but > 1.05^2 n, the phase
+  /// continuation over growing horizons of the runs (every order, the best 8 to the whole test)
+  bool cogging_continuation = true;
   std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
+  /// Only these candidates (CandidateSpec::Name()), if any: the look-ahead's order search of a
+  /// cogging torque again on top of a held second effect (core/lab/diagnose.cpp)
+  std::vector<std::string> only;
   /// Addresses the diagnosis refits together with each candidate (the effects accepted in
   /// earlier rounds). Every screened point's chi2 is then the one left after the best linear
   /// readjustment of these (the residual projected off the span of their sensitivities at the
