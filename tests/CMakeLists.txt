@@ -60,8 +60,18 @@ if(EPSQC_BUILD_BENCHMARKS)
                    --unit-timeout 500)
   add_test(NAME ScorecardFoundUnits9004
            COMMAND epsqc_scorecard --seed 9004 --unit single-14 --deadline 120 --unit-timeout 500)
+  # Pairs whose round 1 read `unexplained` until the look-ahead searched again under the held
+  # second (docs/model-lab.md): a weak cogging under a load-dependent friction (the cogging's
+  # order searched again, pair-01) and under a theta_sw gain (the gain, a first, fitted again
+  # under the held cogging, pair-08), seed 8128; a strong cogging on a rack friction (the
+  # second's full order search on top of the first), seed 9006.
+  add_test(NAME ScorecardFoundUnits8128
+           COMMAND epsqc_scorecard --seed 8128 --unit pair-01 pair-08 --deadline 120
+                   --unit-timeout 500)
+  add_test(NAME ScorecardFoundUnits9006
+           COMMAND epsqc_scorecard --seed 9006 --unit pair-12 --deadline 120 --unit-timeout 500)
   set_tests_properties(ScorecardFoundUnits4711 ScorecardFoundUnits6021 ScorecardFoundUnits9004
-                       PROPERTIES TIMEOUT 1500)
+                       ScorecardFoundUnits8128 ScorecardFoundUnits9006 PROPERTIES TIMEOUT 1500)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.

@@ -999,6 +999,49 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
         cut.push_back("the look-ahead on top of " + outcomes[first].label + " (deadline)");
       }
     }
+    // The second's order again, on top of the first. The look-ahead searches a second cogging
+    // torque cheaply (8 orders scanned, 4 searched, no phase continuation): a strong one (14
+    // mN*m, order 9) on a rack friction fitted alone 10 % high stopped at 1.8x the noise there,
+    // where round 2's full search, readjusting the friction, reaches it (seed 9006 pair-12).
+    // So when the best pair misses the noise and its second is a cogging torque, the full order
+    // search runs again for it on top of its first (the first readjusted linearly), and the
+    // pair is fitted jointly from what it finds.
+    if (best_pair && best_second != nullptr && !d.look_ahead->reaches_noise &&
+        best_second->spec.search_orders && Clock::now() < search_end) {
+      Profile next = profile;
+      next.model = outcomes[best_first].model;
+      ScreenOptions full = so;
+      full.only = {best_second->spec.Name()};
+      full.deadline = search_end;
+      full.cogging_continuation = false;  // a strong one: its phase well is wide
+      for (const std::string& a : outcomes[best_first].free) full.joint.push_back(a);
+      const std::string what =
+          best_second->spec.Name() + "'s full order search on top of " + outcomes[best_first].label;
+      try {
+        const Screening again = Screen(next, runs, d.noise, full);
+        d.evaluations += again.evaluations;
+        if (again.partial) cut.push_back(what + " (deadline)");
+        if (!again.candidates.empty() && again.candidates.front().screened) {
+          FitContext both = ctx;
+          both.profile = &next;
+          both.deadline = search_end;
+          both.joint = LabParameters(profile);
+          for (const std::string& a : outcomes[best_first].free) both.joint.push_back(a);
+          const CandidateOutcome o =
+              FitOnTop({&again.candidates.front()}, both, threads, d.evaluations).front();
+          note_cut(o, "the fit after " + what);
+          if (o.ok && o.fit.chi2 < best_pair_chi2) {
+            best_pair_chi2 = o.fit.chi2;
+            best_pair = o;
+            d.look_ahead = MakeLookAhead(o, o.free, o.discrete, outcomes[best_first].fit.chi2, n);
+            d.look_ahead->on_top_of = CandidateName(outcomes[best_first]);
+            report("look-ahead", &o);
+          }
+        }
+      } catch (const DeadlineExceeded&) {
+        cut.push_back(what + " (deadline)");
+      }
+    }
     // The first given the second: a second effect found on top of a stand-in for the first
     // (a theta_sw gain standing in for a rack friction) may not reach the noise there, yet
     // reach it on top of the true first. So when no pair reaches the noise, the best pair's
@@ -1076,7 +1119,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
           Clock::now() < search_end) {
         ScreenOptions again_options = so;
         again_options.only = {screening.candidates[first_now].spec.Name()};
-        again_options.joint = addresses;
+        for (const std::string& a : addresses) again_options.joint.push_back(a);
         again_options.deadline = search_end;
         const std::string what = screening.candidates[first_now].spec.Name() + "'s order under " +
                                  best_second->spec.Name();

@@ -744,14 +744,6 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
       });
       first += scanned;
     }
-    // A cogging torque that removes most of the excess but stops short of the noise (5 % over
-    // it in rms) may be a weak one whose phase well the scans stepped over: the continuation.
-    double best = kInf;
-    for (const auto& [order, w] : work) best = std::min(best, w.best_chi2());
-    if (options.cogging_continuation && chi2_0 > n && best > 1.05 * 1.05 * n &&
-        (chi2_0 - best) > 0.5 * (chi2_0 - n)) {
-      ContinueCoggingPhases(work, evaluate, a_dim, evaluate.joint_basis, threads);
-    }
   } catch (const DeadlineExceeded&) {
     merge();
     throw;
@@ -802,6 +794,39 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
   }
   c.screened = !c.points.empty();
   if (c.points.empty() && !problem.empty()) c.problem = problem;
+}
+
+// The cogging candidate's phase continuation (ContinueCoggingPhases) after its order search,
+// its new points appended to c.points.
+void ContinueCogging(ScreenedCandidate& c, const Profile& profile,
+                     const std::vector<Measurement>& runs,
+                     const std::map<std::string, double>& noise, const ScreenOptions& options,
+                     const Eigen::MatrixXd& joint_basis) {
+  std::vector<FreeParameter> free;
+  const Model model = CandidateModel(c.spec, profile.model, c.instance, c.addresses, free);
+  SimulationOptions so = options.simulation;
+  so.deadline = options.deadline;
+  const Evaluator evaluator(model, profile, runs, so);
+  const ResidualFunction f(evaluator, noise);
+  const PointEvaluator evaluate{f, model, free, joint_basis,
+                                model.ParameterIndex(c.instance + ".N")};
+  std::map<int, OrderWork> work;
+  for (const ScreenPoint& p : c.points) work[p.order].points.push_back(p);
+  std::map<int, std::size_t> known;
+  for (const auto& [order, w] : work) known[order] = w.points.size();
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  try {
+    ContinueCoggingPhases(work, evaluate, c.spec.dims[0], joint_basis, threads);
+  } catch (const DeadlineExceeded&) {
+    c.cut_by_deadline = true;  // what was evaluated stands
+  }
+  for (const auto& [order, w] : work) {
+    c.points.insert(c.points.end(), w.points.begin() + static_cast<std::ptrdiff_t>(known[order]),
+                    w.points.end());
+    c.evaluations += w.evaluations;
+  }
 }
 
 }  // namespace
@@ -885,6 +910,29 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
       ScreenOne(s.candidates[order[n]], profile, runs, noise, options, baseline_out, r0,
                 s.baseline_chi2, joint_basis);
     });
+    // The phase continuation, when a cogging torque is one of the two best candidates and
+    // removes most of the excess (> 50 %) but stops short of the noise (> 5 % over it in rms):
+    // a weak one whose phase well the scans stepped over. Not when cogging only stands in for
+    // another effect, which costs ~5 s for nothing.
+    auto best_chi2 = [](const ScreenedCandidate& c) {
+      double b = kInf;
+      for (const ScreenPoint& p : c.points) b = std::min(b, p.chi2);
+      return b;
+    };
+    const double n = static_cast<double>(s.residuals);
+    for (ScreenedCandidate& c : s.candidates) {
+      if (!options.cogging_continuation || !c.spec.search_orders || !c.screened ||
+          c.cut_by_deadline || options.cogging_refine_evaluations <= 0) {
+        continue;
+      }
+      const double chi2 = best_chi2(c);
+      int better = 0;
+      for (const ScreenedCandidate& other : s.candidates) better += best_chi2(other) < chi2 ? 1 : 0;
+      if (better < 2 && s.baseline_chi2 > n && chi2 > 1.05 * 1.05 * n &&
+          (s.baseline_chi2 - chi2) > 0.5 * (s.baseline_chi2 - n)) {
+        ContinueCogging(c, profile, runs, noise, options, joint_basis);
+      }
+    }
   }
   const double excess = s.baseline_chi2 - static_cast<double>(s.residuals);
   for (ScreenedCandidate& c : s.candidates) {
