@@ -447,7 +447,8 @@ struct OrderWork {
 // whole-test point added to its work. Measured on the scratch prototype of this stage: a
 // 0.67 mN*m order-7 cogging and a 0.84 mN*m order-6 one, both of which the scans and BOBYQA
 // missed (found as orders 14 and 8), ranked first at 1.00x the noise from starting amplitudes
-// 0.5x-2x the truth, the true order second or first over 25 % and first from 40 % on.
+// 1x and 2x the truth (the 0.84 mN*m one from 0.5x too; the other from 0.5x went to order 16
+// at 1.08x), the true order second or first over 25 % and first from 40 % on.
 // Deterministic (fixed budgets, each order on one thread); DeadlineExceeded propagates.
 void ContinueCoggingPhases(std::map<int, OrderWork>& work, const PointEvaluator& evaluate,
                            const SearchDim& a_dim, const Eigen::MatrixXd& joint_basis,
