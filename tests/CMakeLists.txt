@@ -70,8 +70,18 @@ if(EPSQC_BUILD_BENCHMARKS)
                    --unit-timeout 500)
   add_test(NAME ScorecardFoundUnits9006
            COMMAND epsqc_scorecard --seed 9006 --unit pair-12 --deadline 120 --unit-timeout 500)
+  # Wide backlash gaps whose whole-test chi2 is a comb in b (the continuation's dense scan from
+  # the last valley, docs/model-lab.md): alone (seed 9005 single-33, left on a tooth at 1.27x),
+  # and with a rack friction or a theta_sw gain, found first (seed 9007 pair-03, pair-12: the
+  # look-ahead fits the candidate that explains most of the early part too).
+  add_test(NAME ScorecardFoundUnits9005
+           COMMAND epsqc_scorecard --seed 9005 --unit single-33 --deadline 120 --unit-timeout 500)
+  add_test(NAME ScorecardFoundUnits9007
+           COMMAND epsqc_scorecard --seed 9007 --unit pair-03 pair-12 --deadline 120
+                   --unit-timeout 500)
   set_tests_properties(ScorecardFoundUnits4711 ScorecardFoundUnits6021 ScorecardFoundUnits9004
-                       ScorecardFoundUnits8128 ScorecardFoundUnits9006 PROPERTIES TIMEOUT 1500)
+                       ScorecardFoundUnits8128 ScorecardFoundUnits9006 ScorecardFoundUnits9005
+                       ScorecardFoundUnits9007 PROPERTIES TIMEOUT 1500)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.

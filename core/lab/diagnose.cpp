@@ -258,16 +258,23 @@ std::pair<double, double> Bracket(const SearchObjective& obj, const CandidateSpe
   return {lo, hi};
 }
 
+// One scan level's points: (search coordinate, chi2), in increasing x.
+using ScanPoints = std::vector<std::pair<double, double>>;
+
 // A 1-D scan of [lo, hi] with `points` points a level, refined `levels` times around the best
-// (each level's window is two of the previous level's spacings wide). Returns the best x.
-double Scan(SearchObjective& obj, double lo, double hi, int points, int levels) {
+// (each level's window is two of the previous level's spacings wide). Returns the best x; the
+// last level's points in *last.
+double Scan(SearchObjective& obj, double lo, double hi, int points, int levels,
+            ScanPoints* last = nullptr) {
   double best_x = 0.5 * (lo + hi);
   double best_value = std::numeric_limits<double>::infinity();
   for (int level = 0; level < levels && !obj.deadline_hit; ++level) {
     const double width = hi - lo;
+    if (last) last->clear();
     for (int q = 0; q < points; ++q) {
       double x = lo + width * (q + 0.5) / points;
       const double value = obj(&x);
+      if (last) last->emplace_back(x, value);
       if (value < best_value) {
         best_value = value;
         best_x = x;
@@ -277,6 +284,41 @@ double Scan(SearchObjective& obj, double lo, double hi, int points, int levels) 
     hi = std::min(1.0, best_x + width / points);
   }
   return best_x;
+}
+
+// Whether a scan level's chi2 is one valley: falling to its lowest point and rising after it
+// (steps of less than `slack` either way ignored: the integrator's own error at the screening
+// tolerance). Over the part of the runs before a rattle's trajectories part, the chi2 of a dead
+// zone's width is one smooth valley; once they part, it is a comb of teeth ~0.05 % of b wide
+// (measured, docs/model-lab.md) and a 9-point level sees several minima.
+bool OneValley(const ScanPoints& p) {
+  if (p.size() < 3) return true;
+  std::size_t m = 0;
+  for (std::size_t i = 1; i < p.size(); ++i) {
+    if (p[i].second < p[m].second) m = i;
+  }
+  const double slack = 1.0 + 1e-6 * std::abs(p[m].second);  // chi2 units
+  for (std::size_t i = 0; i + 1 < p.size(); ++i) {
+    const bool falling = i < m;
+    const double step = p[i + 1].second - p[i].second;
+    if (!std::isfinite(step) || (falling ? step > slack : step < -slack)) return false;
+  }
+  return true;
+}
+
+// Half-width (search coordinates) of the region where the whole test's optimum can be, from a
+// valley level: 3 sigma of the parabola through the lowest point and its two neighbours
+// (chi2 ~ c + a/2 (x - x0)^2, so Delta chi2 = 1 at sqrt(2/a)), at least the level's spacing.
+double ValleyHalfWidth(const ScanPoints& p) {
+  if (p.size() < 3) return 0;
+  const double h = p[1].first - p[0].first;
+  std::size_t m = 0;
+  for (std::size_t i = 1; i < p.size(); ++i) {
+    if (p[i].second < p[m].second) m = i;
+  }
+  if (m == 0 || m + 1 == p.size()) return 2 * h;  // the valley's floor is at the level's edge
+  const double a = (p[m - 1].second - 2 * p[m].second + p[m + 1].second) / (h * h);
+  return a > 0 ? std::max(h, 3 * std::sqrt(2 / a)) : 2 * h;
 }
 
 // The continuation search of a 1-D candidate whose whole-test chi2 is rough (a dead zone: when
@@ -300,32 +342,68 @@ constexpr ContinuationLevel kContinuationLevels[] = {
     {0.3, 6.0, 2}, {0.45, 2.0, 1}, {0.7, 1.0, 1}, {1.0, 0.4, 2}};
 
 // The continuation's levels from `first` on, each a scan around u (search coordinates); the
-// whole-test level runs on `fine`.
-void ContinueLevels(SearchObjective& obj, SearchObjective& fine, const CandidateSpec& spec,
-                    double u, double value, int order, std::size_t first) {
+// whole-test level runs on `fine`. `valley` is the preceding level's valley (centre and
+// half-width, ValleyHalfWidth). Without `whole_test` it
+// stops at the first level that is not a valley or runs over the whole test. Returns the last
+// valley.
+//
+// A level whose chi2 is not one valley (OneValley) is past the point where a rattle's
+// trajectories part: the levels after it would pick one tooth of a comb (a 45 % level over
+// +-2 % landed 1.3 % off the true width, on a tooth 1.27x the noise over the whole test, where
+// the true width's own tooth is 1.01x; seed 9005 single-33). The search then goes back to the
+// last valley and scans the whole test over its +-3 sigma in 41 points at the lab's tolerance,
+// finer than a tooth (0.016 % of b there), and stops.
+std::pair<double, double> ContinueLevels(SearchObjective& obj, SearchObjective& fine,
+                                         const CandidateSpec& spec, double u, double value,
+                                         int order, std::size_t first,
+                                         std::pair<double, double> valley, bool whole_test) {
   const double per_percent =  // 1 % of p in search coordinates
       spec.dims[0].log ? std::log(1.01) / std::log(spec.dims[0].hi / spec.dims[0].lo)
                        : 0.01 * std::abs(value) / (spec.dims[0].hi - spec.dims[0].lo);
   for (std::size_t k = first; k < std::size(kContinuationLevels); ++k) {
     const ContinuationLevel& l = kContinuationLevels[k];
-    if (obj.deadline_hit || fine.deadline_hit) break;
+    if (obj.deadline_hit || fine.deadline_hit || (l.horizon >= 1.0 && !whole_test)) break;
     SearchObjective& o = l.horizon < 1.0 ? obj : fine;
     o.order = order;
     o.horizon = l.horizon;
     const double w = l.half_window_percent * per_percent;
-    u = Scan(o, std::max(0.0, u - w), std::min(1.0, u + w), 9, l.levels);
+    ScanPoints level;
+    u = Scan(o, std::max(0.0, u - w), std::min(1.0, u + w), 9, l.levels, &level);
+    if (l.horizon >= 1.0) break;
+    if (!OneValley(level)) {
+      if (!whole_test) break;
+      const auto [centre, half] = valley;
+      fine.order = order;
+      fine.horizon = 1.0;
+      Scan(fine, std::max(0.0, centre - half), std::min(1.0, centre + half), 41, 1);
+      break;
+    }
+    valley = {u, ValleyHalfWidth(level)};
   }
   obj.horizon = fine.horizon = 1.0;
+  return valley;
 }
 
-void ContinuationSearch(SearchObjective& obj, SearchObjective& fine, const ScreenPoint& start,
-                        const CandidateSpec& spec) {
+// The continuation over [lo, hi] (search coordinates): two scan levels of 7 points at
+// kEarlyHorizon, then ContinueLevels from their best. Returns the last valley.
+std::pair<double, double> ContinueFrom(SearchObjective& obj, SearchObjective& fine,
+                                       const CandidateSpec& spec, double lo, double hi, int order,
+                                       bool whole_test) {
+  obj.order = order;
+  obj.horizon = kEarlyHorizon;
+  ScanPoints early;
+  const double u = Scan(obj, lo, hi, 7, 2, &early);
+  return ContinueLevels(obj, fine, spec, u, ToValue(spec.dims[0], u), order, 0,
+                        std::pair{u, ValleyHalfWidth(early)}, whole_test);
+}
+
+// The continuation from a screened point, over its bracket. Returns the last valley.
+std::pair<double, double> ContinuationSearch(SearchObjective& obj, SearchObjective& fine,
+                                             const ScreenPoint& start, const CandidateSpec& spec,
+                                             bool whole_test) {
   const double u0 = ToSearch(spec.dims[0], start.values[0]);
   const auto [lo, hi] = Bracket(obj, spec, u0);
-  obj.order = start.order;
-  obj.horizon = kEarlyHorizon;
-  const double u = Scan(obj, lo, hi, 7, 2);
-  ContinueLevels(obj, fine, spec, u, ToValue(spec.dims[0], u), start.order, 0);
+  return ContinueFrom(obj, fine, spec, lo, hi, start.order, whole_test);
 }
 
 void LocalSearch(SearchObjective& obj, const ScreenPoint& start, const CandidateSpec& spec,
@@ -480,7 +558,15 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     obj.best_values = c.points.front().values;
     obj.best_order = c.points.front().order;
   }
+  // Parameters of earlier effects that the polish frees with the candidate's (below).
+  const bool joint_follows =
+      std::any_of(ctx.joint.begin(), ctx.joint.end(), [&](const std::string& name) {
+        const std::size_t index = model.ParameterIndex(name);
+        return std::none_of(free.begin(), free.end(),
+                            [&](const FreeParameter& fp) { return fp.index == index; });
+      });
   bool continued = false;
+  std::pair<double, double> valley;  // the continuation's last valley (search coordinates)
   if (!spec.linear_gain) {
     for (const ScreenPoint& p : chosen) {
       if (stopped()) break;
@@ -492,7 +578,10 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
         [](const ScreenPoint& a, const ScreenPoint& b) { return a.early_chi2 < b.early_chi2; });
     if (spec.dims.size() == 1 && early != c.points.end() && std::isfinite(early->early_chi2) &&
         !stopped()) {
-      ContinuationSearch(obj, fine_obj, *early, spec);
+      // With a joint polish to come, the continuation runs again from the joint start (below):
+      // here it stops before its whole-test levels (a dead zone's 41-point scan among them),
+      // and its last valley is where the joint start begins.
+      valley = ContinuationSearch(obj, fine_obj, *early, spec, !joint_follows);
       continued = true;
     }
   }
@@ -537,8 +626,8 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
     // what it stood in for; a load-dependent friction under a cogging torque); over the whole
     // test a dead zone's or a stick-slip's chi2 is too rough for LM to move them from there.
     // Over the first quarter, then half, of every run the chi2 is smooth in all of them: LM
-    // there moves them all together. A 1-D candidate's continuation then resumes from the 45 %
-    // level with the others at their new values; a candidate of more parameters keeps the LM
+    // there moves them all together. A 1-D candidate's continuation then runs again from the
+    // 30 % level with the others at their new values; a candidate of more parameters keeps the LM
     // point. The polish starts from whichever point is better over the whole test (at the lab's
     // tolerance).
     try {
@@ -555,8 +644,14 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
         params_chi2 = chi2;
       };
       std::vector<double> joint = params;
+      if (continued) joint[free[0].index] = ToValue(spec.dims[0], valley.first);
       const int budget = 8 + 4 * static_cast<int>(polish.size());
-      for (double horizon : {0.25, 0.5})
+      // A 1-D candidate continued: twice over the first quarter. Over half the runs a wide
+      // dead zone's chi2 is a comb already, and LM there moves the others off (seed 9007
+      // pair-03: a rack friction 1.2 % off after a level over half the runs, the joint
+      // continuation then at 1.48x the noise; 0.1 % off after a second level over the first
+      // quarter, the continuation at 1.06x).
+      for (double horizon : {0.25, continued ? 0.25 : 0.5})
         joint = FitWithin(fc, joint, polish, horizon, budget, used);
       if (continued) {
         Model moved = model;
@@ -564,7 +659,13 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
         SearchObjective again{fc, moved, free, spec.dims}, again_fine{f, moved, free, spec.dims};
         again.order_index = obj.order_index;
         const double v = joint[free[0].index];
-        ContinueLevels(again, again_fine, spec, ToSearch(spec.dims[0], v), v, obj.best_order, 1);
+        // Again from kEarlyHorizon, over the first continuation's last valley around the joint
+        // start: with the others moved the valley narrows (a backlash's on top of a rack
+        // friction fitted without it: +-4.8 % in b around a point 1.4 % off; then +-0.5 %
+        // around one 0.15 % off), and a comb's dense scan goes back to it.
+        const double u = ToSearch(spec.dims[0], v);
+        ContinueFrom(again, again_fine, spec, std::max(0.0, u - valley.second),
+                     std::min(1.0, u + valley.second), obj.best_order, true);
         used += again.evaluations + again_fine.evaluations;
         const SearchObjective& end =
             again_fine.best_chi2 <= again.best_chi2 ? again_fine : again;  // judged at the lab's
@@ -670,6 +771,14 @@ namespace {
 // A candidate as the summary names it: "rack_coulomb", "sensor_gain on theta_sw", "h_pg".
 std::string CandidateName(const CandidateOutcome& o) {
   return o.label + (o.channel.empty() ? std::string() : " on " + o.channel);
+}
+
+// A 1-D candidate that explains most of the first kEarlyHorizon of the runs, decisively: one
+// whose whole-test chi2 may be too rough for its screening's grid (a wide dead zone: every grid
+// point misses the narrow whole-test minimum), so it is fitted whatever its whole-test rank.
+bool ExplainsTheEarlyPart(const Screening& s, const ScreenedCandidate& c) {
+  return c.screened && c.spec.dims.size() == 1 && c.early_explained >= 0.5 &&
+         s.baseline_early_chi2 - c.early_chi2 > kDecisiveBic;
 }
 
 // The look-ahead's account of a pair's joint fit: the second effect's own parameters (the
@@ -809,8 +918,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   int rough = 0;
   for (std::size_t k = 0; k < screening.candidates.size() && rough < 2; ++k) {
     const ScreenedCandidate& c = screening.candidates[k];
-    if (!c.screened || c.spec.dims.size() != 1 || !(c.early_explained >= 0.5) ||
-        !(screening.baseline_early_chi2 - c.early_chi2 > kDecisiveBic) ||
+    if (!ExplainsTheEarlyPart(screening, c) ||
         std::find(promising.begin(), promising.end(), static_cast<int>(k)) != promising.end()) {
       continue;
     }
@@ -964,12 +1072,27 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
         }
         // The two best second candidates (the screening of the second on top of a first that
         // is not yet refitted jointly ranks them roughly), each fitted jointly with the first.
+        // And the one that explains most over the first part of the runs, if it is not one of
+        // them and explains most of it there: a dead zone's whole-test chi2 is a comb in its
+        // width (ContinueLevels), so its screening's coarse grid ranks it low over the whole
+        // test (a backlash on top of a rack friction 4th there, at 9 % of the excess, and 1st
+        // over the first 20 % of the runs, at 85 %; seed 9007 pair-03).
         std::vector<const ScreenedCandidate*> picks;
+        const ScreenedCandidate* early_best = nullptr;
         for (const ScreenedCandidate& c : second.candidates) {
-          if (picks.size() < 2 && c.screened && std::isfinite(c.chi2) &&
-              c.spec.Name() != screening.candidates[first].spec.Name()) {
-            picks.push_back(&c);
+          if (!c.screened || !std::isfinite(c.chi2) ||
+              c.spec.Name() == screening.candidates[first].spec.Name()) {
+            continue;
           }
+          if (picks.size() < 2) picks.push_back(&c);
+          if (ExplainsTheEarlyPart(second, c) &&
+              (early_best == nullptr || c.early_explained > early_best->early_explained)) {
+            early_best = &c;
+          }
+        }
+        if (early_best != nullptr &&
+            std::find(picks.begin(), picks.end(), early_best) == picks.end()) {
+          picks.push_back(early_best);
         }
         FitContext both = ctx;
         both.profile = &next;
