@@ -7,7 +7,6 @@
 #include <cstdio>
 #include <sstream>
 #include <stdexcept>
-#include <thread>
 #include <tuple>
 
 #include "core/check.hpp"
@@ -288,9 +287,7 @@ TeachInResult TeachIn(const Profile& profile, const std::string& test,
 
   // Parameters: fitted on each unit alone, in parallel (each fit on one thread).
   if (!names.empty()) {
-    const int threads = options.threads > 0
-                            ? options.threads
-                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    const int threads = ThreadCount(options.threads);
     std::vector<ProfileFit> fits(units.size());
     ParallelFor(static_cast<int>(units.size()), threads,
                 [&](int u) { fits[u] = FitProfile(profile, {units[u]}, names, 1); });

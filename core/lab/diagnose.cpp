@@ -13,7 +13,6 @@
 #include <optional>
 #include <set>
 #include <sstream>
-#include <thread>
 
 #include "core/effect_registry.hpp"
 #include "core/error.hpp"
@@ -827,9 +826,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   };
   const Clock::time_point screening_end = at(0.35), fitting_end = at(0.75),
                           search_end = at(0.96);
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = ThreadCount(options.threads);
   Diagnosis d;
   d.deadline_seconds = options.deadline_seconds;
   d.noise = EstimateNoise(runs);

@@ -16,6 +16,11 @@
 
 namespace epsqc {
 
+int ThreadCount(int requested) {
+  return requested > 0 ? requested
+                       : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
 void ParallelFor(int n, int threads, const std::function<void(int)>& fn) {
   threads = std::clamp(threads, 1, std::max(1, n));
   if (threads == 1) {
@@ -272,7 +277,8 @@ std::vector<Transform> InsideBounds(const Model& model, const std::vector<FreePa
 
 std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
                               const std::vector<FreeParameter>& free, double horizon,
-                              int max_evaluations, int& evaluations, const Eigen::MatrixXd* basis) {
+                              int max_evaluations, int& evaluations, const Eigen::MatrixXd* basis,
+                              double* chi2) {
   const std::vector<Transform> transforms = InsideBounds(f.evaluator().model(), free, start);
   LmFunctor functor{f, free, transforms, start, 1, max_evaluations};
   functor.horizon = horizon;
@@ -301,7 +307,9 @@ std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> sta
   } catch (const NumericalError&) {
   }
   evaluations += functor.evaluations;
-  return chi2_reached < chi2_start ? reached : start;  // never a worse point than the start
+  const bool better = chi2_reached < chi2_start;  // never a worse point than the start
+  if (chi2 != nullptr) *chi2 = better ? chi2_reached : chi2_start;
+  return better ? reached : start;
 }
 
 FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,

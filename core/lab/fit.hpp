@@ -109,16 +109,21 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
 /// DeadlineExceeded propagate. With `basis` (orthonormal columns over the residual vector's
 /// layout, zero past the horizon), the residuals are projected off its span first: the chi2
 /// left after the best linear readjustment of the parameters it spans (the screening's joint
-/// parameters, core/lab/screening.hpp).
+/// parameters, core/lab/screening.hpp). With `chi2`, the chi2 of the point returned over the
+/// horizon (projected like the fit's) is stored there: no simulation to find it again.
 std::vector<double> FitWithin(const ResidualFunction& f, std::vector<double> start,
                               const std::vector<FreeParameter>& free, double horizon,
                               int max_evaluations, int& evaluations,
-                              const Eigen::MatrixXd* basis = nullptr);
+                              const Eigen::MatrixXd* basis = nullptr, double* chi2 = nullptr);
 
 /// chi2 of a parameter set (NumericalError propagates).
 double ChiSquare(const ResidualFunction& f, std::span<const double> params);
 
 /// Runs fn(0..n-1) on up to `threads` threads (the caller's thread included).
 void ParallelFor(int n, int threads, const std::function<void(int)>& fn);
+
+/// A thread count as the options give it: `requested`, or every hardware thread (at least one)
+/// for 0 or less.
+int ThreadCount(int requested);
 
 }  // namespace epsqc

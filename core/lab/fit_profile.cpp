@@ -5,7 +5,6 @@
 #include <cstdio>
 #include <limits>
 #include <sstream>
-#include <thread>
 
 #include "core/error.hpp"
 #include "core/format.hpp"
@@ -48,7 +47,7 @@ nlohmann::json Dev(const Deviations& d) {
 
 ProfileFit FitProfile(const Profile& profile, const std::vector<Measurement>& runs,
                       const std::vector<std::string>& free, int threads) {
-  if (threads <= 0) threads = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  threads = ThreadCount(threads);
   if (free.empty()) throw InputError("", "--free", "name at least one parameter to fit");
   ProfileFit out;
   out.free = free;

@@ -11,7 +11,6 @@
 #include <numbers>
 #include <optional>
 #include <set>
-#include <thread>
 
 #include "core/effect_registry.hpp"
 #include "core/error.hpp"
@@ -509,9 +508,7 @@ void ContinueCoggingPhases(std::map<int, OrderWork>& work, const PointEvaluator&
                     double& chi2) {
     chi2 = kInf;
     for (const double h : levels) {
-      p = FitWithin(f, p, evaluate.free, h, kLevelEvaluations, w.evaluations, basis_at(h));
-      ++w.evaluations;
-      chi2 = chi2_within(p, h);
+      p = FitWithin(f, p, evaluate.free, h, kLevelEvaluations, w.evaluations, basis_at(h), &chi2);
     }
     return p;
   };
@@ -575,9 +572,7 @@ void SearchCoggingOrders(ScreenedCandidate& c, const PointEvaluator& evaluate,
                          double chi2_0, std::string& problem) {
   const CandidateSpec& spec = c.spec;
   const SearchDim& a_dim = spec.dims[0];
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = ThreadCount(options.threads);
   std::vector<OrderScore> orders =
       ScoreOrders(evaluate.f, evaluate.model, c.instance, options.max_cogging_order,
                   options.cogging_probes, r0, threads, c.evaluations);
@@ -815,9 +810,7 @@ void ContinueCogging(ScreenedCandidate& c, const Profile& profile,
   for (const ScreenPoint& p : c.points) work[p.order].points.push_back(p);
   std::map<int, std::size_t> known;
   for (const auto& [order, w] : work) known[order] = w.points.size();
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = ThreadCount(options.threads);
   try {
     ContinueCoggingPhases(work, evaluate, c.spec.dims[0], joint_basis, threads);
   } catch (const DeadlineExceeded&) {
@@ -903,9 +896,7 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
       return s.candidates[a].spec.search_orders > s.candidates[b].spec.search_orders;
     });
-    const int threads = options.threads > 0
-                            ? options.threads
-                            : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    const int threads = ThreadCount(options.threads);
     ParallelFor(static_cast<int>(order.size()), threads, [&](int n) {
       if (std::chrono::steady_clock::now() >= options.deadline) return;
       ScreenOne(s.candidates[order[n]], profile, runs, noise, options, baseline_out, r0,
