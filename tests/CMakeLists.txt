@@ -79,9 +79,13 @@ if(EPSQC_BUILD_BENCHMARKS)
   add_test(NAME ScorecardFoundUnits9007
            COMMAND epsqc_scorecard --seed 9007 --unit pair-03 pair-12 --deadline 120
                    --unit-timeout 500)
+  # A narrow backlash fitted 6.5 % low without a small theta_sw gain, which on top of it stayed
+  # at 3x the noise until the held dead zone's continuation ran again (seed 9008 pair-01).
+  add_test(NAME ScorecardFoundUnits9008
+           COMMAND epsqc_scorecard --seed 9008 --unit pair-01 --deadline 120 --unit-timeout 500)
   set_tests_properties(ScorecardFoundUnits4711 ScorecardFoundUnits6021 ScorecardFoundUnits9004
                        ScorecardFoundUnits8128 ScorecardFoundUnits9006 ScorecardFoundUnits9005
-                       ScorecardFoundUnits9007 PROPERTIES TIMEOUT 1500)
+                       ScorecardFoundUnits9007 ScorecardFoundUnits9008 PROPERTIES TIMEOUT 1500)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.

@@ -353,12 +353,12 @@ constexpr ContinuationLevel kContinuationLevels[] = {
 // last valley and scans the whole test over its +-3 sigma in 41 points at the lab's tolerance,
 // finer than a tooth (0.016 % of b there), and stops.
 std::pair<double, double> ContinueLevels(SearchObjective& obj, SearchObjective& fine,
-                                         const CandidateSpec& spec, double u, double value,
-                                         int order, std::size_t first,
-                                         std::pair<double, double> valley, bool whole_test) {
+                                         const SearchDim& dim, double u, double value, int order,
+                                         std::size_t first, std::pair<double, double> valley,
+                                         bool whole_test) {
   const double per_percent =  // 1 % of p in search coordinates
-      spec.dims[0].log ? std::log(1.01) / std::log(spec.dims[0].hi / spec.dims[0].lo)
-                       : 0.01 * std::abs(value) / (spec.dims[0].hi - spec.dims[0].lo);
+      dim.log ? std::log(1.01) / std::log(dim.hi / dim.lo)
+              : 0.01 * std::abs(value) / (dim.hi - dim.lo);
   for (std::size_t k = first; k < std::size(kContinuationLevels); ++k) {
     const ContinuationLevel& l = kContinuationLevels[k];
     if (obj.deadline_hit || fine.deadline_hit || (l.horizon >= 1.0 && !whole_test)) break;
@@ -386,13 +386,13 @@ std::pair<double, double> ContinueLevels(SearchObjective& obj, SearchObjective& 
 // The continuation over [lo, hi] (search coordinates): two scan levels of 7 points at
 // kEarlyHorizon, then ContinueLevels from their best. Returns the last valley.
 std::pair<double, double> ContinueFrom(SearchObjective& obj, SearchObjective& fine,
-                                       const CandidateSpec& spec, double lo, double hi, int order,
+                                       const SearchDim& dim, double lo, double hi, int order,
                                        bool whole_test) {
   obj.order = order;
   obj.horizon = kEarlyHorizon;
   ScanPoints early;
   const double u = Scan(obj, lo, hi, 7, 2, &early);
-  return ContinueLevels(obj, fine, spec, u, ToValue(spec.dims[0], u), order, 0,
+  return ContinueLevels(obj, fine, dim, u, ToValue(dim, u), order, 0,
                         std::pair{u, ValleyHalfWidth(early)}, whole_test);
 }
 
@@ -402,7 +402,7 @@ std::pair<double, double> ContinuationSearch(SearchObjective& obj, SearchObjecti
                                              bool whole_test) {
   const double u0 = ToSearch(spec.dims[0], start.values[0]);
   const auto [lo, hi] = Bracket(obj, spec, u0);
-  return ContinueFrom(obj, fine, spec, lo, hi, start.order, whole_test);
+  return ContinueFrom(obj, fine, spec.dims[0], lo, hi, start.order, whole_test);
 }
 
 void LocalSearch(SearchObjective& obj, const ScreenPoint& start, const CandidateSpec& spec,
@@ -464,6 +464,18 @@ FitResult UnpolishedFit(const Model& model, const std::vector<FreeParameter>& fr
   }
   r.warnings.push_back(why);
   return r;
+}
+
+// Whether parameter `index` of `model` is a dead zone's width (rack_backlash's b): its
+// whole-test chi2 is a comb (ContinueLevels).
+bool IsDeadZoneWidth(const Model& model, std::size_t index) {
+  for (std::size_t e = model.effects().size(); e-- > 0;) {
+    if (index < model.param_offset(e)) continue;
+    const Effect& effect = *model.effects()[e];
+    return effect.type() == "rack_backlash" &&
+           effect.params()[index - model.param_offset(e)].name == DeadZoneWidthDim().name;
+  }
+  return false;  // a base parameter
 }
 
 // After a fit: the fitted model, its deviations, whether it is usable, its BIC, its self-check.
@@ -642,6 +654,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
         params = std::move(better);
         params_chi2 = chi2;
       };
+      const std::vector<double> searched = params;  // before the joint start
       std::vector<double> joint = params;
       if (continued) joint[free[0].index] = ToValue(spec.dims[0], valley.first);
       const int budget = 8 + 4 * static_cast<int>(polish.size());
@@ -663,7 +676,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
         // friction fitted without it: +-4.8 % in b around a point 1.4 % off; then +-0.5 %
         // around one 0.15 % off), and a comb's dense scan goes back to it.
         const double u = ToSearch(spec.dims[0], v);
-        ContinueFrom(again, again_fine, spec, std::max(0.0, u - valley.second),
+        ContinueFrom(again, again_fine, spec.dims[0], std::max(0.0, u - valley.second),
                      std::min(1.0, u + valley.second), obj.best_order, true);
         used += again.evaluations + again_fine.evaluations;
         const SearchObjective& end =
@@ -675,11 +688,44 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
           const double chi2_moved = ChiSquare(f, candidate);
           if (chi2_moved < chi2_of_params()) adopt(std::move(candidate), chi2_moved);
         }
-      } else if (joint != params) {
-        const double before = chi2_of_params();
-        ++used;
-        const double chi2_joint = ChiSquare(f, joint);
-        if (chi2_joint < before) adopt(std::move(joint), chi2_joint);
+      } else {
+        if (joint != params) {
+          const double before = chi2_of_params();
+          ++used;
+          const double chi2_joint = ChiSquare(f, joint);
+          if (chi2_joint < before) adopt(joint, chi2_joint);
+        }
+        // A dead zone accepted before, whose width the joint start moved by more than 0.5 %:
+        // fitted without the candidate, it stood in for part of it, and over the whole test
+        // its chi2 is a comb, where the moved width is as rough a point as the old one. So its
+        // continuation runs again, the others at their joint values: from the first 20 % of
+        // the runs over +-6 % in b to the dense whole-test scan (seed 9008 pair-01: a 0.51 mm
+        // backlash fitted 6.5 % low without a -0.66 % theta_sw gain, which on top of it
+        // stayed at 3x the noise).
+        for (const FreeParameter& fp : polish) {
+          if (!IsDeadZoneWidth(model, fp.index) || stopped() ||
+              !(std::abs(joint[fp.index] - searched[fp.index]) > 0.005 * searched[fp.index])) {
+            continue;
+          }
+          const std::vector<SearchDim> width = {DeadZoneWidthDim()};
+          const std::vector<FreeParameter> one = {fp};
+          Model moved = model;
+          for (const FreeParameter& q : polish) moved.SetParameter(q.index, joint[q.index]);
+          SearchObjective held{fc, moved, one, width}, held_fine{f, moved, one, width};
+          const double b = std::clamp(joint[fp.index], width[0].lo, width[0].hi);
+          const double u = ToSearch(width[0], b);
+          const double w = 6 * (ToSearch(width[0], std::min(1.01 * b, width[0].hi)) - u);
+          ContinueFrom(held, held_fine, width[0], std::max(0.0, u - w), std::min(1.0, u + w), 0,
+                       true);
+          used += held.evaluations + held_fine.evaluations;
+          const SearchObjective& end = held_fine.best_chi2 <= held.best_chi2 ? held_fine : held;
+          if (!std::isfinite(end.best_chi2)) continue;
+          std::vector<double> candidate = joint;
+          candidate[fp.index] = end.best_values[0];
+          ++used;
+          const double chi2_moved = ChiSquare(f, candidate);
+          if (chi2_moved < chi2_of_params()) adopt(std::move(candidate), chi2_moved);
+        }
       }
       evaluations += used;
     } catch (const NumericalError&) {

@@ -39,6 +39,8 @@ SearchDim LogDim(std::string name, double lo, double hi, double scale) {
 
 }  // namespace
 
+SearchDim DeadZoneWidthDim() { return LogDim("b", 1e-5, 0.05, 1e-3); }
+
 std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
                                            const std::vector<Measurement>& runs,
                                            const std::map<std::string, double>& noise,
@@ -85,8 +87,7 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
     out.push_back(std::move(c));
   }
   if (absent("rack_backlash")) {  // b [rad] of pinion angle, total width of the dead zone
-    out.push_back(effect("rack_backlash", {LogDim("b", 1e-5, 0.05, 1e-3)},
-                         Single(LogGrid(3e-5, 2e-2, 12))));
+    out.push_back(effect("rack_backlash", {DeadZoneWidthDim()}, Single(LogGrid(3e-5, 2e-2, 12))));
   }
   if (absent("rack_coulomb")) {  // F [N] on the rack
     out.push_back(effect("rack_coulomb", {LogDim("F", 0.1, 1e4, 10.0)},

@@ -49,6 +49,11 @@ struct SearchDim {
   double scale = 1;       ///< typical magnitude: the local fit's finite-difference step
 };
 
+/// The search box of a dead zone's width (rack_backlash.b [rad] of pinion angle, the gap's total
+/// width; log-scaled): its candidate's, and the one a dead zone accepted before is searched in
+/// again under a later candidate (core/lab/diagnose.cpp).
+SearchDim DeadZoneWidthDim();
+
 /// What a candidate is before it is fitted.
 struct CandidateSpec {
   std::string kind;     ///< "effect" or "parameter"
