@@ -48,44 +48,38 @@ if(EPSQC_BUILD_BENCHMARKS)
            COMMAND epsqc_scorecard --seed 1 --subset ci --deadline 120 --unit-timeout 500)
   set_tests_properties(ScorecardCiSubset PROPERTIES RUN_SERIAL TRUE TIMEOUT 1500)
   # Units the full scorecard diagnosed wrong until a fix made them right, kept as they were
-  # drawn (docs/scorecard.md): a column friction with a wide backlash whose look-ahead pair was
-  # ranked by a stale chi2 (seed 4711), and a cogging torque on a load-dependent friction whose
-  # joint refit stopped at 1.37x the noise (seed 6021), and two weak cogging torques (0.67 and
-  # 0.71 mN*m, order 7) whose phase wells the scans stepped over, found at orders 14 and 9 until
-  # the phase continuation (seeds 6021 and 9004).
-  add_test(NAME ScorecardFoundUnits4711
-           COMMAND epsqc_scorecard --seed 4711 --unit pair-03 --deadline 120 --unit-timeout 500)
-  add_test(NAME ScorecardFoundUnits6021
-           COMMAND epsqc_scorecard --seed 6021 --unit pair-01 single-05 --deadline 120
-                   --unit-timeout 500)
-  add_test(NAME ScorecardFoundUnits9004
-           COMMAND epsqc_scorecard --seed 9004 --unit single-14 --deadline 120 --unit-timeout 500)
+  # drawn (docs/scorecard.md), each a ctest ScorecardFoundUnits<seed>: the units at that seed,
+  # judged like the ci subset.
+  function(epsqc_found_units seed)
+    add_test(NAME ScorecardFoundUnits${seed}
+             COMMAND epsqc_scorecard --seed ${seed} --unit ${ARGN} --deadline 120
+                     --unit-timeout 500)
+    set_tests_properties(ScorecardFoundUnits${seed} PROPERTIES TIMEOUT 1500)
+  endfunction()
+  # A column friction with a wide backlash whose look-ahead pair was ranked by a stale chi2
+  # (seed 4711), a cogging torque on a load-dependent friction whose joint refit stopped at
+  # 1.37x the noise (seed 6021 pair-01), and two weak cogging torques (0.67 and 0.71 mN*m, order
+  # 7) whose phase wells the scans stepped over, found at orders 14 and 9 until the phase
+  # continuation (seed 6021 single-05, seed 9004).
+  epsqc_found_units(4711 pair-03)
+  epsqc_found_units(6021 pair-01 single-05)
+  epsqc_found_units(9004 single-14)
   # Pairs whose round 1 read `unexplained` until the look-ahead searched again under the held
   # second (docs/model-lab.md): a weak cogging under a load-dependent friction (the cogging's
   # order searched again, pair-01) and under a theta_sw gain (the gain, a first, fitted again
   # under the held cogging, pair-08), seed 8128; a strong cogging on a rack friction (the
   # second's full order search on top of the first), seed 9006.
-  add_test(NAME ScorecardFoundUnits8128
-           COMMAND epsqc_scorecard --seed 8128 --unit pair-01 pair-08 --deadline 120
-                   --unit-timeout 500)
-  add_test(NAME ScorecardFoundUnits9006
-           COMMAND epsqc_scorecard --seed 9006 --unit pair-12 --deadline 120 --unit-timeout 500)
+  epsqc_found_units(8128 pair-01 pair-08)
+  epsqc_found_units(9006 pair-12)
   # Wide backlash gaps whose whole-test chi2 is a comb in b (the continuation's dense scan from
   # the last valley, docs/model-lab.md): alone (seed 9005 single-33, left on a tooth at 1.27x),
   # and with a rack friction or a theta_sw gain, found first (seed 9007 pair-03, pair-12: the
   # look-ahead fits the candidate that explains most of the early part too).
-  add_test(NAME ScorecardFoundUnits9005
-           COMMAND epsqc_scorecard --seed 9005 --unit single-33 --deadline 120 --unit-timeout 500)
-  add_test(NAME ScorecardFoundUnits9007
-           COMMAND epsqc_scorecard --seed 9007 --unit pair-03 pair-12 --deadline 120
-                   --unit-timeout 500)
+  epsqc_found_units(9005 single-33)
+  epsqc_found_units(9007 pair-03 pair-12)
   # A narrow backlash fitted 6.5 % low without a small theta_sw gain, which on top of it stayed
   # at 3x the noise until the held dead zone's continuation ran again (seed 9008 pair-01).
-  add_test(NAME ScorecardFoundUnits9008
-           COMMAND epsqc_scorecard --seed 9008 --unit pair-01 --deadline 120 --unit-timeout 500)
-  set_tests_properties(ScorecardFoundUnits4711 ScorecardFoundUnits6021 ScorecardFoundUnits9004
-                       ScorecardFoundUnits8128 ScorecardFoundUnits9006 ScorecardFoundUnits9005
-                       ScorecardFoundUnits9007 ScorecardFoundUnits9008 PROPERTIES TIMEOUT 1500)
+  epsqc_found_units(9008 pair-01)
 endif()
 
 # The model lab on the real pipeline: synthetic units (tests/lab_util.hpp) through compare.
