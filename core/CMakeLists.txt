@@ -1,5 +1,6 @@
 # core: physics, numerics, traces and profiles. Knows nothing of HTTP or SQL.
 add_library(epsqc_core STATIC
+  bounded_json.cpp
   check.cpp
   effect_registry.cpp
   effects/coulomb.cpp

@@ -152,9 +152,14 @@ EnvelopeBand ParseEnvelope(const std::string& channel, const json& band, const s
 
 // Lag [s] of `measured` behind `bench` by cross-correlation over +-max_lag samples (positive:
 // the measurement lags).
+// The work is O(n * lags): every lag within kExactLags samples is tried; beyond that (a
+// fast sample rate) every stride-th lag is, then every lag within a stride of the best. A
+// correlation of the smooth responses of a pulse or chirp is smooth over a stride.
 double LagByCrossCorrelation(const std::vector<double>& bench, const std::vector<double>& measured,
                              double dt, int max_lag) {
+  constexpr int kExactLags = 128;
   const std::size_t n = bench.size();
+  max_lag = std::clamp(max_lag, 0, static_cast<int>(n) - 1);
   double mb = 0, mm = 0;
   for (std::size_t k = 0; k < n; ++k) {
     mb += bench[k];
@@ -162,17 +167,29 @@ double LagByCrossCorrelation(const std::vector<double>& bench, const std::vector
   }
   mb /= n;
   mm /= n;
-  double best = -INFINITY;
-  int best_lag = 0;
-  for (int lag = -max_lag; lag <= max_lag; ++lag) {
+  auto correlation = [&](int lag) {
     double s = 0;
     const long lo = std::max(0L, static_cast<long>(lag));
     const long hi = std::min(static_cast<long>(n), static_cast<long>(n) + lag);
     for (long k = lo; k < hi; ++k) s += (measured[k] - mm) * (bench[k - lag] - mb);
-    if (s > best) {
-      best = s;
-      best_lag = lag;
+    return s;
+  };
+  const int stride = std::max(1, (max_lag + kExactLags - 1) / kExactLags);
+  double best = -INFINITY;
+  int best_lag = 0;
+  auto scan = [&](int from, int to, int step) {
+    for (int lag = from; lag <= to; lag += step) {
+      const double s = correlation(lag);
+      if (s > best) {
+        best = s;
+        best_lag = lag;
+      }
     }
+  };
+  scan(-max_lag, max_lag, stride);
+  if (stride > 1) {
+    const int centre = best_lag;
+    scan(std::max(-max_lag, centre - stride), std::min(max_lag, centre + stride), 1);
   }
   return best_lag * dt;
 }
@@ -528,8 +545,9 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
     const ChannelDeviation& d = dev.per_run[0].at(c);
     r.metrics["rms"][c] = d.rms;
     r.metrics["max"][c] = d.max_abs;
-    r.metrics["lag"][c] = LagByCrossCorrelation(bench.channel(c), m.trace.channel(c), dt,
-                                                static_cast<int>(std::lround(0.05 / dt)));
+    r.metrics["lag"][c] =
+        LagByCrossCorrelation(bench.channel(c), m.trace.channel(c), dt,
+                              static_cast<int>(std::lround(std::min(0.05 / dt, 1e6))));
   }
   for (const std::string kind : {"rms", "max", "lag"}) {
     const auto it = b.bands.limits.find(kind);
@@ -725,6 +743,52 @@ bool Benchmark::MatchesGrid(std::span<const double> times) const {
   return true;
 }
 
+void CheckTestGrid(const TestSpec& spec, std::span<const double> t, const std::string& source) {
+  const double duration = spec.excitation.duration();
+  const double rate = spec.sample_rate;
+  const std::string of_test = " (test '" + spec.name + "': " + FormatNumber(duration) + " s at " +
+                              FormatNumber(rate) + " Hz)";
+  if (t.size() < 2) {
+    throw GridMismatchError(
+        source, "t",
+        "has " + std::to_string(t.size()) + " samples; a trace needs at least 2" + of_test);
+  }
+  // floor(duration * rate) + 1 samples from 0 to the end; the margin allows a station's clock
+  // rounding and one sample past either end.
+  const double expected = std::floor(duration * rate + 1e-9) + 1;
+  const double allowed = expected + 2 + 1e-3 * expected;
+  if (static_cast<double>(t.size()) > allowed) {
+    throw GridMismatchError(source, "t",
+                            "has " + std::to_string(t.size()) + " samples; the test has " +
+                                FormatNumber(expected, 10) + " (at most " +
+                                FormatNumber(std::floor(allowed), 10) + " are accepted)" + of_test);
+  }
+  const double slack = 1e-9 * std::max(1.0, duration);
+  if (!std::isfinite(t.front()) || !std::isfinite(t.back()) || t.front() < -slack ||
+      t.back() > duration + slack) {
+    throw GridMismatchError(source, "t",
+                            "spans [" + FormatNumber(t.front(), 10) + ", " +
+                                FormatNumber(t.back(), 10) + "] s, outside [0, " +
+                                FormatNumber(duration) + "] s" + of_test);
+  }
+  const double interval = (t.back() - t.front()) / static_cast<double>(t.size() - 1);
+  if (!(std::abs(interval * rate - 1) <= 0.02)) {
+    throw GridMismatchError(source, "t",
+                            "is sampled at " + FormatNumber(1 / interval, 6) +
+                                " Hz on average; the test's sample_rate is " + FormatNumber(rate) +
+                                " Hz (2 % accepted)" + of_test);
+  }
+}
+
+std::size_t Benchmark::Bytes() const {
+  std::size_t samples = t.size();
+  for (const auto& column : response.columns) samples += column.size();
+  for (const BenchmarkParameter& p : parameters) {
+    for (const auto& [channel, s] : p.sensitivity) samples += s.size();
+  }
+  return samples * sizeof(double) + 4096;  // + the bands, names and maps, roughly
+}
+
 Trace BenchmarkResponse(const Profile& profile, const std::string& test,
                         const std::vector<double>& t, const std::string& source) {
   const TestSpec& spec = profile.Test(test, source);
@@ -763,6 +827,7 @@ Trace BenchmarkResponse(const Profile& profile, const std::string& test,
 std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const std::string& test,
                                                   const std::vector<double>& t,
                                                   const std::string& source) {
+  CheckTestGrid(profile.Test(test, source), t, source);
   auto b = std::make_shared<Benchmark>();
   b->profile = profile.name;
   b->test = test;

@@ -38,6 +38,7 @@
 #include <string>
 #include <vector>
 
+#include "core/error.hpp"
 #include "core/lab/screening.hpp"
 #include "core/profile.hpp"
 #include "core/trace.hpp"
@@ -112,11 +113,27 @@ struct Benchmark {
   /// True if a measured trace with sample times `times` (as read, before clamping) is checked
   /// on exactly this grid, i.e. this benchmark may be reused for it.
   bool MatchesGrid(std::span<const double> times) const;
+  /// [bytes] its samples take (grid, response, sensitivities): what a cache of them holds.
+  std::size_t Bytes() const;
 };
 
 /// A hash of sample times (FNV-1a over their bit patterns), for caching benchmarks by grid;
 /// equal hashes are confirmed with Benchmark::MatchesGrid.
 std::uint64_t SampleGridHash(std::span<const double> times);
+
+/// A measured trace whose sample grid is not its test's: answered before any simulation,
+/// cache entry or lag search (an HTTP 422 `grid_mismatch`).
+class GridMismatchError : public InputError {
+ public:
+  using InputError::InputError;
+};
+
+/// Checks that sample times `t` are the grid of `spec` as a station samples it, so that the
+/// work a trace causes is bounded by the test, not by the trace: at least 2 samples, at most
+/// duration x sample_rate + 1 (plus a margin of 2 + 0.1 %), the mean sample interval within
+/// 2 % of 1 / sample_rate, and every time within [0, duration] (one rounding of slack).
+/// Throws GridMismatchError naming what differs.
+void CheckTestGrid(const TestSpec& spec, std::span<const double> t, const std::string& source);
 
 /// The benchmark response of `test` at sample times `t`: the profile's model at its nominal
 /// parameters, simulated as the lab does (LabSimulationOptions), sensor effects applied. Throws

@@ -95,6 +95,11 @@ Model Model::FromJson(const nlohmann::json& j, const std::string& source,
     if (!effects.is_array()) {
       throw InputError(source, "field " + where + ".effects", "must be an array");
     }
+    if (effects.size() > kMaxEffects) {
+      throw InputError(source, "field " + where + ".effects",
+                       "has " + std::to_string(effects.size()) + " effects; at most " +
+                           std::to_string(kMaxEffects) + " are allowed in one model");
+    }
     for (std::size_t e = 0; e < effects.size(); ++e) {
       EffectConfig config{effects[e], where + ".effects[" + std::to_string(e) + "]", source};
       std::shared_ptr<const Effect> effect = MakeEffect(config);

@@ -36,6 +36,11 @@ enum MechanicalState : int {
 
 /// Upper bound on the state dimension, so integrator workspaces live on the stack.
 inline constexpr int kMaxStates = 32;
+/// Effects in one model, and the length and parameters of one expression effect: a profile
+/// or a draft from the network cannot make one right-hand-side call arbitrarily expensive.
+inline constexpr std::size_t kMaxEffects = 16;
+inline constexpr std::size_t kMaxExpressionLength = 1000;  ///< [characters]
+inline constexpr std::size_t kMaxExpressionParams = 16;
 
 /// The base parameters of model-spec §3 with the paper's values as defaults, in BaseParams order.
 const std::vector<ParamSpec>& BaseParamSpecs();

@@ -5,7 +5,9 @@
 #include <fstream>
 #include <sstream>
 
+#include "core/bounded_json.hpp"
 #include "core/error.hpp"
+#include "core/format.hpp"
 
 namespace epsqc {
 
@@ -30,6 +32,11 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
   if (!j.contains("tests") || !j["tests"].is_object() || j["tests"].empty()) {
     throw InputError(source, "field tests", "missing tests (an object with at least one test)");
   }
+  if (j["tests"].size() > kMaxTests) {
+    throw InputError(source, "field tests",
+                     "has " + std::to_string(j["tests"].size()) + " tests; at most " +
+                         std::to_string(kMaxTests) + " are allowed");
+  }
   for (const auto& [name, tj] : j["tests"].items()) {
     const std::string where = "tests." + name;
     if (!tj.is_object()) throw InputError(source, "field " + where, "must be an object");
@@ -46,6 +53,24 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
                          "must be a positive number of Hz, got " + sr.dump());
       }
       t.sample_rate = sr.get<double>();
+    }
+    if (t.sample_rate > kMaxSampleRate) {
+      throw InputError(source, "field " + where + ".sample_rate",
+                       "must be at most " + FormatNumber(kMaxSampleRate) + " Hz, got " +
+                           FormatNumber(t.sample_rate));
+    }
+    const double duration = t.excitation.duration();
+    if (duration > kMaxTestDuration) {
+      throw InputError(source, "field " + where + ".excitation.duration",
+                       "must be at most " + FormatNumber(kMaxTestDuration) + " s, got " +
+                           FormatNumber(duration));
+    }
+    // The outputs of one simulation, and the samples of a station's trace of this test.
+    if (duration * t.sample_rate + 1 > static_cast<double>(kMaxSamplesPerTest)) {
+      throw InputError(source, "field " + where,
+                       "duration x sample_rate gives " +
+                           FormatNumber(duration * t.sample_rate + 1, 7) + " samples; at most " +
+                           std::to_string(kMaxSamplesPerTest) + " are allowed a test");
     }
     for (const auto& [key, value] : tj.items()) {
       if (key != "excitation" && key != "sample_rate") t.extra[key] = value;
@@ -66,7 +91,9 @@ Profile LoadProfile(const std::string& path) {
   const std::string text = buffer.str();
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(text);
+    j = ParseBoundedJson(text, kProfileJsonLimits);
+  } catch (const JsonLimitError& e) {
+    throw InputError(path, e.field().empty() ? "" : "field " + e.field(), e.problem());
   } catch (const nlohmann::json::parse_error& e) {
     // Translate the byte offset into a line and column.
     const std::size_t at = std::min<std::size_t>(e.byte == 0 ? 0 : e.byte - 1, text.size());

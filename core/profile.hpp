@@ -12,10 +12,28 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "core/bounded_json.hpp"
 #include "core/excitation.hpp"
 #include "core/model.hpp"
 
 namespace epsqc {
+
+/// Bounds of every test a profile may define, checked when it is parsed (a stored profile, a
+/// draft over HTTP, a file). They bound the work a request can cause through a profile: one
+/// simulation of a test has at most kMaxSamplesPerTest outputs over at most kMaxTestDuration,
+/// and a station's trace on that grid at most that many samples. An EOL benchmark is a pulse
+/// or a chirp of seconds at ~1 kHz (the paper's: 2 s and 10 s), far inside them.
+inline constexpr double kMaxTestDuration = 600.0;  ///< [s]
+inline constexpr double kMaxSampleRate = 100e3;    ///< [Hz]
+/// duration x sample_rate + 1: e.g. 200 s at 1 kHz, or 20 s at 10 kHz.
+inline constexpr std::size_t kMaxSamplesPerTest = 200001;
+/// Tests in one profile.
+inline constexpr std::size_t kMaxTests = 16;
+
+/// The shape a profile document may have: a measured excitation's samples (t and T_in) per
+/// test, and room for the model, bands and history.
+inline constexpr JsonLimits kProfileJsonLimits{
+    .max_depth = 32, .max_values = 2 * kMaxSamplesPerTest + 100000, .max_string = 64 * 1024};
 
 struct TestSpec {
   std::string name;

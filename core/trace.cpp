@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <ostream>
 #include <sstream>
 #include <stdexcept>
@@ -233,14 +234,28 @@ Trace ParseTraceCsv(std::string_view text, const std::string& source) {
   Trace trace;
   LineReader reader(text);
   std::string_view line;
-  std::vector<std::size_t> meta_lines;
+  std::map<std::string_view, std::size_t> meta_lines;  // key -> its line (keys view `text`)
+  std::size_t comment_lines = 0;
   bool have_header = false;
+  auto check_length = [&](std::string_view l) {
+    if (l.size() > kMaxCsvLineLength) {
+      throw InputError(source, LineLoc(reader.number()),
+                       "line of " + std::to_string(l.size()) + " bytes; at most " +
+                           std::to_string(kMaxCsvLineLength) + " are allowed");
+    }
+  };
   while (reader.Next(line)) {
+    check_length(line);
     const std::string_view trimmed = Trim(line);
     if (trimmed.empty()) continue;
     if (trimmed.front() != '#') {
       have_header = true;
       break;
+    }
+    if (++comment_lines > kMaxCsvMetadataLines) {
+      throw InputError(source, LineLoc(reader.number()),
+                       "more than " + std::to_string(kMaxCsvMetadataLines) +
+                           " metadata and comment lines before the header");
     }
     const std::string_view body = trimmed.substr(1);
     const auto colon = body.find(':');
@@ -251,15 +266,18 @@ Trace ParseTraceCsv(std::string_view text, const std::string& source) {
       throw InputError(source, LineLoc(reader.number()),
                        "metadata line without a key: " + Quote(trimmed));
     }
-    for (std::size_t i = 0; i < trace.metadata.size(); ++i) {
-      if (trace.metadata[i].first == key) {
-        throw InputError(source, LineLoc(reader.number()),
-                         "duplicate metadata key " + Quote(key) + " (first on line " +
-                             std::to_string(meta_lines[i]) + ")");
-      }
+    if (value.size() > kMaxCsvMetadataValue) {
+      throw InputError(source, LineLoc(reader.number()),
+                       "metadata value of " + Quote(key) + " is " + std::to_string(value.size()) +
+                           " bytes; at most " + std::to_string(kMaxCsvMetadataValue) +
+                           " are allowed");
+    }
+    if (const auto [it, added] = meta_lines.emplace(key, reader.number()); !added) {
+      throw InputError(source, LineLoc(reader.number()),
+                       "duplicate metadata key " + Quote(key) + " (first on line " +
+                           std::to_string(it->second) + ")");
     }
     trace.metadata.emplace_back(std::string(key), std::string(value));
-    meta_lines.push_back(reader.number());
   }
   if (!have_header) {
     throw InputError(source, "", "no header line (only metadata, comments and blank lines)");
@@ -276,8 +294,9 @@ Trace ParseTraceCsv(std::string_view text, const std::string& source) {
     if (header[i].target == 0) t_col = i;
   }
   const std::string_view rest = reader.rest();
-  const auto expected_rows = static_cast<std::size_t>(std::count(rest.begin(), rest.end(), '\n'));
-  for (auto& c : trace.columns) c.reserve(expected_rows + 1);
+  const auto expected_rows = std::min(
+      kMaxCsvRows, static_cast<std::size_t>(std::count(rest.begin(), rest.end(), '\n')) + 1);
+  for (auto& c : trace.columns) c.reserve(expected_rows);
 
   std::size_t blank_line = 0;  // first blank line since the last data row, 0 if none
   std::size_t prev_t_line = 0;
@@ -285,6 +304,7 @@ Trace ParseTraceCsv(std::string_view text, const std::string& source) {
   std::vector<double>& t = trace.columns[0];
   while (reader.Next(line)) {
     const std::size_t line_no = reader.number();
+    check_length(line);
     const std::string_view trimmed = Trim(line);
     if (trimmed.empty()) {
       if (blank_line == 0) blank_line = line_no;
@@ -308,6 +328,10 @@ Trace ParseTraceCsv(std::string_view text, const std::string& source) {
       throw InputError(source, LineLoc(line_no),
                        "expected " + std::to_string(n) + " values, found " + std::to_string(found) +
                            ": " + which);
+    }
+    if (t.size() >= kMaxCsvRows) {
+      throw InputError(source, LineLoc(line_no),
+                       "more than " + std::to_string(kMaxCsvRows) + " data rows");
     }
     std::size_t pos = 0;
     std::string_view t_text;

@@ -35,10 +35,19 @@ struct Trace {
   void set_meta(const std::string& key, const std::string& value);
 };
 
+/// Bounds of a trace CSV, checked as it is read (the text may come from the network): the
+/// work and memory of a parse are linear in the text and capped by them.
+inline constexpr std::size_t kMaxCsvLineLength = 4096;  ///< [bytes] any one line
+inline constexpr std::size_t kMaxCsvMetadataLines =
+    256;  ///< metadata and comments before the header
+inline constexpr std::size_t kMaxCsvMetadataValue = 1024;  ///< [bytes] of one metadata value
+inline constexpr std::size_t kMaxCsvRows = 1000000;        ///< data rows
+
 /// Parses trace CSV text. `source` names the file in error messages. Throws InputError with the
 /// line and column (1-based, column also by channel name) for: empty input, no header, unknown
 /// channel or unit, a unit of the wrong dimension for its channel, duplicate channels, missing
-/// `t`, ragged rows, non-numeric or non-finite values, t not strictly increasing, no data rows.
+/// `t`, ragged rows, non-numeric or non-finite values, t not strictly increasing, no data rows,
+/// a duplicate metadata key, and past the bounds above.
 Trace ParseTraceCsv(std::string_view text, const std::string& source);
 
 /// Reads a trace CSV file (see ParseTraceCsv); throws InputError if it cannot be opened.

@@ -564,6 +564,9 @@ CreatedToken Store::CreateToken(const std::string& name, Role role,
                                 const std::optional<std::string>& station, const std::string& actor,
                                 Time at) {
   if (name.empty()) throw Error("a token needs a name");
+  if (role == Role::kStation && (!station || station->empty())) {
+    throw Error("a station token must be bound to a station");
+  }
   Transaction tx(db_);
   Statement live(db_, "SELECT 1 FROM tokens WHERE name = ?1 AND revoked_at_ms IS NULL");
   live.BindText(1, name);

@@ -70,7 +70,8 @@ done
 [ -n "$port" ] || { echo "epsqc load: the daemon logged no port in 30 s" >&2; exit 1; }
 curl -fsS "http://127.0.0.1:$port/healthz" >/dev/null
 
-token="$("$bin" token create --db "$tmp/epsqc.db" --role station --name load-station | tail -n1)"
+token="$("$bin" token create --db "$tmp/epsqc.db" --role station --name load-station \
+  --station L1-EOL-LOAD | tail -n1)"
 
 # A station's trace: the paper's pulse test with station noise, as `epsqc check` would see it.
 "$bin" simulate --profile profiles/sp-eps-paper.json --test pulse \

@@ -137,7 +137,7 @@ gtest_discover_tests(epsqc_db_tests DISCOVERY_TIMEOUT 60)
 # The daemon as stations and people meet it: `epsqc serve` in a child process on 127.0.0.1 with
 # a temporary SQLite file, spoken to over real HTTP(S) with a Beast client.
 find_package(OpenSSL REQUIRED)
-add_executable(epsqc_server_tests server_test.cpp)
+add_executable(epsqc_server_tests server_test.cpp hostile_test.cpp)
 target_link_libraries(epsqc_server_tests PRIVATE epsqc_core GTest::gtest_main Boost::headers
                                                  OpenSSL::SSL OpenSSL::Crypto)
 target_compile_definitions(epsqc_server_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"

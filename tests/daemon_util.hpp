@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/ssl.hpp>
@@ -195,6 +196,11 @@ class Daemon {
  private:
   void Start(const std::vector<std::string>& extra) {
     std::vector<std::string> args = {EPSQC_BINARY, "serve", "--db", db_, "--listen", "127.0.0.1:0"};
+    // The fixtures' traces carry fixed times (December 2026): accept them whatever today is,
+    // unless the test sets its own window.
+    if (std::find(extra.begin(), extra.end(), "--measured-at-past-hours") == extra.end()) {
+      args.insert(args.end(), {"--measured-at-past-hours", "87840"});
+    }
     args.insert(args.end(), extra.begin(), extra.end());
     const std::size_t log_start =
         std::filesystem::exists(log_) ? std::filesystem::file_size(log_) : 0;

@@ -86,8 +86,10 @@ TEST(TokenCli, EveryRoleCanBeCreatedAndTokensDiffer) {
   const std::string db_path = (dir / "epsqc.db").string();
   std::vector<std::string> tokens;
   for (const std::string role : {"admin", "engineer", "station", "viewer"}) {
-    const RunResult r =
-        RunEpsqc(dir, {"token", "create", "--db", db_path, "--role", role, "--name", role + "-1"});
+    std::vector<std::string> args = {"token",  "create", "--db",   db_path,
+                                     "--role", role,     "--name", role + "-1"};
+    if (role == "station") args.insert(args.end(), {"--station", "L1-EOL-01"});
+    const RunResult r = RunEpsqc(dir, args);
     ASSERT_EQ(r.exit_code, 0) << r.err;
     tokens.push_back(LastLine(r.out));
   }
@@ -151,13 +153,27 @@ TEST(TokenCli, ListShowsNoSecretsAndRevokeEndsAToken) {
       {db_path, "no live token"});
 }
 
+TEST(TokenCli, AStationTokenWithoutItsStationIsRefused) {
+  TempDir dir;
+  const std::string db_path = (dir / "epsqc.db").string();
+  const RunResult r = RunEpsqc(
+      dir, {"token", "create", "--db", db_path, "--role", "station", "--name", "L1-EOL-01"});
+  ExpectOneLineError(r, 2, {"--station", "bound to its station"});
+  db::Store store(db_path);
+  EXPECT_TRUE(store.ListTokens().empty());
+  EXPECT_THROW(store.CreateToken("x", db::Role::kStation, std::nullopt, "admin", Epoch()),
+               db::Error);
+  EXPECT_TRUE(store.ListTokens().empty());
+}
+
 TEST(BackupCli, TheCopyHasTheRowsOfTheLiveDatabase) {
   TempDir dir;
   const std::string db_path = (dir / "epsqc.db").string();
   const std::string out = (dir / "backup.db").string();
   db::Store live(db_path);  // stays open, as the daemon would
   live.CreateProfile("sp-eps-paper", "alice", Epoch());
-  const db::CreatedToken t = live.CreateToken("L1", db::Role::kStation, {}, "admin", Epoch());
+  const db::CreatedToken t =
+      live.CreateToken("L1", db::Role::kStation, "L1-EOL-01", "admin", Epoch());
   const RunResult r = RunEpsqc(dir, {"backup", "--db", db_path, "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   db::Store copy(out);

@@ -7,6 +7,8 @@
 #include <random>
 #include <sstream>
 
+#include "core/bounded_json.hpp"
+#include "core/check.hpp"
 #include "core/error.hpp"
 #include "core/profile.hpp"
 #include "core/trace.hpp"
@@ -100,6 +102,73 @@ TEST(Robustness, MutatedProfilesAreLoadedOrRejectedCleanly) {
     }
   }
   EXPECT_GT(rejected, 500);
+}
+
+}  // namespace
+}  // namespace epsqc
+
+namespace epsqc {
+namespace {
+
+TEST(BoundedJson, DepthIsCheckedWhileParsingAndNamesTheField) {
+  const std::string ok = "{\"a\": " + std::string(31, '[') + std::string(31, ']') + "}";
+  EXPECT_NO_THROW(ParseBoundedJson(ok));  // 32 levels: the object and 31 arrays
+  const std::string deep = "{\"a\": {\"b\": " + std::string(31, '[') + std::string(31, ']') + "}}";
+  try {
+    ParseBoundedJson(deep);
+    ADD_FAILURE() << "33 levels were accepted";
+  } catch (const JsonLimitError& e) {
+    EXPECT_EQ(e.field(), "a.b");
+    EXPECT_NE(std::string(e.what()).find("deeper than 32"), std::string::npos) << e.what();
+  }
+  // 10^6 levels (what crashed the daemon): refused at level 33, having built 32.
+  const std::string bomb = std::string(1000000, '[') + std::string(1000000, ']');
+  EXPECT_THROW(ParseBoundedJson(bomb), JsonLimitError);
+  // Malformed text is still nlohmann's parse error, with its offset.
+  EXPECT_THROW(ParseBoundedJson("{\"a\": [1, 2"), nlohmann::json::parse_error);
+}
+
+TEST(BoundedJson, ValuesAndStringsAreCounted) {
+  JsonLimits limits;
+  limits.max_values = 10;
+  EXPECT_NO_THROW(ParseBoundedJson("{\"t\": [1, 2, 3, 4, 5, 6, 7, 8]}", limits));  // 10 values
+  try {
+    ParseBoundedJson("{\"t\": [1, 2, 3, 4, 5, 6, 7, 8, 9]}", limits);
+    ADD_FAILURE() << "11 values were accepted";
+  } catch (const JsonLimitError& e) {
+    EXPECT_EQ(e.field(), "t");
+  }
+  limits = JsonLimits{};
+  limits.max_string = 8;
+  EXPECT_NO_THROW(ParseBoundedJson("{\"serial\": \"12345678\"}", limits));
+  EXPECT_THROW(ParseBoundedJson("{\"serial\": \"123456789\"}", limits), JsonLimitError);
+  EXPECT_THROW(ParseBoundedJson("{\"123456789\": 1}", limits), JsonLimitError);
+}
+
+TEST(TestGrid, OnlyTheTestsOwnGridIsAccepted) {
+  const TestSpec& pulse = testing::PaperProfile().Test("pulse");  // 2 s at 1 kHz: 2001 samples
+  auto grid = [](std::size_t n, double dt, double t0 = 0) {
+    std::vector<double> t(n);
+    for (std::size_t k = 0; k < n; ++k) t[k] = t0 + dt * k;
+    return t;
+  };
+  EXPECT_NO_THROW(CheckTestGrid(pulse, grid(2001, 1e-3), "m"));
+  EXPECT_NO_THROW(CheckTestGrid(pulse, grid(1001, 1e-3), "m"));     // a shorter trace
+  EXPECT_NO_THROW(CheckTestGrid(pulse, grid(2001, 0.99e-3), "m"));  // a clock 1 % fast
+  const auto refused = [&](const std::vector<double>& t, const std::string& words) {
+    try {
+      CheckTestGrid(pulse, t, "m");
+      ADD_FAILURE() << "accepted: " << words;
+    } catch (const GridMismatchError& e) {
+      EXPECT_EQ(e.location(), "t");
+      EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+    }
+  };
+  refused(grid(1, 1e-3), "at least 2");
+  refused(grid(4001, 0.5e-3), "4001 samples");
+  refused(grid(2001, 0.97e-3), "sampled at");
+  refused(grid(1001, 1e-3, 1.5), "outside [0, 2] s");
+  refused(grid(2001, 1e-9), "sampled at");
 }
 
 }  // namespace

@@ -9,77 +9,12 @@
 #include "core/profile.hpp"
 #include "tests/daemon_util.hpp"
 #include "tests/lab_util.hpp"
+#include "tests/station_util.hpp"
 
 namespace epsqc::testing {
 namespace {
 
 using nlohmann::json;
-
-const Profile& Paper() {
-  static const Profile p =
-      LoadProfile(std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json");
-  return p;
-}
-
-// A unit's pulse trace (paper model plus station noise), optionally with a defect.
-const Trace& GoodPulse(std::uint64_t seed = 11) {
-  static std::map<std::uint64_t, Trace> cache;
-  if (!cache.contains(seed)) {
-    cache[seed] = SyntheticMeasurement(Paper(), Paper().model, "pulse", seed).trace;
-  }
-  return cache[seed];
-}
-
-const Trace& RackFrictionPulse() {
-  static const Trace t =
-      SyntheticMeasurement(
-          Paper(), WithEffect(Paper().model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}}),
-          "pulse", 21)
-          .trace;
-  return t;
-}
-
-const Trace& DoubleWormFrictionPulse() {
-  static const Trace t =
-      SyntheticMeasurement(
-          Paper(),
-          WithParameter(
-              Paper().model, "lugre_worm.F_C",
-              2 * Paper().model.nominal()[Paper().model.ParameterIndex("lugre_worm.F_C")]),
-          "pulse", 31)
-          .trace;
-  return t;
-}
-
-json SubmissionJson(const Trace& trace, const std::string& serial,
-                    const std::string& station = "L1-EOL-03", const std::string& key = "") {
-  json channels = json::object();
-  for (std::size_t i = 0; i < trace.channel_names.size(); ++i) {
-    channels[trace.channel_names[i]] = trace.columns[i];
-  }
-  json j = {{"serial", serial},
-            {"station", station},
-            {"profile", "sp-eps-paper"},
-            {"test", trace.meta("test").value_or("pulse")},
-            {"measured_at", "2026-12-14T07:12:00Z"},
-            {"channels", channels}};
-  if (!key.empty()) j["idempotency_key"] = key;
-  return j;
-}
-
-std::string SubmissionCsv(const Trace& trace, const std::string& serial,
-                          const std::string& station = "L1-EOL-03") {
-  Trace t = trace;
-  t.metadata.clear();
-  t.set_meta("test", trace.meta("test").value_or("pulse"));
-  t.set_meta("serial", serial);
-  t.set_meta("station", station);
-  t.set_meta("profile", "sp-eps-paper");
-  t.set_meta("measured_at", "2026-12-14T07:13:00Z");
-  std::ostringstream out;
-  WriteTraceCsv(t, out);
-  return out.str();
-}
 
 class ServerTest : public ::testing::Test {
  protected:
@@ -350,7 +285,7 @@ TEST_F(ServerTest, EveryKindOfBadInputGetsItsStatusAndChangesNothing) {
 TEST(ServerLimits, ABodyOverTheLimitIs413AndTheDaemonKeepsServing) {
   TempDir dir("epsqc_server");
   Daemon daemon(dir.path(), {"--body-limit", "65536"});
-  const std::string token = daemon.Token("station", "s");
+  const std::string token = daemon.Token("station", "s", "L1-EOL-03");
   const Reply r = Post(daemon.port(), "/api/v1/measurements",
                        SubmissionJson(GoodPulse(), "EPS-BIG").dump(), token);
   EXPECT_EQ(r.status, 413) << r.body;
@@ -377,7 +312,7 @@ TEST(ServerConfig, AConfigFileSetsTheListenAddressAndABadOneStopsTheStartWithIts
   TempDir dir("epsqc_server");
   std::ofstream(dir / "good.json") << R"({"body_limit": 65536, "time_zone": "Europe/Berlin"})";
   Daemon daemon(dir.path(), {"--config", (dir / "good.json").string()});
-  const std::string token = daemon.Token("station", "s");
+  const std::string token = daemon.Token("station", "s", "L1-EOL-03");
   EXPECT_EQ(Post(daemon.port(), "/api/v1/measurements", SubmissionJson(GoodPulse(), "EPS-C").dump(),
                  token)
                 .status,

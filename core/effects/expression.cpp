@@ -79,6 +79,19 @@ class Expression final : public Effect {
                           "must be one of tau_sw, tau_pg, f_r, tau_em, got '" + target_name_ + "'");
     }
     if (expr_.empty()) effect_config::Fail(c, "expr", "missing or empty expression");
+    // muParser compiles to bytecode evaluated at every right-hand-side call: its length bounds
+    // the cost of a step (and the parser's work on a hostile draft).
+    if (expr_.size() > kMaxExpressionLength) {
+      effect_config::Fail(c, "expr",
+                          "is " + std::to_string(expr_.size()) + " characters long; at most " +
+                              std::to_string(kMaxExpressionLength) + " are allowed");
+    }
+    if (DeclaredParams(c).size() > kMaxExpressionParams) {
+      effect_config::Fail(c, "params",
+                          "declares " + std::to_string(DeclaredParams(c).size()) +
+                              " parameters; at most " + std::to_string(kMaxExpressionParams) +
+                              " are allowed");
+    }
     for (const ParamSpec& s : params()) {
       for (const char* v : kVariables) {
         if (s.name == v) {

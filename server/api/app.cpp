@@ -5,7 +5,10 @@
 #include <cstdio>
 #include <iostream>
 
+#include "core/bounded_json.hpp"
+#include "core/check.hpp"
 #include "core/error.hpp"
+#include "core/profile.hpp"
 #include "db/sqlite.hpp"
 #include "server/api/benchmark_cache.hpp"
 #include "server/api/lab_jobs.hpp"
@@ -40,7 +43,12 @@ json Context::JsonBody() const {
                    "this route takes application/json, not " + std::string(type), "Content-Type");
   }
   try {
-    return json::parse(request.body());
+    // A profile document (with a measured excitation's samples) is the largest body a JSON
+    // route takes; nothing deeper or larger is ever built.
+    return ParseBoundedJson(request.body(), kProfileJsonLimits);
+  } catch (const JsonLimitError& e) {
+    throw ApiError(http::status::bad_request, "json_limit", e.what(),
+                   e.field().empty() ? "body" : e.field());
   } catch (const json::parse_error& e) {
     // nlohmann's message names the byte offset and what it expected.
     throw ApiError(http::status::bad_request, "malformed_json",
@@ -204,7 +212,7 @@ App::App(AppConfig config) : config_(std::move(config)) {
       std::cout << line << "\n" << std::flush;
     };
   }
-  benchmarks_ = std::make_unique<BenchmarkCache>(metrics_);
+  benchmarks_ = std::make_unique<BenchmarkCache>(metrics_, 32, config_.benchmark_cache_bytes);
   // The calendar is checked before anything is opened: a bad config stops the start.
   calendar_ = std::make_shared<const report::ShiftCalendar>(
       report::ParseShiftCalendar(config_.shift_calendar, "config"));
@@ -426,6 +434,9 @@ Response App::Handle(const Request& request, const std::string& peer) {
     res = Dispatch(ctx, route_name);
   } catch (const ApiError& e) {
     res = ErrorResponse(request, e.status(), e.code(), e.what(), e.field());
+  } catch (const GridMismatchError& e) {
+    res = ErrorResponse(request, http::status::unprocessable_entity, "grid_mismatch", e.what(),
+                        e.location());
   } catch (const InputError& e) {
     std::string field = e.location();
     if (field.rfind("field ", 0) == 0) field = field.substr(6);

@@ -31,6 +31,8 @@ namespace epsqc::api {
 struct AppConfig {
   std::string db_path;                         ///< SQLite file (or db::Database::kMemory)
   std::size_t body_limit = 32u * 1024 * 1024;  ///< [bytes] larger bodies get 413
+  /// [bytes] of prepared benchmarks (simulated responses and sensitivities) kept in memory.
+  std::size_t benchmark_cache_bytes = 256u * 1024 * 1024;
   /// The shift calendar for shift reports, as ParseShiftCalendar reads it; empty: the default
   /// (A 06-14, B 14-22, C 22-06, UTC).
   nlohmann::json shift_calendar = nlohmann::json::object();
@@ -44,6 +46,11 @@ struct AppConfig {
   /// (CheckOptions::cause_budget_seconds; 0: no search). It bounds a failed unit's check: the
   /// submission runs on the server's worker pool, never on an I/O thread.
   double cause_budget_seconds = 1.0;
+  /// The window around the time a submission is received in which its `measured_at` must
+  /// lie [s]: a station clock far off (or a replayed old trace) would put the result in
+  /// another shift's report. Default: 7 days back, 5 minutes ahead.
+  double measured_at_past_seconds = 7 * 24 * 3600.0;
+  double measured_at_future_seconds = 300.0;
   /// The clock (UTC); tests may fix it.
   std::function<db::Time()> clock;
   /// Receives one JSON line per request and per event; default: stdout.

@@ -54,14 +54,28 @@ std::shared_ptr<const Benchmark> BenchmarkCache::Prepared(const CachedVersion& v
   metrics_.ObserveBenchmark(
       false, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   std::lock_guard lock(mutex_);
+  const std::size_t size = prepared->Bytes();
+  if (size > max_bytes_) return prepared;  // used for this request only
+  if (auto it = benchmarks_.find(key); it != benchmarks_.end()) {
+    bytes_ -= it->second->Bytes();  // a concurrent miss stored it first, or another grid
+    benchmark_order_.remove(key);
+  }
   benchmarks_[key] = prepared;
-  benchmark_order_.remove(key);
+  bytes_ += size;
   benchmark_order_.push_front(key);
-  while (benchmark_order_.size() > 4 * capacity_) {
-    benchmarks_.erase(benchmark_order_.back());
+  while (bytes_ > max_bytes_ || benchmark_order_.size() > 4 * capacity_) {
+    const auto last = benchmarks_.find(benchmark_order_.back());
+    bytes_ -= last->second->Bytes();
+    benchmarks_.erase(last);
     benchmark_order_.pop_back();
   }
+  metrics_.SetBenchmarkCache(bytes_, benchmarks_.size());
   return prepared;
+}
+
+std::size_t BenchmarkCache::bytes() const {
+  std::lock_guard lock(mutex_);
+  return bytes_;
 }
 
 }  // namespace epsqc::api

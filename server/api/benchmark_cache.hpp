@@ -24,8 +24,14 @@ struct CachedVersion {
 
 class BenchmarkCache {
  public:
-  explicit BenchmarkCache(Metrics& metrics, std::size_t capacity = 32)
-      : metrics_(metrics), capacity_(capacity) {}
+  /// `capacity`: parsed versions kept; `max_bytes`: samples of prepared benchmarks kept
+  /// (least recently used evicted first; one larger than it is used once and not kept).
+  explicit BenchmarkCache(Metrics& metrics, std::size_t capacity = 32,
+                          std::size_t max_bytes = 256u * 1024 * 1024)
+      : metrics_(metrics), capacity_(capacity), max_bytes_(max_bytes) {}
+
+  /// [bytes] of the prepared benchmarks kept now.
+  std::size_t bytes() const;
 
   /// The parsed version (parsing it on first use). Throws InputError if the stored document
   /// does not parse (a version stored by an older epsqc with another schema).
@@ -33,7 +39,8 @@ class BenchmarkCache {
 
   /// The prepared benchmark of `test` of a version on the sample grid `t` (simulating it on
   /// first use: ~2 ms for a 2 s pulse). Stations of one line sample on one grid, so a version
-  /// and test usually have one entry; a few grids per test are kept.
+  /// and test usually have one entry. Only grids CheckTestGrid accepts for the test are
+  /// prepared (GridMismatchError otherwise), so a station cannot fill the cache with others.
   std::shared_ptr<const Benchmark> Prepared(const CachedVersion& version, const std::string& test,
                                             const std::vector<double>& t);
 
@@ -55,7 +62,9 @@ class BenchmarkCache {
 
   Metrics& metrics_;
   std::size_t capacity_;
-  std::mutex mutex_;
+  std::size_t max_bytes_;
+  std::size_t bytes_ = 0;  // of the benchmarks in benchmarks_
+  mutable std::mutex mutex_;
   std::list<std::int64_t> order_;  // most recently used first
   std::unordered_map<std::int64_t, std::shared_ptr<const CachedVersion>> versions_;
 };

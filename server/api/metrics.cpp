@@ -61,6 +61,12 @@ void Metrics::ObserveBenchmark(bool cache_hit, double seconds) {
   }
 }
 
+void Metrics::SetBenchmarkCache(std::size_t bytes, std::size_t entries) {
+  std::lock_guard lock(mutex_);
+  benchmark_cache_bytes_ = bytes;
+  benchmark_cache_entries_ = entries;
+}
+
 void Metrics::ObserveCauseSearch(double seconds, bool partial) {
   std::lock_guard lock(mutex_);
   cause_search_.Observe(seconds);
@@ -118,6 +124,12 @@ std::string Metrics::Exposition() const {
   out << "# HELP epsqc_benchmark_cache_hits_total Submissions whose benchmark was cached.\n"
       << "# TYPE epsqc_benchmark_cache_hits_total counter\n"
       << "epsqc_benchmark_cache_hits_total " << benchmark_hits_ << "\n";
+  out << "# HELP epsqc_benchmark_cache_bytes Samples of the prepared benchmarks kept.\n"
+      << "# TYPE epsqc_benchmark_cache_bytes gauge\n"
+      << "epsqc_benchmark_cache_bytes " << benchmark_cache_bytes_ << "\n"
+      << "# HELP epsqc_benchmark_cache_entries Prepared benchmarks kept.\n"
+      << "# TYPE epsqc_benchmark_cache_entries gauge\n"
+      << "epsqc_benchmark_cache_entries " << benchmark_cache_entries_ << "\n";
   out << "# HELP epsqc_cause_search_seconds Probable-cause search of a failed unit.\n"
       << "# TYPE epsqc_cause_search_seconds histogram\n";
   histogram("epsqc_cause_search_seconds", "", cause_search_);

@@ -23,6 +23,8 @@ class Metrics {
   void ObserveDatabase(const std::string& operation, double seconds);
   /// Time to prepare a benchmark (simulate the profile's test) [s], and cache hits.
   void ObserveBenchmark(bool cache_hit, double seconds);
+  /// The benchmark cache's size now: [bytes] of samples and prepared benchmarks.
+  void SetBenchmarkCache(std::size_t bytes, std::size_t entries);
   /// The probable-cause search of a failed unit: its time [s] and whether its budget cut it
   /// short (then the causes come from the candidates it reached).
   void ObserveCauseSearch(double seconds, bool partial);
@@ -50,6 +52,7 @@ class Metrics {
   std::map<std::string, Histogram> database_;
   Histogram benchmark_prepare_;
   std::uint64_t benchmark_hits_ = 0;
+  std::size_t benchmark_cache_bytes_ = 0, benchmark_cache_entries_ = 0;
   std::map<std::string, std::uint64_t> jobs_;
   Histogram cause_search_;
   std::uint64_t cause_search_partial_ = 0;

@@ -10,6 +10,7 @@
 
 #include "core/check.hpp"
 #include "core/error.hpp"
+#include "core/format.hpp"
 #include "server/api/app.hpp"
 #include "server/api/benchmark_cache.hpp"
 #include "server/api/submission.hpp"
@@ -49,11 +50,36 @@ Response Repeat(Context& ctx, const db::Recorded& first, const Submission& s) {
 Response Submit(Context& ctx) {
   Submission s = ParseSubmission(ctx.request);
   const db::Principal& who = *ctx.principal;
-  if (who.role == db::Role::kStation && who.station && *who.station != s.station) {
+  if (who.role == db::Role::kStation && !who.station) {
+    // Made before tokens had to be bound (an older database): it may not post at all.
+    throw ApiError(http::status::forbidden, "unbound_station_token",
+                   "this station token is bound to no station; create one with --station and "
+                   "revoke this one",
+                   "Authorization");
+  }
+  if (who.role == db::Role::kStation && *who.station != s.station) {
     throw ApiError(http::status::forbidden, "wrong_station",
                    "the token of station '" + *who.station + "' may not submit for station '" +
                        s.station + "'",
                    "station");
+  }
+  if (s.measured_at) {
+    // The shift a result counts in is the one its measured_at falls in (docs/shift-reports.md);
+    // a time outside the window is a station clock to fix, not a unit to count.
+    const auto past = std::chrono::milliseconds(
+        static_cast<long long>(ctx.app.config().measured_at_past_seconds * 1000));
+    const auto future = std::chrono::milliseconds(
+        static_cast<long long>(ctx.app.config().measured_at_future_seconds * 1000));
+    if (*s.measured_at < ctx.now - past || *s.measured_at > ctx.now + future) {
+      throw ApiError(http::status::unprocessable_entity, "measured_at_out_of_window",
+                     "measured_at: " + FormatTime(*s.measured_at) + " is not within " +
+                         FormatNumber(ctx.app.config().measured_at_past_seconds / 3600, 4) +
+                         " h before and " +
+                         FormatNumber(ctx.app.config().measured_at_future_seconds, 4) +
+                         " s after the time it was received, " + FormatTime(ctx.now) +
+                         " (check the station's clock)",
+                     "measured_at");
+    }
   }
   db::Store& store = ctx.store();
   // A retry usually arrives after the first answer was stored: answer it before any work.
@@ -82,8 +108,10 @@ Response Submit(Context& ctx) {
                        " has no test '" + s.test + "' (its tests: " + tests + ")",
                    "test");
   }
-  // The benchmark of this version, test and sample grid is simulated once and shared. A grid
-  // the test cannot be checked on (too short, outside the test) is the trace's problem: 422.
+  // The trace must be sampled on the test's grid (rate, span, count) before anything is
+  // simulated or cached for it: 422 grid_mismatch naming what differs.
+  CheckTestGrid(cached->profile.Test(s.test), s.trace.channel("t"), "measurement");
+  // The benchmark of this version, test and sample grid is simulated once and shared.
   const auto benchmark = ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"));
   // A failed unit also gets its probable causes, within the configured budget (~1 s, one
   // thread: the daemon checks units in parallel). This route is `heavy`: the server runs it on

@@ -136,6 +136,10 @@ Response CreateToken(Context& ctx) {
     }
     station = body["station"].get<std::string>();
   }
+  if (*role == db::Role::kStation && (!station || station->empty())) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                   "station: a station token must be bound to its station", "station");
+  }
   const auto created = ctx.store().CreateToken(body["name"], *role, station, ctx.actor(), ctx.now);
   return JsonResponse(ctx.request, http::status::created,
                       {{"id", created.id},

@@ -3,7 +3,9 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "core/bounded_json.hpp"
 #include "core/error.hpp"
+#include "core/profile.hpp"
 #include "core/units.hpp"
 #include "server/api/app.hpp"
 
@@ -81,14 +83,31 @@ std::optional<std::string> QuoteNonFinite(const std::string& body) {
   return out;
 }
 
+// The shape of a submission: {"channels": {"t": [...], ...}} is 3 levels deep, and its
+// samples are at most kMaxSamplesPerTest a channel; room for 6 channels (t, T_in, T_tb,
+// theta_sw and two more) and the metadata. The parsed document stays under ~40 MB.
+constexpr JsonLimits kSubmissionJsonLimits{
+    .max_depth = 8, .max_values = 6 * kMaxSamplesPerTest + 1000, .max_string = 4096};
+
+[[noreturn]] void TooComplex(const JsonLimitError& e) {
+  throw ApiError(http::status::bad_request, "json_limit", e.what(),
+                 e.field().empty() ? "body" : e.field());
+}
+
 Submission FromJson(const Request& request) {
   json body;
   try {
-    body = json::parse(request.body());
+    body = ParseBoundedJson(request.body(), kSubmissionJsonLimits);
+  } catch (const JsonLimitError& e) {
+    TooComplex(e);
   } catch (const json::parse_error& e) {
     const auto quoted = QuoteNonFinite(request.body());
     if (quoted && json::accept(*quoted)) {
-      body = json::parse(*quoted);
+      try {
+        body = ParseBoundedJson(*quoted, kSubmissionJsonLimits);
+      } catch (const JsonLimitError& limit) {
+        TooComplex(limit);
+      }
     } else {
       throw ApiError(http::status::bad_request, "malformed_json",
                      std::string("the body is not valid JSON: ") + e.what(), "body");
@@ -114,7 +133,9 @@ Submission FromJson(const Request& request) {
               "'" + at + "' is not an ISO-8601 time with a zone, e.g. " + "2026-12-14T07:12:00Z");
     }
   }
-  const json& units = body.contains("units") ? body["units"] : json::object();
+  // A reference, never a copy of an untrusted value (the ternary with a temporary would copy).
+  static const json kNoUnits = json::object();
+  const json& units = body.contains("units") ? body["units"] : kNoUnits;
   if (!units.is_object()) Invalid("units", "must be an object {channel: unit}");
   if (!body.contains("channels") || !body["channels"].is_object()) {
     Invalid("channels", "is required: an object {channel: [samples]} with at least t");

@@ -53,6 +53,12 @@ int RunTokenCreate(const TokenArgs& a) {
   if (!a.station.empty() && *role != db::Role::kStation) {
     throw InputError("", "--station", "only a station token has a station");
   }
+  if (a.station.empty() && *role == db::Role::kStation) {
+    // A token that could post as any station would let one station's fault (or a leaked
+    // token) write results in another's name.
+    throw InputError("", "--station",
+                     "a station token must be bound to its station (--station L1-EOL-03)");
+  }
   return WithStore(a.db, [&](db::Store& store) {
     const std::optional<std::string> station =
         a.station.empty() ? std::nullopt : std::optional<std::string>(a.station);
@@ -120,8 +126,10 @@ void AddTokenCommand(CLI::App& app) {
   create->add_option("--name", create_args->name, "who or what holds the token, e.g. L1-EOL-03")
       ->required();
   create->add_option("--station", create_args->station,
-                     "a station token may post measurements only as this station (default: any)");
-  create->footer("Example:\n  epsqc token create --db epsqc.db --role station --name L1-EOL-03");
+                     "the station a station token posts as (required for --role station)");
+  create->footer(
+      "Example:\n  epsqc token create --db epsqc.db --role station --name L1-EOL-03 "
+      "--station L1-EOL-03");
   Actions()[create] = [create_args] { return RunTokenCreate(*create_args); };
 
   auto list_args = std::make_shared<TokenArgs>();

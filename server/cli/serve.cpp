@@ -31,6 +31,8 @@ struct ServeArgs {
   long long body_limit = -1;
   double read_timeout = -1, write_timeout = -1;
   double cause_budget = -1;
+  double benchmark_cache_mb = -1;
+  double measured_at_past_hours = -1, measured_at_future_seconds = -1;
   int workers = -1;
   bool no_default_profile = false;
 };
@@ -65,10 +67,24 @@ json ReadConfig(const std::string& path) {
     throw InputError(path, "", std::string("not valid JSON: ") + e.what());
   }
   if (!config.is_object()) throw InputError(path, "", "must be a JSON object");
-  static const std::set<std::string> known = {
-      "db",       "listen",  "threads",         "body_limit", "read_timeout", "write_timeout",
-      "tls_cert", "tls_key", "default_profile", "time_zone",  "shifts",       "lab_workers",
-      "workers",  "max_queued",      "cause_budget"};
+  static const std::set<std::string> known = {"db",
+                                              "listen",
+                                              "threads",
+                                              "body_limit",
+                                              "read_timeout",
+                                              "write_timeout",
+                                              "tls_cert",
+                                              "tls_key",
+                                              "default_profile",
+                                              "time_zone",
+                                              "shifts",
+                                              "lab_workers",
+                                              "workers",
+                                              "max_queued",
+                                              "cause_budget",
+                                              "benchmark_cache_mb",
+                                              "measured_at_past_hours",
+                                              "measured_at_future_seconds"};
   for (const auto& [key, value] : config.items()) {
     if (!known.contains(key)) {
       std::string list;
@@ -131,6 +147,37 @@ int RunServe(const ServeArgs& a) {
                      a.cause_budget >= 0 ? "--cause-budget" : "field cause_budget",
                      "must be 0..60 seconds (0: no probable causes)");
   }
+  const double cache_mb = a.benchmark_cache_mb >= 0
+                              ? a.benchmark_cache_mb
+                              : ConfigValue<double>(config, "benchmark_cache_mb", cfg, 256);
+  if (!(cache_mb >= 0) || cache_mb > 1024 * 1024) {
+    throw InputError(
+        a.benchmark_cache_mb >= 0 ? "" : cfg,
+        a.benchmark_cache_mb >= 0 ? "--benchmark-cache-mb" : "field benchmark_cache_mb",
+        "must be 0..1048576 MiB");
+  }
+  app_config.benchmark_cache_bytes = static_cast<std::size_t>(cache_mb * 1024 * 1024);
+  const double past_hours =
+      a.measured_at_past_hours >= 0
+          ? a.measured_at_past_hours
+          : ConfigValue<double>(config, "measured_at_past_hours", cfg, 7 * 24);
+  const double future_s = a.measured_at_future_seconds >= 0
+                              ? a.measured_at_future_seconds
+                              : ConfigValue<double>(config, "measured_at_future_seconds", cfg, 300);
+  if (!(past_hours >= 0) || past_hours > 24 * 3660) {
+    throw InputError(
+        a.measured_at_past_hours >= 0 ? "" : cfg,
+        a.measured_at_past_hours >= 0 ? "--measured-at-past-hours" : "field measured_at_past_hours",
+        "must be 0..87840 hours");
+  }
+  if (!(future_s >= 0) || future_s > 86400) {
+    throw InputError(a.measured_at_future_seconds >= 0 ? "" : cfg,
+                     a.measured_at_future_seconds >= 0 ? "--measured-at-future-seconds"
+                                                       : "field measured_at_future_seconds",
+                     "must be 0..86400 seconds");
+  }
+  app_config.measured_at_past_seconds = past_hours * 3600;
+  app_config.measured_at_future_seconds = future_s;
   if (config.contains("time_zone")) app_config.shift_calendar["time_zone"] = config["time_zone"];
   if (config.contains("shifts")) app_config.shift_calendar["shifts"] = config["shifts"];
   const bool load_default =
@@ -211,13 +258,20 @@ void AddServeCommand(CLI::App& app) {
   cmd->add_option("--config", args->config,
                   "JSON config file with the same keys (db, listen, threads, body_limit,\n"
                   "read_timeout, write_timeout, tls_cert, tls_key, default_profile, time_zone,\n"
-                  "shifts, lab_workers, workers, max_queued, cause_budget); flags win");
+                  "shifts, lab_workers, workers, max_queued, cause_budget, benchmark_cache_mb,\n"
+                  "measured_at_past_hours, measured_at_future_seconds); flags win");
   cmd->add_option("--threads", args->threads, "I/O threads (default: one per core)");
   cmd->add_option("--workers", args->workers,
                   "threads that check submitted units, off the I/O threads (default: one per "
                   "core)");
   cmd->add_option("--cause-budget", args->cause_budget,
                   "seconds a failed unit's probable-cause search may take (default 1; 0: none)");
+  cmd->add_option("--benchmark-cache-mb", args->benchmark_cache_mb,
+                  "MiB of prepared benchmarks kept in memory (default 256)");
+  cmd->add_option("--measured-at-past-hours", args->measured_at_past_hours,
+                  "how far before its receipt a submission's measured_at may lie (default 168)");
+  cmd->add_option("--measured-at-future-seconds", args->measured_at_future_seconds,
+                  "how far after its receipt (a station clock ahead; default 300)");
   cmd->add_option("--body-limit", args->body_limit,
                   "largest request body [bytes] (default 32 MiB)");
   cmd->add_option("--read-timeout", args->read_timeout, "seconds to read a request (default 30)");

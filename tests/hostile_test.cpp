@@ -1,0 +1,328 @@
+// The hostile-request catalogue (issue 10): requests a broken or malicious station, script or
+// browser could send, each over real HTTP to a real `epsqc serve` with a real SQLite file. For
+// every one: the documented status and error code, the field it names, `/healthz` answering
+// right after, nothing stored; and at the end the daemon's peak memory.
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+#include "core/profile.hpp"
+#include "tests/daemon_util.hpp"
+#include "tests/station_util.hpp"
+
+namespace epsqc::testing {
+namespace {
+
+using nlohmann::json;
+
+// The daemon's peak resident set [KiB] (VmHWM of /proc/PID/status).
+long PeakRssKiB(pid_t pid) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
+  }
+  return -1;
+}
+
+// `{"a": [[[...]]]}` with `depth` nested arrays, built as text (never as a json value).
+std::string Nested(int depth) { return std::string(depth, '[') + std::string(depth, ']'); }
+
+// A pulse submission as text with `field` replaced by raw JSON text.
+std::string WithRaw(const std::string& serial, const std::string& field, const std::string& raw) {
+  json j = SubmissionJson(GoodPulse(), serial);
+  j[field] = "@@RAW@@";
+  std::string text = j.dump();
+  text.replace(text.find("\"@@RAW@@\""), 9, raw);
+  return text;
+}
+
+// A submission of the good pulse with its sample times changed by `edit`.
+std::string WithTimes(const std::string& serial, const std::function<void(json&)>& edit) {
+  json j = SubmissionJson(GoodPulse(), serial);
+  edit(j["channels"]);
+  return j.dump();
+}
+
+// A pulse submission resampled to `rate` [Hz] (every channel by linear interpolation).
+std::string Resampled(const std::string& serial, double rate) {
+  const Trace& p = GoodPulse();
+  const auto& t = p.channel("t");
+  json j = SubmissionJson(p, serial);
+  json channels = json::object();
+  const std::size_t n = static_cast<std::size_t>(t.back() * rate) + 1;
+  for (std::size_t c = 0; c < p.channel_names.size(); ++c) {
+    std::vector<double> out(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      const double tk = k / rate;
+      if (c == 0) {
+        out[k] = tk;
+        continue;
+      }
+      const auto hi =
+          std::min<std::size_t>(t.size() - 1, std::upper_bound(t.begin(), t.end(), tk) - t.begin());
+      const std::size_t lo = hi == 0 ? 0 : hi - 1;
+      const double w = hi == lo ? 0 : (tk - t[lo]) / (t[hi] - t[lo]);
+      out[k] = (1 - w) * p.columns[c][lo] + w * p.columns[c][hi];
+    }
+    channels[p.channel_names[c]] = out;
+  }
+  j["channels"] = channels;
+  return j.dump();
+}
+
+// The paper profile as a document, with `edit` applied: a draft a client could post.
+std::string ProfileDraft(const std::function<void(json&)>& edit) {
+  json doc = ProfileToJson(Paper());
+  doc["name"] = "hostile-draft";
+  edit(doc);
+  return doc.dump();
+}
+
+struct Hostile {
+  std::string name;
+  std::string target;
+  std::string body;
+  std::string content_type;
+  std::string role;  // whose token: "station", "engineer", "" (none)
+  int status;
+  std::string code;   // the error code
+  std::string field;  // the field named ("" when none)
+};
+
+class HostileRequests : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir("epsqc_hostile");
+    daemon_ = new Daemon(dir_->path());
+    station_ = daemon_->Token("station", "st-l1-03", "L1-EOL-03");
+    engineer_ = daemon_->Token("engineer", "eng");
+    viewer_ = daemon_->Token("viewer", "lead");
+  }
+  static void TearDownTestSuite() {
+    delete daemon_;
+    delete dir_;
+  }
+  static int port() { return daemon_->port(); }
+  static std::string TokenOf(const std::string& role) {
+    return role == "station" ? station_ : role == "engineer" ? engineer_ : "";
+  }
+  // Measurements and profiles stored: what a rejected request must leave as it was.
+  static std::pair<int, int> Stored() {
+    const Reply m = Get(port(), "/api/v1/measurements?limit=100000", viewer_);
+    const Reply p = Get(port(), "/api/v1/profiles", viewer_);
+    EXPECT_EQ(m.status, 200) << m.body;
+    EXPECT_EQ(p.status, 200) << p.body;
+    return {m.Json()["count"].get<int>(), static_cast<int>(p.Json()["profiles"].size())};
+  }
+  // Sends the case and checks what every hostile request must give.
+  static void Expect(const Hostile& h) {
+    SCOPED_TRACE(h.name);
+    const auto before = Stored();
+    const Reply r =
+        Send(port(), {bhttp::verb::post, h.target, h.body, h.content_type, TokenOf(h.role), {}});
+    EXPECT_EQ(r.status, h.status) << r.body.substr(0, 400);
+    EXPECT_EQ(r.ErrorCode(), h.code) << r.body.substr(0, 400);
+    if (!h.field.empty()) {
+      const json j = json::parse(r.body, nullptr, false);
+      ASSERT_TRUE(j.is_object() && j.contains("error")) << r.body.substr(0, 400);
+      EXPECT_EQ(j["error"]["field"], h.field) << r.body.substr(0, 400);
+    }
+    EXPECT_LT(r.body.size(), 4096u) << "an error copies nothing of size";
+    // Answered right after (how fast is measured by the load tool, not asserted here).
+    EXPECT_EQ(Get(port(), "/healthz").status, 200);
+    EXPECT_EQ(Stored(), before);
+    // The daemon's peak memory after this case and all before it in this process (not in the
+    // sanitizer build: AddressSanitizer's shadow memory and quarantine multiply it by design).
+    const long kib = PeakRssKiB(daemon_->pid());
+    EXPECT_GT(kib, 0);
+#ifndef EPSQC_SANITIZE_BUILD
+    EXPECT_LT(kib, 300L * 1024) << "peak RSS " << kib / 1024 << " MiB";
+#endif
+  }
+
+  static inline TempDir* dir_ = nullptr;
+  static inline Daemon* daemon_ = nullptr;
+  static inline std::string station_, engineer_, viewer_;
+};
+
+const std::string kMeasurements = "/api/v1/measurements";
+const std::string kProfiles = "/api/v1/profiles";
+const std::string kJson = "application/json";
+
+TEST_F(HostileRequests, JsonShapesAreBoundedWhileParsing) {
+  const std::vector<Hostile> cases = {
+      {"units nested 10^6 deep (2 MB)", kMeasurements, WithRaw("EPS-H1", "units", Nested(1000000)),
+       kJson, "station", 400, "json_limit", "units"},
+      {"channels.t nested 9 deep", kMeasurements,
+       WithRaw("EPS-H2", "channels", "{\"t\": " + Nested(7) + "}"), kJson, "station", 400,
+       "json_limit", "channels.t"},
+      {"a bare array 100 deep", kMeasurements, Nested(100), kJson, "station", 400, "json_limit",
+       "body"},
+      {"an object nested 33 deep in a profile draft", kProfiles, ProfileDraft([](json& d) {
+         json deep = json::object();
+         for (int i = 0; i < 33; ++i) deep = json{{"x", deep}};
+         d["history"] = deep;
+       }),
+       // Level 33 is the object under "history" and 31 keys "x".
+       kJson, "engineer", 400, "json_limit",
+       [] {
+         std::string path = "history";
+         for (int i = 0; i < 31; ++i) path += ".x";
+         return path;
+       }()},
+      {"1.3 million samples in channels.t", kMeasurements,
+       WithTimes("EPS-H3",
+                 [](json& c) {
+                   std::vector<int> zeros(1300000, 0);
+                   c["t"] = zeros;
+                 }),
+       kJson, "station", 400, "json_limit", "channels.t"},
+      {"a serial of 100 kB", kMeasurements,
+       [] {
+         json j = SubmissionJson(GoodPulse(), std::string(100000, 'S'));
+         return j.dump();
+       }(),
+       kJson, "station", 400, "json_limit", "serial"},
+  };
+  for (const Hostile& h : cases) Expect(h);
+}
+
+TEST_F(HostileRequests, ATraceOffItsTestsGridIsRefusedBeforeAnySimulation) {
+  const std::vector<Hostile> cases = {
+      {"sampled at 2 kHz on a 1 kHz test", kMeasurements, Resampled("EPS-G1", 2000), kJson,
+       "station", 422, "grid_mismatch", "t"},
+      {"sampled at 900 Hz", kMeasurements, Resampled("EPS-G2", 900), kJson, "station", 422,
+       "grid_mismatch", "t"},
+      {"shifted 1 s past the test's end", kMeasurements,
+       WithTimes("EPS-G3",
+                 [](json& c) {
+                   for (auto& t : c["t"]) t = t.get<double>() + 1.0;
+                 }),
+       kJson, "station", 422, "grid_mismatch", "t"},
+      {"a single sample", kMeasurements,
+       WithTimes("EPS-G4",
+                 [](json& c) {
+                   for (auto& [name, v] : c.items()) v = json::array({v[0]});
+                 }),
+       kJson, "station", 422, "grid_mismatch", "t"},
+      {"t in nanoseconds' steps (2001 samples over 2 us)", kMeasurements,
+       WithTimes("EPS-G5",
+                 [](json& c) {
+                   for (std::size_t k = 0; k < c["t"].size(); ++k) c["t"][k] = 1e-9 * k;
+                 }),
+       kJson, "station", 422, "grid_mismatch", "t"},
+  };
+  for (const Hostile& h : cases) Expect(h);
+}
+
+TEST_F(HostileRequests, CsvSubmissionsAreBoundedLineByLine) {
+  const std::string good = SubmissionCsv(GoodPulse(), "EPS-C1");
+  std::string many_meta;
+  for (int i = 0; i < 300; ++i) many_meta += "# k" + std::to_string(i) + ": v\n";
+  std::string many_comments;
+  for (int i = 0; i < 300; ++i) many_comments += "# a comment without a key\n";
+  const std::vector<Hostile> cases = {
+      {"300 metadata lines", kMeasurements, many_meta + good, "text/csv", "station", 422,
+       "invalid_trace", "line 257"},
+      {"300 comment lines", kMeasurements, many_comments + good, "text/csv", "station", 422,
+       "invalid_trace", "line 257"},
+      {"a duplicate metadata key", kMeasurements, "# serial: EPS-C2\n" + good, "text/csv",
+       "station", 422, "invalid_trace", "line 3"},
+      {"a 10 kB line", kMeasurements, "# note: " + std::string(10000, 'x') + "\n" + good,
+       "text/csv", "station", 422, "invalid_trace", "line 1"},
+      {"a header and 8 million blank lines", kMeasurements,
+       good.substr(0, good.find("t[")) + "t[s],T_in[N*m]\n" + std::string(8000000, '\n'),
+       "text/csv", "station", 422, "invalid_trace", "line 6 (header)"},
+  };
+  for (const Hostile& h : cases) Expect(h);
+}
+
+TEST_F(HostileRequests, ProfileDraftsAreBoundedBeforeTheyAreSimulated) {
+  const std::vector<Hostile> cases = {
+      {"a sample rate of 1 MHz", kProfiles,
+       ProfileDraft([](json& d) { d["tests"]["pulse"]["sample_rate"] = 1e6; }), kJson, "engineer",
+       422, "invalid_input", "tests.pulse.sample_rate"},
+      {"a test of 10^4 s", kProfiles,
+       ProfileDraft([](json& d) { d["tests"]["chirp"]["excitation"]["duration"] = 1e4; }), kJson,
+       "engineer", 422, "invalid_input", "tests.chirp.excitation.duration"},
+      {"300 s at 10 kHz (3 million samples)", kProfiles, ProfileDraft([](json& d) {
+         d["tests"]["chirp"]["excitation"]["duration"] = 300;
+         d["tests"]["chirp"]["sample_rate"] = 1e4;
+       }),
+       kJson, "engineer", 422, "invalid_input", "tests.chirp"},
+      {"17 tests", kProfiles, ProfileDraft([](json& d) {
+         for (int i = 0; i < 15; ++i) d["tests"]["p" + std::to_string(i)] = d["tests"]["pulse"];
+       }),
+       kJson, "engineer", 422, "invalid_input", "tests"},
+      {"17 effects", kProfiles, ProfileDraft([](json& d) {
+         for (int i = 0; i < 16; ++i) {
+           d["model"]["effects"].push_back({{"type", "expression"},
+                                            {"name", "e" + std::to_string(i)},
+                                            {"target", "f_r"},
+                                            {"expr", "0"}});
+         }
+       }),
+       kJson, "engineer", 422, "invalid_input", "model.effects"},
+      {"an expression of 2000 characters", kProfiles, ProfileDraft([](json& d) {
+         std::string expr = "0";
+         while (expr.size() < 2000) expr += "+x_r";
+         d["model"]["effects"].push_back(
+             {{"type", "expression"}, {"name", "long"}, {"target", "f_r"}, {"expr", expr}});
+       }),
+       kJson, "engineer", 422, "invalid_input", "model.effects[1].expr"},
+  };
+  for (const Hostile& h : cases) Expect(h);
+}
+
+TEST_F(HostileRequests, AStationTokenMustBeBoundToItsStation) {
+  const Reply admin_made =
+      Post(port(), "/api/v1/tokens", json{{"name", "unbound"}, {"role", "station"}}.dump(),
+           daemon_->Token("admin", "root"));
+  EXPECT_EQ(admin_made.status, 422) << admin_made.body;
+  EXPECT_EQ(admin_made.Json()["error"]["field"], "station");
+}
+
+// measured_at must lie in the window around its receipt (default 7 days back, 5 min ahead).
+TEST(HostileTimes, AMeasuredAtOutsideTheWindowIsRefusedAndNowIsAccepted) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path(), {"--measured-at-past-hours", "168"});
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  const auto now =
+      std::chrono::time_point_cast<std::chrono::milliseconds>(std::chrono::system_clock::now());
+  auto at = [&](std::chrono::milliseconds offset) {
+    json j = SubmissionJson(GoodPulse(), "EPS-T");
+    const auto t = now + offset;
+    const auto day = std::chrono::floor<std::chrono::days>(t);
+    const std::chrono::year_month_day ymd{day};
+    const std::chrono::hh_mm_ss hms{t - day};
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%04d-%02u-%02uT%02ld:%02ld:%02ldZ",
+                  static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()),
+                  static_cast<unsigned>(ymd.day()), static_cast<long>(hms.hours().count()),
+                  static_cast<long>(hms.minutes().count()),
+                  static_cast<long>(hms.seconds().count()));
+    j["measured_at"] = buf;
+    return Post(daemon.port(), kMeasurements, j.dump(), station);
+  };
+  using std::chrono::hours;
+  using std::chrono::minutes;
+  for (const std::chrono::milliseconds offset :
+       {std::chrono::milliseconds(-hours(24 * 30)), std::chrono::milliseconds(-hours(24 * 8)),
+        std::chrono::milliseconds(minutes(60)), std::chrono::milliseconds(hours(24 * 365))}) {
+    const Reply r = at(offset);
+    EXPECT_EQ(r.status, 422) << r.body;
+    EXPECT_EQ(r.ErrorCode(), "measured_at_out_of_window");
+    EXPECT_EQ(r.Json()["error"]["field"], "measured_at");
+  }
+  EXPECT_EQ(at(std::chrono::milliseconds(-hours(24 * 6))).status, 201);
+  EXPECT_EQ(at(std::chrono::milliseconds(minutes(2))).status, 201);
+  EXPECT_EQ(at(std::chrono::milliseconds(0)).status, 201);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+}  // namespace
+}  // namespace epsqc::testing
