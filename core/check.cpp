@@ -790,7 +790,8 @@ std::size_t Benchmark::Bytes() const {
 }
 
 Trace BenchmarkResponse(const Profile& profile, const std::string& test,
-                        const std::vector<double>& t, const std::string& source) {
+                        const std::vector<double>& t, const std::string& source,
+                        std::chrono::steady_clock::time_point deadline) {
   const TestSpec& spec = profile.Test(test, source);
   const double duration = spec.excitation.duration();
   // The slack of CheckMeasurement: one rounding past either end.
@@ -810,7 +811,9 @@ Trace BenchmarkResponse(const Profile& profile, const std::string& test,
     grid[k] = ClampTime(t[k], duration);
   }
   const Model& model = profile.model;
-  Simulation sim(model, model.nominal(), spec.excitation, grid, LabSimulationOptions());
+  SimulationOptions options = LabSimulationOptions();
+  options.deadline = deadline;
+  Simulation sim(model, model.nominal(), spec.excitation, grid, options);
   sim.Run();
   return sim.Output();
 }
@@ -826,13 +829,16 @@ Trace BenchmarkResponse(const Profile& profile, const std::string& test,
 // taught band still averages over stick-slip. Central, so the curvature cancels to first order.
 std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const std::string& test,
                                                   const std::vector<double>& t,
-                                                  const std::string& source) {
+                                                  const std::string& source,
+                                                  std::chrono::steady_clock::time_point deadline) {
   CheckTestGrid(profile.Test(test, source), t, source);
+  SimulationOptions options = LabSimulationOptions();
+  options.deadline = deadline;
   auto b = std::make_shared<Benchmark>();
   b->profile = profile.name;
   b->test = test;
   b->bands = ParseBands(profile, test, source);
-  b->response = BenchmarkResponse(profile, test, t, source);
+  b->response = BenchmarkResponse(profile, test, t, source, deadline);
   b->t = b->response.channel("t");
   b->duration = profile.Test(test, source).excitation.duration();
   b->grid_hash = SampleGridHash(t);
@@ -863,8 +869,8 @@ std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const 
     std::vector<double> lo = model.nominal(), hi = model.nominal();
     lo[p.index] -= h;
     hi[p.index] += h;
-    Simulation sim_lo(model, lo, excitation, b->t, LabSimulationOptions());
-    Simulation sim_hi(model, hi, excitation, b->t, LabSimulationOptions());
+    Simulation sim_lo(model, lo, excitation, b->t, options);
+    Simulation sim_hi(model, hi, excitation, b->t, options);
     sim_lo.Run();
     sim_hi.Run();
     const Trace y_lo = sim_lo.Output(), y_hi = sim_hi.Output();

@@ -29,6 +29,7 @@
 /// confirmed by the full nonlinear fit (FitProfile).
 
 #include <array>
+#include <chrono>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -139,17 +140,23 @@ void CheckTestGrid(const TestSpec& spec, std::span<const double> t, const std::s
 /// parameters, simulated as the lab does (LabSimulationOptions), sensor effects applied. Throws
 /// InputError for an unknown test or a bad grid (empty, not increasing, outside the test's
 /// duration), NumericalError if the model diverges.
-Trace BenchmarkResponse(const Profile& profile, const std::string& test,
-                        const std::vector<double>& t, const std::string& source);
+/// `deadline`: a simulation still running then stops with DeadlineExceeded.
+Trace BenchmarkResponse(
+    const Profile& profile, const std::string& test, const std::vector<double>& t,
+    const std::string& source,
+    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max());
 
 /// Prepares the check of `test` on sample grid `t`: the benchmark response, the parsed bands
 /// and, for each banded parameter, secant sensitivities of every channel from two more
 /// simulations at nominal +- h. h is a quarter of the band width, at least 5 % of |nominal|
 /// (shrunk to keep nominal +- h within the parameter's bounds); see check.cpp for why a secant
-/// and not a derivative. Throws as BenchmarkResponse and ParseBands.
-std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const std::string& test,
-                                                  const std::vector<double>& t,
-                                                  const std::string& source);
+/// and not a derivative. Throws as BenchmarkResponse and ParseBands, GridMismatchError for a
+/// grid that is not the test's (CheckTestGrid), and DeadlineExceeded for a simulation still
+/// running at `deadline`.
+std::shared_ptr<const Benchmark> PrepareBenchmark(
+    const Profile& profile, const std::string& test, const std::vector<double>& t,
+    const std::string& source,
+    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max());
 
 struct Violation {
   std::string kind;  ///< "envelope", "metric", "parameter"

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <boost/math/distributions/normal.hpp>
 #include <cmath>
 #include <cstdio>
@@ -200,7 +201,8 @@ TeachInResult TeachIn(const Profile& profile, const std::string& test,
   // The metrics of each unit exactly as the check computes them: the check without bands.
   Profile unbanded = profile;
   unbanded.tests.at(test).extra.erase("bands");
-  const std::shared_ptr<const Benchmark> bench = PrepareBenchmark(unbanded, test, t, "");
+  const std::shared_ptr<const Benchmark> bench =
+      PrepareBenchmark(unbanded, test, t, "", options.deadline);
   std::vector<json> metrics(units.size());
   for (std::size_t u = 0; u < units.size(); ++u) {
     metrics[u] = CheckUnit(unbanded, units[u].trace, *bench, unit_sources[u]).metrics;
@@ -289,8 +291,17 @@ TeachInResult TeachIn(const Profile& profile, const std::string& test,
   if (!names.empty()) {
     const int threads = ThreadCount(options.threads);
     std::vector<ProfileFit> fits(units.size());
-    ParallelFor(static_cast<int>(units.size()), threads,
-                [&](int u) { fits[u] = FitProfile(profile, {units[u]}, names, 1); });
+    std::atomic<bool> late{false};
+    ParallelFor(static_cast<int>(units.size()), threads, [&](int u) {
+      if (std::chrono::steady_clock::now() > options.deadline) {
+        late = true;
+        return;
+      }
+      fits[u] = FitProfile(profile, {units[u]}, names, 1);
+    });
+    if (late) {
+      throw DeadlineExceeded("teach-in: the deadline came before every unit's parameter fit");
+    }
     for (std::size_t j = 0; j < names.size(); ++j) {
       std::vector<double> v;
       for (std::size_t u = 0; u < units.size(); ++u) {

@@ -21,6 +21,7 @@
 /// good unit's chance to fall outside one band item is far below 1e-3 when the spread is
 /// Gaussian; the minimum widths decide for items where the good units barely differ.
 
+#include <chrono>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -51,6 +52,8 @@ struct TeachInOptions {
   double min_parameter_relative_half_width = 0.10;  ///< of |nominal| [-]
   std::vector<std::string> parameters;  ///< to band; empty: the test's banded parameters
   int threads = 0;                      ///< for the per-unit fits; 0: all cores
+  /// Past it the benchmark simulation stops and no further unit's fit starts: DeadlineExceeded.
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
 };
 
 /// How one band item was chosen.

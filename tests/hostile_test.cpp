@@ -8,6 +8,7 @@
 #include <fstream>
 #include <functional>
 #include <sstream>
+#include <thread>
 
 #include "core/profile.hpp"
 #include "tests/daemon_util.hpp"
@@ -284,6 +285,141 @@ TEST_F(HostileRequests, AStationTokenMustBeBoundToItsStation) {
            daemon_->Token("admin", "root"));
   EXPECT_EQ(admin_made.status, 422) << admin_made.body;
   EXPECT_EQ(admin_made.Json()["error"]["field"], "station");
+}
+
+// Reads one response from a raw socket within `wait`; status 0 if none came.
+int RawStatus(Connection& c, std::chrono::seconds wait, std::string* body = nullptr) {
+  c.stream().expires_after(wait);
+  beast::flat_buffer buffer;
+  bhttp::response<bhttp::string_body> res;
+  beast::error_code ec;
+  bhttp::read(c.stream(), buffer, res, ec);
+  if (ec) return 0;
+  if (body) *body = res.body();
+  return static_cast<int>(res.result_int());
+}
+
+TEST(HostileHeaders, ARequestWithoutAValidTokenIsRefusedBeforeItsBodyIsRead) {
+  TempDir dir("epsqc_hostile");
+  // A read timeout far longer than the wait below: only an answer to the header can come.
+  Daemon daemon(dir.path(), {"--read-timeout", "120"});
+  const std::string viewer = daemon.Token("viewer", "lead");
+  struct Case {
+    std::string name, head;
+    int status;
+  };
+  const std::vector<Case> cases = {
+      {"no token, 10 MB announced", "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\n", 401},
+      {"an unknown token",
+       "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer nope\r\n", 401},
+      {"a viewer's token on a station's route",
+       "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + viewer + "\r\n",
+       403},
+      {"no such route", "POST /api/v1/nothing HTTP/1.1\r\nHost: x\r\n", 404},
+      {"a chunked body without a token",
+       "POST /api/v1/profiles HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n", 401},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    Connection raw(daemon.port());
+    const bool chunked = c.head.find("chunked") != std::string::npos;
+    net::write(raw.stream().socket(),
+               net::buffer(c.head + "Content-Type: application/json\r\n" +
+                           (chunked ? "" : "Content-Length: 10000000\r\n") + "\r\n"));
+    // Not a byte of the body is sent.
+    std::string body;
+    EXPECT_EQ(RawStatus(raw, std::chrono::seconds(30), &body), c.status) << body;
+    EXPECT_TRUE(raw.ClosedByServer(std::chrono::seconds(30)));
+  }
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  EXPECT_NE(daemon.Log().find("\"body\":\"not read\""), std::string::npos);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+TEST(HostileConnections, OverTheCapANewConnectionIsRefusedCleanlyAndServiceResumes) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path(), {"--max-connections", "4", "--read-timeout", "120"});
+  std::vector<std::unique_ptr<Connection>> idle;
+  for (int i = 0; i < 4; ++i) {
+    idle.push_back(std::make_unique<Connection>(daemon.port()));
+    // One request each, so the daemon has surely accepted it; then the connection stays open.
+    EXPECT_EQ(idle.back()->Send({bhttp::verb::get, "/healthz", "", "", "", {}}).status, 200);
+  }
+  for (int i = 0; i < 3; ++i) {
+    Connection over(daemon.port());
+    std::string body;
+    EXPECT_EQ(RawStatus(over, std::chrono::seconds(30), &body), 503);
+    EXPECT_NE(body.find("\"busy\""), std::string::npos) << body;
+  }
+  idle.clear();  // the clients go; their sessions end
+  int status = 0;
+  for (int attempt = 0; attempt < 100 && status != 200; ++attempt) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    Connection next(daemon.port());
+    net::write(next.stream().socket(),
+               net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
+    status = RawStatus(next, std::chrono::seconds(30));
+  }
+  EXPECT_EQ(status, 200);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+TEST(HostileWork, HealthzAnswersWhileEveryWorkerChecksFailedUnits) {
+  TempDir dir("epsqc_hostile");
+  // One worker, and each failed unit's probable-cause search takes its whole second.
+  Daemon daemon(dir.path(), {"--workers", "1", "--cause-budget", "1"});
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  const std::string unit = SubmissionJson(RackFrictionPulse(), "EPS-W").dump();
+  std::vector<std::thread> stations;
+  std::atomic<int> answered{0}, pending{6};
+  for (int i = 0; i < 6; ++i) {
+    stations.emplace_back([&] {
+      const Reply r = Post(daemon.port(), kMeasurements, unit, station);
+      if (r.status == 201 || r.status == 503) ++answered;
+      --pending;
+    });
+  }
+  // Probe while any unit is still being checked (each is a failed unit with a cause search).
+  double worst_ms = 0;
+  int probes = 0, healthy = 0;
+  while (pending > 0) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const bool ok = Get(daemon.port(), "/healthz").status == 200;
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (pending > 0) {  // still busy when it was answered
+      ++probes;
+      healthy += ok;
+      worst_ms = std::max(worst_ms, ms);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  for (auto& t : stations) t.join();
+  EXPECT_GE(probes, 10) << "the probes did not overlap the checks";
+  EXPECT_EQ(healthy, probes);
+  EXPECT_EQ(answered, 6);
+  // How fast is for the README's load figures, not an assertion (a noisy machine).
+  std::cout << "[ healthz ] worst " << worst_ms << " ms of " << probes
+            << " probes while the worker was busy\n";
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+TEST(HostileWork, AProfileTooSlowToCheckIsRefusedAtItsDeadline) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path(), {"--request-deadline", "0.05"});
+  const std::string engineer = daemon.Token("engineer", "eng");
+  // Within every bound (200 s at 1 kHz is 200 001 samples), but its three benchmark
+  // simulations take far longer than 50 ms.
+  const std::string draft =
+      ProfileDraft([](json& d) { d["tests"]["chirp"]["excitation"]["duration"] = 200; });
+  const Reply r = Post(daemon.port(), kProfiles, draft, engineer);
+  EXPECT_EQ(r.status, 422) << r.body;
+  EXPECT_EQ(r.ErrorCode(), "too_slow");
+  EXPECT_EQ(r.Json()["error"]["field"], "tests.chirp");
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  const Reply profiles = Get(daemon.port(), kProfiles, engineer);
+  EXPECT_EQ(profiles.Json()["profiles"].size(), 1u) << profiles.body;  // only the default
+  EXPECT_EQ(daemon.Stop(), 0);
 }
 
 // measured_at must lie in the window around its receipt (default 7 days back, 5 min ahead).

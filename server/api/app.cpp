@@ -8,6 +8,7 @@
 #include "core/bounded_json.hpp"
 #include "core/check.hpp"
 #include "core/error.hpp"
+#include "core/format.hpp"
 #include "core/profile.hpp"
 #include "db/sqlite.hpp"
 #include "server/api/benchmark_cache.hpp"
@@ -354,10 +355,11 @@ bool App::Offloaded(const Request& request) const {
   return false;
 }
 
-Response App::Dispatch(Context& ctx, std::string& route_name) {
+std::optional<Response> App::Resolve(Context& ctx, std::string& route_name,
+                                     const Route*& matched) const {
   const std::string_view path = PathOf(Sv(ctx.request.target()));
   const auto segments = Segments(path);
-  const Route* matched = nullptr;
+  matched = nullptr;
   std::vector<std::string> allowed;
   for (const Route& route : routes_) {
     std::map<std::string, std::string> captures;
@@ -406,7 +408,7 @@ Response App::Dispatch(Context& ctx, std::string& route_name) {
     }
     const auto t0 = std::chrono::steady_clock::now();
     ctx.principal = ctx.store().Authenticate(*token);
-    metrics_.ObserveDatabase(
+    ctx.app.metrics().ObserveDatabase(
         "authenticate",
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     if (!ctx.principal) {
@@ -420,13 +422,58 @@ Response App::Dispatch(Context& ctx, std::string& route_name) {
                                std::string(db::RoleName(*matched->role)) + "' or higher");
     }
   }
+  return std::nullopt;
+}
+
+Response App::Dispatch(Context& ctx, std::string& route_name) {
+  const Route* matched = nullptr;
+  if (auto early = Resolve(ctx, route_name, matched)) return std::move(*early);
   return matched->handler(ctx);
+}
+
+std::optional<Response> App::Screen(const Request& header, const std::string& peer) {
+  const auto start = std::chrono::steady_clock::now();
+  Context ctx(*this, header);
+  ctx.now = Now();
+  std::string route_name = "unmatched";
+  const Route* matched = nullptr;
+  std::optional<Response> res;
+  try {
+    res = Resolve(ctx, route_name, matched);
+  } catch (const ApiError& e) {
+    res = ErrorResponse(header, e.status(), e.code(), e.what(), e.field());
+  } catch (const std::exception& e) {
+    // The database did not answer the token lookup: the full request will say so.
+    return std::nullopt;
+  }
+  if (!res) return std::nullopt;
+  // Refused on its header alone: the body is never read, and the connection is closed.
+  res->keep_alive(false);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  metrics_.ObserveRequest(route_name, static_cast<int>(res->result_int()), seconds);
+  json line = {{"ts", FormatTime(ctx.now)},
+               {"level", "info"},
+               {"event", "request"},
+               {"method", std::string(Sv(header.method_string()))},
+               {"path", std::string(PathOf(Sv(header.target())))},
+               {"route", route_name},
+               {"status", res->result_int()},
+               {"ms", std::round(seconds * 1e5) / 100},
+               {"bytes_in", 0},
+               {"bytes_out", res->body().size()},
+               {"body", "not read"}};
+  if (!peer.empty()) line["peer"] = peer;
+  Log(line);
+  return res;
 }
 
 Response App::Handle(const Request& request, const std::string& peer) {
   const auto start = std::chrono::steady_clock::now();
   Context ctx(*this, request);
   ctx.now = Now();
+  ctx.deadline = start + std::chrono::milliseconds(
+                             static_cast<long long>(config_.request_deadline_seconds * 1000));
   std::string route_name = "unmatched";
   Response res;
   std::string error_detail;
@@ -451,6 +498,12 @@ Response App::Handle(const Request& request, const std::string& peer) {
     res = ErrorResponse(request, http::status::not_found, "not_found", e.what());
   } catch (const db::ConflictError& e) {
     res = ErrorResponse(request, http::status::conflict, "conflict", e.what());
+  } catch (const DeadlineExceeded& e) {
+    res = ErrorResponse(request, http::status::service_unavailable, "deadline_exceeded",
+                        std::string("the request's work did not finish within its deadline of ") +
+                            FormatNumber(config_.request_deadline_seconds) +
+                            " s (serve --request-deadline): " + e.what());
+    res.set(http::field::retry_after, "5");
   } catch (const NumericalError& e) {
     res = ErrorResponse(request, http::status::unprocessable_entity, "numerical_failure", e.what());
   } catch (const std::exception& e) {

@@ -51,6 +51,10 @@ struct AppConfig {
   /// another shift's report. Default: 7 days back, 5 minutes ahead.
   double measured_at_past_seconds = 7 * 24 * 3600.0;
   double measured_at_future_seconds = 300.0;
+  /// Wall-clock budget [s] of one heavy request's simulations (a submission's benchmark, a
+  /// profile's validation, a re-evaluation, a teach-in): past it the request is answered 503
+  /// `deadline_exceeded` (a profile upload 422), and its core is free again.
+  double request_deadline_seconds = 10.0;
   /// The clock (UTC); tests may fix it.
   std::function<db::Time()> clock;
   /// Receives one JSON line per request and per event; default: stdout.
@@ -69,6 +73,9 @@ class Context {
   std::map<std::string, std::string> query;  ///< decoded query parameters
   std::optional<db::Principal> principal;    ///< who sent it (routes that need a role)
   db::Time now{};
+  /// When this request's heavy work must have finished (AppConfig::request_deadline_seconds
+  /// from the time it was dispatched).
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   /// A database connection of the pool, held until the request is answered.
   db::Store& store();
   /// The principal's name, the actor of audit rows.
@@ -124,6 +131,11 @@ class App {
   /// Answers one request. Never throws: every failure is a JSON error response (500 only for
   /// a bug, logged with its message). `peer` is the client's address, for the log.
   Response Handle(const Request& request, const std::string& peer = "");
+  /// The answer to a request known from its header alone, before its body is read: 404 or
+  /// 405 for no route, 401 for a missing, unknown or revoked token, 403 for a role too low.
+  /// Nothing when the request may go on (then Handle answers it once its body is read). So a
+  /// request without a valid token never gets its body buffered. Logged and counted like any.
+  std::optional<Response> Screen(const Request& header, const std::string& peer = "");
   /// Whether the request's route is `heavy` (by method and path only: cheap, no database):
   /// the server's ServerOptions::offload.
   bool Offloaded(const Request& request) const;
@@ -147,6 +159,9 @@ class App {
 
  private:
   Response Dispatch(Context& ctx, std::string& route_name);
+  // Finds the route and checks the token and role: an early answer, or nothing with `matched`.
+  std::optional<Response> Resolve(Context& ctx, std::string& route_name,
+                                  const Route*& matched) const;
   void SeedDefaultProfile();
 
   AppConfig config_;

@@ -32,9 +32,9 @@ std::shared_ptr<const CachedVersion> BenchmarkCache::Version(const db::ProfileVe
   return parsed;
 }
 
-std::shared_ptr<const Benchmark> BenchmarkCache::Prepared(const CachedVersion& version,
-                                                          const std::string& test,
-                                                          const std::vector<double>& t) {
+std::shared_ptr<const Benchmark> BenchmarkCache::Prepared(
+    const CachedVersion& version, const std::string& test, const std::vector<double>& t,
+    std::chrono::steady_clock::time_point deadline) {
   const BenchmarkKey key{version.version.id, test, SampleGridHash(t)};
   const auto start = std::chrono::steady_clock::now();
   {
@@ -50,7 +50,8 @@ std::shared_ptr<const Benchmark> BenchmarkCache::Prepared(const CachedVersion& v
   // requests that miss at once both simulate, with the same result.
   auto prepared = PrepareBenchmark(
       version.profile, test, t,
-      version.version.profile_name + " version " + std::to_string(version.version.version));
+      version.version.profile_name + " version " + std::to_string(version.version.version),
+      deadline);
   metrics_.ObserveBenchmark(
       false, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   std::lock_guard lock(mutex_);

@@ -3,6 +3,7 @@
 /// version is immutable, so its parse and its simulated benchmark response never go stale: the
 /// cache is keyed by the version's id and only evicts by size (least recently used).
 
+#include <chrono>
 #include <list>
 #include <memory>
 #include <mutex>
@@ -42,7 +43,9 @@ class BenchmarkCache {
   /// and test usually have one entry. Only grids CheckTestGrid accepts for the test are
   /// prepared (GridMismatchError otherwise), so a station cannot fill the cache with others.
   std::shared_ptr<const Benchmark> Prepared(const CachedVersion& version, const std::string& test,
-                                            const std::vector<double>& t);
+                                            const std::vector<double>& t,
+                                            std::chrono::steady_clock::time_point deadline =
+                                                std::chrono::steady_clock::time_point::max());
 
  private:
   struct BenchmarkKey {

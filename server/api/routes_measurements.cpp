@@ -112,7 +112,8 @@ Response Submit(Context& ctx) {
   // simulated or cached for it: 422 grid_mismatch naming what differs.
   CheckTestGrid(cached->profile.Test(s.test), s.trace.channel("t"), "measurement");
   // The benchmark of this version, test and sample grid is simulated once and shared.
-  const auto benchmark = ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"));
+  const auto benchmark =
+      ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"), ctx.deadline);
   // A failed unit also gets its probable causes, within the configured budget (~1 s, one
   // thread: the daemon checks units in parallel). This route is `heavy`: the server runs it on
   // its worker pool with a bounded queue, so the search never holds an I/O thread.

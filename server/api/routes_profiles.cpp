@@ -64,7 +64,8 @@ int VersionNumber(const std::string& text, const std::string& field) {
 
 // Validates a profile document as the daemon will run it: it parses (model, parameters,
 // effects, tests), and names the profile it claims to be. InputError -> 422 naming the field.
-void ValidateDocument(const json& doc, const std::string& name) {
+void ValidateDocument(const json& doc, const std::string& name,
+                      std::chrono::steady_clock::time_point deadline) {
   if (!doc.is_object()) {
     throw ApiError(http::status::unprocessable_entity, "invalid_profile",
                    "a profile document is a JSON object", "body");
@@ -85,7 +86,17 @@ void ValidateDocument(const json& doc, const std::string& name) {
     std::vector<double> grid;
     for (long k = 0; k <= std::lround(duration * rate); ++k) grid.push_back(k / rate);
     if (grid.size() < 2) continue;
-    PrepareBenchmark(profile, test, grid, "profile '" + name + "'");
+    try {
+      PrepareBenchmark(profile, test, grid, "profile '" + name + "'", deadline);
+    } catch (const DeadlineExceeded& e) {
+      // The document's own cost: a unit of this test could never be checked in time.
+      throw ApiError(http::status::unprocessable_entity, "too_slow",
+                     "the benchmark of test '" + test +
+                         "' did not finish within the request deadline (serve "
+                         "--request-deadline): " +
+                         e.what(),
+                     "tests." + test);
+    }
   }
 }
 
@@ -129,7 +140,7 @@ Response Create(Context& ctx) {
                      "a profile name has letters, digits, '-', '_' and '.' only", "name");
     }
   }
-  ValidateDocument(doc, name);
+  ValidateDocument(doc, name, ctx.deadline);
   db::Store& store = ctx.store();
   if (store.GetProfile(name)) {
     throw ApiError(http::status::conflict, "profile_exists",
@@ -179,7 +190,7 @@ Response Get(Context& ctx) {
 Response AddVersion(Context& ctx) {
   const db::ProfileSummary p = RequireProfile(ctx);
   const json doc = ctx.JsonBody();
-  ValidateDocument(doc, p.name);
+  ValidateDocument(doc, p.name, ctx.deadline);
   db::Store& store = ctx.store();
   db::Transaction tx(store.database());
   const db::ProfileVersion v = store.AddProfileVersion(p.name, NewVersion(ctx, doc));
@@ -286,7 +297,7 @@ Response Reevaluate(Context& ctx) {
   Profile draft;
   json draft_label;
   if (body.contains("document")) {
-    ValidateDocument(body["document"], p.name);
+    ValidateDocument(body["document"], p.name, ctx.deadline);
     json doc = body["document"];
     doc["name"] = p.name;
     draft = ParseProfile(doc, "document");
@@ -338,6 +349,13 @@ Response Reevaluate(Context& ctx) {
   // Benchmarks of the draft by test and grid, for this request only (a draft is not cached).
   std::map<std::pair<std::string, std::uint64_t>, std::shared_ptr<const Benchmark>> prepared;
   for (const auto& row : rows) {
+    if (std::chrono::steady_clock::now() > ctx.deadline) {
+      throw DeadlineExceeded(
+          "re-evaluated " +
+          std::to_string(counts_draft["pass"].get<int>() + counts_draft["fail"].get<int>() +
+                         counts_draft["invalid"].get<int>()) +
+          " of " + std::to_string(rows.size()) + " measurements; narrow from/to, line or test");
+    }
     const auto m = ctx.store().GetMeasurement(row.id);
     std::string verdict;
     std::string first;
@@ -349,7 +367,7 @@ Response Reevaluate(Context& ctx) {
       const std::vector<double>& t = m->trace.channel("t");
       auto& benchmark = prepared[{row.test, SampleGridHash(t)}];
       if (!benchmark || !benchmark->MatchesGrid(t)) {
-        benchmark = PrepareBenchmark(draft, row.test, t, source);
+        benchmark = PrepareBenchmark(draft, row.test, t, source, ctx.deadline);
       }
       // Verdicts and bands only: a probable-cause search (~1 s a failed unit) over up to
       // 5000 stored units would hold this request for an hour.
@@ -459,6 +477,10 @@ Response TeachInRoute(Context& ctx) {
   }
   // Fewer than kMinTeachInUnits units, a unit of another grid or one that is not good input:
   // InputError naming the unit, answered 422.
+  // One core, within the request's deadline: the worker pool, not this request, decides how
+  // many heavy requests run at once.
+  options.threads = 1;
+  options.deadline = ctx.deadline;
   const TeachInResult taught = TeachIn(profile, test, good, sources, options);
   profile.tests.at(test).extra["bands"] = taught.bands;
   db::NewProfileVersion v = db::NewProfileVersion::FromDocument(ProfileToJson(profile));
@@ -490,12 +512,13 @@ void AddProfileRoutes(std::vector<Route>& routes) {
   using db::Role;
   const auto get = http::verb::get, post = http::verb::post;
   routes.push_back({get, "/api/v1/profiles", Role::kViewer, List, false, "list profiles"});
+  // Heavy: an import or a new version simulates every test's benchmark (ValidateDocument).
   routes.push_back({post, "/api/v1/profiles", Role::kEngineer, Create, false,
-                    "import a document as a new profile"});
+                    "import a document as a new profile", true});
   routes.push_back(
       {get, "/api/v1/profiles/{name}", Role::kViewer, Get, false, "a profile and its versions"});
   routes.push_back({post, "/api/v1/profiles/{name}/versions", Role::kEngineer, AddVersion, false,
-                    "add a version"});
+                    "add a version", true});
   routes.push_back({get, "/api/v1/profiles/{name}/versions/{version}", Role::kViewer, GetVersion,
                     false, "export a version"});
   routes.push_back({get, "/api/v1/profiles/{name}/active", Role::kViewer, GetActive, false,

@@ -33,6 +33,8 @@ struct ServeArgs {
   double cause_budget = -1;
   double benchmark_cache_mb = -1;
   double measured_at_past_hours = -1, measured_at_future_seconds = -1;
+  double request_deadline = -1;
+  int max_connections = -1;
   int workers = -1;
   bool no_default_profile = false;
 };
@@ -176,6 +178,22 @@ int RunServe(const ServeArgs& a) {
                                                        : "field measured_at_future_seconds",
                      "must be 0..86400 seconds");
   }
+  app_config.request_deadline_seconds =
+      a.request_deadline >= 0 ? a.request_deadline
+                              : ConfigValue<double>(config, "request_deadline", cfg, 10);
+  if (!(app_config.request_deadline_seconds > 0) || app_config.request_deadline_seconds > 600) {
+    throw InputError(a.request_deadline >= 0 ? "" : cfg,
+                     a.request_deadline >= 0 ? "--request-deadline" : "field request_deadline",
+                     "must be in (0, 600] seconds");
+  }
+  options.max_connections = a.max_connections >= 0
+                                ? a.max_connections
+                                : ConfigValue<int>(config, "max_connections", cfg, 256);
+  if (options.max_connections < 1 || options.max_connections > 100000) {
+    throw InputError(a.max_connections >= 0 ? "" : cfg,
+                     a.max_connections >= 0 ? "--max-connections" : "field max_connections",
+                     "must be 1..100000");
+  }
   app_config.measured_at_past_seconds = past_hours * 3600;
   app_config.measured_at_future_seconds = future_s;
   if (config.contains("time_zone")) app_config.shift_calendar["time_zone"] = config["time_zone"];
@@ -209,6 +227,9 @@ int RunServe(const ServeArgs& a) {
   options.max_queued =
       static_cast<std::size_t>(std::max(1, ConfigValue<int>(config, "max_queued", cfg, 32)));
   options.offload = [&app](const api::Request& request) { return app->Offloaded(request); };
+  options.screen = [&app](const api::Request& header, const std::string& peer) {
+    return app->Screen(header, peer);
+  };
   std::unique_ptr<http_server::Server> server;
   try {
     server = std::make_unique<http_server::Server>(
@@ -259,7 +280,8 @@ void AddServeCommand(CLI::App& app) {
                   "JSON config file with the same keys (db, listen, threads, body_limit,\n"
                   "read_timeout, write_timeout, tls_cert, tls_key, default_profile, time_zone,\n"
                   "shifts, lab_workers, workers, max_queued, cause_budget, benchmark_cache_mb,\n"
-                  "measured_at_past_hours, measured_at_future_seconds); flags win");
+                  "measured_at_past_hours, measured_at_future_seconds, request_deadline,\n"
+                  "max_connections); flags win");
   cmd->add_option("--threads", args->threads, "I/O threads (default: one per core)");
   cmd->add_option("--workers", args->workers,
                   "threads that check submitted units, off the I/O threads (default: one per "
@@ -272,6 +294,10 @@ void AddServeCommand(CLI::App& app) {
                   "how far before its receipt a submission's measured_at may lie (default 168)");
   cmd->add_option("--measured-at-future-seconds", args->measured_at_future_seconds,
                   "how far after its receipt (a station clock ahead; default 300)");
+  cmd->add_option("--request-deadline", args->request_deadline,
+                  "seconds a heavy request's simulations may take (default 10)");
+  cmd->add_option("--max-connections", args->max_connections,
+                  "open connections at once; more are answered 503 and closed (default 256)");
   cmd->add_option("--body-limit", args->body_limit,
                   "largest request body [bytes] (default 32 MiB)");
   cmd->add_option("--read-timeout", args->read_timeout, "seconds to read a request (default 30)");

@@ -9,6 +9,7 @@
 #include <boost/asio/redirect_error.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/ssl.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
 #include <boost/asio/thread_pool.hpp>
 #include <boost/asio/use_awaitable.hpp>
@@ -82,6 +83,8 @@ struct Server::Impl {
   // The worker pool of offloaded requests, and how many are waiting or running on it.
   asio::thread_pool workers;
   std::atomic<std::size_t> offloaded{0};
+  // Sessions running (counted at accept, released when the session ends).
+  std::atomic<int> open_connections{0};
 
   static std::size_t WorkerCount(int n) {
     return static_cast<std::size_t>(
@@ -190,6 +193,17 @@ struct Server::Impl {
         co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
         break;
       }
+      if (options.screen) {
+        // Refused on the header alone (no route, no valid token): the body is never read, so
+        // the connection cannot be reused and is closed after the answer.
+        if (auto refused = options.screen(parser.get(), peer)) {
+          refused->keep_alive(false);
+          beast::get_lowest_layer(stream).expires_after(options.write_timeout);
+          co_await http::async_write(stream, *refused,
+                                     asio::redirect_error(asio::use_awaitable, ec));
+          break;
+        }
+      }
       if (Iequals(api::Header(parser.get(), http::field::expect), "100-continue")) {
         http::response<http::empty_body> go_on{http::status::continue_, 11};
         co_await http::async_write(stream, go_on, asio::redirect_error(asio::use_awaitable, ec));
@@ -218,6 +232,10 @@ struct Server::Impl {
   }
 
   asio::awaitable<void> Session(tcp::socket socket) {
+    struct Count {
+      std::atomic<int>& n;
+      ~Count() { n.fetch_sub(1); }
+    } count{open_connections};
     auto conn = std::make_shared<Connection>();
     conn->executor = socket.get_executor();
     error_code ec;
@@ -254,14 +272,43 @@ struct Server::Impl {
     }
   }
 
+  // Over the connection cap: a short 503 written without waiting (a full socket buffer just
+  // loses it), then the socket is closed. The client sees a clean refusal, not a hang.
+  static void Refuse(tcp::socket& socket) {
+    static const std::string kBusy = [] {
+      const std::string body =
+          "{\"error\": {\"code\": \"busy\", \"message\": \"too many open connections; retry in "
+          "a second\", \"field\": null}}\n";
+      return "HTTP/1.1 503 Service Unavailable\r\nServer: epsqc\r\nRetry-After: 1\r\n"
+             "Content-Type: application/json\r\nConnection: close\r\nContent-Length: " +
+             std::to_string(body.size()) + "\r\n\r\n" + body;
+    }();
+    error_code ec;
+    socket.non_blocking(true, ec);
+    socket.write_some(asio::buffer(kBusy), ec);
+    socket.shutdown(tcp::socket::shutdown_both, ec);
+    socket.close(ec);
+  }
+
   asio::awaitable<void> Accept() {
+    asio::steady_timer backoff(control);
     for (;;) {
       tcp::socket socket(asio::make_strand(ioc));
       error_code ec;
       co_await acceptor.async_accept(socket, asio::redirect_error(asio::use_awaitable, ec));
       if (stopping || ec == asio::error::operation_aborted) co_return;
       if (ec) {
-        log("accept_error", ec.message());  // e.g. out of file descriptors: keep serving
+        // E.g. out of file descriptors (EMFILE): the pending connection stays in the backlog,
+        // so accepting again at once would spin a core. Wait until connections close.
+        log("accept_error", ec.message() + "; accepting again in 100 ms");
+        backoff.expires_after(std::chrono::milliseconds(100));
+        co_await backoff.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+        continue;
+      }
+      if (open_connections.fetch_add(1) >= options.max_connections) {
+        open_connections.fetch_sub(1);
+        log("busy", "open connections at the limit of " + std::to_string(options.max_connections));
+        Refuse(socket);
         continue;
       }
       const auto executor = socket.get_executor();

@@ -4,7 +4,8 @@
 /// heavy requests (ServerOptions::offload: a unit's check, which may search its probable causes
 /// for ~1 s) handed to a separate pool of worker threads with a bounded queue so that they never
 /// hold an I/O thread,
-/// read and write timeouts, a body limit, and a graceful stop: the acceptor closes, idle
+/// read and write timeouts, a body limit, a cap on open connections, a screen that refuses a
+/// request on its header before its body is read, and a graceful stop: the acceptor closes, idle
 /// connections are closed, requests in flight are answered (with `Connection: close`), then
 /// Run() returns.
 
@@ -38,6 +39,11 @@ struct ServerOptions {
   /// An offloaded request that waited longer than this for a worker is answered 503 `busy`
   /// without running: its station has likely given up, and the queue must drain.
   std::chrono::milliseconds queue_timeout{10000};
+  /// Called once a request's header is read, before its body: an answer here is sent at once
+  /// and the connection closed, the body never read (a request without a valid token).
+  std::function<std::optional<api::Response>(const api::Request&, const std::string& peer)> screen;
+  /// Connections open at once; one more is answered 503 `busy` (Retry-After) and closed.
+  int max_connections = 256;
 };
 
 /// The request handler: the API. Called on a pool thread; must not throw.
