@@ -22,6 +22,58 @@ std::string Message(sqlite3* db, int rc) {
 
 bool SqlError::is_constraint() const { return (code_ & 0xff) == SQLITE_CONSTRAINT; }
 
+bool SqlError::is_unavailable() const {
+  switch (code_ & 0xff) {
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+    case SQLITE_FULL:
+    case SQLITE_READONLY:
+    case SQLITE_IOERR:
+    case SQLITE_CANTOPEN:
+    case SQLITE_PROTOCOL:
+      return true;
+    default:
+      return false;
+  }
+}
+
+std::vector<std::string> CheckIntegrity(const std::string& path, bool full) {
+  std::error_code ec;
+  if (path == Database::kMemory || !std::filesystem::exists(path, ec)) return {};
+  sqlite3* raw = nullptr;
+  const int rc = sqlite3_open_v2(path.c_str(), &raw, SQLITE_OPEN_READONLY, nullptr);
+  struct Close {
+    sqlite3* db;
+    ~Close() { sqlite3_close(db); }
+  } close{raw};
+  if (rc != SQLITE_OK) {
+    throw SqlError("open", "cannot open database " + path + ": " + Message(raw, rc), rc);
+  }
+  sqlite3_busy_timeout(raw, Database::kBusyTimeoutMs);
+  const std::string sql = full ? "PRAGMA integrity_check(10)" : "PRAGMA quick_check(10)";
+  sqlite3_stmt* stmt = nullptr;
+  int step = sqlite3_prepare_v2(raw, sql.c_str(), -1, &stmt, nullptr);
+  std::vector<std::string> problems;
+  if (step == SQLITE_OK) {
+    while ((step = sqlite3_step(stmt)) == SQLITE_ROW) {
+      const auto* text = reinterpret_cast<const char*>(sqlite3_column_text(stmt, 0));
+      const std::string line = text ? text : "";
+      if (line != "ok") problems.push_back(line);
+    }
+  }
+  sqlite3_finalize(stmt);
+  if (step != SQLITE_DONE) {
+    // A file too damaged to be checked (SQLITE_CORRUPT, SQLITE_NOTADB) is a problem too.
+    const int code = sqlite3_errcode(raw);
+    if ((code & 0xff) == SQLITE_CORRUPT || (code & 0xff) == SQLITE_NOTADB) {
+      problems.push_back(Message(raw, code));
+    } else {
+      throw SqlError(sql, "cannot check database " + path + ": " + Message(raw, code), code);
+    }
+  }
+  return problems;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Database
 

@@ -36,11 +36,22 @@ class SqlError : public Error {
   int code() const { return code_; }
   /// A UNIQUE, FOREIGN KEY, CHECK, NOT NULL or trigger RAISE(ABORT) constraint failed.
   bool is_constraint() const;
+  /// The storage cannot take the operation now, through no fault of the request: locked past
+  /// the busy timeout (SQLITE_BUSY, SQLITE_LOCKED), a full disk (SQLITE_FULL), a read-only
+  /// file or file system (SQLITE_READONLY), an I/O error or a file that cannot be opened. The
+  /// transaction was rolled back; the same request may succeed once the cause is gone.
+  bool is_unavailable() const;
 
  private:
   std::string sql_, message_;
   int code_;
 };
+
+/// SQLite's own check of a database file, on a read-only connection (the file is never
+/// written): `PRAGMA quick_check` (or `integrity_check` when `full`). The problems it reports,
+/// at most 10; empty when the file is sound or does not exist yet. Throws SqlError if the file
+/// is not a database at all.
+std::vector<std::string> CheckIntegrity(const std::string& path, bool full);
 
 /// One connection to a database file or to a private in-memory database (`:memory:`).
 ///

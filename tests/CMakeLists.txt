@@ -138,7 +138,7 @@ gtest_discover_tests(epsqc_db_tests DISCOVERY_TIMEOUT 60)
 # a temporary SQLite file, spoken to over real HTTP(S) with a Beast client.
 find_package(OpenSSL REQUIRED)
 add_executable(epsqc_server_tests server_test.cpp hostile_test.cpp)
-target_link_libraries(epsqc_server_tests PRIVATE epsqc_core GTest::gtest_main Boost::headers
+target_link_libraries(epsqc_server_tests PRIVATE epsqc_core epsqc_db GTest::gtest_main Boost::headers
                                                  OpenSSL::SSL OpenSSL::Crypto)
 target_compile_definitions(epsqc_server_tests PRIVATE EPSQC_BINARY="$<TARGET_FILE:epsqc>"
                                                       EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "core/profile.hpp"
+#include "db/sqlite.hpp"
 #include "tests/daemon_util.hpp"
 #include "tests/station_util.hpp"
 
@@ -420,6 +421,235 @@ TEST(HostileWork, AProfileTooSlowToCheckIsRefusedAtItsDeadline) {
   const Reply profiles = Get(daemon.port(), kProfiles, engineer);
   EXPECT_EQ(profiles.Json()["profiles"].size(), 1u) << profiles.body;  // only the default
   EXPECT_EQ(daemon.Stop(), 0);
+}
+
+TEST(HostileLogin, NextIsOnlyEverALocalPathAndCrossOriginPostsAreRefused) {
+  TempDir dir("epsqc_hostile");
+  std::ofstream(dir / "epsqc.json") << R"({"metrics_token": true, "session_hours": 8})";
+  Daemon daemon(dir.path(), {"--config", (dir / "epsqc.json").string()});
+  const std::string viewer = daemon.Token("viewer", "lead");
+  const std::string form = "application/x-www-form-urlencoded";
+  auto login = [&](const std::string& next, std::map<std::string, std::string> headers = {}) {
+    return Send(daemon.port(), {bhttp::verb::post, "/login", "token=" + viewer + "&next=" + next,
+                                form, "", std::move(headers)});
+  };
+  const std::vector<std::pair<std::string, std::string>> nexts = {
+      {"%2Freports%2Fshift%3Fdate%3D2026-12-14", "/reports/shift?date=2026-12-14"},
+      {"%2F%2Fevil.example%2F", "/reports/shift"},
+      {"https%3A%2F%2Fevil.example", "/reports/shift"},
+      {"%2F%5Cevil.example", "/reports/shift"},
+      {"%2F%09%2Fevil.example", "/reports/shift"},
+      {"%2Fok%0D%0ASet-Cookie%3A%20a%3Db", "/reports/shift"},
+      {"%2Fa%2F%2Fb", "/reports/shift"},
+      {"evil", "/reports/shift"},
+      {"", "/reports/shift"},
+  };
+  for (const auto& [next, location] : nexts) {
+    SCOPED_TRACE(next);
+    const Reply r = login(next);
+    ASSERT_EQ(r.status, 303) << r.body;
+    EXPECT_EQ(r.Header("Location"), location);
+    EXPECT_EQ(r.headers.count("a"), 0u);
+    EXPECT_NE(r.Header("Set-Cookie").find("Max-Age=28800"), std::string::npos)
+        << r.Header("Set-Cookie");
+  }
+  const std::string host = "127.0.0.1:" + std::to_string(daemon.port());
+  EXPECT_EQ(login("%2F", {{"Origin", "http://" + host}}).status, 303);
+  const Reply foreign = login("%2F", {{"Origin", "http://evil.example"}});
+  EXPECT_EQ(foreign.status, 403);
+  EXPECT_EQ(foreign.ErrorCode(), "cross_origin");
+  EXPECT_TRUE(foreign.Header("Set-Cookie").empty());
+  EXPECT_EQ(login("%2F", {{"Sec-Fetch-Site", "cross-site"}}).status, 403);
+  // A token that is not one never reaches a header.
+  const Reply odd =
+      Send(daemon.port(),
+           {bhttp::verb::post, "/login", "token=ab%0D%0ASet-Cookie%3A%20x%3Dy", form, "", {}});
+  EXPECT_EQ(odd.status, 401);
+
+  const Reply out = Get(daemon.port(), "/logout");
+  EXPECT_EQ(out.status, 303);
+  EXPECT_EQ(out.Header("Location"), "/login");
+  EXPECT_NE(out.Header("Set-Cookie").find("Max-Age=0"), std::string::npos);
+
+  // metrics_token: /metrics takes a token.
+  EXPECT_EQ(Get(daemon.port(), "/metrics").status, 401);
+  const Reply metrics = Get(daemon.port(), "/metrics", viewer);
+  EXPECT_EQ(metrics.status, 200);
+  EXPECT_NE(metrics.body.find("epsqc_benchmark_cache_bytes"), std::string::npos);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+TEST(HostileWork, TheLabQueueIsBoundedAndAQueuedJobCanBeCancelled) {
+  TempDir dir("epsqc_hostile");
+  std::ofstream(dir / "epsqc.json") << R"({"lab_workers": 1, "lab_max_queued": 1})";
+  Daemon daemon(dir.path(), {"--config", (dir / "epsqc.json").string()});
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  const std::string engineer = daemon.Token("engineer", "eng");
+  const Reply unit = Post(daemon.port(), kMeasurements,
+                          SubmissionJson(RackFrictionPulse(), "EPS-Q").dump(), station);
+  ASSERT_EQ(unit.status, 201) << unit.body;
+  const json job = {{"kind", "diagnose"},
+                    {"profile", "sp-eps-paper"},
+                    {"measurement_ids", {unit.Json()["id"]}},
+                    {"deadline", 20}};
+  const Reply running = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
+  ASSERT_EQ(running.status, 202) << running.body;
+  const std::string running_url =
+      "/api/v1/lab/jobs/" + std::to_string(running.Json()["id"].get<int>());
+  // Wait until the first runs, so the second surely waits in the queue.
+  for (int i = 0; i < 200 && Get(daemon.port(), running_url, engineer).Json()["state"] != "running";
+       ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const Reply queued = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
+  ASSERT_EQ(queued.status, 202) << queued.body;
+  const Reply full = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
+  EXPECT_EQ(full.status, 429) << full.body;
+  EXPECT_EQ(full.ErrorCode(), "queue_full");
+  EXPECT_FALSE(full.Header("Retry-After").empty());
+
+  const std::string queued_url =
+      "/api/v1/lab/jobs/" + std::to_string(queued.Json()["id"].get<int>());
+  const Reply cancel =
+      Send(daemon.port(), {bhttp::verb::delete_, queued_url, "", "", engineer, {}});
+  ASSERT_EQ(cancel.status, 200) << cancel.body;
+  EXPECT_EQ(cancel.Json()["state"], "cancelled");
+  EXPECT_EQ(Get(daemon.port(), queued_url, engineer).Json()["state"], "cancelled");
+  const Reply again = Send(daemon.port(), {bhttp::verb::delete_, queued_url, "", "", engineer, {}});
+  EXPECT_EQ(again.status, 409);
+  EXPECT_EQ(again.ErrorCode(), "job_finished");
+  const Reply busy = Send(daemon.port(), {bhttp::verb::delete_, running_url, "", "", engineer, {}});
+  if (Get(daemon.port(), running_url, engineer).Json()["state"] == "running") {
+    EXPECT_EQ(busy.status, 409);
+    EXPECT_EQ(busy.ErrorCode(), "job_running");
+  }
+  const Reply none =
+      Send(daemon.port(), {bhttp::verb::delete_, "/api/v1/lab/jobs/999", "", "", engineer, {}});
+  EXPECT_EQ(none.status, 404);
+  // The queue has room again.
+  const Reply room = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
+  EXPECT_EQ(room.status, 202) << room.body;
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+// deploy/epsqc.json has every key: the daemon starts with it (db and listen from flags).
+TEST(HostileConfig, TheShippedConfigWithEveryKeyStarts) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path(), {"--config", std::string(EPSQC_SOURCE_DIR) + "/deploy/epsqc.json"});
+  ASSERT_GT(daemon.port(), 0);
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+// A small tmpfs mounted by the test (the tests run as root, as CI does): a real full disk under
+// the daemon's database. Unmounted at the end.
+class SmallFileSystem {
+ public:
+  SmallFileSystem(const std::filesystem::path& dir, const std::filesystem::path& at)
+      : dir_(dir), at_(at) {
+    std::filesystem::create_directories(at);
+    const RunResult r =
+        RunProgram(dir, "/bin/mount", {"-t", "tmpfs", "-o", "size=1m", "tmpfs", at});
+    mounted_ = r.exit_code == 0;
+    EXPECT_TRUE(mounted_) << "mounting a tmpfs needs root: " << r.err;
+  }
+  ~SmallFileSystem() {
+    if (mounted_) RunProgram(dir_, "/bin/umount", {"-l", at_});
+  }
+  bool mounted() const { return mounted_; }
+  void Remount(const std::string& options) {
+    const RunResult r = RunProgram(dir_, "/bin/mount", {"-o", "remount," + options, at_});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+  }
+
+ private:
+  std::filesystem::path dir_, at_;
+  bool mounted_ = false;
+};
+
+TEST(HostileFaults, AFullDiskIs503NothingHalfWrittenAndTheServiceRecovers) {
+  TempDir dir("epsqc_hostile");
+  SmallFileSystem disk(dir.path(), dir / "var");
+  ASSERT_TRUE(disk.mounted());
+  Daemon daemon(dir.path());  // its database: var/epsqc.db, on the 1 MiB tmpfs
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  const std::string viewer = daemon.Token("viewer", "lead");
+  auto count = [&] {
+    const Reply r = Get(daemon.port(), "/api/v1/measurements?limit=100000", viewer);
+    EXPECT_EQ(r.status, 200) << r.body;
+    return r.Json()["count"].get<int>();
+  };
+  auto submit = [&](int i) {
+    return Post(daemon.port(), kMeasurements,
+                SubmissionJson(GoodPulse(), "EPS-D" + std::to_string(i), "L1-EOL-03",
+                               "key-" + std::to_string(i))
+                    .dump(),
+                station);
+  };
+  // Each pulse trace is ~64 KB of samples: the disk is full after a dozen or so.
+  int accepted = 0, full_at = -1;
+  for (int i = 0; i < 60 && full_at < 0; ++i) {
+    const Reply r = submit(i);
+    if (r.status == 201) {
+      ++accepted;
+    } else {
+      EXPECT_EQ(r.status, 503) << r.body;
+      EXPECT_EQ(r.ErrorCode(), "storage_unavailable") << r.body;
+      EXPECT_NE(r.body.find("full"), std::string::npos) << r.body;
+      EXPECT_EQ(r.Header("Retry-After"), "5");
+      full_at = i;
+    }
+  }
+  ASSERT_GE(full_at, 0) << "1 MiB never filled";
+  EXPECT_GT(accepted, 0);
+  const Reply sick = Get(daemon.port(), "/healthz");
+  EXPECT_EQ(sick.status, 503) << sick.body;
+  EXPECT_NE(sick.body.find("writes fail"), std::string::npos) << sick.body;
+  EXPECT_EQ(count(), accepted);  // nothing half-written
+
+  // Room again: the same request goes through, and health is back.
+  disk.Remount("size=64m");
+  const Reply retried = submit(full_at);
+  EXPECT_EQ(retried.status, 201) << retried.body;
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  EXPECT_EQ(count(), accepted + 1);
+
+  EXPECT_EQ(daemon.Stop(), 0);
+  EXPECT_TRUE(db::CheckIntegrity(daemon.db(), true).empty());
+}
+
+TEST(HostileFaults, ACorruptDatabaseIsRefusedAtStartAndNeverWritten) {
+  TempDir dir("epsqc_hostile");
+  std::string db_path;
+  {
+    Daemon daemon(dir.path());
+    db_path = daemon.db();
+    const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+    for (int i = 0; i < 3; ++i) {
+      ASSERT_EQ(Post(daemon.port(), kMeasurements,
+                     SubmissionJson(GoodPulse(), "EPS-X" + std::to_string(i)).dump(), station)
+                    .status,
+                201);
+    }
+    ASSERT_EQ(daemon.Stop(), 0);
+  }
+  ASSERT_TRUE(db::CheckIntegrity(db_path, false).empty());
+  // Garbage over the middle of the file (a table's pages), as a failing disk leaves it.
+  const auto size = std::filesystem::file_size(db_path);
+  ASSERT_GT(size, 8u * 4096);
+  {
+    std::fstream f(db_path, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(size / 2 / 4096 * 4096));
+    const std::string garbage(3 * 4096, '\xA5');
+    f.write(garbage.data(), static_cast<std::streamsize>(garbage.size()));
+  }
+  const std::string before = ReadFile(db_path);
+  const RunResult r =
+      RunProgram(dir.path(), EPSQC_BINARY, {"serve", "--db", db_path, "--listen", "127.0.0.1:0"});
+  EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
+  EXPECT_NE(r.err.find("corrupt"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(db_path), std::string::npos) << r.err;
+  EXPECT_EQ(ReadFile(db_path), before) << "the corrupt file was changed";
 }
 
 // measured_at must lie in the window around its receipt (default 7 days back, 5 min ahead).

@@ -217,7 +217,7 @@ App::App(AppConfig config) : config_(std::move(config)) {
   // The calendar is checked before anything is opened: a bad config stops the start.
   calendar_ = std::make_shared<const report::ShiftCalendar>(
       report::ParseShiftCalendar(config_.shift_calendar, "config"));
-  AddOperationsRoutes(routes_);
+  AddOperationsRoutes(routes_, config_.metrics_need_token);
   AddMeasurementRoutes(routes_);
   AddProfileRoutes(routes_);
   AddReportRoutes(routes_);
@@ -226,7 +226,7 @@ App::App(AppConfig config) : config_(std::move(config)) {
   // Opening the first connection creates and migrates the database (or refuses a newer one).
   ReleaseStore(AcquireStore());
   SeedDefaultProfile();
-  lab_ = std::make_unique<LabJobs>(*this, config_.lab_workers);
+  lab_ = std::make_unique<LabJobs>(*this, config_.lab_workers, config_.lab_max_queued);
 }
 
 App::~App() { BeginShutdown(); }
@@ -234,6 +234,11 @@ App::~App() { BeginShutdown(); }
 void App::BeginShutdown() {
   shutting_down_ = true;
   if (lab_) lab_->Shutdown();
+}
+
+std::optional<App::StorageFailure> App::storage_failure() const {
+  std::lock_guard lock(storage_mutex_);
+  return storage_failure_;
 }
 
 void App::Log(const json& line) const {
@@ -481,6 +486,7 @@ Response App::Handle(const Request& request, const std::string& peer) {
     res = Dispatch(ctx, route_name);
   } catch (const ApiError& e) {
     res = ErrorResponse(request, e.status(), e.code(), e.what(), e.field());
+    if (e.retry_after() > 0) res.set(http::field::retry_after, std::to_string(e.retry_after()));
   } catch (const GridMismatchError& e) {
     res = ErrorResponse(request, http::status::unprocessable_entity, "grid_mismatch", e.what(),
                         e.location());
@@ -506,12 +512,36 @@ Response App::Handle(const Request& request, const std::string& peer) {
     res.set(http::field::retry_after, "5");
   } catch (const NumericalError& e) {
     res = ErrorResponse(request, http::status::unprocessable_entity, "numerical_failure", e.what());
+  } catch (const db::SqlError& e) {
+    if (!e.is_unavailable()) {
+      error_detail = e.what();
+      res = ErrorResponse(request, http::status::internal_server_error, "internal",
+                          "internal error; see the daemon's log");
+    } else {
+      // The storage cannot take it now (disk full, locked past the busy timeout, read-only):
+      // the transaction was rolled back, nothing was stored; the same request (with its
+      // idempotency_key) can be sent again once the cause is gone.
+      error_detail = e.what();
+      {
+        std::lock_guard lock(storage_mutex_);
+        storage_failure_ = StorageFailure{ctx.now, e.message()};
+      }
+      res = ErrorResponse(request, http::status::service_unavailable, "storage_unavailable",
+                          "the database cannot store this now: " + e.message() +
+                              "; nothing was stored, retry later with the same request");
+      res.set(http::field::retry_after, "5");
+    }
   } catch (const std::exception& e) {
-    // A bug or the database failing (disk full, locked past the busy timeout): say so, log it,
-    // keep serving. Nothing was stored: every store operation is one transaction.
+    // A bug or the database failing otherwise: say so, log it, keep serving. Nothing was
+    // stored: every store operation is one transaction.
     error_detail = e.what();
     res = ErrorResponse(request, http::status::internal_server_error, "internal",
                         "internal error; see the daemon's log");
+  }
+  if (request.method() != http::verb::get && res.result_int() >= 200 && res.result_int() < 300) {
+    // A write went through: whatever kept the storage from taking one is gone.
+    std::lock_guard lock(storage_mutex_);
+    storage_failure_.reset();
   }
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -40,8 +40,14 @@ struct AppConfig {
   nlohmann::json default_profile;
   /// Served over TLS: the login cookie gets the Secure attribute.
   bool tls = false;
+  /// [s] a browser keeps its login cookie (its Max-Age).
+  long session_max_age_seconds = 12 * 3600;
+  /// `/metrics` needs a token (viewer or higher), e.g. Prometheus's bearer token.
+  bool metrics_need_token = false;
   /// Threads of the lab job runner (diagnose and fit use both cores themselves).
   int lab_workers = 1;
+  /// Lab jobs waiting to run; one more is answered 429 `queue_full` with Retry-After.
+  std::size_t lab_max_queued = 16;
   /// Wall-clock budget [s] of the probable-cause search of a failed submission
   /// (CheckOptions::cause_budget_seconds; 0: no search). It bounds a failed unit's check: the
   /// submission runs on the server's worker pool, never on an I/O thread.
@@ -144,6 +150,14 @@ class App {
   void BeginShutdown();
   bool shutting_down() const { return shutting_down_; }
 
+  /// The last time a database write failed for want of storage (locked, full, read-only,
+  /// I/O), and why; cleared by the next write that succeeds. `/healthz` reports it.
+  struct StorageFailure {
+    db::Time at{};
+    std::string error;
+  };
+  std::optional<StorageFailure> storage_failure() const;
+
   const AppConfig& config() const { return config_; }
   Metrics& metrics() { return metrics_; }
   BenchmarkCache& benchmarks() { return *benchmarks_; }
@@ -173,10 +187,12 @@ class App {
   std::unique_ptr<LabJobs> lab_;
   std::shared_ptr<const report::ShiftCalendar> calendar_;
   std::atomic<bool> shutting_down_{false};
+  mutable std::mutex storage_mutex_;
+  std::optional<StorageFailure> storage_failure_;
 };
 
 // Route tables, one per area (routes_*.cpp).
-void AddOperationsRoutes(std::vector<Route>& routes);
+void AddOperationsRoutes(std::vector<Route>& routes, bool metrics_need_token);
 void AddMeasurementRoutes(std::vector<Route>& routes);
 void AddProfileRoutes(std::vector<Route>& routes);
 void AddReportRoutes(std::vector<Route>& routes);

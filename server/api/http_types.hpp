@@ -23,6 +23,11 @@ template <class Message>
 std::string_view Header(const Message& m, http::field f) {
   return Sv(m[f]);
 }
+/// A header by name (one Beast has no field constant for, e.g. Sec-Fetch-Site).
+template <class Message>
+std::string_view Header(const Message& m, std::string_view name) {
+  return Sv(m[boost::beast::string_view(name.data(), name.size())]);
+}
 
 /// An error the API answers with `{"error": {"code", "message", "field"}}` and `status`.
 /// `code` is a stable machine-readable word ("invalid_trace", "unknown_profile"), `field` the
@@ -38,10 +43,17 @@ class ApiError : public std::runtime_error {
   http::status status() const { return status_; }
   const std::string& code() const { return code_; }
   const std::string& field() const { return field_; }
+  /// The answer also says `Retry-After: seconds` (a 429 or 503 the client should retry).
+  ApiError& RetryAfter(int seconds) {
+    retry_after_ = seconds;
+    return *this;
+  }
+  int retry_after() const { return retry_after_; }
 
  private:
   http::status status_;
   std::string code_, field_;
+  int retry_after_ = 0;
 };
 
 /// The query string of a target, decoded (`a=1&b=x%20y`); a repeated key keeps its last value.

@@ -20,7 +20,8 @@ std::string_view JobKindName(JobKind kind) {
   return "?";
 }
 
-LabJobs::LabJobs(App& app, int workers) : app_(app) {
+LabJobs::LabJobs(App& app, int workers, std::size_t max_queued)
+    : app_(app), max_queued_(std::max<std::size_t>(1, max_queued)) {
   for (int i = 0; i < std::max(1, workers); ++i) workers_.emplace_back([this] { Work(); });
 }
 
@@ -53,6 +54,13 @@ std::int64_t LabJobs::Submit(std::shared_ptr<LabJob> job) {
       throw ApiError(http::status::service_unavailable, "stopping",
                      "the daemon is stopping; submit the job again after it restarts");
     }
+    if (queue_.size() >= max_queued_) {
+      throw ApiError(http::status::too_many_requests, "queue_full",
+                     std::to_string(queue_.size()) +
+                         " lab jobs are waiting already (the limit); retry later, or cancel one "
+                         "(DELETE /api/v1/lab/jobs/{id})")
+          .RetryAfter(5);
+    }
     // Finished jobs are kept for their results, up to kKeptJobs; the oldest finished go first.
     constexpr std::size_t kKeptJobs = 200;
     for (auto it = jobs_.begin(); jobs_.size() >= kKeptJobs && it != jobs_.end();) {
@@ -70,6 +78,36 @@ std::int64_t LabJobs::Submit(std::shared_ptr<LabJob> job) {
   app_.metrics().CountJob("queued");
   wake_.notify_one();
   return id;
+}
+
+json LabJobs::Cancel(std::int64_t id, const std::string& by) {
+  std::shared_ptr<LabJob> job;
+  {
+    std::lock_guard lock(mutex_);
+    const auto it = jobs_.find(id);
+    if (it == jobs_.end()) {
+      throw ApiError(http::status::not_found, "unknown_job", "no lab job " + std::to_string(id),
+                     "id");
+    }
+    job = it->second;
+    if (job->state == "running") {
+      throw ApiError(http::status::conflict, "job_running",
+                     "job " + std::to_string(id) +
+                         " is running; it ends at its own deadline (a diagnosis's, at most " +
+                         std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) + " s)",
+                     "id");
+    }
+    if (job->state != "queued") {
+      throw ApiError(http::status::conflict, "job_finished",
+                     "job " + std::to_string(id) + " is " + job->state + " already", "id");
+    }
+    std::erase(queue_, job);
+    job->state = "cancelled";
+    job->finished_at = app_.Now();
+    job->error = {{"code", "cancelled"}, {"message", "cancelled by " + by + " before it ran"}};
+  }
+  app_.metrics().CountJob("cancelled");
+  return *Status(id, false);
 }
 
 void LabJobs::Work() {
@@ -159,7 +197,8 @@ json StatusJson(const LabJob& job, bool with_result) {
             {"measurement_ids", job.measurement_ids},
             {"created_at", FormatTime(job.created_at)}};
   if (job.state != "queued") j["started_at"] = FormatTime(job.started_at);
-  if (job.state == "done" || job.state == "failed") j["finished_at"] = FormatTime(job.finished_at);
+  if (job.state == "done" || job.state == "failed" || job.state == "cancelled")
+    j["finished_at"] = FormatTime(job.finished_at);
   if (!job.free.empty()) j["free"] = job.free;
   if (!job.error.is_null()) j["error"] = job.error;
   j["applied_version"] = job.applied_version ? json(*job.applied_version) : json(nullptr);

@@ -51,11 +51,16 @@ struct LabJob {
 
 class LabJobs {
  public:
-  LabJobs(App& app, int workers);
+  /// `max_queued`: jobs waiting to run at once (running ones not counted).
+  LabJobs(App& app, int workers, std::size_t max_queued = 16);
   ~LabJobs();
 
-  /// Queues a job; its id. ApiError 503 once the daemon is stopping.
+  /// Queues a job; its id. ApiError 429 `queue_full` when max_queued jobs wait already, 503
+  /// once the daemon is stopping.
   std::int64_t Submit(std::shared_ptr<LabJob> job);
+  /// Cancels a queued job (it never runs): its status. ApiError 404 for an unknown job, 409
+  /// `job_running` for one already running (it ends at its own deadline), 409 `job_finished`.
+  nlohmann::json Cancel(std::int64_t id, const std::string& by);
   /// A job's state and (when done) its result, as the API returns it; nothing if unknown.
   std::optional<nlohmann::json> Status(std::int64_t id, bool with_result);
   /// Summaries of all jobs, newest first.
@@ -80,6 +85,7 @@ class LabJobs {
   std::deque<std::shared_ptr<LabJob>> queue_;
   std::map<std::int64_t, std::shared_ptr<LabJob>> jobs_;
   std::int64_t next_id_ = 1;
+  std::size_t max_queued_;
   bool stopping_ = false;
   std::vector<std::thread> workers_;
 };

@@ -160,6 +160,11 @@ Response Status(Context& ctx) {
   return JsonResponse(ctx.request, http::status::ok, *status);
 }
 
+Response Cancel(Context& ctx) {
+  const std::int64_t id = ParseId(ctx.path.at("id"), "id");
+  return JsonResponse(ctx.request, http::status::ok, ctx.app.lab().Cancel(id, ctx.actor()));
+}
+
 Response Apply(Context& ctx) {
   const std::int64_t id = ParseId(ctx.path.at("id"), "id");
   const auto job = ctx.app.lab().Find(id);
@@ -243,6 +248,8 @@ void AddLabRoutes(std::vector<Route>& routes) {
       {http::verb::get, "/api/v1/lab/jobs", Role::kEngineer, List, false, "list lab jobs"});
   routes.push_back({http::verb::get, "/api/v1/lab/jobs/{id}", Role::kEngineer, Status, false,
                     "a job's progress and result"});
+  routes.push_back({http::verb::delete_, "/api/v1/lab/jobs/{id}", Role::kEngineer, Cancel, false,
+                    "cancel a queued job"});
   routes.push_back({http::verb::post, "/api/v1/lab/jobs/{id}/apply", Role::kEngineer, Apply, false,
                     "apply a job's result as a new profile version"});
 }

@@ -1,9 +1,10 @@
 // Operations: health, metrics, the route list, the login page for browsers, and tokens.
 //
 //   GET  /healthz                 public   200 once the database answers
-//   GET  /metrics                 public   Prometheus text format
+//   GET  /metrics                 public   Prometheus text format (viewer+ with metrics_token)
 //   GET  /api/v1                  public   the routes and the roles they need
 //   GET  /login, POST /login      public   paste a token; sets the epsqc_token cookie for pages
+//   GET|POST /logout              public   forgets the cookie
 //   GET  /api/v1/tokens           admin    list tokens (never their secrets)
 //   POST /api/v1/tokens           admin    {"name", "role", "station"?} -> the token, once
 //   DELETE /api/v1/tokens/{id}    admin    revoke
@@ -26,6 +27,15 @@ Response Health(Context& ctx) {
   } catch (const std::exception& e) {
     return JsonResponse(ctx.request, http::status::service_unavailable,
                         {{"status", "unavailable"}, {"error", e.what()}});
+  }
+  if (const auto failure = ctx.app.storage_failure()) {
+    // Reads work but the last write failed (disk full, read-only, locked): stations cannot be
+    // answered, so a load balancer or watchdog must see it. The next write that succeeds
+    // clears it.
+    return JsonResponse(ctx.request, http::status::service_unavailable,
+                        {{"status", "unavailable"},
+                         {"error", "writes fail: " + failure->error},
+                         {"since", FormatTime(failure->at)}});
   }
   json active = json::array();
   for (const auto& p : profiles) {
@@ -56,14 +66,38 @@ Response RouteList(Context& ctx) {
       {{"service", "epsqc"}, {"openapi", "server/openapi.yaml"}, {"routes", routes}});
 }
 
-// Only a local path may be the page to go to after login (no open redirect to another host).
+// Only a local path may be the page to go to after login (no open redirect to another host):
+// `next` as decoded must start with exactly one '/', have no "//" and no backslash anywhere
+// (browsers read "/\\x" as "//x"), no control characters (a browser drops a tab or newline,
+// turning "/\t/evil" into "//evil"; a CR or LF would split the Location header) and no more
+// than 512 bytes. Anything else falls back to the shift page.
 std::string SafeNext(const std::map<std::string, std::string>& q) {
+  static const std::string kDefault = "/reports/shift";
   const auto it = q.find("next");
-  if (it == q.end() || it->second.empty() || it->second[0] != '/' ||
-      (it->second.size() > 1 && (it->second[1] == '/' || it->second[1] == '\\'))) {
-    return "/reports/shift";
+  if (it == q.end()) return kDefault;
+  const std::string& next = it->second;
+  if (next.empty() || next.size() > 512 || next[0] != '/') return kDefault;
+  if (next.find("//") != std::string::npos || next.find('\\') != std::string::npos) {
+    return kDefault;
   }
-  return it->second;
+  for (const unsigned char c : next) {
+    if (c < 0x20 || c == 0x7f) return kDefault;
+  }
+  return next;
+}
+
+// Whether a browser's POST comes from a page of this daemon: its Origin (when it sends one)
+// names the host the request was sent to. A form on another site cannot log a browser in
+// with a token of that site's choosing (login CSRF), nor log it out.
+bool SameOrigin(const Request& request) {
+  const std::string_view origin = Header(request, http::field::origin);
+  const std::string_view fetch_site = Header(request, "Sec-Fetch-Site");
+  if (fetch_site == "cross-site") return false;
+  if (origin.empty()) return true;  // not a browser, or one that sends no Origin here
+  const std::string_view host = Header(request, http::field::host);
+  const auto scheme_end = origin.find("://");
+  if (host.empty() || scheme_end == std::string_view::npos) return false;
+  return origin.substr(scheme_end + 3) == host;
 }
 
 Response LoginPage(Context& ctx) {
@@ -81,19 +115,51 @@ Response LoginPage(Context& ctx) {
           "autofocus></label><button>Log in</button></form></html>");
 }
 
+// A token as `epsqc token create` makes them: hex digits. Anything else never reaches a header.
+bool TokenShaped(const std::string& token) {
+  if (token.empty() || token.size() > 256) return false;
+  for (const char c : token) {
+    if (!std::isxdigit(static_cast<unsigned char>(c))) return false;
+  }
+  return true;
+}
+
 Response Login(Context& ctx) {
+  if (!SameOrigin(ctx.request)) {
+    return ErrorResponse(ctx.request, http::status::forbidden, "cross_origin",
+                         "a log-in must come from this daemon's own page (Origin " +
+                             std::string(Header(ctx.request, http::field::origin)) + ")",
+                         "Origin");
+  }
   // An HTML form posts application/x-www-form-urlencoded: token=...&next=...
   const auto form = ParseQuery("?" + ctx.request.body());
   const auto token = form.find("token");
-  if (token == form.end() || !ctx.store().Authenticate(token->second)) {
+  if (token == form.end() || !TokenShaped(token->second) ||
+      !ctx.store().Authenticate(token->second)) {
     return ErrorResponse(ctx.request, http::status::unauthorized, "unauthorized",
                          "the token is unknown or revoked", "token");
   }
   Response res = TextResponse(ctx.request, http::status::see_other, "text/plain", "");
   res.set(http::field::location, SafeNext(form));
-  // HttpOnly: scripts on the page never see it; SameSite=Strict: no other site sends it.
-  res.set(http::field::set_cookie, "epsqc_token=" + token->second +
-                                       "; Path=/; HttpOnly; SameSite=Strict" +
+  // HttpOnly: scripts on the page never see it; SameSite=Strict: no other site sends it;
+  // Max-Age: a browser left at a line forgets it after a shift or so.
+  res.set(http::field::set_cookie,
+          "epsqc_token=" + token->second +
+              "; Path=/; Max-Age=" + std::to_string(ctx.app.config().session_max_age_seconds) +
+              "; HttpOnly; SameSite=Strict" + (ctx.app.config().tls ? "; Secure" : ""));
+  return res;
+}
+
+// Forgets the browser's token (the cookie expires now) and goes to the log-in page.
+Response Logout(Context& ctx) {
+  if (!SameOrigin(ctx.request)) {
+    return ErrorResponse(ctx.request, http::status::forbidden, "cross_origin",
+                         "a log-out must come from this daemon's own page", "Origin");
+  }
+  Response res = TextResponse(ctx.request, http::status::see_other, "text/plain", "");
+  res.set(http::field::location, "/login");
+  res.set(http::field::set_cookie, std::string("epsqc_token=; Path=/; Max-Age=0; HttpOnly; "
+                                               "SameSite=Strict") +
                                        (ctx.app.config().tls ? "; Secure" : ""));
   return res;
 }
@@ -155,13 +221,17 @@ Response RevokeToken(Context& ctx) {
 
 }  // namespace
 
-void AddOperationsRoutes(std::vector<Route>& routes) {
+void AddOperationsRoutes(std::vector<Route>& routes, bool metrics_need_token) {
   routes.push_back({http::verb::get, "/healthz", std::nullopt, Health, false, "readiness"});
-  routes.push_back(
-      {http::verb::get, "/metrics", std::nullopt, MetricsText, false, "Prometheus metrics"});
+  // Plants often expose /metrics only to Prometheus: then it takes a token (viewer or higher).
+  routes.push_back({http::verb::get, "/metrics",
+                    metrics_need_token ? std::optional<db::Role>(db::Role::kViewer) : std::nullopt,
+                    MetricsText, false, "Prometheus metrics"});
   routes.push_back({http::verb::get, "/api/v1", std::nullopt, RouteList, false, "this list"});
   routes.push_back({http::verb::get, "/login", std::nullopt, LoginPage, false, "log-in page"});
   routes.push_back({http::verb::post, "/login", std::nullopt, Login, false, "log in"});
+  routes.push_back({http::verb::post, "/logout", std::nullopt, Logout, false, "log out"});
+  routes.push_back({http::verb::get, "/logout", std::nullopt, Logout, false, "log out (a link)"});
 }
 
 void AddTokenRoutes(std::vector<Route>& routes) {

@@ -69,24 +69,14 @@ json ReadConfig(const std::string& path) {
     throw InputError(path, "", std::string("not valid JSON: ") + e.what());
   }
   if (!config.is_object()) throw InputError(path, "", "must be a JSON object");
-  static const std::set<std::string> known = {"db",
-                                              "listen",
-                                              "threads",
-                                              "body_limit",
-                                              "read_timeout",
-                                              "write_timeout",
-                                              "tls_cert",
-                                              "tls_key",
-                                              "default_profile",
-                                              "time_zone",
-                                              "shifts",
-                                              "lab_workers",
-                                              "workers",
-                                              "max_queued",
-                                              "cause_budget",
-                                              "benchmark_cache_mb",
-                                              "measured_at_past_hours",
-                                              "measured_at_future_seconds"};
+  // clang-format off
+  static const std::set<std::string> known = {
+      "db", "listen", "threads", "body_limit", "read_timeout", "write_timeout", "tls_cert",
+      "tls_key", "default_profile", "time_zone", "shifts", "lab_workers", "lab_max_queued",
+      "workers", "max_queued", "cause_budget", "benchmark_cache_mb", "measured_at_past_hours",
+      "measured_at_future_seconds", "request_deadline", "max_connections", "session_hours",
+      "metrics_token", "integrity_check"};
+  // clang-format on
   for (const auto& [key, value] : config.items()) {
     if (!known.contains(key)) {
       std::string list;
@@ -141,6 +131,17 @@ int RunServe(const ServeArgs& a) {
   app_config.tls = !cert.empty();
   if (!key.empty()) options.tls_key = key;
   app_config.lab_workers = ConfigValue<int>(config, "lab_workers", cfg, 1);
+  const int lab_queue = ConfigValue<int>(config, "lab_max_queued", cfg, 16);
+  if (lab_queue < 1 || lab_queue > 10000) {
+    throw InputError(cfg, "field lab_max_queued", "must be 1..10000");
+  }
+  app_config.lab_max_queued = static_cast<std::size_t>(lab_queue);
+  const double session_hours = ConfigValue<double>(config, "session_hours", cfg, 12);
+  if (!(session_hours > 0) || session_hours > 24 * 31) {
+    throw InputError(cfg, "field session_hours", "must be in (0, 744] hours");
+  }
+  app_config.session_max_age_seconds = std::lround(session_hours * 3600);
+  app_config.metrics_need_token = ConfigValue<bool>(config, "metrics_token", cfg, false);
   app_config.cause_budget_seconds = a.cause_budget >= 0
                                         ? a.cause_budget
                                         : ConfigValue<double>(config, "cause_budget", cfg, 1.0);
@@ -209,6 +210,31 @@ int RunServe(const ServeArgs& a) {
     std::filesystem::create_directories(dir, ec);
     if (ec)
       throw InputError(app_config.db_path, "", "cannot create its directory: " + ec.message());
+  }
+  // SQLite's own check before anything opens the file for writing: a corrupt database is
+  // refused, never migrated or written over.
+  const std::string check = ConfigValue<std::string>(config, "integrity_check", cfg, "quick");
+  if (check != "quick" && check != "full" && check != "off") {
+    throw InputError(cfg, "field integrity_check",
+                     "must be quick, full or off, got '" + check + "'");
+  }
+  if (check != "off") {
+    std::vector<std::string> problems;
+    try {
+      problems = db::CheckIntegrity(app_config.db_path, check == "full");
+    } catch (const db::Error& e) {
+      throw InputError(app_config.db_path, "", e.what());
+    }
+    if (!problems.empty()) {
+      std::string list;
+      for (const auto& p : problems) list += (list.empty() ? "" : "; ") + p;
+      throw InputError(app_config.db_path, "",
+                       "the database is corrupt (PRAGMA " +
+                           std::string(check == "full" ? "integrity_check" : "quick_check") + ": " +
+                           list +
+                           "); it was not changed. Restore the last backup (epsqc backup) or "
+                           "move it away to start with an empty one");
+    }
   }
   std::unique_ptr<api::App> app;
   try {
@@ -281,7 +307,8 @@ void AddServeCommand(CLI::App& app) {
                   "read_timeout, write_timeout, tls_cert, tls_key, default_profile, time_zone,\n"
                   "shifts, lab_workers, workers, max_queued, cause_budget, benchmark_cache_mb,\n"
                   "measured_at_past_hours, measured_at_future_seconds, request_deadline,\n"
-                  "max_connections); flags win");
+                  "max_connections, lab_max_queued, session_hours, metrics_token,\n"
+                  "integrity_check); flags win");
   cmd->add_option("--threads", args->threads, "I/O threads (default: one per core)");
   cmd->add_option("--workers", args->workers,
                   "threads that check submitted units, off the I/O threads (default: one per "
