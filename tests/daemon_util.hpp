@@ -157,6 +157,15 @@ class Daemon {
   const std::string& db() const { return db_; }
   std::string Log() const { return ReadFile(log_); }
 
+  // SIGKILL at once (a power cut, an OOM kill), reaped.
+  void Kill() {
+    if (pid_ <= 0) return;
+    ::kill(pid_, SIGKILL);
+    int status;
+    ::waitpid(pid_, &status, 0);
+    pid_ = -1;
+  }
+
   // SIGTERM, then waits (up to `patience`); the exit code, or -1 if it had to be killed.
   int Stop(std::chrono::seconds patience = std::chrono::seconds(60)) {
     if (pid_ <= 0) return -1;

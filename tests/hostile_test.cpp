@@ -7,6 +7,8 @@
 
 #include <fstream>
 #include <functional>
+#include <mutex>
+#include <random>
 #include <sstream>
 #include <thread>
 
@@ -650,6 +652,96 @@ TEST(HostileFaults, ACorruptDatabaseIsRefusedAtStartAndNeverWritten) {
   EXPECT_NE(r.err.find("corrupt"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find(db_path), std::string::npos) << r.err;
   EXPECT_EQ(ReadFile(db_path), before) << "the corrupt file was changed";
+}
+
+// SIGKILL at random moments while stations submit: every acknowledged submission is there
+// after the restart with the very samples sent, a retry with its idempotency key gets the first
+// answer (and never a second measurement), and SQLite's integrity check is clean.
+TEST(HostileKill, EveryAcknowledgedSubmissionSurvivesSigkillAndRetriesGetTheFirstAnswer) {
+  TempDir dir("epsqc_hostile");
+  std::mt19937 rng(20261217);
+  struct Sent {
+    json body;
+    json answer;  // the 201's body; null if none came
+  };
+  std::map<std::string, Sent> sent;  // by idempotency key
+  const Trace& pulse = GoodPulse();
+  std::string station_token;
+  int acknowledged = 0;
+  for (int round = 0; round < 20; ++round) {
+    Daemon daemon(dir.path());
+    ASSERT_GT(daemon.port(), 0) << "round " << round;
+    if (station_token.empty()) station_token = daemon.Token("station", "st", "L1-EOL-03");
+    std::atomic<bool> stop{false};
+    std::vector<std::pair<std::string, json>> round_sent;
+    std::map<std::string, json> round_answers;
+    std::mutex m;
+    // Two stations, each with its own keep-alive connection, sending until the daemon dies.
+    std::vector<std::thread> stations;
+    for (int s = 0; s < 2; ++s) {
+      stations.emplace_back([&, s] {
+        try {
+          Connection c(daemon.port());
+          for (int i = 0; !stop; ++i) {
+            const std::string key =
+                "r" + std::to_string(round) + "-s" + std::to_string(s) + "-" + std::to_string(i);
+            json body = SubmissionJson(pulse, "EPS-K-" + key, "L1-EOL-03", key);
+            {
+              std::lock_guard lock(m);
+              round_sent.emplace_back(key, body);
+            }
+            const Reply r =
+                c.Send({bhttp::verb::post, kMeasurements, body.dump(), kJson, station_token, {}});
+            if (r.status == 201) {
+              std::lock_guard lock(m);
+              round_answers[key] = r.Json();
+            }
+          }
+        } catch (const std::exception&) {
+          // The daemon was killed mid-request: what was acknowledged is what counts.
+        }
+      });
+    }
+    std::this_thread::sleep_for(
+        std::chrono::milliseconds(std::uniform_int_distribution<int>(30, 400)(rng)));
+    daemon.Kill();
+    stop = true;
+    for (auto& t : stations) t.join();
+    for (auto& [key, body] : round_sent) {
+      Sent& e = sent[key];
+      e.body = body;
+      if (round_answers.contains(key)) {
+        e.answer = round_answers[key];
+        ++acknowledged;
+      }
+    }
+  }
+  ASSERT_GT(acknowledged, 20) << "too few submissions were acknowledged to prove anything";
+
+  Daemon daemon(dir.path());
+  const std::string viewer = daemon.Token("viewer", "lead");
+  for (const auto& [key, e] : sent) {
+    SCOPED_TRACE(key);
+    const Reply retry = Post(daemon.port(), kMeasurements, e.body.dump(), station_token);
+    if (!e.answer.is_null()) {
+      ASSERT_EQ(retry.status, 200) << retry.body.substr(0, 300);
+      EXPECT_EQ(retry.Json(), e.answer);
+      const Reply stored = Get(
+          daemon.port(),
+          "/api/v1/measurements/" + std::to_string(e.answer["id"].get<int>()) + "?trace=1", viewer);
+      ASSERT_EQ(stored.status, 200);
+      EXPECT_EQ(stored.Json()["channels"], e.body["channels"]) << "samples changed";
+    } else {
+      // Not acknowledged: stored once (200) or not at all (201 now), never twice.
+      EXPECT_TRUE(retry.status == 200 || retry.status == 201) << retry.body.substr(0, 300);
+    }
+    const Reply units = Get(daemon.port(), "/api/v1/measurements?serial=EPS-K-" + key, viewer);
+    EXPECT_EQ(units.Json()["count"], 1);
+  }
+  std::cout << "[ sigkill ] 20 rounds, " << sent.size() << " submissions sent, " << acknowledged
+            << " acknowledged\n";
+  EXPECT_EQ(daemon.Stop(), 0);
+  EXPECT_TRUE(db::CheckIntegrity(daemon.db(), true).empty());
 }
 
 // measured_at must lie in the window around its receipt (default 7 days back, 5 min ahead).
