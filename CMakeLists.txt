@@ -13,6 +13,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(EPSQC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(EPSQC_BUILD_TESTS "Build the test suite" ON)
 option(EPSQC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(EPSQC_FUZZ "Build the libFuzzer targets of tests/fuzz/ (clang) instead of the tests" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
@@ -32,6 +33,14 @@ endif()
 # also unity builds there (set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE}) in each): a JSON or Beast
 # template is compiled once per batch of files, not once per file. The release build stays one
 # file at a time, so a missing include or a clash of file-local names still fails there.
+if(EPSQC_FUZZ)
+  # Every library is instrumented for coverage; only the targets link libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+  add_compile_definitions(EPSQC_SANITIZE_BUILD)
+endif()
+
 set(EPSQC_IO_OPTIMIZE "")
 if(EPSQC_SANITIZE)
   set(EPSQC_IO_OPTIMIZE -O0)
@@ -46,7 +55,9 @@ add_subdirectory(core)
 add_subdirectory(db)
 add_subdirectory(server)
 
-if(EPSQC_BUILD_TESTS)
+if(EPSQC_FUZZ)
+  add_subdirectory(tests/fuzz)
+elseif(EPSQC_BUILD_TESTS)
   find_package(GTest REQUIRED)
   enable_testing()
   add_subdirectory(tests)

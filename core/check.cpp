@@ -40,7 +40,8 @@ std::string UnitOf(const std::string& channel) {
 // Throws InputError naming `field` for any key of object `j` not in `allowed`.
 void RejectUnknownKeys(const json& j, std::initializer_list<const char*> allowed,
                        const std::string& source, const std::string& field) {
-  for (const auto& [key, value] : j.items()) {
+  for (const auto& item : j.items()) {
+    const std::string& key = item.key();
     if (std::find_if(allowed.begin(), allowed.end(), [&](const char* a) { return key == a; }) !=
         allowed.end()) {
       continue;

@@ -68,7 +68,8 @@ Excitation Excitation::FromJson(const nlohmann::json& j, const std::string& sour
   }
   const std::string type = j["type"].get<std::string>();
   auto check_keys = [&](std::initializer_list<const char*> keys) {
-    for (const auto& [key, value] : j.items()) {
+    for (const auto& item : j.items()) {
+      const std::string& key = item.key();
       if (key == "type") continue;
       if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return key == k; })) {
         throw InputError(source, "field " + where + "." + key,

@@ -12,6 +12,7 @@ packages=(
   openssl curl  # the TLS test makes a certificate; the README sends a trace with curl
   chromium  # the headless-browser test of the HTML report
   tzdata    # IANA time zones (/usr/share/zoneinfo) for the shift calendar
+  clang libclang-rt-14-dev  # the libFuzzer targets of tests/fuzz/ (the fuzz preset)
 )
 # node and npm fetch the web assets (uPlot) pinned in server/web/package-lock.json; a node
 # installed otherwise (it bundles npm) is fine, so the command decides, not the package.

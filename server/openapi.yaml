@@ -142,7 +142,8 @@ paths:
         - name: next
           in: query
           description: the local path to go to after logging in (default `/reports/shift`);
-            anything not starting with a single `/` is replaced by the default
+            used only if, decoded, it starts with one `/` and has no `//`, no backslash, no
+            control character and at most 512 bytes; anything else is replaced by the default
           schema: {type: string, example: /reports/shift}
       responses:
         '200':
@@ -170,9 +171,9 @@ paths:
       responses:
         '303':
           description: |
-            Logged in: `Set-Cookie: epsqc_token=TOKEN; Path=/; HttpOnly; SameSite=Strict` (with
-            `; Secure` added when the daemon serves TLS) and a redirect to `next` (a local path;
-            default `/reports/shift`).
+            Logged in: `Set-Cookie: epsqc_token=TOKEN; Path=/; Max-Age=43200; HttpOnly;
+            SameSite=Strict` (Max-Age from `session_hours`; `; Secure` added when the daemon
+            serves TLS) and a redirect to `next` (a local path; default `/reports/shift`).
           headers:
             Location: {schema: {type: string}}
             Set-Cookie: {schema: {type: string}}
@@ -182,7 +183,48 @@ paths:
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
+        '403':
+          description: '`cross_origin` (field `Origin`): posted from another site''s page'
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
         '413': {$ref: '#/components/responses/PayloadTooLarge'}
+
+  /logout:
+    get:
+      tags: [operations]
+      operationId: logoutLink
+      summary: Log out (expires the epsqc_token cookie)
+      security: []
+      x-epsqc-role: none
+      responses:
+        '303':
+          description: '`Set-Cookie: epsqc_token=; Path=/; Max-Age=0; ...` and a redirect to `/login`'
+          headers:
+            Location: {schema: {type: string}}
+            Set-Cookie: {schema: {type: string}}
+        '403':
+          description: '`cross_origin`: from another site''s page'
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+    post:
+      tags: [operations]
+      operationId: logout
+      summary: Log out (expires the epsqc_token cookie)
+      security: []
+      x-epsqc-role: none
+      responses:
+        '303':
+          description: '`Set-Cookie: epsqc_token=; Path=/; Max-Age=0; ...` and a redirect to `/login`'
+          headers:
+            Location: {schema: {type: string}}
+            Set-Cookie: {schema: {type: string}}
+        '403':
+          description: '`cross_origin`: from another site''s page'
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
 
   /api/v1/measurements:
     post:
@@ -247,6 +289,8 @@ paths:
           description: |
             `malformed_json` (field `body`): the body is not JSON or not an object;
             `malformed_query`.
+            `json_limit`: nested deeper than 8 levels, more values or a longer string than a
+            submission may have (`field` is where: `units`, `channels.t`, `serial`).
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -254,7 +298,8 @@ paths:
         '403':
           description: |
             `forbidden`: the role is below station; `wrong_station` (field `station`): the token
-            is bound to another station.
+            is bound to another station; `unbound_station_token`: a station token without a
+            station (made by an older epsqc).
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -289,12 +334,20 @@ paths:
             unknown channel or unit, and any CSV problem (including one that does not parse).
             `invalid_input`: the check refused the trace (e.g. a channel the test needs is
             missing, too few samples); `numerical_failure`: the benchmark simulation diverged.
+            `grid_mismatch` (field `t`): not sampled on the test's grid (count, mean rate within
+            2 %, span); `measured_at_out_of_window` (field `measured_at`): more than
+            `measured_at_past_hours` before or `measured_at_future_seconds` after its receipt.
             A station that did not apply the test's excitation is not an error: it is the verdict
             `invalid` (201).
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
         '500': {$ref: '#/components/responses/Internal'}
+        '503':
+          description: |
+            `busy` (too many heavy requests or connections), `storage_unavailable` (disk full,
+            read-only, locked past the busy timeout: nothing stored) or `deadline_exceeded`;
+            `Retry-After` says when to send the same request (with its idempotency_key) again.
     get:
       tags: [measurements]
       operationId: listMeasurements
@@ -1014,6 +1067,29 @@ paths:
         '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/UnknownJob'}
         '500': {$ref: '#/components/responses/Internal'}
+
+    delete:
+      tags: [lab]
+      operationId: cancelLabJob
+      summary: Cancel a queued job
+      description: Role **engineer** or higher. A queued job is cancelled and never runs.
+      x-epsqc-role: engineer
+      parameters:
+        - $ref: '#/components/parameters/IdPath'
+      responses:
+        '200':
+          description: the job, `state` `cancelled`
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/LabJob'}
+        '401': {$ref: '#/components/responses/Unauthorized'}
+        '403': {$ref: '#/components/responses/Forbidden'}
+        '404': {$ref: '#/components/responses/UnknownJob'}
+        '409':
+          description: '`job_running` (it ends at its own deadline) or `job_finished`'
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
 
   /api/v1/lab/jobs/{id}/apply:
     post:

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <fstream>
 #include <functional>
 #include <mutex>
@@ -126,8 +127,11 @@ class HostileRequests : public ::testing::Test {
   static void Expect(const Hostile& h) {
     SCOPED_TRACE(h.name);
     const auto before = Stored();
+    const auto t0 = std::chrono::steady_clock::now();
     const Reply r =
         Send(port(), {bhttp::verb::post, h.target, h.body, h.content_type, TokenOf(h.role), {}});
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     EXPECT_EQ(r.status, h.status) << r.body.substr(0, 400);
     EXPECT_EQ(r.ErrorCode(), h.code) << r.body.substr(0, 400);
     if (!h.field.empty()) {
@@ -146,6 +150,9 @@ class HostileRequests : public ::testing::Test {
 #ifndef EPSQC_SANITIZE_BUILD
     EXPECT_LT(kib, 300L * 1024) << "peak RSS " << kib / 1024 << " MiB";
 #endif
+    // The figures of README "Hostile requests" (measured, not asserted: a noisy machine).
+    std::printf("[ hostile ] %-48s %6zu kB  %d %-22s %8.1f ms  peak RSS %ld MiB\n", h.name.c_str(),
+                h.body.size() / 1024, r.status, r.ErrorCode().c_str(), ms, kib / 1024);
   }
 
   static inline TempDir* dir_ = nullptr;

@@ -114,7 +114,8 @@ class Expression final : public Effect {
       std::deque<double> pool;
       parser.SetVarFactory(CollectVariable, &pool);
       parser.SetExpr(expr_);
-      for (const auto& [name, address] : parser.GetUsedVar()) {
+      for (const auto& used : parser.GetUsedVar()) {
+        const std::string& name = used.first;  // a reference a lambda may capture (C++20 clang 14)
         const bool fixed =
             std::find(kVariables.begin(), kVariables.end(), name) != kVariables.end();
         const bool own = std::any_of(params().begin(), params().end(),
