@@ -548,6 +548,19 @@ TEST(HostileConfig, TheShippedConfigWithEveryKeyStarts) {
   ASSERT_GT(daemon.port(), 0);
   EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
   EXPECT_EQ(daemon.Stop(), 0);
+  // A bound out of range stops the start, naming the field or the flag.
+  std::ofstream(dir / "bad.json") << R"({"request_deadline": 0})";
+  const RunResult file = RunProgram(
+      dir.path(), EPSQC_BINARY,
+      {"serve", "--db", (dir / "x.db").string(), "--config", (dir / "bad.json").string()});
+  EXPECT_EQ(file.exit_code, 2);
+  EXPECT_NE(file.err.find("field request_deadline: must be in (0, 600] seconds"), std::string::npos)
+      << file.err;
+  const RunResult flag =
+      RunProgram(dir.path(), EPSQC_BINARY,
+                 {"serve", "--db", (dir / "x.db").string(), "--max-connections", "0"});
+  EXPECT_EQ(flag.exit_code, 2);
+  EXPECT_NE(flag.err.find("--max-connections: must be 1..100000"), std::string::npos) << flag.err;
 }
 
 // A small tmpfs mounted by the test (the tests run as root, as CI does): a real full disk under

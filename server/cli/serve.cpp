@@ -3,6 +3,7 @@
 /// database, loads the shipped default profile into an empty one, and listens on
 /// 127.0.0.1:8080. Logs one JSON line per request and per event on stdout.
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -97,6 +98,23 @@ T ConfigValue(const json& config, const std::string& key, const std::string& pat
   }
 }
 
+// A setting from its flag (given when `flag` >= 0) or else the config file, within [lo, hi]
+// ((lo, hi] when `lo_open`); an InputError naming the flag or the config field otherwise. A
+// NaN from the file fails the check.
+template <typename T>
+T Bounded(T flag, const json& config, const std::string& key, const std::string& path, T fallback,
+          T lo, T hi, bool lo_open, const std::string& range) {
+  const bool from_flag = flag >= 0;
+  const T v = from_flag ? flag : ConfigValue<T>(config, key, path, fallback);
+  if (!((lo_open ? v > lo : v >= lo) && v <= hi)) {
+    std::string dashed = key;
+    std::replace(dashed.begin(), dashed.end(), '_', '-');
+    throw InputError(from_flag ? "" : path, from_flag ? "--" + dashed : "field " + key,
+                     "must be " + range);
+  }
+  return v;
+}
+
 int RunServe(const ServeArgs& a) {
   const json config = a.config.empty() ? json::object() : ReadConfig(a.config);
   const std::string& cfg = a.config;
@@ -131,70 +149,27 @@ int RunServe(const ServeArgs& a) {
   app_config.tls = !cert.empty();
   if (!key.empty()) options.tls_key = key;
   app_config.lab_workers = ConfigValue<int>(config, "lab_workers", cfg, 1);
-  const int lab_queue = ConfigValue<int>(config, "lab_max_queued", cfg, 16);
-  if (lab_queue < 1 || lab_queue > 10000) {
-    throw InputError(cfg, "field lab_max_queued", "must be 1..10000");
-  }
-  app_config.lab_max_queued = static_cast<std::size_t>(lab_queue);
-  const double session_hours = ConfigValue<double>(config, "session_hours", cfg, 12);
-  if (!(session_hours > 0) || session_hours > 24 * 31) {
-    throw InputError(cfg, "field session_hours", "must be in (0, 744] hours");
-  }
-  app_config.session_max_age_seconds = std::lround(session_hours * 3600);
+  app_config.lab_max_queued = static_cast<std::size_t>(
+      Bounded(-1, config, "lab_max_queued", cfg, 16, 1, 10000, false, "1..10000"));
+  app_config.session_max_age_seconds =
+      std::lround(3600 * Bounded(-1.0, config, "session_hours", cfg, 12.0, 0.0, 744.0, true,
+                                 "in (0, 744] hours"));
   app_config.metrics_need_token = ConfigValue<bool>(config, "metrics_token", cfg, false);
-  app_config.cause_budget_seconds = a.cause_budget >= 0
-                                        ? a.cause_budget
-                                        : ConfigValue<double>(config, "cause_budget", cfg, 1.0);
-  if (!(app_config.cause_budget_seconds >= 0) || app_config.cause_budget_seconds > 60) {
-    throw InputError(a.cause_budget >= 0 ? "" : cfg,
-                     a.cause_budget >= 0 ? "--cause-budget" : "field cause_budget",
-                     "must be 0..60 seconds (0: no probable causes)");
-  }
-  const double cache_mb = a.benchmark_cache_mb >= 0
-                              ? a.benchmark_cache_mb
-                              : ConfigValue<double>(config, "benchmark_cache_mb", cfg, 256);
-  if (!(cache_mb >= 0) || cache_mb > 1024 * 1024) {
-    throw InputError(
-        a.benchmark_cache_mb >= 0 ? "" : cfg,
-        a.benchmark_cache_mb >= 0 ? "--benchmark-cache-mb" : "field benchmark_cache_mb",
-        "must be 0..1048576 MiB");
-  }
-  app_config.benchmark_cache_bytes = static_cast<std::size_t>(cache_mb * 1024 * 1024);
-  const double past_hours =
-      a.measured_at_past_hours >= 0
-          ? a.measured_at_past_hours
-          : ConfigValue<double>(config, "measured_at_past_hours", cfg, 7 * 24);
-  const double future_s = a.measured_at_future_seconds >= 0
-                              ? a.measured_at_future_seconds
-                              : ConfigValue<double>(config, "measured_at_future_seconds", cfg, 300);
-  if (!(past_hours >= 0) || past_hours > 24 * 3660) {
-    throw InputError(
-        a.measured_at_past_hours >= 0 ? "" : cfg,
-        a.measured_at_past_hours >= 0 ? "--measured-at-past-hours" : "field measured_at_past_hours",
-        "must be 0..87840 hours");
-  }
-  if (!(future_s >= 0) || future_s > 86400) {
-    throw InputError(a.measured_at_future_seconds >= 0 ? "" : cfg,
-                     a.measured_at_future_seconds >= 0 ? "--measured-at-future-seconds"
-                                                       : "field measured_at_future_seconds",
-                     "must be 0..86400 seconds");
-  }
-  app_config.request_deadline_seconds =
-      a.request_deadline >= 0 ? a.request_deadline
-                              : ConfigValue<double>(config, "request_deadline", cfg, 10);
-  if (!(app_config.request_deadline_seconds > 0) || app_config.request_deadline_seconds > 600) {
-    throw InputError(a.request_deadline >= 0 ? "" : cfg,
-                     a.request_deadline >= 0 ? "--request-deadline" : "field request_deadline",
-                     "must be in (0, 600] seconds");
-  }
-  options.max_connections = a.max_connections >= 0
-                                ? a.max_connections
-                                : ConfigValue<int>(config, "max_connections", cfg, 256);
-  if (options.max_connections < 1 || options.max_connections > 100000) {
-    throw InputError(a.max_connections >= 0 ? "" : cfg,
-                     a.max_connections >= 0 ? "--max-connections" : "field max_connections",
-                     "must be 1..100000");
-  }
+  app_config.cause_budget_seconds = Bounded(a.cause_budget, config, "cause_budget", cfg, 1.0, 0.0,
+                                            60.0, false, "0..60 seconds (0: no probable causes)");
+  app_config.benchmark_cache_bytes =
+      static_cast<std::size_t>(1024 * 1024 *
+                               Bounded(a.benchmark_cache_mb, config, "benchmark_cache_mb", cfg,
+                                       256.0, 0.0, 1048576.0, false, "0..1048576 MiB"));
+  const double past_hours = Bounded(a.measured_at_past_hours, config, "measured_at_past_hours", cfg,
+                                    168.0, 0.0, 87840.0, false, "0..87840 hours");
+  const double future_s =
+      Bounded(a.measured_at_future_seconds, config, "measured_at_future_seconds", cfg, 300.0, 0.0,
+              86400.0, false, "0..86400 seconds");
+  app_config.request_deadline_seconds = Bounded(a.request_deadline, config, "request_deadline", cfg,
+                                                10.0, 0.0, 600.0, true, "in (0, 600] seconds");
+  options.max_connections = Bounded(a.max_connections, config, "max_connections", cfg, 256, 1,
+                                    100000, false, "1..100000");
   app_config.measured_at_past_seconds = past_hours * 3600;
   app_config.measured_at_future_seconds = future_s;
   if (config.contains("time_zone")) app_config.shift_calendar["time_zone"] = config["time_zone"];
@@ -313,16 +288,27 @@ void AddServeCommand(CLI::App& app) {
   cmd->add_option("--workers", args->workers,
                   "threads that check submitted units, off the I/O threads (default: one per "
                   "core)");
-  cmd->add_option("--cause-budget", args->cause_budget,
-                  "seconds a failed unit's probable-cause search may take (default 1; 0: none)");
-  cmd->add_option("--benchmark-cache-mb", args->benchmark_cache_mb,
-                  "MiB of prepared benchmarks kept in memory (default 256)");
-  cmd->add_option("--measured-at-past-hours", args->measured_at_past_hours,
-                  "how far before its receipt a submission's measured_at may lie (default 168)");
-  cmd->add_option("--measured-at-future-seconds", args->measured_at_future_seconds,
-                  "how far after its receipt (a station clock ahead; default 300)");
-  cmd->add_option("--request-deadline", args->request_deadline,
-                  "seconds a heavy request's simulations may take (default 10)");
+  // The bounded numbers (Bounded() checks them, naming the flag).
+  struct NumberOption {
+    const char* flag;
+    double* value;
+    const char* help;
+  };
+  for (const NumberOption& o :
+       {NumberOption{"--cause-budget", &args->cause_budget,
+                     "seconds a failed unit's probable-cause search may take (default 1; 0: "
+                     "none)"},
+        NumberOption{"--benchmark-cache-mb", &args->benchmark_cache_mb,
+                     "MiB of prepared benchmarks kept in memory (default 256)"},
+        NumberOption{"--measured-at-past-hours", &args->measured_at_past_hours,
+                     "how far before its receipt a submission's measured_at may lie (default "
+                     "168)"},
+        NumberOption{"--measured-at-future-seconds", &args->measured_at_future_seconds,
+                     "how far after its receipt (a station clock ahead; default 300)"},
+        NumberOption{"--request-deadline", &args->request_deadline,
+                     "seconds a heavy request's simulations may take (default 10)"}}) {
+    cmd->add_option(o.flag, *o.value, o.help);
+  }
   cmd->add_option("--max-connections", args->max_connections,
                   "open connections at once; more are answered 503 and closed (default 256)");
   cmd->add_option("--body-limit", args->body_limit,
