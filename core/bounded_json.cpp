@@ -61,7 +61,26 @@ nlohmann::json ParseBoundedJson(std::string_view text, const JsonLimits& limits)
     }
     return true;
   };
-  return json::parse(text.begin(), text.end(), check);
+  std::size_t depth_now = 0;  // containers open at the last event, for an overflow's path
+  const json::parser_callback_t track = [&](int depth, json::parse_event_t event,
+                                            json& parsed) -> bool {
+    depth_now = static_cast<std::size_t>(depth) + (event == json::parse_event_t::object_start ||
+                                                           event == json::parse_event_t::array_start
+                                                       ? 1
+                                                       : 0);
+    return check(depth, event, parsed);
+  };
+  try {
+    return json::parse(text.begin(), text.end(), track);
+  } catch (const json::out_of_range& e) {
+    // nlohmann refuses a number no double holds (1e400) with out_of_range.406 while parsing:
+    // as malformed as JSON can be while well-formed, and named where it stands.
+    if (e.id != 406) throw;
+    throw JsonLimitError(path(depth_now),
+                         "a number outside the range of a double (" +
+                             std::string(e.what()).substr(std::string(e.what()).find("parsing")) +
+                             ")");
+  }
 }
 
 }  // namespace epsqc

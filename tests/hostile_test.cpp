@@ -192,6 +192,44 @@ TEST_F(HostileRequests, JsonShapesAreBoundedWhileParsing) {
                    c["t"] = zeros;
                  }),
        kJson, "station", 400, "json_limit", "channels.t"},
+      {"bad UTF-8 in the serial", kMeasurements,
+       [] {
+         std::string text = SubmissionJson(GoodPulse(), "EPS-U@@").dump();
+         text.replace(text.find("@@"), 2, "\xff\xfe");
+         return text;
+       }(),
+       kJson, "station", 400, "malformed_json", "body"},
+      {"a sample of 1e400", kMeasurements,
+       [] {
+         std::string text = SubmissionJson(GoodPulse(), "EPS-N1").dump();
+         const auto at = text.find("\"T_in\":[") + 8;
+         text.replace(at, text.find(',', at) - at, "1e400");
+         return text;
+       }(),
+       kJson, "station", 400, "json_limit", "channels.T_in"},
+      {"a time of -1e308", kMeasurements, WithTimes("EPS-N2", [](json& c) { c["t"][0] = -1e308; }),
+       kJson, "station", 422, "grid_mismatch", "t"},
+      {"an empty body", kMeasurements, "", kJson, "station", 400, "malformed_json", "body"},
+      {"null", kMeasurements, "null", kJson, "station", 400, "malformed_json", "body"},
+      {"channels as an array", kMeasurements, WithRaw("EPS-N3", "channels", "[]"), kJson, "station",
+       422, "invalid_trace", "channels"},
+      {"a serial that is a number", kMeasurements, WithRaw("EPS-N4", "serial", "5"), kJson,
+       "station", 422, "invalid_trace", "serial"},
+      {"units as a string", kMeasurements, WithRaw("EPS-N5", "units", "\"deg\""), kJson, "station",
+       422, "invalid_trace", "units"},
+      {"a unit of the wrong kind", kMeasurements,
+       WithRaw("EPS-N6", "units", "{\"theta_sw\": \"mm\"}"), kJson, "station", 422, "invalid_trace",
+       "units.theta_sw"},
+      {"a channel no model has", kMeasurements,
+       WithTimes("EPS-N7", [](json& c) { c["x_magic"] = c["t"]; }), kJson, "station", 422,
+       "invalid_trace", "channels.x_magic"},
+      {"ragged channels", kMeasurements,
+       WithTimes("EPS-N8", [](json& c) { c["T_tb"].erase(c["T_tb"].size() - 1); }), kJson,
+       "station", 422, "invalid_trace", "channels.T_tb"},
+      {"t going back", kMeasurements, WithTimes("EPS-N9", [](json& c) { c["t"][10] = 0.0; }), kJson,
+       "station", 422, "invalid_trace", "channels.t[10]"},
+      {"an XML body", kMeasurements, "<unit/>", "application/xml", "station", 415,
+       "unsupported_media_type", "Content-Type"},
       {"a serial of 100 kB", kMeasurements,
        [] {
          json j = SubmissionJson(GoodPulse(), std::string(100000, 'S'));
@@ -307,6 +345,96 @@ int RawStatus(Connection& c, std::chrono::seconds wait, std::string* body = null
   if (ec) return 0;
   if (body) *body = res.body();
   return static_cast<int>(res.result_int());
+}
+
+// Requests that are broken as HTTP, sent on raw sockets: each answered (or the connection
+// dropped) without storing anything, and the daemon answering `/healthz` right after.
+TEST(HostileStreams, BrokenAndSlowHttpNeverStoresAnythingOrStopsTheDaemon) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path(), {"--body-limit", "1048576", "--read-timeout", "1"});
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  const std::string viewer = daemon.Token("viewer", "lead");
+  const std::string auth = "Authorization: Bearer " + station + "\r\n";
+  const std::string post = "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\n" + auth +
+                           "Content-Type: application/json\r\n";
+  const std::string unit = SubmissionJson(GoodPulse(), "EPS-S1").dump();
+  auto stored = [&] {
+    return Get(daemon.port(), "/api/v1/measurements?limit=100000", viewer)
+        .Json()["count"]
+        .get<int>();
+  };
+  struct Case {
+    std::string name, bytes;
+    int status;  // 0: the connection is closed without an answer
+  };
+  std::string chunked_over = post + "Transfer-Encoding: chunked\r\n\r\n";
+  for (int i = 0; i < 20; ++i) chunked_over += "10000\r\n" + std::string(0x10000, ' ') + "\r\n";
+  std::string header_flood = "GET /healthz HTTP/1.1\r\nHost: x\r\n";
+  for (int i = 0; i < 5000; ++i) header_flood += "X-" + std::to_string(i) + ": flood\r\n";
+  const std::vector<Case> cases = {
+      {"a truncated body, then close",
+       post + "Content-Length: " + std::to_string(unit.size()) + "\r\n\r\n" +
+           unit.substr(0, unit.size() / 2),
+       0},
+      {"a chunked body past the limit", chunked_over, 413},
+      {"a Content-Length past the limit", post + "Content-Length: 999999999999\r\n\r\n", 413},
+      {"a header flood (5000 headers)", header_flood + "\r\n", 400},
+      {"a 100 kB request line", "GET /" + std::string(100000, 'a') + " HTTP/1.1\r\nHost: x\r\n\r\n",
+       400},
+      {"not HTTP", "HELLO\r\n\r\n", 400},
+      {"both Content-Length and chunked",
+       post + "Content-Length: 5\r\nTransfer-Encoding: chunked\r\n\r\n0\r\n\r\n", 400},
+      {"a bad chunk size", post + "Transfer-Encoding: chunked\r\n\r\nzz\r\n", 400},
+      {"a NUL in a header",
+       "GET /healthz HTTP/1.1\r\nHost: x\r\nX-A: a" + std::string(1, '\0') + "b\r\n\r\n", 400},
+  };
+  const int before = stored();
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    Connection raw(daemon.port());
+    beast::error_code ec;
+    net::write(raw.stream().socket(), net::buffer(c.bytes), ec);  // the daemon may close first
+    if (c.status == 0) raw.stream().socket().shutdown(net::ip::tcp::socket::shutdown_send, ec);
+    EXPECT_EQ(RawStatus(raw, std::chrono::seconds(30)), c.status);
+    EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  }
+  // A body dripped a byte every 100 ms: the read timeout (1 s) drops it.
+  {
+    Connection slow(daemon.port());
+    net::write(slow.stream().socket(),
+               net::buffer(post + "Content-Length: " + std::to_string(unit.size()) + "\r\n\r\n"));
+    beast::error_code ec;
+    bool dropped = false;
+    for (std::size_t i = 0; i < 60 && !dropped; ++i) {
+      net::write(slow.stream().socket(), net::buffer(unit.data() + i, 1), ec);
+      dropped = bool(ec);
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    EXPECT_TRUE(dropped || slow.ClosedByServer(std::chrono::seconds(10)));
+    EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  }
+  // 300 connections at once (the cap is 256): the ones over it are refused, then service goes on.
+  {
+    std::vector<std::unique_ptr<Connection>> many;
+    int refused = 0;
+    for (int i = 0; i < 300; ++i) {
+      try {
+        many.push_back(std::make_unique<Connection>(daemon.port()));
+      } catch (const std::exception&) {
+        ++refused;
+      }
+    }
+    EXPECT_EQ(refused, 0) << "the kernel's backlog takes them; the daemon answers the extra 503";
+    many.clear();
+    int status = 0;
+    for (int attempt = 0; attempt < 100 && status != 200; ++attempt) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      status = Get(daemon.port(), "/healthz").status;
+    }
+    EXPECT_EQ(status, 200);
+  }
+  EXPECT_EQ(stored(), before);
+  EXPECT_EQ(daemon.Stop(), 0);
 }
 
 TEST(HostileHeaders, ARequestWithoutAValidTokenIsRefusedBeforeItsBodyIsRead) {

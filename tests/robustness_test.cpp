@@ -124,6 +124,13 @@ TEST(BoundedJson, DepthIsCheckedWhileParsingAndNamesTheField) {
   // 10^6 levels (what crashed the daemon): refused at level 33, having built 32.
   const std::string bomb = std::string(1000000, '[') + std::string(1000000, ']');
   EXPECT_THROW(ParseBoundedJson(bomb), JsonLimitError);
+  // A number no double holds is refused where it stands.
+  try {
+    ParseBoundedJson("{\"channels\": {\"T_in\": [1, 1e400]}}");
+    ADD_FAILURE() << "1e400 was accepted";
+  } catch (const JsonLimitError& e) {
+    EXPECT_EQ(e.field(), "channels.T_in");
+  }
   // Malformed text is still nlohmann's parse error, with its offset.
   EXPECT_THROW(ParseBoundedJson("{\"a\": [1, 2"), nlohmann::json::parse_error);
 }

@@ -146,6 +146,16 @@ struct Server::Impl {
     connections.push_back(c);
   }
 
+  // Writes an answer after which the connection closes (the request was refused before or
+  // while its body was read, so where the next one would start is unknown).
+  template <class Stream>
+  asio::awaitable<void> WriteLast(Stream& stream, api::Response& res) {
+    res.keep_alive(false);
+    error_code ec;
+    beast::get_lowest_layer(stream).expires_after(options.write_timeout);
+    co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+  }
+
   template <class Stream>
   asio::awaitable<void> Serve(Stream& stream, std::shared_ptr<Connection> conn, std::string peer) {
     beast::flat_buffer buffer;
@@ -167,8 +177,7 @@ struct Server::Impl {
                        "the body is larger than the limit of " +
                            std::to_string(options.body_limit) + " bytes (serve --body-limit)",
                        "Content-Length");
-        beast::get_lowest_layer(stream).expires_after(options.write_timeout);
-        co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+        co_await WriteLast(stream, res);
         break;
       }
       if (ec) {
@@ -177,8 +186,7 @@ struct Server::Impl {
             ec != asio::error::connection_reset && ec != asio::error::bad_descriptor) {
           api::Response res = EarlyError(http::status::bad_request, "malformed_http",
                                          "not an HTTP/1.1 request: " + ec.message(), "");
-          beast::get_lowest_layer(stream).expires_after(options.write_timeout);
-          co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+          co_await WriteLast(stream, res);
         }
         break;
       }
@@ -189,18 +197,14 @@ struct Server::Impl {
                        "the body has " + std::to_string(*length) + " bytes; the limit is " +
                            std::to_string(options.body_limit) + " (serve --body-limit)",
                        "Content-Length");
-        beast::get_lowest_layer(stream).expires_after(options.write_timeout);
-        co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+        co_await WriteLast(stream, res);
         break;
       }
       if (options.screen) {
         // Refused on the header alone (no route, no valid token): the body is never read, so
         // the connection cannot be reused and is closed after the answer.
         if (auto refused = options.screen(parser.get(), peer)) {
-          refused->keep_alive(false);
-          beast::get_lowest_layer(stream).expires_after(options.write_timeout);
-          co_await http::async_write(stream, *refused,
-                                     asio::redirect_error(asio::use_awaitable, ec));
+          co_await WriteLast(stream, *refused);
           break;
         }
       }
@@ -216,8 +220,16 @@ struct Server::Impl {
             http::status::payload_too_large, "body_too_large",
             "the body is larger than the limit of " + std::to_string(options.body_limit) + " bytes",
             "body");
-        beast::get_lowest_layer(stream).expires_after(options.write_timeout);
-        co_await http::async_write(stream, res, asio::redirect_error(asio::use_awaitable, ec));
+        co_await WriteLast(stream, res);
+        break;
+      }
+      if (ec && ec.category() == http::make_error_code(http::error::bad_chunk).category() &&
+          ec != http::error::partial_message && ec != http::error::end_of_stream) {
+        // A body that breaks HTTP (a bad chunk size, a bad chunk extension): answered, and the
+        // connection closed, since where the next request starts is unknown.
+        api::Response res = EarlyError(http::status::bad_request, "malformed_http",
+                                       "the body is not valid HTTP/1.1: " + ec.message(), "body");
+        co_await WriteLast(stream, res);
         break;
       }
       if (ec) break;  // timeout or the peer went away mid-request: nothing to answer
