@@ -93,7 +93,20 @@ Profile LoadProfile(const std::string& path) {
   try {
     j = ParseBoundedJson(text, kProfileJsonLimits);
   } catch (const JsonLimitError& e) {
-    throw InputError(path, e.field().empty() ? "" : "field " + e.field(), e.problem());
+    std::string location = e.field().empty() ? "" : "field " + e.field();
+    // A number no double holds ("parsing '1e999'"): also the line and column of the literal.
+    const std::size_t q1 = e.problem().find('\''), q2 = e.problem().rfind('\'');
+    if (q1 != std::string::npos && q2 > q1) {
+      const std::size_t at = text.find(e.problem().substr(q1 + 1, q2 - q1 - 1));
+      if (at != std::string::npos) {
+        const std::size_t line = 1 + std::count(text.begin(), text.begin() + at, '\n');
+        const std::size_t line_start = text.rfind('\n', at);
+        const std::size_t col = at - (line_start == std::string::npos ? 0 : line_start + 1) + 1;
+        location += (location.empty() ? "" : ", ") + std::string("line ") + std::to_string(line) +
+                    ", column " + std::to_string(col);
+      }
+    }
+    throw InputError(path, location, e.problem());
   } catch (const nlohmann::json::parse_error& e) {
     // Translate the byte offset into a line and column.
     const std::size_t at = std::min<std::size_t>(e.byte == 0 ? 0 : e.byte - 1, text.size());
