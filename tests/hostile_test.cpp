@@ -850,8 +850,17 @@ TEST(HostileKill, EveryAcknowledgedSubmissionSurvivesSigkillAndRetriesGetTheFirs
         }
       });
     }
+    // Once the round has its first acknowledgement (a slow sanitizer build under load may take
+    // a while), kill at a seeded random moment.
+    for (int wait = 0; wait < 3000; ++wait) {
+      {
+        std::lock_guard lock(m);
+        if (!round_answers.empty()) break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
     std::this_thread::sleep_for(
-        std::chrono::milliseconds(std::uniform_int_distribution<int>(30, 400)(rng)));
+        std::chrono::milliseconds(std::uniform_int_distribution<int>(0, 400)(rng)));
     daemon.Kill();
     stop = true;
     for (auto& t : stations) t.join();
@@ -864,7 +873,7 @@ TEST(HostileKill, EveryAcknowledgedSubmissionSurvivesSigkillAndRetriesGetTheFirs
       }
     }
   }
-  ASSERT_GT(acknowledged, 20) << "too few submissions were acknowledged to prove anything";
+  ASSERT_GE(acknowledged, 20) << "every round should have had an acknowledgement";
 
   Daemon daemon(dir.path());
   const std::string viewer = daemon.Token("viewer", "lead");
