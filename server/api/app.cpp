@@ -436,6 +436,33 @@ Response App::Dispatch(Context& ctx, std::string& route_name) {
   return matched->handler(ctx);
 }
 
+void App::LogRequest(const Context& ctx, const Response& res, const std::string& route_name,
+                     const std::string& peer, std::chrono::steady_clock::time_point start,
+                     const std::string& error_detail, bool body_read) {
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  metrics_.ObserveRequest(route_name, static_cast<int>(res.result_int()), seconds);
+  const Request& request = ctx.request;
+  json line = {{"ts", FormatTime(ctx.now)},
+               {"level", res.result_int() >= 500 ? "error" : "info"},
+               {"event", "request"},
+               {"method", std::string(Sv(request.method_string()))},
+               {"path", std::string(PathOf(Sv(request.target())))},
+               {"route", route_name},
+               {"status", res.result_int()},
+               {"ms", std::round(seconds * 1e5) / 100},
+               {"bytes_in", body_read ? request.body().size() : 0},
+               {"bytes_out", res.body().size()}};
+  if (!body_read) line["body"] = "not read";
+  if (!peer.empty()) line["peer"] = peer;
+  if (ctx.principal) {
+    line["principal"] = ctx.principal->name;
+    line["role"] = std::string(db::RoleName(ctx.principal->role));
+  }
+  if (!error_detail.empty()) line["error"] = error_detail;
+  Log(line);
+}
+
 std::optional<Response> App::Screen(const Request& header, const std::string& peer) {
   const auto start = std::chrono::steady_clock::now();
   Context ctx(*this, header);
@@ -454,22 +481,7 @@ std::optional<Response> App::Screen(const Request& header, const std::string& pe
   if (!res) return std::nullopt;
   // Refused on its header alone: the body is never read, and the connection is closed.
   res->keep_alive(false);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  metrics_.ObserveRequest(route_name, static_cast<int>(res->result_int()), seconds);
-  json line = {{"ts", FormatTime(ctx.now)},
-               {"level", "info"},
-               {"event", "request"},
-               {"method", std::string(Sv(header.method_string()))},
-               {"path", std::string(PathOf(Sv(header.target())))},
-               {"route", route_name},
-               {"status", res->result_int()},
-               {"ms", std::round(seconds * 1e5) / 100},
-               {"bytes_in", 0},
-               {"bytes_out", res->body().size()},
-               {"body", "not read"}};
-  if (!peer.empty()) line["peer"] = peer;
-  Log(line);
+  LogRequest(ctx, *res, route_name, peer, start, "", /*body_read=*/false);
   return res;
 }
 
@@ -543,26 +555,7 @@ Response App::Handle(const Request& request, const std::string& peer) {
     std::lock_guard lock(storage_mutex_);
     storage_failure_.reset();
   }
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  metrics_.ObserveRequest(route_name, static_cast<int>(res.result_int()), seconds);
-  json line = {{"ts", FormatTime(ctx.now)},
-               {"level", res.result_int() >= 500 ? "error" : "info"},
-               {"event", "request"},
-               {"method", std::string(Sv(request.method_string()))},
-               {"path", std::string(PathOf(Sv(request.target())))},
-               {"route", route_name},
-               {"status", res.result_int()},
-               {"ms", std::round(seconds * 1e5) / 100},
-               {"bytes_in", request.body().size()},
-               {"bytes_out", res.body().size()}};
-  if (!peer.empty()) line["peer"] = peer;
-  if (ctx.principal) {
-    line["principal"] = ctx.principal->name;
-    line["role"] = std::string(db::RoleName(ctx.principal->role));
-  }
-  if (!error_detail.empty()) line["error"] = error_detail;
-  Log(line);
+  LogRequest(ctx, res, route_name, peer, start, error_detail, /*body_read=*/true);
   return res;
 }
 

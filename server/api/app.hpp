@@ -173,6 +173,11 @@ class App {
 
  private:
   Response Dispatch(Context& ctx, std::string& route_name);
+  // One log line and the request metric of an answered request (Handle, and Screen with
+  // `body_read` false).
+  void LogRequest(const Context& ctx, const Response& res, const std::string& route_name,
+                  const std::string& peer, std::chrono::steady_clock::time_point start,
+                  const std::string& error_detail, bool body_read);
   // Finds the route and checks the token and role: an early answer, or nothing with `matched`.
   std::optional<Response> Resolve(Context& ctx, std::string& route_name,
                                   const Route*& matched) const;
