@@ -64,6 +64,14 @@ class DeadlineExceeded : public std::runtime_error {
   explicit DeadlineExceeded(const std::string& what) : std::runtime_error(what) {}
 };
 
+/// Somebody stopped the piece of work (SimulationOptions::cancel: a lab job cancelled over HTTP,
+/// the daemon stopping). A kind of DeadlineExceeded, so every search unwinds from it as from its
+/// deadline; the one who cancelled throws the partial result away.
+class Cancelled : public DeadlineExceeded {
+ public:
+  explicit Cancelled(const std::string& what) : DeadlineExceeded(what) {}
+};
+
 /// A piece of work used up its deterministic work budget (SimulationOptions::work). A kind of
 /// DeadlineExceeded, so whatever stops at a deadline stops here too; unlike it, where it stops
 /// does not depend on the machine's load.

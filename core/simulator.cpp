@@ -442,9 +442,13 @@ struct Simulation::Impl {
     int column = 0;
   };
 
-  // Throws DeadlineExceeded once the caller's wall-clock budget is spent, WorkBudgetExceeded
-  // once its work budget is (after charging the steps done since the last call).
+  // Throws Cancelled once the caller's stop flag is set, DeadlineExceeded once its wall-clock
+  // budget is spent, WorkBudgetExceeded once its work budget is (after charging the steps done
+  // since the last call).
   void CheckDeadline(double t) {
+    if (options.cancel != nullptr && options.cancel->load(std::memory_order_relaxed)) {
+      throw Cancelled("simulation stopped at t = " + Num(t) + " s: cancelled");
+    }
     if (options.deadline != std::chrono::steady_clock::time_point::max() &&
         std::chrono::steady_clock::now() >= options.deadline) {
       throw DeadlineExceeded("simulation stopped at t = " + Num(t) + " s: deadline reached");

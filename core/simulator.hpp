@@ -63,6 +63,9 @@ struct SimulationOptions {
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   /// Optional deterministic work budget (not owned; it must outlive the run).
   WorkMeter* work = nullptr;
+  /// Optional stop flag (not owned; it must outlive the run): once another thread sets it, Run()
+  /// stops with Cancelled at its next deadline check (every 64 steps).
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 struct SimulationStats {

@@ -1071,14 +1071,23 @@ paths:
     delete:
       tags: [lab]
       operationId: cancelLabJob
-      summary: Cancel a queued job
-      description: Role **engineer** or higher. A queued job is cancelled and never runs.
+      summary: Cancel a queued or running job
+      description: |
+        Role **engineer** or higher. A queued job is cancelled and never runs (200). A running
+        job is told to stop (202, still `running`, with `cancel_requested_by`): its
+        simulations stop within 64 integrator steps and it ends `cancelled`, its result
+        thrown away.
       x-epsqc-role: engineer
       parameters:
         - $ref: '#/components/parameters/IdPath'
       responses:
         '200':
-          description: the job, `state` `cancelled`
+          description: the job was queued; now `state` `cancelled`
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/LabJob'}
+        '202':
+          description: the job was running; it is told to stop (`cancel_requested_by`)
           content:
             application/json:
               schema: {$ref: '#/components/schemas/LabJob'}
@@ -1086,7 +1095,7 @@ paths:
         '403': {$ref: '#/components/responses/Forbidden'}
         '404': {$ref: '#/components/responses/UnknownJob'}
         '409':
-          description: '`job_running` (it ends at its own deadline) or `job_finished`'
+          description: '`job_finished`: it has ended already'
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -1864,11 +1873,11 @@ components:
           minimum: 0
           exclusiveMinimum: true
           maximum: 600
-          default: 30
           description: >-
-            diagnose only - wall-clock limit of the diagnosis in seconds; when it is reached the
-            result is the best found so far with "partial": true and "not_tried" naming what was
-            left out. 422 (field deadline) outside (0, 600] or on another kind of job.
+            wall-clock limit of the job in seconds from when it starts running (default: compare
+            60, diagnose 30, fit 120). A diagnosis then answers the best found so far with
+            "partial": true and "not_tried" naming what was left out; a compare or fit fails
+            with deadline_exceeded. 422 (field deadline) outside (0, 600].
 
     TeachInRequest:
       type: object
@@ -2158,8 +2167,14 @@ components:
         error:
           type: object
           properties:
-            code: {type: string, enum: [invalid_input, numerical_failure, internal, cancelled]}
+            code:
+              type: string
+              enum: [invalid_input, numerical_failure, deadline_exceeded, internal, cancelled]
             message: {type: string}
+        deadline_seconds: {type: number}
+        cancel_requested_by:
+          type: string
+          description: running and told to stop (DELETE) by this actor; it ends cancelled
         applied_version: {type: integer, nullable: true}
         result:
           type: object

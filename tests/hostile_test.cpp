@@ -616,7 +616,19 @@ TEST(HostileLogin, NextIsOnlyEverALocalPathAndCrossOriginPostsAreRefused) {
   EXPECT_EQ(daemon.Stop(), 0);
 }
 
-TEST(HostileWork, TheLabQueueIsBoundedAndAQueuedJobCanBeCancelled) {
+// Polls a lab job until it has ended (liveness, not a timing check: the bound is far past any
+// job here); its last status.
+json AwaitJob(int port, const std::string& url, const std::string& token) {
+  json status;
+  for (int i = 0; i < 1200; ++i) {
+    status = Get(port, url, token).Json();
+    if (status["state"] != "queued" && status["state"] != "running") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return status;
+}
+
+TEST(HostileWork, TheLabQueueIsBoundedAndAJobQueuedOrRunningCanBeCancelled) {
   TempDir dir("epsqc_hostile");
   std::ofstream(dir / "epsqc.json") << R"({"lab_workers": 1, "lab_max_queued": 1})";
   Daemon daemon(dir.path(), {"--config", (dir / "epsqc.json").string()});
@@ -629,7 +641,10 @@ TEST(HostileWork, TheLabQueueIsBoundedAndAQueuedJobCanBeCancelled) {
                     {"profile", "sp-eps-paper"},
                     {"measurement_ids", {unit.Json()["id"]}},
                     {"deadline", 20}};
-  const Reply running = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
+  // The longest deadline there is: only a cancel can end it before the poll below gives up.
+  json longest = job;
+  longest["deadline"] = 600;
+  const Reply running = Post(daemon.port(), "/api/v1/lab/jobs", longest.dump(), engineer);
   ASSERT_EQ(running.status, 202) << running.body;
   const std::string running_url =
       "/api/v1/lab/jobs/" + std::to_string(running.Json()["id"].get<int>());
@@ -655,18 +670,43 @@ TEST(HostileWork, TheLabQueueIsBoundedAndAQueuedJobCanBeCancelled) {
   const Reply again = Send(daemon.port(), {bhttp::verb::delete_, queued_url, "", "", engineer, {}});
   EXPECT_EQ(again.status, 409);
   EXPECT_EQ(again.ErrorCode(), "job_finished");
-  const Reply busy = Send(daemon.port(), {bhttp::verb::delete_, running_url, "", "", engineer, {}});
-  if (Get(daemon.port(), running_url, engineer).Json()["state"] == "running") {
-    EXPECT_EQ(busy.status, 409);
-    EXPECT_EQ(busy.ErrorCode(), "job_running");
-  }
+  // The running one is told to stop: 202, still running, then cancelled with nothing to apply.
+  const Reply stop = Send(daemon.port(), {bhttp::verb::delete_, running_url, "", "", engineer, {}});
+  ASSERT_EQ(stop.status, 202) << stop.body;
+  EXPECT_EQ(stop.Json()["state"], "running");
+  EXPECT_EQ(stop.Json()["cancel_requested_by"], "eng");
+  const json stopped = AwaitJob(daemon.port(), running_url, engineer);
+  EXPECT_EQ(stopped["state"], "cancelled") << stopped.dump();
+  EXPECT_EQ(stopped["error"]["code"], "cancelled") << stopped.dump();
+  EXPECT_FALSE(stopped.contains("result"));
+  const Reply apply = Post(daemon.port(), running_url + "/apply", "{}", engineer);
+  EXPECT_EQ(apply.status, 409) << apply.body;
+  EXPECT_EQ(apply.ErrorCode(), "job_not_done");
   const Reply none =
       Send(daemon.port(), {bhttp::verb::delete_, "/api/v1/lab/jobs/999", "", "", engineer, {}});
   EXPECT_EQ(none.status, 404);
-  // The queue has room again.
-  const Reply room = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
-  EXPECT_EQ(room.status, 202) << room.body;
+  // The queue has room again. A fit with a deadline far too short for it stops there and says so.
+  const json fit = {{"kind", "fit"},
+                    {"profile", "sp-eps-paper"},
+                    {"measurement_ids", {unit.Json()["id"]}},
+                    {"free", {"lugre_worm.F_C", "k_r"}},
+                    {"deadline", 0.01}};
+  const Reply room = Post(daemon.port(), "/api/v1/lab/jobs", fit.dump(), engineer);
+  ASSERT_EQ(room.status, 202) << room.body;
+  const json cut = AwaitJob(
+      daemon.port(), "/api/v1/lab/jobs/" + std::to_string(room.Json()["id"].get<int>()), engineer);
+  EXPECT_EQ(cut["state"], "failed") << cut.dump();
+  EXPECT_EQ(cut["error"]["code"], "deadline_exceeded") << cut.dump();
+  // A running job does not hold the daemon's stop: it is cancelled too.
+  const Reply last = Post(daemon.port(), "/api/v1/lab/jobs", longest.dump(), engineer);
+  ASSERT_EQ(last.status, 202) << last.body;
+  const std::string last_url = "/api/v1/lab/jobs/" + std::to_string(last.Json()["id"].get<int>());
+  for (int i = 0; i < 200 && Get(daemon.port(), last_url, engineer).Json()["state"] != "running";
+       ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   EXPECT_EQ(daemon.Stop(), 0);
+  EXPECT_NE(daemon.Log().find("cancelled by the daemon stopping"), std::string::npos);
 }
 
 // deploy/epsqc.json has every key: the daemon starts with it (db and listen from flags).

@@ -517,6 +517,10 @@ struct FitContext {
   /// candidate whose simulations turn slow inside its box (a light rack makes the model stiff)
   /// stops at the same point on any machine, at any load, and keeps what it reached.
   long work_limit = 0;
+  const std::atomic<bool>* cancel = nullptr;  // DiagnoseOptions::cancel
+
+  /// The deadline has come or the diagnosis was cancelled: start nothing more.
+  bool Over() const { return Clock::now() >= deadline || (cancel != nullptr && *cancel); }
 };
 
 // Stage 2 for one candidate: local searches from its best distinct screened points, then LM.
@@ -534,11 +538,12 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   for (const FreeParameter& fp : free) o.original.push_back(model.nominal()[fp.index]);
   SimulationOptions screening = ScreeningSimulationOptions(), lab = LabSimulationOptions();
   screening.deadline = lab.deadline = ctx.deadline;
+  screening.cancel = lab.cancel = ctx.cancel;
   // The residual per trace of the result is computed past the work budget (one simulation).
   const Evaluator unmetered(model, *ctx.profile, ctx.runs, lab);
   WorkMeter meter(ctx.work_limit > 0 ? ctx.work_limit : std::numeric_limits<long>::max());
   screening.work = lab.work = &meter;
-  auto stopped = [&] { return meter.spent() || Clock::now() >= ctx.deadline; };
+  auto stopped = [&] { return meter.spent() || ctx.Over(); };
   const Evaluator coarse(model, *ctx.profile, ctx.runs, screening);
   const ResidualFunction fc(coarse, ctx.noise);
   SearchObjective obj{fc, model, free, spec.dims};
@@ -755,7 +760,7 @@ CandidateOutcome FitCandidate(const ScreenedCandidate& c, const FitContext& ctx,
   FinishOutcome(o, model, polish, unmetered, f, ctx.runs, ctx.noise);
   // The wall clock may have cut it short: then the answer depends on the machine's load, and
   // the diagnosis says so (partial).
-  o.cut_by_deadline = Clock::now() >= ctx.deadline;
+  o.cut_by_deadline = ctx.Over();
   return o;
 }
 
@@ -767,7 +772,7 @@ std::vector<CandidateOutcome> FitOnTop(const std::vector<const ScreenedCandidate
   std::vector<CandidateOutcome> out(candidates.size());
   std::atomic<int> used{0};
   ParallelFor(static_cast<int>(candidates.size()), threads, [&](int q) {
-    if (Clock::now() >= ctx.deadline) {
+    if (ctx.Over()) {
       out[q].cut_by_deadline = true;
       return;
     }
@@ -878,6 +883,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   d.noise = EstimateNoise(runs);
   SimulationOptions lab = LabSimulationOptions();
   lab.deadline = search_end;
+  lab.cancel = options.cancel;
   const Evaluator evaluator(profile.model, profile, runs, lab);
   const ResidualFunction f(evaluator, d.noise);  // InputError: a channel without noise
   d.residuals = f.size();
@@ -934,6 +940,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   so.threads = threads;
   so.parameters = options.parameters;
   so.deadline = screening_end;
+  so.simulation.cancel = options.cancel;
   so.joint = LabParameters(profile);
   const Screening screening = Screen(profile, runs, d.noise, so);
   d.evaluations += screening.evaluations;
@@ -975,7 +982,8 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   // stiff) must not hold the stage for the others; it keeps what it reached. The budget is in
   // integrator steps, not seconds, so that the answer does not depend on the machine's load.
   const long fit_work = kFitWork * std::max(1L, simulation_work);
-  FitContext ctx{&profile, runs, d.noise, fitting_end, LabParameters(profile), fit_work};
+  FitContext ctx{&profile, runs,          d.noise, fitting_end, LabParameters(profile),
+                 fit_work, options.cancel};
   std::atomic<int> fit_evaluations{0};
   // What the wall clock cut short, for not_tried (the answer is then partial).
   std::vector<std::string> cut;
@@ -1313,6 +1321,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                   std::lround(o.model.nominal()[o.model.ParameterIndex(o.instance + ".N")]));
               SimulationOptions sim = ScreeningSimulationOptions();
               sim.deadline = search_end;
+              sim.cancel = options.cancel;
               const Evaluator alone_evaluator(alone_model, profile, runs, sim);
               const ResidualFunction alone_f(alone_evaluator, d.noise);
               ScreenPoint point{values, order, 0.0, 0.0};
@@ -1400,6 +1409,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     try {
       CompareOptions co;
       co.simulation.deadline = at(0.99);
+      co.simulation.cancel = options.cancel;
       compare = RunCompare(profile, runs, co);
     } catch (const NumericalError&) {
     } catch (const DeadlineExceeded&) {

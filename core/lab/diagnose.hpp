@@ -36,10 +36,11 @@
 /// When the deadline is reached, the answer is the best found so far with `partial` set and the
 /// candidates not tried (or not fully fitted) named.
 
+#include <atomic>
 #include <functional>
 #include <map>
-#include <optional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -146,6 +147,10 @@ struct DiagnoseOptions {
   double deadline_seconds = 30.0;  ///< whole diagnosis, wall clock, in (0, kMaxDiagnoseDeadline]
   bool parameters = true;                                 ///< also try every base parameter
   std::function<void(const DiagnoseProgress&)> progress;  ///< called after each candidate
+  /// Optional stop flag (not owned): once set, every simulation of the diagnosis stops with
+  /// Cancelled, which its stages treat as their deadline; the result is then partial and its
+  /// caller throws it away. How a running lab job is cancelled.
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 /// Diagnoses the profile's model against the measurements (see the file comment). Numerical

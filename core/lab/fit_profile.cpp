@@ -46,7 +46,8 @@ nlohmann::json Dev(const Deviations& d) {
 }  // namespace
 
 ProfileFit FitProfile(const Profile& profile, const std::vector<Measurement>& runs,
-                      const std::vector<std::string>& free, int threads) {
+                      const std::vector<std::string>& free, int threads,
+                      const SimulationOptions& simulation) {
   threads = ThreadCount(threads);
   if (free.empty()) throw InputError("", "--free", "name at least one parameter to fit");
   ProfileFit out;
@@ -69,7 +70,7 @@ ProfileFit FitProfile(const Profile& profile, const std::vector<Measurement>& ru
     fp.push_back({index, std::abs(v) > 0 ? std::abs(v) : 1.0});
   }
   out.noise = EstimateNoise(runs);
-  const Evaluator evaluator(model, profile, runs);
+  const Evaluator evaluator(model, profile, runs, simulation);
   const ResidualFunction f(evaluator, out.noise);
   out.before = ComputeDeviations(runs, evaluator.Simulate(start), out.noise);
   // Parameters at 0 get a start magnitude from a search over decades, one at a time.

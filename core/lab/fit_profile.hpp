@@ -22,9 +22,12 @@ struct ProfileFit {
 /// Fits `free` (addresses such as "h_pg", "centering.k") to the measurements. A parameter that
 /// starts at 0 (a just-written expression effect) first gets a start value from a search over
 /// decades within its bounds. Throws InputError for an unknown, repeated or discrete parameter;
-/// numerical trouble is reported in fit.status / fit.warnings.
+/// numerical trouble is reported in fit.status / fit.warnings. Every simulation runs with
+/// `simulation` (its deadline and stop flag): past them it throws DeadlineExceeded (Cancelled),
+/// as a fit cut short has no result worth keeping.
 ProfileFit FitProfile(const Profile& profile, const std::vector<Measurement>& runs,
-                      const std::vector<std::string>& free, int threads = 0);
+                      const std::vector<std::string>& free, int threads = 0,
+                      const SimulationOptions& simulation = LabSimulationOptions());
 
 nlohmann::json ProfileFitToJson(const ProfileFit& f);
 std::string ProfileFitText(const ProfileFit& f);

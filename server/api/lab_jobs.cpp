@@ -1,12 +1,40 @@
 #include "server/api/lab_jobs.hpp"
 
 #include "core/error.hpp"
+#include "core/format.hpp"
 #include "core/lab/compare.hpp"
 #include "server/api/app.hpp"
 
 namespace epsqc::api {
 
 using nlohmann::json;
+
+namespace {
+
+json StatusJson(const LabJob& job, bool with_result) {
+  json j = {{"id", job.id},
+            {"kind", std::string(JobKindName(job.kind))},
+            {"state", job.state},
+            {"progress", job.progress},
+            {"progress_text", job.progress_text},
+            {"owner", job.owner},
+            {"profile", job.version.profile_name},
+            {"profile_version", job.version.version},
+            {"measurement_ids", job.measurement_ids},
+            {"created_at", FormatTime(job.created_at)}};
+  if (job.state != "queued") j["started_at"] = FormatTime(job.started_at);
+  if (job.state == "done" || job.state == "failed" || job.state == "cancelled")
+    j["finished_at"] = FormatTime(job.finished_at);
+  j["deadline_seconds"] = job.deadline_seconds;
+  if (job.state == "running" && job.cancel) j["cancel_requested_by"] = job.cancelled_by;
+  if (!job.free.empty()) j["free"] = job.free;
+  if (!job.error.is_null()) j["error"] = job.error;
+  j["applied_version"] = job.applied_version ? json(*job.applied_version) : json(nullptr);
+  if (with_result && job.state == "done") j["result"] = job.result;
+  return j;
+}
+
+}  // namespace
 
 std::string_view JobKindName(JobKind kind) {
   switch (kind) {
@@ -18,6 +46,18 @@ std::string_view JobKindName(JobKind kind) {
       return "fit";
   }
   return "?";
+}
+
+double DefaultJobDeadline(JobKind kind) {
+  switch (kind) {
+    case JobKind::kCompare:
+      return 60;
+    case JobKind::kDiagnose:
+      return DiagnoseOptions{}.deadline_seconds;
+    case JobKind::kFit:
+      return 120;
+  }
+  return 30;
 }
 
 LabJobs::LabJobs(App& app, int workers, std::size_t max_queued)
@@ -38,6 +78,12 @@ void LabJobs::Shutdown() {
       app_.metrics().CountJob("cancelled");
     }
     queue_.clear();
+    for (auto& [id, job] : jobs_) {
+      if (job->state == "running") {
+        job->cancelled_by = "the daemon stopping";
+        job->cancel = true;
+      }
+    }
   }
   wake_.notify_all();
   for (auto& t : workers_) {
@@ -80,7 +126,7 @@ std::int64_t LabJobs::Submit(std::shared_ptr<LabJob> job) {
   return id;
 }
 
-json LabJobs::Cancel(std::int64_t id, const std::string& by) {
+std::pair<json, bool> LabJobs::Cancel(std::int64_t id, const std::string& by) {
   std::shared_ptr<LabJob> job;
   {
     std::lock_guard lock(mutex_);
@@ -91,11 +137,9 @@ json LabJobs::Cancel(std::int64_t id, const std::string& by) {
     }
     job = it->second;
     if (job->state == "running") {
-      throw ApiError(http::status::conflict, "job_running",
-                     "job " + std::to_string(id) +
-                         " is running; it ends at its own deadline (a diagnosis's, at most " +
-                         std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) + " s)",
-                     "id");
+      if (!job->cancel) job->cancelled_by = by;
+      job->cancel = true;
+      return {StatusJson(*job, false), false};
     }
     if (job->state != "queued") {
       throw ApiError(http::status::conflict, "job_finished",
@@ -107,7 +151,7 @@ json LabJobs::Cancel(std::int64_t id, const std::string& by) {
     job->error = {{"code", "cancelled"}, {"message", "cancelled by " + by + " before it ran"}};
   }
   app_.metrics().CountJob("cancelled");
-  return *Status(id, false);
+  return {*Status(id, false), true};
 }
 
 void LabJobs::Work() {
@@ -131,15 +175,26 @@ void LabJobs::Run(LabJob& job) {
   json result, error;
   std::shared_ptr<const Diagnosis> diagnosis;
   std::shared_ptr<const ProfileFit> fit;
+  // Compare and fit stop at the job's deadline with DeadlineExceeded (a diagnosis stops its
+  // search there and answers partial); every kind stops at once when cancelled.
+  SimulationOptions simulation = LabSimulationOptions();
+  simulation.deadline = std::chrono::steady_clock::now() +
+                        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                            std::chrono::duration<double>(job.deadline_seconds));
+  simulation.cancel = &job.cancel;
   try {
     switch (job.kind) {
-      case JobKind::kCompare:
-        result = CompareToJson(RunCompare(job.profile, job.runs));
+      case JobKind::kCompare: {
+        CompareOptions options;
+        options.simulation = simulation;
+        result = CompareToJson(RunCompare(job.profile, job.runs, options));
         break;
+      }
       case JobKind::kDiagnose: {
         DiagnoseOptions options;
         options.parameters = job.parameters;
         options.deadline_seconds = job.deadline_seconds;
+        options.cancel = &job.cancel;
         options.progress = [this, &job](const DiagnoseProgress& p) {
           std::lock_guard lock(mutex_);
           job.progress = p.total > 0 ? static_cast<double>(p.done) / p.total : 0;
@@ -152,10 +207,20 @@ void LabJobs::Run(LabJob& job) {
         break;
       }
       case JobKind::kFit:
-        fit = std::make_shared<const ProfileFit>(FitProfile(job.profile, job.runs, job.free));
+        fit = std::make_shared<const ProfileFit>(
+            FitProfile(job.profile, job.runs, job.free, 0, simulation));
         result = ProfileFitToJson(*fit);
         break;
     }
+  } catch (const Cancelled&) {
+    // Its error is set below, from who cancelled it.
+  } catch (const DeadlineExceeded& e) {
+    error = {{"code", "deadline_exceeded"},
+             {"message", "the job's deadline of " + FormatNumber(job.deadline_seconds, 4) +
+                             " s came first (" + e.what() +
+                             "); give it a longer \"deadline\" (at most " +
+                             std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) +
+                             " s), fewer measurements or fewer free parameters"}};
   } catch (const InputError& e) {
     error = {{"code", "invalid_input"}, {"message", e.what()}};
   } catch (const NumericalError& e) {
@@ -170,43 +235,33 @@ void LabJobs::Run(LabJob& job) {
     job.error = std::move(error);
     job.diagnosis = diagnosis;
     job.fit = fit;
-    job.state = job.error.is_null() ? "done" : "failed";
+    if (job.cancel) {
+      // Whatever it finished is thrown away: a cancelled job has no result to apply.
+      job.result = nullptr;
+      job.diagnosis = nullptr;
+      job.fit = nullptr;
+      const double ran = std::chrono::duration<double>(job.finished_at - job.started_at).count();
+      job.error = {{"code", "cancelled"},
+                   {"message", "cancelled by " + job.cancelled_by + " while running (after " +
+                                   FormatNumber(ran, 3) + " s)"}};
+      job.state = "cancelled";
+    } else {
+      job.state = job.error.is_null() ? "done" : "failed";
+    }
     if (job.state == "done") job.progress = 1;
   }
   app_.metrics().CountJob(job.state);
-  app_.Log({{"ts", FormatTime(app_.Now())},
-            {"level", job.state == "done" ? "info" : "warning"},
-            {"event", "lab_job"},
-            {"job", job.id},
-            {"kind", std::string(JobKindName(job.kind))},
-            {"state", job.state},
-            {"seconds", std::chrono::duration<double>(job.finished_at - job.started_at).count()}});
+  json line = {
+      {"ts", FormatTime(app_.Now())},
+      {"level", job.state == "done" ? "info" : "warning"},
+      {"event", "lab_job"},
+      {"job", job.id},
+      {"kind", std::string(JobKindName(job.kind))},
+      {"state", job.state},
+      {"seconds", std::chrono::duration<double>(job.finished_at - job.started_at).count()}};
+  if (!job.error.is_null()) line["error"] = job.error;
+  app_.Log(line);
 }
-
-namespace {
-
-json StatusJson(const LabJob& job, bool with_result) {
-  json j = {{"id", job.id},
-            {"kind", std::string(JobKindName(job.kind))},
-            {"state", job.state},
-            {"progress", job.progress},
-            {"progress_text", job.progress_text},
-            {"owner", job.owner},
-            {"profile", job.version.profile_name},
-            {"profile_version", job.version.version},
-            {"measurement_ids", job.measurement_ids},
-            {"created_at", FormatTime(job.created_at)}};
-  if (job.state != "queued") j["started_at"] = FormatTime(job.started_at);
-  if (job.state == "done" || job.state == "failed" || job.state == "cancelled")
-    j["finished_at"] = FormatTime(job.finished_at);
-  if (!job.free.empty()) j["free"] = job.free;
-  if (!job.error.is_null()) j["error"] = job.error;
-  j["applied_version"] = job.applied_version ? json(*job.applied_version) : json(nullptr);
-  if (with_result && job.state == "done") j["result"] = job.result;
-  return j;
-}
-
-}  // namespace
 
 std::optional<json> LabJobs::Status(std::int64_t id, bool with_result) {
   std::lock_guard lock(mutex_);

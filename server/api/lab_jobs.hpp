@@ -4,6 +4,7 @@
 /// version. Jobs live in the daemon's memory: a restart forgets them, but everything they read
 /// is stored and everything they change becomes a stored profile version.
 
+#include <atomic>
 #include <condition_variable>
 #include <deque>
 #include <map>
@@ -25,6 +26,11 @@ class App;
 
 enum class JobKind { kCompare, kDiagnose, kFit };
 
+/// A job's wall-clock limit when its request names none [s]: a diagnosis's default search time;
+/// a compare is one simulation a run; a fit of several parameters over many runs takes longer.
+/// Every kind takes at most kMaxDiagnoseDeadline.
+double DefaultJobDeadline(JobKind kind);
+
 struct LabJob {
   std::int64_t id = 0;
   JobKind kind = JobKind::kCompare;
@@ -35,7 +41,11 @@ struct LabJob {
   std::vector<Measurement> runs;  ///< the stored traces, checked against the profile
   std::vector<std::string> free;  ///< fit: the parameters
   bool parameters = true;         ///< diagnose: also try base parameters
-  double deadline_seconds = 30;   ///< diagnose: wall-clock limit (0, kMaxDiagnoseDeadline]
+  double deadline_seconds = 30;   ///< wall-clock limit (0, kMaxDiagnoseDeadline]
+  /// Set by Cancel (or Shutdown) while the job runs: every simulation of it stops at its next
+  /// deadline check (SimulationOptions::cancel), and the job ends `cancelled`.
+  std::atomic<bool> cancel{false};
+  std::string cancelled_by;  ///< who asked, guarded by LabJobs::mutex_
   // State, guarded by LabJobs::mutex_.
   std::string state = "queued";  ///< queued, running, done, failed, cancelled
   double progress = 0;           ///< 0..1
@@ -58,9 +68,11 @@ class LabJobs {
   /// Queues a job; its id. ApiError 429 `queue_full` when max_queued jobs wait already, 503
   /// once the daemon is stopping.
   std::int64_t Submit(std::shared_ptr<LabJob> job);
-  /// Cancels a queued job (it never runs): its status. ApiError 404 for an unknown job, 409
-  /// `job_running` for one already running (it ends at its own deadline), 409 `job_finished`.
-  nlohmann::json Cancel(std::int64_t id, const std::string& by);
+  /// Cancels a job. A queued one never runs and is `cancelled` at once; a running one is told
+  /// to stop (its simulations stop within 64 integrator steps) and ends `cancelled` shortly
+  /// after, its partial result thrown away. Returns its status and whether it has ended
+  /// already. ApiError 404 for an unknown job, 409 `job_finished` for one that has ended.
+  std::pair<nlohmann::json, bool> Cancel(std::int64_t id, const std::string& by);
   /// A job's state and (when done) its result, as the API returns it; nothing if unknown.
   std::optional<nlohmann::json> Status(std::int64_t id, bool with_result);
   /// Summaries of all jobs, newest first.
@@ -72,7 +84,7 @@ class LabJobs {
   bool ClaimApply(std::int64_t id);
   void MarkApplied(std::int64_t id, int version);
   void ReleaseApply(std::int64_t id);
-  /// Cancels queued jobs and waits for running ones to finish.
+  /// Cancels queued jobs, tells running ones to stop, and waits for them to end.
   void Shutdown();
 
  private:

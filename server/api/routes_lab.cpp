@@ -2,7 +2,9 @@
 //
 //   POST /api/v1/lab/jobs              engineer+ {"kind": "compare"|"diagnose"|"fit", "profile",
 //                                                 "version"?, "measurement_ids"? | "serials"?,
-//                                                 "free"? (fit), "parameters"?, "deadline"? (diagnose)}
+//                                                 "free"? (fit), "parameters"? (diagnose),
+//                                                 "deadline"? [s]}
+//   DELETE /api/v1/lab/jobs/{id}       engineer+ cancel it, queued or running
 //   GET  /api/v1/lab/jobs              engineer+ all jobs, newest first
 //   GET  /api/v1/lab/jobs/{id}         engineer+ state, progress, and the result when done
 //   POST /api/v1/lab/jobs/{id}/apply   engineer+ {"candidate"?: 0, "activate"?: false,
@@ -136,8 +138,9 @@ Response Submit(Context& ctx) {
       Invalid("deadline", "must be a number of seconds in (0, " +
                               std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) + "]");
     }
-    if (job->kind != JobKind::kDiagnose) Invalid("deadline", "applies to diagnose jobs only");
     job->deadline_seconds = v.get<double>();
+  } else {
+    job->deadline_seconds = DefaultJobDeadline(job->kind);
   }
   const std::int64_t id = ctx.app.lab().Submit(job);
   Response res =
@@ -160,9 +163,12 @@ Response Status(Context& ctx) {
   return JsonResponse(ctx.request, http::status::ok, *status);
 }
 
+// 200 with the job `cancelled` when it was queued; 202 with it still `running` (and
+// `cancel_requested_by`) when it was running: it ends `cancelled` within moments.
 Response Cancel(Context& ctx) {
   const std::int64_t id = ParseId(ctx.path.at("id"), "id");
-  return JsonResponse(ctx.request, http::status::ok, ctx.app.lab().Cancel(id, ctx.actor()));
+  const auto [status, ended] = ctx.app.lab().Cancel(id, ctx.actor());
+  return JsonResponse(ctx.request, ended ? http::status::ok : http::status::accepted, status);
 }
 
 Response Apply(Context& ctx) {
@@ -249,7 +255,7 @@ void AddLabRoutes(std::vector<Route>& routes) {
   routes.push_back({http::verb::get, "/api/v1/lab/jobs/{id}", Role::kEngineer, Status, false,
                     "a job's progress and result"});
   routes.push_back({http::verb::delete_, "/api/v1/lab/jobs/{id}", Role::kEngineer, Cancel, false,
-                    "cancel a queued job"});
+                    "cancel a queued or running job"});
   routes.push_back({http::verb::post, "/api/v1/lab/jobs/{id}/apply", Role::kEngineer, Apply, false,
                     "apply a job's result as a new profile version"});
 }
