@@ -792,7 +792,8 @@ std::size_t Benchmark::Bytes() const {
 
 Trace BenchmarkResponse(const Profile& profile, const std::string& test,
                         const std::vector<double>& t, const std::string& source,
-                        std::chrono::steady_clock::time_point deadline) {
+                        std::chrono::steady_clock::time_point deadline,
+                        const std::atomic<bool>* cancel) {
   const TestSpec& spec = profile.Test(test, source);
   const double duration = spec.excitation.duration();
   // The slack of CheckMeasurement: one rounding past either end.
@@ -814,6 +815,7 @@ Trace BenchmarkResponse(const Profile& profile, const std::string& test,
   const Model& model = profile.model;
   SimulationOptions options = LabSimulationOptions();
   options.deadline = deadline;
+  options.cancel = cancel;
   Simulation sim(model, model.nominal(), spec.excitation, grid, options);
   sim.Run();
   return sim.Output();
@@ -831,15 +833,17 @@ Trace BenchmarkResponse(const Profile& profile, const std::string& test,
 std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const std::string& test,
                                                   const std::vector<double>& t,
                                                   const std::string& source,
-                                                  std::chrono::steady_clock::time_point deadline) {
+                                                  std::chrono::steady_clock::time_point deadline,
+                                                  const std::atomic<bool>* cancel) {
   CheckTestGrid(profile.Test(test, source), t, source);
   SimulationOptions options = LabSimulationOptions();
   options.deadline = deadline;
+  options.cancel = cancel;
   auto b = std::make_shared<Benchmark>();
   b->profile = profile.name;
   b->test = test;
   b->bands = ParseBands(profile, test, source);
-  b->response = BenchmarkResponse(profile, test, t, source, deadline);
+  b->response = BenchmarkResponse(profile, test, t, source, deadline, cancel);
   b->t = b->response.channel("t");
   b->duration = profile.Test(test, source).excitation.duration();
   b->grid_hash = SampleGridHash(t);

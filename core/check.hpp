@@ -140,11 +140,13 @@ void CheckTestGrid(const TestSpec& spec, std::span<const double> t, const std::s
 /// parameters, simulated as the lab does (LabSimulationOptions), sensor effects applied. Throws
 /// InputError for an unknown test or a bad grid (empty, not increasing, outside the test's
 /// duration), NumericalError if the model diverges.
-/// `deadline`: a simulation still running then stops with DeadlineExceeded.
+/// `deadline`: a simulation still running then stops with DeadlineExceeded; `cancel` (not
+/// owned): once set, it stops with Cancelled (SimulationOptions::cancel).
 Trace BenchmarkResponse(
     const Profile& profile, const std::string& test, const std::vector<double>& t,
     const std::string& source,
-    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max());
+    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max(),
+    const std::atomic<bool>* cancel = nullptr);
 
 /// Prepares the check of `test` on sample grid `t`: the benchmark response, the parsed bands
 /// and, for each banded parameter, secant sensitivities of every channel from two more
@@ -152,11 +154,12 @@ Trace BenchmarkResponse(
 /// (shrunk to keep nominal +- h within the parameter's bounds); see check.cpp for why a secant
 /// and not a derivative. Throws as BenchmarkResponse and ParseBands, GridMismatchError for a
 /// grid that is not the test's (CheckTestGrid), and DeadlineExceeded for a simulation still
-/// running at `deadline`.
+/// running at `deadline` (Cancelled once `cancel` is set).
 std::shared_ptr<const Benchmark> PrepareBenchmark(
     const Profile& profile, const std::string& test, const std::vector<double>& t,
     const std::string& source,
-    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max());
+    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max(),
+    const std::atomic<bool>* cancel = nullptr);
 
 struct Violation {
   std::string kind;  ///< "envelope", "metric", "parameter"

@@ -37,6 +37,7 @@ add_library(epsqc_api STATIC
   api/benchmark_cache.cpp
   api/http_types.cpp
   api/lab_jobs.cpp
+  api/reevaluation.cpp
   api/metrics.cpp
   api/routes_lab.cpp
   api/routes_measurements.cpp

@@ -52,7 +52,7 @@ tags:
   - name: reports
     description: the shift report (JSON and the printable page)
   - name: lab
-    description: the model lab (compare, diagnose, fit) as background jobs
+    description: the model lab (compare, diagnose, fit) and re-evaluations as background jobs
   - name: tokens
     description: API tokens (admin)
 
@@ -791,8 +791,10 @@ paths:
         Role **engineer** or higher. Re-checks the stored measurements of this profile (any
         version), optionally filtered, against a stored version that need not be active or a
         document not stored at all, and tells how the verdicts would change. Nothing is stored.
-        Runs inside the request (about as long as that many submissions): at most 5000
-        measurements.
+        At most 5000 measurements. It runs as a background job in the lab's queue (kind
+        `reevaluate`): the answer is 202 with the job; follow its `Location`
+        (`GET /api/v1/lab/jobs/{id}`, progress "re-evaluated 120 of 412 measurements") for the
+        result (ReevaluateResult), cancel it with `DELETE`. A full queue is 429 `queue_full`.
       x-epsqc-role: engineer
       parameters:
         - $ref: '#/components/parameters/ProfileName'
@@ -802,11 +804,14 @@ paths:
           application/json:
             schema: {$ref: '#/components/schemas/ReevaluateRequest'}
       responses:
-        '200':
-          description: the comparison
+        '202':
+          description: queued; the job's `result`, once done, is a ReevaluateResult
+          headers:
+            Location:
+              schema: {type: string, example: /api/v1/lab/jobs/7}
           content:
             application/json:
-              schema: {$ref: '#/components/schemas/ReevaluateResult'}
+              schema: {$ref: '#/components/schemas/LabJob'}
         '400': {$ref: '#/components/responses/MalformedJson'}
         '401': {$ref: '#/components/responses/Unauthorized'}
         '403': {$ref: '#/components/responses/Forbidden'}
@@ -823,7 +828,13 @@ paths:
             `version` is not an integer from 1 to 1000000 (field `version`), `from`/`to` is not
             an ISO-8601 time with a zone, or `line`/`test` is not a string (field naming the
             filter); `invalid_profile` or `invalid_input`: the draft document does not validate;
-            `too_many_measurements` (field `from`): more than 5000 match; `numerical_failure`.
+            `too_many_measurements` (field `from`): more than 5000 match; `deadline` outside
+            (0, 600] (field `deadline`).
+          content:
+            application/json:
+              schema: {$ref: '#/components/schemas/Error'}
+        '429':
+          description: '`queue_full`, with Retry-After'
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -1803,6 +1814,15 @@ components:
         to: {type: string, format: date-time, description: 'measured before (with a zone)'}
         line: {type: string, description: a string; another JSON type is 422}
         test: {type: string, description: a string; another JSON type is 422}
+        deadline:
+          type: number
+          exclusiveMinimum: true
+          minimum: 0
+          maximum: 600
+          default: 300
+          description: >-
+            seconds from when the job starts; past it the job fails with deadline_exceeded,
+            saying how far it got
 
     ReevaluateResult:
       type: object
@@ -2145,19 +2165,26 @@ components:
     LabJob:
       type: object
       required: [id, kind, state, progress, progress_text, owner, profile, profile_version,
-                 measurement_ids, created_at, applied_version]
+                 created_at, applied_version]
       properties:
         id: {type: integer}
-        kind: {type: string, enum: [compare, diagnose, fit]}
+        kind: {type: string, enum: [compare, diagnose, fit, reevaluate]}
         state: {type: string, enum: [queued, running, done, failed, cancelled]}
         progress: {type: number, minimum: 0, maximum: 1}
         progress_text: {type: string, example: 'candidate 7 of 23 (rack_backlash), best so far: rack_backlash'}
         owner: {type: string}
         profile: {type: string}
-        profile_version: {type: integer}
+        profile_version: {type: integer, nullable: true, description: "null: a re-evaluation of a document draft"}
         measurement_ids:
           type: array
           items: {type: integer}
+          description: compare, diagnose, fit
+        measurements: {type: integer, description: 'reevaluate: how many it re-checks'}
+        draft:
+          description: 'reevaluate: the version number, or "document"'
+          oneOf:
+            - {type: integer}
+            - {type: string, enum: [document]}
         created_at: {type: string, format: date-time}
         started_at: {type: string, format: date-time}
         finished_at: {type: string, format: date-time}
@@ -2169,7 +2196,8 @@ components:
           properties:
             code:
               type: string
-              enum: [invalid_input, numerical_failure, deadline_exceeded, internal, cancelled]
+              enum: [invalid_input, numerical_failure, deadline_exceeded, storage_unavailable,
+                     internal, cancelled]
             message: {type: string}
         deadline_seconds: {type: number}
         cancel_requested_by:

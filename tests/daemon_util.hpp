@@ -134,6 +134,19 @@ inline Reply Post(int port, const std::string& target, const std::string& body,
   return Send(port, {bhttp::verb::post, target, body, type, token, {}});
 }
 
+// Polls a background job (`url`: /api/v1/lab/jobs/{id}) until it has left queued and running;
+// its last status. A liveness bound (10 min), far past any job a test runs, not a timing check.
+inline nlohmann::json AwaitJob(int port, const std::string& url, const std::string& token) {
+  nlohmann::json status;
+  for (int i = 0; i < 6000; ++i) {
+    status = Get(port, url, token).Json();
+    if (status["state"] != "queued" && status["state"] != "running") return status;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ADD_FAILURE() << url << " did not end: " << status.dump();
+  return status;
+}
+
 // `epsqc serve` in a child process.
 class Daemon {
  public:

@@ -616,18 +616,6 @@ TEST(HostileLogin, NextIsOnlyEverALocalPathAndCrossOriginPostsAreRefused) {
   EXPECT_EQ(daemon.Stop(), 0);
 }
 
-// Polls a lab job until it has ended (liveness, not a timing check: the bound is far past any
-// job here); its last status.
-json AwaitJob(int port, const std::string& url, const std::string& token) {
-  json status;
-  for (int i = 0; i < 1200; ++i) {
-    status = Get(port, url, token).Json();
-    if (status["state"] != "queued" && status["state"] != "running") break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
-  return status;
-}
-
 TEST(HostileWork, TheLabQueueIsBoundedAndAJobQueuedOrRunningCanBeCancelled) {
   TempDir dir("epsqc_hostile");
   std::ofstream(dir / "epsqc.json") << R"({"lab_workers": 1, "lab_max_queued": 1})";

@@ -617,11 +617,21 @@ TEST_F(ServerTest, ReevaluationTellsHowManyStoredUnitsADraftWouldFailAndChangesN
   const Reply added =
       Post(port(), "/api/v1/profiles/sp-eps-paper/versions?comment=tight", draft.dump(), engineer_);
   ASSERT_EQ(added.status, 201);
+  // A background job: 202 and where to follow it.
   const Reply re = Post(
       port(), "/api/v1/profiles/sp-eps-paper/reevaluate",
       R"({"version": 2, "from": "2026-12-14T00:00:00Z", "to": "2026-12-15T00:00:00Z"})", engineer_);
-  ASSERT_EQ(re.status, 200) << re.body;
-  const json r = re.Json();
+  ASSERT_EQ(re.status, 202) << re.body;
+  EXPECT_EQ(re.Json()["kind"], "reevaluate");
+  EXPECT_EQ(re.Json()["measurements"], 4);
+  EXPECT_EQ(re.Json()["draft"], 2);
+  const std::string location = re.Header("Location");
+  ASSERT_EQ(location, "/api/v1/lab/jobs/" + std::to_string(re.Json()["id"].get<int>()));
+  const json done = AwaitJob(port(), location, engineer_);
+  ASSERT_EQ(done["state"], "done") << done.dump();
+  EXPECT_EQ(done["progress"], 1);
+  EXPECT_EQ(done["progress_text"], "re-evaluated 4 of 4 measurements");
+  const json& r = done["result"];
   EXPECT_EQ(r["measurements"], 4);
   EXPECT_EQ(r["stored"]["pass"], 3);
   EXPECT_EQ(r["stored"]["fail"], 1);
@@ -629,19 +639,34 @@ TEST_F(ServerTest, ReevaluationTellsHowManyStoredUnitsADraftWouldFailAndChangesN
   EXPECT_EQ(r["changed"].size(), 3u);
   EXPECT_EQ(r["changed"][0]["draft"], "fail");
   EXPECT_GE(r["violations_by_band"]["metric:rms.T_tb"].get<int>(), 4);
+  // Nothing to apply: a re-evaluation changes no model.
+  EXPECT_EQ(Post(port(), location + "/apply", "{}", engineer_).ErrorCode(), "nothing_to_apply");
   // The same from a document not stored at all.
   const Reply doc = Post(port(), "/api/v1/profiles/sp-eps-paper/reevaluate",
                          json{{"document", draft}}.dump(), engineer_);
-  ASSERT_EQ(doc.status, 200) << doc.body;
-  EXPECT_EQ(doc.Json()["with_draft"], r["with_draft"]);
+  ASSERT_EQ(doc.status, 202) << doc.body;
+  EXPECT_TRUE(doc.Json()["profile_version"].is_null());
+  EXPECT_EQ(doc.Json()["draft"], "document");
+  const json from_doc = AwaitJob(port(), doc.Header("Location"), engineer_);
+  ASSERT_EQ(from_doc["state"], "done") << from_doc.dump();
+  EXPECT_EQ(from_doc["result"]["with_draft"], r["with_draft"]);
   // Nothing changed: version 1 is still active and the stored verdicts stand.
   EXPECT_EQ(Get(port(), "/api/v1/profiles/sp-eps-paper", viewer_).Json()["active_version"], 1);
   EXPECT_EQ(Get(port(), "/api/v1/measurements?serial=EPS-RE-41", viewer_)
                 .Json()["measurements"][0]["verdict"],
             "pass");
+  // Refused at once, before any job: an unknown version, a bad deadline, a bad filter.
   EXPECT_EQ(Post(port(), "/api/v1/profiles/sp-eps-paper/reevaluate", R"({"version": 7})", engineer_)
                 .status,
             404);
+  const Reply slow = Post(port(), "/api/v1/profiles/sp-eps-paper/reevaluate",
+                          R"({"version": 2, "deadline": 601})", engineer_);
+  EXPECT_EQ(slow.status, 422) << slow.body;
+  EXPECT_EQ(slow.Json()["error"]["field"], "deadline");
+  const Reply filter = Post(port(), "/api/v1/profiles/sp-eps-paper/reevaluate",
+                            R"({"version": 2, "line": 5})", engineer_);
+  EXPECT_EQ(filter.status, 422) << filter.body;
+  EXPECT_EQ(filter.Json()["error"]["field"], "line");
 }
 
 TEST_F(ServerTest, TeachInDerivesBandsFromKnownGoodUnitsThatPassGoodAndFailDefectiveOnes) {
@@ -687,14 +712,7 @@ TEST_F(ServerTest, TeachInDerivesBandsFromKnownGoodUnitsThatPassGoodAndFailDefec
 // The model lab over HTTP
 
 json WaitForJob(int port, const std::string& token, int id) {
-  for (int i = 0; i < 6000; ++i) {
-    const Reply r = Get(port, "/api/v1/lab/jobs/" + std::to_string(id), token);
-    const json j = r.Json();
-    if (j["state"] == "done" || j["state"] == "failed") return j;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  ADD_FAILURE() << "job " << id << " did not finish";
-  return nullptr;
+  return AwaitJob(port, "/api/v1/lab/jobs/" + std::to_string(id), token);
 }
 
 TEST_F(ServerTest, ALabFitRunsAsAJobAndApplyingItMakesAVersionWithItsHistory) {

@@ -4,6 +4,7 @@
 #include "core/format.hpp"
 #include "core/lab/compare.hpp"
 #include "server/api/app.hpp"
+#include "server/api/reevaluation.hpp"
 
 namespace epsqc::api {
 
@@ -19,9 +20,15 @@ json StatusJson(const LabJob& job, bool with_result) {
             {"progress_text", job.progress_text},
             {"owner", job.owner},
             {"profile", job.version.profile_name},
-            {"profile_version", job.version.version},
-            {"measurement_ids", job.measurement_ids},
+            // A re-evaluation of a document draft runs on no stored version.
+            {"profile_version", job.version.version > 0 ? json(job.version.version) : json()},
             {"created_at", FormatTime(job.created_at)}};
+  if (job.reevaluation) {
+    j["draft"] = job.reevaluation->draft_label;
+    j["measurements"] = job.reevaluation->rows.size();  // thousands of ids: not listed
+  } else {
+    j["measurement_ids"] = job.measurement_ids;
+  }
   if (job.state != "queued") j["started_at"] = FormatTime(job.started_at);
   if (job.state == "done" || job.state == "failed" || job.state == "cancelled")
     j["finished_at"] = FormatTime(job.finished_at);
@@ -44,6 +51,8 @@ std::string_view JobKindName(JobKind kind) {
       return "diagnose";
     case JobKind::kFit:
       return "fit";
+    case JobKind::kReevaluate:
+      return "reevaluate";
   }
   return "?";
 }
@@ -56,8 +65,21 @@ double DefaultJobDeadline(JobKind kind) {
       return DiagnoseOptions{}.deadline_seconds;
     case JobKind::kFit:
       return 120;
+    case JobKind::kReevaluate:
+      return 300;
   }
   return 30;
+}
+
+double JobDeadlineField(const json& value) {
+  if (!value.is_number() || !(value.get<double>() > 0) ||
+      !(value.get<double>() <= kMaxJobDeadline)) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                   "deadline: must be a number of seconds in (0, " +
+                       std::to_string(static_cast<int>(kMaxJobDeadline)) + "]",
+                   "deadline");
+  }
+  return value.get<double>();
 }
 
 LabJobs::LabJobs(App& app, int workers, std::size_t max_queued)
@@ -211,6 +233,23 @@ void LabJobs::Run(LabJob& job) {
             FitProfile(job.profile, job.runs, job.free, 0, simulation));
         result = ProfileFitToJson(*fit);
         break;
+      case JobKind::kReevaluate: {
+        // A connection of the daemon's pool for the job's reads, returned however it ends.
+        struct Lease {
+          App& app;
+          std::unique_ptr<db::Store> store;
+          ~Lease() { app.ReleaseStore(std::move(store)); }
+        } lease{app_, app_.AcquireStore()};
+        const std::size_t total = job.reevaluation->rows.size();
+        result = Reevaluate(job.version.profile_name, *job.reevaluation, *lease.store,
+                            simulation.deadline, job.cancel, [&](std::size_t done) {
+                              std::lock_guard lock(mutex_);
+                              job.progress = total > 0 ? static_cast<double>(done) / total : 1;
+                              job.progress_text = "re-evaluated " + std::to_string(done) + " of " +
+                                                  std::to_string(total) + " measurements";
+                            });
+        break;
+      }
     }
   } catch (const Cancelled&) {
     // Its error is set below, from who cancelled it.
@@ -221,6 +260,9 @@ void LabJobs::Run(LabJob& job) {
                              "); give it a longer \"deadline\" (at most " +
                              std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) +
                              " s), fewer measurements or fewer free parameters"}};
+  } catch (const db::SqlError& e) {
+    error = {{"code", e.is_unavailable() ? "storage_unavailable" : "internal"},
+             {"message", e.message()}};
   } catch (const InputError& e) {
     error = {{"code", "invalid_input"}, {"message", e.what()}};
   } catch (const NumericalError& e) {

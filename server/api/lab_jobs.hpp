@@ -24,12 +24,22 @@ namespace epsqc::api {
 
 class App;
 
-enum class JobKind { kCompare, kDiagnose, kFit };
+/// The lab's three, and the re-evaluation of stored units against a draft profile.
+enum class JobKind { kCompare, kDiagnose, kFit, kReevaluate };
+
+/// Longest deadline a job may ask for [s]: no request holds a core longer.
+inline constexpr double kMaxJobDeadline = kMaxDiagnoseDeadline;
 
 /// A job's wall-clock limit when its request names none [s]: a diagnosis's default search time;
-/// a compare is one simulation a run; a fit of several parameters over many runs takes longer.
-/// Every kind takes at most kMaxDiagnoseDeadline.
+/// a compare is one simulation a run; a fit of several parameters over many runs takes longer;
+/// a re-evaluation of up to 5000 units (a check each, ~10-50 ms) longest.
 double DefaultJobDeadline(JobKind kind);
+
+/// A request's "deadline" [s]: a number in (0, kMaxJobDeadline]; ApiError 422 naming the
+/// field `deadline` otherwise.
+double JobDeadlineField(const nlohmann::json& value);
+
+struct ReevaluationInput;
 
 struct LabJob {
   std::int64_t id = 0;
@@ -40,6 +50,7 @@ struct LabJob {
   std::vector<std::int64_t> measurement_ids;
   std::vector<Measurement> runs;  ///< the stored traces, checked against the profile
   std::vector<std::string> free;  ///< fit: the parameters
+  std::shared_ptr<const ReevaluationInput> reevaluation;  ///< reevaluate: the draft and units
   bool parameters = true;         ///< diagnose: also try base parameters
   double deadline_seconds = 30;   ///< wall-clock limit (0, kMaxDiagnoseDeadline]
   /// Set by Cancel (or Shutdown) while the job runs: every simulation of it stops at its next

@@ -133,12 +133,7 @@ Response Submit(Context& ctx) {
     job->parameters = body["parameters"];
   }
   if (body.contains("deadline")) {  // seconds; bounded so no request can hold a core longer
-    const json& v = body["deadline"];
-    if (!v.is_number() || !(v.get<double>() > 0) || !(v.get<double>() <= kMaxDiagnoseDeadline)) {
-      Invalid("deadline", "must be a number of seconds in (0, " +
-                              std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) + "]");
-    }
-    job->deadline_seconds = v.get<double>();
+    job->deadline_seconds = JobDeadlineField(body["deadline"]);
   } else {
     job->deadline_seconds = DefaultJobDeadline(job->kind);
   }
@@ -186,9 +181,10 @@ Response Apply(Context& ctx) {
                    "job " + std::to_string(id) + " is " + status["state"].get<std::string>() +
                        "; only a finished job can be applied");
   }
-  if (job->kind == JobKind::kCompare) {
-    throw ApiError(http::status::conflict, "nothing_to_apply",
-                   "a compare job changes no model; run diagnose or fit");
+  if (job->kind == JobKind::kCompare || job->kind == JobKind::kReevaluate) {
+    throw ApiError(
+        http::status::conflict, "nothing_to_apply",
+        "a " + std::string(JobKindName(job->kind)) + " job changes no model; run diagnose or fit");
   }
   if (!ctx.app.lab().ClaimApply(id)) {
     throw ApiError(http::status::conflict, "already_applied",

@@ -12,7 +12,8 @@
 //   GET  /api/v1/profiles/{name}/audit                  viewer+   who changed what, when
 //   POST /api/v1/profiles/{name}/reevaluate             engineer+ stored measurements against a
 //                                                                 draft: {"version": N} or
-//                                                                 {"document": {...}}, filters
+//                                                                 {"document": {...}}, filters,
+//                                                                 "deadline"?: a job (202)
 //   POST /api/v1/profiles/{name}/teach-in               engineer+ {"test", "measurement_ids" |
 //                                                                 "serials", "k"?, "window"?,
 //                                                                 "version"?, "activate"?}:
@@ -27,6 +28,8 @@
 #include "core/teach_in.hpp"
 #include "server/api/app.hpp"
 #include "server/api/benchmark_cache.hpp"
+#include "server/api/lab_jobs.hpp"
+#include "server/api/reevaluation.hpp"
 
 namespace epsqc::api {
 namespace {
@@ -285,9 +288,10 @@ Response Audit(Context& ctx) {
   return JsonResponse(ctx.request, http::status::ok, {{"profile", p.name}, {"audit", items}});
 }
 
-// Re-checks stored measurements of this profile against a draft (a stored version that need
-// not be active, or a document not stored at all) and tells how the verdicts would change.
-Response Reevaluate(Context& ctx) {
+// Queues the re-check of stored measurements of this profile against a draft (a stored version
+// that need not be active, or a document not stored at all): a job whose result tells how the
+// verdicts would change (server/api/reevaluation.hpp).
+Response ReevaluateRoute(Context& ctx) {
   const db::ProfileSummary p = RequireProfile(ctx);
   const json body = ctx.JsonBody();
   if (!body.is_object()) {
@@ -333,77 +337,30 @@ Response Reevaluate(Context& ctx) {
     }
     (key == "line" ? q.line : q.test) = body[key].get<std::string>();
   }
-  constexpr std::size_t kMaxUnits = 5000;
-  q.limit = kMaxUnits + 1;
-  const auto rows = ctx.store().ListMeasurements(q);
-  if (rows.size() > kMaxUnits) {
+  q.limit = kMaxReevaluated + 1;
+  auto input = std::make_shared<ReevaluationInput>();
+  input->rows = ctx.store().ListMeasurements(q);
+  if (input->rows.size() > kMaxReevaluated) {
     throw ApiError(http::status::unprocessable_entity, "too_many_measurements",
-                   "more than " + std::to_string(kMaxUnits) +
+                   "more than " + std::to_string(kMaxReevaluated) +
                        " measurements match; narrow from/to, line or test",
                    "from");
   }
-  json counts_now = {{"pass", 0}, {"fail", 0}, {"invalid", 0}};
-  json counts_draft = counts_now;
-  json changed = json::array();
-  json reasons = json::object();
-  // Benchmarks of the draft by test and grid, for this request only (a draft is not cached).
-  std::map<std::pair<std::string, std::uint64_t>, std::shared_ptr<const Benchmark>> prepared;
-  for (const auto& row : rows) {
-    if (std::chrono::steady_clock::now() > ctx.deadline) {
-      throw DeadlineExceeded(
-          "re-evaluated " +
-          std::to_string(counts_draft["pass"].get<int>() + counts_draft["fail"].get<int>() +
-                         counts_draft["invalid"].get<int>()) +
-          " of " + std::to_string(rows.size()) + " measurements; narrow from/to, line or test");
-    }
-    const auto m = ctx.store().GetMeasurement(row.id);
-    std::string verdict;
-    std::string first;
-    if (!draft.tests.contains(row.test)) {
-      verdict = "invalid";
-      first = "the draft has no test '" + row.test + "'";
-    } else {
-      const std::string source = "measurement " + std::to_string(row.id);
-      const std::vector<double>& t = m->trace.channel("t");
-      auto& benchmark = prepared[{row.test, SampleGridHash(t)}];
-      if (!benchmark || !benchmark->MatchesGrid(t)) {
-        benchmark = PrepareBenchmark(draft, row.test, t, source, ctx.deadline);
-      }
-      // Verdicts and bands only: a probable-cause search (~1 s a failed unit) over up to
-      // 5000 stored units would hold this request for an hour.
-      CheckOptions verdict_only;
-      verdict_only.probable_causes = false;
-      const CheckResult r = CheckUnit(draft, m->trace, *benchmark, source, verdict_only);
-      verdict = r.verdict;
-      if (!r.violations.empty()) {
-        first = r.violations.front().message;
-        for (const auto& v : r.violations)
-          reasons[v.kind + ":" + v.name] = reasons.value(v.kind + ":" + v.name, 0) + 1;
-      } else if (!r.reason.empty()) {
-        first = r.reason;
-      }
-    }
-    const std::string before(db::VerdictName(row.verdict));
-    counts_now[before] = counts_now[before].get<int>() + 1;
-    counts_draft[verdict] = counts_draft[verdict].get<int>() + 1;
-    if (verdict != before) {
-      changed.push_back({{"id", row.id},
-                         {"serial", row.serial},
-                         {"test", row.test},
-                         {"measured_at", FormatTime(row.measured_at)},
-                         {"stored", before},
-                         {"draft", verdict},
-                         {"first_violation", first}});
-    }
-  }
-  return JsonResponse(ctx.request, http::status::ok,
-                      {{"profile", p.name},
-                       {"draft", draft_label},
-                       {"measurements", rows.size()},
-                       {"stored", counts_now},
-                       {"with_draft", counts_draft},
-                       {"changed", changed},
-                       {"violations_by_band", reasons}});
+  auto job = std::make_shared<LabJob>();
+  job->kind = JobKind::kReevaluate;
+  job->owner = ctx.actor();
+  job->version.profile_name = p.name;
+  job->version.version = draft_label.is_number() ? draft_label.get<int>() : 0;
+  job->deadline_seconds = DefaultJobDeadline(JobKind::kReevaluate);
+  if (body.contains("deadline")) job->deadline_seconds = JobDeadlineField(body["deadline"]);
+  input->draft = std::move(draft);
+  input->draft_label = draft_label;
+  job->reevaluation = input;
+  const std::int64_t id = ctx.app.lab().Submit(job);
+  Response res =
+      JsonResponse(ctx.request, http::status::accepted, *ctx.app.lab().Status(id, false));
+  res.set(http::field::location, "/api/v1/lab/jobs/" + std::to_string(id));
+  return res;
 }
 
 // Teach-in: the bands of one test derived from known-good stored units, as a new version of
@@ -529,8 +486,8 @@ void AddProfileRoutes(std::vector<Route>& routes) {
       {get, "/api/v1/profiles/{name}/diff", Role::kViewer, Diff, false, "diff two versions"});
   routes.push_back(
       {get, "/api/v1/profiles/{name}/audit", Role::kViewer, Audit, false, "the audit log"});
-  routes.push_back({post, "/api/v1/profiles/{name}/reevaluate", Role::kEngineer, Reevaluate, false,
-                    "re-check stored measurements against a draft", true});
+  routes.push_back({post, "/api/v1/profiles/{name}/reevaluate", Role::kEngineer, ReevaluateRoute,
+                    false, "re-check stored measurements against a draft", true});
   routes.push_back({post, "/api/v1/profiles/{name}/teach-in", Role::kEngineer, TeachInRoute, false,
                     "derive a test's bands from known-good units (a new version)", true});
 }
