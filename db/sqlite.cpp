@@ -1,9 +1,13 @@
 #include "db/sqlite.hpp"
 
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <memory>
 #include <system_error>
@@ -35,6 +39,42 @@ bool SqlError::is_unavailable() const {
     default:
       return false;
   }
+}
+
+std::string WriteProblem(const std::string& path) {
+  namespace fs = std::filesystem;
+  if (path == Database::kMemory) return {};
+  const fs::path file(path);
+  const fs::path dir = file.parent_path().empty() ? fs::path(".") : file.parent_path();
+  auto problem = [](const fs::path& p, int e) -> std::string {
+    if (e == EROFS) {
+      return p.string() +
+             " is on a read-only file system: epsqc writes the database and its -wal and -shm "
+             "files beside it. Check the disk (fsck), mount it read-write and start again";
+    }
+    if (e == EACCES || e == EPERM) {
+      return p.string() + " is not writable by this user (uid " + std::to_string(::getuid()) +
+             "): epsqc writes the database and its -wal and -shm files beside it";
+    }
+    return p.string() + " cannot be written: " + std::strerror(e);
+  };
+  for (const fs::path& p : {file, fs::path(path + "-wal"), fs::path(path + "-shm")}) {
+    if (::access(p.c_str(), W_OK) != 0 && errno != ENOENT) return problem(p, errno);
+  }
+  // access() does not see every read-only state (ext4's emergency read-only after a disk error
+  // keeps the mount flags "rw"), so a file is made and removed in the directory, as SQLite
+  // makes the -wal and -shm files. A full disk is no reason to refuse: reads still work, and
+  // writes answer 503 until there is room.
+  const fs::path probe = dir / (".epsqc-write-probe-" + std::to_string(::getpid()));
+  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    const int e = errno;
+    if (e == ENOSPC || e == EDQUOT || e == EEXIST) return {};
+    return problem(dir, e);
+  }
+  ::close(fd);
+  ::unlink(probe.c_str());
+  return {};
 }
 
 std::vector<std::string> CheckIntegrity(const std::string& path, bool full) {

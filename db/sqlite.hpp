@@ -53,6 +53,14 @@ class SqlError : public Error {
 /// is not a database at all.
 std::vector<std::string> CheckIntegrity(const std::string& path, bool full);
 
+/// Why the database at `path` cannot be written, in words; empty if it can. SQLite writes the
+/// file and its -wal and -shm files beside it, so the file (if it exists), those two (if they
+/// exist) and the directory must all be writable (a file is made and removed there to see).
+/// A read-only file system (EROFS: the kernel remounts a disk read-only after an error) is
+/// named as such, since SQLite itself only says "unable to open database file". A full disk
+/// is not a problem here (reads work; writes answer 503 until there is room).
+std::string WriteProblem(const std::string& path);
+
 /// One connection to a database file or to a private in-memory database (`:memory:`).
 ///
 /// Opening sets, per connection: foreign_keys=ON (SQLite's default is off); synchronous=FULL,

@@ -13,6 +13,7 @@ packages=(
   chromium  # the headless-browser test of the HTML report
   tzdata    # IANA time zones (/usr/share/zoneinfo) for the shift calendar
   clang libclang-rt-14-dev  # the libFuzzer targets of tests/fuzz/ (the fuzz preset)
+  e2fsprogs util-linux  # HostileFaults makes, fails (read-only) and repairs an ext4 image on a loop device
 )
 # node and npm fetch the web assets (uPlot) pinned in server/web/package-lock.json; a node
 # installed otherwise (it bundles npm) is fine, so the command decides, not the package.

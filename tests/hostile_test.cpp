@@ -796,6 +796,125 @@ TEST(HostileFaults, AFullDiskIs503NothingHalfWrittenAndTheServiceRecovers) {
   EXPECT_TRUE(db::CheckIntegrity(daemon.db(), true).empty());
 }
 
+// An ext4 file system in an image file on a loop device, mounted by the test with
+// errors=remount-ro (as plants mount their data disks): Fail() raises a real ext4 error through
+// the kernel's own test hook (/sys/fs/ext4/DEV/trigger_fs_error), so the kernel remounts it
+// read-only under the running daemon exactly as after a disk error; Repair() is what the
+// maintenance does then: unmount, e2fsck, mount again.
+class Ext4Image {
+ public:
+  Ext4Image(const std::filesystem::path& dir, const std::filesystem::path& at)
+      : dir_(dir), at_(at), image_(dir / "disk.img") {
+    std::filesystem::create_directories(at);
+    { std::ofstream(image_).close(); }
+    std::filesystem::resize_file(image_, 64u << 20);
+    const RunResult mkfs = RunProgram(dir, "/sbin/mkfs.ext4", {"-q", "-F", image_});
+    EXPECT_EQ(mkfs.exit_code, 0) << "mkfs.ext4 (e2fsprogs): " << mkfs.err;
+    mounted_ = mkfs.exit_code == 0 && Mount();
+  }
+  ~Ext4Image() {
+    if (mounted_) RunProgram(dir_, "/bin/umount", {"-l", at_});
+  }
+  bool mounted() const { return mounted_; }
+  void Fail() {
+    const RunResult dev = RunProgram(dir_, "/bin/findmnt", {"-n", "-o", "SOURCE", at_});
+    ASSERT_EQ(dev.exit_code, 0) << dev.err;
+    const std::string name =
+        std::filesystem::path(dev.out.substr(0, dev.out.find('\n'))).filename().string();  // loop0
+    std::ofstream hook("/sys/fs/ext4/" + name + "/trigger_fs_error");
+    ASSERT_TRUE(hook) << "no ext4 error hook for " << name;
+    hook << "epsqc test: the disk under the database failed";
+  }
+  void Repair() {
+    const RunResult off = RunProgram(dir_, "/bin/umount", {at_});
+    ASSERT_EQ(off.exit_code, 0) << off.err;
+    mounted_ = false;
+    // 0: clean, 1: errors corrected (the error flag the failure left).
+    const RunResult fsck = RunProgram(dir_, "/sbin/e2fsck", {"-f", "-y", image_});
+    EXPECT_LE(fsck.exit_code, 1) << fsck.out << fsck.err;
+    mounted_ = Mount();
+    ASSERT_TRUE(mounted_);
+  }
+
+ private:
+  bool Mount() {
+    const RunResult r =
+        RunProgram(dir_, "/bin/mount", {"-o", "loop,errors=remount-ro", image_, at_});
+    EXPECT_EQ(r.exit_code, 0) << "mounting a loop device needs root: " << r.err;
+    return r.exit_code == 0;
+  }
+  std::filesystem::path dir_, at_, image_;
+  bool mounted_ = false;
+};
+
+TEST(HostileFaults, ADiskGoneReadOnlyIs503NothingHalfWrittenAndARepairedRestartHasEveryUnit) {
+  TempDir dir("epsqc_hostile");
+  Ext4Image disk(dir.path(), dir / "var");
+  ASSERT_TRUE(disk.mounted());
+  auto unit = [](int i) {
+    return SubmissionJson(GoodPulse(), "EPS-RO" + std::to_string(i), "L1-EOL-03",
+                          "ro-key-" + std::to_string(i))
+        .dump();
+  };
+  std::string station, viewer;
+  std::vector<json> stored;  // each acknowledged unit as the daemon returns it, with its trace
+  {
+    Daemon daemon(dir.path());  // its database: var/epsqc.db, on the ext4 image
+    station = daemon.Token("station", "st", "L1-EOL-03");
+    viewer = daemon.Token("viewer", "lead");
+    for (int i = 0; i < 3; ++i) {
+      const Reply r = Post(daemon.port(), kMeasurements, unit(i), station);
+      ASSERT_EQ(r.status, 201) << r.body;
+      stored.push_back(
+          Get(daemon.port(),
+              "/api/v1/measurements/" + std::to_string(r.Json()["id"].get<int>()) + "?trace=1",
+              viewer)
+              .Json());
+    }
+    disk.Fail();
+    // Every write is refused as storage trouble, with a retry hint; reads go on.
+    for (int i = 3; i < 5; ++i) {
+      const Reply r = Post(daemon.port(), kMeasurements, unit(i), station);
+      EXPECT_EQ(r.status, 503) << r.body;
+      EXPECT_EQ(r.ErrorCode(), "storage_unavailable") << r.body;
+      EXPECT_EQ(r.Header("Retry-After"), "5");
+    }
+    const Reply sick = Get(daemon.port(), "/healthz");
+    EXPECT_EQ(sick.status, 503) << sick.body;
+    EXPECT_NE(sick.body.find("writes fail"), std::string::npos) << sick.body;
+    const Reply list = Get(daemon.port(), "/api/v1/measurements?limit=100", viewer);
+    EXPECT_EQ(list.status, 200) << list.body;
+    EXPECT_EQ(list.Json()["count"], 3);
+    EXPECT_EQ(daemon.Stop(), 0) << daemon.Log();
+  }
+  // While the disk is read-only, a start is refused with the cause.
+  {
+    const RunResult r = RunProgram(
+        dir.path(), EPSQC_BINARY,
+        {"serve", "--db", (dir / "var" / "epsqc.db").string(), "--listen", "127.0.0.1:0"});
+    EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
+    EXPECT_NE(r.err.find("read-only file system"), std::string::npos) << r.err;
+  }
+  disk.Repair();
+  Daemon daemon(dir.path());
+  for (const json& before : stored) {
+    const Reply now =
+        Get(daemon.port(),
+            "/api/v1/measurements/" + std::to_string(before["id"].get<int>()) + "?trace=1", viewer);
+    ASSERT_EQ(now.status, 200) << now.body;
+    EXPECT_EQ(now.Json(), before) << "an acknowledged unit changed";
+  }
+  // The refused ones were never stored: their retry is a first submission.
+  for (int i = 3; i < 5; ++i) {
+    const Reply r = Post(daemon.port(), kMeasurements, unit(i), station);
+    EXPECT_EQ(r.status, 201) << r.body;
+  }
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  EXPECT_EQ(Get(daemon.port(), "/api/v1/measurements?limit=100", viewer).Json()["count"], 5);
+  EXPECT_EQ(daemon.Stop(), 0);
+  EXPECT_TRUE(db::CheckIntegrity(daemon.db(), true).empty());
+}
+
 TEST(HostileFaults, ACorruptDatabaseIsRefusedAtStartAndNeverWritten) {
   TempDir dir("epsqc_hostile");
   std::string db_path;

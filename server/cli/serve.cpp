@@ -186,6 +186,11 @@ int RunServe(const ServeArgs& a) {
     if (ec)
       throw InputError(app_config.db_path, "", "cannot create its directory: " + ec.message());
   }
+  // A database that cannot be written (a disk remounted read-only after an error) is refused
+  // with that cause before SQLite is asked to open it.
+  if (const std::string problem = db::WriteProblem(app_config.db_path); !problem.empty()) {
+    throw InputError(app_config.db_path, "", problem);
+  }
   // SQLite's own check before anything opens the file for writing: a corrupt database is
   // refused, never migrated or written over.
   const std::string check = ConfigValue<std::string>(config, "integrity_check", cfg, "quick");
