@@ -92,10 +92,11 @@ struct Hostile {
   std::string target;
   std::string body;
   std::string content_type;
-  std::string role;  // whose token: "station", "engineer", "" (none)
+  std::string role;  // whose token: "station", "engineer", "viewer", "admin", "" (none)
   int status;
   std::string code;   // the error code
   std::string field;  // the field named ("" when none)
+  bhttp::verb method = bhttp::verb::post;
 };
 
 class HostileRequests : public ::testing::Test {
@@ -106,6 +107,7 @@ class HostileRequests : public ::testing::Test {
     station_ = daemon_->Token("station", "st-l1-03", "L1-EOL-03");
     engineer_ = daemon_->Token("engineer", "eng");
     viewer_ = daemon_->Token("viewer", "lead");
+    admin_ = daemon_->Token("admin", "root");
   }
   static void TearDownTestSuite() {
     delete daemon_;
@@ -113,7 +115,11 @@ class HostileRequests : public ::testing::Test {
   }
   static int port() { return daemon_->port(); }
   static std::string TokenOf(const std::string& role) {
-    return role == "station" ? station_ : role == "engineer" ? engineer_ : "";
+    return role == "station"    ? station_
+           : role == "engineer" ? engineer_
+           : role == "viewer"   ? viewer_
+           : role == "admin"    ? admin_
+                                : "";
   }
   // Measurements and profiles stored: what a rejected request must leave as it was.
   static std::pair<int, int> Stored() {
@@ -128,8 +134,7 @@ class HostileRequests : public ::testing::Test {
     SCOPED_TRACE(h.name);
     const auto before = Stored();
     const auto t0 = std::chrono::steady_clock::now();
-    const Reply r =
-        Send(port(), {bhttp::verb::post, h.target, h.body, h.content_type, TokenOf(h.role), {}});
+    const Reply r = Send(port(), {h.method, h.target, h.body, h.content_type, TokenOf(h.role), {}});
     const double ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     EXPECT_EQ(r.status, h.status) << r.body.substr(0, 400);
@@ -157,7 +162,7 @@ class HostileRequests : public ::testing::Test {
 
   static inline TempDir* dir_ = nullptr;
   static inline Daemon* daemon_ = nullptr;
-  static inline std::string station_, engineer_, viewer_;
+  static inline std::string station_, engineer_, viewer_, admin_;
 };
 
 const std::string kMeasurements = "/api/v1/measurements";
@@ -327,10 +332,122 @@ TEST_F(HostileRequests, ProfileDraftsAreBoundedBeforeTheyAreSimulated) {
   for (const Hostile& h : cases) Expect(h);
 }
 
+TEST_F(HostileRequests, SubmissionFieldsAreCheckedOneByOne) {
+  auto with = [](const std::string& serial, const std::function<void(json&)>& edit) {
+    json j = SubmissionJson(GoodPulse(), serial);
+    edit(j);
+    return j.dump();
+  };
+  const std::vector<Hostile> cases = {
+      {"another station's name", kMeasurements,
+       with("EPS-F1", [](json& j) { j["station"] = "L9-EOL-99"; }), kJson, "station", 403,
+       "wrong_station", "station"},
+      {"a measured_at that is no time", kMeasurements,
+       with("EPS-F2", [](json& j) { j["measured_at"] = "yesterday"; }), kJson, "station", 422,
+       "invalid_trace", "measured_at"},
+      {"a measured_at in the year 9999", kMeasurements,
+       with("EPS-F3", [](json& j) { j["measured_at"] = "9999-12-31T23:59:59Z"; }), kJson, "station",
+       422, "measured_at_out_of_window", "measured_at"},
+      {"a profile that does not exist", kMeasurements,
+       with("EPS-F4", [](json& j) { j["profile"] = "no-such-variant"; }), kJson, "station", 404,
+       "unknown_profile", "profile"},
+      {"a test the profile does not have", kMeasurements,
+       with("EPS-F5", [](json& j) { j["test"] = "sine"; }), kJson, "station", 404, "unknown_test",
+       "test"},
+      {"an idempotency key of 5000 characters", kMeasurements,
+       with("EPS-F6", [](json& j) { j["idempotency_key"] = std::string(5000, 'k'); }), kJson,
+       "station", 400, "json_limit", "idempotency_key"},
+      {"samples that are strings", kMeasurements,
+       with("EPS-F7",
+            [](json& j) {
+              for (auto& v : j["channels"]["T_in"]) v = "0.1";
+            }),
+       kJson, "station", 422, "invalid_trace", "channels.T_in[0]"},
+      {"a NaN literal in a channel", kMeasurements,
+       [] {
+         std::string text = SubmissionJson(GoodPulse(), "EPS-F8").dump();
+         const auto at = text.find("\"T_tb\":[") + 8;
+         text.replace(at, text.find(',', at) - at, "NaN");
+         return text;
+       }(),
+       kJson, "station", 422, "invalid_trace", "channels.T_tb[0]"},
+      {"a station token posting a profile", kProfiles, ProfileDraft([](json&) {}), kJson, "station",
+       403, "forbidden", ""},
+      {"a submission without a token", kMeasurements, SubmissionJson(GoodPulse(), "EPS-F9").dump(),
+       kJson, "", 401, "unauthorized", ""},
+  };
+  for (const Hostile& h : cases) Expect(h);
+}
+
+TEST_F(HostileRequests, PathsAndQueriesAreCheckedBeforeAnyWork) {
+  const auto get = bhttp::verb::get;
+  const std::vector<Hostile> cases = {
+      {"a negative limit", kMeasurements + "?limit=-1", "", kJson, "viewer", 400, "bad_parameter",
+       "limit", get},
+      {"a limit of 10^30", kMeasurements + "?limit=1000000000000000000000000000000", "", kJson,
+       "viewer", 400, "bad_parameter", "limit", get},
+      {"measurement id 0", kMeasurements + "/0", "", kJson, "viewer", 400, "bad_parameter", "id",
+       get},
+      {"a measurement id of 3000 digits", kMeasurements + "/" + std::string(3000, '7'), "", kJson,
+       "viewer", 400, "bad_parameter", "id", get},
+      {"a broken percent escape", kMeasurements + "?serial=%zz", "", kJson, "viewer", 400,
+       "malformed_query", "", get},
+      {"a profile name climbing out", kProfiles + "/..%2F..%2Fetc%2Fpasswd", "", kJson, "viewer",
+       404, "unknown_profile", "name", get},
+      {"a diff to version abc", kProfiles + "/sp-eps-paper/diff?from=1&to=abc", "", kJson, "viewer",
+       400, "bad_parameter", "to", get},
+      {"a shift report on February 30th", "/api/v1/reports/shift?date=2026-02-30&shift=A", "",
+       kJson, "viewer", 400, "bad_parameter", "date", get},
+      {"a shift that does not exist", "/api/v1/reports/shift?date=2026-12-14&shift=Z", "", kJson,
+       "viewer", 400, "bad_parameter", "shift", get},
+      {"a lab job id of letters", "/api/v1/lab/jobs/abc", "", kJson, "engineer", 400,
+       "bad_parameter", "id", get},
+  };
+  for (const Hostile& h : cases) Expect(h);
+}
+
+TEST_F(HostileRequests, JobRequestsAreBoundedBeforeTheyAreQueued) {
+  const std::string jobs = "/api/v1/lab/jobs";
+  const std::string reevaluate = kProfiles + "/sp-eps-paper/reevaluate";
+  auto job = [](const std::function<void(json&)>& edit) {
+    json j = {{"kind", "diagnose"}, {"profile", "sp-eps-paper"}, {"measurement_ids", {1}}};
+    edit(j);
+    return j.dump();
+  };
+  const std::vector<Hostile> cases = {
+      {"a kind no lab has", jobs, job([](json& j) { j["kind"] = "guess"; }), kJson, "engineer", 422,
+       "invalid_input", "kind"},
+      {"a deadline of 10^9 s", jobs, job([](json& j) { j["deadline"] = 1e9; }), kJson, "engineer",
+       422, "invalid_input", "deadline"},
+      {"a negative deadline", jobs, job([](json& j) { j["deadline"] = -1; }), kJson, "engineer",
+       422, "invalid_input", "deadline"},
+      {"a deadline as a string", jobs, job([](json& j) { j["deadline"] = "30"; }), kJson,
+       "engineer", 422, "invalid_input", "deadline"},
+      {"a negative measurement id", jobs, job([](json& j) { j["measurement_ids"] = {-1}; }), kJson,
+       "engineer", 422, "invalid_input", "measurement_ids"},
+      {"a measurement id of 1e20", jobs, job([](json& j) { j["measurement_ids"] = {1e20}; }), kJson,
+       "engineer", 422, "invalid_input", "measurement_ids"},
+      {"a profile that is a number", jobs, job([](json& j) { j["profile"] = 5; }), kJson,
+       "engineer", 422, "invalid_input", "profile"},
+      {"a version of 10^12", jobs, job([](json& j) { j["version"] = 1e12; }), kJson, "engineer",
+       422, "invalid_input", "version"},
+      {"a re-evaluation from 'yesterday'", reevaluate, R"({"version": 1, "from": "yesterday"})",
+       kJson, "engineer", 422, "invalid_input", "from"},
+      {"a re-evaluation of version \"1\"", reevaluate, R"({"version": "1"})", kJson, "engineer",
+       422, "invalid_input", "version"},
+      {"a re-evaluation of nothing", reevaluate, "{}", kJson, "engineer", 422, "invalid_input",
+       "version"},
+      {"a re-evaluation with deadline 0", reevaluate, R"({"version": 1, "deadline": 0})", kJson,
+       "engineer", 422, "invalid_input", "deadline"},
+      {"a token of role god", "/api/v1/tokens", R"({"name": "x", "role": "god"})", kJson, "admin",
+       422, "invalid_input", "role"},
+  };
+  for (const Hostile& h : cases) Expect(h);
+}
+
 TEST_F(HostileRequests, AStationTokenMustBeBoundToItsStation) {
   const Reply admin_made =
-      Post(port(), "/api/v1/tokens", json{{"name", "unbound"}, {"role", "station"}}.dump(),
-           daemon_->Token("admin", "root"));
+      Post(port(), "/api/v1/tokens", json{{"name", "unbound"}, {"role", "station"}}.dump(), admin_);
   EXPECT_EQ(admin_made.status, 422) << admin_made.body;
   EXPECT_EQ(admin_made.Json()["error"]["field"], "station");
 }

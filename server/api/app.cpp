@@ -170,8 +170,12 @@ std::optional<db::Time> ParseTime(std::string_view s) {
 std::int64_t ParseId(const std::string& text, const std::string& field) {
   std::int64_t value = 0;
   if (text.empty() || text.size() > 18) {
+    // Never echo more than a few characters of what a client sent.
     throw ApiError(http::status::bad_request, "bad_parameter",
-                   "'" + text + "' is not a positive integer", field);
+                   text.size() > 18 ? "has " + std::to_string(text.size()) +
+                                          " characters; an id has at most 18 digits"
+                                    : "is empty; a positive integer is needed",
+                   field);
   }
   for (char c : text) {
     if (c < '0' || c > '9') {

@@ -53,6 +53,16 @@ Response Submit(Context& ctx) {
   } else {
     Invalid("kind", "must be compare, diagnose or fit");
   }
+  // The body's own bounds first, before any lookup in the store.
+  if (body.contains("deadline")) {  // seconds; bounded so no request can hold a core longer
+    job->deadline_seconds = JobDeadlineField(body["deadline"]);
+  } else {
+    job->deadline_seconds = DefaultJobDeadline(job->kind);
+  }
+  if (body.contains("parameters")) {
+    if (!body["parameters"].is_boolean()) Invalid("parameters", "must be true or false");
+    job->parameters = body["parameters"];
+  }
   if (!body.contains("profile") || !body["profile"].is_string()) {
     Invalid("profile", "is required (a profile name)");
   }
@@ -127,15 +137,6 @@ Response Submit(Context& ctx) {
     for (const std::string& name : job->free) {
       job->profile.model.ParameterIndex(name, "request", "field free");
     }
-  }
-  if (body.contains("parameters")) {
-    if (!body["parameters"].is_boolean()) Invalid("parameters", "must be true or false");
-    job->parameters = body["parameters"];
-  }
-  if (body.contains("deadline")) {  // seconds; bounded so no request can hold a core longer
-    job->deadline_seconds = JobDeadlineField(body["deadline"]);
-  } else {
-    job->deadline_seconds = DefaultJobDeadline(job->kind);
   }
   const std::int64_t id = ctx.app.lab().Submit(job);
   Response res =

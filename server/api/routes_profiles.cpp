@@ -298,6 +298,9 @@ Response ReevaluateRoute(Context& ctx) {
     throw ApiError(http::status::unprocessable_entity, "invalid_input",
                    "the body is an object with \"version\" or \"document\" and filters", "body");
   }
+  const double deadline_seconds = body.contains("deadline")
+                                      ? JobDeadlineField(body["deadline"])
+                                      : DefaultJobDeadline(JobKind::kReevaluate);
   Profile draft;
   json draft_label;
   if (body.contains("document")) {
@@ -351,8 +354,7 @@ Response ReevaluateRoute(Context& ctx) {
   job->owner = ctx.actor();
   job->version.profile_name = p.name;
   job->version.version = draft_label.is_number() ? draft_label.get<int>() : 0;
-  job->deadline_seconds = DefaultJobDeadline(JobKind::kReevaluate);
-  if (body.contains("deadline")) job->deadline_seconds = JobDeadlineField(body["deadline"]);
+  job->deadline_seconds = deadline_seconds;
   input->draft = std::move(draft);
   input->draft_label = draft_label;
   job->reevaluation = input;

@@ -10,6 +10,13 @@ find_package(Threads REQUIRED)
 add_executable(epsqc_load load.cpp)
 target_link_libraries(epsqc_load PRIVATE epsqc_core CLI11::CLI11 Threads::Threads)
 
+# epsqc_bombs: the worst request of each hostile class against a running `epsqc serve`, with
+# its answer time, /healthz meanwhile and the daemon's peak RSS (deploy/bombs.sh runs it).
+find_package(Boost REQUIRED)
+add_executable(epsqc_bombs bombs.cpp)
+target_link_libraries(epsqc_bombs PRIVATE epsqc_core CLI11::CLI11 Threads::Threads Boost::headers)
+target_compile_definitions(epsqc_bombs PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 # epsqc_scorecard: the diagnosis on a randomized, seeded matrix of synthetic units, judged
 # against the hidden truth (docs/scorecard.md). A benchmark tool: it reports times, never asserts
 # them; tests/CMakeLists.txt runs its ci subset.
