@@ -1032,6 +1032,88 @@ TEST(HostileFaults, ADiskGoneReadOnlyIs503NothingHalfWrittenAndARepairedRestartH
   EXPECT_TRUE(db::CheckIntegrity(daemon.db(), true).empty());
 }
 
+// Another process (a backup tool, a DBA's shell) holds the write lock past the daemon's busy
+// timeout (5 s): the submission is 503 with a retry hint and nothing is stored; once the lock
+// goes, the same request goes through.
+TEST(HostileFaults, AWriteLockHeldPastTheBusyTimeoutIs503AndTheRetryGoesThrough) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path());
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  const std::string viewer = daemon.Token("viewer", "lead");
+  const std::string unit = SubmissionJson(GoodPulse(), "EPS-LOCK", "L1-EOL-03", "lock-key").dump();
+  {
+    db::Database other(daemon.db());
+    other.Execute("BEGIN EXCLUSIVE");
+    const Reply r = Post(daemon.port(), kMeasurements, unit, station);
+    EXPECT_EQ(r.status, 503) << r.body;
+    EXPECT_EQ(r.ErrorCode(), "storage_unavailable") << r.body;
+    EXPECT_EQ(r.Header("Retry-After"), "5");
+    EXPECT_NE(r.body.find("locked"), std::string::npos) << r.body;
+    EXPECT_EQ(Get(daemon.port(), "/healthz").status, 503);
+    other.Execute("ROLLBACK");
+  }
+  const Reply retried = Post(daemon.port(), kMeasurements, unit, station);
+  EXPECT_EQ(retried.status, 201) << retried.body;
+  EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  EXPECT_EQ(Get(daemon.port(), "/api/v1/measurements", viewer).Json()["count"], 1);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+// The daemon's CPU time so far [s] (utime + stime of /proc/PID/stat).
+double CpuSeconds(pid_t pid) {
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+  std::istringstream fields(text.substr(text.rfind(')') + 2));
+  std::string f;
+  long utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {
+    if (i == 14) utime = std::stol(f);
+    if (i == 15) stime = std::stol(f);
+  }
+  return static_cast<double>(utime + stime) / static_cast<double>(::sysconf(_SC_CLK_TCK));
+}
+
+// Out of file descriptors (its limit lowered under it with prlimit, as a leak elsewhere or a
+// low ulimit would): the daemon backs off instead of spinning on accept, and serves again once
+// descriptors are free.
+TEST(HostileConnections, OutOfFileDescriptorsTheDaemonBacksOffAndRecovers) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path());
+  ASSERT_EQ(Get(daemon.port(), "/healthz").status, 200);
+  const std::string fds = "/proc/" + std::to_string(daemon.pid()) + "/fd";
+  const auto open_fds = std::distance(std::filesystem::directory_iterator(fds),
+                                      std::filesystem::directory_iterator());
+  const std::string limit = std::to_string(open_fds + 8);
+  const RunResult lowered =
+      RunProgram(dir.path(), "/usr/bin/prlimit",
+                 {"--pid", std::to_string(daemon.pid()), "--nofile=" + limit + ":" + limit});
+  ASSERT_EQ(lowered.exit_code, 0) << lowered.err;
+  // More connections than descriptors left: the kernel's backlog holds the rest.
+  std::vector<std::unique_ptr<Connection>> many;
+  for (int i = 0; i < 40; ++i) many.push_back(std::make_unique<Connection>(daemon.port()));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const double cpu_before = CpuSeconds(daemon.pid());
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  const double cpu = CpuSeconds(daemon.pid()) - cpu_before;
+  // A spinning accept loop would burn about the whole 2 s; backing off 100 ms, nearly nothing.
+  EXPECT_LT(cpu, 0.5) << "the daemon spun on accept while out of descriptors";
+  many.clear();
+  int status = 0;
+  for (int attempt = 0; attempt < 200 && status != 200; ++attempt) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    try {
+      Connection next(daemon.port());
+      net::write(next.stream().socket(),
+                 net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
+      status = RawStatus(next, std::chrono::seconds(5));
+    } catch (const std::exception&) {
+    }
+  }
+  EXPECT_EQ(status, 200);
+  EXPECT_NE(daemon.Log().find("accept"), std::string::npos) << "the backoff is logged";
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
 TEST(HostileFaults, ACorruptDatabaseIsRefusedAtStartAndNeverWritten) {
   TempDir dir("epsqc_hostile");
   std::string db_path;

@@ -304,6 +304,10 @@ struct Server::Impl {
 
   asio::awaitable<void> Accept() {
     asio::steady_timer backoff(control);
+    // Accept failures since the last log line, and when it was: one line at most every 10 s,
+    // so a long descriptor shortage cannot fill the disk with its log.
+    long failures = 0;
+    auto last_logged = std::chrono::steady_clock::now() - std::chrono::hours(1);
     for (;;) {
       tcp::socket socket(asio::make_strand(ioc));
       error_code ec;
@@ -312,7 +316,15 @@ struct Server::Impl {
       if (ec) {
         // E.g. out of file descriptors (EMFILE): the pending connection stays in the backlog,
         // so accepting again at once would spin a core. Wait until connections close.
-        log("accept_error", ec.message() + "; accepting again in 100 ms");
+        ++failures;
+        const auto now = std::chrono::steady_clock::now();
+        if (now - last_logged >= std::chrono::seconds(10)) {
+          log("accept_error", ec.message() + " (" + std::to_string(failures) +
+                                  " accept failures since the last report); accepting again "
+                                  "every 100 ms");
+          failures = 0;
+          last_logged = now;
+        }
         backoff.expires_after(std::chrono::milliseconds(100));
         co_await backoff.async_wait(asio::redirect_error(asio::use_awaitable, ec));
         continue;
