@@ -24,40 +24,16 @@ while [ $# -gt 0 ]; do
   esac
 done
 
-if [ "$build" = 1 ]; then
-  deploy/build.sh release
-  if grep -q '^EPSQC_BUILD_BENCHMARKS:BOOL=OFF' build/release/CMakeCache.txt; then
-    cmake --preset release -DEPSQC_BUILD_BENCHMARKS=ON >/dev/null
-  fi
-  cmake --build --preset release -j2 --target epsqc epsqc_bombs
-fi
-bin=build/release/epsqc
+. deploy/temp_daemon.sh
+temp_daemon_name="epsqc bombs"
+[ "$build" = 1 ] && temp_daemon_build "$temp_daemon_name" epsqc_bombs
 bombs=build/release/tests/bench/epsqc_bombs
 for f in "$bin" "$bombs"; do
   [ -x "$f" ] || { echo "epsqc bombs: $f is missing (run without --no-build)" >&2; exit 1; }
 done
 
-tmp="$(mktemp -d /tmp/epsqc-bombs.XXXXXX)"
-pid=""
-cleanup() {
-  if [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null; then kill -TERM "$pid" 2>/dev/null || true; fi
-  if [ "$keep" = 1 ]; then echo "epsqc bombs: kept $tmp" >&2; else rm -rf "$tmp"; fi
-}
-trap cleanup EXIT
-
 # Any measured_at is accepted (the traces carry a fixed one).
-"$bin" serve --db "$tmp/epsqc.db" --listen 127.0.0.1:0 --measured-at-past-hours 87840 \
-  "${serve_extra[@]}" >"$tmp/serve.log" 2>"$tmp/serve.err" &
-pid=$!
-port=""
-for _ in $(seq 1 300); do
-  port="$(grep -m1 '"event":"listening"' "$tmp/serve.log" 2>/dev/null |
-          grep -o '"port":[0-9]*' | cut -d: -f2 || true)"
-  [ -n "$port" ] && break
-  kill -0 "$pid" 2>/dev/null || { echo "epsqc bombs: the daemon died:" >&2; cat "$tmp/serve.err" >&2; exit 1; }
-  sleep 0.1
-done
-[ -n "$port" ] || { echo "epsqc bombs: the daemon logged no port in 30 s" >&2; exit 1; }
+temp_daemon_start --measured-at-past-hours 87840 "${serve_extra[@]}"
 
 station="$("$bin" token create --db "$tmp/epsqc.db" --role station --name bomb-station \
   --station L1-EOL-03 | tail -n1)"
@@ -68,14 +44,5 @@ bombs_rc=0
 "$bombs" --port "$port" --station-token "$station" --engineer-token "$engineer" --pid "$pid" \
   --repeat "$repeat" || bombs_rc=$?
 
-kill -TERM "$pid"
-serve_rc=0
-wait "$pid" || serve_rc=$?
-pid=""
-if [ "$serve_rc" -ne 0 ]; then
-  echo "epsqc bombs: the daemon exited $serve_rc after SIGTERM (expected 0)" >&2
-  tail -n 5 "$tmp/serve.err" >&2 || true
-  exit 1
-fi
-echo "  daemon stop        SIGTERM -> exit 0"
+temp_daemon_stop
 [ "$bombs_rc" -eq 0 ] || { echo "epsqc bombs: /healthz did not answer after a class" >&2; exit 1; }

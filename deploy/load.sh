@@ -31,44 +31,18 @@ while [ $# -gt 0 ]; do
   esac
 done
 
-# The release preset builds the benchmarks unless a cache says otherwise (EPSQC_BUILD_BENCHMARKS
-# defaults to ON; only the debug preset turns it off).
-if [ "$build" = 1 ]; then
-  deploy/build.sh release
-  if grep -q '^EPSQC_BUILD_BENCHMARKS:BOOL=OFF' build/release/CMakeCache.txt; then
-    cmake --preset release -DEPSQC_BUILD_BENCHMARKS=ON >/dev/null
-  fi
-  cmake --build --preset release -j2 --target epsqc epsqc_load
-fi
-bin=build/release/epsqc
+. deploy/temp_daemon.sh
+temp_daemon_name="epsqc load"
+[ "$build" = 1 ] && temp_daemon_build "$temp_daemon_name" epsqc_load
 load=build/release/tests/bench/epsqc_load
 for f in "$bin" "$load"; do
   [ -x "$f" ] || { echo "epsqc load: $f is missing (run without --no-build)" >&2; exit 1; }
 done
 
-tmp="$(mktemp -d /tmp/epsqc-load.XXXXXX)"
-pid=""
-cleanup() {
-  if [ -n "$pid" ] && kill -0 "$pid" 2>/dev/null; then kill -TERM "$pid" 2>/dev/null || true; fi
-  if [ "$keep" = 1 ]; then echo "epsqc load: kept $tmp" >&2; else rm -rf "$tmp"; fi
-}
-trap cleanup EXIT
-
 # The daemon, on a fresh database with the shipped default profile.
-serve_args=(serve --db "$tmp/epsqc.db" --listen 127.0.0.1:0)
+serve_args=()
 [ -n "$threads" ] && serve_args+=(--threads "$threads")
-"$bin" "${serve_args[@]}" >"$tmp/serve.log" 2>"$tmp/serve.err" &
-pid=$!
-port=""
-for _ in $(seq 1 300); do
-  port="$(grep -m1 '"event":"listening"' "$tmp/serve.log" 2>/dev/null |
-          grep -o '"port":[0-9]*' | cut -d: -f2 || true)"
-  [ -n "$port" ] && break
-  kill -0 "$pid" 2>/dev/null || { echo "epsqc load: the daemon died:" >&2; cat "$tmp/serve.err" >&2; exit 1; }
-  sleep 0.1
-done
-[ -n "$port" ] || { echo "epsqc load: the daemon logged no port in 30 s" >&2; exit 1; }
-curl -fsS "http://127.0.0.1:$port/healthz" >/dev/null
+temp_daemon_start "${serve_args[@]}"
 
 token="$("$bin" token create --db "$tmp/epsqc.db" --role station --name load-station \
   --station L1-EOL-LOAD | tail -n1)"
@@ -87,10 +61,7 @@ load_rc=0
 # The daemon's view, before stopping it: SQLite time per operation from /metrics.
 curl -fsS "http://127.0.0.1:$port/metrics" >"$tmp/metrics.txt" || true
 
-kill -TERM "$pid"
-serve_rc=0
-wait "$pid" || serve_rc=$?
-pid=""
+temp_daemon_stop
 
 # The daemon's per-request time ("ms": request read to response ready, without the network and
 # the wait for a thread) from its JSON log, and where it went.
@@ -121,14 +92,4 @@ for op in sorted(sums):
         print("  daemon SQLite      %-20s mean %.2f ms over %d" % (op, 1e3 * sums[op] / counts[op], counts[op]))
 EOF
 
-if ! grep -q '"event":"stopped"' "$tmp/serve.log"; then
-  echo "epsqc load: the daemon logged no 'stopped' event" >&2
-  [ "$serve_rc" -ne 0 ] || serve_rc=1
-fi
-if [ "$serve_rc" -ne 0 ]; then
-  echo "epsqc load: the daemon exited $serve_rc after SIGTERM (expected 0)" >&2
-  tail -n 5 "$tmp/serve.err" >&2 || true
-  exit 1
-fi
-echo "  daemon stop        SIGTERM -> exit 0"
 [ "$load_rc" -eq 0 ] || { echo "epsqc load: some submissions did not get 201 (epsqc_load exit $load_rc)" >&2; exit 1; }

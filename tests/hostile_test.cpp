@@ -16,22 +16,13 @@
 #include "core/profile.hpp"
 #include "db/sqlite.hpp"
 #include "tests/daemon_util.hpp"
+#include "tests/proc_stats.hpp"
 #include "tests/station_util.hpp"
 
 namespace epsqc::testing {
 namespace {
 
 using nlohmann::json;
-
-// The daemon's peak resident set [KiB] (VmHWM of /proc/PID/status).
-long PeakRssKiB(pid_t pid) {
-  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
-  }
-  return -1;
-}
 
 // `{"a": [[[...]]]}` with `depth` nested arrays, built as text (never as a json value).
 std::string Nested(int depth) { return std::string(depth, '[') + std::string(depth, ']'); }
@@ -42,6 +33,17 @@ std::string WithRaw(const std::string& serial, const std::string& field, const s
   j[field] = "@@RAW@@";
   std::string text = j.dump();
   text.replace(text.find("\"@@RAW@@\""), 9, raw);
+  return text;
+}
+
+// A pulse submission as text with the first sample of `channel` replaced by raw text (a
+// literal no JSON value holds, such as 1e400 or NaN).
+std::string WithFirstSample(const std::string& serial, const std::string& channel,
+                            const std::string& raw) {
+  std::string text = SubmissionJson(GoodPulse(), serial).dump();
+  const std::string key = "\"" + channel + "\":[";
+  const auto at = text.find(key) + key.size();
+  text.replace(at, text.find(',', at) - at, raw);
   return text;
 }
 
@@ -204,14 +206,8 @@ TEST_F(HostileRequests, JsonShapesAreBoundedWhileParsing) {
          return text;
        }(),
        kJson, "station", 400, "malformed_json", "body"},
-      {"a sample of 1e400", kMeasurements,
-       [] {
-         std::string text = SubmissionJson(GoodPulse(), "EPS-N1").dump();
-         const auto at = text.find("\"T_in\":[") + 8;
-         text.replace(at, text.find(',', at) - at, "1e400");
-         return text;
-       }(),
-       kJson, "station", 400, "json_limit", "channels.T_in"},
+      {"a sample of 1e400", kMeasurements, WithFirstSample("EPS-N1", "T_in", "1e400"), kJson,
+       "station", 400, "json_limit", "channels.T_in"},
       {"a time of -1e308", kMeasurements, WithTimes("EPS-N2", [](json& c) { c["t"][0] = -1e308; }),
        kJson, "station", 422, "grid_mismatch", "t"},
       {"an empty body", kMeasurements, "", kJson, "station", 400, "malformed_json", "body"},
@@ -363,14 +359,8 @@ TEST_F(HostileRequests, SubmissionFieldsAreCheckedOneByOne) {
               for (auto& v : j["channels"]["T_in"]) v = "0.1";
             }),
        kJson, "station", 422, "invalid_trace", "channels.T_in[0]"},
-      {"a NaN literal in a channel", kMeasurements,
-       [] {
-         std::string text = SubmissionJson(GoodPulse(), "EPS-F8").dump();
-         const auto at = text.find("\"T_tb\":[") + 8;
-         text.replace(at, text.find(',', at) - at, "NaN");
-         return text;
-       }(),
-       kJson, "station", 422, "invalid_trace", "channels.T_tb[0]"},
+      {"a NaN literal in a channel", kMeasurements, WithFirstSample("EPS-F8", "T_tb", "NaN"), kJson,
+       "station", 422, "invalid_trace", "channels.T_tb[0]"},
       {"a station token posting a profile", kProfiles, ProfileDraft([](json&) {}), kJson, "station",
        403, "forbidden", ""},
       {"a submission without a token", kMeasurements, SubmissionJson(GoodPulse(), "EPS-F9").dump(),
@@ -1057,20 +1047,6 @@ TEST(HostileFaults, AWriteLockHeldPastTheBusyTimeoutIs503AndTheRetryGoesThrough)
   EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
   EXPECT_EQ(Get(daemon.port(), "/api/v1/measurements", viewer).Json()["count"], 1);
   EXPECT_EQ(daemon.Stop(), 0);
-}
-
-// The daemon's CPU time so far [s] (utime + stime of /proc/PID/stat).
-double CpuSeconds(pid_t pid) {
-  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
-  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
-  std::istringstream fields(text.substr(text.rfind(')') + 2));
-  std::string f;
-  long utime = 0, stime = 0;
-  for (int i = 3; i <= 15 && fields >> f; ++i) {
-    if (i == 14) utime = std::stol(f);
-    if (i == 15) stime = std::stol(f);
-  }
-  return static_cast<double>(utime + stime) / static_cast<double>(::sysconf(_SC_CLK_TCK));
 }
 
 // Out of file descriptors (its limit lowered under it with prlimit, as a leak elsewhere or a

@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "core/profile.hpp"
+#include "tests/proc_stats.hpp"
 #include "tests/station_util.hpp"
 
 namespace {
@@ -39,6 +40,7 @@ using tcp = asio::ip::tcp;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 using epsqc::testing::GoodPulse;
+using epsqc::testing::PeakRssKiB;
 using epsqc::testing::RackFrictionPulse;
 using epsqc::testing::SubmissionJson;
 
@@ -89,15 +91,6 @@ std::string ErrorCode(const Answer& a) {
     return j["error"].value("code", "");
   if (j.is_object() && j.contains("state")) return j["state"].get<std::string>();
   return "";
-}
-
-long PeakRssKiB(long pid) {
-  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
-  }
-  return -1;
 }
 
 struct Bomb {
