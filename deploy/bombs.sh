@@ -28,9 +28,7 @@ done
 temp_daemon_name="epsqc bombs"
 [ "$build" = 1 ] && temp_daemon_build "$temp_daemon_name" epsqc_bombs
 bombs=build/release/tests/bench/epsqc_bombs
-for f in "$bin" "$bombs"; do
-  [ -x "$f" ] || { echo "epsqc bombs: $f is missing (run without --no-build)" >&2; exit 1; }
-done
+temp_daemon_require "$bombs"
 
 # Any measured_at is accepted (the traces carry a fixed one).
 temp_daemon_start --measured-at-past-hours 87840 "${serve_extra[@]}"

@@ -35,9 +35,7 @@ done
 temp_daemon_name="epsqc load"
 [ "$build" = 1 ] && temp_daemon_build "$temp_daemon_name" epsqc_load
 load=build/release/tests/bench/epsqc_load
-for f in "$bin" "$load"; do
-  [ -x "$f" ] || { echo "epsqc load: $f is missing (run without --no-build)" >&2; exit 1; }
-done
+temp_daemon_require "$load"
 
 # The daemon, on a fresh database with the shipped default profile.
 serve_args=()

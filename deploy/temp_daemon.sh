@@ -2,6 +2,7 @@
 # benchmark client, and run `epsqc serve` on a temporary database for it.
 #
 #   temp_daemon_build NAME TARGET   builds epsqc and TARGET (benchmarks on); NAME prefixes messages
+#   temp_daemon_require CLIENT      exits 1 unless epsqc and CLIENT (a path) are built
 #   temp_daemon_start ARGS...       starts `epsqc serve --db $tmp/epsqc.db --listen 127.0.0.1:0
 #                                   ARGS...` in the background; sets pid and port (read from its
 #                                   JSON log); exits 1 if it dies or logs no port in 30 s
@@ -19,6 +20,14 @@ temp_daemon_build() {
     cmake --preset release -DEPSQC_BUILD_BENCHMARKS=ON >/dev/null
   fi
   cmake --build --preset release -j2 --target epsqc "$target"
+}
+
+# Exits 1 unless epsqc and the client (a path) are built.
+temp_daemon_require() {
+  local f
+  for f in "$bin" "$1"; do
+    [ -x "$f" ] || { echo "$temp_daemon_name: $f is missing (run without --no-build)" >&2; exit 1; }
+  done
 }
 
 temp_daemon_name="epsqc"
