@@ -489,7 +489,8 @@ void AddProfileRoutes(std::vector<Route>& routes) {
   routes.push_back(
       {get, "/api/v1/profiles/{name}/audit", Role::kViewer, Audit, false, "the audit log"});
   routes.push_back({post, "/api/v1/profiles/{name}/reevaluate", Role::kEngineer, ReevaluateRoute,
-                    false, "re-check stored measurements against a draft", true});
+                    false, "re-check stored measurements against a draft (a background job)",
+                    true});
   routes.push_back({post, "/api/v1/profiles/{name}/teach-in", Role::kEngineer, TeachInRoute, false,
                     "derive a test's bands from known-good units (a new version)", true});
 }
