@@ -157,7 +157,8 @@ class HostileRequests : public ::testing::Test {
 #ifndef EPSQC_SANITIZE_BUILD
     EXPECT_LT(kib, 300L * 1024) << "peak RSS " << kib / 1024 << " MiB";
 #endif
-    // The figures of README "Hostile requests" (measured, not asserted: a noisy machine).
+    // For whoever reads the test log (measured, not asserted: a noisy machine); the README's
+    // figures come from the benchmark, deploy/bombs.sh.
     std::printf("[ hostile ] %-48s %6zu kB  %d %-22s %8.1f ms  peak RSS %ld MiB\n", h.name.c_str(),
                 h.body.size() / 1024, r.status, r.ErrorCode().c_str(), ms, kib / 1024);
   }
