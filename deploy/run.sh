@@ -6,7 +6,8 @@
 # Environment: EPSQC_LISTEN (default 127.0.0.1:8080), EPSQC_DB (default var/epsqc.db).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-deploy/build.sh release
+# Only the daemon and its CLI: the tests and benchmarks are deploy/test.sh's.
+deploy/build.sh release epsqc
 listen="${EPSQC_LISTEN:-127.0.0.1:8080}"
 db="${EPSQC_DB:-var/epsqc.db}"
 mkdir -p "$(dirname "$db")"
