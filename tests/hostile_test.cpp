@@ -379,7 +379,7 @@ TEST_F(HostileRequests, PathsAndQueriesAreCheckedBeforeAnyWork) {
        "viewer", 400, "bad_parameter", "limit", get},
       {"measurement id 0", kMeasurements + "/0", "", kJson, "viewer", 400, "bad_parameter", "id",
        get},
-      {"a measurement id of 3000 digits", kMeasurements + "/" + std::string(3000, '7'), "", kJson,
+      {"a measurement id of 5000 digits", kMeasurements + "/" + std::string(5000, '7'), "", kJson,
        "viewer", 400, "bad_parameter", "id", get},
       {"a broken percent escape", kMeasurements + "?serial=%zz", "", kJson, "viewer", 400,
        "malformed_query", "", get},

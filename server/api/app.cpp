@@ -23,18 +23,12 @@ using nlohmann::json;
 // ---------------------------------------------------------------------------------------------
 // Context
 
-struct Context::Lease {
-  Lease(App& app, std::unique_ptr<db::Store> store) : app(app), store(std::move(store)) {}
-  Lease(const Lease&) = delete;
-  Lease& operator=(const Lease&) = delete;
-  ~Lease() { app.ReleaseStore(std::move(store)); }
-  App& app;
-  std::unique_ptr<db::Store> store;
-};
+StoreLease::StoreLease(App& app) : app_(app), store_(app.AcquireStore()) {}
+StoreLease::~StoreLease() { app_.ReleaseStore(std::move(store_)); }
 
 db::Store& Context::store() {
-  if (!lease_) lease_ = std::make_shared<Lease>(app, app.AcquireStore());
-  return *lease_->store;
+  if (!lease_) lease_ = std::make_shared<StoreLease>(app);
+  return lease_->store();
 }
 
 json Context::JsonBody() const {

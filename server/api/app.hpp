@@ -69,6 +69,20 @@ struct AppConfig {
 
 class App;
 
+/// A connection of the App's pool, returned to the pool when the lease ends (however it ends).
+class StoreLease {
+ public:
+  explicit StoreLease(App& app);
+  ~StoreLease();
+  StoreLease(const StoreLease&) = delete;
+  StoreLease& operator=(const StoreLease&) = delete;
+  db::Store& store() { return *store_; }
+
+ private:
+  App& app_;
+  std::unique_ptr<db::Store> store_;
+};
+
 /// Everything a route handler sees.
 class Context {
  public:
@@ -94,8 +108,7 @@ class Context {
   const std::string& RequiredQuery(const std::string& name) const;
 
  private:
-  struct Lease;
-  std::shared_ptr<Lease> lease_;
+  std::shared_ptr<StoreLease> lease_;
 };
 
 using Handler = std::function<Response(Context&)>;

@@ -234,14 +234,9 @@ void LabJobs::Run(LabJob& job) {
         result = ProfileFitToJson(*fit);
         break;
       case JobKind::kReevaluate: {
-        // A connection of the daemon's pool for the job's reads, returned however it ends.
-        struct Lease {
-          App& app;
-          std::unique_ptr<db::Store> store;
-          ~Lease() { app.ReleaseStore(std::move(store)); }
-        } lease{app_, app_.AcquireStore()};
+        StoreLease lease(app_);  // the job's reads, on a connection of the daemon's pool
         const std::size_t total = job.reevaluation->rows.size();
-        result = Reevaluate(job.version.profile_name, *job.reevaluation, *lease.store,
+        result = Reevaluate(job.version.profile_name, *job.reevaluation, lease.store(),
                             simulation.deadline, job.cancel, [&](std::size_t done) {
                               std::lock_guard lock(mutex_);
                               job.progress = total > 0 ? static_cast<double>(done) / total : 1;
@@ -258,7 +253,7 @@ void LabJobs::Run(LabJob& job) {
              {"message", "the job's deadline of " + FormatNumber(job.deadline_seconds, 4) +
                              " s came first (" + e.what() +
                              "); give it a longer \"deadline\" (at most " +
-                             std::to_string(static_cast<int>(kMaxDiagnoseDeadline)) +
+                             std::to_string(static_cast<int>(kMaxJobDeadline)) +
                              " s), fewer measurements or fewer free parameters"}};
   } catch (const db::SqlError& e) {
     error = {{"code", e.is_unavailable() ? "storage_unavailable" : "internal"},

@@ -32,7 +32,7 @@ json Reevaluate(const std::string& profile, const ReevaluationInput& input, db::
     std::string first;
     const auto m = store.GetMeasurement(row.id);
     if (!m) {
-      // Deleted since the job was queued (retention): not counted either way.
+      // Gone since the job was queued: invalid with the draft, and said why.
       verdict = "invalid";
       first = "measurement " + std::to_string(row.id) + " is no longer stored";
     } else if (!draft.tests.contains(row.test)) {
@@ -57,8 +57,6 @@ json Reevaluate(const std::string& profile, const ReevaluationInput& input, db::
         } else if (!r.reason.empty()) {
           first = r.reason;
         }
-      } catch (const DeadlineExceeded&) {
-        throw;
       } catch (const InputError& e) {
         // A stored trace the draft cannot check (another grid, a channel it lacks): invalid
         // with the draft, which is what the engineer needs to know.

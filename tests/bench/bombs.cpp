@@ -93,6 +93,22 @@ std::string ErrorCode(const Answer& a) {
   return "";
 }
 
+// Polls GET `url` every 10 ms until the job's state is not one of `waiting`, at most 700 s;
+// the last answer.
+Answer PollJob(const Target& to, const std::string& url, const std::string& token,
+               const std::vector<std::string>& waiting) {
+  Answer last;
+  const auto until = Clock::now() + std::chrono::seconds(700);
+  while (Clock::now() < until) {
+    last = Send(to, http::verb::get, url, "", "", token);
+    const json s = json::parse(last.body, nullptr, false);
+    const std::string state = s.is_object() ? s.value("state", "") : "";
+    if (std::find(waiting.begin(), waiting.end(), state) == waiting.end()) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return last;
+}
+
 struct Bomb {
   std::string klass, name;
   std::function<Answer()> send;  // sends it once; the answer that counts
@@ -204,21 +220,10 @@ int main(int argc, char** argv) {
          const json q = json::parse(queued.body, nullptr, false);
          if (!q.is_object() || !q.contains("id")) return queued;
          const std::string url = "/api/v1/lab/jobs/" + std::to_string(q["id"].get<int>());
-         for (int i = 0; i < 500; ++i) {
-           const json s =
-               json::parse(Send(to, http::verb::get, url, "", "", engineer).body, nullptr, false);
-           if (s.is_object() && s.value("state", "") == "running") break;
-           std::this_thread::sleep_for(std::chrono::milliseconds(10));
-         }
+         PollJob(to, url, engineer, {"queued"});
          const auto t0 = Clock::now();
          Send(to, http::verb::delete_, url, "", "", engineer);
-         Answer last;
-         for (int i = 0; i < 70000; ++i) {
-           last = Send(to, http::verb::get, url, "", "", engineer);
-           const json s = json::parse(last.body, nullptr, false);
-           if (s.is_object() && s.value("state", "") != "running") break;
-           std::this_thread::sleep_for(std::chrono::milliseconds(10));
-         }
+         Answer last = PollJob(to, url, engineer, {"running"});
          last.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
          return last;
        },
@@ -235,15 +240,7 @@ int main(int argc, char** argv) {
                      if (!q.is_object() || !q.contains("id")) return queued;
                      const std::string url =
                          "/api/v1/lab/jobs/" + std::to_string(q["id"].get<int>());
-                     Answer last;
-                     for (int i = 0; i < 70000; ++i) {
-                       last = Send(to, http::verb::get, url, "", "", engineer);
-                       const json s = json::parse(last.body, nullptr, false);
-                       if (s.is_object() && s.value("state", "") != "running" &&
-                           s.value("state", "") != "queued")
-                         break;
-                       std::this_thread::sleep_for(std::chrono::milliseconds(10));
-                     }
+                     Answer last = PollJob(to, url, engineer, {"queued", "running"});
                      last.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
                      return last;
                    },
