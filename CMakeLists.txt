@@ -13,13 +13,25 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(EPSQC_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(EPSQC_BUILD_TESTS "Build the test suite" ON)
 option(EPSQC_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
-option(EPSQC_FUZZ "Build the libFuzzer targets of tests/fuzz/ (clang) instead of the tests" OFF)
+option(EPSQC_FUZZ "Also build the libFuzzer targets of tests/fuzz/ (clang; implies EPSQC_SANITIZE)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+if(EPSQC_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "EPSQC_FUZZ needs clang (libFuzzer): the debug preset uses clang++-16")
+  endif()
+  set(EPSQC_SANITIZE ON)
+endif()
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  # Boost 1.74's Asio looks for co_await on clang only through libc++'s <experimental/coroutine>;
+  # clang 16 has C++20 coroutines and libstdc++ 12 their <coroutine>, which Asio then uses
+  # (BOOST_ASIO_HAS_STD_COROUTINE, found through __GNUC__).
+  add_compile_definitions(BOOST_ASIO_HAS_CO_AWAIT=1)
+endif()
 if(EPSQC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
@@ -34,11 +46,9 @@ endif()
 # template is compiled once per batch of files, not once per file. The release build stays one
 # file at a time, so a missing include or a clash of file-local names still fails there.
 if(EPSQC_FUZZ)
-  # Every library is instrumented for coverage; only the targets link libFuzzer's main.
-  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
-                      -fno-sanitize-recover=undefined)
-  add_link_options(-fsanitize=address,undefined)
-  add_compile_definitions(EPSQC_SANITIZE_BUILD)
+  # Every object is instrumented for libFuzzer's coverage; only tests/fuzz/'s targets link its
+  # main (-fsanitize=fuzzer). Elsewhere the sanitizer runtime's weak hooks take the counters.
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 set(EPSQC_IO_OPTIMIZE "")
@@ -55,10 +65,11 @@ add_subdirectory(core)
 add_subdirectory(db)
 add_subdirectory(server)
 
-if(EPSQC_FUZZ)
-  add_subdirectory(tests/fuzz)
-elseif(EPSQC_BUILD_TESTS)
+if(EPSQC_BUILD_TESTS)
   find_package(GTest REQUIRED)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(EPSQC_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

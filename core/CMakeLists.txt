@@ -37,3 +37,14 @@ target_link_libraries(epsqc_core PUBLIC Eigen3::Eigen Boost::headers nlohmann_js
 # The headers almost every file of core parses: precompiled once, not 30 times (build time).
 target_precompile_headers(epsqc_core PRIVATE <nlohmann/json.hpp> <Eigen/Core> <map> <string>
                                              <vector> <memory> <functional>)
+
+# The libFuzzer build's coverage hooks (every comparison a call, -fsanitize=fuzzer-no-link) stay
+# out of the integrators and the lab: no fuzz target steers through them, and there they made the
+# sanitizer tests of the diagnosis 2x slower.
+if(EPSQC_FUZZ)
+  set_source_files_properties(simulator.cpp lab/compare.cpp lab/diagnose.cpp lab/evaluation.cpp
+                              lab/fit.cpp lab/fit_profile.cpp lab/history.cpp lab/measurements.cpp
+                              lab/screening.cpp lab/signatures.cpp
+                              PROPERTIES COMPILE_OPTIONS
+                              -fno-sanitize-coverage=inline-8bit-counters,indirect-calls,trace-cmp,pc-table)
+endif()

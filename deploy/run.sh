@@ -6,8 +6,9 @@
 # Environment: EPSQC_LISTEN (default 127.0.0.1:8080), EPSQC_DB (default var/epsqc.db).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-# Only the daemon and its CLI: the tests and benchmarks are deploy/test.sh's.
-deploy/build.sh release epsqc
+# Only the daemon and its CLI, and only their packages: the tests' (a browser, clang) and the
+# tests and benchmarks themselves are deploy/test.sh's.
+EPSQC_SETUP=daemon deploy/build.sh release epsqc
 listen="${EPSQC_LISTEN:-127.0.0.1:8080}"
 db="${EPSQC_DB:-var/epsqc.db}"
 mkdir -p "$(dirname "$db")"

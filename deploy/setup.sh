@@ -1,20 +1,30 @@
 #!/usr/bin/env bash
-# Installs what epsqc needs to build and test, from Debian 12 packages only.
+# Installs what epsqc needs, from Debian 12 packages only: `deploy/setup.sh daemon` what the
+# daemon's build needs (deploy/run.sh), `deploy/setup.sh` (or `all`) also what the tests need.
 # Idempotent and quiet when everything is already there.
 set -euo pipefail
+what="${1:-all}"
 
 packages=(
   g++ cmake ninja-build pkg-config
   libeigen3-dev libboost-dev nlohmann-json3-dev libmuparser-dev libcli11-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
+  libgtest-dev libgmock-dev libbenchmark-dev  # the release preset configures the tests too
   libnlopt-cxx-dev  # core/lab: global (MLSL/CRS2/DIRECT) and bounded local optimisers for the diagnosis fits
   libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
   openssl curl  # the TLS test makes a certificate; the README sends a trace with curl
-  chromium  # the headless-browser test of the HTML report
   tzdata    # IANA time zones (/usr/share/zoneinfo) for the shift calendar
-  clang libclang-rt-14-dev  # the libFuzzer targets of tests/fuzz/ (the fuzz preset)
-  e2fsprogs util-linux  # HostileFaults makes, fails (read-only) and repairs an ext4 image on a loop device
 )
+case "$what" in
+  daemon) ;;
+  all)
+    packages+=(
+      chromium  # the headless-browser tests of the HTML pages
+      clang-16 libclang-rt-16-dev  # the sanitizer build and its libFuzzer targets (debug preset)
+      e2fsprogs util-linux  # HostileFaults makes, fails (read-only) and repairs an ext4 image on a loop device
+    )
+    ;;
+  *) echo "usage: deploy/setup.sh [daemon|all]" >&2; exit 2 ;;
+esac
 # node and npm fetch the web assets (uPlot) pinned in server/web/package-lock.json; a node
 # installed otherwise (it bundles npm) is fine, so the command decides, not the package.
 command -v npm >/dev/null || packages+=(nodejs npm)

@@ -65,12 +65,6 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp.in
 configure_file(${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp.in
                ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp @ONLY)
 
-# The fuzz preset (clang 14) builds the libraries its targets need, not the daemon: Boost 1.74's
-# Asio coroutines do not compile with clang 14 on libstdc++.
-if(EPSQC_FUZZ)
-  return()
-endif()
-
 add_executable(epsqc cli/main.cpp cli/serve.cpp http/server.cpp
                ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp cli/teach_in.cpp)
 target_link_libraries(epsqc PRIVATE epsqc_core epsqc_db epsqc_report epsqc_api CLI11::CLI11

@@ -1,5 +1,5 @@
-# libFuzzer targets (clang, the `fuzz` preset: ASan + UBSan, every library instrumented with
-# -fsanitize=fuzzer-no-link by the top CMakeLists.txt). Each reads bytes a station, a client or
+# libFuzzer targets (clang 16, built by the `debug` preset beside the tests: ASan + UBSan, the
+# libraries instrumented with -fsanitize=fuzzer-no-link by the top CMakeLists.txt). Each reads bytes a station, a client or
 # a file could send through one parser of epsqc and must never crash, leak or hang; bad input
 # may only end as the parser's documented error. deploy/test.sh runs each for a bounded time
 # from its seed corpus in tests/fuzz/corpus/NAME/ and replays tests/fuzz/regressions/NAME/.
