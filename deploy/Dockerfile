@@ -14,14 +14,14 @@
 FROM debian:12 AS build
 ENV DEBIAN_FRONTEND=noninteractive
 # setup.sh installs the toolchain and libraries (apt) and the web assets (npm ci of
-# server/web/package-lock.json: the build needs the npm registry); it also installs what the
-# test suite needs (gtest, chromium), which stays in this stage only.
+# server/web/package-lock.json: the build needs the npm registry); `daemon`: not the browser
+# and clang the tests need. What it installs stays in this stage only.
 RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends ca-certificates \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY deploy/setup.sh deploy/setup.sh
 COPY server/web/package.json server/web/package-lock.json server/web/
-RUN deploy/setup.sh && rm -rf /var/lib/apt/lists/*
+RUN deploy/setup.sh daemon && rm -rf /var/lib/apt/lists/*
 COPY . .
 # Only the executable: no tests, no benchmarks (their libraries are not needed to build it).
 RUN cmake --preset release -DEPSQC_BUILD_TESTS=OFF -DEPSQC_BUILD_BENCHMARKS=OFF \
