@@ -52,8 +52,12 @@ if(EPSQC_FUZZ)
 endif()
 
 set(EPSQC_IO_OPTIMIZE "")
+set(EPSQC_TEST_OPTIMIZE "")
 if(EPSQC_SANITIZE)
   set(EPSQC_IO_OPTIMIZE -O0)
+  set(EPSQC_TEST_OPTIMIZE -O0)
+elseif(CMAKE_BUILD_TYPE STREQUAL "Release")
+  set(EPSQC_TEST_OPTIMIZE -O1)  # tests/CMakeLists.txt: the test code, not what it tests
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

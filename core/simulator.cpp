@@ -420,17 +420,27 @@ struct Simulation::Impl {
       sensor->delay += effects[e]->SensorDelay(values.data() + model.param_offset(e));
       sensor->effects.push_back(e);
     }
-    // Query times: the grid and the grid shifted by each sensor's delay, merged and sorted.
-    std::vector<double> all = grid;
+    // Query times: the grid and the grid shifted by each sensor's delay, merged and sorted. A
+    // sample grid is increasing (SampleTimes, a trace's checked time column), so each shifted
+    // copy is too and one linear merge per sensor does it; a sort only for a grid that is not.
+    // (A sort of every grid, once per simulation, was a tenth of a diagnosis's time.)
+    std::vector<double> sorted_grid;
+    const bool increasing = std::is_sorted(grid.begin(), grid.end());
+    if (!increasing) {
+      sorted_grid = grid;
+      std::sort(sorted_grid.begin(), sorted_grid.end());
+    }
+    const std::vector<double>& base = increasing ? grid : sorted_grid;
+    queries = base;
     for (const Sensor& s : sensors) {
       if (s.delay <= 0) continue;
-      for (double t : grid) {
-        if (t - s.delay >= 0) all.push_back(t - s.delay);
+      const auto middle = static_cast<std::ptrdiff_t>(queries.size());
+      for (double t : base) {
+        if (t - s.delay >= 0) queries.push_back(t - s.delay);
       }
+      std::inplace_merge(queries.begin(), queries.begin() + middle, queries.end());
     }
-    std::sort(all.begin(), all.end());
-    all.erase(std::unique(all.begin(), all.end()), all.end());
-    queries = all;
+    queries.erase(std::unique(queries.begin(), queries.end()), queries.end());
     rows.assign(queries.size() * channel_names.size(), 0.0);
     params_copy.assign(values.begin(), values.end());
   }
@@ -852,22 +862,35 @@ Trace Simulation::Output() const {
   Trace trace;
   trace.channel_names = m.channel_names;
   trace.columns.assign(nc, std::vector<double>(m.grid.size()));
-  auto query_index = [&](double t) {
-    return static_cast<std::size_t>(std::lower_bound(m.queries.begin(), m.queries.end(), t) -
-                                    m.queries.begin());
+  // The row of query time t (every t asked for is one of the queries). Times asked for in
+  // increasing order, as a sample grid's are, walk a cursor forward: O(n) for the whole trace
+  // instead of a binary search per sample (which was a tenth of a diagnosis's time).
+  struct QueryCursor {
+    const std::vector<double>& queries;
+    std::size_t at = 0;
+    std::size_t operator()(double t) {
+      if (at > 0 && queries[at - 1] >= t) {
+        at = static_cast<std::size_t>(std::lower_bound(queries.begin(), queries.end(), t) -
+                                      queries.begin());
+      }
+      while (at < queries.size() && queries[at] < t) ++at;
+      return at;
+    }
   };
+  QueryCursor grid_row{m.queries};
   for (std::size_t k = 0; k < m.grid.size(); ++k) {
-    const std::size_t qi = query_index(m.grid[k]);
+    const std::size_t qi = grid_row(m.grid[k]);
     for (std::size_t c = 0; c < nc; ++c) trace.columns[c][k] = m.rows[qi * nc + c];
   }
   // Sensors: the channel at t - delay (0 before the delay), then gains in profile order.
   const Model& model = m.dynamics.model();
   for (const Impl::Sensor& s : m.sensors) {
     std::vector<double>& column = trace.columns[s.column];
+    QueryCursor delayed_row{m.queries};
     for (std::size_t k = 0; k < m.grid.size(); ++k) {
       double value = 0.0;
       const double tq = m.grid[k] - s.delay;
-      if (tq >= 0) value = m.rows[query_index(tq) * nc + s.column];
+      if (tq >= 0) value = m.rows[delayed_row(tq) * nc + s.column];
       for (std::size_t e : s.effects) {
         value =
             model.effects()[e]->SensorMeasure(value, m.params_copy.data() + model.param_offset(e));

@@ -1,7 +1,14 @@
 include(GoogleTest)
-add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
-set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 set(EPSQC_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
+# The benchmarks measure: they keep the build type's optimisation (-O3), unlike the test code.
+if(EPSQC_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
+# The test code itself drives the pipeline, which is in the libraries (-O3 in the release build):
+# -O1 here takes ~30 % off the compile of the gtest, Beast and JSON templates; -O0 in the
+# sanitizer build (top CMakeLists.txt).
+add_compile_options(${EPSQC_TEST_OPTIMIZE})
+set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 
 # Unit and physics tests on the real pipeline (core library).
 add_executable(epsqc_tests
@@ -23,6 +30,8 @@ gtest_discover_tests(epsqc_tests DISCOVERY_TIMEOUT 60)
 # The stepping loop must not allocate: its own binary, which counts operator new.
 add_executable(epsqc_alloc_tests alloc_test.cpp)
 target_link_libraries(epsqc_alloc_tests PRIVATE epsqc_core GTest::gtest)
+# Its own operator new and delete pair malloc and free; gcc's -O1 cannot see that and warns.
+target_compile_options(epsqc_alloc_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-mismatched-new-delete>)
 target_compile_definitions(epsqc_alloc_tests PRIVATE EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}"
                                                      EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(epsqc_alloc_tests DISCOVERY_TIMEOUT 60)
@@ -38,7 +47,6 @@ add_dependencies(epsqc_cli_tests epsqc)
 gtest_discover_tests(epsqc_cli_tests DISCOVERY_TIMEOUT 60)
 
 if(EPSQC_BUILD_BENCHMARKS)
-  add_subdirectory(bench)
   # The diagnosis scorecard's ci subset (docs/scorecard.md): the first unit of each class at a
   # fixed seed, judged against the hidden truth; passes only if every unit is right. Seed 1's
   # outside unit is one the library cannot stand in for (a rack centring spring), so all five
