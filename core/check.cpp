@@ -29,9 +29,7 @@ constexpr double kMinSecantRelativeStep = 0.05;
 // band) is confirmed by the full fit: there the verdict depends on the estimate's accuracy.
 constexpr double kEscalationMargin = 0.25;
 
-std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
-
-// The SI unit of a channel (model-spec §6), for messages.
+// The SI unit of a channel (docs/model.md §6), for messages.
 std::string UnitOf(const std::string& channel) {
   const ChannelInfo* info = FindChannel(channel);
   return info ? std::string(info->si_unit) : "";
@@ -127,9 +125,9 @@ EnvelopeBand ParseEnvelope(const std::string& channel, const json& band, const s
     out.from = Number(w.at("from"), source, wf + ".from");
     out.to = Number(w.at("to"), source, wf + ".to");
     if (!(out.from < out.to)) {
-      throw InputError(
-          source, "field " + wf + ".to",
-          "must be greater than from (" + Num(out.from) + " s), got " + Num(out.to) + " s");
+      throw InputError(source, "field " + wf + ".to",
+                       "must be greater than from (" + FormatNumber(out.from, 4) + " s), got " +
+                           FormatNumber(out.to, 4) + " s");
     }
     // A key the window omits keeps the band's value.
     out.abs = Number(w.value("abs", json(e.abs)), source, wf + ".abs");
@@ -143,8 +141,9 @@ EnvelopeBand ParseEnvelope(const std::string& channel, const json& band, const s
     const auto& [b, ib] = parsed[i + 1];
     if (b.from < a.to) {
       throw InputError(source, "field " + field + ".windows[" + std::to_string(ib) + "]",
-                       "[" + Num(b.from) + ", " + Num(b.to) + ") s overlaps windows[" +
-                           std::to_string(ia) + "] [" + Num(a.from) + ", " + Num(a.to) + ") s");
+                       "[" + FormatNumber(b.from, 4) + ", " + FormatNumber(b.to, 4) +
+                           ") s overlaps windows[" + std::to_string(ia) + "] [" +
+                           FormatNumber(a.from, 4) + ", " + FormatNumber(a.to, 4) + ") s");
     }
   }
   for (const auto& [w, i] : parsed) e.windows.push_back(w);
@@ -273,7 +272,7 @@ LinearIdentification IdentifyLinear(const Benchmark& b, const Trace& measured,
       any_seen = true;
     } else {
       out.distrust[j] = "not identifiable from this trace: changing it by its whole scale (" +
-                        Num(scale[j]) + " " + b.parameters[j].unit +
+                        FormatNumber(scale[j], 4) + " " + b.parameters[j].unit +
                         ") changes chi2 by less than 1";
     }
   }
@@ -300,10 +299,10 @@ LinearIdentification IdentifyLinear(const Benchmark& b, const Trace& measured,
     // an extrapolation) and well inside the band, where its accuracy cannot change the verdict.
     const double margin = kEscalationMargin * (p.upper - p.lower);
     if (std::abs(dp[j]) > p.step) {
-      out.distrust[j] = "the linear estimate " + Num(out.value[j]) + " " + p.unit +
-                        " lies outside the secant span nominal +- " + Num(p.step);
+      out.distrust[j] = "the linear estimate " + FormatNumber(out.value[j], 4) + " " + p.unit +
+                        " lies outside the secant span nominal +- " + FormatNumber(p.step, 4);
     } else if (out.value[j] < p.lower + margin || out.value[j] > p.upper - margin) {
-      out.distrust[j] = "the linear estimate " + Num(out.value[j]) + " " + p.unit +
+      out.distrust[j] = "the linear estimate " + FormatNumber(out.value[j], 4) + " " + p.unit +
                         " is outside the band or within 25 % of its width of a limit";
     }
   }
@@ -316,11 +315,12 @@ void AddParameterViolation(CheckResult& r, const std::string& name, const std::s
                            double value, double nominal, const ParameterBand& band,
                            const std::vector<double>& t) {
   if (value >= band.lower && value <= band.upper) return;
-  const std::string ratio = nominal != 0 ? " (" + Num(value / nominal, 3) + "x nominal)" : "";
-  r.violations.push_back({"parameter", name, value, value < band.lower ? band.lower : band.upper,
-                          t.front(), t.back(),
-                          name + " = " + Num(value) + " " + unit + ratio + ", outside [" +
-                              Num(band.lower) + ", " + Num(band.upper) + "]"});
+  const std::string ratio =
+      nominal != 0 ? " (" + FormatNumber(value / nominal, 3) + "x nominal)" : "";
+  r.violations.push_back(
+      {"parameter", name, value, value < band.lower ? band.lower : band.upper, t.front(), t.back(),
+       name + " = " + FormatNumber(value, 4) + " " + unit + ratio + ", outside [" +
+           FormatNumber(band.lower, 4) + ", " + FormatNumber(band.upper, 4) + "]"});
 }
 
 // Identifies the banded parameters on the unit's trace: linearly when that can be trusted for
@@ -421,16 +421,17 @@ void CheckEnvelope(const EnvelopeBand& band, const std::vector<double>& t,
   std::string at = " where ";
   if (worst_window >= 0) {
     const EnvelopeWindow& w = band.windows[worst_window];
-    at = " at t = " + Num(t[worst], 6) + " s in the window [" + Num(w.from) + ", " + Num(w.to) +
-         ") s, where ";
+    at = " at t = " + FormatNumber(t[worst], 6) + " s in the window [" + FormatNumber(w.from, 4) +
+         ", " + FormatNumber(w.to, 4) + ") s, where ";
   } else if (!band.windows.empty()) {
-    at = " at t = " + Num(t[worst], 6) + " s outside every window, where ";
+    at = " at t = " + FormatNumber(t[worst], 6) + " s outside every window, where ";
   }
   r.violations.push_back({"envelope", band.channel, worst_dev, worst_allowed, t[first], t[last],
                           band.channel + " leaves its envelope at " + std::to_string(count) +
-                              " samples between " + Num(t[first]) + " and " + Num(t[last]) + " s" +
-                              where + ": |deviation| up to " + Num(worst_dev) + " " +
-                              UnitOf(band.channel) + at + Num(worst_allowed) + " is allowed"});
+                              " samples between " + FormatNumber(t[first], 4) + " and " +
+                              FormatNumber(t[last], 4) + " s" + where + ": |deviation| up to " +
+                              FormatNumber(worst_dev, 4) + " " + UnitOf(band.channel) + at +
+                              FormatNumber(worst_allowed, 4) + " is allowed"});
 }
 
 // What a cause is in the words of the line: "rack friction", "worm friction", ... (the
@@ -478,10 +479,10 @@ std::string CauseInWords(const Profile& profile, const ProbableCause& c) {
     const auto unit = c.units.find(name);
     // A parameter cause's one value is the parameter itself: "lugre_worm.F_C = 2.1 N".
     const std::string label = c.kind == "parameter" && c.params.size() == 1 ? "" : name + " ";
-    values += (values.empty() ? "" : ", ") + label + "= " + Num(value, 3) +
-              (unit != c.units.end() && !unit->second.empty() && unit->second != "-"
-                   ? " " + unit->second
-                   : "");
+    values +=
+        (values.empty() ? "" : ", ") + label + "= " + FormatNumber(value, 3) +
+        (unit != c.units.end() && !unit->second.empty() && unit->second != "-" ? " " + unit->second
+                                                                               : "");
   }
   if (!values.empty()) s += " " + values;
   return s;
@@ -562,7 +563,8 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
             {"metric", kind + "." + c, value, limit, t.front(), t.back(),
              kind + " " +
                  (kind == "lag" ? "of " + c + " behind the benchmark" : "deviation of " + c) +
-                 " is " + Num(value) + " " + unit + ", limit " + Num(limit)});
+                 " is " + FormatNumber(value, 4) + " " + unit + ", limit " +
+                 FormatNumber(limit, 4)});
       }
     }
   }
@@ -602,8 +604,8 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
           {"metric", name, value, value < lo ? lo : hi, final_angle ? t.back() - 0.2 : t.front(),
            t.back(),
            std::string(final_angle ? "the steering wheel settles at " : "peak |T_tb| is ") +
-               Num(value) + (final_angle ? " rad" : " N*m") + ", outside [" + Num(lo) + ", " +
-               Num(hi) + "]"});
+               FormatNumber(value, 4) + (final_angle ? " rad" : " N*m") + ", outside [" +
+               FormatNumber(lo, 4) + ", " + FormatNumber(hi, 4) + "]"});
     }
   }
 
@@ -620,8 +622,8 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
                 " band(s) violated; first: " + r.violations.front().message;
     const std::string cut_short =
         r.cause_search.partial
-            ? "[search cut short by its " + Num(r.cause_budget_seconds, 3) + " s budget: " +
-                  std::to_string(r.cause_search.screened) + " of " +
+            ? "[search cut short by its " + FormatNumber(r.cause_budget_seconds, 3) +
+                  " s budget: " + std::to_string(r.cause_search.screened) + " of " +
                   std::to_string(r.cause_search.candidates) + " candidates screened]"
             : "";
     if (!r.probable_causes.empty()) {
@@ -803,12 +805,14 @@ Trace BenchmarkResponse(const Profile& profile, const std::string& test,
   for (std::size_t k = 0; k < t.size(); ++k) {
     if (!std::isfinite(t[k]) || t[k] < -slack || t[k] > duration + slack) {
       throw InputError(source, "t",
-                       "sample time " + Num(t[k], 10) + " s is outside the duration of test '" +
-                           test + "' [0, " + Num(duration) + "] s");
+                       "sample time " + FormatNumber(t[k], 10) +
+                           " s is outside the duration of test '" + test + "' [0, " +
+                           FormatNumber(duration, 4) + "] s");
     }
     if (k > 0 && !(t[k] > t[k - 1])) {
-      throw InputError(source, "t",
-                       "sample times must increase strictly (at t = " + Num(t[k], 10) + " s)");
+      throw InputError(
+          source, "t",
+          "sample times must increase strictly (at t = " + FormatNumber(t[k], 10) + " s)");
     }
     grid[k] = ClampTime(t[k], duration);
   }
@@ -867,7 +871,7 @@ std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const 
     if (std::isfinite(spec.upper)) h = std::min(h, spec.upper - p.nominal);
     if (!(h > 0)) {
       throw InputError(source, "field tests." + test + ".bands.parameters." + band.name,
-                       "its nominal value " + Num(p.nominal) + " " + p.unit +
+                       "its nominal value " + FormatNumber(p.nominal, 4) + " " + p.unit +
                            " sits on a bound of the parameter, so it cannot be varied");
     }
     p.step = h;

@@ -1,5 +1,5 @@
 #pragma once
-/// The effect interface: a physical effect added to the nominal 4-DOF model (model-spec §7).
+/// The effect interface: a physical effect added to the nominal 4-DOF model (docs/model.md §7).
 ///
 /// An effect is a small, immutable object built once from its JSON description. Its numeric
 /// parameters do not live inside it: they are a slice of the model's flat parameter vector
@@ -25,7 +25,8 @@ namespace epsqc {
 
 class Model;
 
-/// Base parameters of model-spec §3 (SI), plus derived constants, as one struct for the hot loop.
+/// Base parameters of docs/model.md §3 (SI), plus derived constants, as one struct for the hot
+/// loop.
 struct BaseParams {
   double J_sw, h_sw, k_tb, J_pg, h_pg, r_worm, gamma, i, J_em, h_em, m_r, k_r, h_r, r;
   // Derived once per run, so the hot loop multiplies instead of dividing:
@@ -51,7 +52,7 @@ struct Kinematics {
   const double* x = nullptr;
 };
 
-/// Generalized forces accumulated by all effects: Q of model-spec eq. 6 beyond the nominal terms.
+/// Generalized forces accumulated by all effects: Q of docs/model.md §2 beyond the nominal terms.
 struct GeneralizedForce {
   double tau_sw = 0.0;  ///< on the steering wheel [N*m]
   double tau_pg = 0.0;  ///< on the pinion/gearbox [N*m]

@@ -1,5 +1,5 @@
 #pragma once
-/// Excitations: the assist torque T_in(t) [N*m] at the motor shaft (model-spec §5).
+/// Excitations: the assist torque T_in(t) [N*m] at the motor shaft (docs/model.md §5).
 ///
 ///   pulse    T_in = amplitude for t_on <= t < t_on + width, else 0
 ///   chirp    T_in = amplitude * sin(2*pi * (a*t) * t)          (paper eq. 7, taken literally)
@@ -27,7 +27,7 @@ class Excitation {
   /// and time is shifted so the excitation starts at t = 0.
   static Excitation Measured(std::vector<double> t, std::vector<double> T_in);
 
-  /// Parses {"type": "pulse"|"chirp"|"measured", ...}; defaults of model-spec §5 for missing
+  /// Parses {"type": "pulse"|"chirp"|"measured", ...}; defaults of docs/model.md §5 for missing
   /// keys. `measured` needs the trace, so FromJson accepts it only as a declaration (use
   /// Measured() with the data). Throws InputError naming the field.
   static Excitation FromJson(const nlohmann::json& j, const std::string& source,

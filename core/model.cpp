@@ -10,7 +10,7 @@ namespace epsqc {
 
 const std::vector<ParamSpec>& BaseParamSpecs() {
   constexpr double kInf = std::numeric_limits<double>::infinity();
-  // Paper tables 2-4 converted to SI (model-spec §3). Bounds are physical limits.
+  // Paper tables 2-4 converted to SI (docs/model.md §3). Bounds are physical limits.
   static const std::vector<ParamSpec> kSpecs = {
       {"J_sw", "kg*m^2", "steering wheel moment of inertia", 0.03, 0, kInf, true},
       {"h_sw", "N*m*s/rad", "steering wheel viscous damping", 0.072, 0, kInf},

@@ -1,5 +1,5 @@
 #pragma once
-/// The SP-EPS model: the nominal 4-DOF system of model-spec §2-3 plus a list of effects (§7).
+/// The SP-EPS model: the nominal 4-DOF system of docs/model.md §2-3 plus a list of effects (§7).
 ///
 ///   M q'' + D q' + K q = Q,   q = (theta_sw, theta_pg, x_r, theta_em)
 ///
@@ -21,7 +21,7 @@
 
 namespace epsqc {
 
-/// Mechanical states: q then q' (model-spec §1). Effect states follow from index 8.
+/// Mechanical states: q then q' (docs/model.md §1). Effect states follow from index 8.
 enum MechanicalState : int {
   kThetaSw,
   kThetaPg,
@@ -42,7 +42,8 @@ inline constexpr std::size_t kMaxEffects = 16;
 inline constexpr std::size_t kMaxExpressionLength = 1000;  ///< [characters]
 inline constexpr std::size_t kMaxExpressionParams = 16;
 
-/// The base parameters of model-spec §3 with the paper's values as defaults, in BaseParams order.
+/// The base parameters of docs/model.md §3 with the paper's values as defaults, in BaseParams
+/// order.
 const std::vector<ParamSpec>& BaseParamSpecs();
 
 /// Builds BaseParams (with derived cos(gamma)) from the first BaseParamSpecs().size() entries.

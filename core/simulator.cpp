@@ -6,9 +6,9 @@
 #include <boost/numeric/odeint/external/eigen/eigen.hpp>
 #include <cmath>
 #include <limits>
-#include <sstream>
 
 #include "core/error.hpp"
+#include "core/format.hpp"
 
 namespace epsqc {
 namespace {
@@ -37,13 +37,6 @@ constexpr const char* kBaseChannelNames[kNumBaseChannels] = {
     "t",        "T_in",     "T_tb",     "theta_sw", "theta_pg", "x_r",
     "theta_em", "omega_sw", "omega_pg", "v_r",      "omega_em", "alpha_sw"};
 
-std::string Num(double x) {
-  std::ostringstream s;
-  s.precision(6);
-  s << x;
-  return s.str();
-}
-
 }  // namespace
 
 IntegratorKind ParseIntegrator(const std::string& name) {
@@ -68,7 +61,8 @@ std::vector<std::string> OutputChannels(const Model& model) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Dynamics: the right-hand side x' = f(t, x) of model-spec eq. 5-6 with all effects, for one run.
+// Dynamics: the right-hand side x' = f(t, x) of docs/model.md §2, paper eq. 5-6 with all effects,
+// for one run.
 class Dynamics {
  public:
   Dynamics(const Model& model, std::span<const double> params, const Excitation& excitation)
@@ -247,7 +241,7 @@ class Dynamics {
     for (int j = 0; j < n_; ++j) {
       if (!std::isfinite(x[j])) {
         throw NumericalError(t, model_.StateName(j),
-                             "simulation diverged at t = " + Num(t) + " s: state " +
+                             "simulation diverged at t = " + FormatNumber(t, 6) + " s: state " +
                                  model_.StateName(j) + " is not finite" + Advice(fixed_step));
       }
     }
@@ -256,7 +250,7 @@ class Dynamics {
   // After each accepted step: throws NumericalError if a state is non-finite or physically
   // impossible, or (fixed step h > 0) if the step is past RK4's stability limit on a stiff
   // effect state. Classic RK4 is stable on a real eigenvalue -rate only while
-  // h * rate <= 2.785 (model-spec §4: the LuGre bristles at sliding speeds above ~0.28 m/s for
+  // h * rate <= 2.785 (docs/model.md §4: the LuGre bristles at sliding speeds above ~0.28 m/s for
   // h = 1e-4 s); past it the numerical solution is an artefact even if it stays bounded.
   // Returns the stiffest effect rate at (t, x) [1/s] (Effect::StiffRate; the nominal model's
   // own modes are below ~250 rad/s) if `want_rate` or `fixed_step` > 0, else 0.
@@ -275,8 +269,8 @@ class Dynamics {
       if (!effects[e]->CheckState(k, EffectParams(e), xe, &problem)) {
         const std::string state = state_name();
         throw NumericalError(t, state,
-                             "simulation diverged at t = " + Num(t) + " s: state " + state + ": " +
-                                 problem + Advice(fixed_step));
+                             "simulation diverged at t = " + FormatNumber(t, 6) + " s: state " +
+                                 state + ": " + problem + Advice(fixed_step));
       }
       if (!want_rate && fixed_step <= 0) continue;
       const double rate = effects[e]->StiffRate(k, EffectParams(e), xe);
@@ -285,12 +279,13 @@ class Dynamics {
         constexpr double kRk4RealStabilityLimit = 2.785;
         if (fixed_step * rate > kRk4RealStabilityLimit) {
           const std::string state = state_name();
-          throw NumericalError(t, state,
-                               "simulation diverged at t = " + Num(t) + " s: rk4 with step " +
-                                   Num(fixed_step) + " s is unstable on state " + state +
-                                   " (decay rate " + Num(rate) +
-                                   " 1/s, h*rate = " + Num(fixed_step * rate) + " > " +
-                                   Num(kRk4RealStabilityLimit) + ")" + Advice(fixed_step));
+          throw NumericalError(
+              t, state,
+              "simulation diverged at t = " + FormatNumber(t, 6) + " s: rk4 with step " +
+                  FormatNumber(fixed_step, 6) + " s is unstable on state " + state +
+                  " (decay rate " + FormatNumber(rate, 6) +
+                  " 1/s, h*rate = " + FormatNumber(fixed_step * rate, 6) + " > " +
+                  FormatNumber(kRk4RealStabilityLimit, 6) + ")" + Advice(fixed_step));
         }
       }
     }
@@ -391,8 +386,9 @@ struct Simulation::Impl {
     for (double t : sample_times) {
       if (!(t >= 0) || t > duration * (1 + 1e-12) + 1e-12) {
         throw InputError("", "sample times",
-                         "sample time " + Num(t) + " s is outside the test's duration [0, " +
-                             Num(duration) + "] s");
+                         "sample time " + FormatNumber(t, 6) +
+                             " s is outside the test's duration [0, " + FormatNumber(duration, 6) +
+                             "] s");
       }
     }
     grid = sample_times;
@@ -457,15 +453,17 @@ struct Simulation::Impl {
   // since the last call).
   void CheckDeadline(double t) {
     if (options.cancel != nullptr && options.cancel->load(std::memory_order_relaxed)) {
-      throw Cancelled("simulation stopped at t = " + Num(t) + " s: cancelled");
+      throw Cancelled("simulation stopped at t = " + FormatNumber(t, 6) + " s: cancelled");
     }
     if (options.deadline != std::chrono::steady_clock::time_point::max() &&
         std::chrono::steady_clock::now() >= options.deadline) {
-      throw DeadlineExceeded("simulation stopped at t = " + Num(t) + " s: deadline reached");
+      throw DeadlineExceeded("simulation stopped at t = " + FormatNumber(t, 6) +
+                             " s: deadline reached");
     }
     if (options.work != nullptr && ChargeWork() > options.work->limit) {
-      throw WorkBudgetExceeded("simulation stopped at t = " + Num(t) + " s: work budget of " +
-                               std::to_string(options.work->limit) + " steps reached");
+      throw WorkBudgetExceeded("simulation stopped at t = " + FormatNumber(t, 6) +
+                               " s: work budget of " + std::to_string(options.work->limit) +
+                               " steps reached");
     }
   }
 
@@ -517,7 +515,8 @@ void Simulation::Impl::RunRk4Sized() {
   const int n = dyn.size();
   const double h = options.step;
   if (!(h > 0) || !std::isfinite(h)) {
-    throw InputError("", "--step", "must be a positive number of seconds, got " + Num(h));
+    throw InputError("", "--step",
+                     "must be a positive number of seconds, got " + FormatNumber(h, 6));
   }
   const double t_end = queries.empty() ? 0.0 : queries.back();
   auto system = [&](const Vec& x, Vec& dxdt, double t) {
@@ -610,7 +609,7 @@ void Simulation::Impl::RunAutoSized() {
   const int n = dyn.size();
   const double tol = options.tolerance;
   if (!(tol > 0) || !(tol < 1)) {
-    throw InputError("", "--tolerance", "must be in (0, 1), got " + Num(tol));
+    throw InputError("", "--tolerance", "must be in (0, 1), got " + FormatNumber(tol, 6));
   }
   // `tol` is the explicit method's local tolerance. RODAS4's error estimate is of order 3 and
   // its global error at a given local tolerance is ~30x smaller on the paper's tests, so it
@@ -827,9 +826,9 @@ void Simulation::Impl::RunAutoSized() {
             }
           }
           throw NumericalError(t, dyn.model().StateName(worst),
-                               "simulation failed at t = " + Num(t) +
-                                   " s: step size collapsed below " + Num(h) + " s (state " +
-                                   dyn.model().StateName(worst) + ")");
+                               "simulation failed at t = " + FormatNumber(t, 6) +
+                                   " s: step size collapsed below " + FormatNumber(h, 6) +
+                                   " s (state " + dyn.model().StateName(worst) + ")");
         }
       }
     }

@@ -24,8 +24,6 @@ namespace {
 
 using nlohmann::json;
 
-std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
-
 // Mean and sample standard deviation (N - 1) of `v` (at least 2 values).
 std::pair<double, double> MeanSigma(const std::vector<double>& v) {
   double mean = 0;
@@ -41,7 +39,7 @@ double MinimumOf(const std::map<std::string, double>& minimums, const std::strin
   return it == minimums.end() ? 0.0 : it->second;
 }
 
-// The SI unit of a channel (model-spec §6), for messages.
+// The SI unit of a channel (docs/model.md §6), for messages.
 std::string UnitOf(const std::string& channel) {
   const ChannelInfo* info = FindChannel(channel);
   return info ? std::string(info->si_unit) : "";
@@ -65,9 +63,10 @@ void RequireOption(bool ok, const std::string& name, const std::string& problem)
 }
 
 void ValidateOptions(const TeachInOptions& o) {
-  RequireOption(std::isfinite(o.k) && o.k > 0, "k", "must be a number > 0, got " + Num(o.k));
+  RequireOption(std::isfinite(o.k) && o.k > 0, "k",
+                "must be a number > 0, got " + FormatNumber(o.k, 4));
   RequireOption(std::isfinite(o.window) && o.window > 0, "window",
-                "must be a time > 0 s, got " + Num(o.window));
+                "must be a time > 0 s, got " + FormatNumber(o.window, 4));
   for (const auto* m : {&o.min_envelope, &o.min_rms, &o.min_max}) {
     for (const auto& [c, v] : *m) {
       RequireOption(std::isfinite(v) && v >= 0, "minimum of " + c, "must be >= 0");
@@ -77,7 +76,7 @@ void ValidateOptions(const TeachInOptions& o) {
        {std::pair{"min_lag", o.min_lag}, std::pair{"min_final_half_width", o.min_final_half_width},
         std::pair{"min_peak_half_width", o.min_peak_half_width},
         std::pair{"min_parameter_relative_half_width", o.min_parameter_relative_half_width}}) {
-    RequireOption(std::isfinite(v) && v >= 0, name, "must be >= 0, got " + Num(v));
+    RequireOption(std::isfinite(v) && v >= 0, name, "must be >= 0, got " + FormatNumber(v, 4));
   }
 }
 
@@ -181,8 +180,8 @@ TeachInResult TeachIn(const Profile& profile, const std::string& test,
   double interval = 0;
   for (std::size_t i = 1; i < t.size(); ++i) interval = std::max(interval, t[i] - t[i - 1]);
   RequireOption(options.window >= interval * (1 - 1e-9), "window",
-                "must be at least the sample interval of the units (" + Num(interval) +
-                    " s), got " + Num(options.window) + " s");
+                "must be at least the sample interval of the units (" + FormatNumber(interval, 4) +
+                    " s), got " + FormatNumber(options.window, 4) + " s");
 
   // Which parameters to band: validated before any work.
   std::vector<std::string> names = options.parameters;
@@ -370,8 +369,8 @@ std::string TeachInText(const TeachInResult& r) {
   s << line;
   for (const TaughtLimit& l : r.limits) {
     std::snprintf(line, sizeof line, "%-34s %12.5g %12.4g %12s %12.5g  %-8s %s\n", l.item.c_str(),
-                  l.mean, l.sigma, l.lower ? Num(*l.lower, 5).c_str() : "", l.upper, l.unit.c_str(),
-                  l.minimum_governed ? "(minimum width)" : "");
+                  l.mean, l.sigma, l.lower ? FormatNumber(*l.lower, 5).c_str() : "", l.upper,
+                  l.unit.c_str(), l.minimum_governed ? "(minimum width)" : "");
     s << line;
   }
   for (const std::string& w : r.warnings) s << "warning: " << w << "\n";

@@ -16,7 +16,7 @@ namespace epsqc {
 struct Trace {
   /// `# key: value` lines in file order (keys without the '#', trimmed).
   std::vector<std::pair<std::string, std::string>> metadata;
-  /// Channel names in column order; names are those of model-spec §6.
+  /// Channel names in column order; names are those of docs/model.md §6.
   std::vector<std::string> channel_names;
   /// columns[i] holds the samples of channel_names[i], SI.
   std::vector<std::vector<double>> columns;

@@ -1,5 +1,5 @@
 #pragma once
-/// Channels of model-spec §6 and the units accepted for them at the edges (CSV headers, JSON).
+/// Channels of docs/model.md §6 and the units accepted for them at the edges (CSV headers, JSON).
 /// Inside epsqc everything is SI; these functions are the only place units are interpreted.
 
 #include <string>
@@ -27,7 +27,7 @@ struct ChannelInfo {
   std::string_view meaning;  ///< one line, for help texts
 };
 
-/// All channels of model-spec §6, in the spec's order.
+/// All channels of docs/model.md §6, in the spec's order.
 const std::vector<ChannelInfo>& Channels();
 
 /// The channel of that name, or nullptr if it is not a known channel.

@@ -1557,7 +1557,7 @@ components:
         channels:
           type: object
           description: |
-            channel name (shared/model-spec.md §6: t, T_in, T_tb, theta_sw, ...) -> samples;
+            channel name (docs/model.md §6: t, T_in, T_tb, theta_sw, ...) -> samples;
             `t` is required and strictly increasing; every channel has as many samples as `t`;
             every sample is a finite number
           required: [t]

@@ -54,7 +54,7 @@ if(EPSQC_BUILD_BENCHMARKS)
   # answer, not the time (times are the scorecard's report, never asserted).
   add_test(NAME ScorecardCiSubset
            COMMAND epsqc_scorecard --seed 1 --subset ci --deadline 120 --unit-timeout 500)
-  set_tests_properties(ScorecardCiSubset PROPERTIES RUN_SERIAL TRUE TIMEOUT 1500)
+  set_tests_properties(ScorecardCiSubset PROPERTIES RUN_SERIAL TRUE TIMEOUT 1500 COST 100)
   # Units the full scorecard diagnosed wrong until a fix made them right, kept as they were
   # drawn (docs/scorecard.md), each a ctest ScorecardFoundUnits<seed>: the units at that seed,
   # judged like the ci subset.
@@ -62,7 +62,7 @@ if(EPSQC_BUILD_BENCHMARKS)
     add_test(NAME ScorecardFoundUnits${seed}
              COMMAND epsqc_scorecard --seed ${seed} --unit ${ARGN} --deadline 120
                      --unit-timeout 500)
-    set_tests_properties(ScorecardFoundUnits${seed} PROPERTIES TIMEOUT 1500)
+    set_tests_properties(ScorecardFoundUnits${seed} PROPERTIES TIMEOUT 1500 COST 100)
   endfunction()
   # A column friction with a wide backlash whose look-ahead pair was ranked by a stale chi2
   # (seed 4711), a cogging torque on a load-dependent friction whose joint refit stopped at
@@ -98,6 +98,8 @@ target_compile_definitions(epsqc_lab_tests PRIVATE EPSQC_SOURCE_DIR="${PROJECT_S
                                                    EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
 gtest_discover_tests(epsqc_lab_tests DISCOVERY_TIMEOUT 60)
 
+# COST: the tests that take tens of seconds (the diagnoses, the scorecard's units) start first,
+# so a fresh clone's ctest (no timings recorded yet) does not end on one long test alone.
 # The diagnosis on data with hidden effects: ~5 s a case in release, ~2 min under ASan+UBSan.
 # The sanitizer build runs one case of the matrix (the same code path as every other) and the
 # lab CLI tests that do not diagnose; the release build runs everything.
@@ -113,7 +115,7 @@ else()
   set(EPSQC_LAB_CLI_FILTER "*")
 endif()
 gtest_discover_tests(epsqc_diagnose_tests DISCOVERY_TIMEOUT 60 TEST_FILTER ${EPSQC_DIAGNOSE_FILTER}
-                     PROPERTIES TIMEOUT 600)
+                     PROPERTIES TIMEOUT 600 COST 50)
 
 # `epsqc compare` as a user runs it, and its HTML report in a headless browser.
 add_executable(epsqc_compare_cli_tests compare_cli_test.cpp)
@@ -131,7 +133,7 @@ target_compile_definitions(epsqc_lab_cli_tests PRIVATE EPSQC_BINARY="$<TARGET_FI
                                                        EPSQC_TEST_DATA_DIR="${EPSQC_TEST_DATA_DIR}")
 add_dependencies(epsqc_lab_cli_tests epsqc)
 gtest_discover_tests(epsqc_lab_cli_tests DISCOVERY_TIMEOUT 60 TEST_FILTER ${EPSQC_LAB_CLI_FILTER}
-                     PROPERTIES TIMEOUT 300)
+                     PROPERTIES TIMEOUT 300 COST 50)
 
 # The db layer (db/) on :memory: and on files, and `epsqc token`/`epsqc backup` as a user runs
 # them (the real binary in a child process).

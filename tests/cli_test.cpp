@@ -273,7 +273,7 @@ TEST(CliSimulate, MeasuredReferenceTraceDrivesTheModel) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Divergence: the paper's fixed-step RK4 on the stiff LuGre bristle state (model-spec §4: stable
+// Divergence: the paper's fixed-step RK4 on the stiff LuGre bristle state (docs/model.md §4: stable
 // only while the sliding speed stays below ~0.28 m/s). Amplitude 0.5 N*m drives it to ~0.39 m/s.
 // (At 0.25 N*m, ~0.335 m/s, RK4 does not diverge: z sits exactly on its fixed point g(v) before
 // the speed crosses the threshold, so there is no perturbation to amplify; an independent RK4

@@ -1,4 +1,4 @@
-// Each effect of the library (model-spec §7): zero contribution at rest where physics says so,
+// Each effect of the library (docs/model.md §7): zero contribution at rest where physics says so,
 // sign conventions, and an analytic case.
 
 #include <gtest/gtest.h>

@@ -1,6 +1,6 @@
 // The frictionless model is linear: x' = A x + B T_in. On the pulse test T_in is piecewise
 // constant, so the exact solution over each sample interval is the matrix exponential of the
-// augmented system [[A, B u], [0, 0]]. A and B are built here from model-spec §2-3 directly,
+// augmented system [[A, B u], [0, 0]]. A and B are built here from docs/model.md §2-3 directly,
 // independently of the simulator's code.
 //
 // Also: energy balance on the frictionless pulse, input work = kinetic + potential + dissipated.

@@ -69,7 +69,7 @@ INSTANTIATE_TEST_SUITE_P(AllFour, ReferenceTest,
                                            Case{"chirp", false, IntegratorKind::kRk4, 2e-5, 3e-4}),
                          Name);
 
-// The paper's own numbers (model-spec §8), as a sanity check a person can read.
+// The paper's own numbers (docs/model.md §8), as a sanity check a person can read.
 TEST(PaperNumbers, PulseSettlesWhereThePaperSays) {
   const Profile& profile = PaperProfile();
   const TestSpec& pulse = profile.Test("pulse");

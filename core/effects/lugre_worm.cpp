@@ -1,4 +1,4 @@
-/// lugre_worm: LuGre friction in the worm gear (paper eq. 1-4, model-spec §4).
+/// lugre_worm: LuGre friction in the worm gear (paper eq. 1-4, docs/model.md §4).
 ///
 ///   v    = r_worm * i * omega_pg / cos(gamma)                 sliding velocity [m/s]
 ///   g(v) = (F_C + (F_S - F_C) * exp(-(v/v_S)^2)) / sigma0     [m]

@@ -55,7 +55,7 @@ CompareReport RunCompare(const Profile& profile, const std::vector<Measurement>&
     const Trace& model_out = outputs[r];
     const std::vector<double>& t = m.trace.channel("t");
     const std::vector<double>& T_in = m.trace.channel("T_in");
-    // Motor angle [rad] = i * theta_pg: the angle cogging repeats in (model-spec §7).
+    // Motor angle [rad] = i * theta_pg: the angle cogging repeats in (docs/model.md §7).
     std::vector<double> motor_angle = model_out.channel("theta_pg");
     for (double& v : motor_angle) v *= report.gear_ratio;
 

@@ -32,12 +32,10 @@ double WorstRatio(const Deviations& d) {
 
 namespace {
 
-std::string Num(double v, int digits = 3) { return FormatNumber(v, digits); }
-
 std::string FormatValue(const FittedParameter& p) {
-  std::string s = p.name + " = " + Num(p.value);
+  std::string s = p.name + " = " + FormatNumber(p.value, 3);
   if (p.identifiable && std::isfinite(p.std_error) && p.std_error > 0) {
-    s += " ± " + Num(p.std_error, 2);
+    s += " ± " + FormatNumber(p.std_error, 2);
   }
   return s + " " + p.unit;
 }
@@ -47,7 +45,8 @@ std::string RatioChange(const Deviations& before, const Deviations& after) {
   for (const auto& [c, d] : before.pooled) {
     const auto it = after.pooled.find(c);
     if (it == after.pooled.end()) continue;
-    s += (s.empty() ? "" : ", ") + c + " " + Num(d.ratio) + "x -> " + Num(it->second.ratio) + "x";
+    s += (s.empty() ? "" : ", ") + c + " " + FormatNumber(d.ratio, 3) + "x -> " +
+         FormatNumber(it->second.ratio, 3) + "x";
   }
   return s;
 }
@@ -84,8 +83,9 @@ std::string SignatureClause(const CandidateOutcome& o, const CompareReport* repo
     if (cc == nullptr) return "";
     const VelocitySignature& v = rack ? cc->vs_v_r : cc->vs_omega_pg;
     return "the " + cc->channel + " residual of " + tc->source + " steps by " +
-           Num(v.step_in_noise, 2) + " noise levels across " + (rack ? "v_r" : "omega_pg") +
-           " = 0 (z = " + Num(v.step_z, 2) + "), the mark of Coulomb-like friction";
+           FormatNumber(v.step_in_noise, 2) + " noise levels across " +
+           (rack ? "v_r" : "omega_pg") + " = 0 (z = " + FormatNumber(v.step_z, 2) +
+           "), the mark of Coulomb-like friction";
   }
   if (type == "rack_backlash") {
     const ChannelComparison* cc = strongest(
@@ -95,7 +95,7 @@ std::string SignatureClause(const CandidateOutcome& o, const CompareReport* repo
         &tc);
     if (cc == nullptr) return "";
     return "the " + cc->channel + " residual of " + tc->source + " is " +
-           Num(cc->vs_omega_pg.burst_ratio, 3) + "x larger just after the " +
+           FormatNumber(cc->vs_omega_pg.burst_ratio, 3) + "x larger just after the " +
            std::to_string(cc->vs_omega_pg.reversals) +
            " pinion velocity reversals than elsewhere, the mark of a dead zone";
   }
@@ -110,7 +110,7 @@ std::string SignatureClause(const CandidateOutcome& o, const CompareReport* repo
     if (cc == nullptr) return "";
     return "the " + cc->channel + " residual of " + tc->source + " peaks at motor order " +
            std::to_string(cc->motor_orders.peak_order) + " over " +
-           Num(cc->motor_orders.revolutions, 2) +
+           FormatNumber(cc->motor_orders.revolutions, 2) +
            " motor revolutions (a torque periodic in motor angle; the order spectrum resolves "
            "about one order per revolution of travel)";
   }
@@ -122,11 +122,11 @@ std::string SignatureClause(const CandidateOutcome& o, const CompareReport* repo
           return "on " + t.source + " the " + c.channel +
                  " phase lags the model's in proportion "
                  "to frequency, an equivalent delay of " +
-                 Num(c.chirp->delay * 1e3, 3) + " ± " +
-                 Num(c.chirp->delay_standard_error * 1e3, 2) + " ms";
+                 FormatNumber(c.chirp->delay * 1e3, 3) + " ± " +
+                 FormatNumber(c.chirp->delay_standard_error * 1e3, 2) + " ms";
         }
         return "on " + t.source + " the " + c.channel + " amplitude is " +
-               Num(c.chirp->mean_amplitude_ratio, 4) +
+               FormatNumber(c.chirp->mean_amplitude_ratio, 4) +
                "x the model's at every frequency of the chirp, the mark of a gain error";
       }
     }
@@ -140,13 +140,14 @@ std::string Evidence(const CandidateOutcome& o, const Diagnosis& d, const Compar
   std::string what;
   if (o.kind == "parameter") {
     const FittedParameter& p = o.fit.fitted.front();
-    what = "Changing " + p.name + " from " + Num(o.original.front()) + " to " + Num(p.value) +
-           (std::isfinite(p.std_error) ? " ± " + Num(p.std_error, 2) : "") + " " + p.unit;
+    what = "Changing " + p.name + " from " + FormatNumber(o.original.front(), 3) + " to " +
+           FormatNumber(p.value, 3) +
+           (std::isfinite(p.std_error) ? " ± " + FormatNumber(p.std_error, 2) : "") + " " + p.unit;
   } else {
     what = "Adding " + o.label + (o.channel.empty() ? "" : " on " + o.channel) + " (";
     bool first = true;
     for (const auto& [k, v] : o.discrete) {
-      what += (first ? "" : ", ") + k + " = " + Num(v);
+      what += (first ? "" : ", ") + k + " = " + FormatNumber(v, 3);
       first = false;
     }
     for (const FittedParameter& p : o.fit.fitted) {
@@ -156,7 +157,7 @@ std::string Evidence(const CandidateOutcome& o, const Diagnosis& d, const Compar
     what += ")";
   }
   std::string s = what + " moves the residual/noise ratio " + RatioChange(d.baseline, o.after) +
-                  " (BIC " + (o.delta_bic <= 0 ? "" : "+") + Num(o.delta_bic, 4) + ")";
+                  " (BIC " + (o.delta_bic <= 0 ? "" : "+") + FormatNumber(o.delta_bic, 4) + ")";
   const std::string signature = SignatureClause(o, report);
   if (!signature.empty()) s += "; before it, " + signature;
   if (!o.fit.warnings.empty()) s += "; note: " + o.fit.warnings.front();
@@ -865,8 +866,8 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   const Clock::time_point start = Clock::now();
   if (!(options.deadline_seconds > 0) || !(options.deadline_seconds <= kMaxDiagnoseDeadline)) {
     throw InputError("", "--deadline",
-                     "must be in (0, " + Num(kMaxDiagnoseDeadline) + "] seconds, got " +
-                         Num(options.deadline_seconds));
+                     "must be in (0, " + FormatNumber(kMaxDiagnoseDeadline, 3) + "] seconds, got " +
+                         FormatNumber(options.deadline_seconds, 3));
   }
   const auto span = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(options.deadline_seconds));
@@ -905,7 +906,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   } catch (const DeadlineExceeded&) {
     d.verdict = "undetermined";
     d.partial = true;
-    d.summary = "The deadline of " + Num(options.deadline_seconds) +
+    d.summary = "The deadline of " + FormatNumber(options.deadline_seconds, 3) +
                 " s came before the profile's model could be simulated on the measurements; "
                 "nothing was tried.";
     d.not_tried.push_back("every candidate (the profile model itself did not finish)");
@@ -930,7 +931,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     ++progress.done;
     if (o != nullptr && o->ok && o->bic < best_bic) {
       best_bic = o->bic;
-      progress.best = o->label + " (residual " + Num(o->worst_ratio) + "x noise)";
+      progress.best = o->label + " (residual " + FormatNumber(o->worst_ratio, 3) + "x noise)";
     }
     options.progress(progress);
   };
@@ -1423,7 +1424,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       !d.candidates.empty() && d.candidates.front().ok ? &d.candidates.front() : nullptr;
   const bool top_decisive = top != nullptr && IsDecisive(d, *top);
   const std::string partial_note =
-      d.partial ? " (partial: the deadline of " + Num(options.deadline_seconds) +
+      d.partial ? " (partial: the deadline of " + FormatNumber(options.deadline_seconds, 3) +
                       " s was reached; not tried: " + std::to_string(d.not_tried.size()) + ")"
                 : "";
   auto name = [](const CandidateOutcome& o) {
@@ -1432,43 +1433,46 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
   if (d.baseline_worst_ratio <= kAdequateRatio && !top_decisive) {
     d.verdict = "adequate";
     d.summary = "The model explains the data down to the noise (worst trace and channel at " +
-                Num(d.baseline_worst_ratio) + "x the noise); no candidate is decisively better.";
+                FormatNumber(d.baseline_worst_ratio, 3) +
+                "x the noise); no candidate is decisively better.";
   } else if (top_decisive && top->worst_ratio <= kExplainedRatio) {
     d.verdict = "explained";
     d.summary = "The model misses " + name(*top) + ": with it the residual falls from " +
-                Num(d.baseline_worst_ratio) + "x to " + Num(top->worst_ratio) + "x the noise.";
+                FormatNumber(d.baseline_worst_ratio, 3) + "x to " +
+                FormatNumber(top->worst_ratio, 3) + "x the noise.";
   } else if (top_decisive && ((d.look_ahead && d.look_ahead->reaches_noise) ||
                               (!d.look_ahead && top->explained >= kPartlyExplainedShare))) {
     d.verdict = "partly_explained";
     d.summary = "The model misses " + name(*top) + ", and more: with it the residual falls from " +
-                Num(d.baseline_worst_ratio) + "x to " + Num(top->worst_ratio) +
-                "x the noise (it removes " + Num(100 * top->explained) +
+                FormatNumber(d.baseline_worst_ratio, 3) + "x to " +
+                FormatNumber(top->worst_ratio, 3) + "x the noise (it removes " +
+                FormatNumber(100 * top->explained, 3) +
                 " % of the excess over the noise). Apply it and diagnose again";
     if (d.look_ahead) {
       d.summary += ": with " + d.look_ahead->label +
                    (d.look_ahead->channel.empty() ? "" : " on " + d.look_ahead->channel) +
-                   " also added, the residual reaches " + Num(d.look_ahead->worst_ratio) +
-                   "x the noise" +
-                   ".";
+                   " also added, the residual reaches " +
+                   FormatNumber(d.look_ahead->worst_ratio, 3) + "x the noise" + ".";
     } else {
       d.summary += ".";
     }
   } else {
     d.verdict = "unexplained";
-    d.summary = "No library candidate brings the residual to the noise: it is " +
-                Num(d.baseline_worst_ratio) + "x the noise" +
-                (top != nullptr ? ", and the best candidate (" + top->label + ") gets it to " +
-                                      Num(top->worst_ratio) + "x, removing " +
-                                      Num(100 * top->explained) + " % of the excess"
-                                : std::string()) +
-                (d.look_ahead ? "; no pair of library effects reaches the noise either"
-                                " (best: " +
-                                    d.look_ahead->label + " on top of " + d.look_ahead->on_top_of +
-                                    ", " + Num(d.look_ahead->worst_ratio) + "x, removing " +
-                                    Num(100 * d.look_ahead->explained_of_rest) +
-                                    " % of what the first leaves)"
-                              : std::string()) +
-                ". The missing effect is not in the library: write an expression effect.";
+    d.summary =
+        "No library candidate brings the residual to the noise: it is " +
+        FormatNumber(d.baseline_worst_ratio, 3) + "x the noise" +
+        (top != nullptr ? ", and the best candidate (" + top->label + ") gets it to " +
+                              FormatNumber(top->worst_ratio, 3) + "x, removing " +
+                              FormatNumber(100 * top->explained, 3) + " % of the excess"
+                        : std::string()) +
+        (d.look_ahead ? "; no pair of library effects reaches the noise either"
+                        " (best: " +
+                            d.look_ahead->label + " on top of " + d.look_ahead->on_top_of + ", " +
+                            FormatNumber(d.look_ahead->worst_ratio, 3) + "x, removing " +
+                            FormatNumber(100 * d.look_ahead->explained_of_rest, 3) +
+                            " % of what the first leaves)"
+                      : std::string()) +
+        ". The missing effect is not in the library: write an expression effect.";
   }
   d.summary += partial_note;
   finish(d);
@@ -1565,29 +1569,29 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
 std::string CandidateChange(const CandidateOutcome& o) {
   if (o.kind == "parameter") {
     const FittedParameter& p = o.fit.fitted.front();
-    std::string s =
-        p.name + " " + Num(o.original.front(), 4) + " -> " + Num(p.value, 4) + " " + p.unit;
+    std::string s = p.name + " " + FormatNumber(o.original.front(), 4) + " -> " +
+                    FormatNumber(p.value, 4) + " " + p.unit;
     for (std::size_t k = 1; k < o.fit.fitted.size(); ++k) {
       s += (k == 1 ? "; refitted " : ", ") + o.fit.fitted[k].name + " = " +
-           Num(o.fit.fitted[k].value, 4) + " " + o.fit.fitted[k].unit;
+           FormatNumber(o.fit.fitted[k].value, 4) + " " + o.fit.fitted[k].unit;
     }
     return s;
   }
   std::string s = "added " + o.label + (o.channel.empty() ? "" : " on " + o.channel) + " (";
   bool first = true;
   for (const auto& [k, v] : o.discrete) {
-    s += (first ? "" : ", ") + k + " = " + Num(v);
+    s += (first ? "" : ", ") + k + " = " + FormatNumber(v, 3);
     first = false;
   }
   std::string refitted;
   for (const FittedParameter& p : o.fit.fitted) {
     if (std::find(o.refitted.begin(), o.refitted.end(), p.name) != o.refitted.end()) {
-      refitted += (refitted.empty() ? "; refitted " : ", ") + p.name + " = " + Num(p.value, 4) +
-                  " " + p.unit;
+      refitted += (refitted.empty() ? "; refitted " : ", ") + p.name + " = " +
+                  FormatNumber(p.value, 4) + " " + p.unit;
       continue;
     }
-    s += (first ? "" : ", ") + p.name.substr(p.name.find('.') + 1) + " = " + Num(p.value, 4) + " " +
-         p.unit;
+    s += (first ? "" : ", ") + p.name.substr(p.name.find('.') + 1) + " = " +
+         FormatNumber(p.value, 4) + " " + p.unit;
     first = false;
   }
   return s + ")" + refitted;
@@ -1615,10 +1619,12 @@ std::string DiagnosisText(const Diagnosis& d) {
   s << "verdict: " << d.verdict << (d.partial ? " (partial)" : "") << "\n"
     << d.summary << "\n";
   for (const std::string& t : d.not_tried) s << "  not tried: " << t << "\n";
-  s << "(" << Num(d.elapsed_seconds) << " s of a " << Num(d.deadline_seconds)
-    << " s deadline, " << d.evaluations << " model evaluations)\n\nnoise (estimated from the data):";
-  for (const auto& [c, v] : d.noise) s << "  " << c << " " << Num(v);
-  s << "\nprofile model: worst residual " << Num(d.baseline_worst_ratio) << "x the noise\n\n";
+  s << "(" << FormatNumber(d.elapsed_seconds, 3) << " s of a "
+    << FormatNumber(d.deadline_seconds, 3) << " s deadline, " << d.evaluations
+    << " model evaluations)\n\nnoise (estimated from the data):";
+  for (const auto& [c, v] : d.noise) s << "  " << c << " " << FormatNumber(v, 3);
+  s << "\nprofile model: worst residual " << FormatNumber(d.baseline_worst_ratio, 3)
+    << "x the noise\n\n";
   s << "rank  candidate                      BIC change  worst ratio  fitted\n";
   int rank = 0;
   for (const CandidateOutcome& o : d.candidates) {
@@ -1627,7 +1633,7 @@ std::string DiagnosisText(const Diagnosis& d) {
     std::snprintf(line, sizeof line, "%4d  %-30s %11.4g  %11.3g  ", ++rank, name.c_str(),
                   o.delta_bic, o.worst_ratio);
     s << line;
-    for (const auto& [k, v] : o.discrete) s << k << "=" << Num(v) << " ";
+    for (const auto& [k, v] : o.discrete) s << k << "=" << FormatNumber(v, 3) << " ";
     for (const FittedParameter& p : o.fit.fitted) {
       s << FormatValue(p) << (p.identifiable ? "" : " (not identifiable)") << "  ";
     }

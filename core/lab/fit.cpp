@@ -111,8 +111,6 @@ double ChiSquare(const ResidualFunction& f, std::span<const double> params) {
 
 namespace {
 
-std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
-
 // Internal coordinate u <-> parameter p for one free parameter (MINUIT's bound transforms).
 struct Transform {
   enum Kind { kLinear, kLower, kUpper, kBoth, kPeriodic } kind = kLinear;
@@ -455,8 +453,9 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
     } else if (!(curvature > 1.0)) {
       out.identifiable = false;
       out.std_error = std::nan("");
-      out.problem = "not identifiable: changing it by its whole scale (" + Num(fp.scale) + " " +
-                    spec.unit + ") changes chi2 by less than 1, the data do not see it";
+      out.problem = "not identifiable: changing it by its whole scale (" +
+                    FormatNumber(fp.scale, 4) + " " + spec.unit +
+                    ") changes chi2 by less than 1, the data do not see it";
     } else if (!std::isfinite(out.std_error)) {
       out.identifiable = false;
       out.problem =
@@ -464,8 +463,9 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
           "(the Jacobian is singular)";
     } else if (std::abs(out.value) < 2 * out.std_error) {
       // Determined, but consistent with zero: worth saying, not an identifiability problem.
-      result.warnings.push_back(out.name + " = " + Num(out.value) + " ± " + Num(out.std_error) +
-                                " " + spec.unit + " is not significantly different from 0");
+      result.warnings.push_back(out.name + " = " + FormatNumber(out.value, 4) + " ± " +
+                                FormatNumber(out.std_error, 4) + " " + spec.unit +
+                                " is not significantly different from 0");
     }
     // On a bound: closer to it than a thousandth of the scale, or than one standard error
     // (the data cannot tell the estimate from the bound; the bound decides).
@@ -476,7 +476,7 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
     if (!out.at_bound.empty()) {
       const double bound = out.at_bound == "lower" ? spec.lower : spec.upper;
       result.warnings.push_back(out.name + " ended at its " + out.at_bound + " bound (" +
-                                Num(bound) + " " + spec.unit +
+                                FormatNumber(bound, 4) + " " + spec.unit +
                                 "): the data push it past what the bounds allow");
     }
     if (!out.identifiable) result.warnings.push_back(out.name + ": " + out.problem);
@@ -488,7 +488,7 @@ FitResult FitParameters(const ResidualFunction& f, std::vector<double> start,
       result.correlation[a][b] = c;
       if (b > a && std::abs(c) > 0.98) {
         result.warnings.push_back(result.fitted[a].name + " and " + result.fitted[b].name +
-                                  " are correlated (r = " + Num(c) +
+                                  " are correlated (r = " + FormatNumber(c, 4) +
                                   "): the data determine mainly a combination of them");
       }
     }

@@ -12,8 +12,6 @@
 namespace epsqc {
 namespace {
 
-std::string Num(double v, int digits = 4) { return FormatNumber(v, digits); }
-
 // Candidate start magnitudes for a parameter at 0: decades inside its bounds, both signs if
 // allowed. A user's new expression parameter has no natural scale, so the data choose one.
 // The decades searched, 1e-9..1e9, times `sign`, in increasing magnitude.
@@ -197,7 +195,7 @@ std::string FitChange(const ProfileFit& f) {
   std::string s = "fitted";
   for (std::size_t j = 0; j < f.fit.fitted.size(); ++j) {
     const FittedParameter& p = f.fit.fitted[j];
-    s += (j ? ", " : " ") + p.name + " = " + Num(p.value) + " " + p.unit;
+    s += (j ? ", " : " ") + p.name + " = " + FormatNumber(p.value, 4) + " " + p.unit;
   }
   return s;
 }
@@ -253,15 +251,15 @@ std::string ProfileFitText(const ProfileFit& f) {
     for (std::size_t a = 0; a < f.fit.fitted.size(); ++a) {
       for (std::size_t b = a + 1; b < f.fit.fitted.size(); ++b) {
         s << "  " << f.fit.fitted[a].name << " ~ " << f.fit.fitted[b].name << ": "
-          << Num(f.fit.correlation[a][b], 3) << "\n";
+          << FormatNumber(f.fit.correlation[a][b], 3) << "\n";
       }
     }
   }
   s << "\nresidual RMS (x the noise):\n";
   for (const auto& [c, b] : f.before.pooled) {
     const ChannelDeviation& a = f.after.pooled.at(c);
-    s << "  " << c << ": " << Num(b.rms, 3) << " (" << Num(b.ratio, 3) << "x) -> " << Num(a.rms, 3)
-      << " (" << Num(a.ratio, 3) << "x)\n";
+    s << "  " << c << ": " << FormatNumber(b.rms, 3) << " (" << FormatNumber(b.ratio, 3) << "x) -> "
+      << FormatNumber(a.rms, 3) << " (" << FormatNumber(a.ratio, 3) << "x)\n";
   }
   for (const std::string& w : f.fit.warnings) s << "warning: " << w << "\n";
   return s.str();

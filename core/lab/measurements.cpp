@@ -10,8 +10,6 @@
 namespace epsqc {
 namespace {
 
-std::string Num(double v, int digits = 6) { return FormatNumber(v, digits); }
-
 std::string TestList(const Profile& profile) {
   std::string out;
   for (const auto& [name, spec] : profile.tests) out += (out.empty() ? "" : ", ") + name;
@@ -57,13 +55,14 @@ Measurement CheckMeasurement(const Profile& profile, Trace trace, const std::str
   // Samples are at most one rounding past the ends (a 1 kHz clock printed with 10 digits).
   const double slack = 1e-9 * std::max(1.0, excitation.duration());
   if (t.front() < -slack) {
-    throw InputError(source, "line of t = " + Num(t.front()),
-                     "t starts at " + Num(t.front()) + " s, before the excitation starts (0 s)");
+    throw InputError(
+        source, "line of t = " + FormatNumber(t.front(), 6),
+        "t starts at " + FormatNumber(t.front(), 6) + " s, before the excitation starts (0 s)");
   }
   if (t.back() > excitation.duration() + slack) {
     throw InputError(source, "t",
-                     "t ends at " + Num(t.back()) + " s, past the duration of test '" + *test +
-                         "' (" + Num(excitation.duration()) + " s)");
+                     "t ends at " + FormatNumber(t.back(), 6) + " s, past the duration of test '" +
+                         *test + "' (" + FormatNumber(excitation.duration(), 6) + " s)");
   }
   std::vector<double>& tt = trace.channel("t");
   for (double& v : tt) v = std::clamp(v, 0.0, excitation.duration());
@@ -82,9 +81,10 @@ Measurement CheckMeasurement(const Profile& profile, Trace trace, const std::str
                              "T_in does not follow the excitation of test '" + *test +
                                  "' of profile '" + profile.name + "': " + std::to_string(off) +
                                  " of " + std::to_string(n) + " samples differ by more than " +
-                                 Num(tolerance) + " N*m, the first at t = " + Num(tt[first_off]) +
-                                 " s (" + Num(T_in[first_off]) + " N*m measured, " +
-                                 Num(excitation.Torque(tt[first_off])) +
+                                 FormatNumber(tolerance, 6) +
+                                 " N*m, the first at t = " + FormatNumber(tt[first_off], 6) +
+                                 " s (" + FormatNumber(T_in[first_off], 6) + " N*m measured, " +
+                                 FormatNumber(excitation.Torque(tt[first_off]), 6) +
                                  " N*m in the profile); is the file from another test or profile?");
   }
   return Measurement{source, *test, std::move(trace)};

@@ -12,7 +12,7 @@
 
 namespace epsqc {
 
-/// Channels every measured trace must have: what a production station records (model-spec §6).
+/// Channels every measured trace must have: what a production station records (docs/model.md §6).
 inline const std::vector<std::string> kStationChannels = {"t", "T_in", "T_tb", "theta_sw"};
 
 /// Fewest samples a measured trace may have: the noise estimate and the residual statistics need

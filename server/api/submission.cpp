@@ -155,7 +155,8 @@ Submission FromJson(const Request& request) {
   for (const std::string& name : order) {
     const std::string field = "channels." + name;
     if (!FindChannel(name)) {
-      Invalid(field, "is not a channel of model-spec §6 (t, T_in, T_tb, theta_sw, ...)");
+      Invalid(field,
+              "is not a channel of the model (docs/model.md §6: t, T_in, T_tb, theta_sw, ...)");
     }
     const json& samples = channels[name];
     if (!samples.is_array()) Invalid(field, "must be an array of numbers");

@@ -8,6 +8,7 @@
 #include "core/profile.hpp"
 #include "core/trace.hpp"
 #include "server/cli/commands.hpp"
+#include "server/cli/options.hpp"
 
 namespace epsqc::cli {
 namespace {
@@ -36,11 +37,10 @@ void AddCheckCommand(CLI::App& app) {
       "check",
       "The end-of-line verdict for one unit: its measured trace against the tolerance bands of\n"
       "its profile test (envelope, deviation metrics, physical parameters fitted on the trace).");
-  cmd->add_option("--profile", args->profile, "profile JSON file with bands")->required();
-  cmd->add_option("--measured", args->measured,
-                  "measured trace CSV; its '# test:' names the profile test")
-      ->required();
-  cmd->add_flag("--json", args->json, "print the verdict and violations as JSON");
+  AddProfileOption(cmd, args->profile);
+  AddMeasuredOption(cmd, args->measured,
+                    "measured trace CSV; its '# test:' names the profile test");
+  AddJsonFlag(cmd, args->json, "print the verdict and violations as JSON");
   cmd->footer(
       "Example:\n"
       "  epsqc check --profile profiles/sp-eps-paper.json --measured unit-pulse.csv\n"

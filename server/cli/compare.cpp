@@ -9,6 +9,7 @@
 #include "core/lab/measurements.hpp"
 #include "core/profile.hpp"
 #include "server/cli/commands.hpp"
+#include "server/cli/options.hpp"
 #include "server/report/compare_report.hpp"
 
 namespace epsqc::cli {
@@ -45,13 +46,10 @@ void AddCompareCommand(CLI::App& app) {
       "channel and the residual signatures that show where the model fails (worst windows,\n"
       "residual vs pinion/rack velocity, motor order spectrum, chirp gain/phase/delay,\n"
       "whiteness, T_tb-theta_sw loop). See docs/model-lab.md.");
-  cmd->add_option("--profile", args->profile, "profile JSON file (e.g. profiles/sp-eps-paper.json)")
-      ->required();
-  cmd->add_option("--measured", args->measured,
-                  "measured trace CSV (its '# test:' names the profile test); repeatable")
-      ->required();
-  cmd->add_flag("--json", args->json,
-                "print one JSON object (schema epsqc.compare/1) instead of text");
+  AddProfileOption(cmd, args->profile);
+  AddMeasuredOption(cmd, args->measured,
+                    "measured trace CSV (its '# test:' names the profile test)");
+  AddJsonFlag(cmd, args->json, "print one JSON object (schema epsqc.compare/1) instead of text");
   cmd->add_option("--html", args->html, "also write a self-contained HTML report (opens offline)");
   cmd->footer(
       "Examples:\n"

@@ -13,6 +13,7 @@
 #include "core/lab/measurements.hpp"
 #include "core/profile.hpp"
 #include "server/cli/commands.hpp"
+#include "server/cli/options.hpp"
 #include "server/report/lab_report.hpp"
 
 namespace epsqc::cli {
@@ -181,12 +182,11 @@ void AddDiagnoseCommand(CLI::App& app) {
       "library effect not in the profile and every base parameter to the measurements, rank\n"
       "them by BIC and say whether the model is adequate, the misfit explained, partly explained\n"
       "(apply the best and diagnose again) or unexplained (write an expression effect).");
-  cmd->add_option("--profile", args->profile, "profile JSON file")->required();
-  cmd->add_option("--measured", args->measured,
-                  "measured trace CSV (its '# test:' names the profile test); repeatable, e.g.\n"
-                  "both tests of one unit")
-      ->required();
-  cmd->add_flag("--json", args->json, "print one JSON object (interface.md) instead of text");
+  AddProfileOption(cmd, args->profile);
+  AddMeasuredOption(cmd, args->measured,
+                    "measured trace CSV (its '# test:' names the profile test), e.g. both tests\n"
+                    "of one unit");
+  AddJsonFlag(cmd, args->json, "print one JSON object (interface.md) instead of text");
   cmd->add_option("--html", args->html,
                   "also write a self-contained HTML report (candidates ranked, model history)");
   cmd->add_flag("--apply-best", args->apply_best,
@@ -206,8 +206,7 @@ void AddDiagnoseCommand(CLI::App& app) {
                 "applied (at most " + std::to_string(kMaxRounds) + ")");
   cmd->add_flag("--no-parameters", args->no_parameters,
                 "try the library effects only, not the base parameters");
-  cmd->add_option("--threads", args->threads, "worker threads (default: all cores)")
-      ->check(CLI::Range(0, 256));
+  AddThreadsOption(cmd, args->threads, "worker threads");
   cmd->footer(
       "Examples:\n"
       "  epsqc diagnose --profile profiles/sp-eps-paper.json --measured pulse.csv --measured "
@@ -226,16 +225,15 @@ void AddFitCommand(CLI::App& app) {
       "fit",
       "Fit named parameters of the profile's model (base, effect or expression parameters) to\n"
       "the measurements: values, standard errors, correlations, error before and after.");
-  cmd->add_option("--profile", args->profile, "profile JSON file")->required();
-  cmd->add_option("--measured", args->measured, "measured trace CSV; repeatable")->required();
+  AddProfileOption(cmd, args->profile);
+  AddMeasuredOption(cmd, args->measured, "measured trace CSV");
   cmd->add_option("--free", args->free,
                   "parameters to fit, comma-separated: h_pg, rack_backlash.b, centering.k")
       ->required();
-  cmd->add_flag("--json", args->json, "print one JSON object instead of text");
+  AddJsonFlag(cmd, args->json, "print one JSON object instead of text");
   cmd->add_option("--out-profile", args->out_profile,
                   "write the profile with the fitted values (the change joins its history)");
-  cmd->add_option("--threads", args->threads, "worker threads (default: all cores)")
-      ->check(CLI::Range(0, 256));
+  AddThreadsOption(cmd, args->threads, "worker threads");
   cmd->footer(
       "Example:\n"
       "  epsqc fit --profile P.json --measured pulse.csv --measured chirp.csv --free "
@@ -251,8 +249,8 @@ void AddHistoryCommand(CLI::App& app) {
       "history",
       "Show a profile's model history: each version's change and its error per test "
       "and channel.");
-  cmd->add_option("--profile", args->profile, "profile JSON file")->required();
-  cmd->add_flag("--json", args->json, "print the history as JSON");
+  AddProfileOption(cmd, args->profile);
+  AddJsonFlag(cmd, args->json, "print the history as JSON");
   cmd->add_option(
       "--html", args->html,
       "also write a self-contained HTML report: error against version, chart and table");

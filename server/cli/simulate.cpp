@@ -1,16 +1,17 @@
 #include <chrono>
 #include <cmath>
-#include <random>
 #include <functional>
 #include <iostream>
 #include <map>
 #include <memory>
+#include <random>
 
 #include "core/error.hpp"
 #include "core/profile.hpp"
 #include "core/simulator.hpp"
 #include "core/trace.hpp"
 #include "server/cli/commands.hpp"
+#include "server/cli/options.hpp"
 
 namespace epsqc::cli {
 std::map<const CLI::App*, std::function<int()>>& Actions() {
@@ -146,8 +147,7 @@ void AddSimulateCommand(CLI::App& app) {
       "simulate",
       "Simulate a profile's benchmark test and write the response as CSV (SI units, unit in\n"
       "the header; sensor effects applied, i.e. what a station would measure).");
-  cmd->add_option("--profile", args->profile, "profile JSON file (e.g. profiles/sp-eps-paper.json)")
-      ->required();
+  AddProfileOption(cmd, args->profile);
   cmd->add_option("--test", args->test,
                   "test of the profile to run (e.g. pulse, chirp); with --measured, defaults to\n"
                   "the file's '# test:' metadata");

@@ -10,6 +10,7 @@
 #include "core/profile.hpp"
 #include "core/trace.hpp"
 #include "server/cli/commands.hpp"
+#include "server/cli/options.hpp"
 
 namespace epsqc::cli {
 namespace {
@@ -66,19 +67,17 @@ void AddTeachInCommand(CLI::App& app) {
       "Derive a test's tolerance bands from known-good units: envelope per time window, metric\n"
       "and parameter limits at mean + k sigma of the units, never narrower than a minimum width;\n"
       "writes the profile with that test's bands replaced.");
-  cmd->add_option("--profile", args->profile, "profile JSON file")->required();
-  cmd->add_option("--measured", args->measured,
-                  "measured trace CSV of one known-good unit, all of one test; at least 5")
-      ->required();
+  AddProfileOption(cmd, args->profile);
+  AddMeasuredOption(cmd, args->measured,
+                    "measured trace CSV of one known-good unit, all of one test; at least 5");
   cmd->add_option("--out-profile", args->out_profile, "where to write the taught profile")
       ->required();
   cmd->add_option("--test", args->test, "the test (default: the first file's '# test:')");
   cmd->add_option("--k", args->k, "band width in standard deviations of the good units")
       ->capture_default_str();
   cmd->add_option("--window", args->window, "envelope time window [s]")->capture_default_str();
-  cmd->add_option("--threads", args->threads, "worker threads for the per-unit fits (0: all)")
-      ->check(CLI::Range(0, 256));
-  cmd->add_flag("--json", args->json, "print the bands and how each was chosen as JSON");
+  AddThreadsOption(cmd, args->threads, "worker threads for the per-unit fits");
+  AddJsonFlag(cmd, args->json, "print the bands and how each was chosen as JSON");
   cmd->footer(
       "Example:\n"
       "  epsqc teach-in --profile profiles/sp-eps-paper.json --measured good1.csv ... "

@@ -1,5 +1,6 @@
 #include "server/report/html.hpp"
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -18,9 +19,9 @@ void AppendNumber(std::string& out, double v) {
     out += "null";
     return;
   }
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.7g", v);
-  out += buf;
+  char buf[32];  // printf's %.7g, by to_chars: a chart's arrays are thousands of numbers
+  const auto result = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general, 7);
+  out.append(buf, result.ptr);
 }
 
 void AppendArray(std::string& out, const std::vector<double>& values) {

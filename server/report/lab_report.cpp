@@ -1,17 +1,16 @@
 #include "server/report/lab_report.hpp"
 
 #include <cmath>
-#include <cstdio>
 #include <set>
+
+#include "core/format.hpp"
 
 namespace epsqc::report {
 namespace {
 
-std::string Num(double v, int digits = 4) {
-  if (!std::isfinite(v)) return "-";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-  return buf;
+// A table cell: 4 significant digits, "-" for a value that is not a number.
+std::string Cell(double v, int digits = 4) {
+  return std::isfinite(v) ? FormatNumber(v, digits) : "-";
 }
 
 }  // namespace
@@ -60,9 +59,9 @@ Section HistorySection(const std::vector<HistoryEntry>& history) {
       double v = NAN;
       if (t != e.error.end() && t->second.contains(c)) v = t->second.at(c);
       const auto n = e.noise.find(c);
-      std::string cell = Num(v);
+      std::string cell = Cell(v);
       if (n != e.noise.end() && n->second > 0 && std::isfinite(v)) {
-        cell += " (" + Num(v / n->second, 3) + "x)";
+        cell += " (" + Cell(v / n->second, 3) + "x)";
       }
       row.push_back(cell);
     }
@@ -94,8 +93,8 @@ Document BuildDiagnosisDocument(const std::string& profile, const Diagnosis& d,
               {}};
   for (const auto& [c, v] : d.noise) {
     const auto it = d.baseline.pooled.find(c);
-    noise.rows.push_back({c, Num(v), it == d.baseline.pooled.end() ? "-" : Num(it->second.rms),
-                          it == d.baseline.pooled.end() ? "-" : Num(it->second.ratio, 3)});
+    noise.rows.push_back({c, Cell(v), it == d.baseline.pooled.end() ? "-" : Cell(it->second.rms),
+                          it == d.baseline.pooled.end() ? "-" : Cell(it->second.ratio, 3)});
   }
   summary.blocks.push_back(noise);
   doc.sections.push_back(summary);
@@ -121,17 +120,17 @@ Document BuildDiagnosisDocument(const std::string& profile, const Diagnosis& d,
   for (std::size_t k = 0; k < d.candidates.size(); ++k) {
     const CandidateOutcome& o = d.candidates[k];
     std::string fitted;
-    for (const auto& [name, v] : o.discrete) fitted += name + " = " + Num(v) + "; ";
+    for (const auto& [name, v] : o.discrete) fitted += name + " = " + Cell(v) + "; ";
     for (const FittedParameter& p : o.fit.fitted) {
       fitted +=
-          p.name + " = " + Num(p.value) +
-          (p.identifiable && std::isfinite(p.std_error) ? " ± " + Num(p.std_error, 2)
+          p.name + " = " + Cell(p.value) +
+          (p.identifiable && std::isfinite(p.std_error) ? " ± " + Cell(p.std_error, 2)
                                                         : std::string(" (not identifiable)")) +
           " " + p.unit + "; ";
     }
     table.rows.push_back({std::to_string(k + 1), o.kind,
                           o.label + (o.channel.empty() ? "" : " on " + o.channel), fitted,
-                          Num(o.delta_bic, 5), Num(o.worst_ratio, 3), o.evidence});
+                          Cell(o.delta_bic, 5), Cell(o.worst_ratio, 3), o.evidence});
   }
   ranked.blocks.push_back(table);
   doc.sections.push_back(ranked);

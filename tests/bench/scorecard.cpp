@@ -20,7 +20,7 @@
 //   drift     8 units, one base parameter each (h_pg, k_tb, J_sw, h_r, k_r, J_pg, h_sw, m_r)
 //            multiplied by a factor log-uniform in [0.5, 0.8] or [1.25, 2] (coin toss).
 //   outside  10 units, one effect outside the library each, written as `expression` effects
-//            (model-spec §7); the forms and ranges are in OutsideForms().
+//            (docs/model.md §7); the forms and ranges are in OutsideForms().
 //   clean     6 units, the profile's model itself (noise only).
 // Every unit: station noise, T_tb sigma 0.005 N*m and theta_sw sigma 0.0005 rad, each times an
 // independent factor uniform in [0.7, 1.5]; with probability 1/3 the angle channel is written in
@@ -59,8 +59,9 @@
 //            counted apart, and left out of the class's share.
 // Times: each unit's Diagnose() call(s) (both rounds for a pair) on a steady clock; reported,
 // never judged. Each unit runs in a child process: one that has not finished after
-// --unit-timeout seconds (default 600) is killed and counted wrong, with the timeout as its time. Exit 0 when every class run reaches kTargetShare (the ci subset: every unit
-// right), 1 otherwise, 2 for bad options.
+// --unit-timeout seconds (default 600) is killed and counted wrong, with the timeout as its time.
+// Exit 0 when every class run reaches kTargetShare (the ci subset: every unit right), 1 otherwise,
+// 2 for bad options.
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
