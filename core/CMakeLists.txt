@@ -1,8 +1,21 @@
-# core: physics, numerics, traces and profiles. Knows nothing of HTTP or SQL.
+# core: physics, numerics, traces and profiles. Knows nothing of HTTP or SQL. One concept per
+# folder; a folder includes only those above it in this list:
+#   common/   errors, number formatting, bounded JSON parsing
+#   model/    parameters, units, excitations, the model, profiles (docs/model.md)
+#   effects/  the effect interface, its registry, one file per library effect
+#   trace/    a trace and its CSV codec
+#   sim/      the right-hand side, the integrators and a simulation
+#   ident/    measurements, evaluation, fits, screening: identification, shared by eol and lab
+#   eol/      the end-of-line verdict (bands, check) and teach-in
+#   lab/      signatures, compare, diagnose, the model history (docs/model-lab.md)
+# One arrow goes up: model/ builds its effects through the registry of effects/.
 add_library(epsqc_core STATIC
-  bounded_json.cpp
-  check.cpp
-  effect_registry.cpp
+  common/bounded_json.cpp
+  model/units.cpp
+  model/excitation.cpp
+  model/model.cpp
+  model/profile.cpp
+  effects/registry.cpp
   effects/coulomb.cpp
   effects/expression.cpp
   effects/load_dependent_friction.cpp
@@ -10,22 +23,19 @@ add_library(epsqc_core STATIC
   effects/motor_cogging.cpp
   effects/rack_backlash.cpp
   effects/sensors.cpp
-  excitation.cpp
-  lab/compare.cpp
-  lab/diagnose.cpp
-  lab/evaluation.cpp
-  lab/fit.cpp
-  lab/fit_profile.cpp
-  lab/history.cpp
-  lab/measurements.cpp
-  lab/screening.cpp
+  trace/trace.cpp
+  sim/simulator.cpp
+  ident/measurements.cpp
+  ident/evaluation.cpp
+  ident/fit.cpp
+  ident/fit_profile.cpp
+  ident/screening.cpp
+  eol/check.cpp
+  eol/teach_in.cpp
   lab/signatures.cpp
-  model.cpp
-  profile.cpp
-  simulator.cpp
-  teach_in.cpp
-  trace.cpp
-  units.cpp
+  lab/compare.cpp
+  lab/history.cpp
+  lab/diagnose.cpp
 )
 target_include_directories(epsqc_core PUBLIC ${PROJECT_SOURCE_DIR})
 # NLopt (Debian libnlopt-cxx-dev): the lab's bounded derivative-free local searches (BOBYQA).
@@ -42,9 +52,9 @@ target_precompile_headers(epsqc_core PRIVATE <nlohmann/json.hpp> <Eigen/Core> <m
 # out of the integrators and the lab: no fuzz target steers through them, and there they made the
 # sanitizer tests of the diagnosis 2x slower.
 if(EPSQC_FUZZ)
-  set_source_files_properties(simulator.cpp lab/compare.cpp lab/diagnose.cpp lab/evaluation.cpp
-                              lab/fit.cpp lab/fit_profile.cpp lab/history.cpp lab/measurements.cpp
-                              lab/screening.cpp lab/signatures.cpp
+  set_source_files_properties(sim/simulator.cpp lab/compare.cpp lab/diagnose.cpp ident/evaluation.cpp
+                              ident/fit.cpp ident/fit_profile.cpp lab/history.cpp ident/measurements.cpp
+                              ident/screening.cpp lab/signatures.cpp
                               PROPERTIES COMPILE_OPTIONS
                               -fno-sanitize-coverage=inline-8bit-counters,indirect-calls,trace-cmp,pc-table)
 endif()

@@ -13,7 +13,7 @@
 #include <string_view>
 #include <vector>
 
-#include "core/trace.hpp"
+#include "core/trace/trace.hpp"
 #include "db/sqlite.hpp"
 
 namespace epsqc::db {
@@ -167,14 +167,14 @@ struct ResultRow {
   Verdict verdict = Verdict::kInvalid;
   Time measured_at{};
   /// The result's violations as stored (an array; each normally
-  /// `{"kind", "name", "value", "limit", "t_from", "t_to", "message"}`, see core/check.hpp).
+  /// `{"kind", "name", "value", "limit", "t_from", "t_to", "message"}`, see core/eol/check.hpp).
   nlohmann::json violations = nlohmann::json::array();
   /// The `message` of the answer the station was given, if it had a string one (for an invalid
   /// result: why it is invalid); else empty.
   std::string message;
   /// The `probable_causes` of that answer if it had an array (each normally
   /// `{"kind", "effect" | "parameter", "params", "units", "explained", ...}`, see
-  /// core/lab/screening.hpp), else empty: results stored before causes were searched have none.
+  /// core/ident/screening.hpp), else empty: results stored before causes were searched have none.
   nlohmann::json probable_causes = nlohmann::json::array();
 };
 

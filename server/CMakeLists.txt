@@ -39,11 +39,11 @@ add_library(epsqc_api STATIC
   api/lab_jobs.cpp
   api/reevaluation.cpp
   api/metrics.cpp
-  api/routes_lab.cpp
-  api/routes_measurements.cpp
-  api/routes_operations.cpp
-  api/routes_profiles.cpp
-  api/routes_reports.cpp
+  api/routes/lab.cpp
+  api/routes/measurements.cpp
+  api/routes/operations.cpp
+  api/routes/profiles.cpp
+  api/routes/reports.cpp
   api/submission.cpp
 )
 target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report Boost::headers

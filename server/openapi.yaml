@@ -1948,7 +1948,7 @@ components:
 
     TeachInResult:
       type: object
-      description: TeachInToJson (core/teach_in.cpp), as `epsqc teach-in --json`
+      description: TeachInToJson (core/eol/teach_in.cpp), as `epsqc teach-in --json`
       required: [test, units, bands, limits, warnings]
       properties:
         test: {type: string}

@@ -7,8 +7,8 @@
 #include <cstdlib>
 #include <new>
 
-#include "core/effect_registry.hpp"
-#include "core/simulator.hpp"
+#include "core/effects/registry.hpp"
+#include "core/sim/simulator.hpp"
 #include "test_util.hpp"
 
 namespace {

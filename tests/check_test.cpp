@@ -4,7 +4,7 @@
 /// is shared by threads and gives the verdict of the one-call check; a good unit's parameters
 /// come from the linear path, a defective one's from the fit; envelope windows.
 
-#include "core/check.hpp"
+#include "core/eol/check.hpp"
 
 #include <gtest/gtest.h>
 
@@ -13,7 +13,7 @@
 #include <stdexcept>
 #include <thread>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/test_util.hpp"
 

@@ -19,7 +19,7 @@
 #include <string>
 #include <vector>
 
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 #include "db/crypto.hpp"
 #include "db/schema.hpp"
 #include "db/sqlite.hpp"

@@ -13,7 +13,7 @@
 #include <set>
 #include <string>
 
-#include "core/lab/fit_profile.hpp"
+#include "core/ident/fit_profile.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/test_util.hpp"
 

@@ -6,9 +6,9 @@
 #include <cmath>
 #include <numbers>
 
-#include "core/effect_registry.hpp"
-#include "core/error.hpp"
-#include "core/simulator.hpp"
+#include "core/common/error.hpp"
+#include "core/effects/registry.hpp"
+#include "core/sim/simulator.hpp"
 #include "test_util.hpp"
 
 namespace epsqc {

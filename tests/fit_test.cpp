@@ -2,7 +2,7 @@
 /// readable outcomes of fit trouble (a parameter the data do not see, a bound, a discrete or
 /// unknown name).
 
-#include "core/lab/fit.hpp"
+#include "core/ident/fit.hpp"
 
 #include <gtest/gtest.h>
 
@@ -10,9 +10,9 @@
 #include <cmath>
 #include <map>
 
-#include "core/error.hpp"
-#include "core/lab/evaluation.hpp"
-#include "core/lab/fit_profile.hpp"
+#include "core/common/error.hpp"
+#include "core/ident/evaluation.hpp"
+#include "core/ident/fit_profile.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/test_util.hpp"
 

@@ -13,7 +13,7 @@
 #include <sstream>
 #include <thread>
 
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 #include "db/sqlite.hpp"
 #include "tests/daemon_util.hpp"
 #include "tests/proc_stats.hpp"

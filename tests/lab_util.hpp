@@ -10,11 +10,11 @@
 #include <string>
 #include <vector>
 
-#include "core/check.hpp"
-#include "core/effect_registry.hpp"
-#include "core/lab/measurements.hpp"
-#include "core/simulator.hpp"
-#include "core/trace.hpp"
+#include "core/effects/registry.hpp"
+#include "core/eol/check.hpp"
+#include "core/ident/measurements.hpp"
+#include "core/sim/simulator.hpp"
+#include "core/trace/trace.hpp"
 
 namespace epsqc::testing {
 

@@ -10,7 +10,7 @@
 #include <Eigen/Dense>
 #include <unsupported/Eigen/MatrixFunctions>
 
-#include "core/simulator.hpp"
+#include "core/sim/simulator.hpp"
 #include "test_util.hpp"
 
 namespace epsqc {

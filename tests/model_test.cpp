@@ -4,9 +4,9 @@
 
 #include <fstream>
 
-#include "core/effect_registry.hpp"
-#include "core/error.hpp"
-#include "core/profile.hpp"
+#include "core/common/error.hpp"
+#include "core/effects/registry.hpp"
+#include "core/model/profile.hpp"
 #include "test_util.hpp"
 
 namespace epsqc {

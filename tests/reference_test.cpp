@@ -4,7 +4,7 @@
 
 #include <gtest/gtest.h>
 
-#include "core/simulator.hpp"
+#include "core/sim/simulator.hpp"
 #include "test_util.hpp"
 
 namespace epsqc {

@@ -7,11 +7,11 @@
 #include <random>
 #include <sstream>
 
-#include "core/bounded_json.hpp"
-#include "core/check.hpp"
-#include "core/error.hpp"
-#include "core/profile.hpp"
-#include "core/trace.hpp"
+#include "core/common/bounded_json.hpp"
+#include "core/common/error.hpp"
+#include "core/eol/check.hpp"
+#include "core/model/profile.hpp"
+#include "core/trace/trace.hpp"
 #include "test_util.hpp"
 
 namespace epsqc {

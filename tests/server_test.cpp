@@ -6,7 +6,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 #include "tests/daemon_util.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/station_util.hpp"

@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 #include "db/store.hpp"
 #include "tests/process_util.hpp"
 
@@ -595,7 +595,7 @@ TEST_F(ShiftReportStore, ViolationsOfAnyShapeDoNotBreakTheReport) {
   EXPECT_FALSE(ShiftReportHtml(r).empty());
 }
 
-// A probable cause as the check stores it (core/lab/screening.hpp ProbableCausesToJson).
+// A probable cause as the check stores it (core/ident/screening.hpp ProbableCausesToJson).
 json Cause(const std::string& kind, const std::string& label, const json& params,
            const std::string& channel = "") {
   json c = {{"kind", kind},

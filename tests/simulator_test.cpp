@@ -1,11 +1,11 @@
 // Integrators: divergence is reported, auto stays accurate where rk4 cannot, runs are
 // deterministic, and the measured excitation reproduces the pulse it was sampled from.
 
-#include "core/simulator.hpp"
+#include "core/sim/simulator.hpp"
 
 #include <gtest/gtest.h>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 #include "test_util.hpp"
 
 namespace epsqc {

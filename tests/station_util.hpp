@@ -7,8 +7,8 @@
 #include <sstream>
 #include <string>
 
-#include "core/profile.hpp"
-#include "core/trace.hpp"
+#include "core/model/profile.hpp"
+#include "core/trace/trace.hpp"
 #include "tests/lab_util.hpp"
 
 namespace epsqc::testing {

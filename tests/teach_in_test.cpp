@@ -3,7 +3,7 @@
 /// still fail the defects the shipped bands catch; bad teach-in input is an InputError naming
 /// the unit.
 
-#include "core/teach_in.hpp"
+#include "core/eol/teach_in.hpp"
 
 #include <gtest/gtest.h>
 
@@ -11,8 +11,8 @@
 #include <numbers>
 #include <random>
 
-#include "core/check.hpp"
-#include "core/error.hpp"
+#include "core/common/error.hpp"
+#include "core/eol/check.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/test_util.hpp"
 

@@ -5,8 +5,8 @@
 #include <cmath>
 #include <string>
 
-#include "core/profile.hpp"
-#include "core/trace.hpp"
+#include "core/model/profile.hpp"
+#include "core/trace/trace.hpp"
 
 namespace epsqc::testing {
 

@@ -1,4 +1,4 @@
-#include "core/trace.hpp"
+#include "core/trace/trace.hpp"
 
 #include <gtest/gtest.h>
 
@@ -11,8 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "core/error.hpp"
-#include "core/units.hpp"
+#include "core/common/error.hpp"
+#include "core/model/units.hpp"
 
 namespace epsqc {
 namespace {

@@ -18,8 +18,8 @@
 #include <deque>
 #include <nlohmann/json.hpp>
 
-#include "core/effect_registry.hpp"
-#include "core/model.hpp"
+#include "core/effects/registry.hpp"
+#include "core/model/model.hpp"
 
 namespace epsqc {
 namespace {

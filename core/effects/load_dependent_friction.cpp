@@ -5,7 +5,7 @@
 
 #include <cmath>
 
-#include "core/effect_registry.hpp"
+#include "core/effects/registry.hpp"
 
 namespace epsqc {
 namespace {

@@ -11,7 +11,7 @@
 
 #include <cmath>
 
-#include "core/effect_registry.hpp"
+#include "core/effects/registry.hpp"
 
 namespace epsqc {
 namespace {

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <numbers>
 
-#include "core/effect_registry.hpp"
+#include "core/effects/registry.hpp"
 
 namespace epsqc {
 namespace {

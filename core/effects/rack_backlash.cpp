@@ -5,7 +5,7 @@
 /// nominal model applies k_r*delta; this effect adds the difference
 ///   tau_pg += k_r * (delta - d),   f_r -= (k_r/r) * (delta - d).
 
-#include "core/effect_registry.hpp"
+#include "core/effects/registry.hpp"
 
 namespace epsqc {
 namespace {

@@ -8,8 +8,8 @@
 
 #include <nlohmann/json.hpp>
 
-#include "core/effect_registry.hpp"
-#include "core/units.hpp"
+#include "core/effects/registry.hpp"
+#include "core/model/units.hpp"
 
 namespace epsqc {
 namespace {

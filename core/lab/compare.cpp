@@ -5,8 +5,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "core/error.hpp"
-#include "core/units.hpp"
+#include "core/common/error.hpp"
+#include "core/model/units.hpp"
 
 namespace epsqc {
 namespace {

@@ -15,10 +15,10 @@
 #include <string>
 #include <vector>
 
-#include "core/lab/evaluation.hpp"
-#include "core/lab/measurements.hpp"
+#include "core/ident/evaluation.hpp"
+#include "core/ident/measurements.hpp"
 #include "core/lab/signatures.hpp"
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 
 namespace epsqc {
 

@@ -14,11 +14,11 @@
 #include <set>
 #include <sstream>
 
-#include "core/effect_registry.hpp"
-#include "core/error.hpp"
-#include "core/format.hpp"
+#include "core/common/error.hpp"
+#include "core/common/format.hpp"
+#include "core/effects/registry.hpp"
+#include "core/ident/screening.hpp"
 #include "core/lab/compare.hpp"
-#include "core/lab/screening.hpp"
 
 namespace epsqc {
 

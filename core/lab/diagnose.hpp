@@ -2,7 +2,7 @@
 /// Diagnosis: which physical effect (or which drifted base parameter) the model is missing.
 ///
 /// Candidates are every library effect not yet in the profile (sensor effects once per measured
-/// channel) and every base parameter (core/lab/screening.hpp). The search runs in stages, all
+/// channel) and every base parameter (core/ident/screening.hpp). The search runs in stages, all
 /// within one wall-clock deadline (DiagnoseOptions::deadline_seconds, default 30 s):
 ///
 ///  1. screening: every candidate gets a cheap first look over its whole search box (a coarse
@@ -10,9 +10,10 @@
 ///  2. global fit of the promising ones (up to kFullFits): from each of the best distinct screened
 ///     points (basins), a bounded local search over the box in the search coordinates (log(p)
 ///     for magnitudes; in 1-D a scan refined three times on the bracket between the neighbouring
-///     design points, robust to a chi2 that jumps (backlash, stick-slip); NLopt's BOBYQA in 2-D, a phase left free to wrap), then Levenberg-Marquardt at the
-///     lab's tolerance for the standard errors, with the parameters of earlier lab changes free
-///     too (a joint refit: an effect accepted in round 1 cannot keep absorbing part of the next);
+///     design points, robust to a chi2 that jumps (backlash, stick-slip); NLopt's BOBYQA in 2-D, a
+///     phase left free to wrap), then Levenberg-Marquardt at the lab's tolerance for the standard
+///     errors, with the parameters of earlier lab changes free too (a joint refit: an effect
+///     accepted in round 1 cannot keep absorbing part of the next);
 ///  3. self-check: a decisive best candidate that is not down to the noise is compared with what
 ///     its own model says the noise should give (chi2 ~ n +- sqrt(2n)) and searched again from
 ///     every screened point (a structurally right but under-fitted candidate must not read as
@@ -44,8 +45,8 @@
 #include <string>
 #include <vector>
 
-#include "core/lab/evaluation.hpp"
-#include "core/lab/fit.hpp"
+#include "core/ident/evaluation.hpp"
+#include "core/ident/fit.hpp"
 #include "core/lab/history.hpp"
 
 namespace epsqc {

@@ -7,7 +7,7 @@
 #include <set>
 #include <sstream>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 
 namespace epsqc {
 namespace {

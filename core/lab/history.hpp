@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "core/lab/evaluation.hpp"
+#include "core/ident/evaluation.hpp"
 
 namespace epsqc {
 

@@ -5,11 +5,11 @@
 #include <cstdio>
 #include <iostream>
 
-#include "core/bounded_json.hpp"
-#include "core/check.hpp"
-#include "core/error.hpp"
-#include "core/format.hpp"
-#include "core/profile.hpp"
+#include "core/common/bounded_json.hpp"
+#include "core/common/error.hpp"
+#include "core/common/format.hpp"
+#include "core/eol/check.hpp"
+#include "core/model/profile.hpp"
 #include "db/sqlite.hpp"
 #include "server/api/benchmark_cache.hpp"
 #include "server/api/lab_jobs.hpp"

@@ -9,8 +9,8 @@
 #include <mutex>
 #include <unordered_map>
 
-#include "core/check.hpp"
-#include "core/profile.hpp"
+#include "core/eol/check.hpp"
+#include "core/model/profile.hpp"
 #include "db/store.hpp"
 
 namespace epsqc::api {

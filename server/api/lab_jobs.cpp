@@ -1,7 +1,7 @@
 #include "server/api/lab_jobs.hpp"
 
-#include "core/error.hpp"
-#include "core/format.hpp"
+#include "core/common/error.hpp"
+#include "core/common/format.hpp"
 #include "core/lab/compare.hpp"
 #include "server/api/app.hpp"
 #include "server/api/reevaluation.hpp"

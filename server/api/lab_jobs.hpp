@@ -14,10 +14,10 @@
 #include <thread>
 #include <vector>
 
+#include "core/ident/fit_profile.hpp"
+#include "core/ident/measurements.hpp"
 #include "core/lab/diagnose.hpp"
-#include "core/lab/fit_profile.hpp"
-#include "core/lab/measurements.hpp"
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 #include "db/store.hpp"
 
 namespace epsqc::api {

@@ -2,8 +2,8 @@
 
 #include <map>
 
-#include "core/check.hpp"
-#include "core/error.hpp"
+#include "core/common/error.hpp"
+#include "core/eol/check.hpp"
 #include "server/api/app.hpp"
 
 namespace epsqc::api {

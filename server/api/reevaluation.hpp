@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 #include "db/store.hpp"
 
 namespace epsqc::api {

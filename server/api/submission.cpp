@@ -3,10 +3,10 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "core/bounded_json.hpp"
-#include "core/error.hpp"
-#include "core/profile.hpp"
-#include "core/units.hpp"
+#include "core/common/bounded_json.hpp"
+#include "core/common/error.hpp"
+#include "core/model/profile.hpp"
+#include "core/model/units.hpp"
 #include "server/api/app.hpp"
 
 namespace epsqc::api {

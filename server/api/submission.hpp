@@ -11,7 +11,7 @@
 #include <optional>
 #include <string>
 
-#include "core/trace.hpp"
+#include "core/trace/trace.hpp"
 #include "db/store.hpp"
 #include "server/api/http_types.hpp"
 

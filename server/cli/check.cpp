@@ -1,12 +1,12 @@
 /// `epsqc check`: the EOL verdict for one measured file, offline, from a profile file.
 
-#include "core/check.hpp"
+#include "core/eol/check.hpp"
 
 #include <iostream>
 #include <memory>
 
-#include "core/profile.hpp"
-#include "core/trace.hpp"
+#include "core/model/profile.hpp"
+#include "core/trace/trace.hpp"
 #include "server/cli/commands.hpp"
 #include "server/cli/options.hpp"
 

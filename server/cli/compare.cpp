@@ -6,8 +6,8 @@
 #include <iostream>
 #include <memory>
 
-#include "core/lab/measurements.hpp"
-#include "core/profile.hpp"
+#include "core/ident/measurements.hpp"
+#include "core/model/profile.hpp"
 #include "server/cli/commands.hpp"
 #include "server/cli/options.hpp"
 #include "server/report/compare_report.hpp"

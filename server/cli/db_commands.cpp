@@ -9,7 +9,7 @@
 #include <optional>
 #include <string>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 #include "db/store.hpp"
 #include "server/cli/commands.hpp"
 

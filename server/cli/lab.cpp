@@ -6,12 +6,12 @@
 #include <memory>
 #include <sstream>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
+#include "core/ident/fit_profile.hpp"
+#include "core/ident/measurements.hpp"
 #include "core/lab/diagnose.hpp"
-#include "core/lab/fit_profile.hpp"
 #include "core/lab/history.hpp"
-#include "core/lab/measurements.hpp"
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 #include "server/cli/commands.hpp"
 #include "server/cli/options.hpp"
 #include "server/report/lab_report.hpp"

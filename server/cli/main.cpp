@@ -5,7 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <iostream>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 #include "server/cli/commands.hpp"
 
 int main(int argc, char** argv) {

@@ -11,7 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 #include "db/sqlite.hpp"
 #include "server/api/app.hpp"
 #include "server/cli/commands.hpp"

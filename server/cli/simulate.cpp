@@ -6,10 +6,10 @@
 #include <memory>
 #include <random>
 
-#include "core/error.hpp"
-#include "core/profile.hpp"
-#include "core/simulator.hpp"
-#include "core/trace.hpp"
+#include "core/common/error.hpp"
+#include "core/model/profile.hpp"
+#include "core/sim/simulator.hpp"
+#include "core/trace/trace.hpp"
 #include "server/cli/commands.hpp"
 #include "server/cli/options.hpp"
 

@@ -1,14 +1,14 @@
 /// `epsqc teach-in`: a test's tolerance bands derived from known-good units' measured files,
 /// written into a copy of the profile.
 
-#include "core/teach_in.hpp"
+#include "core/eol/teach_in.hpp"
 
 #include <iostream>
 #include <memory>
 
-#include "core/error.hpp"
-#include "core/profile.hpp"
-#include "core/trace.hpp"
+#include "core/common/error.hpp"
+#include "core/model/profile.hpp"
+#include "core/trace/trace.hpp"
 #include "server/cli/commands.hpp"
 #include "server/cli/options.hpp"
 

@@ -6,7 +6,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 #include "server/report/assets.hpp"
 
 namespace epsqc::report {

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <set>
 
-#include "core/format.hpp"
+#include "core/common/format.hpp"
 
 namespace epsqc::report {
 namespace {

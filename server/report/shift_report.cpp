@@ -12,7 +12,7 @@
 #include <unordered_map>
 #include <utility>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 
 namespace epsqc::report {
 namespace {

@@ -11,7 +11,7 @@
 #include <optional>
 #include <sstream>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
 
 namespace epsqc::report {
 namespace {

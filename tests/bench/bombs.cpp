@@ -27,7 +27,7 @@
 #include <thread>
 #include <vector>
 
-#include "core/profile.hpp"
+#include "core/model/profile.hpp"
 #include "tests/proc_stats.hpp"
 #include "tests/station_util.hpp"
 

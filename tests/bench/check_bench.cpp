@@ -9,7 +9,7 @@
 
 #include <benchmark/benchmark.h>
 
-#include "core/check.hpp"
+#include "core/eol/check.hpp"
 #include "tests/lab_util.hpp"
 
 namespace epsqc {

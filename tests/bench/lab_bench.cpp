@@ -8,8 +8,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include "core/ident/fit_profile.hpp"
 #include "core/lab/diagnose.hpp"
-#include "core/lab/fit_profile.hpp"
 #include "tests/lab_util.hpp"
 
 namespace epsqc {

@@ -43,8 +43,8 @@
 #include <thread>
 #include <vector>
 
-#include "core/error.hpp"
-#include "core/trace.hpp"
+#include "core/common/error.hpp"
+#include "core/trace/trace.hpp"
 
 namespace {
 

@@ -49,7 +49,7 @@
 //            parameter in the final model within the single-effect tolerances; the final
 //            model within 1.3x the injected noise.
 //   outside  verdict `unexplained`, and the same expression form with its parameter(s) at 0,
-//            fitted with FitProfile (core/lab/fit_profile.hpp), within 1.3x the injected noise.
+//            fitted with FitProfile (core/ident/fit_profile.hpp), within 1.3x the injected noise.
 //            A unit whose verdict is `explained` and whose applied library candidate is itself
 //            within 1.3x the injected noise everywhere is INDISTINGUISHABLE: at that noise no
 //            diagnosis can tell the hidden form from the library effect (a small periodic rack
@@ -63,10 +63,15 @@
 // Exit 0 when every class run reaches kTargetShare (the ci subset: every unit right), 1 otherwise,
 // 2 for bad options.
 
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
-#include <chrono>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -81,16 +86,12 @@
 #include <sstream>
 #include <string>
 #include <system_error>
-#include <poll.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 #include <vector>
 
-#include "core/error.hpp"
+#include "core/common/error.hpp"
+#include "core/ident/fit_profile.hpp"
 #include "core/lab/diagnose.hpp"
-#include "core/lab/fit_profile.hpp"
-#include "core/trace.hpp"
+#include "core/trace/trace.hpp"
 #include "tests/lab_util.hpp"
 #include "tests/test_util.hpp"
 

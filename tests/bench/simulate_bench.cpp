@@ -5,8 +5,8 @@
 
 #include <benchmark/benchmark.h>
 
-#include "core/profile.hpp"
-#include "core/simulator.hpp"
+#include "core/model/profile.hpp"
+#include "core/sim/simulator.hpp"
 
 namespace epsqc {
 namespace {

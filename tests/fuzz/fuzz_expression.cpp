@@ -7,10 +7,10 @@
 #include <cstdint>
 #include <string>
 
-#include "core/error.hpp"
-#include "core/excitation.hpp"
-#include "core/model.hpp"
-#include "core/simulator.hpp"
+#include "core/common/error.hpp"
+#include "core/model/excitation.hpp"
+#include "core/model/model.hpp"
+#include "core/sim/simulator.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size == 0) return 0;

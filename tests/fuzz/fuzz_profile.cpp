@@ -1,4 +1,4 @@
-// The profile loader (core/profile.cpp, with the model, effects and bands it builds) on
+// The profile loader (core/model/profile.cpp, with the model, effects and bands it builds) on
 // arbitrary bytes: a profile or InputError, nothing else. A profile that loads is simulated
 // briefly, as the daemon's validation would, within a small deadline.
 #include <unistd.h>
@@ -9,10 +9,10 @@
 #include <fstream>
 #include <string>
 
-#include "core/bounded_json.hpp"
-#include "core/check.hpp"
-#include "core/error.hpp"
-#include "core/profile.hpp"
+#include "core/common/bounded_json.hpp"
+#include "core/common/error.hpp"
+#include "core/eol/check.hpp"
+#include "core/model/profile.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);

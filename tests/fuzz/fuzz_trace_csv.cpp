@@ -1,10 +1,11 @@
-// The trace CSV reader (core/trace.cpp) on arbitrary bytes: a trace or InputError, nothing else.
+// The trace CSV reader (core/trace/trace.cpp) on arbitrary bytes: a trace or InputError, nothing
+// else.
 #include <cstddef>
 #include <cstdint>
 #include <string_view>
 
-#include "core/error.hpp"
-#include "core/trace.hpp"
+#include "core/common/error.hpp"
+#include "core/trace/trace.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   try {

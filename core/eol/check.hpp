@@ -1,0 +1,239 @@
+#pragma once
+/// The end-of-line verdict for one measured trace of one unit against the tolerance bands of its
+/// profile test (`epsqc check`, and the daemon for every station submission).
+///
+/// Bands live in the profile, per test (`tests.NAME.bands`), all SI:
+///
+///   {"envelope": {"T_tb": {"abs": 0.03, "rel": 0.05,        // |meas - bench| <= abs + rel*|bench|
+///                          "windows": [{"from": 0.0, "to": 0.5, "abs": 0.01, "rel": 0}]}, ...},
+///    "metrics": {"rms": {"T_tb": 0.012}, "max": {"theta_sw": 0.004},  // of meas - bench
+///                "lag": {"T_tb": 0.003},                  // |lag| by cross-correlation [s]
+///                "theta_sw_final": [0.29, 0.33],          // mean over the last 0.2 s [rad]
+///                "T_tb_peak": [1.7, 2.1]},                // max |T_tb| [N*m]
+///    "parameters": {"lugre_worm.F_C": [0.5, 2.0]}}        // identified on the unit's own trace
+///
+/// An envelope window overrides the band's abs/rel (a key it omits keeps the band's value) for
+/// the samples with from <= t < to; windows must not overlap.
+///
+/// bench = the benchmark response: the profile's model simulated on the test at the trace's
+/// sample times, sensor effects applied. The verdict is "pass", "fail" (a band is violated: the
+/// unit is out of tolerance) or "invalid" (the station did not apply the test's excitation:
+/// reason "input_mismatch"; not a unit failure). Every violation names the channel or metric,
+/// the value, the limit and the time range.
+///
+/// Speed: what does not depend on the unit (the benchmark response, the bands, the parameter
+/// sensitivities) is prepared once per profile version x test x sample grid (PrepareBenchmark)
+/// and shared; a good unit then costs no simulation at all. Its banded parameters are identified
+/// by one weighted linear least-squares step from nominal on the prepared sensitivities; only an
+/// estimate near or outside its band, or one the linearisation cannot be trusted for, is
+/// confirmed by the full nonlinear fit (FitProfile).
+
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/common/error.hpp"
+#include "core/ident/screening.hpp"
+#include "core/model/profile.hpp"
+#include "core/trace/trace.hpp"
+
+namespace epsqc {
+
+/// One time window of an envelope band: its abs/rel hold for samples with from <= t < to.
+struct EnvelopeWindow {
+  double from = 0, to = 0;  ///< [s]
+  double abs = 0;           ///< [channel unit, SI]
+  double rel = 0;           ///< [-], of |bench|
+};
+
+/// The envelope of one channel: |meas - bench| <= abs + rel * |bench| at every sample.
+struct EnvelopeBand {
+  std::string channel;
+  double abs = 0, rel = 0;              ///< where no window holds
+  std::vector<EnvelopeWindow> windows;  ///< sorted by `from`, not overlapping
+  /// Index of the window that holds time t [s], or -1 (the band's own abs/rel).
+  int WindowAt(double t) const;
+};
+
+/// A limit [lower, upper] on a physical parameter of the unit, by address ("lugre_worm.F_C").
+struct ParameterBand {
+  std::string name;
+  double lower = 0, upper = 0;  ///< [the parameter's unit, SI]
+};
+
+/// The bands of one test, parsed and validated.
+struct TestBands {
+  std::vector<EnvelopeBand> envelope;
+  /// "rms", "max", "lag" -> channel -> largest allowed |value| [channel unit; lag: s].
+  std::map<std::string, std::map<std::string, double>> limits;
+  std::optional<std::array<double, 2>> theta_sw_final;  ///< [rad]
+  std::optional<std::array<double, 2>> T_tb_peak;       ///< [N*m]
+  std::vector<ParameterBand> parameters;
+};
+
+/// Parses `tests.TEST.bands` of the profile (absent: no bands). Throws InputError naming the
+/// field (e.g. "tests.pulse.bands.envelope.T_tb.windows[1].from") for anything malformed: a
+/// negative or non-numeric tolerance, a range with lower > upper, a window with from >= to or
+/// overlapping another, an unknown key, an unknown or discrete parameter.
+TestBands ParseBands(const Profile& profile, const std::string& test, const std::string& source);
+
+/// The bands as profile JSON (what ParseBands reads back).
+nlohmann::json BandsToJson(const TestBands& bands);
+
+/// A banded parameter, prepared for the quick linear identification.
+struct BenchmarkParameter {
+  std::string name, unit;
+  std::size_t index = 0;        ///< in the model's parameter vector
+  double nominal = 0;           ///< the profile's value [unit]
+  double step = 0;              ///< secant half-step h [unit] (see PrepareBenchmark)
+  double lower = 0, upper = 0;  ///< its band [unit]
+  /// Secant sensitivity of every compared channel at every sample,
+  /// (y(nominal + h) - y(nominal - h)) / 2h [channel unit / parameter unit].
+  std::map<std::string, std::vector<double>> sensitivity;
+};
+
+/// Everything the check of one unit needs that does not depend on the unit: prepared once per
+/// profile version x test x sample grid and shared, read-only, by any number of threads.
+struct Benchmark {
+  std::string profile;    ///< profile name
+  std::string test;       ///< profile test
+  double duration = 0;    ///< of the test's excitation [s]
+  std::vector<double> t;  ///< the sample grid [s], clamped into [0, duration] as measured traces
+  std::uint64_t grid_hash = 0;  ///< SampleGridHash of the grid as given to PrepareBenchmark
+  Trace response;  ///< the benchmark response at t, sensor effects applied (all model channels)
+  TestBands bands;
+  std::vector<BenchmarkParameter> parameters;  ///< the banded parameters, in band order
+
+  /// True if a measured trace with sample times `times` (as read, before clamping) is checked
+  /// on exactly this grid, i.e. this benchmark may be reused for it.
+  bool MatchesGrid(std::span<const double> times) const;
+  /// [bytes] its samples take (grid, response, sensitivities): what a cache of them holds.
+  std::size_t Bytes() const;
+};
+
+/// A hash of sample times (FNV-1a over their bit patterns), for caching benchmarks by grid;
+/// equal hashes are confirmed with Benchmark::MatchesGrid.
+std::uint64_t SampleGridHash(std::span<const double> times);
+
+/// A measured trace whose sample grid is not its test's: answered before any simulation,
+/// cache entry or lag search (an HTTP 422 `grid_mismatch`).
+class GridMismatchError : public InputError {
+ public:
+  using InputError::InputError;
+};
+
+/// Checks that sample times `t` are the grid of `spec` as a station samples it, so that the
+/// work a trace causes is bounded by the test, not by the trace: at least 2 samples, at most
+/// duration x sample_rate + 1 (plus a margin of 2 + 0.1 %), the mean sample interval within
+/// 2 % of 1 / sample_rate, and every time within [0, duration] (one rounding of slack).
+/// Throws GridMismatchError naming what differs.
+void CheckTestGrid(const TestSpec& spec, std::span<const double> t, const std::string& source);
+
+/// The benchmark response of `test` at sample times `t`: the profile's model at its nominal
+/// parameters, simulated as the lab does (LabSimulationOptions), sensor effects applied. Throws
+/// InputError for an unknown test or a bad grid (empty, not increasing, outside the test's
+/// duration), NumericalError if the model diverges.
+/// `deadline`: a simulation still running then stops with DeadlineExceeded; `cancel` (not
+/// owned): once set, it stops with Cancelled (SimulationOptions::cancel).
+Trace BenchmarkResponse(
+    const Profile& profile, const std::string& test, const std::vector<double>& t,
+    const std::string& source,
+    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max(),
+    const std::atomic<bool>* cancel = nullptr);
+
+/// Prepares the check of `test` on sample grid `t`: the benchmark response, the parsed bands
+/// and, for each banded parameter, secant sensitivities of every channel from two more
+/// simulations at nominal +- h. h is a quarter of the band width, at least 5 % of |nominal|
+/// (shrunk to keep nominal +- h within the parameter's bounds); see check.cpp for why a secant
+/// and not a derivative. Throws as BenchmarkResponse and ParseBands, GridMismatchError for a
+/// grid that is not the test's (CheckTestGrid), and DeadlineExceeded for a simulation still
+/// running at `deadline` (Cancelled once `cancel` is set).
+std::shared_ptr<const Benchmark> PrepareBenchmark(
+    const Profile& profile, const std::string& test, const std::vector<double>& t,
+    const std::string& source,
+    std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max(),
+    const std::atomic<bool>* cancel = nullptr);
+
+struct Violation {
+  std::string kind;  ///< "envelope", "metric", "parameter"
+  std::string name;  ///< channel, metric ("rms.T_tb", "theta_sw_final") or parameter address
+  double value = 0;  ///< the measured value (envelope: the largest |dev| outside the band)
+  double limit = 0;  ///< the limit it broke (envelope: the allowed |dev| at the worst sample)
+  double t_from = 0, t_to = 0;  ///< time range [s] (the whole trace for a metric)
+  std::string message;          ///< in words, with units, e.g. "worm friction F_C = 2.1x nominal"
+};
+
+/// How much work the check may spend on a failed unit.
+struct CheckOptions {
+  /// Search the probable causes of a failed unit (FindProbableCauses). Off where many stored
+  /// units are re-checked at once (a draft profile's replay, teach-in): there the verdict and
+  /// the bands matter, and 1 s per failed unit would not.
+  bool probable_causes = true;
+  /// Wall-clock bound of that search [s] (ProbableCauseOptions::budget_seconds): what was
+  /// screened when it runs out stands. A line check uses ~1 s; tests and benchmarks that must
+  /// give the same causes on a loaded machine give it more.
+  double cause_budget_seconds = 1.0;
+  int cause_threads = 1;  ///< threads of that search (the daemon checks units in parallel)
+};
+
+struct CheckResult {
+  std::string verdict;  ///< "pass", "fail", "invalid"
+  std::string reason;   ///< for "invalid": "input_mismatch"; else empty
+  std::string message;  ///< one sentence
+  std::string test;
+  std::vector<Violation> violations;
+  /// Every computed metric, SI. metrics.parameters.NAME = {method: "linear" | "fit", value,
+  /// nominal, std_error, identifiable, unit}; a "fit" also carries the linear estimate and why
+  /// it was not trusted (`linear`, `escalated`).
+  nlohmann::json metrics = nlohmann::json::object();
+  /// verdict "fail" only (pass and invalid: always empty): the effects or parameter drifts that
+  /// best explain the unit's deviation from its benchmark, best first, from a screening of the
+  /// model library on the unit's own trace (FindProbableCauses) with the test's banded
+  /// parameters as competing candidates. Empty for a failed unit when nothing in the library
+  /// explains a material share (>= 25 %) of the deviation, or the search was switched off.
+  std::vector<ProbableCause> probable_causes;
+  /// How that search went (searched = false: no search, i.e. not a failed unit or switched
+  /// off). A `partial` search ran out of its budget: the causes come from the candidates it
+  /// reached, and the message says so.
+  bool causes_searched = false;
+  ProbableCauseSearch cause_search;
+  double cause_budget_seconds =
+      0;  ///< the search's budget [s] (CheckOptions::cause_budget_seconds)
+};
+
+/// Checks one measured trace (its `# test:` names the profile test) against a benchmark
+/// prepared from the same profile for that test and the trace's grid. Safe to call from many
+/// threads at once on one Benchmark. Throws InputError for bad input (no test, unknown test,
+/// missing channel, too few samples); a T_in that does not follow the excitation is the verdict
+/// "invalid", not an error. Throws std::invalid_argument if the benchmark belongs to another
+/// profile or test or another grid (MatchesGrid): a caller's mistake, not the unit's.
+///
+/// A failed unit also gets its probable causes (CheckOptions): the message then leads with the
+/// top cause in physical terms, and a parameter violation whose parameter is not the top cause
+/// says so (its value comes from a fit that frees only the banded parameters, which soaks up
+/// whatever else is wrong with the unit). A passing unit costs no more than without.
+CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Benchmark& benchmark,
+                      const std::string& source, const CheckOptions& options = {});
+
+/// Convenience: prepares the benchmark for the trace's test and grid, then checks (what
+/// `epsqc check` does for one file). Also throws InputError naming the field if the test's bands
+/// are malformed.
+CheckResult CheckUnit(const Profile& profile, const Trace& measured, const std::string& source,
+                      const CheckOptions& options = {});
+
+/// {"verdict", "test", "message", "reason"?, "violations", "metrics", "probable_causes"}:
+/// probable_causes is always an array (ProbableCausesToJson), empty unless the verdict is fail;
+/// a searched (failed) unit also has "probable_cause_search": {"partial", "candidates",
+/// "screened", "refined", "budget_s"} (no wall-clock time: the JSON of a complete search is
+/// reproducible).
+nlohmann::json CheckResultToJson(const CheckResult& r);
+std::string CheckResultText(const CheckResult& r);
+
+}  // namespace epsqc

@@ -1,0 +1,222 @@
+#pragma once
+/// The candidates of a diagnosis and their cheap first look (screening).
+///
+/// A candidate is a library effect the profile's model does not have yet (a sensor effect once
+/// per measured channel) or a base parameter that may have drifted. Each has a documented search
+/// box (SearchDim: a plausible physical range, searched in log(p) for magnitudes that span
+/// decades, periodically for a phase). Screening evaluates every candidate on a coarse design
+/// over its box, all candidates in parallel, and ranks them by the chi2 they reach:
+///
+///   1-D candidates    a log grid over the box, then one parabolic step in log(p) through the
+///                     best grid point and its neighbours;
+///   base parameters   the factors 0.5, 0.75, 1.33, 2 of the profile value, then the parabola;
+///   motor_cogging     every order N = 1..max_order probed at two small amplitudes (a sin and
+///                     a cos probe each; the response is near linear in (A cos phi, A sin phi)
+///                     there), each probe predicting (A, phi); every order then simulated at
+///                     the predicted phases at 1x and 3x the predicted amplitude (the scan),
+///                     the orders ranked by what the scan reaches and by the probes in turn,
+///                     the best 2k each given a 12-phase scan and an amplitude scan (0.5..4x),
+///                     and the best k by then a short bounded local search (BOBYQA in log A and
+///                     phi) from its best point; the orders' work spread over the threads;
+///                     when that leaves cogging short of the noise, a phase continuation
+///                     (every order's phase found over the first 25 % of the runs, where its
+///                     well is wide, and followed by LM as the horizon grows to the whole test);
+///   sensor_gain       closed form: the measured channel is (1 + gain) * y + offset, linear in
+///                     (gain, offset), so the least-squares values need no simulation.
+///
+/// The chi2 is noise-weighted (core/ident/fit.hpp), so `explained` = (chi2_0 - chi2) / (chi2_0 - n)
+/// is the share of the model's excess over the noise that the candidate removes. Screening is
+/// what the EOL check runs on a failed unit (probable causes, bounded to ~1 s) and the first
+/// stage of Diagnose (core/lab/diagnose.hpp), which fits only the promising candidates fully.
+
+#include <chrono>
+#include <limits>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "core/ident/fit.hpp"
+
+namespace epsqc {
+
+/// One free parameter of a candidate as the search sees it.
+struct SearchDim {
+  std::string name;       ///< bare name within the effect ("b"), or a base parameter ("h_pg")
+  double lo = 0, hi = 1;  ///< search box [its unit], inside the parameter's bounds
+  bool log = false;       ///< searched in log(p): a positive magnitude spanning decades
+  bool periodic = false;  ///< an angle: [lo, hi) wraps (the cogging phase)
+  double scale = 1;       ///< typical magnitude: the local fit's finite-difference step
+};
+
+/// The search box of a dead zone's width (rack_backlash.b [rad] of pinion angle, the gap's total
+/// width; log-scaled): its candidate's, and the one a dead zone accepted before is searched in
+/// again under a later candidate (core/lab/diagnose.cpp).
+SearchDim DeadZoneWidthDim();
+
+/// What a candidate is before it is fitted.
+struct CandidateSpec {
+  std::string kind;       ///< "effect" or "parameter"
+  std::string label;      ///< effect type or base parameter name
+  std::string channel;    ///< sensed channel of a sensor effect, else ""
+  nlohmann::json effect;  ///< effects: the JSON description, parameters at their defaults
+  std::vector<SearchDim> dims;
+  std::vector<std::vector<double>> design;  ///< screening points (a value per dim)
+  bool search_orders = false;  ///< motor_cogging: order N searched by linear probes first
+  bool linear_gain = false;    ///< sensor_gain: closed-form least squares
+  std::string Name() const { return label + (channel.empty() ? "" : "@" + channel); }
+};
+
+/// Every candidate for the profile's model and these measurements (see the file comment).
+/// `parameters` adds the base parameters.
+/// `extra_parameters` (addresses such as "lugre_worm.F_C") are candidates too, searched like the
+/// base parameters (factors 0.2..5 of the profile's value).
+std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
+                                           const std::vector<Measurement>& runs,
+                                           const std::map<std::string, double>& noise,
+                                           bool parameters,
+                                           const std::vector<std::string>& extra_parameters = {});
+
+/// The candidate's model (the profile's, with the effect added at its defaults), the addresses
+/// of its free parameters and their indices. `instance` gets the added effect's name.
+Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& instance,
+                     std::vector<std::string>& addresses, std::vector<FreeParameter>& free);
+
+/// A screened point of one candidate.
+struct ScreenPoint {
+  std::vector<double> values;  ///< a value per SearchDim
+  int order = 0;               ///< motor_cogging: the order N, else 0
+  double chi2 = 0;
+  /// chi2 over the first kEarlyHorizon of every run (ChiSquareWithin), from the same simulation
+  double early_chi2 = std::numeric_limits<double>::infinity();
+};
+
+/// The share of each run over which a point's early chi2 is taken. Over the first fifth of the
+/// paper's tests (0.4 s of the pulse, 2 s of the chirp) a dead zone of any width up to 5 mrad
+/// has a smooth, single-minimum chi2 whose minimum lies within ~1 % of the width's value over
+/// the whole test; the whole test's chi2 is rough on a 0.2 % scale (docs/model-lab.md).
+inline constexpr double kEarlyHorizon = 0.2;
+
+struct ScreenedCandidate {
+  CandidateSpec spec;
+  std::string instance;                ///< effect instance name in the candidate model
+  std::vector<std::string> addresses;  ///< full addresses of the free parameters
+  std::vector<ScreenPoint> points;     ///< every finite point evaluated, best first
+  double chi2 = 0;                     ///< best point's chi2 (infinity: nothing finite)
+  double explained = 0;                ///< (chi2_0 - chi2) / (chi2_0 - n), clamped to [0, 1]
+  double early_chi2 = 0;         ///< the best point's early chi2 over all points (kEarlyHorizon)
+  double early_explained = 0;    ///< the same share over the first kEarlyHorizon of the runs
+  bool screened = false;         ///< false: the deadline came first
+  bool cut_by_deadline = false;  ///< the deadline stopped its screening part-way (partial)
+  std::string problem;           ///< why no finite point (every point diverged), else ""
+  int evaluations = 0;
+};
+
+struct Screening {
+  double baseline_chi2 = 0;                   ///< the profile model's chi2
+  std::size_t residuals = 0;                  ///< n
+  double baseline_early_chi2 = 0;             ///< over the first kEarlyHorizon of every run
+  std::size_t early_residuals = 0;            ///< residuals in that part
+  std::vector<ScreenedCandidate> candidates;  ///< screened ones by chi2, then the others
+  bool partial = false;                       ///< the deadline stopped it
+  int evaluations = 0;
+};
+
+struct ScreenOptions {
+  int threads = 0;         ///< 0: all hardware threads
+  bool parameters = true;  ///< also the base parameters
+  int max_cogging_order = 48;
+  /// Amplitudes [N*m] of the linear probes of every order, each a (sin, cos) pair and a
+  /// predicted (A, phi). The small one stays linear under the worm's stiction; the larger one
+  /// sees past it.
+  std::vector<double> cogging_probes = {1e-4, 1e-3};
+  int cogging_orders_refined = 10;  ///< k: best orders given a local search each (2k: the scans)
+  /// simulations of each such search (2x: the best 4); 0: no scan and no search, the best
+  /// orders by the probes at their predicted point and 1/3 and 3x its amplitude
+  int cogging_refine_evaluations = 10;
+  /// While cogging removes > 80 % of the excess but leaves > 1.2 n, refine the next orders too
+  bool cogging_extend = true;
+  /// When the search leaves cogging removing > 50 % of the excess but > 1.05^2 n, the phase
+  /// continuation over growing horizons of the runs (every order, the best 8 to the whole test)
+  bool cogging_continuation = true;
+  std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
+  /// Only these candidates (CandidateSpec::Name()), if any: the look-ahead's order search of a
+  /// cogging torque again on top of a held second effect (core/lab/diagnose.cpp)
+  std::vector<std::string> only;
+  /// Addresses the diagnosis refits together with each candidate (the effects accepted in
+  /// earlier rounds). Every screened point's chi2 is then the one left after the best linear
+  /// readjustment of these (the residual projected off the span of their sensitivities at the
+  /// profile's point, one simulation each): a candidate that explains the data only once an
+  /// accepted effect gives back what it stood in for (a load-dependent friction under a rack
+  /// friction fitted alone) is ranked by what the joint fit will reach, not by the little it
+  /// adds on top. The sensor_gain closed form solves for the readjustment with its gain and
+  /// offset.
+  std::vector<std::string> joint;
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+  SimulationOptions simulation = ScreeningSimulationOptions();
+};
+
+/// Screens every candidate (see the file comment). Never throws for numerical trouble or the
+/// deadline (a candidate not reached is `screened = false`, and `partial` is set); InputError
+/// if a channel's noise cannot be estimated.
+Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
+                 const std::map<std::string, double>& noise, const ScreenOptions& options = {});
+
+/// chi2 of a candidate at one point in its search dims (order > 0 sets the cogging order).
+/// With `early`, also the chi2 over the first `horizon` of every run (ChiSquareWithin).
+double CandidateChi2(const ResidualFunction& f, const Model& model,
+                     const std::vector<FreeParameter>& free, const std::vector<double>& values,
+                     std::size_t order_index, int order, double* early = nullptr,
+                     double horizon = kEarlyHorizon);
+
+/// chi2 of a candidate over the first `horizon` of every run only (the simulations stop there).
+double CandidateChi2Within(const ResidualFunction& f, const Model& model,
+                           const std::vector<FreeParameter>& free,
+                           const std::vector<double>& values, std::size_t order_index, int order,
+                           double horizon);
+
+/// A probable cause of a unit's deviation from its benchmark: an effect the unit has that the
+/// profile's model lacks, or a parameter of the unit off its profile value.
+struct ProbableCause {
+  std::string kind;                      ///< "effect" or "parameter"
+  std::string label;                     ///< effect type or parameter address
+  std::string channel;                   ///< sensor effects: the channel
+  std::map<std::string, double> params;  ///< fitted values by bare name (cogging: N too), SI
+  std::map<std::string, std::string> units;
+  double explained = 0;       ///< share of the deviation (chi2 excess over the noise) it removes
+  double residual_ratio = 0;  ///< residual RMS / noise with it, pooled over the channels
+  std::string description;    ///< e.g. "rack_coulomb (F = 52.1 N) explains 97 % of the deviation"
+};
+
+struct ProbableCauseOptions {
+  double budget_seconds = 1.0;  ///< wall-clock bound of the whole search
+  int keep = 3;                 ///< at most this many causes
+  double min_explained = 0.25;  ///< a cause must remove at least this share of the deviation
+  int threads = 1;
+  std::vector<std::string> extra_parameters;  ///< e.g. the test's banded parameters
+};
+
+/// How a FindProbableCauses search went: whether the budget cut it short (then a cause it
+/// names was chosen from the candidates screened so far, and the true one may not have been
+/// reached), and how far it got.
+struct ProbableCauseSearch {
+  bool partial = false;  ///< the budget ran out before every candidate was screened and refined
+  int candidates = 0;    ///< effects and parameters in the library for this unit
+  int screened = 0;      ///< of those, screened before the deadline
+  int refined = 0;       ///< the best screened ones refined (golden section or local fit)
+  double seconds = 0;    ///< wall-clock time of the search
+};
+
+/// The top causes of one unit's deviation (a measured trace of one test of the profile): a
+/// screening of the library (Screen) within the budget, then a short local fit of the best few.
+/// Best first. Empty when nothing explains a material share (or the unit is at the noise).
+/// Never throws for numerical trouble or the budget.
+/// `search`, if given, receives how the search went.
+std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
+                                              const std::vector<Measurement>& runs,
+                                              const ProbableCauseOptions& options = {},
+                                              ProbableCauseSearch* search = nullptr);
+
+nlohmann::json ProbableCausesToJson(const std::vector<ProbableCause>& causes);
+
+}  // namespace epsqc

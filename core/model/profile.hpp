@@ -1,0 +1,63 @@
+#pragma once
+/// Benchmark profiles (interface.md "Profile files"): the model of one product variant and its
+/// tests (excitation, sample rate), later also tolerance bands.
+///
+///   {"name": "sp-eps-paper",
+///    "model": {"parameters": {...}, "effects": [...]},
+///    "tests": {"pulse": {"excitation": {"type": "pulse", ...}, "sample_rate": 1000}, ...}}
+///
+/// Keys this version does not interpret (bands, history, ...) are kept and written back.
+
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "core/common/bounded_json.hpp"
+#include "core/model/excitation.hpp"
+#include "core/model/model.hpp"
+
+namespace epsqc {
+
+/// Bounds of every test a profile may define, checked when it is parsed (a stored profile, a
+/// draft over HTTP, a file). They bound the work a request can cause through a profile: one
+/// simulation of a test has at most kMaxSamplesPerTest outputs over at most kMaxTestDuration,
+/// and a station's trace on that grid at most that many samples. An EOL benchmark is a pulse
+/// or a chirp of seconds at ~1 kHz (the paper's: 2 s and 10 s), far inside them.
+inline constexpr double kMaxTestDuration = 600.0;  ///< [s]
+inline constexpr double kMaxSampleRate = 100e3;    ///< [Hz]
+/// duration x sample_rate + 1: e.g. 200 s at 1 kHz, or 20 s at 10 kHz.
+inline constexpr std::size_t kMaxSamplesPerTest = 200001;
+/// Tests in one profile.
+inline constexpr std::size_t kMaxTests = 16;
+
+/// The shape a profile document may have: a measured excitation's samples (t and T_in) per
+/// test, and room for the model, bands and history.
+inline constexpr JsonLimits kProfileJsonLimits{
+    .max_depth = 32, .max_values = 2 * kMaxSamplesPerTest + 100000, .max_string = 64 * 1024};
+
+struct TestSpec {
+  std::string name;
+  Excitation excitation;
+  double sample_rate = 1000.0;                      ///< [Hz]
+  nlohmann::json extra = nlohmann::json::object();  ///< other keys, kept verbatim
+};
+
+struct Profile {
+  std::string name;
+  Model model = Model::Paper();
+  std::map<std::string, TestSpec> tests;
+  nlohmann::json extra = nlohmann::json::object();  ///< other top-level keys, kept verbatim
+
+  /// The test of that name; throws InputError naming the profile and listing its tests.
+  const TestSpec& Test(const std::string& name, const std::string& source = "") const;
+};
+
+/// Parses a profile document; `source` names it in errors (file name).
+Profile ParseProfile(const nlohmann::json& j, const std::string& source);
+/// Reads and parses a profile file; JSON syntax errors name the line and column.
+Profile LoadProfile(const std::string& path);
+nlohmann::json ProfileToJson(const Profile& profile);
+/// Writes the profile as indented JSON; throws InputError if the file cannot be written.
+void SaveProfile(const Profile& profile, const std::string& path);
+
+}  // namespace epsqc

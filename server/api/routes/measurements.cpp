@@ -1,0 +1,287 @@
+// Station submissions and the measurements stored from them.
+//
+//   POST /api/v1/measurements         station+  check a unit's trace, store it, answer the verdict
+//   GET  /api/v1/measurements         viewer+   list, newest first (serial, line, station, test,
+//                                               profile, from, to, limit, order=asc)
+//   GET  /api/v1/measurements/{id}    viewer+   one measurement with its result (?trace=1: samples)
+//   GET  /api/v1/units/{serial}       viewer+   every test of one unit, retests counted
+
+#include <chrono>
+
+#include "core/common/error.hpp"
+#include "core/common/format.hpp"
+#include "core/eol/check.hpp"
+#include "server/api/app.hpp"
+#include "server/api/benchmark_cache.hpp"
+#include "server/api/submission.hpp"
+
+namespace epsqc::api {
+namespace {
+
+using nlohmann::json;
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+// Whether a retried request carries the same unit and the same samples as the stored one.
+bool SameMeasurement(const db::Measurement& stored, const Submission& s) {
+  return stored.serial == s.serial && stored.test == s.test &&
+         stored.trace.meta("profile") == s.trace.meta("profile") &&
+         stored.trace.channel_names == s.trace.channel_names &&
+         stored.trace.columns == s.trace.columns;
+}
+
+Response Repeat(Context& ctx, const db::Recorded& first, const Submission& s) {
+  const auto stored = ctx.store().GetMeasurement(first.measurement_id);
+  if (!stored || !SameMeasurement(*stored, s)) {
+    throw ApiError(http::status::conflict, "idempotency_conflict",
+                   "idempotency_key '" + *s.idempotency_key + "' of station '" + s.station +
+                       "' was used for measurement " + std::to_string(first.measurement_id) +
+                       " with a different serial, profile, test or trace; use a new key for a new "
+                       "measurement",
+                   "idempotency_key");
+  }
+  Response res = JsonResponse(ctx.request, http::status::ok, first.response);
+  res.set(http::field::location, "/api/v1/measurements/" + std::to_string(first.measurement_id));
+  return res;
+}
+
+Response Submit(Context& ctx) {
+  Submission s = ParseSubmission(ctx.request);
+  const db::Principal& who = *ctx.principal;
+  if (who.role == db::Role::kStation && !who.station) {
+    // Made before tokens had to be bound (an older database): it may not post at all.
+    throw ApiError(http::status::forbidden, "unbound_station_token",
+                   "this station token is bound to no station; create one with --station and "
+                   "revoke this one",
+                   "Authorization");
+  }
+  if (who.role == db::Role::kStation && *who.station != s.station) {
+    throw ApiError(http::status::forbidden, "wrong_station",
+                   "the token of station '" + *who.station + "' may not submit for station '" +
+                       s.station + "'",
+                   "station");
+  }
+  if (s.measured_at) {
+    // The shift a result counts in is the one its measured_at falls in (docs/shift-reports.md);
+    // a time outside the window is a station clock to fix, not a unit to count.
+    const auto past = std::chrono::milliseconds(
+        static_cast<long long>(ctx.app.config().measured_at_past_seconds * 1000));
+    const auto future = std::chrono::milliseconds(
+        static_cast<long long>(ctx.app.config().measured_at_future_seconds * 1000));
+    if (*s.measured_at < ctx.now - past || *s.measured_at > ctx.now + future) {
+      throw ApiError(http::status::unprocessable_entity, "measured_at_out_of_window",
+                     "measured_at: " + FormatTime(*s.measured_at) + " is not within " +
+                         FormatNumber(ctx.app.config().measured_at_past_seconds / 3600, 4) +
+                         " h before and " +
+                         FormatNumber(ctx.app.config().measured_at_future_seconds, 4) +
+                         " s after the time it was received, " + FormatTime(ctx.now) +
+                         " (check the station's clock)",
+                     "measured_at");
+    }
+  }
+  db::Store& store = ctx.store();
+  // A retry usually arrives after the first answer was stored: answer it before any work.
+  if (s.idempotency_key) {
+    if (auto first = store.FindByIdempotencyKey(s.station, *s.idempotency_key)) {
+      return Repeat(ctx, *first, s);
+    }
+  }
+  const auto summary = store.GetProfile(s.profile);
+  if (!summary) {
+    throw ApiError(http::status::not_found, "unknown_profile",
+                   "no profile '" + s.profile + "' (GET /api/v1/profiles lists them)", "profile");
+  }
+  const auto active = store.ActiveVersion(s.profile);
+  if (!active) {
+    throw ApiError(http::status::conflict, "no_active_version",
+                   "profile '" + s.profile + "' has no active version to check against", "profile");
+  }
+  const auto cached = ctx.app.benchmarks().Version(*active);
+  if (!cached->profile.tests.contains(s.test)) {
+    std::string tests;
+    for (const auto& [name, spec] : cached->profile.tests)
+      tests += (tests.empty() ? "" : ", ") + name;
+    throw ApiError(http::status::not_found, "unknown_test",
+                   "profile '" + s.profile + "' version " + std::to_string(active->version) +
+                       " has no test '" + s.test + "' (its tests: " + tests + ")",
+                   "test");
+  }
+  // The trace must be sampled on the test's grid (rate, span, count) before anything is
+  // simulated or cached for it: 422 grid_mismatch naming what differs.
+  CheckTestGrid(cached->profile.Test(s.test), s.trace.channel("t"), "measurement");
+  // The benchmark of this version, test and sample grid is simulated once and shared.
+  const auto benchmark =
+      ctx.app.benchmarks().Prepared(*cached, s.test, s.trace.channel("t"), ctx.deadline);
+  // A failed unit also gets its probable causes, within the configured budget (~1 s, one
+  // thread: the daemon checks units in parallel). This route is `heavy`: the server runs it on
+  // its worker pool with a bounded queue, so the search never holds an I/O thread.
+  CheckOptions options;
+  options.cause_budget_seconds = ctx.app.config().cause_budget_seconds;
+  options.probable_causes = options.cause_budget_seconds > 0;
+  const CheckResult check = CheckUnit(cached->profile, s.trace, *benchmark, "measurement", options);
+  if (check.causes_searched) {
+    ctx.app.metrics().ObserveCauseSearch(check.cause_search.seconds, check.cause_search.partial);
+  }
+
+  db::Measurement m;
+  m.serial = s.serial;
+  m.station = s.station;
+  m.line = s.line;
+  m.test = s.test;
+  m.profile_version_id = active->id;
+  m.received_at = ctx.now;
+  m.measured_at = s.measured_at.value_or(ctx.now);
+  m.idempotency_key = s.idempotency_key;
+  m.trace = std::move(s.trace);
+  db::Result result;
+  result.verdict = db::ParseVerdict(check.verdict).value();
+  result.metrics = check.metrics;
+  const json check_json = CheckResultToJson(check);
+  result.violations = check_json["violations"];
+  result.decided_at = ctx.now;
+
+  const auto t0 = std::chrono::steady_clock::now();
+  const db::Recorded rec = store.RecordMeasurement(m, result, [&](std::int64_t id) {
+    const int attempt = store.CountAttempts(m.serial, m.test);
+    json r = check_json;
+    r["id"] = id;
+    r["serial"] = m.serial;
+    r["station"] = m.station;
+    r["line"] = m.line;
+    r["profile"] = active->profile_name;
+    r["profile_version"] = active->version;
+    r["measured_at"] = FormatTime(m.measured_at);
+    r["received_at"] = FormatTime(m.received_at);
+    r["attempt"] = attempt;
+    r["retest"] = attempt > 1;
+    return r;
+  });
+  ctx.app.metrics().ObserveDatabase("record_measurement", Seconds(t0));
+  if (rec.repeated) {
+    // A concurrent retry committed first: answer as a repeat.
+    s.trace = m.trace;
+    return Repeat(ctx, rec, s);
+  }
+  ctx.app.metrics().CountVerdict(check.verdict);
+  Response res = JsonResponse(ctx.request, http::status::created, rec.response);
+  res.set(http::field::location, "/api/v1/measurements/" + std::to_string(rec.measurement_id));
+  return res;
+}
+
+json RowJson(const db::MeasurementRow& row) {
+  return {{"id", row.id},
+          {"serial", row.serial},
+          {"station", row.station},
+          {"line", row.line},
+          {"test", row.test},
+          {"profile", row.profile},
+          {"profile_version", row.profile_version},
+          {"measured_at", FormatTime(row.measured_at)},
+          {"verdict", std::string(db::VerdictName(row.verdict))}};
+}
+
+db::Time QueryTime(const Context& ctx, const std::string& name) {
+  const auto t = ParseTime(ctx.query.at(name));
+  if (!t) {
+    throw ApiError(http::status::bad_request, "bad_parameter",
+                   "'" + ctx.query.at(name) + "' is not an ISO-8601 time with a zone", name);
+  }
+  return *t;
+}
+
+Response List(Context& ctx) {
+  db::MeasurementQuery q;
+  for (const char* key : {"serial", "line", "station", "test", "profile"}) {
+    if (!ctx.query.contains(key)) continue;
+    const std::string& v = ctx.query.at(key);
+    if (std::string(key) == "serial") q.serials = {v};
+    if (std::string(key) == "line") q.line = v;
+    if (std::string(key) == "station") q.station = v;
+    if (std::string(key) == "test") q.test = v;
+    if (std::string(key) == "profile") q.profile = v;
+  }
+  if (ctx.query.contains("from")) q.from = QueryTime(ctx, "from");
+  if (ctx.query.contains("to")) q.to = QueryTime(ctx, "to");
+  q.limit = 1000;
+  // Newest first by default (what a person looking at a line wants); order=asc for a replay.
+  q.newest_first = !(ctx.query.contains("order") && ctx.query.at("order") == "asc");
+  if (ctx.query.contains("limit")) {
+    q.limit = static_cast<std::size_t>(
+        std::min<std::int64_t>(ParseId(ctx.query.at("limit"), "limit"), 100000));
+  }
+  json items = json::array();
+  for (const auto& row : ctx.store().ListMeasurements(q)) items.push_back(RowJson(row));
+  return JsonResponse(ctx.request, http::status::ok,
+                      {{"measurements", items}, {"count", items.size()}, {"limit", q.limit}});
+}
+
+Response Get(Context& ctx) {
+  const std::int64_t id = ParseId(ctx.path.at("id"), "id");
+  db::MeasurementQuery q;
+  q.ids = {id};
+  const auto rows = ctx.store().ListMeasurements(q);
+  if (rows.empty()) {
+    throw ApiError(http::status::not_found, "unknown_measurement",
+                   "no measurement " + std::to_string(id), "id");
+  }
+  json out = RowJson(rows.front());
+  const auto result = ctx.store().GetResult(id);
+  out["result"] = result ? result->response : json(nullptr);
+  if (ctx.query.contains("trace") && ctx.query.at("trace") != "0") {
+    const auto m = ctx.store().GetMeasurement(id);
+    json channels = json::object();
+    for (std::size_t i = 0; i < m->trace.channel_names.size(); ++i) {
+      channels[m->trace.channel_names[i]] = m->trace.columns[i];
+    }
+    out["channels"] = channels;
+    out["units"] = "SI";
+  }
+  return JsonResponse(ctx.request, http::status::ok, out);
+}
+
+Response Unit(Context& ctx) {
+  db::MeasurementQuery q;
+  q.serials = {ctx.path.at("serial")};
+  q.limit = 10000;
+  const auto rows = ctx.store().ListMeasurements(q);
+  if (rows.empty()) {
+    throw ApiError(http::status::not_found, "unknown_unit",
+                   "no measurement of serial '" + q.serials.front() + "'", "serial");
+  }
+  json items = json::array();
+  std::map<std::string, json> last_by_test;
+  std::map<std::string, int> attempts;
+  for (const auto& row : rows) {
+    items.push_back(RowJson(row));
+    last_by_test[row.test] = RowJson(row);
+    ++attempts[row.test];
+  }
+  json tests = json::object();
+  bool all_pass = true;
+  for (const auto& [test, last] : last_by_test) {
+    tests[test] = {{"attempts", attempts[test]}, {"last", last}};
+    all_pass = all_pass && last["verdict"] == "pass";
+  }
+  return JsonResponse(ctx.request, http::status::ok,
+                      {{"serial", q.serials.front()},
+                       {"verdict", all_pass ? "pass" : "not_passed"},
+                       {"tests", tests},
+                       {"measurements", items}});
+}
+
+}  // namespace
+
+void AddMeasurementRoutes(std::vector<Route>& routes) {
+  routes.push_back({http::verb::post, "/api/v1/measurements", db::Role::kStation, Submit, false,
+                    "submit a unit's trace; answers the verdict", true});
+  routes.push_back({http::verb::get, "/api/v1/measurements", db::Role::kViewer, List, false,
+                    "list measurements"});
+  routes.push_back({http::verb::get, "/api/v1/measurements/{id}", db::Role::kViewer, Get, false,
+                    "one measurement and its result"});
+  routes.push_back({http::verb::get, "/api/v1/units/{serial}", db::Role::kViewer, Unit, false,
+                    "every result of one unit"});
+}
+
+}  // namespace epsqc::api
