@@ -33,11 +33,13 @@ RUN cmake --preset release -DEPSQC_BUILD_TESTS=OFF -DEPSQC_BUILD_BENCHMARKS=OFF 
 FROM debian:12-slim AS runtime
 ENV DEBIAN_FRONTEND=noninteractive
 # libsqlite3-0: the database; libssl3: TLS and token hashing; libmuparser2v5: expression
-# effects (it links libgomp1); curl: the health check. (Boost, Eigen, nlohmann-json and CLI11
-# are header-only; `ldd epsqc` lists exactly these.)
+# effects (it links libgomp1); libdate-tz3 and tzdata: the shift calendar's time zones; curl:
+# the health check. (Boost, Eigen, nlohmann-json and CLI11 are header-only; `ldd epsqc` lists
+# exactly these.)
 RUN apt-get update -qq \
     && apt-get install -y -qq --no-install-recommends \
-       libsqlite3-0 libssl3 libmuparser2v5 libgomp1 libstdc++6 ca-certificates curl \
+       libsqlite3-0 libssl3 libmuparser2v5 libgomp1 libdate-tz3 tzdata libstdc++6 \
+       ca-certificates curl \
     && rm -rf /var/lib/apt/lists/*
 RUN useradd --system --uid 10001 --user-group --home-dir /var/lib/epsqc \
       --shell /usr/sbin/nologin epsqc \

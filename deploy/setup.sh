@@ -12,7 +12,7 @@ packages=(
   libnlopt-cxx-dev  # core/lab: global (MLSL/CRS2/DIRECT) and bounded local optimisers for the diagnosis fits
   libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
   openssl curl  # the TLS test makes a certificate; the README sends a trace with curl
-  tzdata    # IANA time zones (/usr/share/zoneinfo) for the shift calendar
+  tzdata libhowardhinnant-date-dev  # IANA time zones (/usr/share/zoneinfo) read by date, for the shift calendar
 )
 case "$what" in
   daemon) ;;

@@ -22,11 +22,23 @@ add_custom_command(
   COMMENT "Embedding uPlot into the report library"
   VERBATIM)
 
+# time: ISO-8601 times at the edges and IANA time zones (Howard Hinnant's date, reading the
+# system's tzdata). zone_rules.cpp is the one file that includes date's headers and is compiled
+# as C++17: date 3.0.1's POSIX-rule zone (ptz.h) does not compile as C++20 (server/time/
+# zone_rules.hpp).
+find_package(date REQUIRED CONFIG)
+add_library(epsqc_time STATIC time/iso_time.cpp time/time_zone.cpp time/zone_rules.cpp)
+target_link_libraries(epsqc_time PUBLIC epsqc_core PRIVATE date::date-tz)
+set_source_files_properties(time/zone_rules.cpp PROPERTIES COMPILE_OPTIONS -std=c++17
+                                                           SKIP_UNITY_BUILD_INCLUSION ON)
+
 # report: self-contained HTML documents (sections, tables, uPlot charts); knows no CLI.
-# The shift report also reads the db layer's result rows (db::ResultRow) and IANA time zones.
+# The shift report (calendar, counts, page) also reads the db layer's result rows
+# (db::ResultRow) and the plant's time zone.
 add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp
-                                report/shift_report.cpp report/time_zone.cpp ${EPSQC_ASSETS_CPP})
-target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db)
+                                report/shift_calendar.cpp report/shift_report.cpp
+                                report/shift_page.cpp ${EPSQC_ASSETS_CPP})
+target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db epsqc_time)
 
 # api: the HTTP API as a pure function from request to response (routes, roles, errors,
 # metrics, lab jobs); knows no socket. http: the Beast/Asio server around it.
@@ -46,7 +58,7 @@ add_library(epsqc_api STATIC
   api/routes/reports.cpp
   api/submission.cpp
 )
-target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report Boost::headers
+target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report epsqc_time Boost::headers
                                        Threads::Threads)
 # Its route files each define Submit, List, ... in an anonymous namespace: no unity build.
 set_target_properties(epsqc_api PROPERTIES UNITY_BUILD OFF)

@@ -162,8 +162,11 @@ endif()
 gtest_discover_tests(epsqc_server_tests DISCOVERY_TIMEOUT 60 TEST_FILTER ${EPSQC_SERVER_FILTER}
                      PROPERTIES TIMEOUT 300)
 
-# The shift report (server/report/): IANA time zones against glibc, the shift calendar, the
-# report's counts on a real SQLite store, and its page in a headless browser.
-add_executable(epsqc_report_tests shift_report_test.cpp time_zone_test.cpp)
-target_link_libraries(epsqc_report_tests PRIVATE epsqc_report epsqc_db GTest::gtest_main)
+# The shift report (server/report/) and times (server/time/): ISO-8601 at the edges, IANA time
+# zones against glibc, the shift calendar, the report's counts on a real SQLite store, and its
+# page in a headless browser.
+add_executable(epsqc_report_tests server/report/shift_calendar_test.cpp
+                                  server/report/shift_report_test.cpp
+                                  server/time/iso_time_test.cpp server/time/time_zone_test.cpp)
+target_link_libraries(epsqc_report_tests PRIVATE epsqc_report epsqc_time epsqc_db GTest::gtest_main)
 gtest_discover_tests(epsqc_report_tests DISCOVERY_TIMEOUT 60)

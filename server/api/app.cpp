@@ -92,74 +92,7 @@ Response ErrorResponse(const Request& request, http::status status, const std::s
 }
 
 // ---------------------------------------------------------------------------------------------
-// Times and ids
-
-std::string FormatTime(db::Time t) {
-  using namespace std::chrono;
-  const auto day = floor<days>(t);
-  const year_month_day ymd{day};
-  const hh_mm_ss hms{t - day};
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%04d-%02u-%02uT%02ld:%02ld:%02ld.%03ldZ",
-                static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()),
-                static_cast<unsigned>(ymd.day()), static_cast<long>(hms.hours().count()),
-                static_cast<long>(hms.minutes().count()), static_cast<long>(hms.seconds().count()),
-                static_cast<long>(hms.subseconds().count()));
-  return buf;
-}
-
-std::optional<db::Time> ParseTime(std::string_view s) {
-  using namespace std::chrono;
-  auto digits = [&](std::size_t pos, std::size_t n, int& out) {
-    if (pos + n > s.size()) return false;
-    out = 0;
-    for (std::size_t i = pos; i < pos + n; ++i) {
-      if (s[i] < '0' || s[i] > '9') return false;
-      out = out * 10 + (s[i] - '0');
-    }
-    return true;
-  };
-  int Y, M, D, h, m, sec;
-  if (!digits(0, 4, Y) || s.size() < 19 || s[4] != '-' || !digits(5, 2, M) || s[7] != '-' ||
-      !digits(8, 2, D) || (s[10] != 'T' && s[10] != ' ') || !digits(11, 2, h) || s[13] != ':' ||
-      !digits(14, 2, m) || s[16] != ':' || !digits(17, 2, sec)) {
-    return std::nullopt;
-  }
-  const year_month_day ymd{year{Y}, month{static_cast<unsigned>(M)}, day{static_cast<unsigned>(D)}};
-  if (!ymd.ok() || h > 23 || m > 59 || sec > 60) return std::nullopt;
-  std::size_t pos = 19;
-  long ms = 0;
-  if (pos < s.size() && s[pos] == '.') {
-    ++pos;
-    int scale = 100, count = 0;
-    while (pos < s.size() && s[pos] >= '0' && s[pos] <= '9') {
-      if (scale > 0) ms += (s[pos] - '0') * scale;
-      scale /= 10;
-      ++pos;
-      ++count;
-    }
-    if (count == 0) return std::nullopt;
-  }
-  long offset_minutes = 0;
-  if (pos < s.size() && (s[pos] == 'Z' || s[pos] == 'z')) {
-    ++pos;
-  } else if (pos < s.size() && (s[pos] == '+' || s[pos] == '-')) {
-    int oh, om;
-    const int sign = s[pos] == '-' ? -1 : 1;
-    if (!digits(pos + 1, 2, oh) || pos + 3 >= s.size() || s[pos + 3] != ':' ||
-        !digits(pos + 4, 2, om) || oh > 23 || om > 59) {
-      return std::nullopt;
-    }
-    offset_minutes = sign * (oh * 60 + om);
-    pos += 6;
-  } else {
-    return std::nullopt;  // a time without a zone is ambiguous on a plant network
-  }
-  if (pos != s.size()) return std::nullopt;
-  const auto t = sys_days{ymd} + hours{h} + minutes{m} + seconds{sec} + milliseconds{ms} -
-                 minutes{offset_minutes};
-  return time_point_cast<milliseconds>(t);
-}
+// Ids
 
 std::int64_t ParseId(const std::string& text, const std::string& field) {
   std::int64_t value = 0;
@@ -273,7 +206,7 @@ void App::SeedDefaultProfile() {
     store->CreateProfile(name, "epsqc", v.created_at);
     const db::ProfileVersion stored = store->AddProfileVersion(name, v);
     store->ActivateVersion(name, stored.version, "epsqc", v.created_at);
-    Log({{"ts", FormatTime(Now())},
+    Log({{"ts", times::FormatIsoUtc(Now())},
          {"level", "info"},
          {"event", "default_profile_loaded"},
          {"profile", name},
@@ -441,7 +374,7 @@ void App::LogRequest(const Context& ctx, const Response& res, const std::string&
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   metrics_.ObserveRequest(route_name, static_cast<int>(res.result_int()), seconds);
   const Request& request = ctx.request;
-  json line = {{"ts", FormatTime(ctx.now)},
+  json line = {{"ts", times::FormatIsoUtc(ctx.now)},
                {"level", res.result_int() >= 500 ? "error" : "info"},
                {"event", "request"},
                {"method", std::string(Sv(request.method_string()))},

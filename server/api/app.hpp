@@ -18,6 +18,7 @@
 #include "db/store.hpp"
 #include "server/api/http_types.hpp"
 #include "server/api/metrics.hpp"
+#include "server/time/iso_time.hpp"
 
 namespace epsqc {
 struct Profile;
@@ -217,11 +218,6 @@ void AddReportRoutes(std::vector<Route>& routes);
 void AddLabRoutes(std::vector<Route>& routes);
 void AddTokenRoutes(std::vector<Route>& routes);
 
-/// ISO-8601 UTC with milliseconds, "2026-12-14T07:12:00.000Z".
-std::string FormatTime(db::Time t);
-/// Parses "2026-12-14T07:12:00Z", "...:00.123Z", "...+01:00" (an offset is applied); nothing
-/// if malformed.
-std::optional<db::Time> ParseTime(std::string_view text);
 /// A positive integer path or query value; ApiError 400 naming `field` otherwise.
 std::int64_t ParseId(const std::string& text, const std::string& field);
 /// A profile version number from a JSON body: an integer 1..1000000; ApiError 422 naming

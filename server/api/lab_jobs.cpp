@@ -22,16 +22,16 @@ json StatusJson(const LabJob& job, bool with_result) {
             {"profile", job.version.profile_name},
             // A re-evaluation of a document draft runs on no stored version.
             {"profile_version", job.version.version > 0 ? json(job.version.version) : json()},
-            {"created_at", FormatTime(job.created_at)}};
+            {"created_at", times::FormatIsoUtc(job.created_at)}};
   if (job.reevaluation) {
     j["draft"] = job.reevaluation->draft_label;
     j["measurements"] = job.reevaluation->rows.size();  // thousands of ids: not listed
   } else {
     j["measurement_ids"] = job.measurement_ids;
   }
-  if (job.state != "queued") j["started_at"] = FormatTime(job.started_at);
+  if (job.state != "queued") j["started_at"] = times::FormatIsoUtc(job.started_at);
   if (job.state == "done" || job.state == "failed" || job.state == "cancelled")
-    j["finished_at"] = FormatTime(job.finished_at);
+    j["finished_at"] = times::FormatIsoUtc(job.finished_at);
   j["deadline_seconds"] = job.deadline_seconds;
   if (job.state == "running" && job.cancel) j["cancel_requested_by"] = job.cancelled_by;
   if (!job.free.empty()) j["free"] = job.free;
@@ -289,7 +289,7 @@ void LabJobs::Run(LabJob& job) {
   }
   app_.metrics().CountJob(job.state);
   json line = {
-      {"ts", FormatTime(app_.Now())},
+      {"ts", times::FormatIsoUtc(app_.Now())},
       {"level", job.state == "done" ? "info" : "warning"},
       {"event", "lab_job"},
       {"job", job.id},

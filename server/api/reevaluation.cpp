@@ -71,7 +71,7 @@ json Reevaluate(const std::string& profile, const ReevaluationInput& input, db::
       changed.push_back({{"id", row.id},
                          {"serial", row.serial},
                          {"test", row.test},
-                         {"measured_at", FormatTime(row.measured_at)},
+                         {"measured_at", times::FormatIsoUtc(row.measured_at)},
                          {"stored", before},
                          {"draft", verdict},
                          {"first_violation", first}});

@@ -127,7 +127,7 @@ Submission FromJson(const Request& request) {
     s.idempotency_key = key;
   }
   if (const std::string at = StringField(body, "measured_at", false); !at.empty()) {
-    s.measured_at = ParseTime(at);
+    s.measured_at = times::ParseIsoTime(at);
     if (!s.measured_at) {
       Invalid("measured_at",
               "'" + at + "' is not an ISO-8601 time with a zone, e.g. " + "2026-12-14T07:12:00Z");
@@ -226,7 +226,7 @@ Submission FromCsv(const Request& request) {
     s.idempotency_key = key;
   }
   if (const std::string at = meta("measured_at", false); !at.empty()) {
-    s.measured_at = ParseTime(at);
+    s.measured_at = times::ParseIsoTime(at);
     if (!s.measured_at)
       Invalid("# measured_at", "'" + at + "' is not an ISO-8601 time with a zone");
   }

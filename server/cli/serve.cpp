@@ -223,7 +223,7 @@ int RunServe(const ServeArgs& a) {
     throw InputError(app_config.db_path, "", e.what());
   }
   auto log_event = [&app](const std::string& event, const std::string& detail) {
-    app->Log({{"ts", api::FormatTime(app->Now())},
+    app->Log({{"ts", times::FormatIsoUtc(app->Now())},
               {"level", "info"},
               {"event", event},
               {"detail", detail}});
@@ -249,7 +249,7 @@ int RunServe(const ServeArgs& a) {
   } catch (const std::runtime_error& e) {
     throw InputError("", "--listen", e.what());
   }
-  app->Log({{"ts", api::FormatTime(app->Now())},
+  app->Log({{"ts", times::FormatIsoUtc(app->Now())},
             {"level", "info"},
             {"event", "listening"},
             {"address", options.address},
@@ -264,7 +264,7 @@ int RunServe(const ServeArgs& a) {
   server->Run(/*handle_signals=*/true);
   // Every connection is closed: finish the lab's running jobs, then close the database.
   app->BeginShutdown();
-  app->Log({{"ts", api::FormatTime(app->Now())}, {"level", "info"}, {"event", "stopped"}});
+  app->Log({{"ts", times::FormatIsoUtc(app->Now())}, {"level", "info"}, {"event", "stopped"}});
   app.reset();
   return 0;
 }

@@ -72,11 +72,11 @@ Response Submit(Context& ctx) {
         static_cast<long long>(ctx.app.config().measured_at_future_seconds * 1000));
     if (*s.measured_at < ctx.now - past || *s.measured_at > ctx.now + future) {
       throw ApiError(http::status::unprocessable_entity, "measured_at_out_of_window",
-                     "measured_at: " + FormatTime(*s.measured_at) + " is not within " +
+                     "measured_at: " + times::FormatIsoUtc(*s.measured_at) + " is not within " +
                          FormatNumber(ctx.app.config().measured_at_past_seconds / 3600, 4) +
                          " h before and " +
                          FormatNumber(ctx.app.config().measured_at_future_seconds, 4) +
-                         " s after the time it was received, " + FormatTime(ctx.now) +
+                         " s after the time it was received, " + times::FormatIsoUtc(ctx.now) +
                          " (check the station's clock)",
                      "measured_at");
     }
@@ -152,8 +152,8 @@ Response Submit(Context& ctx) {
     r["line"] = m.line;
     r["profile"] = active->profile_name;
     r["profile_version"] = active->version;
-    r["measured_at"] = FormatTime(m.measured_at);
-    r["received_at"] = FormatTime(m.received_at);
+    r["measured_at"] = times::FormatIsoUtc(m.measured_at);
+    r["received_at"] = times::FormatIsoUtc(m.received_at);
     r["attempt"] = attempt;
     r["retest"] = attempt > 1;
     return r;
@@ -178,12 +178,12 @@ json RowJson(const db::MeasurementRow& row) {
           {"test", row.test},
           {"profile", row.profile},
           {"profile_version", row.profile_version},
-          {"measured_at", FormatTime(row.measured_at)},
+          {"measured_at", times::FormatIsoUtc(row.measured_at)},
           {"verdict", std::string(db::VerdictName(row.verdict))}};
 }
 
 db::Time QueryTime(const Context& ctx, const std::string& name) {
-  const auto t = ParseTime(ctx.query.at(name));
+  const auto t = times::ParseIsoTime(ctx.query.at(name));
   if (!t) {
     throw ApiError(http::status::bad_request, "bad_parameter",
                    "'" + ctx.query.at(name) + "' is not an ISO-8601 time with a zone", name);

@@ -35,7 +35,7 @@ Response Health(Context& ctx) {
     return JsonResponse(ctx.request, http::status::service_unavailable,
                         {{"status", "unavailable"},
                          {"error", "writes fail: " + failure->error},
-                         {"since", FormatTime(failure->at)}});
+                         {"since", times::FormatIsoUtc(failure->at)}});
   }
   json active = json::array();
   for (const auto& p : profiles) {
@@ -45,7 +45,7 @@ Response Health(Context& ctx) {
                       {{"status", ctx.app.shutting_down() ? "stopping" : "ok"},
                        {"schema_version", db::SchemaVersion(ctx.store().database())},
                        {"active_profiles", active},
-                       {"time", FormatTime(ctx.now)}});
+                       {"time", times::FormatIsoUtc(ctx.now)}});
 }
 
 Response MetricsText(Context& ctx) {
@@ -168,9 +168,9 @@ json TokenJson(const db::TokenInfo& t) {
   json j = {{"id", t.id},
             {"name", t.name},
             {"role", std::string(db::RoleName(t.role))},
-            {"created_at", FormatTime(t.created_at)}};
+            {"created_at", times::FormatIsoUtc(t.created_at)}};
   j["station"] = t.station ? json(*t.station) : json(nullptr);
-  j["revoked_at"] = t.revoked_at ? json(FormatTime(*t.revoked_at)) : json(nullptr);
+  j["revoked_at"] = t.revoked_at ? json(times::FormatIsoUtc(*t.revoked_at)) : json(nullptr);
   return j;
 }
 

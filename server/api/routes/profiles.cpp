@@ -38,7 +38,7 @@ using nlohmann::json;
 
 json SummaryJson(const db::ProfileSummary& p) {
   json j = {{"name", p.name},
-            {"created_at", FormatTime(p.created_at)},
+            {"created_at", times::FormatIsoUtc(p.created_at)},
             {"latest_version", p.latest_version}};
   j["active_version"] = p.active_version ? json(*p.active_version) : json(nullptr);
   return j;
@@ -48,7 +48,7 @@ json VersionJson(const db::ProfileVersion& v, std::optional<int> active) {
   return {{"version", v.version},
           {"author", v.author},
           {"comment", v.comment},
-          {"created_at", FormatTime(v.created_at)},
+          {"created_at", times::FormatIsoUtc(v.created_at)},
           {"active", active && *active == v.version}};
 }
 
@@ -280,7 +280,7 @@ Response Audit(Context& ctx) {
   const db::ProfileSummary p = RequireProfile(ctx);
   json items = json::array();
   for (const auto& e : ctx.store().AuditLog(p.name)) {
-    items.push_back({{"at", FormatTime(e.at)},
+    items.push_back({{"at", times::FormatIsoUtc(e.at)},
                      {"actor", e.actor},
                      {"action", e.action},
                      {"details", e.details}});
@@ -323,7 +323,8 @@ Response ReevaluateRoute(Context& ctx) {
   q.profile = p.name;
   auto time_field = [&](const char* key) -> std::optional<db::Time> {
     if (!body.contains(key)) return std::nullopt;
-    const auto t = body[key].is_string() ? ParseTime(body[key].get<std::string>()) : std::nullopt;
+    const auto t =
+        body[key].is_string() ? times::ParseIsoTime(body[key].get<std::string>()) : std::nullopt;
     if (!t) {
       throw ApiError(http::status::unprocessable_entity, "invalid_input",
                      std::string(key) + ": an ISO-8601 time with a zone", key);

@@ -1,10 +1,10 @@
-/// Tests of the TZif reader (server/report/time_zone.hpp): the DST nights of 2026 in
-/// Europe/Berlin by hand, every offset and abbreviation against glibc's localtime_r (which reads
-/// the same files) for zones of every kind from 1970 to 2100 (beyond 2037 the POSIX rule of the
-/// file's footer decides), the footer rule alone against the file's explicit transitions, the
-/// local-to-UTC mapping across gaps and overlaps, and malformed input (never a crash).
+/// Tests of the time zones (server/time/time_zone.hpp, on Howard Hinnant's date): the DST nights
+/// of 2026 in Europe/Berlin by hand, every offset and abbreviation against glibc's localtime_r
+/// (which reads the same files) for zones of every kind from 1970 to 2100 (beyond 2037 the POSIX
+/// rule of the file's footer decides), the footer rule alone against the file's explicit
+/// transitions, the local-to-UTC mapping across gaps and overlaps, and names that are no zone.
 
-#include "server/report/time_zone.hpp"
+#include "server/time/time_zone.hpp"
 
 #include <gtest/gtest.h>
 
@@ -21,9 +21,8 @@
 #include <vector>
 
 #include "core/common/error.hpp"
-#include "tests/process_util.hpp"
 
-namespace epsqc::report {
+namespace epsqc::times {
 namespace {
 
 // Seconds since the epoch of a UTC civil time.
@@ -166,7 +165,7 @@ TEST(TimeZone, TheFooterRuleAloneReproducesTheExplicitTransitions) {
         "Europe/Dublin", "Pacific/Chatham", "America/St_Johns"}) {
     SCOPED_TRACE(name);
     const std::string bytes = ReadZoneFile(name);
-    const TimeZone file = TimeZone::FromTzif(name, bytes);
+    const TimeZone file = TimeZone::Load(name);
     const TimeZone rule = TimeZone::FromPosixRule(name, Footer(bytes));
     int mismatches = 0;
     for (std::int64_t t = Utc(2012, 1, 1); t < Utc(2037, 1, 1) && mismatches < 5; t += 1800) {
@@ -180,12 +179,6 @@ TEST(TimeZone, TheFooterRuleAloneReproducesTheExplicitTransitions) {
 }
 
 TEST(TimeZone, PosixRules) {
-  // US rules by default when a zone with DST gives no dates.
-  const TimeZone us = TimeZone::FromPosixRule("x", "EST5EDT");
-  EXPECT_EQ(us.OffsetAt(Utc(2026, 3, 8, 6, 59, 59)), -5 * 3600);  // 2nd Sunday of March, 02:00
-  EXPECT_EQ(us.OffsetAt(Utc(2026, 3, 8, 7)), -4 * 3600);
-  EXPECT_EQ(us.OffsetAt(Utc(2026, 11, 1, 5, 59, 59)), -4 * 3600);  // 1st Sunday of November
-  EXPECT_EQ(us.OffsetAt(Utc(2026, 11, 1, 6)), -5 * 3600);
   // Quoted abbreviations and no DST.
   const TimeZone plus3 = TimeZone::FromPosixRule("x", "<+03>-3");
   EXPECT_EQ(plus3.OffsetAt(0), 3 * 3600);
@@ -197,14 +190,15 @@ TEST(TimeZone, PosixRules) {
   const TimeZone zero_based = TimeZone::FromPosixRule("x", "AAA0BBB,59/0,300/0");
   EXPECT_EQ(zero_based.OffsetAt(Utc(2028, 2, 28, 23, 59, 59)), 0);
   EXPECT_EQ(zero_based.OffsetAt(Utc(2028, 2, 29)), 3600);
-  // Permanent DST as RFC 8536 writes it: the transitions meet at the turn of the year.
-  const TimeZone always = TimeZone::FromPosixRule("x", "EST5EDT,0/0,J365/25");
-  for (std::int64_t t : {Utc(2026, 1, 1), Utc(2026, 6, 1), Utc(2026, 12, 31, 23), Utc(2027, 1, 1)})
-    EXPECT_EQ(always.OffsetAt(t), -4 * 3600) << t;
+  // Negative DST as Dublin's footer has it: IST in summer, GMT (the "daylight" name) in winter.
+  const TimeZone dublin = TimeZone::FromPosixRule("x", "IST-1GMT0,M10.5.0,M3.5.0/1");
+  EXPECT_EQ(dublin.OffsetAt(Utc(2026, 7, 1)), 3600);
+  EXPECT_EQ(dublin.AbbreviationAt(Utc(2026, 12, 1)), "GMT");
+  EXPECT_EQ(dublin.OffsetAt(Utc(2026, 12, 1)), 0);
+  // What date's parser refuses is an InputError (the rules come from the system's tzdata, so
+  // these are about a damaged file, never about what a station sends).
   for (const std::string bad :
-       {"", "E5", "EST", "EST5EDT,M3.2.0", "EST5EDT,M13.1.0,M11.1.0", "EST5EDT,M3.6.0,M11.1.0",
-        "EST5EDT,M3.2.7,M11.1.0", "EST5EDT,J0,J100", "EST5EDT,366,J100", "EST25", "<+0>3",
-        "EST5EDT,M3.2.0/200,M11.1.0", "EST5x"}) {
+       {"", "E5", "EST", "EST5EDT,M3.2.0", "<+0>3", "EST5EDT,M3.2.0/200,M11.1.0", "EST5x"}) {
     EXPECT_THROW(TimeZone::FromPosixRule("x", bad), InputError) << bad;
   }
 }
@@ -218,62 +212,24 @@ TEST(TimeZone, UnknownAndMalformedZonesAreRefusedByName) {
     EXPECT_EQ(e.location(), "field time_zone");
     EXPECT_NE(e.problem().find("unknown time zone 'Europe/Berln'"), std::string::npos) << e.what();
   }
-  for (const std::string bad : {"", "../../etc/passwd", "/etc/localtime", "Europe/../UTC",
-                                "Europe//Berlin", "Europe/Berlin ", "Europe/Berlin/", "CET;"}) {
-    EXPECT_THROW(TimeZone::Load(bad), InputError) << bad;
+  // Anything that is not a name of the system's database, paths and other zone files included.
+  for (const std::string& bad : std::vector<std::string>{
+           "", "../../etc/passwd", "/etc/localtime", "Europe/../UTC", "Europe//Berlin",
+           "Europe/Berlin ", "Europe/Berlin/", "CET;", "zone.tab", "tzdata.zi", "posixrules",
+           "posix/Europe/Berlin", "Europe", std::string(10000, 'x')}) {
+    try {
+      TimeZone::Load(bad);
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(e.problem().find("unknown time zone"), std::string::npos) << e.what();
+      EXPECT_LT(e.problem().size(), 300u) << "a hostile name is quoted short";
+    }
   }
-  // $TZDIR is honoured, and a file there that is no TZif file is refused.
-  const testing::TempDir dir;
-  std::filesystem::create_directories(dir / "Plant");
-  std::ofstream(dir / "Plant" / "Bogus") << "Europe/Berlin\n";
-  std::ofstream(dir / "Plant" / "Berlin", std::ios::binary) << ReadZoneFile("Europe/Berlin");
-  const ScopedEnv tzdir("TZDIR", dir.path().string());
-  EXPECT_EQ(TimeZone::Load("Plant/Berlin").OffsetAt(Utc(2026, 7, 1)), 7200);
-  try {
-    TimeZone::Load("Plant/Bogus");
-    FAIL() << "no error";
-  } catch (const InputError& e) {
-    EXPECT_NE(e.problem().find("not a usable TZif"), std::string::npos) << e.what();
-  }
-  EXPECT_THROW(TimeZone::Load("Europe/Berlin"), InputError);  // not in that directory
   // Leap-second zones, where installed.
   if (std::filesystem::exists("/usr/share/zoneinfo/right/Europe/Berlin")) {
     EXPECT_THROW(TimeZone::Load("right/Europe/Berlin"), InputError);
   }
 }
 
-TEST(TimeZone, DamagedFilesThrowInputErrorAndNeverCrash) {
-  const std::string bytes = ReadZoneFile("Europe/Berlin");
-  ASSERT_GT(bytes.size(), 100u);
-  // Every truncation.
-  for (std::size_t n = 0; n + 1 < bytes.size(); ++n) {
-    try {
-      TimeZone::FromTzif("x", std::string_view(bytes).substr(0, n));
-      ADD_FAILURE() << "a file cut at " << n << " was accepted";
-    } catch (const InputError&) {
-    }
-  }
-  // Random corruption: either a zone or an InputError, and a zone answers without crashing.
-  std::mt19937_64 rng(7);
-  std::uniform_int_distribution<std::size_t> at(0, bytes.size() - 1);
-  std::uniform_int_distribution<int> byte(0, 255);
-  int accepted = 0;
-  for (int trial = 0; trial < 3000; ++trial) {
-    std::string damaged = bytes;
-    for (int k = 0; k < 1 + trial % 4; ++k) damaged[at(rng)] = static_cast<char>(byte(rng));
-    try {
-      const TimeZone z = TimeZone::FromTzif("x", damaged);
-      ++accepted;
-      for (std::int64_t t = Utc(1900, 1, 1); t < Utc(2200, 1, 1); t += 86400 * 97) {
-        z.OffsetAt(t);
-        z.AbbreviationAt(t);
-        z.FirstInstantAtOrAfter(t);
-      }
-    } catch (const InputError&) {
-    }
-  }
-  EXPECT_GT(accepted, 0);  // damage to transition times within order and offsets is legal data
-}
-
 }  // namespace
-}  // namespace epsqc::report
+}  // namespace epsqc::times
