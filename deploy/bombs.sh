@@ -3,7 +3,7 @@
 # start `epsqc serve` on a temporary database (port 0, read from its JSON log), create a station
 # token (bound to L1-EOL-03) and an engineer token, send the worst request of each class with
 # epsqc_bombs (answer time, /healthz meanwhile, the daemon's peak RSS), stop the daemon with
-# SIGTERM and check it exited 0. A benchmark: figures, not assertions (tests/hostile_test.cpp
+# SIGTERM and check it exited 0. A benchmark: figures, not assertions (tests/e2e/hostile_test.cpp
 # asserts the answers).
 #
 #   deploy/bombs.sh [--repeat 3] [--no-build] [--keep] [any other epsqc serve flag]

@@ -613,7 +613,7 @@ void Simulation::Impl::RunAutoSized() {
   }
   // `tol` is the explicit method's local tolerance. RODAS4's error estimate is of order 3 and
   // its global error at a given local tolerance is ~30x smaller on the paper's tests, so it
-  // runs at 30 tol for the same accuracy (calibrated on tests/reference_test.cpp).
+  // runs at 30 tol for the same accuracy (calibrated on tests/core/sim/reference_test.cpp).
   const Vec atol_explicit = tol * Vec::Map(state_scales.data(), n);
   const Vec atol_rosenbrock = 30.0 * atol_explicit;
   const double t_end = queries.empty() ? 0.0 : queries.back();

@@ -28,8 +28,8 @@
 #include <vector>
 
 #include "core/model/profile.hpp"
-#include "tests/proc_stats.hpp"
-#include "tests/station_util.hpp"
+#include "tests/support/proc_stats.hpp"
+#include "tests/support/station_util.hpp"
 
 namespace {
 

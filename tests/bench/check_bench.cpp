@@ -10,7 +10,7 @@
 #include <benchmark/benchmark.h>
 
 #include "core/eol/check.hpp"
-#include "tests/lab_util.hpp"
+#include "tests/support/lab_util.hpp"
 
 namespace epsqc {
 namespace {

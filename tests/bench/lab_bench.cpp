@@ -10,7 +10,7 @@
 
 #include "core/ident/fit_profile.hpp"
 #include "core/lab/diagnose.hpp"
-#include "tests/lab_util.hpp"
+#include "tests/support/lab_util.hpp"
 
 namespace epsqc {
 namespace {

@@ -4,8 +4,8 @@
 // model lab's diagnosis (core/lab/diagnose.hpp) on each, judges each answer against the hidden
 // truth, and reports per class the share diagnosed right with the median and worst time. It is
 // the randomized, seed-driven generalisation of the hand-written matrix in
-// tests/diagnose_test.cpp: the magnitudes, phases, orders, channels, noise levels and angle
-// units are drawn, not chosen with the code, so a diagnosis cannot be tuned to them.
+// tests/core/lab/diagnose_test.cpp: the magnitudes, phases, orders, channels, noise levels and
+// angle units are drawn, not chosen with the code, so a diagnosis cannot be tuned to them.
 //
 //   build/release/tests/bench/epsqc_scorecard --seed 7                  # the full matrix
 //   build/release/tests/bench/epsqc_scorecard --seed 7 --subset ci      # one unit per class
@@ -92,8 +92,8 @@
 #include "core/ident/fit_profile.hpp"
 #include "core/lab/diagnose.hpp"
 #include "core/trace/trace.hpp"
-#include "tests/lab_util.hpp"
-#include "tests/test_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc::scorecard {
 namespace {
@@ -391,7 +391,7 @@ std::optional<std::vector<Measurement>> CleanRuns(const Profile& profile, const 
 }
 
 // Largest RMS difference over traces and channels between two noise-free unit simulations, in
-// units of the unit's noise (EffectSize of tests/diagnose_test.cpp, per unit's sigma).
+// units of the unit's noise (EffectSize of tests/core/lab/diagnose_test.cpp, per unit's sigma).
 double Visibility(const std::vector<Measurement>& a, const std::vector<Measurement>& b,
                   const testing::StationNoise& noise) {
   return testing::WorstRmsInNoise(a, b, noise);

@@ -18,8 +18,8 @@
 
 #include "core/common/error.hpp"
 #include "db/store.hpp"
-#include "tests/process_util.hpp"
 #include "tests/server/report/shift_test_util.hpp"
+#include "tests/support/process_util.hpp"
 
 namespace epsqc::report {
 namespace {

@@ -9,7 +9,7 @@
 
 #include "core/effects/registry.hpp"
 #include "core/sim/simulator.hpp"
-#include "test_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace {
 std::atomic<long> g_allocations{0};

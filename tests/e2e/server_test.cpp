@@ -7,9 +7,9 @@
 #include <sstream>
 
 #include "core/model/profile.hpp"
-#include "tests/daemon_util.hpp"
-#include "tests/lab_util.hpp"
-#include "tests/station_util.hpp"
+#include "tests/support/daemon_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/station_util.hpp"
 
 namespace epsqc::testing {
 namespace {
@@ -276,9 +276,7 @@ TEST_F(ServerTest, EveryKindOfBadInputGetsItsStatusAndChangesNothing) {
   EXPECT_EQ(CountMeasurements("EPS-X"), 0);
   EXPECT_EQ(CountMeasurements("EPS-KEEP"), 1);
   EXPECT_EQ(Get(port(), "/healthz").status, 200);
-  EXPECT_EQ(
-      Send(port(), {bhttp::verb::delete_, "/api/v1/measurements", "", "", station_, {}}).status,
-      405);
+  EXPECT_EQ(Send(port(), {"DELETE", "/api/v1/measurements", "", "", station_, {}}).status, 405);
   EXPECT_EQ(Get(port(), "/api/v1/nothing-here", viewer_).status, 404);
 }
 
@@ -301,8 +299,7 @@ TEST(ServerLimits, AConnectionThatSendsNothingIsClosedAfterTheReadTimeout) {
   EXPECT_TRUE(silent.ClosedByServer(std::chrono::seconds(20)));
   // A half-sent request is dropped the same way; the daemon serves the next client.
   Connection half(daemon.port());
-  net::write(half.stream().socket(),
-             net::buffer(std::string("POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\n")));
+  half.WriteRaw(std::string("POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\n"));
   EXPECT_TRUE(half.ClosedByServer(std::chrono::seconds(20)));
   EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
   EXPECT_EQ(daemon.Stop(), 0);
@@ -366,12 +363,12 @@ TEST_F(ServerTest, EveryRouteAnswersEveryRoleAsItsRoleRequires) {
     const std::string needed = route["role"];
     for (const auto& [who, token] : callers) {
       RequestSpec spec;
-      spec.method = bhttp::string_to_verb(route["method"].get<std::string>());
+      spec.method = route["method"].get<std::string>();
       spec.target = path;
       spec.token = token;
       // An empty object: a handler that runs answers 4xx for it, never 401/403.
-      if (spec.method == bhttp::verb::post) spec.body = "{}";
-      if (path == "/login" && spec.method == bhttp::verb::post) {
+      if (spec.method == "POST") spec.body = "{}";
+      if (path == "/login" && spec.method == "POST") {
         // The log-in form carries the token in its body, and answers 303 or 401 by it.
         spec.content_type = "application/x-www-form-urlencoded";
         spec.body = "token=" + token;
@@ -380,8 +377,7 @@ TEST_F(ServerTest, EveryRouteAnswersEveryRoleAsItsRoleRequires) {
         ++checked;
         continue;
       }
-      if (path == "/api/v1/tokens/1" ||
-          (path == "/api/v1/tokens" && spec.method == bhttp::verb::post)) {
+      if (path == "/api/v1/tokens/1" || (path == "/api/v1/tokens" && spec.method == "POST")) {
         continue;  // would revoke or mint tokens this test uses; covered by TokensOverHttp
       }
       const Reply r = Send(port(), spec);
@@ -418,10 +414,9 @@ TEST_F(ServerTest, TokensOverHttpAreAdminOnlyAndRevocationTakesEffect) {
   ASSERT_EQ(listed.status, 200);
   EXPECT_EQ(listed.body.find(token), std::string::npos) << "a token list never shows secrets";
   const int id = made.Json()["id"];
-  EXPECT_EQ(Send(port(),
-                 {bhttp::verb::delete_, "/api/v1/tokens/" + std::to_string(id), "", "", admin_, {}})
-                .status,
-            200);
+  EXPECT_EQ(
+      Send(port(), {"DELETE", "/api/v1/tokens/" + std::to_string(id), "", "", admin_, {}}).status,
+      200);
   EXPECT_EQ(Submit(SubmissionJson(GoodPulse(), "EPS-L2b", "L2-EOL-01"), token).status, 401);
 }
 
@@ -495,7 +490,7 @@ TEST_F(ServerTest, ARestartKeepsMeasurementsResultsProfilesAndTokens) {
 
 TEST_F(ServerTest, StopFinishesTheRequestInFlightAndClosesIdleConnections) {
   Connection idle(port());
-  ASSERT_EQ(idle.Send({bhttp::verb::get, "/healthz", "", "", "", {}}).status, 200);
+  ASSERT_EQ(idle.Send({"GET", "/healthz", "", "", "", {}}).status, 200);
 
   // A submission whose body is still arriving when SIGTERM comes.
   const std::string body = SubmissionJson(GoodPulse(), "EPS-INFLIGHT").dump();
@@ -504,16 +499,15 @@ TEST_F(ServerTest, StopFinishesTheRequestInFlightAndClosesIdleConnections) {
       "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + station_ +
       "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) +
       "\r\n\r\n";
-  net::write(busy.stream().socket(), net::buffer(head + body.substr(0, body.size() / 2)));
+  busy.WriteRaw(head + body.substr(0, body.size() / 2));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   ::kill(daemon_->pid(), SIGTERM);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  net::write(busy.stream().socket(), net::buffer(body.substr(body.size() / 2)));
-  beast::flat_buffer buffer;
-  bhttp::response<bhttp::string_body> res;
-  bhttp::read(busy.stream(), buffer, res);
-  EXPECT_EQ(res.result_int(), 201u) << res.body();
-  EXPECT_FALSE(res.keep_alive());
+  busy.WriteRaw(body.substr(body.size() / 2));
+  const std::optional<Reply> res = busy.ReadReply(std::chrono::seconds(60));
+  ASSERT_TRUE(res) << "no answer to the submission in flight";
+  EXPECT_EQ(res->status, 201) << res->body;
+  EXPECT_FALSE(res->keep_alive);
   EXPECT_TRUE(idle.ClosedByServer(std::chrono::seconds(10)));
   EXPECT_EQ(daemon_->Stop(), 0) << daemon_->Log();
 
@@ -524,7 +518,7 @@ TEST_F(ServerTest, StopFinishesTheRequestInFlightAndClosesIdleConnections) {
 TEST_F(ServerTest, KeepAliveServesManyRequestsOnOneConnection) {
   Connection c(port());
   for (int i = 0; i < 5; ++i) {
-    const Reply r = c.Send({bhttp::verb::post,
+    const Reply r = c.Send({"POST",
                             "/api/v1/measurements",
                             SubmissionJson(GoodPulse(), "EPS-KA-" + std::to_string(i)).dump(),
                             "application/json",
@@ -905,7 +899,7 @@ TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirLastResultAndPrintsAsAPage) {
   EXPECT_EQ(login.Header("Location"), "/reports/shift");
   const std::string cookie = login.Header("Set-Cookie");
   ASSERT_NE(cookie.find("HttpOnly"), std::string::npos);
-  const Reply page = Send(port(), {bhttp::verb::get,
+  const Reply page = Send(port(), {"GET",
                                    "/reports/shift?date=2026-12-14&shift=A",
                                    "",
                                    "",
@@ -940,25 +934,13 @@ TEST(ServerTls, ServesHttpsWithTheGivenCertificate) {
   Daemon daemon(dir.path(), {"--tls-cert", cert, "--tls-key", key});
   ASSERT_GT(daemon.port(), 0);
 
-  net::io_context ioc;
-  net::ssl::context ctx(net::ssl::context::tls_client);
-  ctx.load_verify_file(cert);  // trust exactly this certificate
-  ctx.set_verify_mode(net::ssl::verify_peer);
-  beast::ssl_stream<beast::tcp_stream> stream(ioc, ctx);
-  beast::get_lowest_layer(stream).connect(
-      net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), daemon.port()));
-  stream.handshake(net::ssl::stream_base::client);
-  auto req = MakeRequest({bhttp::verb::get, "/healthz", "", "", "", {}}, daemon.port());
-  bhttp::write(stream, req);
-  beast::flat_buffer buffer;
-  bhttp::response<bhttp::string_body> res;
-  bhttp::read(stream, buffer, res);
-  EXPECT_EQ(res.result_int(), 200u);
-  EXPECT_NE(res.body().find("\"ok\""), std::string::npos);
+  const Reply res = SendTls(daemon.port(), cert, {"GET", "/healthz", "", "", "", {}});
+  EXPECT_EQ(res.status, 200);
+  EXPECT_NE(res.body.find("\"ok\""), std::string::npos);
 
   // Plain HTTP to the TLS port gets no HTTP answer.
   Connection plain(daemon.port());
-  EXPECT_THROW(plain.Send({bhttp::verb::get, "/healthz", "", "", "", {}}), std::exception);
+  EXPECT_THROW(plain.Send({"GET", "/healthz", "", "", "", {}}), std::exception);
   EXPECT_EQ(daemon.Stop(), 0);
 }
 

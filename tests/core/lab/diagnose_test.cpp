@@ -14,8 +14,8 @@
 #include <string>
 
 #include "core/ident/fit_profile.hpp"
-#include "tests/lab_util.hpp"
-#include "tests/test_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {
@@ -326,9 +326,9 @@ TEST(DiagnoseTest, ModelPlusNoiseOnlyIsAdequate) {
 // one (not a sensor delay), with the first refitted jointly.
 TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
   const Profile& profile = PaperProfile();
-  const Model truth = testing::WithEffect(
-      testing::WithEffect(profile.model, Effect("rack_coulomb", {{"F", 40.0}})),
-      Effect("motor_cogging", {{"A", 0.004}, {"N", 6}, {"phi", 0.7}}));
+  const Model truth =
+      testing::WithEffect(testing::WithEffect(profile.model, Effect("rack_coulomb", {{"F", 40.0}})),
+                          Effect("motor_cogging", {{"A", 0.004}, {"N", 6}, {"phi", 0.7}}));
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 61);
   const std::set<std::string> hidden = {"rack_coulomb", "motor_cogging"};
 
@@ -382,7 +382,8 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
   const Diagnosis first = DiagnoseToTheEnd(profile, runs);
   ASSERT_FALSE(first.candidates.empty());
   const CandidateOutcome& top = first.candidates.front();
-  EXPECT_TRUE(hidden.contains(found(top.label, top.channel))) << c.id << "\n" << DiagnosisText(first);
+  EXPECT_TRUE(hidden.contains(found(top.label, top.channel))) << c.id << "\n"
+                                                              << DiagnosisText(first);
   EXPECT_EQ(first.verdict, "partly_explained") << c.id << "\n" << DiagnosisText(first);
   ASSERT_TRUE(first.look_ahead.has_value());
   EXPECT_TRUE(hidden.contains(found(first.look_ahead->label, first.look_ahead->channel)));
@@ -401,7 +402,8 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
   const CandidateOutcome& best = second.candidates.front();
   EXPECT_TRUE(hidden.contains(found(best.label, best.channel)) &&
               found(best.label, best.channel) != found(top.label, top.channel))
-      << c.id << "\n" << DiagnosisText(second);
+      << c.id << "\n"
+      << DiagnosisText(second);
   EXPECT_EQ(second.verdict, "explained") << c.id << "\n" << DiagnosisText(second);
   Profile twice = once;
   ApplyCandidate(twice, second, best, runs);

@@ -1,6 +1,6 @@
 /// `epsqc compare` as a user runs it: the real binary (EPSQC_BINARY) on synthetic station files
-/// (tests/lab_util.hpp), its --json output, its one-line input errors (exit 2), and its HTML
-/// report opened in a real headless browser (Debian chromium), which must draw every chart
+/// (tests/support/lab_util.hpp), its --json output, its one-line input errors (exit 2), and its
+/// HTML report opened in a real headless browser (Debian chromium), which must draw every chart
 /// without a script error.
 
 #include <gtest/gtest.h>
@@ -17,17 +17,17 @@
 #include <string>
 #include <vector>
 
-#include "tests/lab_util.hpp"
-#include "tests/process_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/process_util.hpp"
 
 namespace epsqc {
 namespace {
 
 namespace fs = std::filesystem;
+using nlohmann::json;
 using testing::ReadFile;
 using testing::RunProgram;
 using testing::RunResult;
-using nlohmann::json;
 
 const std::string kProfile = std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json";
 

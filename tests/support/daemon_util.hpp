@@ -1,7 +1,7 @@
 #pragma once
 // The real daemon in tests: `epsqc serve` as a child process on 127.0.0.1 (a free port picked
 // by the kernel, read back from its JSON "listening" log line) with a temporary database, and
-// a real HTTP client (Boost.Beast, synchronous) to talk to it. No mocks.
+// a real HTTP client (http_client.hpp, Boost.Beast) to talk to it. No mocks.
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -9,12 +9,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <boost/asio/connect.hpp>
-#include <boost/asio/ip/tcp.hpp>
-#include <boost/asio/ssl.hpp>
-#include <boost/beast/core.hpp>
-#include <boost/beast/http.hpp>
-#include <boost/beast/ssl.hpp>
 #include <chrono>
 #include <filesystem>
 #include <map>
@@ -25,114 +19,10 @@
 #include <thread>
 #include <vector>
 
-#include "tests/process_util.hpp"
+#include "tests/support/http_client.hpp"
+#include "tests/support/process_util.hpp"
 
 namespace epsqc::testing {
-
-namespace net = boost::asio;
-namespace beast = boost::beast;
-namespace bhttp = beast::http;
-
-struct Reply {
-  int status = 0;
-  std::string body;
-  std::map<std::string, std::string> headers;
-  nlohmann::json Json() const {
-    try {
-      return nlohmann::json::parse(body);
-    } catch (const std::exception&) {
-      ADD_FAILURE() << "not JSON: " << body.substr(0, 300);
-      return nullptr;
-    }
-  }
-  std::string Header(const std::string& name) const {
-    const auto it = headers.find(name);
-    return it == headers.end() ? "" : it->second;
-  }
-  // The error code of an error body, "" if none.
-  std::string ErrorCode() const {
-    const auto j = nlohmann::json::parse(body, nullptr, false);
-    return j.is_object() && j.contains("error") ? j["error"].value("code", "") : "";
-  }
-};
-
-struct RequestSpec {
-  bhttp::verb method = bhttp::verb::get;
-  std::string target = "/";
-  std::string body;
-  std::string content_type = "application/json";
-  std::string token;  // Bearer token; empty: none
-  std::map<std::string, std::string> headers;
-};
-
-inline bhttp::request<bhttp::string_body> MakeRequest(const RequestSpec& spec, int port) {
-  bhttp::request<bhttp::string_body> req{spec.method, spec.target, 11};
-  req.set(bhttp::field::host, "127.0.0.1:" + std::to_string(port));
-  if (!spec.token.empty()) req.set(bhttp::field::authorization, "Bearer " + spec.token);
-  if (!spec.body.empty() || spec.method == bhttp::verb::post) {
-    req.set(bhttp::field::content_type, spec.content_type);
-  }
-  for (const auto& [k, v] : spec.headers) req.set(k, v);
-  req.body() = spec.body;
-  req.prepare_payload();
-  return req;
-}
-
-inline Reply FromBeast(const bhttp::response<bhttp::string_body>& res) {
-  Reply r;
-  r.status = static_cast<int>(res.result_int());
-  r.body = res.body();
-  for (const auto& f : res) r.headers[std::string(f.name_string())] = std::string(f.value());
-  return r;
-}
-
-// One keep-alive connection.
-class Connection {
- public:
-  explicit Connection(int port) : port_(port), stream_(ioc_) {
-    stream_.connect(net::ip::tcp::endpoint(net::ip::make_address("127.0.0.1"), port));
-  }
-  Reply Send(const RequestSpec& spec) {
-    auto req = MakeRequest(spec, port_);
-    bhttp::write(stream_, req);
-    bhttp::response_parser<bhttp::string_body> parser;
-    parser.body_limit(256u * 1024 * 1024);
-    bhttp::read(stream_, buffer_, parser);
-    return FromBeast(parser.get());
-  }
-  beast::tcp_stream& stream() { return stream_; }
-  // Whether the server closed the connection (a read sees EOF within `wait`).
-  bool ClosedByServer(std::chrono::milliseconds wait) {
-    stream_.expires_after(wait);
-    char byte;
-    beast::error_code ec;
-    stream_.socket().wait(net::socket_base::wait_read, ec);
-    if (ec) return false;
-    const auto n = stream_.socket().read_some(net::buffer(&byte, 1), ec);
-    return n == 0 && (ec == net::error::eof || ec == net::error::connection_reset);
-  }
-
- private:
-  int port_;
-  net::io_context ioc_;
-  beast::tcp_stream stream_;
-  beast::flat_buffer buffer_;
-};
-
-// One request on a fresh connection.
-inline Reply Send(int port, const RequestSpec& spec) {
-  Connection c(port);
-  return c.Send(spec);
-}
-
-inline Reply Get(int port, const std::string& target, const std::string& token = "") {
-  return Send(port, {bhttp::verb::get, target, "", "application/json", token, {}});
-}
-
-inline Reply Post(int port, const std::string& target, const std::string& body,
-                  const std::string& token, const std::string& type = "application/json") {
-  return Send(port, {bhttp::verb::post, target, body, type, token, {}});
-}
 
 // Polls a background job (`url`: /api/v1/lab/jobs/{id}) until it has left queued and running;
 // its last status. A liveness bound (10 min), far past any job a test runs, not a timing check.

@@ -7,7 +7,7 @@
 #include "core/common/error.hpp"
 #include "core/effects/registry.hpp"
 #include "core/model/profile.hpp"
-#include "test_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {

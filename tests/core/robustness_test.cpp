@@ -12,7 +12,7 @@
 #include "core/eol/check.hpp"
 #include "core/model/profile.hpp"
 #include "core/trace/trace.hpp"
-#include "test_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {

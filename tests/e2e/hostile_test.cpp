@@ -15,9 +15,9 @@
 
 #include "core/model/profile.hpp"
 #include "db/sqlite.hpp"
-#include "tests/daemon_util.hpp"
-#include "tests/proc_stats.hpp"
-#include "tests/station_util.hpp"
+#include "tests/support/daemon_util.hpp"
+#include "tests/support/proc_stats.hpp"
+#include "tests/support/station_util.hpp"
 
 namespace epsqc::testing {
 namespace {
@@ -98,7 +98,7 @@ struct Hostile {
   int status;
   std::string code;   // the error code
   std::string field;  // the field named ("" when none)
-  bhttp::verb method = bhttp::verb::post;
+  std::string method = "POST";
 };
 
 class HostileRequests : public ::testing::Test {
@@ -371,7 +371,7 @@ TEST_F(HostileRequests, SubmissionFieldsAreCheckedOneByOne) {
 }
 
 TEST_F(HostileRequests, PathsAndQueriesAreCheckedBeforeAnyWork) {
-  const auto get = bhttp::verb::get;
+  const auto get = "GET";
   const std::vector<Hostile> cases = {
       {"a negative limit", kMeasurements + "?limit=-1", "", kJson, "viewer", 400, "bad_parameter",
        "limit", get},
@@ -445,14 +445,10 @@ TEST_F(HostileRequests, AStationTokenMustBeBoundToItsStation) {
 
 // Reads one response from a raw socket within `wait`; status 0 if none came.
 int RawStatus(Connection& c, std::chrono::seconds wait, std::string* body = nullptr) {
-  c.stream().expires_after(wait);
-  beast::flat_buffer buffer;
-  bhttp::response<bhttp::string_body> res;
-  beast::error_code ec;
-  bhttp::read(c.stream(), buffer, res, ec);
-  if (ec) return 0;
-  if (body) *body = res.body();
-  return static_cast<int>(res.result_int());
+  const std::optional<Reply> reply = c.ReadReply(wait);
+  if (!reply) return 0;
+  if (body) *body = reply->body;
+  return reply->status;
 }
 
 // Requests that are broken as HTTP, sent on raw sockets: each answered (or the connection
@@ -500,22 +496,18 @@ TEST(HostileStreams, BrokenAndSlowHttpNeverStoresAnythingOrStopsTheDaemon) {
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);
     Connection raw(daemon.port());
-    beast::error_code ec;
-    net::write(raw.stream().socket(), net::buffer(c.bytes), ec);  // the daemon may close first
-    if (c.status == 0) raw.stream().socket().shutdown(net::ip::tcp::socket::shutdown_send, ec);
+    raw.WriteRaw(c.bytes);  // the daemon may close first
+    if (c.status == 0) raw.ShutdownSend();
     EXPECT_EQ(RawStatus(raw, std::chrono::seconds(30)), c.status);
     EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
   }
   // A body dripped a byte every 100 ms: the read timeout (1 s) drops it.
   {
     Connection slow(daemon.port());
-    net::write(slow.stream().socket(),
-               net::buffer(post + "Content-Length: " + std::to_string(unit.size()) + "\r\n\r\n"));
-    beast::error_code ec;
+    slow.WriteRaw(post + "Content-Length: " + std::to_string(unit.size()) + "\r\n\r\n");
     bool dropped = false;
     for (std::size_t i = 0; i < 60 && !dropped; ++i) {
-      net::write(slow.stream().socket(), net::buffer(unit.data() + i, 1), ec);
-      dropped = bool(ec);
+      dropped = !slow.WriteRaw(std::string_view(unit).substr(i, 1));
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
     EXPECT_TRUE(dropped || slow.ClosedByServer(std::chrono::seconds(10)));
@@ -569,9 +561,8 @@ TEST(HostileHeaders, ARequestWithoutAValidTokenIsRefusedBeforeItsBodyIsRead) {
     SCOPED_TRACE(c.name);
     Connection raw(daemon.port());
     const bool chunked = c.head.find("chunked") != std::string::npos;
-    net::write(raw.stream().socket(),
-               net::buffer(c.head + "Content-Type: application/json\r\n" +
-                           (chunked ? "" : "Content-Length: 10000000\r\n") + "\r\n"));
+    raw.WriteRaw(c.head + "Content-Type: application/json\r\n" +
+                 (chunked ? "" : "Content-Length: 10000000\r\n") + "\r\n");
     // Not a byte of the body is sent.
     std::string body;
     EXPECT_EQ(RawStatus(raw, std::chrono::seconds(30), &body), c.status) << body;
@@ -589,7 +580,7 @@ TEST(HostileConnections, OverTheCapANewConnectionIsRefusedCleanlyAndServiceResum
   for (int i = 0; i < 4; ++i) {
     idle.push_back(std::make_unique<Connection>(daemon.port()));
     // One request each, so the daemon has surely accepted it; then the connection stays open.
-    EXPECT_EQ(idle.back()->Send({bhttp::verb::get, "/healthz", "", "", "", {}}).status, 200);
+    EXPECT_EQ(idle.back()->Send({"GET", "/healthz", "", "", "", {}}).status, 200);
   }
   for (int i = 0; i < 3; ++i) {
     Connection over(daemon.port());
@@ -602,8 +593,7 @@ TEST(HostileConnections, OverTheCapANewConnectionIsRefusedCleanlyAndServiceResum
   for (int attempt = 0; attempt < 100 && status != 200; ++attempt) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     Connection next(daemon.port());
-    net::write(next.stream().socket(),
-               net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
+    next.WriteRaw(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));
     status = RawStatus(next, std::chrono::seconds(30));
   }
   EXPECT_EQ(status, 200);
@@ -675,8 +665,8 @@ TEST(HostileLogin, NextIsOnlyEverALocalPathAndCrossOriginPostsAreRefused) {
   const std::string viewer = daemon.Token("viewer", "lead");
   const std::string form = "application/x-www-form-urlencoded";
   auto login = [&](const std::string& next, std::map<std::string, std::string> headers = {}) {
-    return Send(daemon.port(), {bhttp::verb::post, "/login", "token=" + viewer + "&next=" + next,
-                                form, "", std::move(headers)});
+    return Send(daemon.port(), {"POST", "/login", "token=" + viewer + "&next=" + next, form, "",
+                                std::move(headers)});
   };
   const std::vector<std::pair<std::string, std::string>> nexts = {
       {"%2Freports%2Fshift%3Fdate%3D2026-12-14", "/reports/shift?date=2026-12-14"},
@@ -707,8 +697,7 @@ TEST(HostileLogin, NextIsOnlyEverALocalPathAndCrossOriginPostsAreRefused) {
   EXPECT_EQ(login("%2F", {{"Sec-Fetch-Site", "cross-site"}}).status, 403);
   // A token that is not one never reaches a header.
   const Reply odd =
-      Send(daemon.port(),
-           {bhttp::verb::post, "/login", "token=ab%0D%0ASet-Cookie%3A%20x%3Dy", form, "", {}});
+      Send(daemon.port(), {"POST", "/login", "token=ab%0D%0ASet-Cookie%3A%20x%3Dy", form, "", {}});
   EXPECT_EQ(odd.status, 401);
 
   const Reply out = Get(daemon.port(), "/logout");
@@ -758,16 +747,15 @@ TEST(HostileWork, TheLabQueueIsBoundedAndAJobQueuedOrRunningCanBeCancelled) {
 
   const std::string queued_url =
       "/api/v1/lab/jobs/" + std::to_string(queued.Json()["id"].get<int>());
-  const Reply cancel =
-      Send(daemon.port(), {bhttp::verb::delete_, queued_url, "", "", engineer, {}});
+  const Reply cancel = Send(daemon.port(), {"DELETE", queued_url, "", "", engineer, {}});
   ASSERT_EQ(cancel.status, 200) << cancel.body;
   EXPECT_EQ(cancel.Json()["state"], "cancelled");
   EXPECT_EQ(Get(daemon.port(), queued_url, engineer).Json()["state"], "cancelled");
-  const Reply again = Send(daemon.port(), {bhttp::verb::delete_, queued_url, "", "", engineer, {}});
+  const Reply again = Send(daemon.port(), {"DELETE", queued_url, "", "", engineer, {}});
   EXPECT_EQ(again.status, 409);
   EXPECT_EQ(again.ErrorCode(), "job_finished");
   // The running one is told to stop: 202, still running, then cancelled with nothing to apply.
-  const Reply stop = Send(daemon.port(), {bhttp::verb::delete_, running_url, "", "", engineer, {}});
+  const Reply stop = Send(daemon.port(), {"DELETE", running_url, "", "", engineer, {}});
   ASSERT_EQ(stop.status, 202) << stop.body;
   EXPECT_EQ(stop.Json()["state"], "running");
   EXPECT_EQ(stop.Json()["cancel_requested_by"], "eng");
@@ -778,8 +766,7 @@ TEST(HostileWork, TheLabQueueIsBoundedAndAJobQueuedOrRunningCanBeCancelled) {
   const Reply apply = Post(daemon.port(), running_url + "/apply", "{}", engineer);
   EXPECT_EQ(apply.status, 409) << apply.body;
   EXPECT_EQ(apply.ErrorCode(), "job_not_done");
-  const Reply none =
-      Send(daemon.port(), {bhttp::verb::delete_, "/api/v1/lab/jobs/999", "", "", engineer, {}});
+  const Reply none = Send(daemon.port(), {"DELETE", "/api/v1/lab/jobs/999", "", "", engineer, {}});
   EXPECT_EQ(none.status, 404);
   // The queue has room again. A fit with a deadline far too short for it stops there and says so.
   const json fit = {{"kind", "fit"},
@@ -1080,8 +1067,7 @@ TEST(HostileConnections, OutOfFileDescriptorsTheDaemonBacksOffAndRecovers) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     try {
       Connection next(daemon.port());
-      net::write(next.stream().socket(),
-                 net::buffer(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")));
+      next.WriteRaw(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));
       status = RawStatus(next, std::chrono::seconds(5));
     } catch (const std::exception&) {
     }
@@ -1161,8 +1147,7 @@ TEST(HostileKill, EveryAcknowledgedSubmissionSurvivesSigkillAndRetriesGetTheFirs
               std::lock_guard lock(m);
               round_sent.emplace_back(key, body);
             }
-            const Reply r =
-                c.Send({bhttp::verb::post, kMeasurements, body.dump(), kJson, station_token, {}});
+            const Reply r = c.Send({"POST", kMeasurements, body.dump(), kJson, station_token, {}});
             if (r.status == 201) {
               std::lock_guard lock(m);
               round_answers[key] = r.Json();

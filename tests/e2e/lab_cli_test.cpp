@@ -1,8 +1,9 @@
 /// The model lab as a user runs it: `epsqc diagnose`, `epsqc fit` and `epsqc history` — the real
-/// binary (EPSQC_BINARY) in a child process, on synthetic station files (tests/lab_util.hpp)
-/// written into a per-test temporary directory. Checks the JSON of interface.md, the profile
-/// written by --apply-best / --out-profile and its model history, the HTML reports in a headless
-/// browser, and the one-line input errors (exit 2) after which nothing may have been written.
+/// binary (EPSQC_BINARY) in a child process, on synthetic station files
+/// (tests/support/lab_util.hpp) written into a per-test temporary directory. Checks the JSON of
+/// interface.md, the profile written by --apply-best / --out-profile and its model history, the
+/// HTML reports in a headless browser, and the one-line input errors (exit 2) after which nothing
+/// may have been written.
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -18,8 +19,8 @@
 #include <string>
 #include <vector>
 
-#include "tests/lab_util.hpp"
-#include "tests/process_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/process_util.hpp"
 
 namespace epsqc {
 namespace {
@@ -354,11 +355,11 @@ TEST_F(LabCliTest, FitFindsAnExpressionEffectsParameter) {
 // --until-adequate runs the rounds itself: two hidden effects (column friction, then rack
 // friction) are applied one per round, the rounds are in the JSON, and the history shows each.
 TEST_F(LabCliTest, UntilAdequateRunsTheRoundsAndTheHistoryShowsEach) {
-  const auto files = Unit(
-      testing::WithEffect(
-          testing::WithEffect(Paper().model, Effect("column_coulomb", {{"T", 0.01}})),
-          Effect("rack_coulomb", {{"F", 40.0}})),
-      66);
+  const auto files =
+      Unit(testing::WithEffect(
+               testing::WithEffect(Paper().model, Effect("column_coulomb", {{"T", 0.01}})),
+               Effect("rack_coulomb", {{"F", 40.0}})),
+           66);
   const fs::path p2 = dir_ / "P2.json";
   const RunResult r =
       Run(Cat({"diagnose", kToTheEnd, "--profile", kProfile, "--no-parameters", "--json",

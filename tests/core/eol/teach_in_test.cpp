@@ -13,8 +13,8 @@
 
 #include "core/common/error.hpp"
 #include "core/eol/check.hpp"
-#include "tests/lab_util.hpp"
-#include "tests/test_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {

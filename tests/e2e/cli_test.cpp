@@ -19,7 +19,7 @@
 #include <utility>
 #include <vector>
 
-#include "tests/process_util.hpp"
+#include "tests/support/process_util.hpp"
 
 #ifndef EPSQC_BINARY
 #error "EPSQC_BINARY (path of the epsqc executable) must be defined"

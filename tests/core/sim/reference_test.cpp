@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "core/sim/simulator.hpp"
-#include "test_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {

@@ -9,7 +9,7 @@
 
 #include "core/model/profile.hpp"
 #include "core/trace/trace.hpp"
-#include "tests/lab_util.hpp"
+#include "tests/support/lab_util.hpp"
 
 namespace epsqc::testing {
 

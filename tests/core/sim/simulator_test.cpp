@@ -6,7 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "core/common/error.hpp"
-#include "test_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {

@@ -1,5 +1,5 @@
-// `RunCompare` on the real pipeline: synthetic units (tests/lab_util.hpp) whose truth is the
-// paper model plus one hidden effect, with seeded station noise. Each signature must point to
+// `RunCompare` on the real pipeline: synthetic units (tests/support/lab_util.hpp) whose truth is
+// the paper model plus one hidden effect, with seeded station noise. Each signature must point to
 // the effect it is built for, and stay quiet when the model is the truth.
 
 #include "core/lab/compare.hpp"
@@ -9,7 +9,7 @@
 #include <cmath>
 #include <string>
 
-#include "tests/lab_util.hpp"
+#include "tests/support/lab_util.hpp"
 
 namespace epsqc {
 namespace {

@@ -13,7 +13,7 @@
 
 #include "db/schema.hpp"
 #include "db/store.hpp"
-#include "tests/process_util.hpp"
+#include "tests/support/process_util.hpp"
 
 #ifndef EPSQC_BINARY
 #error "EPSQC_BINARY (path of the epsqc executable) must be defined"

@@ -13,8 +13,8 @@
 #include "core/common/error.hpp"
 #include "core/ident/evaluation.hpp"
 #include "core/ident/fit_profile.hpp"
-#include "tests/lab_util.hpp"
-#include "tests/test_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {
@@ -114,13 +114,17 @@ TEST(FitTest, TwoEndsOfOneSpringAtZeroAreStartedTogetherAndFound) {
   const Profile& profile = PaperProfile();
   auto end = [](const std::string& name, const std::string& target, const std::string& expr,
                 double dk) {
-    return nlohmann::json{{"type", "expression"}, {"name", name},          {"target", target},
-                          {"expr", expr},          {"params", {{"dk", dk}}},
-                          {"bounds", {{"dk", {-140.0, 1e4}}}}};
+    return nlohmann::json{{"type", "expression"},   {"name", name},
+                          {"target", target},       {"expr", expr},
+                          {"params", {{"dk", dk}}}, {"bounds", {{"dk", {-140.0, 1e4}}}}};
   };
   const double dk = 25.0;  // N*m/rad, against k_tb = 149
-  const auto sw = [&](double v) { return end("stiff_sw", "tau_sw", "-dk * (theta_sw - theta_pg)", v); };
-  const auto pg = [&](double v) { return end("stiff_pg", "tau_pg", "dk * (theta_sw - theta_pg)", v); };
+  const auto sw = [&](double v) {
+    return end("stiff_sw", "tau_sw", "-dk * (theta_sw - theta_pg)", v);
+  };
+  const auto pg = [&](double v) {
+    return end("stiff_pg", "tau_pg", "dk * (theta_sw - theta_pg)", v);
+  };
   const Model truth = testing::WithEffect(testing::WithEffect(profile.model, sw(dk)), pg(dk));
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 67);
   Profile user = profile;

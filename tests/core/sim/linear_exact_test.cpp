@@ -11,7 +11,7 @@
 #include <unsupported/Eigen/MatrixFunctions>
 
 #include "core/sim/simulator.hpp"
-#include "test_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {

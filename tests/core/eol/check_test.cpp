@@ -14,8 +14,8 @@
 #include <thread>
 
 #include "core/common/error.hpp"
-#include "tests/lab_util.hpp"
-#include "tests/test_util.hpp"
+#include "tests/support/lab_util.hpp"
+#include "tests/support/test_util.hpp"
 
 namespace epsqc {
 namespace {
@@ -357,7 +357,8 @@ TEST(ProbableCauseTest, HighRackFrictionIsBlamedOnTheRackNotOnWormFriction) {
   EXPECT_EQ(top.units.at("F"), "N");
   EXPECT_GT(top.explained, 0.9);
   EXPECT_LT(top.residual_ratio, 1.3);  // the unit at the noise once the cause is applied
-  for (const ProbableCause& c : r.probable_causes) EXPECT_NE(c.label, "lugre_worm.F_C") << CheckResultText(r);
+  for (const ProbableCause& c : r.probable_causes)
+    EXPECT_NE(c.label, "lugre_worm.F_C") << CheckResultText(r);
   EXPECT_EQ(r.message.rfind("probable cause: rack friction rack_coulomb F = ", 0), 0u) << r.message;
   EXPECT_NE(r.message.find("% of the deviation"), std::string::npos) << r.message;
   for (const Violation& v : r.violations) {
@@ -397,7 +398,8 @@ TEST(ProbableCauseTest, DoubleWormFrictionIsBlamedOnWormFriction) {
 TEST(ProbableCauseTest, MotorCoggingIsBlamedOnCoggingWithItsOrder) {
   const Profile& profile = PaperProfile();
   const Model unit = testing::WithEffect(
-      profile.model, {{"type", "motor_cogging"}, {"params", {{"A", 0.005}, {"N", 6}, {"phi", 0.5}}}});
+      profile.model,
+      {{"type", "motor_cogging"}, {"params", {{"A", 0.005}, {"N", 6}, {"phi", 0.5}}}});
   const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 79);
   const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
   ASSERT_EQ(r.verdict, "fail");

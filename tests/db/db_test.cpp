@@ -24,7 +24,7 @@
 #include "db/schema.hpp"
 #include "db/sqlite.hpp"
 #include "db/store.hpp"
-#include "tests/process_util.hpp"
+#include "tests/support/process_util.hpp"
 
 namespace epsqc::db {
 namespace {
@@ -677,9 +677,9 @@ TEST_P(DbMeasurements, MeasurementsAreListedByQueryAndRetestsCounted) {
   for (int k = 0; k < 4; ++k) {
     const std::string serial = k < 3 ? "EPS-7" : "EPS-8";
     ids.push_back(store()
-                      .RecordMeasurement(UnitMeasurement(version, serial, kShiftStartMs + k,
-                                                         k == 1 ? "L2" : "L1"),
-                                         PassResult(kShiftStartMs + k), Answer("pass"))
+                      .RecordMeasurement(
+                          UnitMeasurement(version, serial, kShiftStartMs + k, k == 1 ? "L2" : "L1"),
+                          PassResult(kShiftStartMs + k), Answer("pass"))
                       .measurement_id);
   }
   EXPECT_EQ(store().CountAttempts("EPS-7", "pulse"), 3);

@@ -1,0 +1,30 @@
+# The real `epsqc` binary as users and stations meet it, in child processes.
+
+# The CLI: exit codes and one-line errors, and `epsqc token`/`epsqc backup` checked through the
+# Store.
+epsqc_add_test(epsqc_cli_tests SOURCES cli_test.cpp db_cli_test.cpp
+               LIBS epsqc_db nlohmann_json::nlohmann_json RUNS_BINARY)
+
+# `epsqc compare` and its HTML report in a headless browser.
+epsqc_add_test(epsqc_compare_cli_tests SOURCES compare_cli_test.cpp LIBS epsqc_core RUNS_BINARY)
+
+# `epsqc diagnose`, `fit` and `history`, and their HTML reports in a browser. The sanitizer build
+# runs those that do not diagnose.
+if(EPSQC_SANITIZE)
+  set(filter "-LabCliTest.DiagnoseJson*:LabCliTest.ApplyBest*:LabCliTest.DiagnoseHtml*:LabCliTest.UntilAdequate*")
+else()
+  set(filter "*")
+endif()
+epsqc_add_test(epsqc_lab_cli_tests SOURCES lab_cli_test.cpp LIBS epsqc_core RUNS_BINARY
+               FILTER ${filter} PROPERTIES TIMEOUT 300 COST 50)
+
+# The daemon: `epsqc serve` on 127.0.0.1 with a temporary SQLite file, spoken to over real
+# HTTP(S) (support/http_client.hpp), and the hostile requests, faults and bombs it must survive.
+if(EPSQC_SANITIZE)
+  set(filter "-ServerTest.ADiagnoseJob*")
+else()
+  set(filter "*")
+endif()
+epsqc_add_test(epsqc_server_tests SOURCES server_test.cpp hostile_test.cpp
+               LIBS epsqc_core epsqc_db epsqc_test_http RUNS_BINARY
+               FILTER ${filter} PROPERTIES TIMEOUT 300)

@@ -1,0 +1,7 @@
+# Times (server/time/: ISO-8601 at the edges, IANA time zones against glibc) and the shift
+# report (server/report/: the calendar, the counts on a real SQLite store, its page in a
+# headless browser).
+epsqc_add_test(epsqc_report_tests
+  SOURCES time/iso_time_test.cpp time/time_zone_test.cpp report/shift_calendar_test.cpp
+          report/shift_report_test.cpp
+  LIBS epsqc_report epsqc_time epsqc_db)
