@@ -23,11 +23,6 @@ void BindOptionalText(Statement& s, int index, const std::optional<std::string>&
   }
 }
 
-std::optional<std::string> OptionalText(const Statement& s, int column) {
-  if (s.ColumnIsNull(column)) return std::nullopt;
-  return s.ColumnText(column);
-}
-
 // Samples as IEEE-754 binary64 little-endian: byte-for-byte the same on every machine, and
 // every bit of every double (sign of zero, NaN payloads, subnormals) survives.
 std::vector<unsigned char> EncodeSamples(const std::vector<double>& samples) {
@@ -52,42 +47,237 @@ std::vector<double> DecodeSamples(const std::vector<unsigned char>& bytes) {
 constexpr std::array<std::string_view, 4> kRoleNames = {"viewer", "station", "engineer", "admin"};
 constexpr std::array<std::string_view, 3> kVerdictNames = {"pass", "fail", "invalid"};
 
-// The columns ProfileVersionFrom reads, in its order. Column lists are constants of this file
-// joined into SQL text; values are always bound, never joined.
+// ---------------------------------------------------------------------------------------------
+// Rows to structs. Each struct read from the database has one column list (a constant of this
+// file, joined into the SELECT text of every query of that struct; values are always bound,
+// never joined) and one Read function that takes the columns in the list's order. A column is
+// added by adding it to both, side by side.
+
+// The current row of a statement, read column after column: a Read function is its column
+// list in order and no index is numbered by hand. One read per statement (the order of two
+// reads within one expression is unspecified).
+class Row {
+ public:
+  explicit Row(const Statement& s) : s_(s) {}
+
+  std::int64_t Int() { return s_.ColumnInt(next_++); }
+  std::string Text() { return s_.ColumnText(next_++); }
+  /// A JSON column (TEXT, json_valid by the CHECK constraints).
+  json Json() { return json::parse(Text()); }
+  /// A time column (INTEGER ms since the Unix epoch).
+  Time Ms() { return FromMs(Int()); }
+  /// The CHECK constraints admit no other names.
+  Verdict AsVerdict() { return ParseVerdict(Text()).value(); }
+  Role AsRole() { return ParseRole(Text()).value(); }
+  // A NULL column is nothing.
+  std::optional<std::int64_t> OptionalInt() { return Null() ? std::nullopt : std::optional(Int()); }
+  std::optional<std::string> OptionalText() {
+    return Null() ? std::nullopt : std::optional(Text());
+  }
+  std::optional<Time> OptionalMs() { return Null() ? std::nullopt : std::optional(Ms()); }
+
+ private:
+  // Whether the next column is NULL; if so, steps over it.
+  bool Null() {
+    if (!s_.ColumnIsNull(next_)) return false;
+    ++next_;
+    return true;
+  }
+
+  const Statement& s_;
+  int next_ = 0;
+};
+
+// "SELECT <columns> <rest>": a column list below and the rest of a query.
+std::string Select(std::string_view columns, std::string_view rest) {
+  std::string sql = "SELECT ";
+  sql.append(columns).append(" ").append(rest);
+  return sql;
+}
+
+// profile_versions v JOIN profiles p
 constexpr std::string_view kVersionColumns =
     "v.id, v.profile_id, p.name, v.version, v.model, v.tests, v.bands, v.author, v.comment, "
     "v.created_at_ms, v.extra";
 
-ProfileVersion ProfileVersionFrom(const Statement& s) {
+ProfileVersion ReadVersion(const Statement& s) {
+  Row r(s);
   ProfileVersion v;
-  v.id = s.ColumnInt(0);
-  v.profile_id = s.ColumnInt(1);
-  v.profile_name = s.ColumnText(2);
-  v.version = static_cast<int>(s.ColumnInt(3));
-  v.model = json::parse(s.ColumnText(4));
-  v.tests = json::parse(s.ColumnText(5));
-  v.bands = json::parse(s.ColumnText(6));
-  v.author = s.ColumnText(7);
-  v.comment = s.ColumnText(8);
-  v.created_at = FromMs(s.ColumnInt(9));
-  v.extra = json::parse(s.ColumnText(10));
+  v.id = r.Int();
+  v.profile_id = r.Int();
+  v.profile_name = r.Text();
+  v.version = static_cast<int>(r.Int());
+  v.model = r.Json();
+  v.tests = r.Json();
+  v.bands = r.Json();
+  v.author = r.Text();
+  v.comment = r.Text();
+  v.created_at = r.Ms();
+  v.extra = r.Json();
   return v;
 }
 
+// profiles p
 constexpr std::string_view kSummaryColumns =
     "p.id, p.name, p.created_at_ms, p.active_version_id, "
     "(SELECT version FROM profile_versions WHERE id = p.active_version_id), "
     "(SELECT coalesce(max(version), 0) FROM profile_versions WHERE profile_id = p.id)";
 
-ProfileSummary ProfileSummaryFrom(const Statement& s) {
+ProfileSummary ReadSummary(const Statement& s) {
+  Row r(s);
   ProfileSummary p;
-  p.id = s.ColumnInt(0);
-  p.name = s.ColumnText(1);
-  p.created_at = FromMs(s.ColumnInt(2));
-  if (!s.ColumnIsNull(3)) p.active_version_id = s.ColumnInt(3);
-  if (!s.ColumnIsNull(4)) p.active_version = static_cast<int>(s.ColumnInt(4));
-  p.latest_version = static_cast<int>(s.ColumnInt(5));
+  p.id = r.Int();
+  p.name = r.Text();
+  p.created_at = r.Ms();
+  p.active_version_id = r.OptionalInt();
+  if (const auto version = r.OptionalInt()) p.active_version = static_cast<int>(*version);
+  p.latest_version = static_cast<int>(r.Int());
   return p;
+}
+
+// audit_log a LEFT JOIN profiles p
+constexpr std::string_view kAuditColumns = "a.id, a.at_ms, a.actor, a.action, p.name, a.details";
+
+AuditEntry ReadAudit(const Statement& s) {
+  Row r(s);
+  AuditEntry e;
+  e.id = r.Int();
+  e.at = r.Ms();
+  e.actor = r.Text();
+  e.action = r.Text();
+  e.profile_name = r.OptionalText();
+  e.details = r.Json();
+  return e;
+}
+
+// measurements; the last column is no field of Measurement: the sample count every channel
+// must have, returned in `num_samples`. The channels are read by their own query.
+constexpr std::string_view kMeasurementColumns =
+    "id, serial, station, line, test, profile_version_id, measured_at_ms, received_at_ms, "
+    "idempotency_key, metadata, num_samples";
+
+Measurement ReadMeasurement(const Statement& s, std::size_t& num_samples) {
+  Row r(s);
+  Measurement m;
+  m.id = r.Int();
+  m.serial = r.Text();
+  m.station = r.Text();
+  m.line = r.Text();
+  m.test = r.Text();
+  m.profile_version_id = r.Int();
+  m.measured_at = r.Ms();
+  m.received_at = r.Ms();
+  m.idempotency_key = r.OptionalText();
+  for (const json& pair : r.Json()) {
+    m.trace.metadata.emplace_back(pair.at(0).get<std::string>(), pair.at(1).get<std::string>());
+  }
+  num_samples = static_cast<std::size_t>(r.Int());
+  return m;
+}
+
+// results
+constexpr std::string_view kResultColumns =
+    "id, measurement_id, verdict, metrics, violations, response, decided_at_ms";
+
+Result ReadResult(const Statement& s) {
+  Row r(s);
+  Result result;
+  result.id = r.Int();
+  result.measurement_id = r.Int();
+  result.verdict = r.AsVerdict();
+  result.metrics = r.Json();
+  result.violations = r.Json();
+  result.response = r.Json();
+  result.decided_at = r.Ms();
+  return result;
+}
+
+// measurements m JOIN results r
+constexpr std::string_view kRecordedColumns = "m.id, r.id, r.response";
+
+// `repeated`: what is read is always an earlier request's.
+Recorded ReadRecorded(const Statement& s) {
+  Row r(s);
+  Recorded recorded;
+  recorded.measurement_id = r.Int();
+  recorded.result_id = r.Int();
+  recorded.response = r.Json();
+  recorded.repeated = true;
+  return recorded;
+}
+
+// measurements m JOIN results r JOIN profile_versions v JOIN profiles p
+constexpr std::string_view kMeasurementRowColumns =
+    "m.id, m.serial, m.station, m.line, m.test, p.name, v.version, v.id, m.measured_at_ms, "
+    "r.verdict";
+
+MeasurementRow ReadMeasurementRow(const Statement& s) {
+  Row r(s);
+  MeasurementRow row;
+  row.id = r.Int();
+  row.serial = r.Text();
+  row.station = r.Text();
+  row.line = r.Text();
+  row.test = r.Text();
+  row.profile = r.Text();
+  row.profile_version = static_cast<int>(r.Int());
+  row.profile_version_id = r.Int();
+  row.measured_at = r.Ms();
+  row.verdict = r.AsVerdict();
+  return row;
+}
+
+// measurements m JOIN results r. The answer's message and probable causes only if they have
+// the documented type (else NULL).
+constexpr std::string_view kResultRowColumns =
+    "m.id, m.serial, m.station, m.line, m.test, r.verdict, m.measured_at_ms, r.violations, "
+    "CASE WHEN json_type(r.response, '$.message') = 'text' "
+    "THEN json_extract(r.response, '$.message') END, "
+    "CASE WHEN json_type(r.response, '$.probable_causes') = 'array' "
+    "THEN json_extract(r.response, '$.probable_causes') END";
+
+ResultRow ReadResultRow(const Statement& s) {
+  Row r(s);
+  ResultRow row;
+  row.measurement_id = r.Int();
+  row.serial = r.Text();
+  row.station = r.Text();
+  row.line = r.Text();
+  row.test = r.Text();
+  row.verdict = r.AsVerdict();
+  row.measured_at = r.Ms();
+  row.violations = r.Json();
+  row.message = r.OptionalText().value_or("");
+  if (const auto causes = r.OptionalText()) row.probable_causes = json::parse(*causes);
+  return row;
+}
+
+// tokens
+constexpr std::string_view kPrincipalColumns = "id, name, role, station";
+
+Principal ReadPrincipal(const Statement& s) {
+  Row r(s);
+  Principal p;
+  p.token_id = r.Int();
+  p.name = r.Text();
+  p.role = r.AsRole();
+  p.station = r.OptionalText();
+  return p;
+}
+
+// tokens
+constexpr std::string_view kTokenColumns = "id, name, role, station, created_at_ms, revoked_at_ms";
+
+TokenInfo ReadToken(const Statement& s) {
+  Row r(s);
+  TokenInfo t;
+  t.id = r.Int();
+  t.name = r.Text();
+  t.role = r.AsRole();
+  t.station = r.OptionalText();
+  t.created_at = r.Ms();
+  t.revoked_at = r.OptionalMs();
+  return t;
 }
 
 std::optional<std::int64_t> ProfileId(Database& db, const std::string& name) {
@@ -229,45 +419,45 @@ ProfileVersion Store::AddProfileVersion(const std::string& profile, const NewPro
 }
 
 std::vector<ProfileSummary> Store::ListProfiles() {
-  Statement s(db_, "SELECT " + std::string(kSummaryColumns) + " FROM profiles p ORDER BY p.name");
+  Statement s(db_, Select(kSummaryColumns, "FROM profiles p ORDER BY p.name"));
   std::vector<ProfileSummary> out;
-  while (s.Step()) out.push_back(ProfileSummaryFrom(s));
+  while (s.Step()) out.push_back(ReadSummary(s));
   return out;
 }
 
 std::optional<ProfileSummary> Store::GetProfile(const std::string& name) {
-  Statement s(db_, "SELECT " + std::string(kSummaryColumns) + " FROM profiles p WHERE p.name = ?1");
+  Statement s(db_, Select(kSummaryColumns, "FROM profiles p WHERE p.name = ?1"));
   s.BindText(1, name);
   if (!s.Step()) return std::nullopt;
-  return ProfileSummaryFrom(s);
+  return ReadSummary(s);
 }
 
 std::vector<ProfileVersion> Store::ListVersions(const std::string& profile) {
-  Statement s(db_, "SELECT " + std::string(kVersionColumns) +
-                       " FROM profile_versions v JOIN profiles p ON p.id = v.profile_id "
-                       "WHERE p.name = ?1 ORDER BY v.version");
+  Statement s(db_, Select(kVersionColumns,
+                          "FROM profile_versions v JOIN profiles p ON p.id = v.profile_id "
+                          "WHERE p.name = ?1 ORDER BY v.version"));
   s.BindText(1, profile);
   std::vector<ProfileVersion> out;
-  while (s.Step()) out.push_back(ProfileVersionFrom(s));
+  while (s.Step()) out.push_back(ReadVersion(s));
   return out;
 }
 
 std::optional<ProfileVersion> Store::GetVersion(std::int64_t version_id) {
-  Statement s(db_, "SELECT " + std::string(kVersionColumns) +
-                       " FROM profile_versions v JOIN profiles p ON p.id = v.profile_id "
-                       "WHERE v.id = ?1");
+  Statement s(db_, Select(kVersionColumns,
+                          "FROM profile_versions v JOIN profiles p ON p.id = v.profile_id "
+                          "WHERE v.id = ?1"));
   s.BindInt(1, version_id);
   if (!s.Step()) return std::nullopt;
-  return ProfileVersionFrom(s);
+  return ReadVersion(s);
 }
 
 std::optional<ProfileVersion> Store::GetVersion(const std::string& profile, int version) {
-  Statement s(db_, "SELECT " + std::string(kVersionColumns) +
-                       " FROM profile_versions v JOIN profiles p ON p.id = v.profile_id "
-                       "WHERE p.name = ?1 AND v.version = ?2");
+  Statement s(db_, Select(kVersionColumns,
+                          "FROM profile_versions v JOIN profiles p ON p.id = v.profile_id "
+                          "WHERE p.name = ?1 AND v.version = ?2"));
   s.BindText(1, profile).BindInt(2, version);
   if (!s.Step()) return std::nullopt;
-  return ProfileVersionFrom(s);
+  return ReadVersion(s);
 }
 
 void Store::ActivateVersion(const std::string& profile, int version, const std::string& actor,
@@ -294,31 +484,21 @@ void Store::ActivateVersion(const std::string& profile, int version, const std::
 }
 
 std::optional<ProfileVersion> Store::ActiveVersion(const std::string& profile) {
-  Statement s(db_, "SELECT " + std::string(kVersionColumns) +
-                       " FROM profiles p JOIN profile_versions v ON v.id = p.active_version_id "
-                       "WHERE p.name = ?1");
+  Statement s(db_, Select(kVersionColumns,
+                          "FROM profiles p JOIN profile_versions v ON v.id = p.active_version_id "
+                          "WHERE p.name = ?1"));
   s.BindText(1, profile);
   if (!s.Step()) return std::nullopt;
-  return ProfileVersionFrom(s);
+  return ReadVersion(s);
 }
 
 std::vector<AuditEntry> Store::AuditLog(const std::optional<std::string>& profile) {
-  Statement s(db_,
-              "SELECT a.id, a.at_ms, a.actor, a.action, p.name, a.details FROM audit_log a "
-              "LEFT JOIN profiles p ON p.id = a.profile_id "
-              "WHERE ?1 IS NULL OR p.name = ?1 ORDER BY a.id");
+  Statement s(db_, Select(kAuditColumns,
+                          "FROM audit_log a LEFT JOIN profiles p ON p.id = a.profile_id "
+                          "WHERE ?1 IS NULL OR p.name = ?1 ORDER BY a.id"));
   BindOptionalText(s, 1, profile);
   std::vector<AuditEntry> out;
-  while (s.Step()) {
-    AuditEntry e;
-    e.id = s.ColumnInt(0);
-    e.at = FromMs(s.ColumnInt(1));
-    e.actor = s.ColumnText(2);
-    e.action = s.ColumnText(3);
-    e.profile_name = OptionalText(s, 4);
-    e.details = json::parse(s.ColumnText(5));
-    out.push_back(std::move(e));
-  }
+  while (s.Step()) out.push_back(ReadAudit(s));
   return out;
 }
 
@@ -394,41 +574,20 @@ Recorded Store::RecordMeasurement(const Measurement& m, const Result& r,
 
 std::optional<Recorded> Store::FindByIdempotencyKey(const std::string& station,
                                                     const std::string& key) {
-  Statement s(db_,
-              "SELECT m.id, r.id, r.response FROM measurements m "
-              "JOIN results r ON r.measurement_id = m.id "
-              "WHERE m.station = ?1 AND m.idempotency_key = ?2");
+  Statement s(db_, Select(kRecordedColumns,
+                          "FROM measurements m JOIN results r ON r.measurement_id = m.id "
+                          "WHERE m.station = ?1 AND m.idempotency_key = ?2"));
   s.BindText(1, station).BindText(2, key);
   if (!s.Step()) return std::nullopt;
-  Recorded r;
-  r.measurement_id = s.ColumnInt(0);
-  r.result_id = s.ColumnInt(1);
-  r.response = json::parse(s.ColumnText(2));
-  r.repeated = true;
-  return r;
+  return ReadRecorded(s);
 }
 
 std::optional<Measurement> Store::GetMeasurement(std::int64_t id) {
-  Statement s(db_,
-              "SELECT serial, station, line, test, profile_version_id, measured_at_ms, "
-              "received_at_ms, idempotency_key, metadata, num_samples FROM measurements "
-              "WHERE id = ?1");
+  Statement s(db_, Select(kMeasurementColumns, "FROM measurements WHERE id = ?1"));
   s.BindInt(1, id);
   if (!s.Step()) return std::nullopt;
-  Measurement m;
-  m.id = id;
-  m.serial = s.ColumnText(0);
-  m.station = s.ColumnText(1);
-  m.line = s.ColumnText(2);
-  m.test = s.ColumnText(3);
-  m.profile_version_id = s.ColumnInt(4);
-  m.measured_at = FromMs(s.ColumnInt(5));
-  m.received_at = FromMs(s.ColumnInt(6));
-  m.idempotency_key = OptionalText(s, 7);
-  for (const json& pair : json::parse(s.ColumnText(8))) {
-    m.trace.metadata.emplace_back(pair.at(0).get<std::string>(), pair.at(1).get<std::string>());
-  }
-  const auto num_samples = static_cast<std::size_t>(s.ColumnInt(9));
+  std::size_t num_samples = 0;
+  Measurement m = ReadMeasurement(s, num_samples);
   Statement channels(db_,
                      "SELECT name, samples FROM measurement_channels WHERE measurement_id = ?1 "
                      "ORDER BY position");
@@ -447,20 +606,10 @@ std::optional<Measurement> Store::GetMeasurement(std::int64_t id) {
 }
 
 std::optional<Result> Store::GetResult(std::int64_t measurement_id) {
-  Statement s(db_,
-              "SELECT id, verdict, metrics, violations, response, decided_at_ms FROM results "
-              "WHERE measurement_id = ?1");
+  Statement s(db_, Select(kResultColumns, "FROM results WHERE measurement_id = ?1"));
   s.BindInt(1, measurement_id);
   if (!s.Step()) return std::nullopt;
-  Result r;
-  r.id = s.ColumnInt(0);
-  r.measurement_id = measurement_id;
-  r.verdict = ParseVerdict(s.ColumnText(1)).value();  // the CHECK constraint admits no other
-  r.metrics = json::parse(s.ColumnText(2));
-  r.violations = json::parse(s.ColumnText(3));
-  r.response = json::parse(s.ColumnText(4));
-  r.decided_at = FromMs(s.ColumnInt(5));
-  return r;
+  return ReadResult(s);
 }
 
 int Store::CountAttempts(const std::string& serial, const std::string& test) {
@@ -478,19 +627,17 @@ std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
   // Two constant SQL texts, not one built from input: the order is a flag.
   const std::string order = q.newest_first ? "ORDER BY m.measured_at_ms DESC, m.id DESC "
                                            : "ORDER BY m.measured_at_ms, m.id ";
-  Statement s(db_,
-              "SELECT m.id, m.serial, m.station, m.line, m.test, p.name, v.version, v.id, "
-              "m.measured_at_ms, r.verdict FROM measurements m "
-              "JOIN results r ON r.measurement_id = m.id "
-              "JOIN profile_versions v ON v.id = m.profile_version_id "
-              "JOIN profiles p ON p.id = v.profile_id "
-              "WHERE (?1 IS NULL OR m.id IN (SELECT value FROM json_each(?1))) "
-              "AND (?2 IS NULL OR m.serial IN (SELECT value FROM json_each(?2))) "
-              "AND (?3 IS NULL OR p.name = ?3) AND (?4 IS NULL OR m.test = ?4) "
-              "AND (?5 IS NULL OR m.line = ?5) AND (?6 IS NULL OR m.station = ?6) "
-              "AND (?7 IS NULL OR m.measured_at_ms >= ?7) "
-              "AND (?8 IS NULL OR m.measured_at_ms < ?8) " +
-                  order + "LIMIT ?9");
+  Statement s(db_, Select(kMeasurementRowColumns,
+                          "FROM measurements m JOIN results r ON r.measurement_id = m.id "
+                          "JOIN profile_versions v ON v.id = m.profile_version_id "
+                          "JOIN profiles p ON p.id = v.profile_id "
+                          "WHERE (?1 IS NULL OR m.id IN (SELECT value FROM json_each(?1))) "
+                          "AND (?2 IS NULL OR m.serial IN (SELECT value FROM json_each(?2))) "
+                          "AND (?3 IS NULL OR p.name = ?3) AND (?4 IS NULL OR m.test = ?4) "
+                          "AND (?5 IS NULL OR m.line = ?5) AND (?6 IS NULL OR m.station = ?6) "
+                          "AND (?7 IS NULL OR m.measured_at_ms >= ?7) "
+                          "AND (?8 IS NULL OR m.measured_at_ms < ?8) " +
+                              order + "LIMIT ?9"));
   BindOptionalText(s, 1, q.ids.empty() ? std::nullopt : std::optional(ids.dump()));
   BindOptionalText(s, 2, q.serials.empty() ? std::nullopt : std::optional(serials.dump()));
   BindOptionalText(s, 3, q.profile);
@@ -509,51 +656,20 @@ std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
   }
   s.BindInt(9, static_cast<std::int64_t>(q.limit));
   std::vector<MeasurementRow> out;
-  while (s.Step()) {
-    MeasurementRow row;
-    row.id = s.ColumnInt(0);
-    row.serial = s.ColumnText(1);
-    row.station = s.ColumnText(2);
-    row.line = s.ColumnText(3);
-    row.test = s.ColumnText(4);
-    row.profile = s.ColumnText(5);
-    row.profile_version = static_cast<int>(s.ColumnInt(6));
-    row.profile_version_id = s.ColumnInt(7);
-    row.measured_at = FromMs(s.ColumnInt(8));
-    row.verdict = ParseVerdict(s.ColumnText(9)).value();
-    out.push_back(std::move(row));
-  }
+  while (s.Step()) out.push_back(ReadMeasurementRow(s));
   return out;
 }
 
 std::vector<ResultRow> Store::ListResults(Time from, Time to,
                                           const std::optional<std::string>& line) {
-  Statement s(db_,
-              "SELECT m.id, m.serial, m.station, m.line, m.test, r.verdict, m.measured_at_ms, "
-              "r.violations, CASE WHEN json_type(r.response, '$.message') = 'text' "
-              "THEN json_extract(r.response, '$.message') END, "
-              "CASE WHEN json_type(r.response, '$.probable_causes') = 'array' "
-              "THEN json_extract(r.response, '$.probable_causes') END "
-              "FROM measurements m JOIN results r ON r.measurement_id = m.id "
-              "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
-              "AND (?3 IS NULL OR m.line = ?3) ORDER BY m.measured_at_ms, m.id");
+  Statement s(db_, Select(kResultRowColumns,
+                          "FROM measurements m JOIN results r ON r.measurement_id = m.id "
+                          "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
+                          "AND (?3 IS NULL OR m.line = ?3) ORDER BY m.measured_at_ms, m.id"));
   s.BindInt(1, ToMs(from)).BindInt(2, ToMs(to));
   BindOptionalText(s, 3, line);
   std::vector<ResultRow> out;
-  while (s.Step()) {
-    ResultRow row;
-    row.measurement_id = s.ColumnInt(0);
-    row.serial = s.ColumnText(1);
-    row.station = s.ColumnText(2);
-    row.line = s.ColumnText(3);
-    row.test = s.ColumnText(4);
-    row.verdict = ParseVerdict(s.ColumnText(5)).value();
-    row.measured_at = FromMs(s.ColumnInt(6));
-    row.violations = json::parse(s.ColumnText(7));  // json_valid by the CHECK constraint
-    row.message = OptionalText(s, 8).value_or("");
-    if (const auto causes = OptionalText(s, 9)) row.probable_causes = json::parse(*causes);
-    out.push_back(std::move(row));
-  }
+  while (s.Step()) out.push_back(ReadResultRow(s));
   return out;
 }
 
@@ -596,16 +712,10 @@ std::optional<Principal> Store::Authenticate(std::string_view token) {
   // Looked up by hash: the comparison runs on the SHA-256, so its timing tells an attacker
   // nothing about the token, and a stolen database holds no usable secret.
   Statement s(db_,
-              "SELECT id, name, role, station FROM tokens "
-              "WHERE sha256 = ?1 AND revoked_at_ms IS NULL");
+              Select(kPrincipalColumns, "FROM tokens WHERE sha256 = ?1 AND revoked_at_ms IS NULL"));
   s.BindText(1, Sha256Hex(token));
   if (!s.Step()) return std::nullopt;
-  Principal p;
-  p.token_id = s.ColumnInt(0);
-  p.name = s.ColumnText(1);
-  p.role = ParseRole(s.ColumnText(2)).value();  // the CHECK constraint admits no other
-  p.station = OptionalText(s, 3);
-  return p;
+  return ReadPrincipal(s);
 }
 
 void Store::RevokeToken(std::int64_t id, const std::string& actor, Time at) {
@@ -619,20 +729,9 @@ void Store::RevokeToken(std::int64_t id, const std::string& actor, Time at) {
 }
 
 std::vector<TokenInfo> Store::ListTokens() {
-  Statement s(db_,
-              "SELECT id, name, role, station, created_at_ms, revoked_at_ms FROM tokens "
-              "ORDER BY id");
+  Statement s(db_, Select(kTokenColumns, "FROM tokens ORDER BY id"));
   std::vector<TokenInfo> out;
-  while (s.Step()) {
-    TokenInfo t;
-    t.id = s.ColumnInt(0);
-    t.name = s.ColumnText(1);
-    t.role = ParseRole(s.ColumnText(2)).value();
-    t.station = OptionalText(s, 3);
-    t.created_at = FromMs(s.ColumnInt(4));
-    if (!s.ColumnIsNull(5)) t.revoked_at = FromMs(s.ColumnInt(5));
-    out.push_back(std::move(t));
-  }
+  while (s.Step()) out.push_back(ReadToken(s));
   return out;
 }
 

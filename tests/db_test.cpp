@@ -486,6 +486,77 @@ TEST_P(DbProfiles, ActivationSwitchesAndIsAudited) {
   EXPECT_EQ(log[4].profile_name, "sp-eps-paper");
 }
 
+// Every field of a summary, a version and an audit row, each with its own value, so a column
+// read into the wrong field fails here.
+TEST_P(DbProfiles, SummariesVersionsAndAuditRowsCarryEveryField) {
+  const std::int64_t other_id = store().CreateProfile("aaa-other", "zed", At(500));
+  const std::int64_t id = store().CreateProfile("sp-eps-paper", "alice", At(1000));
+  NewProfileVersion first = NewProfileVersion::FromDocument(ShippedProfile());
+  first.extra = json{{"description", "the paper's unit"}};
+  first.author = "bob";
+  first.comment = "first";
+  first.created_at = At(2000);
+  const ProfileVersion v1 = store().AddProfileVersion("sp-eps-paper", first);
+  NewProfileVersion second = first;
+  second.author = "carol";
+  second.comment = "second";
+  second.created_at = At(3000);
+  second.bands = json{{"pulse", {{"T_tb", {{"rms", 0.02}}}}}};
+  store().AddProfileVersion("sp-eps-paper", second);
+  store().ActivateVersion("sp-eps-paper", 1, "dave", At(4000));
+  store().CreateToken("ci", Role::kViewer, {}, "erin", At(6000));
+
+  const auto p = store().GetProfile("sp-eps-paper");
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p->id, id);
+  EXPECT_EQ(p->name, "sp-eps-paper");
+  EXPECT_EQ(p->created_at, At(1000));
+  EXPECT_EQ(p->active_version_id, v1.id);
+  EXPECT_EQ(p->active_version, 1);
+  EXPECT_EQ(p->latest_version, 2);
+  const auto all = store().ListProfiles();
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0].id, other_id);
+  EXPECT_EQ(all[0].name, "aaa-other");
+  EXPECT_EQ(all[0].created_at, At(500));
+  EXPECT_FALSE(all[0].active_version_id);
+  EXPECT_FALSE(all[0].active_version);
+  EXPECT_EQ(all[0].latest_version, 0);
+
+  const auto versions = store().ListVersions("sp-eps-paper");
+  ASSERT_EQ(versions.size(), 2u);
+  for (const ProfileVersion& got : {versions[0], *store().ActiveVersion("sp-eps-paper")}) {
+    EXPECT_EQ(got.id, v1.id);
+    EXPECT_EQ(got.profile_id, id);
+    EXPECT_EQ(got.profile_name, "sp-eps-paper");
+    EXPECT_EQ(got.version, 1);
+    EXPECT_EQ(got.model, first.model);
+    EXPECT_EQ(got.tests, first.tests);
+    EXPECT_EQ(got.bands, first.bands);
+    EXPECT_EQ(got.extra, first.extra);
+    EXPECT_EQ(got.author, "bob");
+    EXPECT_EQ(got.comment, "first");
+    EXPECT_EQ(got.created_at, At(2000));
+  }
+  EXPECT_EQ(versions[1].bands, second.bands);
+  EXPECT_EQ(versions[1].author, "carol");
+
+  const auto log = store().AuditLog();
+  ASSERT_EQ(log.size(), 6u);  // create, create, add, add, activate, token.create
+  EXPECT_EQ(log[1].at, At(1000));
+  EXPECT_EQ(log[1].actor, "alice");
+  EXPECT_EQ(log[1].action, "profile.create");
+  EXPECT_EQ(log[1].profile_name, "sp-eps-paper");
+  EXPECT_EQ(log[1].details, (json{{"name", "sp-eps-paper"}}));
+  EXPECT_EQ(log[0].profile_name, "aaa-other");
+  EXPECT_LT(log[4].id, log[5].id);
+  EXPECT_EQ(log[5].at, At(6000));
+  EXPECT_EQ(log[5].actor, "erin");
+  EXPECT_EQ(log[5].action, "token.create");
+  EXPECT_FALSE(log[5].profile_name);
+  EXPECT_EQ(log[5].details.at("name"), "ci");
+}
+
 TEST_P(DbProfiles, TheActiveVersionMustBeTheProfilesOwn) {
   store().CreateProfile("a", "alice", At(1000));
   store().CreateProfile("b", "alice", At(1000));
@@ -752,6 +823,92 @@ TEST_P(DbMeasurements, ListedResultsCarryTheirViolationsAndTheAnswersMessage) {
   EXPECT_EQ(rows[2].message, "");  // the answer has none
 }
 
+// Every field of every row a measurement is read back as, each with its own value, so a
+// column read into the wrong field fails here.
+TEST_P(DbMeasurements, StoredAndListedRowsCarryEveryField) {
+  const std::int64_t version = ActiveProfileVersion();
+  Measurement m;
+  m.serial = "EPS-S";
+  m.station = "ST-A";
+  m.line = "LN-B";
+  m.test = "chirp";
+  m.profile_version_id = version;
+  m.measured_at = At(kShiftStartMs + 5);
+  m.received_at = At(kShiftStartMs + 7);
+  m.idempotency_key = "key-1";
+  m.trace = StationTrace(1, 10);
+  Result r;
+  r.verdict = Verdict::kFail;
+  r.metrics = json{{"T_tb", {{"rms", 0.2}}}};
+  r.violations = json::array({json{{"kind", "band"}, {"name", "T_tb"}, {"value", 0.2}}});
+  r.decided_at = At(kShiftStartMs + 9);
+  const json causes = json::array({json{{"kind", "parameter"}, {"parameter", "J_sw"}}});
+  const Recorded rec = store().RecordMeasurement(m, r, [&](std::int64_t id) {
+    return json{{"id", id}, {"message", "why"}, {"probable_causes", causes}};
+  });
+  // A second unit whose answer has causes of another type: none are listed.
+  store().RecordMeasurement(UnitMeasurement(version, "EPS-T", kShiftStartMs + 6),
+                            PassResult(kShiftStartMs + 8), [](std::int64_t id) {
+                              return json{{"id", id}, {"probable_causes", "none"}};
+                            });
+
+  const auto got = store().GetMeasurement(rec.measurement_id);
+  ASSERT_TRUE(got);
+  EXPECT_EQ(got->id, rec.measurement_id);
+  EXPECT_EQ(got->serial, "EPS-S");
+  EXPECT_EQ(got->station, "ST-A");
+  EXPECT_EQ(got->line, "LN-B");
+  EXPECT_EQ(got->test, "chirp");
+  EXPECT_EQ(got->measured_at, m.measured_at);
+  EXPECT_EQ(got->received_at, m.received_at);
+
+  const auto result = store().GetResult(rec.measurement_id);
+  ASSERT_TRUE(result);
+  EXPECT_EQ(result->id, rec.result_id);
+  EXPECT_EQ(result->measurement_id, rec.measurement_id);
+  EXPECT_EQ(result->metrics, r.metrics);
+  EXPECT_EQ(result->violations, r.violations);
+  EXPECT_EQ(result->decided_at, r.decided_at);
+
+  const auto found = store().FindByIdempotencyKey("ST-A", "key-1");
+  ASSERT_TRUE(found);
+  EXPECT_EQ(found->measurement_id, rec.measurement_id);
+  EXPECT_EQ(found->result_id, rec.result_id);
+  EXPECT_EQ(found->response, rec.response);
+  EXPECT_TRUE(found->repeated);
+
+  MeasurementQuery by_serial;
+  by_serial.serials = {"EPS-S"};
+  const auto rows = store().ListMeasurements(by_serial);
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0].id, rec.measurement_id);
+  EXPECT_EQ(rows[0].serial, "EPS-S");
+  EXPECT_EQ(rows[0].station, "ST-A");
+  EXPECT_EQ(rows[0].line, "LN-B");
+  EXPECT_EQ(rows[0].test, "chirp");
+  EXPECT_EQ(rows[0].profile, "sp-eps-paper");
+  EXPECT_EQ(rows[0].profile_version, 1);
+  EXPECT_EQ(rows[0].profile_version_id, version);
+  EXPECT_EQ(rows[0].measured_at, m.measured_at);
+  EXPECT_EQ(rows[0].verdict, Verdict::kFail);
+
+  const auto results = store().ListResults(At(kShiftStartMs), At(kShiftStartMs + 10));
+  ASSERT_EQ(results.size(), 2u);
+  EXPECT_EQ(results[0].measurement_id, rec.measurement_id);
+  EXPECT_EQ(results[0].serial, "EPS-S");
+  EXPECT_EQ(results[0].station, "ST-A");
+  EXPECT_EQ(results[0].line, "LN-B");
+  EXPECT_EQ(results[0].test, "chirp");
+  EXPECT_EQ(results[0].verdict, Verdict::kFail);
+  EXPECT_EQ(results[0].measured_at, m.measured_at);
+  EXPECT_EQ(results[0].violations, r.violations);
+  EXPECT_EQ(results[0].message, "why");
+  EXPECT_EQ(results[0].probable_causes, causes);
+  EXPECT_EQ(results[1].serial, "EPS-T");
+  EXPECT_EQ(results[1].verdict, Verdict::kPass);
+  EXPECT_EQ(results[1].probable_causes, json::array());
+}
+
 // ---------------------------------------------------------------------------------------------
 // Tokens
 
@@ -815,6 +972,27 @@ TEST_P(DbTokens, AuthenticateAcceptsTheTokenOnlyUntilRevoked) {
   ASSERT_EQ(tokens.size(), 2u);
   EXPECT_EQ(tokens[0].revoked_at, At(2000));
   EXPECT_FALSE(tokens[1].revoked_at);
+}
+
+TEST_P(DbTokens, ListedTokensCarryEveryField) {
+  const CreatedToken a =
+      store().CreateToken("line-1", Role::kStation, "L1-EOL-03", "admin", At(1000));
+  const CreatedToken b = store().CreateToken("lead", Role::kEngineer, {}, "admin", At(2000));
+  store().RevokeToken(b.id, "admin", At(3000));
+  const auto tokens = store().ListTokens();
+  ASSERT_EQ(tokens.size(), 2u);
+  EXPECT_EQ(tokens[0].id, a.id);
+  EXPECT_EQ(tokens[0].name, "line-1");
+  EXPECT_EQ(tokens[0].role, Role::kStation);
+  EXPECT_EQ(tokens[0].station, "L1-EOL-03");
+  EXPECT_EQ(tokens[0].created_at, At(1000));
+  EXPECT_FALSE(tokens[0].revoked_at);
+  EXPECT_EQ(tokens[1].id, b.id);
+  EXPECT_EQ(tokens[1].name, "lead");
+  EXPECT_EQ(tokens[1].role, Role::kEngineer);
+  EXPECT_FALSE(tokens[1].station);
+  EXPECT_EQ(tokens[1].created_at, At(2000));
+  EXPECT_EQ(tokens[1].revoked_at, At(3000));
 }
 
 TEST_P(DbTokens, ALiveNameIsUniqueAndFreeAgainAfterRevocation) {
