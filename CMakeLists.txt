@@ -35,7 +35,7 @@ endif()
 if(EPSQC_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
-  add_compile_definitions(EPSQC_SANITIZE_BUILD)  # fewer fixed-size kernels (core/sim/simulator.cpp)
+  add_compile_definitions(EPSQC_SANITIZE_BUILD)  # fewer fixed-size kernels (core/sim/state_count.hpp)
 endif()
 
 # The sanitizer build keeps the preset's -O1 for core/ (the simulations and fits the tests run

@@ -24,6 +24,10 @@ add_library(epsqc_core STATIC
   effects/rack_backlash.cpp
   effects/sensors.cpp
   trace/trace.cpp
+  sim/dynamics.cpp
+  sim/run.cpp
+  sim/rk4.cpp
+  sim/adaptive.cpp
   sim/simulator.cpp
   ident/measurements.cpp
   ident/evaluation.cpp
@@ -52,7 +56,8 @@ target_precompile_headers(epsqc_core PRIVATE <nlohmann/json.hpp> <Eigen/Core> <m
 # out of the integrators and the lab: no fuzz target steers through them, and there they made the
 # sanitizer tests of the diagnosis 2x slower.
 if(EPSQC_FUZZ)
-  set_source_files_properties(sim/simulator.cpp lab/compare.cpp lab/diagnose.cpp ident/evaluation.cpp
+  set_source_files_properties(sim/dynamics.cpp sim/run.cpp sim/rk4.cpp sim/adaptive.cpp
+                              sim/simulator.cpp lab/compare.cpp lab/diagnose.cpp ident/evaluation.cpp
                               ident/fit.cpp ident/fit_profile.cpp lab/history.cpp ident/measurements.cpp
                               ident/screening.cpp lab/signatures.cpp
                               PROPERTIES COMPILE_OPTIONS
