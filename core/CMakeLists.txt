@@ -41,8 +41,10 @@ target_include_directories(epsqc_core PUBLIC ${PROJECT_SOURCE_DIR})
 # NLopt (Debian libnlopt-cxx-dev): the lab's bounded derivative-free local searches (BOBYQA).
 find_package(NLopt REQUIRED CONFIG)
 set(NLOPT_LIBRARIES NLopt::nlopt)
+# fmt (Debian libfmt-dev): the text tables and messages of teach-in, fit, compare, diagnose, history.
+find_package(fmt REQUIRED)
 target_link_libraries(epsqc_core PUBLIC Eigen3::Eigen Boost::headers nlohmann_json::nlohmann_json
-                                 PRIVATE muparser::muparser ${NLOPT_LIBRARIES})
+                                 PRIVATE muparser::muparser ${NLOPT_LIBRARIES} fmt::fmt)
 
 # The headers almost every file of core parses: precompiled once, not 30 times (build time).
 target_precompile_headers(epsqc_core PRIVATE <nlohmann/json.hpp> <Eigen/Core> <map> <string>

@@ -9,6 +9,7 @@ packages=(
   g++ cmake ninja-build pkg-config
   libeigen3-dev libboost-dev nlohmann-json3-dev libmuparser-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev  # the release preset configures the tests too
+  libfmt-dev  # fmt: text tables and messages (core, server/report, server/api)
   libnlopt-cxx-dev  # core/lab: global (MLSL/CRS2/DIRECT) and bounded local optimisers for the diagnosis fits
   libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
   openssl curl  # the TLS test makes a certificate; the README sends a trace with curl

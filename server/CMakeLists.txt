@@ -1,5 +1,6 @@
 # server: the epsqc executable (CLI now, the daemon later); wires core (and db) together.
 find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)  # Debian libfmt-dev: the compare report's numbers, API timestamps
 add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
 set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 
@@ -26,7 +27,7 @@ add_custom_command(
 # The shift report also reads the db layer's result rows (db::ResultRow) and IANA time zones.
 add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp
                                 report/shift_report.cpp report/time_zone.cpp ${EPSQC_ASSETS_CPP})
-target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db)
+target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db PRIVATE fmt::fmt)
 
 # api: the HTTP API as a pure function from request to response (routes, roles, errors,
 # metrics, lab jobs); knows no socket. http: the Beast/Asio server around it.
@@ -47,7 +48,7 @@ add_library(epsqc_api STATIC
   api/submission.cpp
 )
 target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report Boost::headers
-                                       Threads::Threads)
+                                       Threads::Threads PRIVATE fmt::fmt)
 # Its route files each define Submit, List, ... in an anonymous namespace: no unity build.
 set_target_properties(epsqc_api PROPERTIES UNITY_BUILD OFF)
 # Beast and nlohmann_json dominate every route file's compile: precompiled once per target.

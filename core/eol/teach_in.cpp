@@ -1,11 +1,12 @@
 #include "core/eol/teach_in.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <atomic>
 #include <boost/math/distributions/normal.hpp>
 #include <cmath>
-#include <cstdio>
 #include <sstream>
 #include <stdexcept>
 #include <tuple>
@@ -363,15 +364,13 @@ json TeachInToJson(const TeachInResult& r) {
 std::string TeachInText(const TeachInResult& r) {
   std::ostringstream s;
   s << "teach-in of test '" << r.test << "' from " << r.units << " known-good units\n\n";
-  char line[240];
-  std::snprintf(line, sizeof line, "%-34s %12s %12s %12s %12s  %-8s %s\n", "band item", "mean",
-                "sigma", "lower", "upper", "unit", "");
-  s << line;
+  s << fmt::format("{:<34} {:>12} {:>12} {:>12} {:>12}  {:<8} {}\n", "band item", "mean", "sigma",
+                   "lower", "upper", "unit", "");
+  // fmt::bytes: padded by bytes, as printf's %-34s was (a plain string pads by display width).
   for (const TaughtLimit& l : r.limits) {
-    std::snprintf(line, sizeof line, "%-34s %12.5g %12.4g %12s %12.5g  %-8s %s\n", l.item.c_str(),
-                  l.mean, l.sigma, l.lower ? FormatNumber(*l.lower, 5).c_str() : "", l.upper,
-                  l.unit.c_str(), l.minimum_governed ? "(minimum width)" : "");
-    s << line;
+    s << fmt::format("{:<34} {:>12.5g} {:>12.4g} {:>12} {:>12.5g}  {:<8} {}\n", fmt::bytes(l.item),
+                     l.mean, l.sigma, l.lower ? FormatNumber(*l.lower, 5) : "", l.upper,
+                     fmt::bytes(l.unit), l.minimum_governed ? "(minimum width)" : "");
   }
   for (const std::string& w : r.warnings) s << "warning: " << w << "\n";
   return s.str();

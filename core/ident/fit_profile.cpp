@@ -1,8 +1,9 @@
 #include "core/ident/fit_profile.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <limits>
 #include <sstream>
 
@@ -237,14 +238,12 @@ nlohmann::json ProfileFitToJson(const ProfileFit& f) {
 std::string ProfileFitText(const ProfileFit& f) {
   std::ostringstream s;
   s << "fit: " << f.fit.message << " (" << f.fit.evaluations << " model evaluations)\n\n";
-  char line[200];
-  std::snprintf(line, sizeof line, "%-28s %14s %14s %12s  %s\n", "parameter", "start", "fitted",
-                "std error", "unit");
-  s << line;
+  s << fmt::format("{:<28} {:>14} {:>14} {:>12}  {}\n", "parameter", "start", "fitted", "std error",
+                   "unit");
+  // fmt::bytes: padded by bytes, as printf's %-28s was (a plain string pads by display width).
   for (const FittedParameter& p : f.fit.fitted) {
-    std::snprintf(line, sizeof line, "%-28s %14.6g %14.6g %12.3g  %s%s\n", p.name.c_str(), p.start,
-                  p.value, p.std_error, p.unit.c_str(), p.identifiable ? "" : "  NOT IDENTIFIABLE");
-    s << line;
+    s << fmt::format("{:<28} {:>14.6g} {:>14.6g} {:>12.3g}  {}{}\n", fmt::bytes(p.name), p.start,
+                     p.value, p.std_error, p.unit, p.identifiable ? "" : "  NOT IDENTIFIABLE");
   }
   if (f.fit.fitted.size() > 1) {
     s << "\ncorrelations:\n";

@@ -1,7 +1,8 @@
 #include "core/lab/compare.hpp"
 
+#include <fmt/format.h>
+
 #include <cmath>
-#include <cstdio>
 #include <sstream>
 #include <stdexcept>
 
@@ -210,21 +211,15 @@ nlohmann::json CompareToJson(const CompareReport& report) {
 
 namespace {
 
-std::string Fmt(const char* format, double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, format, v);
-  return buf;
-}
-
-std::string G(double v) { return Fmt("%.3g", v); }
+std::string G(double v) { return fmt::format("{:.3g}", v); }
 
 void DeviationRow(std::ostringstream& out, const std::string& channel, const std::string& unit,
                   const ChannelDeviation& d, bool with_time) {
-  char line[160];
-  std::snprintf(line, sizeof line, "  %-9s %-6s %10.4g %10.4g %9s %8.2f %10.4g %9.2f\n",
-                channel.c_str(), unit.c_str(), d.rms, d.max_abs,
-                with_time ? Fmt("%.3f", d.t_max).c_str() : "-", d.fit_percent, d.noise, d.ratio);
-  out << line;
+  // fmt::bytes: padded by bytes, as printf's %-9s was (a plain string pads by display width).
+  out << fmt::format("  {:<9} {:<6} {:>10.4g} {:>10.4g} {:>9} {:>8.2f} {:>10.4g} {:>9.2f}\n",
+                     fmt::bytes(channel), fmt::bytes(unit), d.rms, d.max_abs,
+                     with_time ? fmt::format("{:.3f}", d.t_max) : "-", d.fit_percent, d.noise,
+                     d.ratio);
 }
 
 const char* kHeader =
@@ -252,8 +247,8 @@ std::string CompareToText(const CompareReport& report) {
       out << "  " << cc.channel << ":";
       if (!cc.worst_windows.empty()) {
         const ResidualWindow& w = cc.worst_windows.front();
-        out << " worst window " << Fmt("%.3f", w.t_start) << "-" << Fmt("%.3f", w.t_end)
-            << " s (rms " << G(w.rms) << ");";
+        out << " worst window " << fmt::format("{:.3f}", w.t_start) << "-"
+            << fmt::format("{:.3f}", w.t_end) << " s (rms " << G(w.rms) << ");";
       }
       out << " Ljung-Box p " << G(cc.whiteness.p_value) << "; max |xcorr T_in| "
           << G(cc.whiteness.max_abs_cross) << "\n";

@@ -1,11 +1,12 @@
 #include "core/lab/diagnose.hpp"
 
+#include <fmt/format.h>
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <limits>
 #include <mutex>
 #include <nlopt.hpp>
@@ -1628,11 +1629,10 @@ std::string DiagnosisText(const Diagnosis& d) {
   s << "rank  candidate                      BIC change  worst ratio  fitted\n";
   int rank = 0;
   for (const CandidateOutcome& o : d.candidates) {
-    char line[160];
     const std::string name = o.label + (o.channel.empty() ? "" : "@" + o.channel);
-    std::snprintf(line, sizeof line, "%4d  %-30s %11.4g  %11.3g  ", ++rank, name.c_str(),
-                  o.delta_bic, o.worst_ratio);
-    s << line;
+    // fmt::bytes: padded by bytes, as printf's %-30s was (a plain string pads by display width).
+    s << fmt::format("{:>4}  {:<30} {:>11.4g}  {:>11.3g}  ", ++rank, fmt::bytes(name), o.delta_bic,
+                     o.worst_ratio);
     for (const auto& [k, v] : o.discrete) s << k << "=" << FormatNumber(v, 3) << " ";
     for (const FittedParameter& p : o.fit.fitted) {
       s << FormatValue(p) << (p.identifiable ? "" : " (not identifiable)") << "  ";

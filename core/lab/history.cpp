@@ -1,8 +1,9 @@
 #include "core/lab/history.hpp"
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <ctime>
 #include <set>
 #include <sstream>
@@ -139,27 +140,22 @@ std::string HistoryText(const std::vector<HistoryEntry>& history) {
     }
   }
   std::ostringstream s;
-  char cell[64];
   s << "version";
-  for (const auto& [test, c] : columns) {
-    std::snprintf(cell, sizeof cell, "  %16s", (test + "/" + c).c_str());
-    s << cell;
-  }
+  // fmt::bytes: padded by bytes, as printf's %16s was (a plain string pads by display width).
+  for (const auto& [test, c] : columns) s << fmt::format("  {:>16}", fmt::bytes(test + "/" + c));
   s << "  change\n";
   for (const HistoryEntry& e : history) {
-    std::snprintf(cell, sizeof cell, "%7d", e.version);
-    s << cell;
+    s << fmt::format("{:>7}", e.version);
     for (const auto& [test, c] : columns) {
       const auto t = e.error.find(test);
       double v = NAN;
       if (t != e.error.end() && t->second.contains(c)) v = t->second.at(c);
       const auto n = e.noise.find(c);
       if (n != e.noise.end() && n->second > 0 && std::isfinite(v)) {
-        std::snprintf(cell, sizeof cell, "  %9.3g (%4.2fx)", v, v / n->second);
+        s << fmt::format("  {:>9.3g} ({:>4.2f}x)", v, v / n->second);
       } else {
-        std::snprintf(cell, sizeof cell, "  %16.3g", v);
+        s << fmt::format("  {:>16.3g}", v);
       }
-      s << cell;
     }
     s << "  " << e.change << "\n";
   }

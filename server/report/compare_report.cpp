@@ -1,14 +1,12 @@
 #include "server/report/compare_report.hpp"
 
-#include <cstdio>
+#include <fmt/format.h>
 
 namespace epsqc::report {
 namespace {
 
-std::string G(double v, const char* format = "%.4g") {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, format, v);
-  return buf;
+std::string G(double v, fmt::format_string<double> format = "{:.4g}") {
+  return fmt::vformat(format, fmt::make_format_args(v));
 }
 
 std::vector<std::string> DeviationRow(const std::string& name, const ChannelDeviation& d,
@@ -16,10 +14,10 @@ std::vector<std::string> DeviationRow(const std::string& name, const ChannelDevi
   return {name,
           G(d.rms),
           G(d.max_abs),
-          with_time ? G(d.t_max, "%.3f") : "-",
-          G(d.fit_percent, "%.2f"),
+          with_time ? G(d.t_max, "{:.3f}") : "-",
+          G(d.fit_percent, "{:.2f}"),
           G(d.noise),
-          G(d.ratio, "%.2f")};
+          G(d.ratio, "{:.2f}")};
 }
 
 const std::vector<std::string> kDeviationHeader = {"channel", "rms",   "max |dev|",  "at t [s]",
@@ -104,7 +102,7 @@ void AddChannelCharts(Section& section, const TraceComparison& tc, const Channel
     section.blocks.push_back(ratio);
     Chart phase =
         MakeChart(cc.channel + ": chirp phase difference measured - model (equivalent delay " +
-                      G(cc.chirp->delay * 1e3, "%.3g") + " ms)",
+                      G(cc.chirp->delay * 1e3, "{:.3g}") + " ms)",
                   {"f", "Hz"}, {"phase difference", "rad"}, cc.chirp->frequency);
     std::vector<double> fit;
     for (double f : cc.chirp->frequency)
@@ -116,7 +114,7 @@ void AddChannelCharts(Section& section, const TraceComparison& tc, const Channel
 
   const Whiteness& w = cc.whiteness;
   Chart acf = MakeChart(
-      cc.channel + ": residual autocorrelation (Ljung-Box p = " + G(w.p_value, "%.3g") + ")",
+      cc.channel + ": residual autocorrelation (Ljung-Box p = " + G(w.p_value, "{:.3g}") + ")",
       {"lag", "samples"}, {"rho", ""});
   std::vector<double> bound_hi, bound_lo;
   for (std::size_t k = 0; k < w.autocorrelation.size(); ++k) {
@@ -179,26 +177,28 @@ Document BuildCompareDocument(const CompareReport& report) {
               {}};
     for (const ChannelComparison& cc : tc.channels) {
       sig.rows.push_back(
-          {cc.channel, G(cc.vs_omega_pg.step_in_noise, "%.3g"), G(cc.vs_omega_pg.step_z, "%.3g"),
-           G(cc.vs_omega_pg.burst_ratio, "%.3g"), G(cc.vs_v_r.burst_ratio, "%.3g"),
-           std::to_string(cc.motor_orders.peak_order), G(cc.motor_orders.peak_amplitude, "%.3g"),
-           G(cc.motor_orders.peak_prominence, "%.3g"), G(cc.whiteness.p_value, "%.3g"),
-           G(cc.whiteness.max_abs_cross, "%.3g"),
-           cc.chirp ? G(cc.chirp->mean_amplitude_ratio, "%.4g") : "-",
-           cc.chirp ? G(cc.chirp->delay * 1e3, "%.3g") : "-"});
+          {cc.channel, G(cc.vs_omega_pg.step_in_noise, "{:.3g}"),
+           G(cc.vs_omega_pg.step_z, "{:.3g}"), G(cc.vs_omega_pg.burst_ratio, "{:.3g}"),
+           G(cc.vs_v_r.burst_ratio, "{:.3g}"), std::to_string(cc.motor_orders.peak_order),
+           G(cc.motor_orders.peak_amplitude, "{:.3g}"),
+           G(cc.motor_orders.peak_prominence, "{:.3g}"), G(cc.whiteness.p_value, "{:.3g}"),
+           G(cc.whiteness.max_abs_cross, "{:.3g}"),
+           cc.chirp ? G(cc.chirp->mean_amplitude_ratio, "{:.4g}") : "-",
+           cc.chirp ? G(cc.chirp->delay * 1e3, "{:.3g}") : "-"});
     }
     s.blocks.push_back(sig);
     Table windows{"largest-residual windows", {"channel", "from [s]", "to [s]", "rms"}, {}};
     for (const ChannelComparison& cc : tc.channels) {
       for (const ResidualWindow& w : cc.worst_windows) {
-        windows.rows.push_back({cc.channel, G(w.t_start, "%.3f"), G(w.t_end, "%.3f"), G(w.rms)});
+        windows.rows.push_back(
+            {cc.channel, G(w.t_start, "{:.3f}"), G(w.t_end, "{:.3f}"), G(w.rms)});
       }
     }
     s.blocks.push_back(windows);
     for (const ChannelComparison& cc : tc.channels) AddChannelCharts(s, tc, cc);
     Chart loop =
-        MakeChart("T_tb against theta_sw (area: measured " + G(tc.loop_measured.area, "%.3g") +
-                      " J, model " + G(tc.loop_model.area, "%.3g") + " J)",
+        MakeChart("T_tb against theta_sw (area: measured " + G(tc.loop_measured.area, "{:.3g}") +
+                      " J, model " + G(tc.loop_model.area, "{:.3g}") + " J)",
                   {"theta_sw", "rad"}, {"T_tb", "N*m"});
     loop.series = {Xy("measured", tc.loop_measured.x, tc.loop_measured.y, "#1f77b4"),
                    Xy("model", tc.loop_model.x, tc.loop_model.y, "#d62728")};
