@@ -1,5 +1,6 @@
 # server: the epsqc executable (CLI now, the daemon later); wires core (and db) together.
 find_package(CLI11 REQUIRED)
+find_package(fmt REQUIRED)  # Debian libfmt-dev: the report tables and numbers
 add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
 set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 
@@ -38,7 +39,7 @@ set_source_files_properties(time/zone_rules.cpp PROPERTIES COMPILE_OPTIONS -std=
 add_library(epsqc_report STATIC report/html.cpp report/compare_report.cpp report/lab_report.cpp
                                 report/shift_calendar.cpp report/shift_report.cpp
                                 report/shift_page.cpp ${EPSQC_ASSETS_CPP})
-target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db epsqc_time)
+target_link_libraries(epsqc_report PUBLIC epsqc_core epsqc_db epsqc_time PRIVATE fmt::fmt)
 
 # api: the HTTP API as a pure function from request to response (routes, roles, errors,
 # metrics, lab jobs); knows no socket. http: the Beast/Asio server around it.

@@ -1,6 +1,7 @@
 // The shift report's page: a Document built from the report's JSON (shift_report.hpp), so the
 // page and the API always agree.
-#include <cstdio>
+#include <fmt/format.h>
+
 #include <limits>
 #include <string>
 #include <vector>
@@ -29,9 +30,7 @@ std::string Text(const json& j) {
 
 std::string Percent(const json& j) {
   if (!j.is_number()) return "-";
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.1f %%", 100.0 * j.get<double>());
-  return buf;
+  return fmt::format("{:.1f} %", 100.0 * j.get<double>());
 }
 
 double Number(const json& j) {
@@ -90,8 +89,7 @@ Document BuildShiftDocument(const json& report) {
   doc.title = "Shift " + Text(Get(report, "shift")) + " on " + date + ", " +
               (line.is_string() ? "line " + line.get<std::string>() : "all lines");
   const double duration_h = Number(Get(report, "duration_s")) / 3600.0;
-  char hours[32];
-  std::snprintf(hours, sizeof hours, "%.4g h", duration_h);
+  const std::string hours = fmt::format("{:.4g} h", duration_h);
   doc.subtitle = Text(Get(report, "shift_start")) + "-" + Text(Get(report, "shift_end")) +
                  " local time (" + Text(Get(report, "time_zone")) + "), " + hours + ": " +
                  Text(Get(report, "from_local")) + " to " + Text(Get(report, "to_local")) +

@@ -1,9 +1,10 @@
 #include "server/report/shift_report.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <array>
 #include <chrono>
-#include <cstdio>
 #include <map>
 #include <set>
 #include <unordered_map>
@@ -313,11 +314,9 @@ json ShiftReportJson(const ShiftCalendar& calendar, const std::string& date,
         "not measured.");
   }
   if (duration_s != nominal_s) {
-    char buf[160];
-    std::snprintf(buf, sizeof buf,
-                  "The clocks changed during this shift (%s): it lasted %.4g h instead of %.4g h.",
-                  zone.name().c_str(), duration_s / 3600.0, nominal_s / 3600.0);
-    notes.push_back(buf);
+    notes.push_back(fmt::format(
+        "The clocks changed during this shift ({}): it lasted {:.4g} h instead of {:.4g} h.",
+        zone.name(), duration_s / 3600.0, nominal_s / 3600.0));
   }
   if (now && *now < w.from) {
     notes.push_back("The shift has not started yet.");
