@@ -905,7 +905,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     d.baseline = ComputeDeviations(runs, model_out, d.noise);
     d.baseline_chi2 = ChiSquare(f, profile.model.nominal());
   } catch (const DeadlineExceeded&) {
-    d.verdict = "undetermined";
+    d.verdict = DiagnosisVerdict::kUndetermined;
     d.partial = true;
     d.summary = "The deadline of " + FormatNumber(options.deadline_seconds, 3) +
                 " s came before the profile's model could be simulated on the measurements; "
@@ -1432,18 +1432,18 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
     return o.kind == "parameter" ? "the right value of " + o.label : CandidateName(o);
   };
   if (d.baseline_worst_ratio <= kAdequateRatio && !top_decisive) {
-    d.verdict = "adequate";
+    d.verdict = DiagnosisVerdict::kAdequate;
     d.summary = "The model explains the data down to the noise (worst trace and channel at " +
                 FormatNumber(d.baseline_worst_ratio, 3) +
                 "x the noise); no candidate is decisively better.";
   } else if (top_decisive && top->worst_ratio <= kExplainedRatio) {
-    d.verdict = "explained";
+    d.verdict = DiagnosisVerdict::kExplained;
     d.summary = "The model misses " + name(*top) + ": with it the residual falls from " +
                 FormatNumber(d.baseline_worst_ratio, 3) + "x to " +
                 FormatNumber(top->worst_ratio, 3) + "x the noise.";
   } else if (top_decisive && ((d.look_ahead && d.look_ahead->reaches_noise) ||
                               (!d.look_ahead && top->explained >= kPartlyExplainedShare))) {
-    d.verdict = "partly_explained";
+    d.verdict = DiagnosisVerdict::kPartlyExplained;
     d.summary = "The model misses " + name(*top) + ", and more: with it the residual falls from " +
                 FormatNumber(d.baseline_worst_ratio, 3) + "x to " +
                 FormatNumber(top->worst_ratio, 3) + "x the noise (it removes " +
@@ -1458,7 +1458,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
       d.summary += ".";
     }
   } else {
-    d.verdict = "unexplained";
+    d.verdict = DiagnosisVerdict::kUnexplained;
     d.summary =
         "No library candidate brings the residual to the noise: it is " +
         FormatNumber(d.baseline_worst_ratio, 3) + "x the noise" +
@@ -1497,6 +1497,14 @@ nlohmann::json DeviationsJson(const Deviations& d) {
 }
 
 }  // namespace
+
+std::string ToString(DiagnosisVerdict verdict) {
+  return nlohmann::json(verdict).get<std::string>();
+}
+
+std::ostream& operator<<(std::ostream& out, DiagnosisVerdict verdict) {
+  return out << ToString(verdict);
+}
 
 nlohmann::json DiagnosisToJson(const Diagnosis& d) {
   nlohmann::json j;

@@ -39,6 +39,7 @@
 
 #include <atomic>
 #include <functional>
+#include <iosfwd>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -114,10 +115,26 @@ struct LookAhead {
   double explained_of_rest = 0;
 };
 
+/// What a diagnosis concludes; written as its string (interface.md, `epsqc diagnose --json`).
+enum class DiagnosisVerdict {
+  kAdequate,         ///< "adequate": the profile's model explains the data within the noise
+  kExplained,        ///< "explained": a candidate (or a pair) brings the residual to the noise
+  kPartlyExplained,  ///< "partly_explained": a decisive candidate explains part of it
+  kUnexplained,      ///< "unexplained": no candidate removes a significant part
+  kUndetermined,     ///< "undetermined": the deadline came before the profile's model ran
+};
+NLOHMANN_JSON_SERIALIZE_ENUM(DiagnosisVerdict,
+                             {{DiagnosisVerdict::kAdequate, "adequate"},
+                              {DiagnosisVerdict::kExplained, "explained"},
+                              {DiagnosisVerdict::kPartlyExplained, "partly_explained"},
+                              {DiagnosisVerdict::kUnexplained, "unexplained"},
+                              {DiagnosisVerdict::kUndetermined, "undetermined"}})
+/// "adequate", "explained", ...: the string the JSON carries.
+std::string ToString(DiagnosisVerdict verdict);
+std::ostream& operator<<(std::ostream& out, DiagnosisVerdict verdict);
+
 struct Diagnosis {
-  /// "adequate", "explained", "partly_explained" or "unexplained" ("undetermined" only when the
-  /// deadline came before the profile model itself could be simulated)
-  std::string verdict;
+  DiagnosisVerdict verdict = DiagnosisVerdict::kUndetermined;
   std::string summary;  ///< one sentence
   std::map<std::string, double> noise;
   Deviations baseline;

@@ -95,7 +95,8 @@ int RunDiagnose(const DiagnoseArgs& a) {
     // Only a decisive candidate of a verdict that trusts it is applied: the best library fit of
     // an unexplained misfit would put the wrong physics into the profile.
     const bool applicable = !d.candidates.empty() && IsDecisive(d, d.candidates.front()) &&
-                            (d.verdict == "explained" || d.verdict == "partly_explained");
+                            (d.verdict == DiagnosisVerdict::kExplained ||
+                             d.verdict == DiagnosisVerdict::kPartlyExplained);
     if (a.apply_best && applicable) {
       ApplyCandidate(profile, d, d.candidates.front(), runs);
       SaveProfile(profile, a.out_profile);
@@ -107,8 +108,9 @@ int RunDiagnose(const DiagnoseArgs& a) {
       }
     }
     all.push_back(std::move(entry));
-    const bool more = a.apply_best && applicable &&
-                      (a.until_adequate || d.verdict == "partly_explained" || round < rounds);
+    const bool more =
+        a.apply_best && applicable &&
+        (a.until_adequate || d.verdict == DiagnosisVerdict::kPartlyExplained || round < rounds);
     if (!more || round == rounds) {
       if (a.apply_best && !applicable && !a.json) {
         std::cerr << "epsqc: diagnose: " << (wrote ? "round " + std::to_string(round) + ": " : "")

@@ -84,7 +84,7 @@ Document BuildHistoryDocument(const std::string& profile,
 Document BuildDiagnosisDocument(const std::string& profile, const Diagnosis& d,
                                 const std::vector<HistoryEntry>& history) {
   Document doc;
-  doc.title = "epsqc diagnose: " + d.verdict;
+  doc.title = "epsqc diagnose: " + ToString(d.verdict);
   doc.subtitle = "profile " + profile;
   Section summary{"Verdict", {}};
   summary.blocks.push_back(Paragraph{d.summary});

@@ -56,7 +56,7 @@ void BM_DiagnoseUnit(benchmark::State& state) {
   std::size_t candidates = 0;
   for (auto _ : state) {
     const Diagnosis d = Diagnose(profile, runs);  // all cores, effects and base parameters
-    benchmark::DoNotOptimize(d.verdict.data());
+    benchmark::DoNotOptimize(d.verdict);
     evaluations = d.evaluations;
     candidates = d.candidates.size();
   }

@@ -770,14 +770,16 @@ Result RunUnit(const Profile& profile, const Unit& u, const std::filesystem::pat
     const Diagnosis& d = res.rounds[0].diagnosis;
     switch (u.cls) {
       case Class::kClean:
-        if (d.verdict != "adequate") {
-          res.why.push_back("verdict " + d.verdict + " (best " + BestText(d) + "), not adequate");
+        if (d.verdict != DiagnosisVerdict::kAdequate) {
+          res.why.push_back("verdict " + ToString(d.verdict) + " (best " + BestText(d) +
+                            "), not adequate");
         }
         res.residual = ResidualRatios(profile, profile.model, runs, u.noise);
         break;
       case Class::kSingle:
       case Class::kDrift: {
-        if (d.verdict != "explained") res.why.push_back("verdict " + d.verdict + ", not explained");
+        if (d.verdict != DiagnosisVerdict::kExplained)
+          res.why.push_back("verdict " + ToString(d.verdict) + ", not explained");
         if (d.candidates.empty()) {
           res.why.push_back("no candidate");
           break;
@@ -806,8 +808,9 @@ Result RunUnit(const Profile& profile, const Unit& u, const std::filesystem::pat
       case Class::kPair: {
         std::set<std::string> hidden;
         for (const TrueEffect& e : u.effects) hidden.insert(e.kind.Label());
-        if (d.verdict != "explained" && d.verdict != "partly_explained") {
-          res.why.push_back("round 1 verdict " + d.verdict);
+        if (d.verdict != DiagnosisVerdict::kExplained &&
+            d.verdict != DiagnosisVerdict::kPartlyExplained) {
+          res.why.push_back("round 1 verdict " + ToString(d.verdict));
         }
         if (d.candidates.empty()) {
           res.why.push_back("round 1: no candidate");
@@ -819,7 +822,8 @@ Result RunUnit(const Profile& profile, const Unit& u, const std::filesystem::pat
         ApplyCandidate(once, d, d.candidates.front(), runs);
         res.rounds.push_back(RunDiagnose(once, runs, s));
         const Diagnosis& d2 = res.rounds[1].diagnosis;
-        if (d2.verdict != "explained") res.why.push_back("round 2 verdict " + d2.verdict);
+        if (d2.verdict != DiagnosisVerdict::kExplained)
+          res.why.push_back("round 2 verdict " + ToString(d2.verdict));
         if (d2.candidates.empty()) {
           res.why.push_back("round 2: no candidate");
           break;
@@ -843,21 +847,23 @@ Result RunUnit(const Profile& profile, const Unit& u, const std::filesystem::pat
         break;
       }
       case Class::kOutside: {
-        if (d.verdict != "unexplained") {
-          res.why.push_back("verdict " + d.verdict + " (best " + BestText(d) +
+        if (d.verdict != DiagnosisVerdict::kUnexplained) {
+          res.why.push_back("verdict " + ToString(d.verdict) + " (best " + BestText(d) +
                             "), not unexplained");
         }
-        if ((d.verdict == "explained" || d.verdict == "partly_explained") &&
+        if ((d.verdict == DiagnosisVerdict::kExplained ||
+             d.verdict == DiagnosisVerdict::kPartlyExplained) &&
             !d.candidates.empty()) {
           // The library's answer applied as the diagnosis says: the best candidate, and for
           // partly_explained a second round's explained best on top (that round is for the
           // judgement only; its time is not the unit's).
           Profile stand_in = profile;
           ApplyCandidate(stand_in, d, d.candidates.front(), runs);
-          bool complete = d.verdict == "explained";
+          bool complete = d.verdict == DiagnosisVerdict::kExplained;
           if (!complete) {
             const Round again = RunDiagnose(stand_in, runs, s);
-            if (again.diagnosis.verdict == "explained" && !again.diagnosis.candidates.empty()) {
+            if (again.diagnosis.verdict == DiagnosisVerdict::kExplained &&
+                !again.diagnosis.candidates.empty()) {
               ApplyCandidate(stand_in, again.diagnosis, again.diagnosis.candidates.front(), runs);
               complete = true;
             }

@@ -110,7 +110,7 @@ TEST_P(HiddenEffectTest, DiagnoseRanksItFirstFitsItAndExplainsTheData) {
   const Diagnosis d = DiagnoseToTheEnd(profile, runs);
   ASSERT_FALSE(d.candidates.empty());
   const CandidateOutcome& best = d.candidates.front();
-  EXPECT_EQ(d.verdict, "explained") << DiagnosisText(d);
+  EXPECT_EQ(d.verdict, DiagnosisVerdict::kExplained) << DiagnosisText(d);
   EXPECT_EQ(best.label, c.expect_label) << DiagnosisText(d);
   EXPECT_EQ(best.channel, c.expect_channel);
   EXPECT_TRUE(best.ok);
@@ -313,7 +313,8 @@ TEST(DiagnoseTest, ModelPlusNoiseOnlyIsAdequate) {
   const Profile& profile = PaperProfile();
   for (std::uint64_t seed : {31u, 32u}) {
     const Diagnosis d = DiagnoseToTheEnd(profile, SyntheticUnit(profile, profile.model, seed));
-    EXPECT_EQ(d.verdict, "adequate") << "seed " << seed << "\n" << DiagnosisText(d);
+    EXPECT_EQ(d.verdict, DiagnosisVerdict::kAdequate) << "seed " << seed << "\n"
+                                                      << DiagnosisText(d);
     EXPECT_LE(d.baseline_worst_ratio, kAdequateRatio);
     // The noise estimated from the data is the injected one (within a few per cent).
     EXPECT_NEAR(d.noise.at("T_tb"), 0.005, 0.0002);
@@ -334,7 +335,7 @@ TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
 
   const Diagnosis first = DiagnoseToTheEnd(profile, runs);
   ASSERT_FALSE(first.candidates.empty());
-  EXPECT_EQ(first.verdict, "partly_explained") << DiagnosisText(first);
+  EXPECT_EQ(first.verdict, DiagnosisVerdict::kPartlyExplained) << DiagnosisText(first);
   const std::string found_first = first.candidates.front().label;
   EXPECT_TRUE(hidden.contains(found_first)) << DiagnosisText(first);
   ASSERT_TRUE(first.look_ahead.has_value()) << DiagnosisText(first);
@@ -347,7 +348,7 @@ TEST(DiagnoseTest, RackFrictionAndCoggingArePartlyExplainedThenExplained) {
   ApplyCandidate(once, first, first.candidates.front(), runs);
   const Diagnosis second = DiagnoseToTheEnd(once, runs);
   ASSERT_FALSE(second.candidates.empty());
-  EXPECT_EQ(second.verdict, "explained") << DiagnosisText(second);
+  EXPECT_EQ(second.verdict, DiagnosisVerdict::kExplained) << DiagnosisText(second);
   const CandidateOutcome& best = second.candidates.front();
   EXPECT_TRUE(hidden.contains(best.label) && best.label != found_first) << DiagnosisText(second);
   EXPECT_FALSE(best.refitted.empty()) << "the first round's effect is refitted with the second";
@@ -384,7 +385,8 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
   const CandidateOutcome& top = first.candidates.front();
   EXPECT_TRUE(hidden.contains(found(top.label, top.channel))) << c.id << "\n"
                                                               << DiagnosisText(first);
-  EXPECT_EQ(first.verdict, "partly_explained") << c.id << "\n" << DiagnosisText(first);
+  EXPECT_EQ(first.verdict, DiagnosisVerdict::kPartlyExplained) << c.id << "\n"
+                                                               << DiagnosisText(first);
   ASSERT_TRUE(first.look_ahead.has_value());
   EXPECT_TRUE(hidden.contains(found(first.look_ahead->label, first.look_ahead->channel)));
   EXPECT_EQ(first.look_ahead->on_top_of,
@@ -404,7 +406,7 @@ void ExpectTwoRoundsFindBoth(const TwoEffectCase& c, Diagnosis* second_round = n
               found(best.label, best.channel) != found(top.label, top.channel))
       << c.id << "\n"
       << DiagnosisText(second);
-  EXPECT_EQ(second.verdict, "explained") << c.id << "\n" << DiagnosisText(second);
+  EXPECT_EQ(second.verdict, DiagnosisVerdict::kExplained) << c.id << "\n" << DiagnosisText(second);
   Profile twice = once;
   ApplyCandidate(twice, second, best, runs);
   ExpectResidualWithinNoise(twice, runs, 1.3, c.id);
@@ -474,7 +476,8 @@ TEST(DiagnoseTest, ADeadlineGivesAPartialAnswerNamingWhatWasNotTried) {
   const Diagnosis d = Diagnose(profile, runs, options);
   EXPECT_TRUE(d.partial) << DiagnosisText(d);
   EXPECT_FALSE(d.not_tried.empty());
-  EXPECT_NE(d.verdict, "adequate") << "a misfit of " << d.baseline_worst_ratio << "x noise";
+  EXPECT_NE(d.verdict, DiagnosisVerdict::kAdequate)
+      << "a misfit of " << d.baseline_worst_ratio << "x noise";
   const nlohmann::json j = DiagnosisToJson(d);
   EXPECT_TRUE(j.at("partial").get<bool>());
   EXPECT_FALSE(j.at("not_tried").empty());
@@ -528,7 +531,7 @@ TEST(DiagnoseTest, AnEffectOutsideTheLibraryIsUnexplainedAndAnExpressionFixesIt)
   const std::vector<Measurement> runs = SyntheticUnit(profile, truth, 51);
 
   const Diagnosis d = DiagnoseToTheEnd(profile, runs);
-  EXPECT_EQ(d.verdict, "unexplained") << DiagnosisText(d);
+  EXPECT_EQ(d.verdict, DiagnosisVerdict::kUnexplained) << DiagnosisText(d);
   ASSERT_FALSE(d.candidates.empty());
   EXPECT_GT(d.candidates.front().worst_ratio, kExplainedRatio);
 
