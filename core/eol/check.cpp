@@ -446,7 +446,7 @@ std::string PhysicalName(const Profile& profile, const ProbableCause& c) {
       {"rack_coulomb", "rack friction"},
       {"sensor_delay", "sensor delay"},
       {"sensor_gain", "sensor gain/offset error"}};
-  if (c.kind == "effect") {
+  if (c.kind == CandidateKind::kEffect) {
     const auto it = kEffects.find(c.label);
     return it != kEffects.end() ? it->second : "";
   }
@@ -478,7 +478,8 @@ std::string CauseInWords(const Profile& profile, const ProbableCause& c) {
   for (const auto& [name, value] : c.params) {
     const auto unit = c.units.find(name);
     // A parameter cause's one value is the parameter itself: "lugre_worm.F_C = 2.1 N".
-    const std::string label = c.kind == "parameter" && c.params.size() == 1 ? "" : name + " ";
+    const std::string label =
+        c.kind == CandidateKind::kParameter && c.params.size() == 1 ? "" : name + " ";
     values +=
         (values.empty() ? "" : ", ") + label + "= " + FormatNumber(value, 3) +
         (unit != c.units.end() && !unit->second.empty() && unit->second != "-" ? " " + unit->second
@@ -507,7 +508,7 @@ void AddProbableCauses(const Profile& profile, const Measurement& m, const Bench
   const ProbableCause& top = r.probable_causes.front();
   for (Violation& v : r.violations) {
     if (v.kind != "parameter") continue;
-    if (top.kind == "parameter" && top.label == v.name) continue;
+    if (top.kind == CandidateKind::kParameter && top.label == v.name) continue;
     v.message += " (fitted alone; the top probable cause is " + top.label +
                  (top.channel.empty() ? "" : " on " + top.channel) + ")";
   }

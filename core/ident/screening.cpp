@@ -52,7 +52,7 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
   auto effect = [&](const std::string& type, std::vector<SearchDim> dims,
                     std::vector<std::vector<double>> design) {
     CandidateSpec c;
-    c.kind = "effect";
+    c.kind = CandidateKind::kEffect;
     c.label = type;
     c.effect = {{"type", type}};
     c.dims = std::move(dims);
@@ -177,7 +177,7 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
       if (spec.integer) continue;
       const double v = model.nominal()[index];
       CandidateSpec c;
-      c.kind = "parameter";
+      c.kind = CandidateKind::kParameter;
       c.label = address;
       if (v > 0) {
         c.dims = {LogDim(address, 0.2 * v, 5 * v, v)};
@@ -200,7 +200,7 @@ Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& 
                      std::vector<std::string>& addresses, std::vector<FreeParameter>& free) {
   Model model = base;
   instance.clear();
-  if (spec.kind == "effect") {
+  if (spec.kind == CandidateKind::kEffect) {
     model = model.With(
         std::shared_ptr<const Effect>(MakeEffect({spec.effect, "candidate " + spec.label, ""})));
     instance = model.effects().back()->name();
@@ -208,7 +208,7 @@ Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& 
   addresses.clear();
   free.clear();
   for (const SearchDim& d : spec.dims) {
-    addresses.push_back(spec.kind == "effect" ? instance + "." + d.name : d.name);
+    addresses.push_back(spec.kind == CandidateKind::kEffect ? instance + "." + d.name : d.name);
     free.push_back({model.ParameterIndex(addresses.back()), d.scale});
   }
   return model;
@@ -780,7 +780,8 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
       for (const std::vector<double>& point : spec.design) eval(point, 0);
       if (spec.dims.size() == 1) {
         std::vector<ScreenPoint> with_base = c.points;
-        if (spec.kind == "parameter") {  // the profile's own value is a point of the curve
+        if (spec.kind ==
+            CandidateKind::kParameter) {  // the profile's own value is a point of the curve
           with_base.push_back({{model.nominal()[free[0].index]}, 0, chi2_0});
         }
         if (const auto v = ParabolicStep(spec.dims[0], with_base)) eval({*v}, 0);
@@ -1170,9 +1171,9 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
       values += (values.empty() ? "" : ", ") + k + " = " + FormatNumber(v, 3) +
                 (cause.units.contains(k) ? " " + cause.units.at(k) : "");
     }
-    cause.description = (cause.kind == "parameter" ? "parameter " : "") + cause.label +
-                        (cause.channel.empty() ? "" : " on " + cause.channel) + " (" + values +
-                        ") explains " + FormatNumber(100 * cause.explained, 3) +
+    cause.description = (cause.kind == CandidateKind::kParameter ? "parameter " : "") +
+                        cause.label + (cause.channel.empty() ? "" : " on " + cause.channel) + " (" +
+                        values + ") explains " + FormatNumber(100 * cause.explained, 3) +
                         " % of the deviation, residual " + FormatNumber(cause.residual_ratio, 3) +
                         "x the noise";
   }
@@ -1183,7 +1184,7 @@ nlohmann::json ProbableCausesToJson(const std::vector<ProbableCause>& causes) {
   nlohmann::json out = nlohmann::json::array();
   for (const ProbableCause& c : causes) {
     nlohmann::json j = {{"kind", c.kind},
-                        {c.kind == "parameter" ? "parameter" : "effect", c.label},
+                        {c.kind == CandidateKind::kParameter ? "parameter" : "effect", c.label},
                         {"params", c.params},
                         {"units", c.units},
                         {"explained", c.explained},

@@ -54,9 +54,19 @@ struct SearchDim {
 /// again under a later candidate (core/lab/diagnose.cpp).
 SearchDim DeadZoneWidthDim();
 
+/// What a candidate of the diagnosis or of a probable-cause search is: a library effect the
+/// model lacks, or a base parameter off its profile value. Written as "effect" / "parameter".
+enum class CandidateKind { kEffect, kParameter };
+NLOHMANN_JSON_SERIALIZE_ENUM(CandidateKind, {{CandidateKind::kEffect, "effect"},
+                                             {CandidateKind::kParameter, "parameter"}})
+/// "effect" or "parameter".
+inline const char* ToString(CandidateKind kind) {
+  return kind == CandidateKind::kEffect ? "effect" : "parameter";
+}
+
 /// What a candidate is before it is fitted.
 struct CandidateSpec {
-  std::string kind;       ///< "effect" or "parameter"
+  CandidateKind kind = CandidateKind::kEffect;
   std::string label;      ///< effect type or base parameter name
   std::string channel;    ///< sensed channel of a sensor effect, else ""
   nlohmann::json effect;  ///< effects: the JSON description, parameters at their defaults
@@ -178,7 +188,7 @@ double CandidateChi2Within(const ResidualFunction& f, const Model& model,
 /// A probable cause of a unit's deviation from its benchmark: an effect the unit has that the
 /// profile's model lacks, or a parameter of the unit off its profile value.
 struct ProbableCause {
-  std::string kind;                      ///< "effect" or "parameter"
+  CandidateKind kind = CandidateKind::kEffect;
   std::string label;                     ///< effect type or parameter address
   std::string channel;                   ///< sensor effects: the channel
   std::map<std::string, double> params;  ///< fitted values by bare name (cogging: N too), SI

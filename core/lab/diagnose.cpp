@@ -139,7 +139,7 @@ std::string SignatureClause(const CandidateOutcome& o, const CompareReport* repo
 // One sentence a person can check against the compare report.
 std::string Evidence(const CandidateOutcome& o, const Diagnosis& d, const CompareReport* report) {
   std::string what;
-  if (o.kind == "parameter") {
+  if (o.kind == CandidateKind::kParameter) {
     const FittedParameter& p = o.fit.fitted.front();
     what = "Changing " + p.name + " from " + FormatNumber(o.original.front(), 3) + " to " +
            FormatNumber(p.value, 3) +
@@ -253,7 +253,7 @@ std::pair<double, double> Bracket(const SearchObjective& obj, const CandidateSpe
     if (x > u + 1e-9) hi = std::min(hi, x);
   };
   for (const std::vector<double>& point : spec.design) take(ToSearch(spec.dims[0], point[0]));
-  if (spec.kind == "parameter") {  // the profile's value is a design point too
+  if (spec.kind == CandidateKind::kParameter) {  // the profile's value is a design point too
     take(ToSearch(spec.dims[0], obj.model.nominal()[obj.free[0].index]));
   }
   return {lo, hi};
@@ -793,7 +793,7 @@ CandidateOutcome ScreenedOutcome(const ScreenedCandidate& c, const Profile& prof
   o.kind = c.spec.kind;
   o.label = c.spec.label;
   o.channel = c.spec.channel;
-  o.stage = "screened";
+  o.stage = CandidateStage::kScreened;
   std::vector<FreeParameter> free;
   std::vector<std::string> addresses;
   o.model = CandidateModel(c.spec, profile.model, o.instance, addresses, free);
@@ -1429,7 +1429,7 @@ Diagnosis Diagnose(const Profile& profile, const std::vector<Measurement>& runs,
                       " s was reached; not tried: " + std::to_string(d.not_tried.size()) + ")"
                 : "";
   auto name = [](const CandidateOutcome& o) {
-    return o.kind == "parameter" ? "the right value of " + o.label : CandidateName(o);
+    return o.kind == CandidateKind::kParameter ? "the right value of " + o.label : CandidateName(o);
   };
   if (d.baseline_worst_ratio <= kAdequateRatio && !top_decisive) {
     d.verdict = DiagnosisVerdict::kAdequate;
@@ -1524,7 +1524,7 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
     c["kind"] = o.kind;
     c["effect"] = o.label;
     if (!o.channel.empty()) c["channel"] = o.channel;
-    if (o.kind == "effect") c["name"] = o.instance;
+    if (o.kind == CandidateKind::kEffect) c["name"] = o.instance;
     c["params"] = nlohmann::json::object();
     c["std_errors"] = nlohmann::json::object();
     for (const auto& [k, v] : o.discrete) c["params"][k] = v;
@@ -1533,7 +1533,8 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
         c["refitted"][p.name] = p.value;
         continue;
       }
-      const std::string key = o.kind == "effect" ? p.name.substr(p.name.find('.') + 1) : p.name;
+      const std::string key =
+          o.kind == CandidateKind::kEffect ? p.name.substr(p.name.find('.') + 1) : p.name;
       c["params"][key] = p.value;
       c["std_errors"][key] = p.identifiable && std::isfinite(p.std_error)
                                  ? nlohmann::json(p.std_error)
@@ -1576,7 +1577,7 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
 }
 
 std::string CandidateChange(const CandidateOutcome& o) {
-  if (o.kind == "parameter") {
+  if (o.kind == CandidateKind::kParameter) {
     const FittedParameter& p = o.fit.fitted.front();
     std::string s = p.name + " " + FormatNumber(o.original.front(), 4) + " -> " +
                     FormatNumber(p.value, 4) + " " + p.unit;

@@ -48,6 +48,7 @@
 
 #include "core/ident/evaluation.hpp"
 #include "core/ident/fit.hpp"
+#include "core/ident/screening.hpp"
 #include "core/lab/history.hpp"
 
 namespace epsqc {
@@ -74,8 +75,14 @@ inline constexpr long kFitWork = 150;
 /// candidate must remove to be reported as partly explaining the data.
 inline constexpr double kPartlyExplainedShare = 0.75;
 
+/// How far a candidate got: the full global fit, or only the screening's first look (the
+/// deadline or the ranking left it there). Written as "fitted" / "screened".
+enum class CandidateStage { kFitted, kScreened };
+NLOHMANN_JSON_SERIALIZE_ENUM(CandidateStage, {{CandidateStage::kFitted, "fitted"},
+                                              {CandidateStage::kScreened, "screened"}})
+
 struct CandidateOutcome {
-  std::string kind;              ///< "effect" or "parameter"
+  CandidateKind kind = CandidateKind::kEffect;
   std::string label;             ///< effect type ("rack_backlash") or parameter name ("h_pg")
   std::string instance;          ///< effect instance name in the model (effects only)
   std::string channel;           ///< sensed channel of a sensor effect, else ""
@@ -90,7 +97,7 @@ struct CandidateOutcome {
   double worst_ratio = 0;         ///< largest residual/noise over traces and channels after the fit
   double bic = 0, delta_bic = 0;  ///< BIC, and BIC minus the profile model's BIC
   bool ok = false;                ///< fit ran and every fitted parameter is identifiable
-  std::string stage = "fitted";   ///< "fitted" (global fit), or "screened" (first look only)
+  CandidateStage stage = CandidateStage::kFitted;
   double explained = 0;           ///< share of the profile model's excess chi2 it removes
   /// Self-check: chi2 against what the candidate's own model says the noise gives, in standard
   /// deviations of chi2 under pure noise: z = (chi2 - n) / sqrt(2 n).

@@ -128,7 +128,7 @@ Document BuildDiagnosisDocument(const std::string& profile, const Diagnosis& d,
                                                         : std::string(" (not identifiable)")) +
           " " + p.unit + "; ";
     }
-    table.rows.push_back({std::to_string(k + 1), o.kind,
+    table.rows.push_back({std::to_string(k + 1), ToString(o.kind),
                           o.label + (o.channel.empty() ? "" : " on " + o.channel), fitted,
                           Cell(o.delta_bic, 5), Cell(o.worst_ratio, 3), o.evidence});
   }

@@ -351,7 +351,7 @@ TEST(ProbableCauseTest, HighRackFrictionIsBlamedOnTheRackNotOnWormFriction) {
   ASSERT_TRUE(HasViolation(r, "parameter", "lugre_worm.F_C")) << CheckResultText(r);
   ASSERT_FALSE(r.probable_causes.empty()) << CheckResultText(r);
   const ProbableCause& top = TopCause(r);
-  EXPECT_EQ(top.kind, "effect") << CheckResultText(r);
+  EXPECT_EQ(top.kind, CandidateKind::kEffect) << CheckResultText(r);
   EXPECT_EQ(top.label, "rack_coulomb") << CheckResultText(r);
   EXPECT_NEAR(top.params.at("F"), 52.0, 0.3 * 52.0);
   EXPECT_EQ(top.units.at("F"), "N");
@@ -382,7 +382,7 @@ TEST(ProbableCauseTest, DoubleWormFrictionIsBlamedOnWormFriction) {
   const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
   ASSERT_EQ(r.verdict, "fail");
   const ProbableCause& top = TopCause(r);
-  const bool worm = (top.kind == "parameter" && top.label == "lugre_worm.F_C") ||
+  const bool worm = (top.kind == CandidateKind::kParameter && top.label == "lugre_worm.F_C") ||
                     top.label == "load_dependent_friction";
   EXPECT_TRUE(worm) << CheckResultText(r);
   if (top.label == "lugre_worm.F_C") {
