@@ -5,3 +5,7 @@ epsqc_add_test(epsqc_report_tests
   SOURCES time/iso_time_test.cpp time/time_zone_test.cpp report/shift_calendar_test.cpp
           report/shift_report_test.cpp
   LIBS epsqc_report epsqc_time epsqc_db)
+
+# The HTTP API in-process: App::Handle on a real SQLite file with real tokens and a fixed clock,
+# no socket (the daemon over HTTP is tests/e2e/).
+epsqc_add_test(epsqc_api_tests SOURCES api/app_test.cpp LIBS epsqc_api)
