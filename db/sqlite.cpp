@@ -186,6 +186,8 @@ std::int64_t Database::LastInsertRowId() const { return sqlite3_last_insert_rowi
 
 int Database::Changes() const { return sqlite3_changes(db_); }
 
+std::int64_t Database::TotalChanges() const { return sqlite3_total_changes64(db_); }
+
 bool Database::InTransaction() const { return sqlite3_get_autocommit(db_) == 0; }
 
 void Database::BackupTo(const std::string& out_path) const {

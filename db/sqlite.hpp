@@ -86,6 +86,9 @@ class Database {
   const std::string& path() const { return path_; }
   bool in_memory() const { return path_ == kMemory; }
   sqlite3* handle() const { return db_; }
+  /// Rows inserted, updated or deleted by this connection since it was opened
+  /// (sqlite3_total_changes64): a request that raised it and succeeded committed a write.
+  std::int64_t TotalChanges() const;
 
   /// Runs SQL text of this repository (one or more statements, no values). Never pass text
   /// that contains data: use Statement and its Bind functions.

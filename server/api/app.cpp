@@ -26,8 +26,15 @@ StoreLease::StoreLease(App& app) : app_(app), store_(app.AcquireStore()) {}
 StoreLease::~StoreLease() { app_.ReleaseStore(std::move(store_)); }
 
 db::Store& Context::store() {
-  if (!lease_) lease_ = std::make_shared<StoreLease>(app);
+  if (!lease_) {
+    lease_ = std::make_shared<StoreLease>(app);
+    changes_at_lease_ = lease_->store().database().TotalChanges();
+  }
   return lease_->store();
+}
+
+bool Context::WroteToStore() const {
+  return lease_ && lease_->store().database().TotalChanges() > changes_at_lease_;
 }
 
 json Context::JsonBody() const {
@@ -480,8 +487,10 @@ Response App::Handle(const Request& request, const std::string& peer) {
     res = ErrorResponse(request, http::status::internal_server_error, "internal",
                         "internal error; see the daemon's log");
   }
-  if (request.method() != http::verb::get && res.result_int() >= 200 && res.result_int() < 300) {
-    // A write went through: whatever kept the storage from taking one is gone.
+  if (res.result_int() >= 200 && res.result_int() < 300 && ctx.WroteToStore()) {
+    // A write went through: whatever kept the storage from taking one is gone. (Not any 2xx
+    // POST: a reevaluation or a lab job only queues work in memory, and its 202 says nothing
+    // about the storage.)
     std::lock_guard lock(storage_mutex_);
     storage_failure_.reset();
   }

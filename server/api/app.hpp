@@ -99,6 +99,9 @@ class Context {
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   /// A database connection of the pool, held until the request is answered.
   db::Store& store();
+  /// Whether this request changed rows in the database (and so, if it succeeded, committed a
+  /// write the storage took). Routes that only queue work in memory write nothing.
+  bool WroteToStore() const;
   /// The principal's name, the actor of audit rows.
   std::string actor() const { return principal ? principal->name : "anonymous"; }
 
@@ -110,6 +113,7 @@ class Context {
 
  private:
   std::shared_ptr<StoreLease> lease_;
+  std::int64_t changes_at_lease_ = 0;  // the connection's TotalChanges() when it was leased
 };
 
 using Handler = std::function<Response(Context&)>;

@@ -137,11 +137,16 @@ Response Create(Context& ctx) {
                    "the document needs a \"name\"", "name");
   }
   const std::string name = doc["name"];
-  for (unsigned char c : name) {
-    if (!(std::isalnum(c) || c == '-' || c == '_' || c == '.')) {
-      throw ApiError(http::status::unprocessable_entity, "invalid_profile",
-                     "a profile name has letters, digits, '-', '_' and '.' only", "name");
-    }
+  // The name is a path segment of every profile URL: "." and ".." (and any name starting with
+  // a dot) would be normalised away by clients.
+  bool valid = name.front() != '.';
+  for (unsigned char c : name)
+    valid = valid && (std::isalnum(c) || c == '-' || c == '_' || c == '.');
+  if (!valid) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_profile",
+                   "a profile name has letters, digits, '-', '_' and '.' only, and does not "
+                   "start with '.'",
+                   "name");
   }
   ValidateDocument(doc, name, ctx.deadline);
   db::Store& store = ctx.store();

@@ -452,6 +452,25 @@ TEST_F(AppTest, ASubmissionIsAnswered201WithItsVerdictAndStoredOnce) {
   EXPECT_EQ(Stored(), 2u);
 }
 
+// A lock held past the busy timeout (5 s) makes a submission 503 and /healthz say so; only a
+// request that then writes to the store clears it, not any 2xx POST (a reevaluation only queues
+// work in memory).
+TEST_F(AppTest, OnlyAWriteThatReachedTheStoreClearsAStorageFailure) {
+  db::Database holder(app_->config().db_path);
+  holder.Execute("BEGIN EXCLUSIVE");
+  const json unit = SubmissionJson(GoodPulse(), "EPS-LOCKED");
+  ExpectError(Submit(unit), 503, "storage_unavailable", "", "the lock is held");
+  EXPECT_EQ(Get("/healthz", "").status, 503);
+  const Reply queued =
+      Post("/api/v1/profiles/sp-eps-paper/reevaluate", R"({"version": 1})", engineer_);
+  EXPECT_EQ(queued.status, 202) << queued.body;
+  EXPECT_EQ(Get("/healthz", "").status, 503) << "a queued job is no proof the storage is back";
+  holder.Execute("ROLLBACK");
+  EXPECT_EQ(Submit(unit).status, 201);
+  EXPECT_EQ(Get("/healthz", "").status, 200);
+  EXPECT_EQ(Stored("EPS-LOCKED"), 1u);
+}
+
 TEST_F(AppTest, ARetestIsStoredAgainAndCountedAndAFailedUnitSaysWhy) {
   const Reply fail = Submit(SubmissionJson(RackFrictionPulse(), "EPS-RT"));
   ASSERT_EQ(fail.status, 201) << fail.body;
@@ -740,6 +759,12 @@ TEST_F(AppTest, ABadProfileRequestNamesItsFieldAndChangesNothingStored) {
        422, "invalid_profile", "name"},
       {"a name that climbs out", "/api/v1/profiles",
        with([](json& j) { j["name"] = "../etc/passwd"; }), 422, "invalid_profile", "name"},
+      {"a name that is a dot-dot segment", "/api/v1/profiles",
+       with([](json& j) { j["name"] = ".."; }), 422, "invalid_profile", "name"},
+      {"a name that is a dot segment", "/api/v1/profiles", with([](json& j) { j["name"] = "."; }),
+       422, "invalid_profile", "name"},
+      {"a hidden name", "/api/v1/profiles", with([](json& j) { j["name"] = ".eps"; }), 422,
+       "invalid_profile", "name"},
       {"a name that is taken", "/api/v1/profiles", doc.dump(), 409, "profile_exists", "name"},
       {"a new profile that is an array", "/api/v1/profiles", "[]", 422, "invalid_profile", "name"},
       {"a version naming another profile", base + "/versions",
