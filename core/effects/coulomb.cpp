@@ -8,48 +8,58 @@
 
 #include <cmath>
 
-#include "core/effects/registry.hpp"
+#include "core/effects/builtin.hpp"
 
 namespace epsqc {
 namespace {
 
 class RackCoulomb final : public Effect {
  public:
+  static constexpr std::string_view kType = "rack_coulomb";
+  enum Param : int { kF, kVEps, kNumParams };
+  static constexpr ParamTable<Param, kNumParams> kParams = {{
+      {kF, "F", "N", "Coulomb friction force on the rack", 0.0, 0, 1e5},
+      {kVEps, "v_eps", "m/s", "smoothing velocity", 1e-4, 0, 1.0, true},
+  }};
+  static_assert(InOrder(kParams));
+
   explicit RackCoulomb(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, "rack_coulomb"),
-               effect_config::Params(
-                   c, {{"F", "N", "Coulomb friction force on the rack", 0.0, 0, 1e5},
-                       {"v_eps", "m/s", "smoothing velocity", 1e-4, 0, 1.0, true}})) {}
-  std::string_view type() const override { return "rack_coulomb"; }
-  unsigned mechanical_dependencies() const override { return 1u << 6; }  // v_r
+      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+  std::string_view type() const override { return kType; }
+  unsigned mechanical_dependencies() const override { return Depends(kVr); }
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {
-    f.f_r -= p[0] * std::tanh(k.v_r / p[1]);
+    const ParamView<Param> q(p);
+    f.f_r -= q[kF] * std::tanh(k.v_r / q[kVEps]);
   }
 };
 
 class ColumnCoulomb final : public Effect {
  public:
+  static constexpr std::string_view kType = "column_coulomb";
+  enum Param : int { kT, kWEps, kNumParams };
+  static constexpr ParamTable<Param, kNumParams> kParams = {{
+      {kT, "T", "N*m", "Coulomb friction torque on the steering column", 0.0, 0, 100},
+      {kWEps, "w_eps", "rad/s", "smoothing angular velocity", 1e-3, 0, 10.0, true},
+  }};
+  static_assert(InOrder(kParams));
+
   explicit ColumnCoulomb(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, "column_coulomb"),
-               effect_config::Params(
-                   c, {{"T", "N*m", "Coulomb friction torque on the steering column", 0.0, 0, 100},
-                       {"w_eps", "rad/s", "smoothing angular velocity", 1e-3, 0, 10.0, true}})) {}
-  std::string_view type() const override { return "column_coulomb"; }
-  unsigned mechanical_dependencies() const override { return 1u << 4; }  // omega_sw
+      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+  std::string_view type() const override { return kType; }
+  unsigned mechanical_dependencies() const override { return Depends(kOmegaSw); }
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {
-    f.tau_sw -= p[0] * std::tanh(k.omega_sw / p[1]);
+    const ParamView<Param> q(p);
+    f.tau_sw -= q[kT] * std::tanh(k.omega_sw / q[kWEps]);
   }
 };
 
 }  // namespace
 
-std::unique_ptr<Effect> MakeRackCoulomb(const EffectConfig& c) {
-  return std::make_unique<RackCoulomb>(c);
-}
-std::unique_ptr<Effect> MakeColumnCoulomb(const EffectConfig& c) {
-  return std::make_unique<ColumnCoulomb>(c);
-}
+extern constinit const EffectType kRackCoulombType = BuiltinEffectType<RackCoulomb>(
+    "Coulomb friction force on the rack", R"({"params": {"F": 40.0}})");
+extern constinit const EffectType kColumnCoulombType = BuiltinEffectType<ColumnCoulomb>(
+    "Coulomb friction torque on the steering column", R"({"params": {"T": 0.2}})");
 
 }  // namespace epsqc

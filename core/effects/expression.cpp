@@ -18,7 +18,7 @@
 #include <deque>
 #include <nlohmann/json.hpp>
 
-#include "core/effects/registry.hpp"
+#include "core/effects/builtin.hpp"
 #include "core/model/model.hpp"
 
 namespace epsqc {
@@ -61,8 +61,9 @@ int FindEffectState(const Model& model, const std::string& name) {
 
 class Expression final : public Effect {
  public:
+  static constexpr std::string_view kType = "expression";
   explicit Expression(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, "expression"),
+      : Effect(effect_config::InstanceName(c, kType),
                effect_config::Params(c, DeclaredParams(c), {"target", "expr"})),
         expr_(effect_config::StringOption(c, "expr", "")),
         target_name_(effect_config::StringOption(c, "target", "")) {
@@ -150,7 +151,7 @@ class Expression final : public Effect {
     return {};
   }
 
-  std::string_view type() const override { return "expression"; }
+  std::string_view type() const override { return kType; }
   bool reads_input() const override { return true; }  // may use t and T_in
 
   std::unique_ptr<EffectScratch> MakeScratch(const Model& model) const override {
@@ -245,8 +246,8 @@ class Expression final : public Effect {
 
 }  // namespace
 
-std::unique_ptr<Effect> MakeExpression(const EffectConfig& c) {
-  return std::make_unique<Expression>(c);
-}
+extern constinit const EffectType kExpressionType = BuiltinEffectType<Expression>(
+    "user-written generalized force (muParser expression)",
+    R"({"target": "f_r", "expr": "-k * x_r", "params": {"k": 2000.0}, "bounds": {"k": [0, 1e8]}})");
 
 }  // namespace epsqc

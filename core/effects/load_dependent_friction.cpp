@@ -5,33 +5,37 @@
 
 #include <cmath>
 
-#include "core/effects/registry.hpp"
+#include "core/effects/builtin.hpp"
 
 namespace epsqc {
 namespace {
 
 class LoadDependentFriction final : public Effect {
  public:
+  static constexpr std::string_view kType = "load_dependent_friction";
+  enum Param : int { kKappa, kNumParams };
+  static constexpr ParamTable<Param, kNumParams> kParams = {{
+      {kKappa, "kappa", "1/(N*m)", "relative friction increase per N*m of |T_in|", 0.0, 0, 1e3},
+  }};
+  static_assert(InOrder(kParams));
+
   explicit LoadDependentFriction(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, "load_dependent_friction"),
-               effect_config::Params(
-                   c, {{"kappa", "1/(N*m)", "relative friction increase per N*m of |T_in|", 0.0, 0,
-                        1e3}})) {}
-  std::string_view type() const override { return "load_dependent_friction"; }
+      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+  std::string_view type() const override { return kType; }
   std::vector<std::string> requires_effects() const override { return {"lugre_worm"}; }
-  unsigned mechanical_dependencies() const override { return 0u; }
+  unsigned mechanical_dependencies() const override { return Depends(); }  // T_in only
   bool reads_input() const override { return true; }
   bool modifies_worm_friction() const override { return true; }
   bool adds_forces() const override { return false; }
   double WormFrictionFactor(const Kinematics& k, const double* p) const override {
-    return 1.0 + p[0] * std::abs(k.T_in);
+    return 1.0 + ParamView<Param>(p)[kKappa] * std::abs(k.T_in);
   }
 };
 
 }  // namespace
 
-std::unique_ptr<Effect> MakeLoadDependentFriction(const EffectConfig& c) {
-  return std::make_unique<LoadDependentFriction>(c);
-}
+extern constinit const EffectType kLoadDependentFrictionType =
+    BuiltinEffectType<LoadDependentFriction>("worm friction levels grow with |T_in|",
+                                             R"({"params": {"kappa": 2.0}})");
 
 }  // namespace epsqc

@@ -7,37 +7,39 @@
 #include <cmath>
 #include <numbers>
 
-#include "core/effects/registry.hpp"
+#include "core/effects/builtin.hpp"
 
 namespace epsqc {
 namespace {
 
-enum : int { kA, kN, kPhi };
-
 class MotorCogging final : public Effect {
  public:
-  explicit MotorCogging(const EffectConfig& c)
-      : Effect(
-            effect_config::InstanceName(c, "motor_cogging"),
-            effect_config::Params(
-                c, {{"A", "N*m", "cogging torque amplitude at the motor shaft", 0.0, -10, 10},
-                    {"N", "1/rev", "cogging cycles per motor revolution", 6, 1, 200, false, true},
-                    {"phi", "rad", "cogging phase", 0.0, -std::numbers::pi, std::numbers::pi}})) {}
+  static constexpr std::string_view kType = "motor_cogging";
+  enum Param : int { kA, kN, kPhi, kNumParams };
+  static constexpr ParamTable<Param, kNumParams> kParams = {{
+      {kA, "A", "N*m", "cogging torque amplitude at the motor shaft", 0.0, -10, 10},
+      {kN, "N", "1/rev", "cogging cycles per motor revolution", 6, 1, 200, false, true},
+      {kPhi, "phi", "rad", "cogging phase", 0.0, -std::numbers::pi, std::numbers::pi},
+  }};
+  static_assert(InOrder(kParams));
 
-  std::string_view type() const override { return "motor_cogging"; }
-  unsigned mechanical_dependencies() const override { return 1u << 1; }  // theta_pg
+  explicit MotorCogging(const EffectConfig& c)
+      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+
+  std::string_view type() const override { return kType; }
+  unsigned mechanical_dependencies() const override { return Depends(kThetaPg); }
 
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {
+    const ParamView<Param> q(p);
     const double i = k.base->i;
-    f.tau_pg += i * p[kA] * std::sin(p[kN] * i * k.theta_pg + p[kPhi]);
+    f.tau_pg += i * q[kA] * std::sin(q[kN] * i * k.theta_pg + q[kPhi]);
   }
 };
 
 }  // namespace
 
-std::unique_ptr<Effect> MakeMotorCogging(const EffectConfig& c) {
-  return std::make_unique<MotorCogging>(c);
-}
+extern constinit const EffectType kMotorCoggingType = BuiltinEffectType<MotorCogging>(
+    "assist motor cogging torque", R"({"params": {"A": 0.01, "N": 6, "phi": 0.5}})");
 
 }  // namespace epsqc

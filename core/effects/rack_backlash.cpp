@@ -5,25 +5,30 @@
 /// nominal model applies k_r*delta; this effect adds the difference
 ///   tau_pg += k_r * (delta - d),   f_r -= (k_r/r) * (delta - d).
 
-#include "core/effects/registry.hpp"
+#include "core/effects/builtin.hpp"
 
 namespace epsqc {
 namespace {
 
 class RackBacklash final : public Effect {
  public:
-  explicit RackBacklash(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, "rack_backlash"),
-               effect_config::Params(
-                   c, {{"b", "rad", "total backlash between pinion and rack", 0.0, 0, 1.0}})) {}
+  static constexpr std::string_view kType = "rack_backlash";
+  enum Param : int { kB, kNumParams };
+  static constexpr ParamTable<Param, kNumParams> kParams = {{
+      {kB, "b", "rad", "total backlash between pinion and rack", 0.0, 0, 1.0},
+  }};
+  static_assert(InOrder(kParams));
 
-  std::string_view type() const override { return "rack_backlash"; }
-  unsigned mechanical_dependencies() const override { return (1u << 1) | (1u << 2); }
+  explicit RackBacklash(const EffectConfig& c)
+      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+
+  std::string_view type() const override { return kType; }
+  unsigned mechanical_dependencies() const override { return Depends(kThetaPg, kXr); }
 
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
                  EffectScratch*) const override {
     const BaseParams& b = *k.base;
-    const double half = 0.5 * p[0];
+    const double half = 0.5 * ParamView<Param>(p)[kB];
     const double delta = k.theta_pg - k.x_r / b.r;
     // delta - d(delta): the part of the deflection taken up by the gap.
     const double gap = delta > half ? half : (delta < -half ? -half : delta);
@@ -34,8 +39,7 @@ class RackBacklash final : public Effect {
 
 }  // namespace
 
-std::unique_ptr<Effect> MakeRackBacklash(const EffectConfig& c) {
-  return std::make_unique<RackBacklash>(c);
-}
+extern constinit const EffectType kRackBacklashType = BuiltinEffectType<RackBacklash>(
+    "dead zone in the pinion-rack mesh", R"({"params": {"b": 0.01}})");
 
 }  // namespace epsqc

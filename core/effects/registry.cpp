@@ -9,31 +9,32 @@
 
 namespace epsqc {
 
-// Factories, one per file in core/effects/.
-std::unique_ptr<Effect> MakeColumnCoulomb(const EffectConfig&);
-std::unique_ptr<Effect> MakeExpression(const EffectConfig&);
-std::unique_ptr<Effect> MakeLoadDependentFriction(const EffectConfig&);
-std::unique_ptr<Effect> MakeLugreWorm(const EffectConfig&);
-std::unique_ptr<Effect> MakeMotorCogging(const EffectConfig&);
-std::unique_ptr<Effect> MakeRackBacklash(const EffectConfig&);
-std::unique_ptr<Effect> MakeRackCoulomb(const EffectConfig&);
-std::unique_ptr<Effect> MakeSensorDelay(const EffectConfig&);
-std::unique_ptr<Effect> MakeSensorGain(const EffectConfig&);
+// The built-in effects' descriptors (type name, factory, summary, example), each defined at the
+// end of its file in core/effects/ (constant-initialised: no initialisation order to mind).
+extern const EffectType kColumnCoulombType;
+extern const EffectType kExpressionType;
+extern const EffectType kLoadDependentFrictionType;
+extern const EffectType kLugreWormType;
+extern const EffectType kMotorCoggingType;
+extern const EffectType kRackBacklashType;
+extern const EffectType kRackCoulombType;
+extern const EffectType kSensorDelayType;
+extern const EffectType kSensorGainType;
 
 const std::vector<EffectType>& EffectTypes() {
+  // Alphabetical (effects_test checks).
   static const std::vector<EffectType> kTypes = {
-      {"column_coulomb", MakeColumnCoulomb, "Coulomb friction torque on the steering column"},
-      {"expression", MakeExpression, "user-written generalized force (muParser expression)"},
-      {"load_dependent_friction", MakeLoadDependentFriction,
-       "worm friction levels grow with |T_in|"},
-      {"lugre_worm", MakeLugreWorm, "LuGre friction in the worm gear (the paper's model)"},
-      {"motor_cogging", MakeMotorCogging, "assist motor cogging torque"},
-      {"rack_backlash", MakeRackBacklash, "dead zone in the pinion-rack mesh"},
-      {"rack_coulomb", MakeRackCoulomb, "Coulomb friction force on the rack"},
-      {"sensor_delay", MakeSensorDelay, "a measured channel lags the model by tau"},
-      {"sensor_gain", MakeSensorGain, "a measured channel has gain and offset errors"},
+      kColumnCoulombType, kExpressionType,   kLoadDependentFrictionType,
+      kLugreWormType,     kMotorCoggingType, kRackBacklashType,
+      kRackCoulombType,   kSensorDelayType,  kSensorGainType,
   };
   return kTypes;
+}
+
+nlohmann::json ExampleJson(const EffectType& type) {
+  nlohmann::json j = nlohmann::json::parse(type.example);
+  j["type"] = std::string(type.name);
+  return j;
 }
 
 std::unique_ptr<Effect> MakeEffect(const EffectConfig& config) {

@@ -1,7 +1,8 @@
 #pragma once
 /// The one explicit table of effect types by name (Drake's simulator_config_functions style: no
-/// static-initialisation registration). Adding a built-in effect = one file in core/effects/ and
-/// one entry in effect_registry.cpp.
+/// static-initialisation registration). Adding a built-in effect = one file in core/effects/
+/// (ending with its EffectType descriptor, see core/effects/builtin.hpp) and one entry in the
+/// table of registry.cpp.
 
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -26,10 +27,16 @@ struct EffectType {
   std::string_view name;
   EffectFactory make;
   std::string_view summary;  ///< one line, for `--help` and docs
+  /// A typical instance's JSON description without its "type" (e.g. {"params": {"b": 0.01}}),
+  /// with nonzero amplitudes: what tests that mean "every effect" build (ExampleJson()).
+  std::string_view example;
 };
 
 /// All effect types, alphabetical.
 const std::vector<EffectType>& EffectTypes();
+
+/// The example of `type` as a whole description: its `example` with "type" set.
+nlohmann::json ExampleJson(const EffectType& type);
 
 /// Builds an effect from its JSON description; throws InputError naming the field for an
 /// unknown type (listing the known ones), an unknown parameter or option, or a bad value.

@@ -8,7 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "core/effects/registry.hpp"
+#include "core/effects/builtin.hpp"
 #include "core/model/units.hpp"
 
 namespace epsqc {
@@ -26,7 +26,7 @@ std::string SensedChannel(const EffectConfig& c) {
 class SensorEffect : public Effect {
  public:
   std::string_view sensed_channel() const override { return channel_; }
-  unsigned mechanical_dependencies() const override { return 0u; }
+  unsigned mechanical_dependencies() const override { return Depends(); }
   bool adds_forces() const override { return false; }
   nlohmann::json ToJson(const double* p) const override {
     nlohmann::json j = Effect::ToJson(p);
@@ -35,9 +35,9 @@ class SensorEffect : public Effect {
   }
 
  protected:
-  SensorEffect(const EffectConfig& c, std::string_view type, std::vector<ParamSpec> params)
-      : Effect(effect_config::InstanceName(c, type),
-               effect_config::Params(c, std::move(params), {"channel"})),
+  template <class Index, std::size_t N>
+  SensorEffect(const EffectConfig& c, std::string_view type, const ParamTable<Index, N>& params)
+      : Effect(effect_config::InstanceName(c, type), effect_config::Params(c, params, {"channel"})),
         channel_(SensedChannel(c)) {}
 
  private:
@@ -46,31 +46,42 @@ class SensorEffect : public Effect {
 
 class SensorDelayEffect final : public SensorEffect {
  public:
-  explicit SensorDelayEffect(const EffectConfig& c)
-      : SensorEffect(c, "sensor_delay", {{"tau", "s", "measurement delay", 0.0, 0, 1.0}}) {}
-  std::string_view type() const override { return "sensor_delay"; }
-  double SensorDelay(const double* p) const override { return p[0]; }
+  static constexpr std::string_view kType = "sensor_delay";
+  enum Param : int { kTau, kNumParams };
+  static constexpr ParamTable<Param, kNumParams> kParams = {{
+      {kTau, "tau", "s", "measurement delay", 0.0, 0, 1.0},
+  }};
+  static_assert(InOrder(kParams));
+
+  explicit SensorDelayEffect(const EffectConfig& c) : SensorEffect(c, kType, kParams) {}
+  std::string_view type() const override { return kType; }
+  double SensorDelay(const double* p) const override { return ParamView<Param>(p)[kTau]; }
 };
 
 class SensorGainEffect final : public SensorEffect {
  public:
-  explicit SensorGainEffect(const EffectConfig& c)
-      : SensorEffect(c, "sensor_gain",
-                     {{"gain", "-", "relative gain error", 0.0, -0.9, 10.0},
-                      {"offset", "SI", "offset in the channel's SI unit", 0.0, -1e6, 1e6}}) {}
-  std::string_view type() const override { return "sensor_gain"; }
+  static constexpr std::string_view kType = "sensor_gain";
+  enum Param : int { kGain, kOffset, kNumParams };
+  static constexpr ParamTable<Param, kNumParams> kParams = {{
+      {kGain, "gain", "-", "relative gain error", 0.0, -0.9, 10.0},
+      {kOffset, "offset", "SI", "offset in the channel's SI unit", 0.0, -1e6, 1e6},
+  }};
+  static_assert(InOrder(kParams));
+
+  explicit SensorGainEffect(const EffectConfig& c) : SensorEffect(c, kType, kParams) {}
+  std::string_view type() const override { return kType; }
   double SensorMeasure(double model_value, const double* p) const override {
-    return (1.0 + p[0]) * model_value + p[1];
+    const ParamView<Param> q(p);
+    return (1.0 + q[kGain]) * model_value + q[kOffset];
   }
 };
 
 }  // namespace
 
-std::unique_ptr<Effect> MakeSensorDelay(const EffectConfig& c) {
-  return std::make_unique<SensorDelayEffect>(c);
-}
-std::unique_ptr<Effect> MakeSensorGain(const EffectConfig& c) {
-  return std::make_unique<SensorGainEffect>(c);
-}
+extern constinit const EffectType kSensorDelayType = BuiltinEffectType<SensorDelayEffect>(
+    "a measured channel lags the model by tau", R"({"params": {"tau": 0.005}, "channel": "T_tb"})");
+extern constinit const EffectType kSensorGainType = BuiltinEffectType<SensorGainEffect>(
+    "a measured channel has gain and offset errors",
+    R"({"params": {"gain": 0.02, "offset": 0.001}, "channel": "theta_sw"})");
 
 }  // namespace epsqc

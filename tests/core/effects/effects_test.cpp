@@ -54,16 +54,26 @@ class EffectTest : public ::testing::Test {
   BaseParams base_;
 };
 
-TEST_F(EffectTest, RegistryIsAlphabeticalAndBuildsEveryType) {
+TEST_F(EffectTest, RegistryIsAlphabeticalAndBuildsEveryTypesExample) {
   const auto& types = EffectTypes();
-  ASSERT_EQ(types.size(), 9u);
+  ASSERT_FALSE(types.empty());
   for (std::size_t k = 1; k < types.size(); ++k) EXPECT_LT(types[k - 1].name, types[k].name);
   for (const EffectType& t : types) {
-    json j = {{"type", std::string(t.name)}};
-    if (t.name == "expression") j.update({{"target", "f_r"}, {"expr", "0"}});
-    const auto e = Make(j);
+    EXPECT_FALSE(t.summary.empty()) << t.name;
+    const json example = ExampleJson(t);
+    EXPECT_FALSE(example.contains("name")) << t.name << ": the example's instance is named by type";
+    const auto e = Make(example);
     EXPECT_EQ(e->type(), t.name);
     EXPECT_EQ(e->name(), t.name);
+    // Its JSON description round-trips through the registry with the example's values.
+    const std::vector<double> values = Values(*e);
+    const json described = e->ToJson(values.data());
+    const auto again = Make(described);
+    EXPECT_EQ(again->ToJson(Values(*again).data()), described) << t.name;
+    const json params = example.value("params", json::object());
+    for (const auto& [param, value] : params.items()) {
+      EXPECT_EQ(described["params"][param], value) << t.name << "." << param;
+    }
   }
 }
 
@@ -281,16 +291,25 @@ TEST_F(EffectTest, SensorGainScalesAndOffsets) {
   }
 }
 
-TEST_F(EffectTest, ForceEffectsWithZeroAmplitudeLeaveTheResponseUnchanged) {
+// A built-in effect's default parameters mean "absent" (the lab adds candidates at their
+// defaults): every registered type, with its example's options but default parameters, leaves
+// the response unchanged. Not lugre_worm, which the paper model already has, nor expression,
+// whose parameters are the user's.
+TEST_F(EffectTest, EffectsAtTheirDefaultsLeaveTheResponseUnchanged) {
   const Profile& profile = PaperProfile();
   const TestSpec& pulse = profile.Test("pulse");
   const Trace nominal = Simulate(profile.model, pulse.excitation, 1000);
-  for (const char* type : {"rack_backlash", "motor_cogging", "rack_coulomb", "column_coulomb",
-                           "load_dependent_friction", "sensor_delay", "sensor_gain"}) {
-    const Trace with = Simulate(profile.model.With(Make({{"type", type}})), pulse.excitation, 1000);
-    EXPECT_LE(MaxDeviation(with, nominal, "theta_sw").max_abs, 1e-12) << type;
-    EXPECT_LE(MaxDeviation(with, nominal, "T_tb").max_abs, 1e-10) << type;
+  int tested = 0;
+  for (const EffectType& t : EffectTypes()) {
+    if (t.name == "lugre_worm" || t.name == "expression") continue;
+    json j = ExampleJson(t);
+    j.erase("params");
+    const Trace with = Simulate(profile.model.With(Make(j)), pulse.excitation, 1000);
+    EXPECT_LE(MaxDeviation(with, nominal, "theta_sw").max_abs, 1e-12) << t.name;
+    EXPECT_LE(MaxDeviation(with, nominal, "T_tb").max_abs, 1e-10) << t.name;
+    ++tested;
   }
+  EXPECT_EQ(tested, static_cast<int>(EffectTypes().size()) - 2);
 }
 
 }  // namespace

@@ -45,18 +45,16 @@ long AllocationsDuringRun(const Model& model, const Excitation& excitation,
 
 TEST(HotLoop, AllocatesNothing) {
   const Profile& profile = testing::PaperProfile();
-  // The nominal model, and one with every force and sensor effect of the library.
+  // The nominal model, and one with every effect of the registry (its example; lugre_worm is in
+  // the nominal model already).
   nlohmann::json all = ProfileToJson(profile)["model"];
-  for (const char* type : {"rack_backlash", "motor_cogging", "rack_coulomb", "column_coulomb",
-                           "load_dependent_friction", "sensor_delay", "sensor_gain"}) {
-    all["effects"].push_back({{"type", type}});
+  for (const EffectType& type : EffectTypes()) {
+    if (profile.model.FindEffect(std::string(type.name)) < 0) {
+      all["effects"].push_back(ExampleJson(type));
+    }
   }
-  all["effects"].push_back({{"type", "expression"},
-                            {"name", "centering"},
-                            {"target", "f_r"},
-                            {"expr", "-k * x_r"},
-                            {"params", {{"k", 100.0}}}});
   const Model everything = Model::FromJson(all, "all effects");
+  ASSERT_EQ(everything.effects().size(), EffectTypes().size());
   for (const Model* model : {&profile.model, &everything}) {
     for (const char* test : {"pulse", "chirp"}) {
       for (IntegratorKind integrator : {IntegratorKind::kAuto, IntegratorKind::kRk4}) {
