@@ -1,12 +1,12 @@
 # core: physics, numerics, traces and profiles. Knows nothing of HTTP or SQL. One concept per
 # folder; a folder includes only those above it in this list:
 #   common/   errors, number formatting, bounded JSON parsing
-#   model/    parameters, units, excitations, the model, profiles (docs/model.md)
+#   model/    parameters, units, excitations, the model, tolerance bands, profiles (docs/model.md)
 #   effects/  the effect interface, its registry, one file per library effect
 #   trace/    a trace and its CSV codec
 #   sim/      the right-hand side, the integrators and a simulation
 #   ident/    measurements, evaluation, fits, screening: identification, shared by eol and lab
-#   eol/      the end-of-line verdict (bands, check) and teach-in
+#   eol/      the end-of-line verdict (the bands against the model, check) and teach-in
 #   lab/      signatures, compare, diagnose, the model history (docs/model-lab.md)
 # One arrow goes up: model/ builds its effects through the registry of effects/.
 add_library(epsqc_core STATIC
@@ -14,6 +14,7 @@ add_library(epsqc_core STATIC
   model/units.cpp
   model/excitation.cpp
   model/model.cpp
+  model/bands.cpp
   model/profile.cpp
   effects/registry.cpp
   effects/coulomb.cpp

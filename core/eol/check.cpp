@@ -35,48 +35,6 @@ std::string UnitOf(const std::string& channel) {
   return info ? std::string(info->si_unit) : "";
 }
 
-// Throws InputError naming `field` for any key of object `j` not in `allowed`.
-void RejectUnknownKeys(const json& j, std::initializer_list<const char*> allowed,
-                       const std::string& source, const std::string& field) {
-  for (const auto& item : j.items()) {
-    const std::string& key = item.key();
-    if (std::find_if(allowed.begin(), allowed.end(), [&](const char* a) { return key == a; }) !=
-        allowed.end()) {
-      continue;
-    }
-    std::string list;
-    for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
-    throw InputError(source, "field " + field + "." + key,
-                     "unknown key '" + key + "' (allowed: " + list + ")");
-  }
-}
-
-// [lo, hi] from a JSON pair, or InputError naming the field.
-std::array<double, 2> Range(const json& j, const std::string& source, const std::string& field) {
-  if (!j.is_array() || j.size() != 2 || !j[0].is_number() || !j[1].is_number() ||
-      !std::isfinite(j[0].get<double>()) || !std::isfinite(j[1].get<double>()) ||
-      !(j[0].get<double>() <= j[1].get<double>())) {
-    throw InputError(source, "field " + field, "must be [lower, upper] with lower <= upper");
-  }
-  return {j[0].get<double>(), j[1].get<double>()};
-}
-
-double Number(const json& j, const std::string& source, const std::string& field) {
-  if (!j.is_number() || !std::isfinite(j.get<double>()) || j.get<double>() < 0) {
-    throw InputError(source, "field " + field, "must be a number >= 0");
-  }
-  return j.get<double>();
-}
-
-const json& ObjectAt(const json& parent, const char* key, const std::string& source,
-                     const std::string& field) {
-  static const json kEmpty = json::object();
-  if (!parent.contains(key)) return kEmpty;
-  const json& j = parent.at(key);
-  if (!j.is_object()) throw InputError(source, "field " + field, "must be an object");
-  return j;
-}
-
 // Channels a band may name: the model's outputs a station could measure (ComparedChannels).
 std::vector<std::string> BandChannels(const Model& model) {
   Trace names;
@@ -91,63 +49,6 @@ void RequireChannel(const std::vector<std::string>& known, const std::string& ch
   for (const std::string& c : known) list += (list.empty() ? "" : ", ") + c;
   throw InputError(source, "field " + field,
                    "unknown channel '" + channel + "' (a band may name: " + list + ")");
-}
-
-EnvelopeBand ParseEnvelope(const std::string& channel, const json& band, const std::string& source,
-                           const std::string& field) {
-  if (!band.is_object()) {
-    throw InputError(source, "field " + field,
-                     "must be an object {\"abs\": ..., \"rel\": ..., \"windows\": [...]}");
-  }
-  RejectUnknownKeys(band, {"abs", "rel", "windows"}, source, field);
-  EnvelopeBand e;
-  e.channel = channel;
-  e.abs = Number(band.value("abs", json(0.0)), source, field + ".abs");
-  e.rel = Number(band.value("rel", json(0.0)), source, field + ".rel");
-  if (!band.contains("windows")) return e;
-  const json& windows = band.at("windows");
-  if (!windows.is_array()) {
-    throw InputError(source, "field " + field + ".windows",
-                     "must be an array of {\"from\": s, \"to\": s, \"abs\": ..., \"rel\": ...}");
-  }
-  std::vector<std::pair<EnvelopeWindow, std::size_t>> parsed;  // with its index in the file
-  for (std::size_t i = 0; i < windows.size(); ++i) {
-    const std::string wf = field + ".windows[" + std::to_string(i) + "]";
-    const json& w = windows[i];
-    if (!w.is_object()) throw InputError(source, "field " + wf, "must be an object");
-    RejectUnknownKeys(w, {"from", "to", "abs", "rel"}, source, wf);
-    for (const char* key : {"from", "to"}) {
-      if (!w.contains(key)) {
-        throw InputError(source, "field " + wf + "." + key, "is required (a time in s)");
-      }
-    }
-    EnvelopeWindow out;
-    out.from = Number(w.at("from"), source, wf + ".from");
-    out.to = Number(w.at("to"), source, wf + ".to");
-    if (!(out.from < out.to)) {
-      throw InputError(source, "field " + wf + ".to",
-                       "must be greater than from (" + FormatNumber(out.from, 4) + " s), got " +
-                           FormatNumber(out.to, 4) + " s");
-    }
-    // A key the window omits keeps the band's value.
-    out.abs = Number(w.value("abs", json(e.abs)), source, wf + ".abs");
-    out.rel = Number(w.value("rel", json(e.rel)), source, wf + ".rel");
-    parsed.emplace_back(out, i);
-  }
-  std::sort(parsed.begin(), parsed.end(),
-            [](const auto& a, const auto& b) { return a.first.from < b.first.from; });
-  for (std::size_t i = 0; i + 1 < parsed.size(); ++i) {
-    const auto& [a, ia] = parsed[i];
-    const auto& [b, ib] = parsed[i + 1];
-    if (b.from < a.to) {
-      throw InputError(source, "field " + field + ".windows[" + std::to_string(ib) + "]",
-                       "[" + FormatNumber(b.from, 4) + ", " + FormatNumber(b.to, 4) +
-                           ") s overlaps windows[" + std::to_string(ia) + "] [" +
-                           FormatNumber(a.from, 4) + ", " + FormatNumber(a.to, 4) + ") s");
-    }
-  }
-  for (const auto& [w, i] : parsed) e.windows.push_back(w);
-  return e;
 }
 
 // Lag [s] of `measured` behind `bench` by cross-correlation over +-max_lag samples (positive:
@@ -642,89 +543,31 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
 
 }  // namespace
 
-int EnvelopeBand::WindowAt(double t) const {
-  // The last window starting at or before t, if it has not ended yet.
-  const auto it = std::upper_bound(windows.begin(), windows.end(), t,
-                                   [](double v, const EnvelopeWindow& w) { return v < w.from; });
-  if (it == windows.begin()) return -1;
-  const auto w = std::prev(it);
-  return t < w->to ? static_cast<int>(w - windows.begin()) : -1;
-}
-
-TestBands ParseBands(const Profile& profile, const std::string& test, const std::string& source) {
+void CheckBandsAgainstModel(const Profile& profile, const std::string& test,
+                            const std::string& source) {
   const TestSpec& spec = profile.Test(test, source);
+  if (!spec.bands) return;
+  const TestBands& bands = *spec.bands;
   const std::string where = "tests." + test + ".bands";
-  TestBands out;
-  if (!spec.extra.contains("bands")) return out;
-  const json& bands = spec.extra.at("bands");
-  if (!bands.is_object()) throw InputError(source, "field " + where, "must be an object");
-  RejectUnknownKeys(bands, {"envelope", "metrics", "parameters"}, source, where);
   const std::vector<std::string> channels = BandChannels(profile.model);
-
-  const json& envelope = ObjectAt(bands, "envelope", source, where + ".envelope");
-  for (const auto& [channel, band] : envelope.items()) {
-    const std::string field = where + ".envelope." + channel;
-    RequireChannel(channels, channel, source, field);
-    out.envelope.push_back(ParseEnvelope(channel, band, source, field));
+  for (const EnvelopeBand& e : bands.envelope) {
+    RequireChannel(channels, e.channel, source, where + ".envelope." + e.channel);
   }
-
-  const json& metrics = ObjectAt(bands, "metrics", source, where + ".metrics");
-  RejectUnknownKeys(metrics, {"rms", "max", "lag", "theta_sw_final", "T_tb_peak"}, source,
-                    where + ".metrics");
   for (const char* kind : {"rms", "max", "lag"}) {
-    const std::string field = where + ".metrics." + kind;
-    if (metrics.contains(kind) && !metrics.at(kind).is_object()) {
-      throw InputError(source, "field " + field, "must be an object of channel limits");
-    }
-    const json& limits = ObjectAt(metrics, kind, source, field);
-    for (const auto& [c, limit] : limits.items()) {
-      RequireChannel(channels, c, source, field + "." + c);
-      out.limits[kind][c] = Number(limit, source, field + "." + c);
+    const auto it = bands.limits.find(kind);
+    if (it == bands.limits.end()) continue;
+    for (const auto& [c, limit] : it->second) {
+      RequireChannel(channels, c, source, where + ".metrics." + kind + "." + c);
     }
   }
-  if (metrics.contains("theta_sw_final")) {
-    out.theta_sw_final =
-        Range(metrics.at("theta_sw_final"), source, where + ".metrics.theta_sw_final");
-  }
-  if (metrics.contains("T_tb_peak")) {
-    out.T_tb_peak = Range(metrics.at("T_tb_peak"), source, where + ".metrics.T_tb_peak");
-  }
-
-  const json& parameters = ObjectAt(bands, "parameters", source, where + ".parameters");
-  for (const auto& [name, range] : parameters.items()) {
-    const std::string field = where + ".parameters." + name;
-    const auto [lo, hi] = Range(range, source, field);
-    const std::size_t index = profile.model.ParameterIndex(name, source, "field " + field);
+  for (const ParameterBand& p : bands.parameters) {
+    const std::string field = where + ".parameters." + p.name;
+    const std::size_t index = profile.model.ParameterIndex(p.name, source, "field " + field);
     if (profile.model.ParameterSpec(index).integer) {
       throw InputError(source, "field " + field,
                        "is discrete (an integer such as a cogging order): it has no band");
     }
-    out.parameters.push_back({name, lo, hi});
   }
-  return out;
-}
-
-json BandsToJson(const TestBands& bands) {
-  json out = json::object();
-  for (const EnvelopeBand& e : bands.envelope) {
-    json band = {{"abs", e.abs}, {"rel", e.rel}};
-    if (!e.windows.empty()) {
-      band["windows"] = json::array();
-      for (const EnvelopeWindow& w : e.windows) {
-        band["windows"].push_back({{"from", w.from}, {"to", w.to}, {"abs", w.abs}, {"rel", w.rel}});
-      }
-    }
-    out["envelope"][e.channel] = band;
-  }
-  for (const auto& [kind, limits] : bands.limits) {
-    for (const auto& [c, limit] : limits) out["metrics"][kind][c] = limit;
-  }
-  if (bands.theta_sw_final) out["metrics"]["theta_sw_final"] = *bands.theta_sw_final;
-  if (bands.T_tb_peak) out["metrics"]["T_tb_peak"] = *bands.T_tb_peak;
-  for (const ParameterBand& p : bands.parameters) {
-    out["parameters"][p.name] = {p.lower, p.upper};
-  }
-  return out;
 }
 
 std::uint64_t SampleGridHash(std::span<const double> times) {
@@ -847,7 +690,8 @@ std::shared_ptr<const Benchmark> PrepareBenchmark(const Profile& profile, const 
   auto b = std::make_shared<Benchmark>();
   b->profile = profile.name;
   b->test = test;
-  b->bands = ParseBands(profile, test, source);
+  CheckBandsAgainstModel(profile, test, source);
+  if (const auto& bands = profile.Test(test, source).bands) b->bands = *bands;
   b->response = BenchmarkResponse(profile, test, t, source, deadline, cancel);
   b->t = b->response.channel("t");
   b->duration = profile.Test(test, source).excitation.duration();

@@ -2,18 +2,8 @@
 /// The end-of-line verdict for one measured trace of one unit against the tolerance bands of its
 /// profile test (`epsqc check`, and the daemon for every station submission).
 ///
-/// Bands live in the profile, per test (`tests.NAME.bands`), all SI:
-///
-///   {"envelope": {"T_tb": {"abs": 0.03, "rel": 0.05,        // |meas - bench| <= abs + rel*|bench|
-///                          "windows": [{"from": 0.0, "to": 0.5, "abs": 0.01, "rel": 0}]}, ...},
-///    "metrics": {"rms": {"T_tb": 0.012}, "max": {"theta_sw": 0.004},  // of meas - bench
-///                "lag": {"T_tb": 0.003},                  // |lag| by cross-correlation [s]
-///                "theta_sw_final": [0.29, 0.33],          // mean over the last 0.2 s [rad]
-///                "T_tb_peak": [1.7, 2.1]},                // max |T_tb| [N*m]
-///    "parameters": {"lugre_worm.F_C": [0.5, 2.0]}}        // identified on the unit's own trace
-///
-/// An envelope window overrides the band's abs/rel (a key it omits keeps the band's value) for
-/// the samples with from <= t < to; windows must not overlap.
+/// Bands live in the profile, per test (`tests.NAME.bands`, TestBands in core/model/bands.hpp),
+/// all SI: envelopes per channel and time window, metric limits, parameter ranges.
 ///
 /// bench = the benchmark response: the profile's model simulated on the test at the trace's
 /// sample times, sensor effects applied. The verdict is "pass", "fail" (a band is violated: the
@@ -46,46 +36,11 @@
 
 namespace epsqc {
 
-/// One time window of an envelope band: its abs/rel hold for samples with from <= t < to.
-struct EnvelopeWindow {
-  double from = 0, to = 0;  ///< [s]
-  double abs = 0;           ///< [channel unit, SI]
-  double rel = 0;           ///< [-], of |bench|
-};
-
-/// The envelope of one channel: |meas - bench| <= abs + rel * |bench| at every sample.
-struct EnvelopeBand {
-  std::string channel;
-  double abs = 0, rel = 0;              ///< where no window holds
-  std::vector<EnvelopeWindow> windows;  ///< sorted by `from`, not overlapping
-  /// Index of the window that holds time t [s], or -1 (the band's own abs/rel).
-  int WindowAt(double t) const;
-};
-
-/// A limit [lower, upper] on a physical parameter of the unit, by address ("lugre_worm.F_C").
-struct ParameterBand {
-  std::string name;
-  double lower = 0, upper = 0;  ///< [the parameter's unit, SI]
-};
-
-/// The bands of one test, parsed and validated.
-struct TestBands {
-  std::vector<EnvelopeBand> envelope;
-  /// "rms", "max", "lag" -> channel -> largest allowed |value| [channel unit; lag: s].
-  std::map<std::string, std::map<std::string, double>> limits;
-  std::optional<std::array<double, 2>> theta_sw_final;  ///< [rad]
-  std::optional<std::array<double, 2>> T_tb_peak;       ///< [N*m]
-  std::vector<ParameterBand> parameters;
-};
-
-/// Parses `tests.TEST.bands` of the profile (absent: no bands). Throws InputError naming the
-/// field (e.g. "tests.pulse.bands.envelope.T_tb.windows[1].from") for anything malformed: a
-/// negative or non-numeric tolerance, a range with lower > upper, a window with from >= to or
-/// overlapping another, an unknown key, an unknown or discrete parameter.
-TestBands ParseBands(const Profile& profile, const std::string& test, const std::string& source);
-
-/// The bands as profile JSON (what ParseBands reads back).
-nlohmann::json BandsToJson(const TestBands& bands);
+/// Checks that the bands of `test` (parsed with the profile) name only channels a station could
+/// measure of the profile's model and continuous parameters of it. Throws InputError naming the
+/// field (e.g. "tests.pulse.bands.metrics.rms.T_xx") otherwise; no bands pass.
+void CheckBandsAgainstModel(const Profile& profile, const std::string& test,
+                            const std::string& source);
 
 /// A banded parameter, prepared for the quick linear identification.
 struct BenchmarkParameter {
@@ -152,8 +107,8 @@ Trace BenchmarkResponse(
 /// and, for each banded parameter, secant sensitivities of every channel from two more
 /// simulations at nominal +- h. h is a quarter of the band width, at least 5 % of |nominal|
 /// (shrunk to keep nominal +- h within the parameter's bounds); see check.cpp for why a secant
-/// and not a derivative. Throws as BenchmarkResponse and ParseBands, GridMismatchError for a
-/// grid that is not the test's (CheckTestGrid), and DeadlineExceeded for a simulation still
+/// and not a derivative. Throws as BenchmarkResponse and CheckBandsAgainstModel, GridMismatchError
+/// for a grid that is not the test's (CheckTestGrid), and DeadlineExceeded for a simulation still
 /// running at `deadline` (Cancelled once `cancel` is set).
 std::shared_ptr<const Benchmark> PrepareBenchmark(
     const Profile& profile, const std::string& test, const std::vector<double>& t,

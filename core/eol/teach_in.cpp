@@ -187,7 +187,10 @@ TeachInResult TeachIn(const Profile& profile, const std::string& test,
   // Which parameters to band: validated before any work.
   std::vector<std::string> names = options.parameters;
   if (names.empty()) {
-    for (const ParameterBand& p : ParseBands(profile, test, "").parameters) names.push_back(p.name);
+    CheckBandsAgainstModel(profile, test, "");
+    if (const auto& bands = profile.Test(test).bands) {
+      for (const ParameterBand& p : bands->parameters) names.push_back(p.name);
+    }
   }
   for (const std::string& name : names) {
     const std::size_t index =
@@ -200,7 +203,7 @@ TeachInResult TeachIn(const Profile& profile, const std::string& test,
 
   // The metrics of each unit exactly as the check computes them: the check without bands.
   Profile unbanded = profile;
-  unbanded.tests.at(test).extra.erase("bands");
+  unbanded.tests.at(test).bands.reset();
   const std::shared_ptr<const Benchmark> bench =
       PrepareBenchmark(unbanded, test, t, "", options.deadline);
   std::vector<json> metrics(units.size());
@@ -337,11 +340,12 @@ TeachInResult TeachIn(const Profile& profile, const std::string& test,
     }
   }
 
-  out.bands = BandsToJson(bands);
-  // What was written must read back as valid bands (a guard on this code, not on the input).
+  // What is written must read back as valid bands (a guard on this code, not on the input);
+  // the bands read back, in the order a profile holds them.
+  out.bands = ParseBands(json(bands), "teach-in", "tests." + test + ".bands");
   Profile taught = profile;
-  taught.tests.at(test).extra["bands"] = out.bands;
-  ParseBands(taught, test, "teach-in");
+  taught.tests.at(test).bands = out.bands;
+  CheckBandsAgainstModel(taught, test, "teach-in");
   return out;
 }
 

@@ -75,7 +75,7 @@ struct TaughtLimit {
 struct TeachInResult {
   std::string test;
   std::size_t units = 0;
-  nlohmann::json bands;  ///< the new tests.TEST.bands (ParseBands reads it)
+  TestBands bands;  ///< the new tests.TEST.bands
   std::vector<TaughtLimit> limits;
   std::vector<std::string> warnings;  ///< e.g. a per-unit fit that did not converge
 };

@@ -73,9 +73,17 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
                            std::to_string(kMaxSamplesPerTest) + " are allowed a test");
     }
     for (const auto& [key, value] : tj.items()) {
-      if (key != "excitation" && key != "sample_rate") t.extra[key] = value;
+      if (key != "excitation" && key != "sample_rate" && key != "bands") t.extra[key] = value;
     }
     p.tests.emplace(name, std::move(t));
+  }
+  // The bands after every test's excitation and sample rate (a malformed test is named first);
+  // the channels and parameters they name are checked against the model when a check is
+  // prepared (CheckBandsAgainstModel, core/eol/check.hpp).
+  for (const auto& [name, tj] : j["tests"].items()) {
+    if (tj.contains("bands")) {
+      p.tests.at(name).bands = ParseBands(tj["bands"], source, "tests." + name + ".bands");
+    }
   }
   for (const auto& [key, value] : j.items()) {
     if (key != "name" && key != "model" && key != "tests") p.extra[key] = value;
@@ -157,6 +165,7 @@ nlohmann::json ProfileToJson(const Profile& p) {
     nlohmann::json tj = t.extra;
     tj["excitation"] = t.excitation.ToJson();
     tj["sample_rate"] = t.sample_rate;
+    if (t.bands) tj["bands"] = *t.bands;
     tests[name] = tj;
   }
   j["tests"] = tests;

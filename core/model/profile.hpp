@@ -1,18 +1,21 @@
 #pragma once
 /// Benchmark profiles (interface.md "Profile files"): the model of one product variant and its
-/// tests (excitation, sample rate), later also tolerance bands.
+/// tests (excitation, sample rate, tolerance bands).
 ///
 ///   {"name": "sp-eps-paper",
 ///    "model": {"parameters": {...}, "effects": [...]},
-///    "tests": {"pulse": {"excitation": {"type": "pulse", ...}, "sample_rate": 1000}, ...}}
+///    "tests": {"pulse": {"excitation": {"type": "pulse", ...}, "sample_rate": 1000,
+///                        "bands": {...}}, ...}}
 ///
-/// Keys this version does not interpret (bands, history, ...) are kept and written back.
+/// Keys this version does not interpret (history, ...) are kept and written back.
 
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "core/common/bounded_json.hpp"
+#include "core/model/bands.hpp"
 #include "core/model/excitation.hpp"
 #include "core/model/model.hpp"
 
@@ -38,7 +41,9 @@ inline constexpr JsonLimits kProfileJsonLimits{
 struct TestSpec {
   std::string name;
   Excitation excitation;
-  double sample_rate = 1000.0;                      ///< [Hz]
+  double sample_rate = 1000.0;  ///< [Hz]
+  /// `bands` (core/model/bands.hpp), parsed with the profile; absent: none (and none written).
+  std::optional<TestBands> bands;
   nlohmann::json extra = nlohmann::json::object();  ///< other keys, kept verbatim
 };
 

@@ -47,7 +47,7 @@ int RunTeachIn(const TeachInArgs& a) {
                          " known-good units, got " + std::to_string(traces.size()));
   }
   const TeachInResult r = TeachIn(profile, test, traces, a.measured, options);
-  profile.tests.at(test).extra["bands"] = r.bands;
+  profile.tests.at(test).bands = r.bands;
   SaveProfile(profile, a.out_profile);  // only now: nothing is written on an error
   if (a.json) {
     std::cout << TeachInToJson(r).dump(2) << "\n";

@@ -442,7 +442,7 @@ Response TeachInRoute(Context& ctx) {
   options.threads = 1;
   options.deadline = ctx.deadline;
   const TeachInResult taught = TeachIn(profile, test, good, sources, options);
-  profile.tests.at(test).extra["bands"] = taught.bands;
+  profile.tests.at(test).bands = taught.bands;
   db::NewProfileVersion v = db::NewProfileVersion::FromDocument(ProfileToJson(profile));
   v.author = ctx.actor();
   v.comment = body.value(

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <regex>
 #include <stdexcept>
 #include <thread>
@@ -37,6 +38,14 @@ CheckOptions Complete() {
   CheckOptions o;
   o.cause_budget_seconds = 60;
   return o;
+}
+
+// `profile` with the bands of its test `test` edited as JSON, parsed as a profile file is.
+Profile WithBands(const Profile& profile, const std::string& test,
+                  const std::function<void(nlohmann::json&)>& edit) {
+  nlohmann::json j = ProfileToJson(profile);
+  edit(j["tests"][test]["bands"]);
+  return ParseProfile(j, "p.json");
 }
 
 const nlohmann::json& Parameter(const CheckResult& r, const std::string& name) {
@@ -229,29 +238,56 @@ TEST(CheckTest, TheWrongExcitationIsInvalidNotAFailure) {
   EXPECT_TRUE(r.violations.empty());
 }
 
+// Malformed bands fail loading the profile; channels and parameters the model does not have
+// fail preparing the check.
 TEST(CheckTest, MalformedBandsAreInputErrorsNamingTheField) {
-  Profile profile = PaperProfile();
-  profile.tests.at("pulse").extra["bands"]["metrics"]["theta_sw_final"] = {0.4, 0.3};
-  const Measurement m = SyntheticMeasurement(profile, profile.model, "pulse", 78);
   try {
-    CheckUnit(profile, m.trace, "unit.csv");
+    WithBands(PaperProfile(), "pulse", [](nlohmann::json& b) {
+      b["metrics"]["theta_sw_final"] = {0.4, 0.3};
+    });
     FAIL();
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("tests.pulse.bands.metrics.theta_sw_final"),
               std::string::npos)
         << e.what();
   }
-  profile.tests.at("pulse").extra["bands"] = {{"envelope", {{"T_tb", 0.03}}}};
-  EXPECT_THROW(CheckUnit(profile, m.trace, "unit.csv"), InputError);
+  EXPECT_THROW(WithBands(PaperProfile(), "pulse",
+                         [](nlohmann::json& b) {
+                           b = {{"envelope", {{"T_tb", 0.03}}}};
+                         }),
+               InputError);
+
+  const Measurement m = SyntheticMeasurement(PaperProfile(), PaperProfile().model, "pulse", 78);
+  const std::vector<std::pair<std::function<void(nlohmann::json&)>, std::string>> cases = {
+      {[](nlohmann::json& b) { b["metrics"]["rms"]["T_xx"] = 0.1; },
+       "field tests.pulse.bands.metrics.rms.T_xx"},
+      {[](nlohmann::json& b) {
+         b["envelope"]["T_xx"] = {{"abs", 0.1}};
+       },
+       "field tests.pulse.bands.envelope.T_xx"},
+      {[](nlohmann::json& b) {
+         b["parameters"]["no_such.F"] = {0.5, 1.0};
+       },
+       "field tests.pulse.bands.parameters.no_such.F"},
+  };
+  for (const auto& [edit, location] : cases) {
+    const Profile profile = WithBands(PaperProfile(), "pulse", edit);
+    try {
+      CheckUnit(profile, m.trace, "unit.csv");
+      ADD_FAILURE() << location << " was accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.location(), location) << e.what();
+    }
+  }
 }
 
 // A window overrides the band's abs/rel for from <= t < to, in both directions: tighter where
 // the unit must be exact, looser where the benchmark is known to be rough.
 TEST(CheckTest, EnvelopeWindowsOverrideTheBandAndNameTheirTimeRange) {
-  Profile profile = PaperProfile();
-  nlohmann::json& envelope = profile.tests.at("pulse").extra["bands"]["envelope"];
   // 1e-3 N*m is a fifth of the station noise: the window must be violated, the rest not.
-  envelope["T_tb"]["windows"] = {{{"from", 0.1}, {"to", 0.2}, {"abs", 0.001}, {"rel", 0.0}}};
+  const Profile profile = WithBands(PaperProfile(), "pulse", [](nlohmann::json& b) {
+    b["envelope"]["T_tb"]["windows"] = {{{"from", 0.1}, {"to", 0.2}, {"abs", 0.001}, {"rel", 0.0}}};
+  });
   const Measurement m = SyntheticMeasurement(profile, profile.model, "pulse", 96);
   const CheckResult tight = CheckUnit(profile, m.trace, m.source);
   EXPECT_EQ(tight.verdict, "fail");
@@ -278,14 +314,14 @@ TEST(CheckTest, EnvelopeWindowsOverrideTheBandAndNameTheirTimeRange) {
       testing::WithEffect(loose.model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}});
   const Measurement bad = SyntheticMeasurement(loose, defect, "pulse", 97);
   ASSERT_TRUE(HasViolation(CheckUnit(loose, bad.trace, bad.source), "envelope", "theta_sw"));
-  loose.tests.at("pulse").extra["bands"]["envelope"]["theta_sw"]["windows"] = {
-      {{"from", 0.0}, {"to", 2.5}, {"abs", 1.0}}};
+  loose = WithBands(loose, "pulse", [](nlohmann::json& b) {
+    b["envelope"]["theta_sw"]["windows"] = {{{"from", 0.0}, {"to", 2.5}, {"abs", 1.0}}};
+  });
   const CheckResult forgiven = CheckUnit(loose, bad.trace, bad.source);
   EXPECT_FALSE(HasViolation(forgiven, "envelope", "theta_sw")) << CheckResultText(forgiven);
 }
 
 TEST(CheckTest, MalformedWindowsAreInputErrorsNamingTheField) {
-  const Measurement m = SyntheticMeasurement(PaperProfile(), PaperProfile().model, "pulse", 98);
   const std::string at = "tests.pulse.bands.envelope.T_tb.";
   const std::vector<std::pair<nlohmann::json, std::string>> cases = {
       {{{{"from", 0.5}, {"to", 0.5}}}, at + "windows[0].to"},
@@ -301,21 +337,21 @@ TEST(CheckTest, MalformedWindowsAreInputErrorsNamingTheField) {
       {{1, 2}, at + "windows[0]"},
   };
   for (const auto& [windows, field] : cases) {
-    Profile profile = PaperProfile();
-    profile.tests.at("pulse").extra["bands"]["envelope"]["T_tb"]["windows"] = windows;
+    // Raised when the profile is parsed, before any check.
     try {
-      CheckUnit(profile, m.trace, "unit.csv");
+      WithBands(PaperProfile(), "pulse",
+                [&](nlohmann::json& b) { b["envelope"]["T_tb"]["windows"] = windows; });
       ADD_FAILURE() << windows.dump() << " was accepted";
     } catch (const InputError& e) {
       EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
           << windows.dump() << ": " << e.what();
     }
-    EXPECT_THROW(Prepared(profile, "pulse"), InputError) << windows.dump();
   }
   // Windows that touch are fine.
-  Profile touching = PaperProfile();
-  touching.tests.at("pulse").extra["bands"]["envelope"]["T_tb"]["windows"] = {
-      {{"from", 0.0}, {"to", 0.5}}, {{"from", 0.5}, {"to", 2.1}}};
+  const Measurement m = SyntheticMeasurement(PaperProfile(), PaperProfile().model, "pulse", 98);
+  const Profile touching = WithBands(PaperProfile(), "pulse", [](nlohmann::json& b) {
+    b["envelope"]["T_tb"]["windows"] = {{{"from", 0.0}, {"to", 0.5}}, {{"from", 0.5}, {"to", 2.1}}};
+  });
   EXPECT_EQ(CheckUnit(touching, m.trace, m.source).verdict, "pass");
 }
 

@@ -50,7 +50,7 @@ class TeachInTest : public ::testing::Test {
   static void SetUpTestSuite() {
     taught_ = new TeachInResult(TeachIn(PaperProfile(), "pulse", Traces(300, 10), {}, "good"));
     profile_ = new Profile(PaperProfile());
-    profile_->tests.at("pulse").extra["bands"] = taught_->bands;
+    profile_->tests.at("pulse").bands = taught_->bands;
   }
   static void TearDownTestSuite() {
     delete taught_;
@@ -75,7 +75,10 @@ Profile* TeachInTest::profile_ = nullptr;
 
 TEST_F(TeachInTest, BandsHaveEveryItemInTheShapeTheCheckReads) {
   EXPECT_EQ(taught_->units, 10u);
-  const TestBands bands = ParseBands(*profile_, "pulse", "taught");
+  CheckBandsAgainstModel(*profile_, "pulse", "taught");
+  // What a profile file holds reads back as the same bands.
+  const TestBands bands = ParseBands(nlohmann::json(taught_->bands), "taught", "tests.pulse.bands");
+  EXPECT_EQ(nlohmann::json(bands), nlohmann::json(taught_->bands));
   ASSERT_EQ(bands.envelope.size(), 2u);  // T_tb and theta_sw, the compared channels
   for (const EnvelopeBand& e : bands.envelope) {
     ASSERT_EQ(e.windows.size(), 21u) << e.channel;  // [0, 0.1) ... [2.0, 2.1): t = 2 s included
@@ -215,7 +218,7 @@ TEST(TeachInStatisticsTest, DISABLED_FalseRejectRateOfTenUnitsAtFourSigma) {
   for (std::uint64_t set = 1; set <= 20; ++set) {
     const TeachInResult r = TeachIn(PaperProfile(), "pulse", Traces(1000 * set, 10), {}, "mc");
     Profile profile = PaperProfile();
-    profile.tests.at("pulse").extra["bands"] = r.bands;
+    profile.tests.at("pulse").bands = r.bands;
     const Measurement first = GoodUnit(1000 * set + 500);
     const auto bench = PrepareBenchmark(profile, "pulse", first.trace.channel("t"), "mc");
     for (std::uint64_t h = 0; h < 40; ++h) {
