@@ -1,9 +1,10 @@
 # The real `epsqc` binary as users and stations meet it, in child processes.
 
-# The CLI: exit codes and one-line errors, and `epsqc token`/`epsqc backup` checked through the
-# Store.
-epsqc_add_test(epsqc_cli_tests SOURCES cli_test.cpp db_cli_test.cpp
-               LIBS epsqc_db nlohmann_json::nlohmann_json RUNS_BINARY)
+# The CLI: exit codes and one-line errors.
+epsqc_add_test(epsqc_cli_tests SOURCES cli_test.cpp LIBS nlohmann_json::nlohmann_json RUNS_BINARY)
+
+# `epsqc token`/`epsqc backup`, checked through the Store.
+epsqc_add_test(epsqc_db_cli_tests SOURCES db_cli_test.cpp LIBS epsqc_db RUNS_BINARY)
 
 # `epsqc compare` and its HTML report in a headless browser.
 epsqc_add_test(epsqc_compare_cli_tests SOURCES compare_cli_test.cpp LIBS epsqc_core RUNS_BINARY)
