@@ -846,25 +846,29 @@ TEST_F(ServerTest, ADiagnoseJobReportsProgressFindsTheMissingEffectAndAppliesIt)
 TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirLastResultAndPrintsAsAPage) {
   // Shift A of 2026-12-14 (06:00-14:00 UTC): one unit fails then passes, one passes, one fails;
   // one unit is on another line; one is measured in shift B.
-  auto at = [](json j, const std::string& time) {
-    j["measured_at"] = time;
-    return j;
-  };
   ASSERT_EQ(
-      Submit(at(SubmissionJson(RackFrictionPulse(), "EPS-S1"), "2026-12-14T06:10:00Z")).status,
+      Submit(MeasuredAt(SubmissionJson(RackFrictionPulse(), "EPS-S1"), "2026-12-14T06:10:00Z"))
+          .status,
       201);
-  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S1"), "2026-12-14T06:40:00Z")).status, 201);
-  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S2"), "2026-12-14T07:00:00Z")).status, 201);
-  ASSERT_EQ(Submit(at(SubmissionJson(RackFrictionPulse(), "<script>alert(1)</script>"),
-                      "2026-12-14T08:00:00Z"))
+  ASSERT_EQ(
+      Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S1"), "2026-12-14T06:40:00Z")).status,
+      201);
+  ASSERT_EQ(
+      Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S2"), "2026-12-14T07:00:00Z")).status,
+      201);
+  ASSERT_EQ(Submit(MeasuredAt(SubmissionJson(RackFrictionPulse(), "<script>alert(1)</script>"),
+                              "2026-12-14T08:00:00Z"))
                 .status,
             201);
   const std::string l2 = daemon_->Token("station", "st-l2", "L2-EOL-01");
   ASSERT_EQ(
-      Submit(at(SubmissionJson(GoodPulse(), "EPS-S4", "L2-EOL-01"), "2026-12-14T09:00:00Z"), l2)
+      Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S4", "L2-EOL-01"), "2026-12-14T09:00:00Z"),
+             l2)
           .status,
       201);
-  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S5"), "2026-12-14T15:00:00Z")).status, 201);
+  ASSERT_EQ(
+      Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S5"), "2026-12-14T15:00:00Z")).status,
+      201);
 
   const Reply all = Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=A", viewer_);
   ASSERT_EQ(all.status, 200) << all.body;

@@ -49,6 +49,12 @@ inline const Trace& DoubleWormFrictionPulse() {
   return t;
 }
 
+// `submission` with its measured_at set to `time` (ISO-8601).
+inline nlohmann::json MeasuredAt(nlohmann::json submission, const std::string& time) {
+  submission["measured_at"] = time;
+  return submission;
+}
+
 inline nlohmann::json SubmissionJson(const Trace& trace, const std::string& serial,
                                      const std::string& station = "L1-EOL-03",
                                      const std::string& key = "") {

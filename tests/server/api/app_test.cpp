@@ -829,17 +829,19 @@ TEST_F(AppTest, ABadProfileRequestNamesItsFieldAndChangesNothingStored) {
 // Shift reports
 
 TEST_F(AppTest, TheShiftReportCountsTheShiftAskedForOrTheOneRunningByTheAppsClock) {
-  auto at = [](json j, const std::string& time) {
-    j["measured_at"] = time;
-    return j;
-  };
   ASSERT_EQ(
-      Submit(at(SubmissionJson(RackFrictionPulse(), "EPS-S1"), "2026-12-14T06:10:00Z")).status,
+      Submit(MeasuredAt(SubmissionJson(RackFrictionPulse(), "EPS-S1"), "2026-12-14T06:10:00Z"))
+          .status,
       201);
-  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S1"), "2026-12-14T06:40:00Z")).status, 201);
-  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S2"), "2026-12-14T07:00:00Z")).status, 201);
-  ASSERT_EQ(Submit(at(SubmissionJson(GoodPulse(), "EPS-S3"), "2026-12-14T05:59:59.999Z")).status,
-            201);
+  ASSERT_EQ(
+      Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S1"), "2026-12-14T06:40:00Z")).status,
+      201);
+  ASSERT_EQ(
+      Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S2"), "2026-12-14T07:00:00Z")).status,
+      201);
+  ASSERT_EQ(
+      Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S3"), "2026-12-14T05:59:59.999Z")).status,
+      201);
   const json a = Get("/api/v1/reports/shift?date=2026-12-14&shift=A", viewer_).Json();
   EXPECT_EQ(a["tested"], 2) << a.dump();
   EXPECT_EQ(a["passed"], 2);
