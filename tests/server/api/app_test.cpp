@@ -27,6 +27,7 @@ namespace {
 
 using nlohmann::json;
 using testing::GoodPulse;
+using testing::MeasuredAt;
 using testing::RackFrictionPulse;
 using testing::SubmissionCsv;
 using testing::SubmissionJson;
