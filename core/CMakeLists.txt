@@ -9,6 +9,9 @@
 #   eol/      the end-of-line verdict (the bands against the model, check) and teach-in
 #   lab/      signatures, compare, diagnose, the model history (docs/model-lab.md)
 # One arrow goes up: model/ builds its effects through the registry of effects/.
+# The effects: the registry and one file per built-in effect, all compiled (a new effect is its
+# file and one line in effects/registry.cpp, nothing here).
+file(GLOB effect_sources CONFIGURE_DEPENDS effects/*.cpp)
 add_library(epsqc_core STATIC
   common/bounded_json.cpp
   model/units.cpp
@@ -16,14 +19,7 @@ add_library(epsqc_core STATIC
   model/model.cpp
   model/bands.cpp
   model/profile.cpp
-  effects/registry.cpp
-  effects/coulomb.cpp
-  effects/expression.cpp
-  effects/load_dependent_friction.cpp
-  effects/lugre_worm.cpp
-  effects/motor_cogging.cpp
-  effects/rack_backlash.cpp
-  effects/sensors.cpp
+  ${effect_sources}
   trace/trace.cpp
   sim/dynamics.cpp
   sim/run.cpp

@@ -5,7 +5,7 @@
 /// masks built from MechanicalState. Costs nothing at run time: the view is a pointer, an
 /// access is p[index] with a compile-time index.
 ///
-///   class RackCoulomb final : public Effect {
+///   class RackCoulomb final : public ForceEffect {   // or FrictionModifier, SensorEffect
 ///    public:
 ///     static constexpr std::string_view kType = "rack_coulomb";
 ///     enum Param : int { kF, kVEps, kNumParams };
@@ -15,7 +15,8 @@
 ///     }};
 ///     static_assert(InOrder(kParams));  // entry k declares index k: list, names cannot drift
 ///     explicit RackCoulomb(const EffectConfig& c)
-///         : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+///         : ForceEffect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams))
+///         {}
 ///     std::string_view type() const override { return kType; }
 ///     unsigned mechanical_dependencies() const override { return Depends(kVr); }
 ///     void AddForces(const Kinematics& k, const double* p, ...) const override {

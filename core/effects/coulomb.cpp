@@ -13,7 +13,7 @@
 namespace epsqc {
 namespace {
 
-class RackCoulomb final : public Effect {
+class RackCoulomb final : public ForceEffect {
  public:
   static constexpr std::string_view kType = "rack_coulomb";
   enum Param : int { kF, kVEps, kNumParams };
@@ -24,7 +24,7 @@ class RackCoulomb final : public Effect {
   static_assert(InOrder(kParams));
 
   explicit RackCoulomb(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+      : ForceEffect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
   std::string_view type() const override { return kType; }
   unsigned mechanical_dependencies() const override { return Depends(kVr); }
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,
@@ -34,7 +34,7 @@ class RackCoulomb final : public Effect {
   }
 };
 
-class ColumnCoulomb final : public Effect {
+class ColumnCoulomb final : public ForceEffect {
  public:
   static constexpr std::string_view kType = "column_coulomb";
   enum Param : int { kT, kWEps, kNumParams };
@@ -45,7 +45,7 @@ class ColumnCoulomb final : public Effect {
   static_assert(InOrder(kParams));
 
   explicit ColumnCoulomb(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+      : ForceEffect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
   std::string_view type() const override { return kType; }
   unsigned mechanical_dependencies() const override { return Depends(kOmegaSw); }
   void AddForces(const Kinematics& k, const double* p, const double*, double*, GeneralizedForce& f,

@@ -59,12 +59,12 @@ int FindEffectState(const Model& model, const std::string& name) {
   return found;
 }
 
-class Expression final : public Effect {
+class Expression final : public ForceEffect {
  public:
   static constexpr std::string_view kType = "expression";
   explicit Expression(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, kType),
-               effect_config::Params(c, DeclaredParams(c), {"target", "expr"})),
+      : ForceEffect(effect_config::InstanceName(c, kType),
+                    effect_config::Params(c, DeclaredParams(c), {"target", "expr"})),
         expr_(effect_config::StringOption(c, "expr", "")),
         target_name_(effect_config::StringOption(c, "target", "")) {
     if (target_name_ == "tau_sw") {
@@ -152,7 +152,11 @@ class Expression final : public Effect {
   }
 
   std::string_view type() const override { return kType; }
-  bool reads_input() const override { return true; }  // may use t and T_in
+  // Its formula may read any mechanical state, t and T_in.
+  unsigned mechanical_dependencies() const override {
+    return Depends(kThetaSw, kThetaPg, kXr, kThetaEm, kOmegaSw, kOmegaPg, kVr, kOmegaEm);
+  }
+  bool reads_input() const override { return true; }
 
   std::unique_ptr<EffectScratch> MakeScratch(const Model& model) const override {
     auto s = std::make_unique<ExpressionScratch>();

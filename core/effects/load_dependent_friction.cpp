@@ -10,7 +10,7 @@
 namespace epsqc {
 namespace {
 
-class LoadDependentFriction final : public Effect {
+class LoadDependentFriction final : public FrictionModifier {
  public:
   static constexpr std::string_view kType = "load_dependent_friction";
   enum Param : int { kKappa, kNumParams };
@@ -20,13 +20,12 @@ class LoadDependentFriction final : public Effect {
   static_assert(InOrder(kParams));
 
   explicit LoadDependentFriction(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+      : FrictionModifier(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {
+  }
   std::string_view type() const override { return kType; }
   std::vector<std::string> requires_effects() const override { return {"lugre_worm"}; }
   unsigned mechanical_dependencies() const override { return Depends(); }  // T_in only
   bool reads_input() const override { return true; }
-  bool modifies_worm_friction() const override { return true; }
-  bool adds_forces() const override { return false; }
   double WormFrictionFactor(const Kinematics& k, const double* p) const override {
     return 1.0 + ParamView<Param>(p)[kKappa] * std::abs(k.T_in);
   }

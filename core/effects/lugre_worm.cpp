@@ -16,7 +16,7 @@
 namespace epsqc {
 namespace {
 
-class LugreWorm final : public Effect {
+class LugreWorm final : public ForceEffect {
  public:
   static constexpr std::string_view kType = "lugre_worm";
   enum Param : int { kSigma0, kSigma1, kSigma2, kFC, kFS, kVS, kNumParams };
@@ -32,7 +32,7 @@ class LugreWorm final : public Effect {
   static_assert(InOrder(kParams));
 
   explicit LugreWorm(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+      : ForceEffect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
 
   std::string_view type() const override { return kType; }
   // z is ~F_C/sigma0 = 1e-5 m, but its errors relax within g/|v| and reach the outputs only

@@ -12,7 +12,7 @@
 namespace epsqc {
 namespace {
 
-class MotorCogging final : public Effect {
+class MotorCogging final : public ForceEffect {
  public:
   static constexpr std::string_view kType = "motor_cogging";
   enum Param : int { kA, kN, kPhi, kNumParams };
@@ -24,7 +24,7 @@ class MotorCogging final : public Effect {
   static_assert(InOrder(kParams));
 
   explicit MotorCogging(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+      : ForceEffect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
 
   std::string_view type() const override { return kType; }
   unsigned mechanical_dependencies() const override { return Depends(kThetaPg); }

@@ -10,7 +10,7 @@
 namespace epsqc {
 namespace {
 
-class RackBacklash final : public Effect {
+class RackBacklash final : public ForceEffect {
  public:
   static constexpr std::string_view kType = "rack_backlash";
   enum Param : int { kB, kNumParams };
@@ -20,7 +20,7 @@ class RackBacklash final : public Effect {
   static_assert(InOrder(kParams));
 
   explicit RackBacklash(const EffectConfig& c)
-      : Effect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
+      : ForceEffect(effect_config::InstanceName(c, kType), effect_config::Params(c, kParams)) {}
 
   std::string_view type() const override { return kType; }
   unsigned mechanical_dependencies() const override { return Depends(kThetaPg, kXr); }

@@ -9,25 +9,29 @@
 
 namespace epsqc {
 
-// The built-in effects' descriptors (type name, factory, summary, example), each defined at the
-// end of its file in core/effects/ (constant-initialised: no initialisation order to mind).
-extern const EffectType kColumnCoulombType;
-extern const EffectType kExpressionType;
-extern const EffectType kLoadDependentFrictionType;
-extern const EffectType kLugreWormType;
-extern const EffectType kMotorCoggingType;
-extern const EffectType kRackBacklashType;
-extern const EffectType kRackCoulombType;
-extern const EffectType kSensorDelayType;
-extern const EffectType kSensorGainType;
+// The built-in effect types: one line per file of core/effects/, naming the descriptor
+// (type name, factory, summary, example) defined at the end of that file (constant-initialised:
+// no initialisation order to mind). Alphabetical by type name (effects_test checks).
+#define EPSQC_BUILTIN_EFFECT_TYPES(X) \
+  X(kColumnCoulombType)               \
+  X(kExpressionType)                  \
+  X(kLoadDependentFrictionType)       \
+  X(kLugreWormType)                   \
+  X(kMotorCoggingType)                \
+  X(kRackBacklashType)                \
+  X(kRackCoulombType)                 \
+  X(kSensorDelayType)                 \
+  X(kSensorGainType)
+
+#define EPSQC_DECLARE_EFFECT_TYPE(descriptor) extern const EffectType descriptor;
+EPSQC_BUILTIN_EFFECT_TYPES(EPSQC_DECLARE_EFFECT_TYPE)
+#undef EPSQC_DECLARE_EFFECT_TYPE
 
 const std::vector<EffectType>& EffectTypes() {
-  // Alphabetical (effects_test checks).
+#define EPSQC_LIST_EFFECT_TYPE(descriptor) descriptor,
   static const std::vector<EffectType> kTypes = {
-      kColumnCoulombType, kExpressionType,   kLoadDependentFrictionType,
-      kLugreWormType,     kMotorCoggingType, kRackBacklashType,
-      kRackCoulombType,   kSensorDelayType,  kSensorGainType,
-  };
+      EPSQC_BUILTIN_EFFECT_TYPES(EPSQC_LIST_EFFECT_TYPE)};
+#undef EPSQC_LIST_EFFECT_TYPE
   return kTypes;
 }
 
@@ -71,6 +75,21 @@ std::string CheckParamValue(const ParamSpec& spec, double value) {
     out << "must be a whole number, got " << value;
   }
   return out.str();
+}
+
+std::vector<StateSpec> EffectStates(const Effect& effect) {
+  const ForceEffect* f = effect.force();
+  return f != nullptr ? f->states() : std::vector<StateSpec>{};
+}
+
+std::vector<std::string> EffectOutputChannels(const Effect& effect) {
+  const ForceEffect* f = effect.force();
+  return f != nullptr ? f->output_channels() : std::vector<std::string>{};
+}
+
+std::string_view SensedChannel(const Effect& effect) {
+  const SensorEffect* s = effect.sensor();
+  return s != nullptr ? s->sensed_channel() : std::string_view{};
 }
 
 nlohmann::json Effect::ToJson(const double* p) const {

@@ -23,11 +23,9 @@ std::string SensedChannel(const EffectConfig& c) {
 }
 
 // What both sensors share: the channel they act on, which is kept in their JSON.
-class SensorEffect : public Effect {
+class ChannelSensor : public SensorEffect {
  public:
   std::string_view sensed_channel() const override { return channel_; }
-  unsigned mechanical_dependencies() const override { return Depends(); }
-  bool adds_forces() const override { return false; }
   nlohmann::json ToJson(const double* p) const override {
     nlohmann::json j = Effect::ToJson(p);
     j["channel"] = channel_;
@@ -36,15 +34,16 @@ class SensorEffect : public Effect {
 
  protected:
   template <class Index, std::size_t N>
-  SensorEffect(const EffectConfig& c, std::string_view type, const ParamTable<Index, N>& params)
-      : Effect(effect_config::InstanceName(c, type), effect_config::Params(c, params, {"channel"})),
+  ChannelSensor(const EffectConfig& c, std::string_view type, const ParamTable<Index, N>& params)
+      : SensorEffect(effect_config::InstanceName(c, type),
+                     effect_config::Params(c, params, {"channel"})),
         channel_(SensedChannel(c)) {}
 
  private:
   std::string channel_;
 };
 
-class SensorDelayEffect final : public SensorEffect {
+class SensorDelayEffect final : public ChannelSensor {
  public:
   static constexpr std::string_view kType = "sensor_delay";
   enum Param : int { kTau, kNumParams };
@@ -53,12 +52,12 @@ class SensorDelayEffect final : public SensorEffect {
   }};
   static_assert(InOrder(kParams));
 
-  explicit SensorDelayEffect(const EffectConfig& c) : SensorEffect(c, kType, kParams) {}
+  explicit SensorDelayEffect(const EffectConfig& c) : ChannelSensor(c, kType, kParams) {}
   std::string_view type() const override { return kType; }
   double SensorDelay(const double* p) const override { return ParamView<Param>(p)[kTau]; }
 };
 
-class SensorGainEffect final : public SensorEffect {
+class SensorGainEffect final : public ChannelSensor {
  public:
   static constexpr std::string_view kType = "sensor_gain";
   enum Param : int { kGain, kOffset, kNumParams };
@@ -68,7 +67,7 @@ class SensorGainEffect final : public SensorEffect {
   }};
   static_assert(InOrder(kParams));
 
-  explicit SensorGainEffect(const EffectConfig& c) : SensorEffect(c, kType, kParams) {}
+  explicit SensorGainEffect(const EffectConfig& c) : ChannelSensor(c, kType, kParams) {}
   std::string_view type() const override { return kType; }
   double SensorMeasure(double model_value, const double* p) const override {
     const ParamView<Param> q(p);

@@ -104,7 +104,7 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
     for (const std::string& ch : channels) {
       bool present = false;
       for (const auto& e : model.effects()) {
-        present |= e->type() == type && e->sensed_channel() == ch;
+        present |= e->type() == type && SensedChannel(*e) == ch;
       }
       if (present) continue;
       const double sigma = noise.contains(ch) && noise.at(ch) > 0 ? noise.at(ch) : 1.0;

@@ -137,7 +137,7 @@ void Model::Finish(const std::string& source, const std::string& where) {
     param_offset_.push_back(p);
     state_offset_.push_back(s);
     p += effect.params().size();
-    s += static_cast<int>(effect.states().size());
+    s += static_cast<int>(EffectStates(effect).size());
   }
   if (s > kMaxStates) {
     throw InputError(source, "field " + where + ".effects",
@@ -231,7 +231,7 @@ std::string Model::StateName(int index) const {
   if (index < kNumMechanicalStates) return kNames[index];
   for (std::size_t e = effects_.size(); e-- > 0;) {
     if (index >= state_offset_[e]) {
-      return effects_[e]->name() + "." + effects_[e]->states()[index - state_offset_[e]].name;
+      return effects_[e]->name() + "." + EffectStates(*effects_[e])[index - state_offset_[e]].name;
     }
   }
   return "?";
@@ -243,7 +243,7 @@ std::vector<double> Model::StateScales() const {
   const double r = nominal_[13];
   std::vector<double> scales = {1.0, 1.0, r, 1.0, 1.0, 1.0, r, 1.0};
   for (const auto& e : effects_) {
-    for (const StateSpec& s : e->states()) scales.push_back(s.scale);
+    for (const StateSpec& s : EffectStates(*e)) scales.push_back(s.scale);
   }
   return scales;
 }

@@ -14,20 +14,25 @@ Dynamics::Dynamics(const Model& model, std::span<const double> params, const Exc
       base_(MakeBaseParams(params_)),
       excitation_(excitation),
       n_(model.num_states()) {
+  // Role lists, so the hot loop calls only the effects that take part in each stage, with
+  // everything it passes them resolved once. Sensors act after the run (Simulator).
   unsigned mechanical = 0;
   for (std::size_t e = 0; e < model.effects().size(); ++e) {
     const Effect& effect = *model.effects()[e];
-    scratch_.push_back(effect.MakeScratch(model));
-    output_count_.push_back(static_cast<int>(effect.output_channels().size()));
-    mechanical |= effect.mechanical_dependencies();
-    effects_read_input_ |= effect.reads_input();
-    // Role lists, so the hot loop calls only the effects that take part in each stage, with
-    // everything it passes them resolved once.
-    const Term term{&effect, params_.data() + model.param_offset(e), model.state_offset(e),
-                    scratch_.back().get()};
-    if (effect.modifies_worm_friction()) modifier_terms_.push_back(term);
-    if (effect.adds_forces()) force_terms_.push_back(term);
-    if (!effect.states().empty()) stateful_effects_.push_back(e);
+    const double* p = params_.data() + model.param_offset(e);
+    if (const FrictionModifier* modifier = effect.friction_modifier()) {
+      modifier_terms_.push_back({modifier, p});
+      mechanical |= modifier->mechanical_dependencies();
+      effects_read_input_ |= modifier->reads_input();
+    } else if (const ForceEffect* force = effect.force()) {
+      scratch_.push_back(force->MakeScratch(model));
+      force_terms_.push_back({force, p, model.state_offset(e), scratch_.back().get(),
+                              static_cast<int>(force->output_channels().size()),
+                              !force->states().empty()});
+      mechanical |= force->mechanical_dependencies();
+      effects_read_input_ |= force->reads_input();
+      any_effect_states_ |= force_terms_.back().has_states;
+    }
   }
   // States the effects' terms depend on: their mechanical dependencies and their own states.
   for (int j = 0; j < kNumMechanicalStates; ++j) {
@@ -104,11 +109,10 @@ void Dynamics::Channels(double t, const double* x, double* row) {
   row[kChOmegaEm] = x[kOmegaEm];
   row[kChAlphaSw] = xdot[kOmegaSw];
   const Kinematics k = MakeKinematics(t, T_in, x);
-  int c = kNumBaseChannels;
-  const auto& effects = model_.effects();
-  for (std::size_t e = 0; e < effects.size(); ++e) {
-    effects[e]->Outputs(k, EffectParams(e), x + model_.state_offset(e), row + c, scratch_[e].get());
-    c += output_count_[e];
+  int c = kNumBaseChannels;  // effect outputs follow in effect order (OutputChannels)
+  for (const ForceTerm& a : force_terms_) {
+    a.effect->Outputs(k, a.params, x + a.state_offset, row + c, a.scratch);
+    c += a.output_count;
   }
 }
 
@@ -125,23 +129,23 @@ void Dynamics::CheckFinite(double t, const double* x, double fixed_step) const {
 double Dynamics::CheckStep(double t, std::size_t segment, const double* x, double fixed_step,
                            bool want_rate) {
   CheckFinite(t, x, fixed_step);
-  const auto& effects = model_.effects();
-  if (stateful_effects_.empty()) return 0.0;
+  if (!any_effect_states_) return 0.0;
   const Kinematics k = MakeKinematics(t, Torque(t, segment), x);
   double max_rate = 0.0;
-  for (std::size_t e : stateful_effects_) {
-    const double* xe = x + model_.state_offset(e);
+  for (const ForceTerm& a : force_terms_) {
+    if (!a.has_states) continue;
+    const double* xe = x + a.state_offset;
     // Names are built only on failure: this runs every step and must not allocate.
-    auto state_name = [&] { return model_.StateName(model_.state_offset(e)); };
+    auto state_name = [&] { return model_.StateName(a.state_offset); };
     std::string problem;
-    if (!effects[e]->CheckState(k, EffectParams(e), xe, &problem)) {
+    if (!a.effect->CheckState(k, a.params, xe, &problem)) {
       const std::string state = state_name();
       throw NumericalError(t, state,
                            "simulation diverged at t = " + FormatNumber(t, 6) + " s: state " +
                                state + ": " + problem + Advice(fixed_step));
     }
     if (!want_rate && fixed_step <= 0) continue;
-    const double rate = effects[e]->StiffRate(k, EffectParams(e), xe);
+    const double rate = a.effect->StiffRate(k, a.params, xe);
     max_rate = std::max(max_rate, rate);
     if (fixed_step > 0) {
       constexpr double kRk4RealStabilityLimit = 2.785;

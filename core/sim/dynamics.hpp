@@ -58,7 +58,7 @@ class Dynamics {
                  x[kXr], x[kThetaEm], x[kOmegaSw], x[kOmegaPg],
                  x[kVr], x[kOmegaEm], 1.0,         &base_,
                  x};
-    for (const Term& m : modifier_terms_) {
+    for (const ModifierTerm& m : modifier_terms_) {
       k.worm_friction_factor *= m.effect->WormFrictionFactor(k, m.params);
     }
     return k;
@@ -67,7 +67,7 @@ class Dynamics {
   // Generalized forces of all effects, and effect-state derivatives into xdot.
   GeneralizedForce EffectForces(const Kinematics& k, const double* x, double* xdot) const {
     GeneralizedForce f;
-    for (const Term& a : force_terms_) {
+    for (const ForceTerm& a : force_terms_) {
       a.effect->AddForces(k, a.params, x + a.state_offset, xdot + a.state_offset, f, a.scratch);
     }
     return f;
@@ -144,10 +144,6 @@ class Dynamics {
  private:
   static std::string Advice(double fixed_step);
 
-  const double* EffectParams(std::size_t e) const {
-    return params_.data() + model_.param_offset(e);
-  }
-
   // The effects' part of f: their forces divided by the inertias, and their state derivatives.
   void EffectTerms(double t, double T_in, const State& x, State& g);
 
@@ -156,17 +152,23 @@ class Dynamics {
   BaseParams base_;
   const Excitation& excitation_;
   int n_;
-  std::vector<std::unique_ptr<EffectScratch>> scratch_;
-  std::vector<int> output_count_;
+  std::vector<std::unique_ptr<EffectScratch>> scratch_;  // the force effects'
   std::vector<int> effect_columns_;  // states the effects' terms depend on
-  struct Term {
-    const Effect* effect;
+  struct ForceTerm {
+    const ForceEffect* effect;
     const double* params;  // its slice of params_
     int state_offset;
     EffectScratch* scratch;
+    int output_count;  // its output_channels().size()
+    bool has_states;
   };
-  std::vector<Term> modifier_terms_, force_terms_;
-  std::vector<std::size_t> stateful_effects_;
+  struct ModifierTerm {
+    const FrictionModifier* effect;
+    const double* params;  // its slice of params_
+  };
+  std::vector<ForceTerm> force_terms_;
+  std::vector<ModifierTerm> modifier_terms_;
+  bool any_effect_states_ = false;
   bool effects_read_input_ = false;
   double cached_t_ = std::numeric_limits<double>::quiet_NaN(), cached_T_in_ = 0.0;
   std::size_t cached_segment_ = 0;

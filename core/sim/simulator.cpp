@@ -29,7 +29,7 @@ std::vector<std::string> OutputChannels(const Model& model) {
   std::vector<std::string> names(sim::kBaseChannelNames,
                                  sim::kBaseChannelNames + sim::kNumBaseChannels);
   for (const auto& e : model.effects()) {
-    for (const std::string& c : e->output_channels()) names.push_back(c);
+    for (const std::string& c : EffectOutputChannels(*e)) names.push_back(c);
   }
   return names;
 }
@@ -64,8 +64,9 @@ struct Simulation::Impl {
     const auto& effects = model.effects();
     std::span<const double> values = params.empty() ? model.nominal() : params;
     for (std::size_t e = 0; e < effects.size(); ++e) {
-      const std::string_view c = effects[e]->sensed_channel();
-      if (c.empty()) continue;
+      const SensorEffect* sensor_effect = effects[e]->sensor();
+      if (sensor_effect == nullptr) continue;
+      const std::string_view c = sensor_effect->sensed_channel();
       Sensor* sensor = nullptr;
       for (Sensor& s : sensors) {
         if (s.channel == c) sensor = &s;
@@ -80,7 +81,7 @@ struct Simulation::Impl {
         }
         sensor->column = static_cast<int>(it - channel_names.begin());
       }
-      sensor->delay += effects[e]->SensorDelay(values.data() + model.param_offset(e));
+      sensor->delay += sensor_effect->SensorDelay(values.data() + model.param_offset(e));
       sensor->effects.push_back(e);
     }
     // Query times: the grid and the grid shifted by each sensor's delay, merged and sorted. A
@@ -182,8 +183,8 @@ Trace Simulation::Output() const {
       const double tq = m.grid[k] - s.delay;
       if (tq >= 0) value = rows[delayed_row(tq) * nc + s.column];
       for (std::size_t e : s.effects) {
-        value =
-            model.effects()[e]->SensorMeasure(value, m.params_copy.data() + model.param_offset(e));
+        value = model.effects()[e]->sensor()->SensorMeasure(
+            value, m.params_copy.data() + model.param_offset(e));
       }
       column[k] = value;
     }

@@ -617,7 +617,7 @@ ParamCheck Check(std::string name, double truth, double fitted) {
 int FindKind(const Model& model, const Kind& kind) {
   for (std::size_t e = 0; e < model.effects().size(); ++e) {
     const auto& eff = model.effects()[e];
-    if (eff->type() == kind.type && (kind.channel.empty() || eff->sensed_channel() == kind.channel))
+    if (eff->type() == kind.type && (kind.channel.empty() || SensedChannel(*eff) == kind.channel))
       return int(e);
   }
   return -1;

@@ -40,10 +40,16 @@ class EffectTest : public ::testing::Test {
   GeneralizedForce Forces(const Effect& e, const Kinematics& k, double* x = nullptr,
                           double* xdot = nullptr) {
     GeneralizedForce f;
+    const ForceEffect* force = e.force();
+    if (force == nullptr) {
+      ADD_FAILURE() << e.type() << " is not a force effect";
+      return f;
+    }
     static const Model paper = Model::Paper();
-    auto scratch = e.MakeScratch(paper);
+    auto scratch = force->MakeScratch(paper);
     double x_local[4] = {0, 0, 0, 0}, xdot_local[4] = {0, 0, 0, 0};
-    e.AddForces(k, Values(e).data(), x ? x : x_local, xdot ? xdot : xdot_local, f, scratch.get());
+    force->AddForces(k, Values(e).data(), x ? x : x_local, xdot ? xdot : xdot_local, f,
+                     scratch.get());
     return f;
   }
 
@@ -65,6 +71,15 @@ TEST_F(EffectTest, RegistryIsAlphabeticalAndBuildsEveryTypesExample) {
     const auto e = Make(example);
     EXPECT_EQ(e->type(), t.name);
     EXPECT_EQ(e->name(), t.name);
+    // Exactly one role; only sensors name a channel, only force effects have states or outputs.
+    const int roles =
+        (e->force() != nullptr) + (e->friction_modifier() != nullptr) + (e->sensor() != nullptr);
+    EXPECT_EQ(roles, 1) << t.name;
+    EXPECT_EQ(e->sensor() != nullptr, !SensedChannel(*e).empty()) << t.name;
+    if (e->force() == nullptr) {
+      EXPECT_TRUE(EffectStates(*e).empty()) << t.name;
+      EXPECT_TRUE(EffectOutputChannels(*e).empty()) << t.name;
+    }
     // Its JSON description round-trips through the registry with the example's values.
     const std::vector<double> values = Values(*e);
     const json described = e->ToJson(values.data());
@@ -134,9 +149,9 @@ TEST_F(EffectTest, LugreIsZeroAtRestAndOpposesSliding) {
 TEST_F(EffectTest, LoadDependentFrictionScalesCoulombLevel) {
   const auto ldf = Make({{"type", "load_dependent_friction"}, {"params", {{"kappa", 2.0}}}});
   Kinematics k = AtRest();
-  EXPECT_DOUBLE_EQ(ldf->WormFrictionFactor(k, Values(*ldf).data()), 1.0);
+  EXPECT_DOUBLE_EQ(ldf->friction_modifier()->WormFrictionFactor(k, Values(*ldf).data()), 1.0);
   k.T_in = -0.25;
-  EXPECT_DOUBLE_EQ(ldf->WormFrictionFactor(k, Values(*ldf).data()), 1.5);
+  EXPECT_DOUBLE_EQ(ldf->friction_modifier()->WormFrictionFactor(k, Values(*ldf).data()), 1.5);
   // In steady sliding the LuGre force follows: z_ss = 1.5*F_C/sigma0.
   const auto lugre = Make({{"type", "lugre_worm"}});
   k.omega_pg = 1.0;
