@@ -18,6 +18,7 @@ add_library(epsqc_core STATIC
   model/excitation.cpp
   model/model.cpp
   model/bands.cpp
+  model/history.cpp
   model/profile.cpp
   ${effect_sources}
   trace/trace.cpp

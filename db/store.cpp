@@ -45,7 +45,6 @@ std::vector<double> DecodeSamples(const std::vector<unsigned char>& bytes) {
 }
 
 constexpr std::array<std::string_view, 4> kRoleNames = {"viewer", "station", "engineer", "admin"};
-constexpr std::array<std::string_view, 3> kVerdictNames = {"pass", "fail", "invalid"};
 
 // ---------------------------------------------------------------------------------------------
 // Rows to structs. Each struct read from the database has one column list (a constant of this
@@ -294,17 +293,6 @@ std::string_view RoleName(Role role) { return kRoleNames.at(static_cast<std::siz
 std::optional<Role> ParseRole(std::string_view name) {
   for (std::size_t i = 0; i < kRoleNames.size(); ++i) {
     if (kRoleNames[i] == name) return static_cast<Role>(i);
-  }
-  return std::nullopt;
-}
-
-std::string_view VerdictName(Verdict verdict) {
-  return kVerdictNames.at(static_cast<std::size_t>(verdict));
-}
-
-std::optional<Verdict> ParseVerdict(std::string_view name) {
-  for (std::size_t i = 0; i < kVerdictNames.size(); ++i) {
-    if (kVerdictNames[i] == name) return static_cast<Verdict>(i);
   }
   return std::nullopt;
 }

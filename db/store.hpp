@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/eol/verdict.hpp"
 #include "core/trace/trace.hpp"
 #include "db/sqlite.hpp"
 
@@ -43,10 +44,10 @@ std::optional<Role> ParseRole(std::string_view name);
 /// Whether `role` may do what `needed` may (e.g. AtLeast(kAdmin, kStation) is true).
 inline bool AtLeast(Role role, Role needed) { return role >= needed; }
 
-enum class Verdict { kPass, kFail, kInvalid };
-/// "pass", "fail", "invalid".
-std::string_view VerdictName(Verdict verdict);
-std::optional<Verdict> ParseVerdict(std::string_view name);
+// The end-of-line verdict stored with each result (core/eol/verdict.hpp).
+using epsqc::ParseVerdict;
+using epsqc::Verdict;
+using epsqc::VerdictName;
 
 // ---------------------------------------------------------------------------------------------
 // Profiles

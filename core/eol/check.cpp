@@ -218,10 +218,11 @@ void AddParameterViolation(CheckResult& r, const std::string& name, const std::s
   if (value >= band.lower && value <= band.upper) return;
   const std::string ratio =
       nominal != 0 ? " (" + FormatNumber(value / nominal, 3) + "x nominal)" : "";
-  r.violations.push_back(
-      {"parameter", name, value, value < band.lower ? band.lower : band.upper, t.front(), t.back(),
-       name + " = " + FormatNumber(value, 4) + " " + unit + ratio + ", outside [" +
-           FormatNumber(band.lower, 4) + ", " + FormatNumber(band.upper, 4) + "]"});
+  r.violations.push_back({ViolationKind::kParameter, name, value,
+                          value < band.lower ? band.lower : band.upper, t.front(), t.back(),
+                          name + " = " + FormatNumber(value, 4) + " " + unit + ratio +
+                              ", outside [" + FormatNumber(band.lower, 4) + ", " +
+                              FormatNumber(band.upper, 4) + "]"});
 }
 
 // Identifies the banded parameters on the unit's trace: linearly when that can be trusted for
@@ -327,12 +328,12 @@ void CheckEnvelope(const EnvelopeBand& band, const std::vector<double>& t,
   } else if (!band.windows.empty()) {
     at = " at t = " + FormatNumber(t[worst], 6) + " s outside every window, where ";
   }
-  r.violations.push_back({"envelope", band.channel, worst_dev, worst_allowed, t[first], t[last],
-                          band.channel + " leaves its envelope at " + std::to_string(count) +
-                              " samples between " + FormatNumber(t[first], 4) + " and " +
-                              FormatNumber(t[last], 4) + " s" + where + ": |deviation| up to " +
-                              FormatNumber(worst_dev, 4) + " " + UnitOf(band.channel) + at +
-                              FormatNumber(worst_allowed, 4) + " is allowed"});
+  r.violations.push_back(
+      {ViolationKind::kEnvelope, band.channel, worst_dev, worst_allowed, t[first], t[last],
+       band.channel + " leaves its envelope at " + std::to_string(count) + " samples between " +
+           FormatNumber(t[first], 4) + " and " + FormatNumber(t[last], 4) + " s" + where +
+           ": |deviation| up to " + FormatNumber(worst_dev, 4) + " " + UnitOf(band.channel) + at +
+           FormatNumber(worst_allowed, 4) + " is allowed"});
 }
 
 // What a cause is in the words of the line: "rack friction", "worm friction", ... (the
@@ -408,7 +409,7 @@ void AddProbableCauses(const Profile& profile, const Measurement& m, const Bench
   if (r.probable_causes.empty()) return;
   const ProbableCause& top = r.probable_causes.front();
   for (Violation& v : r.violations) {
-    if (v.kind != "parameter") continue;
+    if (v.kind != ViolationKind::kParameter) continue;
     if (top.kind == CandidateKind::kParameter && top.label == v.name) continue;
     v.message += " (fitted alone; the top probable cause is " + top.label +
                  (top.channel.empty() ? "" : " on " + top.channel) + ")";
@@ -462,7 +463,7 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
       if (std::abs(value) > limit) {
         const std::string unit = kind == "lag" ? "s" : UnitOf(c);
         r.violations.push_back(
-            {"metric", kind + "." + c, value, limit, t.front(), t.back(),
+            {ViolationKind::kMetric, kind + "." + c, value, limit, t.front(), t.back(),
              kind + " " +
                  (kind == "lag" ? "of " + c + " behind the benchmark" : "deviation of " + c) +
                  " is " + FormatNumber(value, 4) + " " + unit + ", limit " +
@@ -503,8 +504,8 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
     const double value = r.metrics[name].get<double>();
     if (value < lo || value > hi) {
       r.violations.push_back(
-          {"metric", name, value, value < lo ? lo : hi, final_angle ? t.back() - 0.2 : t.front(),
-           t.back(),
+          {ViolationKind::kMetric, name, value, value < lo ? lo : hi,
+           final_angle ? t.back() - 0.2 : t.front(), t.back(),
            std::string(final_angle ? "the steering wheel settles at " : "peak |T_tb| is ") +
                FormatNumber(value, 4) + (final_angle ? " rad" : " N*m") + ", outside [" +
                FormatNumber(lo, 4) + ", " + FormatNumber(hi, 4) + "]"});
@@ -514,9 +515,10 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
   // Physical parameters identified on the unit's own trace: says *what* is wrong.
   CheckParameters(profile, m, b, channels, r);
 
-  r.verdict = r.violations.empty() ? "pass" : "fail";
+  r.verdict = r.violations.empty() ? Verdict::kPass : Verdict::kFail;
   // Only a failed unit is searched: the pass path stays free of simulations.
-  if (r.verdict == "fail" && options.probable_causes) AddProbableCauses(profile, m, b, options, r);
+  if (r.verdict == Verdict::kFail && options.probable_causes)
+    AddProbableCauses(profile, m, b, options, r);
   if (r.violations.empty()) {
     r.message = "the unit is within every band of test '" + m.test + "'";
   } else {
@@ -749,7 +751,7 @@ CheckResult CheckUnit(const Profile& profile, const Trace& measured, const Bench
   try {
     m = CheckMeasurement(profile, measured, source);
   } catch (const InputMismatchError& e) {
-    r.verdict = "invalid";
+    r.verdict = Verdict::kInvalid;
     r.reason = "input_mismatch";
     r.message = e.problem();
     return r;
@@ -794,7 +796,8 @@ nlohmann::json CheckResultToJson(const CheckResult& r) {
 
 std::string CheckResultText(const CheckResult& r) {
   std::ostringstream s;
-  s << "verdict: " << r.verdict << (r.reason.empty() ? "" : " (" + r.reason + ")") << "\n"
+  s << "verdict: " << VerdictName(r.verdict) << (r.reason.empty() ? "" : " (" + r.reason + ")")
+    << "\n"
     << r.message << "\n";
   for (const Violation& v : r.violations) s << "  - " << v.message << "\n";
   if (!r.probable_causes.empty()) {

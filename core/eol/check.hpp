@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "core/common/error.hpp"
+#include "core/eol/verdict.hpp"
 #include "core/ident/screening.hpp"
 #include "core/model/profile.hpp"
 #include "core/trace/trace.hpp"
@@ -117,7 +118,7 @@ std::shared_ptr<const Benchmark> PrepareBenchmark(
     const std::atomic<bool>* cancel = nullptr);
 
 struct Violation {
-  std::string kind;  ///< "envelope", "metric", "parameter"
+  ViolationKind kind = ViolationKind::kEnvelope;
   std::string name;  ///< channel, metric ("rms.T_tb", "theta_sw_final") or parameter address
   double value = 0;  ///< the measured value (envelope: the largest |dev| outside the band)
   double limit = 0;  ///< the limit it broke (envelope: the allowed |dev| at the worst sample)
@@ -139,7 +140,7 @@ struct CheckOptions {
 };
 
 struct CheckResult {
-  std::string verdict;  ///< "pass", "fail", "invalid"
+  Verdict verdict = Verdict::kInvalid;
   std::string reason;   ///< for "invalid": "input_mismatch"; else empty
   std::string message;  ///< one sentence
   std::string test;

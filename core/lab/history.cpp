@@ -22,39 +22,7 @@ std::string UtcNow() {
   return buf;
 }
 
-nlohmann::json EntryToJson(const HistoryEntry& e) {
-  return {{"version", e.version}, {"change", e.change}, {"date", e.date},  {"model", e.model},
-          {"traces", e.traces},   {"noise", e.noise},   {"error", e.error}};
-}
-
 }  // namespace
-
-std::vector<HistoryEntry> ProfileHistory(const Profile& profile, const std::string& source) {
-  std::vector<HistoryEntry> out;
-  if (!profile.extra.contains("history")) return out;
-  const nlohmann::json& h = profile.extra.at("history");
-  if (!h.is_array()) throw InputError(source, "field history", "must be an array of versions");
-  for (std::size_t k = 0; k < h.size(); ++k) {
-    const std::string where = "field history[" + std::to_string(k) + "]";
-    try {
-      const nlohmann::json& j = h[k];
-      HistoryEntry e;
-      e.version = j.at("version").get<int>();
-      e.change = j.value("change", "");
-      e.date = j.value("date", "");
-      e.model = j.value("model", nlohmann::json::object());
-      e.traces = j.value("traces", std::vector<std::string>{});
-      e.noise = j.value("noise", std::map<std::string, double>{});
-      e.error = j.at("error").get<std::map<std::string, std::map<std::string, double>>>();
-      out.push_back(std::move(e));
-    } catch (const nlohmann::json::exception& ex) {
-      throw InputError(
-          source, where,
-          std::string("malformed version entry (needs version and error): ") + ex.what());
-    }
-  }
-  return out;
-}
 
 std::map<std::string, std::map<std::string, double>> ErrorByTest(
     const std::vector<Measurement>& runs, const Deviations& d) {
@@ -77,7 +45,7 @@ void RecordModelChange(Profile& profile, const Model& new_model, const std::stri
                        const std::vector<Measurement>& runs,
                        const std::map<std::string, double>& noise, const Deviations& before,
                        const Deviations& after) {
-  std::vector<HistoryEntry> history = ProfileHistory(profile);
+  std::vector<HistoryEntry>& history = profile.history;
   std::vector<std::string> traces;
   for (const Measurement& m : runs) traces.push_back(m.source);
   const std::string now = UtcNow();
@@ -88,11 +56,10 @@ void RecordModelChange(Profile& profile, const Model& new_model, const std::stri
   history.push_back({history.back().version + 1, change, now, new_model.ToJson(), traces, noise,
                      ErrorByTest(runs, after)});
   profile.model = new_model;
-  profile.extra["history"] = HistoryToJson(history);
 }
 
 std::vector<std::string> LabParameters(const Profile& profile) {
-  const std::vector<HistoryEntry> history = ProfileHistory(profile);
+  const std::vector<HistoryEntry>& history = profile.history;
   std::vector<std::string> out;
   if (history.empty()) return out;
   const nlohmann::json& first = history.front().model;
@@ -119,12 +86,6 @@ std::vector<std::string> LabParameters(const Profile& profile) {
       out.push_back(name);
     }
   }
-  return out;
-}
-
-nlohmann::json HistoryToJson(const std::vector<HistoryEntry>& history) {
-  nlohmann::json out = nlohmann::json::array();
-  for (const HistoryEntry& e : history) out.push_back(EntryToJson(e));
   return out;
 }
 

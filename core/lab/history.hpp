@@ -1,13 +1,6 @@
 #pragma once
-/// A profile's model history: every applied model change is a version, with its error on the
-/// measured traces it was judged on, so an engineer sees the error fall as effects are added.
-///
-///   "history": [
-///     {"version": 1, "change": "initial model", "date": "2026-12-14T09:00:00Z",
-///      "model": {...}, "traces": ["pulse.csv", "chirp.csv"],
-///      "noise": {"T_tb": 0.005, "theta_sw": 0.0005},
-///      "error": {"pulse": {"T_tb": 0.021, "theta_sw": 0.0006}, "chirp": {...}}},   // RMS, SI
-///     {"version": 2, "change": "added rack_backlash (b = 0.00098 rad)", ...}]
+/// The lab's side of a profile's model history (the data: core/model/history.hpp): recording a
+/// model change with its error before and after, the parameters the lab has touched, the table.
 ///
 /// The history is kept in the profile document (key "history") and written back with it.
 
@@ -17,23 +10,9 @@
 #include <vector>
 
 #include "core/ident/evaluation.hpp"
+#include "core/model/history.hpp"
 
 namespace epsqc {
-
-struct HistoryEntry {
-  int version = 0;
-  std::string change;
-  std::string date;  ///< ISO 8601 UTC
-  nlohmann::json model;
-  std::vector<std::string> traces;
-  std::map<std::string, double> noise;
-  /// Residual RMS per test and channel [SI].
-  std::map<std::string, std::map<std::string, double>> error;
-};
-
-/// The history of a profile (empty if it has none). Throws InputError naming the field when the
-/// "history" key is malformed.
-std::vector<HistoryEntry> ProfileHistory(const Profile& profile, const std::string& source = "");
 
 /// Deviations per test and channel (RMS pooled over the runs of each test).
 std::map<std::string, std::map<std::string, double>> ErrorByTest(
@@ -54,7 +33,6 @@ void RecordModelChange(Profile& profile, const Model& new_model, const std::stri
 /// still missing) can settle once the other is found.
 std::vector<std::string> LabParameters(const Profile& profile);
 
-nlohmann::json HistoryToJson(const std::vector<HistoryEntry>& history);
 /// A table: version, change, then the error of each test and channel.
 std::string HistoryText(const std::vector<HistoryEntry>& history);
 

@@ -85,8 +85,11 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
       p.tests.at(name).bands = ParseBands(tj["bands"], source, "tests." + name + ".bands");
     }
   }
+  if (j.contains("history")) p.history = ParseHistory(j["history"], source);
   for (const auto& [key, value] : j.items()) {
-    if (key != "name" && key != "model" && key != "tests") p.extra[key] = value;
+    if (key != "name" && key != "model" && key != "tests" && key != "history") {
+      p.extra[key] = value;
+    }
   }
   return p;
 }
@@ -169,6 +172,7 @@ nlohmann::json ProfileToJson(const Profile& p) {
     tests[name] = tj;
   }
   j["tests"] = tests;
+  if (!p.history.empty()) j["history"] = HistoryToJson(p.history);
   return j;
 }
 

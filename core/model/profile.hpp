@@ -17,6 +17,7 @@
 #include "core/common/bounded_json.hpp"
 #include "core/model/bands.hpp"
 #include "core/model/excitation.hpp"
+#include "core/model/history.hpp"
 #include "core/model/model.hpp"
 
 namespace epsqc {
@@ -51,6 +52,9 @@ struct Profile {
   std::string name;
   Model model = Model::Paper();
   std::map<std::string, TestSpec> tests;
+  /// The model history (`history`, core/model/history.hpp), oldest first; empty: none (and
+  /// none written).
+  std::vector<HistoryEntry> history;
   nlohmann::json extra = nlohmann::json::object();  ///< other top-level keys, kept verbatim
 
   /// The test of that name; throws InputError naming the profile and listing its tests.

@@ -42,9 +42,9 @@ void Metrics::ObserveRequest(const std::string& route, int status, double second
   latency_[route].Observe(seconds);
 }
 
-void Metrics::CountVerdict(const std::string& verdict) {
+void Metrics::CountVerdict(Verdict verdict) {
   std::lock_guard lock(mutex_);
-  ++verdicts_[verdict];
+  ++verdicts_[static_cast<std::size_t>(verdict)];
 }
 
 void Metrics::ObserveDatabase(const std::string& operation, double seconds) {
@@ -108,10 +108,8 @@ std::string Metrics::Exposition() const {
   }
   out << "# HELP epsqc_verdicts_total Verdicts given to stations.\n"
       << "# TYPE epsqc_verdicts_total counter\n";
-  for (const char* v : {"pass", "fail", "invalid"}) {
-    const auto it = verdicts_.find(v);
-    out << "epsqc_verdicts_total{verdict=\"" << v << "\"} "
-        << (it == verdicts_.end() ? 0 : it->second) << "\n";
+  for (std::size_t v = 0; v < verdicts_.size(); ++v) {
+    out << "epsqc_verdicts_total{verdict=\"" << kVerdictNames[v] << "\"} " << verdicts_[v] << "\n";
   }
   out << "# HELP epsqc_db_duration_seconds Time spent in SQLite, by operation.\n"
       << "# TYPE epsqc_db_duration_seconds histogram\n";

@@ -10,6 +10,8 @@
 #include <string>
 #include <utility>
 
+#include "core/eol/verdict.hpp"
+
 namespace epsqc::api {
 
 class Metrics {
@@ -17,8 +19,8 @@ class Metrics {
   /// A finished request: its route pattern ("POST /api/v1/measurements"; "unmatched" for a
   /// path no route knows), status code and latency [s].
   void ObserveRequest(const std::string& route, int status, double seconds);
-  /// A verdict given to a station ("pass", "fail", "invalid").
-  void CountVerdict(const std::string& verdict);
+  /// A verdict given to a station.
+  void CountVerdict(Verdict verdict);
   /// Time spent in the database for one operation ("record_measurement", ...) [s].
   void ObserveDatabase(const std::string& operation, double seconds);
   /// Time to prepare a benchmark (simulate the profile's test) [s], and cache hits.
@@ -48,7 +50,7 @@ class Metrics {
   mutable std::mutex mutex_;
   std::map<std::pair<std::string, int>, std::uint64_t> requests_;  // (route, status)
   std::map<std::string, Histogram> latency_;                       // by route
-  std::map<std::string, std::uint64_t> verdicts_;
+  std::array<std::uint64_t, kVerdictNames.size()> verdicts_{};     // by Verdict
   std::map<std::string, Histogram> database_;
   Histogram benchmark_prepare_;
   std::uint64_t benchmark_hits_ = 0;

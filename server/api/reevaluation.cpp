@@ -28,15 +28,13 @@ json Reevaluate(const std::string& profile, const ReevaluationInput& input, db::
                              std::to_string(input.rows.size()) +
                              " measurements; narrow from/to, line or test");
     }
-    std::string verdict;
+    Verdict verdict = Verdict::kInvalid;
     std::string first;
     const auto m = store.GetMeasurement(row.id);
     if (!m) {
       // Gone since the job was queued: invalid with the draft, and said why.
-      verdict = "invalid";
       first = "measurement " + std::to_string(row.id) + " is no longer stored";
     } else if (!draft.tests.contains(row.test)) {
-      verdict = "invalid";
       first = "the draft has no test '" + row.test + "'";
     } else {
       const std::string source = "measurement " + std::to_string(row.id);
@@ -52,28 +50,30 @@ json Reevaluate(const std::string& profile, const ReevaluationInput& input, db::
         verdict = r.verdict;
         if (!r.violations.empty()) {
           first = r.violations.front().message;
-          for (const auto& v : r.violations)
-            reasons[v.kind + ":" + v.name] = reasons.value(v.kind + ":" + v.name, 0) + 1;
+          for (const auto& v : r.violations) {
+            const std::string key = std::string(ViolationKindName(v.kind)) + ":" + v.name;
+            reasons[key] = reasons.value(key, 0) + 1;
+          }
         } else if (!r.reason.empty()) {
           first = r.reason;
         }
       } catch (const InputError& e) {
         // A stored trace the draft cannot check (another grid, a channel it lacks): invalid
         // with the draft, which is what the engineer needs to know.
-        verdict = "invalid";
+        verdict = Verdict::kInvalid;
         first = e.what();
       }
     }
-    const std::string before(db::VerdictName(row.verdict));
+    const std::string before(VerdictName(row.verdict)), after(VerdictName(verdict));
     counts_now[before] = counts_now[before].get<int>() + 1;
-    counts_draft[verdict] = counts_draft[verdict].get<int>() + 1;
-    if (verdict != before) {
+    counts_draft[after] = counts_draft[after].get<int>() + 1;
+    if (verdict != row.verdict) {
       changed.push_back({{"id", row.id},
                          {"serial", row.serial},
                          {"test", row.test},
                          {"measured_at", times::FormatIsoUtc(row.measured_at)},
                          {"stored", before},
-                         {"draft", verdict},
+                         {"draft", after},
                          {"first_violation", first}});
     }
     progress(++done);

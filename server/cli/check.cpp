@@ -26,7 +26,7 @@ int RunCheck(const CheckArgs& a) {
   } else {
     std::cout << CheckResultText(r);
   }
-  return r.verdict == "pass" ? 0 : 1;
+  return r.verdict == Verdict::kPass ? 0 : 1;
 }
 
 }  // namespace

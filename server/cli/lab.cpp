@@ -61,7 +61,6 @@ int RunDiagnose(const DiagnoseArgs& a) {
     throw InputError("", "--until-adequate", "and --rounds exclude each other");
   }
   Profile profile = LoadProfile(a.profile);
-  ProfileHistory(profile, a.profile);  // a malformed history is bad input, found before any work
   const std::vector<Measurement> runs = LoadMeasurements(profile, a.measured);
   DiagnoseOptions options;
   options.threads = a.threads;
@@ -82,9 +81,8 @@ int RunDiagnose(const DiagnoseArgs& a) {
     const Diagnosis d = Diagnose(profile, runs, options);
     if (isatty(STDERR_FILENO)) std::cerr << "\r\x1b[K" << std::flush;
     if (!a.html.empty()) {  // the last round's report (with the history of the rounds before)
-      report::WriteHtmlFile(
-          report::BuildDiagnosisDocument(profile.name, d, ProfileHistory(profile, a.profile)),
-          a.html);
+      report::WriteHtmlFile(report::BuildDiagnosisDocument(profile.name, d, profile.history),
+                            a.html);
     }
     nlohmann::json entry = {{"round", round}, {"diagnosis", DiagnosisToJson(d)},
                             {"applied", nullptr}};
@@ -139,7 +137,6 @@ struct FitArgs {
 
 int RunFit(const FitArgs& a) {
   Profile profile = LoadProfile(a.profile);
-  ProfileHistory(profile, a.profile);  // a malformed history is bad input, found before any work
   const std::vector<Measurement> runs = LoadMeasurements(profile, a.measured);
   const ProfileFit f = FitProfile(profile, runs, SplitNames(a.free), a.threads);
   if (a.json) {
@@ -162,7 +159,7 @@ struct HistoryArgs {
 
 int RunHistory(const HistoryArgs& a) {
   const Profile profile = LoadProfile(a.profile);
-  const std::vector<HistoryEntry> history = ProfileHistory(profile, a.profile);
+  const std::vector<HistoryEntry>& history = profile.history;
   if (!a.html.empty()) {
     report::WriteHtmlFile(report::BuildHistoryDocument(profile.name, history), a.html);
   }

@@ -55,7 +55,7 @@ void Checked(benchmark::State& state, const Measurement& m, bool causes = false)
   std::string method;
   for (auto _ : state) {
     const CheckResult r = CheckUnit(profile, m.trace, bench, m.source, options);
-    benchmark::DoNotOptimize(r.verdict.data());
+    benchmark::DoNotOptimize(r.verdict);
     method = r.metrics["parameters"]["lugre_worm.F_C"]["method"].get<std::string>();
   }
   state.SetLabel("method " + method);
@@ -76,7 +76,7 @@ void BM_CheckUnitPreparedChirp(benchmark::State& state) {
   std::string method;
   for (auto _ : state) {
     const CheckResult r = CheckUnit(profile, m.trace, *bench, m.source);
-    benchmark::DoNotOptimize(r.verdict.data());
+    benchmark::DoNotOptimize(r.verdict);
     method = r.metrics["parameters"]["lugre_worm.F_C"]["method"].get<std::string>();
   }
   state.SetLabel("method " + method);
@@ -96,7 +96,7 @@ void BM_CheckUnitOneCall(benchmark::State& state) {
   const Measurement& m = GoodPulseUnit();
   for (auto _ : state) {
     const CheckResult r = CheckUnit(profile, m.trace, m.source);
-    benchmark::DoNotOptimize(r.verdict.data());
+    benchmark::DoNotOptimize(r.verdict);
   }
 }
 

@@ -24,8 +24,8 @@ struct StationNoise {
   double theta_sw = 0.0005;
 };
 
-// Whether a check result has a violation of this kind ("band", "metric", ...) and name.
-inline bool HasViolation(const CheckResult& r, const std::string& kind, const std::string& name) {
+// Whether a check result has a violation of this kind and name.
+inline bool HasViolation(const CheckResult& r, ViolationKind kind, const std::string& name) {
   for (const Violation& v : r.violations) {
     if (v.kind == kind && v.name == name) return true;
   }

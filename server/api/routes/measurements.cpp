@@ -136,7 +136,7 @@ Response Submit(Context& ctx) {
   m.idempotency_key = s.idempotency_key;
   m.trace = std::move(s.trace);
   db::Result result;
-  result.verdict = db::ParseVerdict(check.verdict).value();
+  result.verdict = check.verdict;
   result.metrics = check.metrics;
   const json check_json = CheckResultToJson(check);
   result.violations = check_json["violations"];

@@ -59,7 +59,8 @@ TEST(CheckTest, ThePaperModelWithSensorNoisePassesBothTestsOnTheLinearPath) {
     for (std::uint64_t seed : {71u, 72u, 73u}) {
       const Measurement m = SyntheticMeasurement(profile, profile.model, test, seed);
       const CheckResult r = CheckUnit(profile, m.trace, *bench, m.source);
-      EXPECT_EQ(r.verdict, "pass") << test << " seed " << seed << "\n" << CheckResultText(r);
+      EXPECT_EQ(r.verdict, Verdict::kPass) << test << " seed " << seed << "\n"
+                                           << CheckResultText(r);
       EXPECT_TRUE(r.violations.empty());
       EXPECT_TRUE(r.metrics.contains("rms"));
       const nlohmann::json& p = Parameter(r, "lugre_worm.F_C");
@@ -178,12 +179,12 @@ TEST(CheckTest, RackFrictionOf40NFailsWithEnvelopeAndTimeRange) {
   for (const char* test : {"pulse", "chirp"}) {
     const Measurement m = SyntheticMeasurement(profile, unit, test, 74);
     const CheckResult r = CheckUnit(profile, m.trace, m.source);
-    EXPECT_EQ(r.verdict, "fail") << test;
-    ASSERT_TRUE(HasViolation(r, "envelope", "theta_sw")) << CheckResultText(r);
+    EXPECT_EQ(r.verdict, Verdict::kFail) << test;
+    ASSERT_TRUE(HasViolation(r, ViolationKind::kEnvelope, "theta_sw")) << CheckResultText(r);
     for (const Violation& v : r.violations) {
       EXPECT_LE(v.t_from, v.t_to);
       EXPECT_FALSE(v.message.empty());
-      if (v.kind == "envelope") {
+      if (v.kind == ViolationKind::kEnvelope) {
         EXPECT_GT(v.value, v.limit);
       }
     }
@@ -198,8 +199,8 @@ TEST(CheckTest, BacklashOfHalfADegreeFails) {
   for (const char* test : {"pulse", "chirp"}) {
     const Measurement m = SyntheticMeasurement(profile, unit, test, 75);
     const CheckResult r = CheckUnit(profile, m.trace, m.source);
-    EXPECT_EQ(r.verdict, "fail") << test;
-    EXPECT_TRUE(HasViolation(r, "metric", "rms.T_tb")) << CheckResultText(r);
+    EXPECT_EQ(r.verdict, Verdict::kFail) << test;
+    EXPECT_TRUE(HasViolation(r, ViolationKind::kMetric, "rms.T_tb")) << CheckResultText(r);
   }
 }
 
@@ -210,10 +211,10 @@ TEST(CheckTest, DoubleWormFrictionIsNamedInPhysicalTerms) {
   unit.SetParameter(unit.ParameterIndex("lugre_worm.F_C"), 2.0);
   const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 76);
   const CheckResult r = CheckUnit(profile, m.trace, m.source);
-  EXPECT_EQ(r.verdict, "fail");
-  ASSERT_TRUE(HasViolation(r, "parameter", "lugre_worm.F_C")) << CheckResultText(r);
+  EXPECT_EQ(r.verdict, Verdict::kFail);
+  ASSERT_TRUE(HasViolation(r, ViolationKind::kParameter, "lugre_worm.F_C")) << CheckResultText(r);
   for (const Violation& v : r.violations) {
-    if (v.kind != "parameter") continue;
+    if (v.kind != ViolationKind::kParameter) continue;
     EXPECT_NEAR(v.value, 2.0, 0.2);
     EXPECT_DOUBLE_EQ(v.limit, 1.6);
     EXPECT_TRUE(std::regex_search(
@@ -233,7 +234,7 @@ TEST(CheckTest, TheWrongExcitationIsInvalidNotAFailure) {
   Measurement m = SyntheticMeasurement(profile, profile.model, "pulse", 77);
   m.trace.set_meta("test", "chirp");  // a pulse recording filed as the chirp
   const CheckResult r = CheckUnit(profile, m.trace, m.source);
-  EXPECT_EQ(r.verdict, "invalid");
+  EXPECT_EQ(r.verdict, Verdict::kInvalid);
   EXPECT_EQ(r.reason, "input_mismatch");
   EXPECT_TRUE(r.violations.empty());
 }
@@ -290,10 +291,10 @@ TEST(CheckTest, EnvelopeWindowsOverrideTheBandAndNameTheirTimeRange) {
   });
   const Measurement m = SyntheticMeasurement(profile, profile.model, "pulse", 96);
   const CheckResult tight = CheckUnit(profile, m.trace, m.source);
-  EXPECT_EQ(tight.verdict, "fail");
+  EXPECT_EQ(tight.verdict, Verdict::kFail);
   int in_window = 0;
   for (const Violation& v : tight.violations) {
-    if (v.kind != "envelope") continue;
+    if (v.kind != ViolationKind::kEnvelope) continue;
     EXPECT_EQ(v.name, "T_tb") << v.message;
     EXPECT_GE(v.t_from, 0.1);
     EXPECT_LT(v.t_to, 0.2);
@@ -313,12 +314,14 @@ TEST(CheckTest, EnvelopeWindowsOverrideTheBandAndNameTheirTimeRange) {
   const Model defect =
       testing::WithEffect(loose.model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}});
   const Measurement bad = SyntheticMeasurement(loose, defect, "pulse", 97);
-  ASSERT_TRUE(HasViolation(CheckUnit(loose, bad.trace, bad.source), "envelope", "theta_sw"));
+  ASSERT_TRUE(
+      HasViolation(CheckUnit(loose, bad.trace, bad.source), ViolationKind::kEnvelope, "theta_sw"));
   loose = WithBands(loose, "pulse", [](nlohmann::json& b) {
     b["envelope"]["theta_sw"]["windows"] = {{{"from", 0.0}, {"to", 2.5}, {"abs", 1.0}}};
   });
   const CheckResult forgiven = CheckUnit(loose, bad.trace, bad.source);
-  EXPECT_FALSE(HasViolation(forgiven, "envelope", "theta_sw")) << CheckResultText(forgiven);
+  EXPECT_FALSE(HasViolation(forgiven, ViolationKind::kEnvelope, "theta_sw"))
+      << CheckResultText(forgiven);
 }
 
 TEST(CheckTest, MalformedWindowsAreInputErrorsNamingTheField) {
@@ -352,7 +355,7 @@ TEST(CheckTest, MalformedWindowsAreInputErrorsNamingTheField) {
   const Profile touching = WithBands(PaperProfile(), "pulse", [](nlohmann::json& b) {
     b["envelope"]["T_tb"]["windows"] = {{{"from", 0.0}, {"to", 0.5}}, {{"from", 0.5}, {"to", 2.1}}};
   });
-  EXPECT_EQ(CheckUnit(touching, m.trace, m.source).verdict, "pass");
+  EXPECT_EQ(CheckUnit(touching, m.trace, m.source).verdict, Verdict::kPass);
 }
 
 TEST(CheckTest, WindowLookupIsHalfOpen) {
@@ -383,8 +386,8 @@ TEST(ProbableCauseTest, HighRackFrictionIsBlamedOnTheRackNotOnWormFriction) {
       testing::WithEffect(profile.model, {{"type", "rack_coulomb"}, {"params", {{"F", 52.0}}}});
   const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 74);
   const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
-  ASSERT_EQ(r.verdict, "fail");
-  ASSERT_TRUE(HasViolation(r, "parameter", "lugre_worm.F_C")) << CheckResultText(r);
+  ASSERT_EQ(r.verdict, Verdict::kFail);
+  ASSERT_TRUE(HasViolation(r, ViolationKind::kParameter, "lugre_worm.F_C")) << CheckResultText(r);
   ASSERT_FALSE(r.probable_causes.empty()) << CheckResultText(r);
   const ProbableCause& top = TopCause(r);
   EXPECT_EQ(top.kind, CandidateKind::kEffect) << CheckResultText(r);
@@ -398,7 +401,7 @@ TEST(ProbableCauseTest, HighRackFrictionIsBlamedOnTheRackNotOnWormFriction) {
   EXPECT_EQ(r.message.rfind("probable cause: rack friction rack_coulomb F = ", 0), 0u) << r.message;
   EXPECT_NE(r.message.find("% of the deviation"), std::string::npos) << r.message;
   for (const Violation& v : r.violations) {
-    if (v.kind != "parameter") continue;
+    if (v.kind != ViolationKind::kParameter) continue;
     EXPECT_NE(v.message.find("(fitted alone; the top probable cause is rack_coulomb)"),
               std::string::npos)
         << v.message;
@@ -416,7 +419,7 @@ TEST(ProbableCauseTest, DoubleWormFrictionIsBlamedOnWormFriction) {
   unit.SetParameter(unit.ParameterIndex("lugre_worm.F_C"), 2.0);
   const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 76);
   const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
-  ASSERT_EQ(r.verdict, "fail");
+  ASSERT_EQ(r.verdict, Verdict::kFail);
   const ProbableCause& top = TopCause(r);
   const bool worm = (top.kind == CandidateKind::kParameter && top.label == "lugre_worm.F_C") ||
                     top.label == "load_dependent_friction";
@@ -438,7 +441,7 @@ TEST(ProbableCauseTest, MotorCoggingIsBlamedOnCoggingWithItsOrder) {
       {{"type", "motor_cogging"}, {"params", {{"A", 0.005}, {"N", 6}, {"phi", 0.5}}}});
   const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 79);
   const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
-  ASSERT_EQ(r.verdict, "fail");
+  ASSERT_EQ(r.verdict, Verdict::kFail);
   const ProbableCause& top = TopCause(r);
   EXPECT_EQ(top.label, "motor_cogging") << CheckResultText(r);
   ASSERT_TRUE(top.params.contains("N")) << CheckResultText(r);
@@ -453,7 +456,7 @@ TEST(ProbableCauseTest, PassingAndInvalidUnitsCarryNone) {
   const Profile& profile = PaperProfile();
   const Measurement good = SyntheticMeasurement(profile, profile.model, "pulse", 71);
   const CheckResult pass = CheckUnit(profile, good.trace, good.source);
-  ASSERT_EQ(pass.verdict, "pass");
+  ASSERT_EQ(pass.verdict, Verdict::kPass);
   EXPECT_TRUE(pass.probable_causes.empty());
   EXPECT_FALSE(pass.causes_searched);
   const nlohmann::json j = CheckResultToJson(pass);
@@ -463,7 +466,7 @@ TEST(ProbableCauseTest, PassingAndInvalidUnitsCarryNone) {
   Measurement wrong = good;
   wrong.trace.set_meta("test", "chirp");
   const CheckResult invalid = CheckUnit(profile, wrong.trace, wrong.source);
-  ASSERT_EQ(invalid.verdict, "invalid");
+  ASSERT_EQ(invalid.verdict, Verdict::kInvalid);
   EXPECT_EQ(CheckResultToJson(invalid).at("probable_causes"), nlohmann::json::array());
 }
 
@@ -476,7 +479,7 @@ TEST(ProbableCauseTest, TheSearchCanBeSwitchedOff) {
   CheckOptions off;
   off.probable_causes = false;
   const CheckResult r = CheckUnit(profile, m.trace, m.source, off);
-  EXPECT_EQ(r.verdict, "fail");
+  EXPECT_EQ(r.verdict, Verdict::kFail);
   EXPECT_TRUE(r.probable_causes.empty());
   EXPECT_EQ(r.message.rfind("probable cause", 0), std::string::npos);
   EXPECT_FALSE(CheckResultToJson(r).contains("probable_cause_search"));
@@ -490,13 +493,27 @@ TEST(ProbableCauseTest, TheDefaultBudgetGivesAWellFormedAnswer) {
       testing::WithEffect(profile.model, {{"type", "rack_coulomb"}, {"params", {{"F", 52.0}}}});
   const Measurement m = SyntheticMeasurement(profile, unit, "pulse", 74);
   const CheckResult r = CheckUnit(profile, m.trace, m.source);
-  ASSERT_EQ(r.verdict, "fail");
+  ASSERT_EQ(r.verdict, Verdict::kFail);
   EXPECT_TRUE(r.causes_searched);
   EXPECT_LE(r.cause_search.screened, r.cause_search.candidates);
   if (!r.cause_search.partial) {
     EXPECT_EQ(TopCause(r).label, "rack_coulomb") << CheckResultText(r);
   } else {
     EXPECT_NE(r.message.find("search cut short"), std::string::npos) << r.message;
+  }
+}
+
+TEST(Verdict, NamesAndJsonAgreeBothWays) {
+  for (const Verdict v : {Verdict::kPass, Verdict::kFail, Verdict::kInvalid}) {
+    EXPECT_EQ(ParseVerdict(VerdictName(v)), v);
+    EXPECT_EQ(nlohmann::json(v), std::string(VerdictName(v)));
+    EXPECT_EQ(nlohmann::json(VerdictName(v)).get<Verdict>(), v);
+  }
+  EXPECT_EQ(ParseVerdict("PASS"), std::nullopt);
+  EXPECT_EQ(ParseVerdict("not_passed"), std::nullopt);
+  for (const ViolationKind k :
+       {ViolationKind::kEnvelope, ViolationKind::kMetric, ViolationKind::kParameter}) {
+    EXPECT_EQ(nlohmann::json(k), std::string(ViolationKindName(k)));
   }
 }
 

@@ -120,7 +120,7 @@ TEST_F(TeachInTest, BandsHaveEveryItemInTheShapeTheCheckReads) {
 TEST_F(TeachInTest, TaughtBandsPassTenHeldOutGoodUnits) {
   for (std::uint64_t seed = 400; seed < 410; ++seed) {
     const CheckResult r = Check(GoodUnit(seed));
-    EXPECT_EQ(r.verdict, "pass") << "seed " << seed << "\n" << CheckResultText(r);
+    EXPECT_EQ(r.verdict, Verdict::kPass) << "seed " << seed << "\n" << CheckResultText(r);
   }
 }
 
@@ -135,16 +135,18 @@ TEST_F(TeachInTest, TaughtBandsFailTheDefectsOfTheShippedBands) {
   friction.SetParameter(friction.ParameterIndex("lugre_worm.F_C"), 2.0);
 
   const CheckResult r_rack = Check(SyntheticMeasurement(PaperProfile(), rack, "pulse", 501));
-  EXPECT_EQ(r_rack.verdict, "fail");
-  EXPECT_TRUE(HasViolation(r_rack, "envelope", "theta_sw")) << CheckResultText(r_rack);
+  EXPECT_EQ(r_rack.verdict, Verdict::kFail);
+  EXPECT_TRUE(HasViolation(r_rack, ViolationKind::kEnvelope, "theta_sw"))
+      << CheckResultText(r_rack);
 
   const CheckResult r_back = Check(SyntheticMeasurement(PaperProfile(), backlash, "pulse", 502));
-  EXPECT_EQ(r_back.verdict, "fail");
-  EXPECT_TRUE(HasViolation(r_back, "metric", "rms.T_tb")) << CheckResultText(r_back);
+  EXPECT_EQ(r_back.verdict, Verdict::kFail);
+  EXPECT_TRUE(HasViolation(r_back, ViolationKind::kMetric, "rms.T_tb")) << CheckResultText(r_back);
 
   const CheckResult r_fc = Check(SyntheticMeasurement(PaperProfile(), friction, "pulse", 503));
-  EXPECT_EQ(r_fc.verdict, "fail");
-  ASSERT_TRUE(HasViolation(r_fc, "parameter", "lugre_worm.F_C")) << CheckResultText(r_fc);
+  EXPECT_EQ(r_fc.verdict, Verdict::kFail);
+  ASSERT_TRUE(HasViolation(r_fc, ViolationKind::kParameter, "lugre_worm.F_C"))
+      << CheckResultText(r_fc);
   EXPECT_EQ(r_fc.metrics.at("parameters").at("lugre_worm.F_C").at("method"), "fit");
 }
 
@@ -225,7 +227,7 @@ TEST(TeachInStatisticsTest, DISABLED_FalseRejectRateOfTenUnitsAtFourSigma) {
       const Measurement m = GoodUnit(1000 * set + 500 + h);
       const CheckResult c = CheckUnit(profile, m.trace, *bench, m.source);
       ++checked;
-      if (c.verdict == "pass") continue;
+      if (c.verdict == Verdict::kPass) continue;
       ++rejected;
       for (const Violation& v : c.violations) std::cout << "  " << v.message << "\n";
     }

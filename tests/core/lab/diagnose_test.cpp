@@ -127,7 +127,7 @@ TEST_P(HiddenEffectTest, DiagnoseRanksItFirstFitsItAndExplainsTheData) {
   ApplyCandidate(applied, d, best, runs);
   ExpectResidualWithinNoise(applied, runs, 1.3, c.id);
   // ... and the change is a version of the model history, with the error falling.
-  const std::vector<HistoryEntry> history = ProfileHistory(applied);
+  const std::vector<HistoryEntry>& history = applied.history;
   ASSERT_EQ(history.size(), 2u);
   EXPECT_LT(TotalRatio(history[1]), TotalRatio(history[0]));
 }

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <functional>
 
 #include "core/common/error.hpp"
 #include "core/effects/registry.hpp"
@@ -174,6 +175,89 @@ TEST(Profile, UnknownKeysAreKeptAndWrittenBack) {
   const json back = ProfileToJson(p);
   EXPECT_EQ(back["bands"], j["bands"]);
   EXPECT_EQ(back["tests"]["pulse"]["station_note"], "clamp at 20 N");
+}
+
+// A two-version history as the lab writes it.
+json TwoVersions() {
+  const json model = ProfileToJson(PaperProfile())["model"];
+  return json::array({{{"version", 1},
+                       {"change", "initial model"},
+                       {"date", "2026-12-14T09:00:00Z"},
+                       {"model", model},
+                       {"traces", {"pulse.csv"}},
+                       {"noise", {{"T_tb", 0.005}}},
+                       {"error", {{"pulse", {{"T_tb", 0.021}, {"theta_sw", 0.0006}}}}}},
+                      {{"version", 2},
+                       {"change", "added rack_backlash"},
+                       {"date", "2026-12-14T09:10:00Z"},
+                       {"model", model},
+                       {"traces", {"pulse.csv"}},
+                       {"noise", {{"T_tb", 0.005}}},
+                       {"error", {{"pulse", {{"T_tb", 0.006}, {"theta_sw", 0.0005}}}}}}});
+}
+
+TEST(Profile, TheHistoryIsTypedProfileDataAndRoundTrips) {
+  json j = ProfileToJson(PaperProfile());
+  EXPECT_FALSE(j.contains("history"));  // none: none written
+  j["history"] = TwoVersions();
+  const Profile p = ParseProfile(j, "p.json");
+  ASSERT_EQ(p.history.size(), 2u);
+  EXPECT_EQ(p.history[1].version, 2);
+  EXPECT_EQ(p.history[1].change, "added rack_backlash");
+  EXPECT_DOUBLE_EQ(p.history[1].error.at("pulse").at("T_tb"), 0.006);
+  EXPECT_DOUBLE_EQ(p.history[0].noise.at("T_tb"), 0.005);
+  EXPECT_FALSE(p.extra.contains("history"));
+  EXPECT_EQ(ProfileToJson(p)["history"], j["history"]);
+}
+
+TEST(Profile, AMalformedHistoryIsRefusedWithItsFieldWhenTheProfileIsRead) {
+  struct Case {
+    const char* what;
+    std::function<void(json&)> spoil;
+    std::string location, problem;
+  };
+  const std::vector<Case> cases = {
+      {"not an array",
+       [](json& h) {
+         h = {{"version", 1}};
+       },
+       "field history", "array"},
+      {"an entry that is not an object", [](json& h) { h[1] = 7; }, "field history[1]",
+       "not an object"},
+      {"no version", [](json& h) { h[0].erase("version"); }, "field history[0].version",
+       "whole number"},
+      {"a fractional version", [](json& h) { h[0]["version"] = 1.5; }, "field history[0].version",
+       "whole number"},
+      {"versions out of order", [](json& h) { h[1]["version"] = 1; }, "field history[1].version",
+       "increase"},
+      {"no error", [](json& h) { h[1].erase("error"); }, "field history[1].error",
+       "needs version and error"},
+      {"a negative error", [](json& h) { h[1]["error"]["pulse"]["T_tb"] = -1; },
+       "field history[1].error.pulse.T_tb", ">= 0"},
+      {"an error that is text", [](json& h) { h[0]["error"]["pulse"]["theta_sw"] = "small"; },
+       "field history[0].error.pulse.theta_sw", "finite number"},
+      {"a noise level per test", [](json& h) { h[0]["noise"] = 0.005; }, "field history[0].noise",
+       "object"},
+      {"a trace that is not a name", [](json& h) { h[1]["traces"][0] = 3; },
+       "field history[1].traces[0]", "string"},
+      {"a model that is not an object", [](json& h) { h[0]["model"] = "paper"; },
+       "field history[0].model", "object"},
+      {"a change that is not text", [](json& h) { h[0]["change"] = 1; }, "field history[0].change",
+       "string"},
+  };
+  for (const Case& c : cases) {
+    json j = ProfileToJson(PaperProfile());
+    j["history"] = TwoVersions();
+    c.spoil(j["history"]);
+    try {
+      ParseProfile(j, "p.json");
+      ADD_FAILURE() << c.what << ": accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.source(), "p.json") << c.what;
+      EXPECT_EQ(e.location(), c.location) << c.what << ": " << e.what();
+      EXPECT_NE(e.problem().find(c.problem), std::string::npos) << c.what << ": " << e.what();
+    }
+  }
 }
 
 }  // namespace
