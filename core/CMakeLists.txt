@@ -1,7 +1,8 @@
 # core: physics, numerics, traces and profiles. Knows nothing of HTTP or SQL. One concept per
 # folder; a folder includes only those above it in this list:
 #   common/   errors, number formatting, bounded JSON parsing
-#   model/    parameters, units, excitations, the model, tolerance bands, profiles (docs/model.md)
+#   model/    parameters, units, excitations, the model, tolerance bands, the model history,
+#             profiles (docs/model.md)
 #   effects/  the effect interface, its registry, one file per library effect
 #   trace/    a trace and its CSV codec
 #   sim/      the right-hand side, the integrators and a simulation

@@ -1,6 +1,7 @@
 #pragma once
 /// Traces: time series of named channels on one time base, in SI units, with the metadata of
-/// the CSV format of shared/interface.md (`# key: value` lines, then `name[unit],...`).
+/// the CSV format of docs/simulator.md "Trace files" (`# key: value` lines, then
+/// `name[unit],...`).
 
 #include <iosfwd>
 #include <optional>

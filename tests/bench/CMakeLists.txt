@@ -1,7 +1,9 @@
 find_package(benchmark REQUIRED)
 add_executable(epsqc_bench check_bench.cpp lab_bench.cpp simulate_bench.cpp)
 target_link_libraries(epsqc_bench PRIVATE epsqc_core benchmark::benchmark)
-target_compile_definitions(epsqc_bench PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(epsqc_bench PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                               EPSQC_BINARY="$<TARGET_FILE:epsqc>")
+add_dependencies(epsqc_bench epsqc)  # BM_SimulateChirpProcess runs the real binary
 
 # epsqc_load: N keep-alive connections sending station submissions to a running `epsqc serve`
 # (deploy/load.sh runs it end to end). A client only: it links core for the trace reader.

@@ -4,6 +4,13 @@
 //   build/release/tests/bench/epsqc_bench --benchmark_min_time=2
 
 #include <benchmark/benchmark.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
 
 #include "core/model/profile.hpp"
 #include "core/sim/simulator.hpp"
@@ -47,11 +54,41 @@ void BM_ChirpAutoFrictionless(benchmark::State& s) {
   Run(s, "chirp", IntegratorKind::kAuto, false);
 }
 
+// The whole process a user runs: `epsqc simulate --profile sp-eps-paper.json --test chirp --out
+// FILE` (auto integrator), from exec to exit: dynamic loading, the profile, the integration and
+// the CSV of every channel at 1 kHz (10 001 rows) written to a file. Issue 11 target: <= 20 ms.
+void BM_SimulateChirpProcess(benchmark::State& state) {
+  const std::string out = (std::filesystem::temp_directory_path() /
+                           ("epsqc_bench_" + std::to_string(::getpid()) + ".csv"))
+                              .string();
+  const std::string profile = std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json";
+  std::vector<std::string> args = {EPSQC_BINARY, "simulate", "--profile", profile,
+                                   "--test",     "chirp",    "--out",     out};
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  for (auto _ : state) {
+    pid_t pid = 0;
+    if (posix_spawn(&pid, EPSQC_BINARY, nullptr, nullptr, argv.data(), environ) != 0) {
+      state.SkipWithError("cannot start " EPSQC_BINARY);
+      break;
+    }
+    int status = 0;
+    waitpid(pid, &status, 0);
+    if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+      state.SkipWithError("epsqc simulate failed");
+      break;
+    }
+  }
+  std::filesystem::remove(out);
+}
+
 BENCHMARK(BM_ChirpRk4)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ChirpAuto)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PulseRk4)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PulseAuto)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ChirpAutoFrictionless)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SimulateChirpProcess)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace epsqc

@@ -33,6 +33,7 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using testing::ExpectOneLineError;
 using testing::ReadFile;
 using testing::RunProgram;
 using testing::RunResult;
@@ -111,19 +112,6 @@ bool ContainsAny(const std::string& text, const std::vector<std::string>& fragme
     if (Contains(text, f)) return true;
   }
   return false;
-}
-
-// The run exited with `code` and wrote exactly one non-empty line on stderr (one '\n', at the
-// end) that contains every fragment.
-void ExpectOneLineError(const RunResult& r, int code, const std::vector<std::string>& fragments) {
-  EXPECT_EQ(r.exit_code, code) << "stderr:\n" << r.err;
-  ASSERT_FALSE(r.err.empty()) << "nothing on stderr";
-  EXPECT_EQ(r.err.back(), '\n') << "stderr does not end with a newline:\n" << r.err;
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "not one line:\n" << r.err;
-  EXPECT_GT(r.err.size(), 1u) << "empty message";
-  for (const std::string& f : fragments) {
-    EXPECT_TRUE(Contains(r.err, f)) << "'" << f << "' not in: " << r.err;
-  }
 }
 
 // Runs `epsqc simulate ARGS --out DIR/out.csv`, expects exit `code` with a one-line message

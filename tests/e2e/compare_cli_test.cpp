@@ -51,12 +51,8 @@ class CompareCliTest : public ::testing::Test {
     return RunProgram(dir_, EPSQC_BINARY, args);
   }
   // Expects exit 2 and exactly one non-empty line on stderr containing every fragment.
-  void ExpectInputError(const RunResult& r, const std::vector<std::string>& fragments) {
-    EXPECT_EQ(r.exit_code, 2) << r.err;
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-    for (const std::string& f : fragments) {
-      EXPECT_NE(r.err.find(f), std::string::npos) << "'" << f << "' not in: " << r.err;
-    }
+  static void ExpectInputError(const RunResult& r, const std::vector<std::string>& fragments) {
+    testing::ExpectOneLineError(r, 2, fragments);
   }
   // A copy of file `k` with `from` replaced by `to` in its text.
   std::string Edited(std::size_t k, const std::string& from, const std::string& to,

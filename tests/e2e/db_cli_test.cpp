@@ -23,6 +23,7 @@ namespace epsqc {
 namespace {
 
 namespace fs = std::filesystem;
+using testing::ExpectOneLineError;
 using testing::RunProgram;
 using testing::RunResult;
 
@@ -44,16 +45,6 @@ std::string LastLine(const std::string& text) {
   if (!t.empty() && t.back() == '\n') t.pop_back();
   const std::size_t nl = t.rfind('\n');
   return nl == std::string::npos ? t : t.substr(nl + 1);
-}
-
-void ExpectOneLineError(const RunResult& r, int code, const std::vector<std::string>& fragments) {
-  EXPECT_EQ(r.exit_code, code) << "stderr:\n" << r.err;
-  ASSERT_FALSE(r.err.empty()) << "nothing on stderr";
-  EXPECT_EQ(r.err.back(), '\n');
-  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "not one line:\n" << r.err;
-  for (const std::string& f : fragments) {
-    EXPECT_NE(r.err.find(f), std::string::npos) << "'" << f << "' not in: " << r.err;
-  }
 }
 
 db::Time Epoch() { return db::Time{}; }

@@ -135,13 +135,8 @@ class LabCliTest : public ::testing::Test {
     std::string command;
     for (const std::string& a : args) command += " " + a;
     SCOPED_TRACE("epsqc" + command);
-    EXPECT_EQ(r.exit_code, 2) << r.err;
+    testing::ExpectOneLineError(r, 2, fragments);
     EXPECT_TRUE(r.out.empty()) << r.out.substr(0, 400);
-    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
-    EXPECT_TRUE(r.err.size() > 1 && r.err.back() == '\n') << r.err;
-    for (const std::string& f : fragments) {
-      EXPECT_NE(r.err.find(f), std::string::npos) << "'" << f << "' not in: " << r.err;
-    }
     EXPECT_EQ(Files(), before) << "an input error must not write anything";
   }
 

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cstdlib>
 #include <filesystem>
@@ -84,6 +85,20 @@ inline RunResult RunProgram(const std::filesystem::path& dir, const std::string&
   r.out = ReadFile(out);
   r.err = ReadFile(err);
   return r;
+}
+
+// The run exited with `code` and wrote exactly one non-empty line on stderr (one '\n', at the
+// end) that contains every fragment: how every epsqc command reports bad input.
+inline void ExpectOneLineError(const RunResult& r, int code,
+                               const std::vector<std::string>& fragments) {
+  EXPECT_EQ(r.exit_code, code) << "stderr:\n" << r.err;
+  ASSERT_FALSE(r.err.empty()) << "nothing on stderr";
+  EXPECT_EQ(r.err.back(), '\n') << "stderr does not end with a newline:\n" << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "not one line:\n" << r.err;
+  EXPECT_GT(r.err.size(), 1u) << "empty message";
+  for (const std::string& f : fragments) {
+    EXPECT_NE(r.err.find(f), std::string::npos) << "'" << f << "' not in: " << r.err;
+  }
 }
 
 // What a browser test says when chromium is missing: it fails, it never skips.
