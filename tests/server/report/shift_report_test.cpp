@@ -9,10 +9,13 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <regex>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -422,6 +425,135 @@ TEST_F(ShiftReportStore, AShiftWithoutFailuresHasAnEmptyPareto) {
   Record("EPS-1", At(2026, 12, 14, 7), "L1-EOL-01", db::Verdict::kPass);
   const json r = Report(ShiftCalendar(), "2026-12-14", "A");
   EXPECT_EQ(r["probable_causes"], json({{"failed_results", 0}, {"causes", json::array()}}));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Golden files: the JSON and the page of a fixed, seeded set of rows, byte for byte. The files
+// were written by the code before the report became a type (ShiftReport); the refactored code
+// must reproduce them. Regenerate (EPSQC_UPDATE_GOLDEN=1) only for an intended change of the
+// report, and review the diff.
+
+// A mix of everything the report counts, for Berlin's autumn night (9 h, 02:00-03:00 twice):
+// retests, several lines, stations and tests, more than ten failure reasons, violations and
+// causes of odd shapes, hostile strings, equal times, rows outside the window.
+std::vector<db::ResultRow> GoldenRows() {
+  const ShiftWindow w =
+      ResolveShift(ParseShiftCalendar(BerlinConfig(), "plant.json"), "2026-10-24", "C");
+  std::mt19937 random(20261024);  // the raw engine: the same numbers on every platform
+  const auto pick = [&](std::uint32_t n) { return static_cast<std::size_t>(random() % n); };
+  const std::vector<std::string> stations = {"L1-EOL-01", "L1-EOL-02", "L2-EOL-01", "L3-EOL-01"};
+  const std::vector<std::string> tests = {"pulse", "chirp", "step"};
+  const std::vector<json> violations = {
+      {{"kind", "envelope"}, {"name", "T_tb"}, {"message", "T_tb leaves its envelope"}},
+      {{"kind", "envelope"}, {"name", "theta_sw"}, {"message", "theta_sw leaves its envelope"}},
+      {{"kind", "metric"}, {"name", "rms.T_tb"}, {"message", "rms deviation of T_tb is 0.02 N*m"}},
+      {{"kind", "metric"}, {"name", "max.theta_sw"}, {"message", "max deviation 0.01 rad"}},
+      {{"kind", "metric"}, {"name", "lag.T_tb"}, {"message", "T_tb lags by 4 ms"}},
+      {{"kind", "parameter"}, {"name", "lugre_worm.F_C"}, {"message", "F_C = 2.0 N"}},
+      {{"kind", "parameter"}, {"name", "rack.m"}, {"message", "rack mass 1.4 kg"}},
+      {{"kind", "parameter"}, {"name", "motor.k_t"}, {"message", ""}},
+      {{"kind", "envelope"}, {"name", "i_q"}, {"message", "i_q leaves its envelope"}},
+      {{"kind", "metric"}, {"name", "rms.i_q"}, {"message", "rms deviation of i_q is 0.4 A"}},
+      {{"kind", "envelope"}, {"name", "<img src=x onerror=alert(1)>"}, {"message", "<b>x</b>"}},
+      {{"kind", "metric"}, {"name", "max.T_tb"}},
+      {{"name", "only_a_name"}},
+      {{"kind", "only_a_kind"}, {"message", 7}},
+      "just a string",
+      json::object()};
+  const std::vector<json> causes = {
+      json::array({{{"kind", "effect"},
+                    {"effect", "rack_coulomb"},
+                    {"description", "rack_coulomb (F = 52.2 N) explains 97 % of the deviation"}}}),
+      json::array({{{"kind", "effect"},
+                    {"effect", "sensor_delay"},
+                    {"channel", "T_tb"},
+                    {"description", "sensor_delay on T_tb explains 91 %"}}}),
+      json::array({{{"kind", "parameter"},
+                    {"parameter", "lugre_worm.F_C"},
+                    {"description", "F_C drifted to 2x nominal"}}}),
+      json::array({{{"kind", "effect"}, {"effect", "motor_cogging"}}}),
+      json::array({{{"kind", "effect"}}}),  // no label: no cause
+      json::array(),
+      nullptr};
+  std::vector<db::ResultRow> rows;
+  const std::int64_t from = w.from.time_since_epoch().count();
+  const std::int64_t span = w.to.time_since_epoch().count() - from;
+  for (std::int64_t id = 1; id <= 160; ++id) {
+    db::ResultRow r;
+    r.measurement_id = id;
+    r.serial = "EPS-" + std::to_string(100 + pick(45));
+    r.station = stations[pick(4)];
+    r.line = r.station.substr(0, 2);
+    r.test = tests[pick(3)];
+    const std::size_t v = pick(10);
+    r.verdict = v < 6 ? db::Verdict::kPass : v < 9 ? db::Verdict::kFail : db::Verdict::kInvalid;
+    // Every 16th row at the time of the one before (equal times: ordered by id); a few before or
+    // after the window.
+    const std::int64_t at =
+        id % 16 == 0 && !rows.empty()
+            ? rows.back().measured_at.time_since_epoch().count()
+            : from - 600000 + static_cast<std::int64_t>(random() % (span + 1200000));
+    r.measured_at = db::Time(chr::milliseconds(at - at % (id % 5 == 0 ? 1 : 1000)));
+    r.violations = json::array();
+    if (r.verdict == db::Verdict::kFail) {
+      const std::size_t n = pick(4);
+      for (std::size_t k = 0; k < n; ++k) r.violations.push_back(violations[pick(16)]);
+      r.probable_causes = causes[pick(7)];
+      if (r.probable_causes.is_null()) r.probable_causes = json::array();
+      if (pick(3) == 0) r.message = std::to_string(n) + " band(s) violated";
+    } else if (r.verdict == db::Verdict::kInvalid) {
+      r.message = pick(2) == 0 ? "T_in does not follow the excitation" : "";
+    }
+    if (id == 77) r.violations = json("not an array");
+    rows.push_back(std::move(r));
+  }
+  // A unit that did not pass, whose strings are hostile.
+  db::ResultRow hostile;
+  hostile.measurement_id = 161;
+  hostile.serial = "<script>alert('EPS')</script>&\"";
+  hostile.station = "L2-EOL-01";
+  hostile.line = "L2";
+  hostile.test = "pulse";
+  hostile.verdict = db::Verdict::kFail;
+  hostile.measured_at = w.from + chr::minutes(200);
+  hostile.violations = json::array({violations[10]});
+  hostile.probable_causes = json::array(
+      {{{"kind", "effect"}, {"effect", "<i>x</i>"}, {"description", "<u>explains</u> it"}}});
+  rows.push_back(std::move(hostile));
+  return rows;
+}
+
+std::string ReadGolden(const std::string& name) {
+  std::ifstream in(std::string(EPSQC_TEST_DATA_DIR) + "/" + name, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Compares `actual` with the golden file, or writes it with EPSQC_UPDATE_GOLDEN=1.
+void ExpectGolden(const std::string& name, const std::string& actual) {
+  if (std::getenv("EPSQC_UPDATE_GOLDEN") != nullptr) {
+    std::ofstream(std::string(EPSQC_TEST_DATA_DIR) + "/" + name, std::ios::binary) << actual;
+    return;
+  }
+  const std::string golden = ReadGolden(name);
+  ASSERT_FALSE(golden.empty()) << "no tests/data/" << name;
+  EXPECT_TRUE(actual == golden) << "differs from tests/data/" << name << " (" << actual.size()
+                                << " against " << golden.size() << " bytes)";
+}
+
+TEST(ShiftReportGolden, TheJsonIsByteForByteTheGoldenFile) {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  const json r =
+      ShiftReportJson(c, "2026-10-24", "C", std::nullopt, GoldenRows(), At(2026, 10, 25, 3, 30));
+  ExpectGolden("shift_report_golden.json", r.dump(1) + "\n");
+}
+
+TEST(ShiftReportGolden, ThePageIsByteForByteTheGoldenFile) {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  const json r =
+      ShiftReportJson(c, "2026-10-24", "C", std::nullopt, GoldenRows(), At(2026, 10, 25, 3, 30));
+  ExpectGolden("shift_report_golden.html", ShiftReportHtml(r));
 }
 
 TEST(ShiftReportJson, RefusesABadQueryLikeResolveShift) {
