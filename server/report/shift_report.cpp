@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <map>
 #include <set>
@@ -23,26 +22,13 @@ constexpr std::int64_t kHourMs = 3600000;
 
 std::int64_t Ms(db::Time t) { return t.time_since_epoch().count(); }
 
-// The report's definitions over a set of results in measurement order.
-struct Tally {
-  std::int64_t results = 0;
-  std::array<std::int64_t, 3> results_by_verdict{};  // pass, fail, invalid
-  std::int64_t tested = 0, passed = 0, failed = 0, invalid = 0, first_pass = 0;
-  std::int64_t retested = 0, retest_results = 0, passed_after_retest = 0;
-};
+std::string UtcText(db::Time t) { return times::FormatIsoUtc(t, times::Millis::kIfNotZero); }
 
-std::size_t VerdictIndex(db::Verdict v) {
-  switch (v) {
-    case db::Verdict::kPass:
-      return 0;
-    case db::Verdict::kFail:
-      return 1;
-    case db::Verdict::kInvalid:
-      return 2;
-  }
-  return 2;
+double Ratio(std::int64_t part, std::int64_t whole) {
+  return whole > 0 ? static_cast<double>(part) / static_cast<double>(whole) : 0.0;
 }
 
+// The report's definitions over a set of results in measurement order.
 Tally TallyOf(const std::vector<const db::ResultRow*>& rows) {
   struct Unit {
     db::Verdict first, last;
@@ -52,7 +38,7 @@ Tally TallyOf(const std::vector<const db::ResultRow*>& rows) {
   Tally t;
   for (const db::ResultRow* row : rows) {
     ++t.results;
-    ++t.results_by_verdict[VerdictIndex(row->verdict)];
+    ++t.results_by_verdict[row->verdict];
     Unit& u = units.try_emplace(row->serial, Unit{row->verdict, row->verdict}).first->second;
     u.last = row->verdict;
     ++u.results;
@@ -70,26 +56,6 @@ Tally TallyOf(const std::vector<const db::ResultRow*>& rows) {
     if (u.first != db::Verdict::kPass && u.last == db::Verdict::kPass) ++t.passed_after_retest;
   }
   return t;
-}
-
-double Ratio(std::int64_t part, std::int64_t whole) {
-  return whole > 0 ? static_cast<double>(part) / static_cast<double>(whole) : 0.0;
-}
-
-void PutTally(json& j, const Tally& t) {
-  j["tested"] = t.tested;
-  j["passed"] = t.passed;
-  j["failed"] = t.failed;
-  j["invalid"] = t.invalid;
-  j["first_pass"] = t.first_pass;
-  j["first_pass_yield"] = Ratio(t.first_pass, t.tested);
-  j["final_yield"] = Ratio(t.passed, t.tested);
-  j["passed_after_retest"] = t.passed_after_retest;
-  j["results"] = t.results;
-  j["results_by_verdict"] = {{"pass", t.results_by_verdict[0]},
-                             {"fail", t.results_by_verdict[1]},
-                             {"invalid", t.results_by_verdict[2]}};
-  j["retests"] = {{"serials", t.retested}, {"extra_results", t.retest_results}};
 }
 
 // A string member of a stored JSON object, or "" (violations are stored as sent; never trust
@@ -120,7 +86,8 @@ std::map<Key, std::vector<const db::ResultRow*>> GroupBy(
   return groups;
 }
 
-json FailureReasons(const std::vector<const db::ResultRow*>& rows, std::int64_t* omitted) {
+std::vector<FailureReason> FailureReasons(const std::vector<const db::ResultRow*>& rows,
+                                          std::int64_t* omitted) {
   struct Reason {
     std::int64_t results = 0;
     std::set<std::string> serials, stations;
@@ -155,16 +122,11 @@ json FailureReasons(const std::vector<const db::ResultRow*>& rows, std::int64_t*
   });
   constexpr std::size_t kTop = 10;
   *omitted = sorted.size() > kTop ? static_cast<std::int64_t>(sorted.size() - kTop) : 0;
-  json out = json::array();
+  std::vector<FailureReason> out;
   for (std::size_t k = 0; k < sorted.size() && k < kTop; ++k) {
     const auto& [key, r] = sorted[k];
-    out.push_back(
-        {{"kind", key.first},
-         {"name", key.second},
-         {"results", r.results},
-         {"serials", r.serials.size()},
-         {"stations", json(std::vector<std::string>(r.stations.begin(), r.stations.end()))},
-         {"example", r.example}});
+    out.push_back({key.first, key.second, r.results, static_cast<std::int64_t>(r.serials.size()),
+                   std::vector<std::string>(r.stations.begin(), r.stations.end()), r.example});
   }
   return out;
 }
@@ -192,7 +154,7 @@ TopCause TopCauseOf(const db::ResultRow& row) {
 // the failed results each group is and the running (cumulative) share: the Pareto a quality
 // engineer works down. Each cause lists the bands its results failed (one count per result and
 // band), so "rack_coulomb: theta_sw envelope and lugre_worm.F_C" reads at a glance.
-json ProbableCausePareto(const std::vector<const db::ResultRow*>& rows) {
+CausePareto ProbableCausePareto(const std::vector<const db::ResultRow*>& rows) {
   struct Group {
     std::string kind, example;
     std::int64_t results = 0;
@@ -225,7 +187,8 @@ json ProbableCausePareto(const std::vector<const db::ResultRow*>& rows) {
     if (a.second.results != b.second.results) return a.second.results > b.second.results;
     return a.second.serials.size() > b.second.serials.size();
   });
-  json causes = json::array();
+  CausePareto pareto;
+  pareto.failed_results = failed;
   std::int64_t running = 0;
   for (const auto& [cause, g] : sorted) {
     running += g.results;
@@ -233,20 +196,18 @@ json ProbableCausePareto(const std::vector<const db::ResultRow*>& rows) {
                                                                                     g.bands.end());
     std::stable_sort(bands.begin(), bands.end(),
                      [](const auto& a, const auto& b) { return a.second > b.second; });
-    json band_list = json::array();
-    for (const auto& [key, n] : bands) {
-      band_list.push_back({{"kind", key.first}, {"name", key.second}, {"results", n}});
-    }
-    causes.push_back({{"cause", cause},
-                      {"kind", g.kind.empty() ? json(nullptr) : json(g.kind)},
-                      {"results", g.results},
-                      {"serials", g.serials.size()},
-                      {"share", Ratio(g.results, failed)},
-                      {"cumulative_share", Ratio(running, failed)},
-                      {"bands", band_list},
-                      {"example", g.example}});
+    CauseGroup group;
+    group.cause = cause;
+    if (!g.kind.empty()) group.kind = g.kind;
+    group.results = g.results;
+    group.serials = static_cast<std::int64_t>(g.serials.size());
+    group.share = Ratio(g.results, failed);
+    group.cumulative_share = Ratio(running, failed);
+    for (const auto& [key, n] : bands) group.bands.push_back({key.first, key.second, n});
+    group.example = g.example;
+    pareto.causes.push_back(std::move(group));
   }
-  return {{"failed_results", failed}, {"causes", causes}};
+  return pareto;
 }
 
 std::string LineKey(const db::ResultRow& r) { return r.line; }
@@ -258,11 +219,34 @@ std::pair<std::string, std::string> StationKey(const db::ResultRow& r) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
+// The types
+
+std::int64_t& VerdictCounts::operator[](db::Verdict verdict) {
+  switch (verdict) {
+    case db::Verdict::kPass:
+      return pass;
+    case db::Verdict::kFail:
+      return fail;
+    case db::Verdict::kInvalid:
+      return invalid;
+  }
+  return invalid;
+}
+
+double Tally::FirstPassYield() const { return Ratio(first_pass, tested); }
+double Tally::FinalYield() const { return Ratio(passed, tested); }
+
+std::optional<double> HourRow::FirstPassYield() const {
+  if (units_started <= 0) return std::nullopt;
+  return Ratio(first_pass, units_started);
+}
+
+// ---------------------------------------------------------------------------------------------
 // The report
 
-json ShiftReportJson(const ShiftCalendar& calendar, const std::string& date,
-                     const std::string& shift, const std::optional<std::string>& line,
-                     const std::vector<db::ResultRow>& rows, std::optional<db::Time> now) {
+ShiftReport BuildShiftReport(const ShiftCalendar& calendar, const std::string& date,
+                             const std::string& shift, const std::optional<std::string>& line,
+                             const std::vector<db::ResultRow>& rows, std::optional<db::Time> now) {
   const ShiftWindow w = ResolveShift(calendar, date, shift);
   const times::TimeZone& zone = calendar.time_zone;
 
@@ -278,51 +262,38 @@ json ShiftReportJson(const ShiftCalendar& calendar, const std::string& date,
                                             : a->measurement_id < b->measurement_id;
   });
 
-  json j;
-  j["schema"] = "epsqc.shift_report/1";
-  j["date"] = w.date;
-  j["shift"] = w.shift.name;
-  j["line"] = line ? json(*line) : json(nullptr);
-  j["time_zone"] = zone.name();
-  j["shift_start"] = ClockText(w.shift.start_minute);
-  j["shift_end"] = ClockText(w.shift.end_minute);
-  j["from"] = times::FormatIsoUtc(w.from, times::Millis::kIfNotZero);
-  j["to"] = times::FormatIsoUtc(w.to, times::Millis::kIfNotZero);
-  j["from_local"] = times::FormatIsoLocal(zone, w.from);
-  j["to_local"] = times::FormatIsoLocal(zone, w.to);
+  ShiftReport r;
+  r.window = w;
+  r.line = line;
+  r.time_zone = zone;
   const std::int64_t duration_s = (Ms(w.to) - Ms(w.from)) / 1000;
   const std::int64_t nominal_s = w.shift.NominalMinutes() * 60LL;
-  j["duration_s"] = duration_s;
-  j["nominal_duration_s"] = nominal_s;
-  j["generated_at"] =
-      now ? json(times::FormatIsoUtc(*now, times::Millis::kIfNotZero)) : json(nullptr);
-  j["complete"] = now ? json(*now >= w.to) : json(nullptr);
+  r.duration_s = duration_s;
+  r.nominal_duration_s = nominal_s;
+  r.generated_at = now;
+  if (now) r.complete = *now >= w.to;
 
-  const Tally total = TallyOf(in);
-  PutTally(j, total);
-  j["first_result_at"] =
-      in.empty() ? json(nullptr)
-                 : json(times::FormatIsoUtc(in.front()->measured_at, times::Millis::kIfNotZero));
-  j["last_result_at"] =
-      in.empty() ? json(nullptr)
-                 : json(times::FormatIsoUtc(in.back()->measured_at, times::Millis::kIfNotZero));
+  r.total = TallyOf(in);
+  if (!in.empty()) {
+    r.first_result_at = in.front()->measured_at;
+    r.last_result_at = in.back()->measured_at;
+  }
 
-  json notes = json::array();
-  if (total.tested == 0) {
-    notes.push_back(
+  if (r.total.tested == 0) {
+    r.notes.push_back(
         "No unit was tested in this shift: every count is 0 and the yields are 0 by definition, "
         "not measured.");
   }
   if (duration_s != nominal_s) {
-    notes.push_back(fmt::format(
+    r.notes.push_back(fmt::format(
         "The clocks changed during this shift ({}): it lasted {:.4g} h instead of {:.4g} h.",
         zone.name(), duration_s / 3600.0, nominal_s / 3600.0));
   }
   if (now && *now < w.from) {
-    notes.push_back("The shift has not started yet.");
+    r.notes.push_back("The shift has not started yet.");
   } else if (now && *now < w.to) {
-    notes.push_back("The shift is still running (until " + times::FormatIsoLocal(zone, w.to) +
-                    "): the counts are those so far.");
+    r.notes.push_back("The shift is still running (until " + times::FormatIsoLocal(zone, w.to) +
+                      "): the counts are those so far.");
   }
 
   // Each serial's first and last result in the window.
@@ -335,15 +306,14 @@ json ShiftReportJson(const ShiftCalendar& calendar, const std::string& date,
   }
 
   // Hour by hour from the start of the shift, labelled by the local clock.
-  json hourly = json::array();
   const std::int64_t hours = (Ms(w.to) - Ms(w.from) + kHourMs - 1) / kHourMs;
-  std::vector<std::array<std::int64_t, 5>> buckets(static_cast<std::size_t>(hours));
+  r.hourly.resize(static_cast<std::size_t>(hours));
   for (const db::ResultRow* row : in) {
-    auto& b = buckets[static_cast<std::size_t>((Ms(row->measured_at) - Ms(w.from)) / kHourMs)];
-    ++b[VerdictIndex(row->verdict)];
+    HourRow& b = r.hourly[static_cast<std::size_t>((Ms(row->measured_at) - Ms(w.from)) / kHourMs)];
+    ++b.results[row->verdict];
     if (ends.at(row->serial).first == row) {
-      ++b[3];                                          // units started
-      if (row->verdict == db::Verdict::kPass) ++b[4];  // of which passed first time
+      ++b.units_started;
+      if (row->verdict == db::Verdict::kPass) ++b.first_pass;  // passed first time
     }
   }
   // Labels: the local clock, with the zone's abbreviation where a label would repeat (the hour
@@ -354,50 +324,29 @@ json ShiftReportJson(const ShiftCalendar& calendar, const std::string& date,
         times::FormatIsoLocal(zone, w.from + chr::milliseconds(h * kHourMs)).substr(11, 5));
   }
   for (std::int64_t h = 0; h < hours; ++h) {
-    const auto& b = buckets[static_cast<std::size_t>(h)];
+    HourRow& b = r.hourly[static_cast<std::size_t>(h)];
     const db::Time start = w.from + chr::milliseconds(h * kHourMs);
     std::string label = labels[static_cast<std::size_t>(h)];
     if (std::count(labels.begin(), labels.end(), label) > 1) {
       label += " " + zone.AbbreviationAt(times::FloorDiv(Ms(start), 1000));
     }
-    hourly.push_back({{"from", times::FormatIsoUtc(start, times::Millis::kIfNotZero)},
-                      {"from_local", times::FormatIsoLocal(zone, start)},
-                      {"label", label},
-                      {"results", b[0] + b[1] + b[2]},
-                      {"pass", b[0]},
-                      {"fail", b[1]},
-                      {"invalid", b[2]},
-                      {"units_started", b[3]},
-                      {"first_pass", b[4]},
-                      {"first_pass_yield", b[3] > 0 ? json(Ratio(b[4], b[3])) : json(nullptr)}});
+    b.from = start;
+    b.label = std::move(label);
   }
-  j["hourly"] = hourly;
 
   // Breakdowns: the same definitions on each line's, station's and test's results.
-  json lines = json::array(), stations = json::array(), tests = json::array();
   for (const auto& [name, group] : GroupBy<std::string>(in, LineKey)) {
-    json e = {{"line", name}};
-    PutTally(e, TallyOf(group));
-    lines.push_back(e);
+    r.lines.push_back({name, TallyOf(group)});
   }
   for (const auto& [key, group] : GroupBy<std::pair<std::string, std::string>>(in, StationKey)) {
-    json e = {{"station", key.first}, {"line", key.second}};
-    PutTally(e, TallyOf(group));
-    stations.push_back(e);
+    r.stations.push_back({key.first, key.second, TallyOf(group)});
   }
   for (const auto& [name, group] : GroupBy<std::string>(in, TestKey)) {
-    json e = {{"test", name}};
-    PutTally(e, TallyOf(group));
-    tests.push_back(e);
+    r.tests.push_back({name, TallyOf(group)});
   }
-  j["lines"] = lines;
-  j["stations"] = stations;
-  j["tests"] = tests;
 
-  std::int64_t omitted = 0;
-  j["failure_reasons"] = FailureReasons(in, &omitted);
-  j["failure_reasons_omitted"] = omitted;
-  j["probable_causes"] = ProbableCausePareto(in);
+  r.failure_reasons = FailureReasons(in, &r.failure_reasons_omitted);
+  r.probable_causes = ProbableCausePareto(in);
 
   // The units to act on: not passed by their last result, in the order of that result.
   std::vector<const db::ResultRow*> open;
@@ -408,26 +357,153 @@ json ShiftReportJson(const ShiftCalendar& calendar, const std::string& date,
     return a->measured_at != b->measured_at ? a->measured_at < b->measured_at
                                             : a->measurement_id < b->measurement_id;
   });
-  json not_passed = json::array();
   for (const db::ResultRow* row : open) {
-    not_passed.push_back({{"serial", row->serial},
-                          {"verdict", db::VerdictName(row->verdict)},
-                          {"at", times::FormatIsoUtc(row->measured_at, times::Millis::kIfNotZero)},
-                          {"at_local", times::FormatIsoLocal(zone, row->measured_at)},
-                          {"station", row->station},
-                          {"line", row->line},
-                          {"test", row->test},
-                          {"measurement_id", row->measurement_id},
-                          {"results", results_of.at(row->serial)},
-                          {"violations", row->violations.is_array() ? row->violations.size() : 0},
-                          {"message", FirstReason(*row)}});
+    r.not_passed.push_back(
+        {row->serial, row->verdict, row->measured_at, row->station, row->line, row->test,
+         row->measurement_id, results_of.at(row->serial),
+         row->violations.is_array() ? static_cast<std::int64_t>(row->violations.size()) : 0,
+         FirstReason(*row)});
+  }
+
+  r.previous = PreviousShift(calendar, w);
+  r.next = NextShift(calendar, w);
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The JSON
+
+void to_json(json& j, const VerdictCounts& counts) {
+  j = {{"pass", counts.pass}, {"fail", counts.fail}, {"invalid", counts.invalid}};
+}
+
+void to_json(json& j, const Tally& t) {
+  j = json::object();
+  j["tested"] = t.tested;
+  j["passed"] = t.passed;
+  j["failed"] = t.failed;
+  j["invalid"] = t.invalid;
+  j["first_pass"] = t.first_pass;
+  j["first_pass_yield"] = t.FirstPassYield();
+  j["final_yield"] = t.FinalYield();
+  j["passed_after_retest"] = t.passed_after_retest;
+  j["results"] = t.results;
+  j["results_by_verdict"] = t.results_by_verdict;
+  j["retests"] = {{"serials", t.retested}, {"extra_results", t.retest_results}};
+}
+
+void to_json(json& j, const LineRow& row) {
+  j = row.tally;
+  j["line"] = row.line;
+}
+
+void to_json(json& j, const StationRow& row) {
+  j = row.tally;
+  j["station"] = row.station;
+  j["line"] = row.line;
+}
+
+void to_json(json& j, const TestRow& row) {
+  j = row.tally;
+  j["test"] = row.test;
+}
+
+void to_json(json& j, const FailureReason& r) {
+  j = json::object();
+  j["kind"] = r.kind;
+  j["name"] = r.name;
+  j["results"] = r.results;
+  j["serials"] = r.serials;
+  j["stations"] = r.stations;
+  j["example"] = r.example;
+}
+
+void to_json(json& j, const FailedBand& b) {
+  j = {{"kind", b.kind}, {"name", b.name}, {"results", b.results}};
+}
+
+void to_json(json& j, const CauseGroup& g) {
+  j = json::object();
+  j["cause"] = g.cause;
+  j["kind"] = g.kind ? json(*g.kind) : json(nullptr);
+  j["results"] = g.results;
+  j["serials"] = g.serials;
+  j["share"] = g.share;
+  j["cumulative_share"] = g.cumulative_share;
+  j["bands"] = g.bands;
+  j["example"] = g.example;
+}
+
+void to_json(json& j, const CausePareto& p) {
+  j = {{"failed_results", p.failed_results}, {"causes", p.causes}};
+}
+
+json ShiftReportToJson(const ShiftReport& r) {
+  const ShiftWindow& w = r.window;
+  const times::TimeZone& zone = r.time_zone;
+  json j;
+  j["schema"] = "epsqc.shift_report/1";
+  j["date"] = w.date;
+  j["shift"] = w.shift.name;
+  j["line"] = r.line ? json(*r.line) : json(nullptr);
+  j["time_zone"] = zone.name();
+  j["shift_start"] = ClockText(w.shift.start_minute);
+  j["shift_end"] = ClockText(w.shift.end_minute);
+  j["from"] = UtcText(w.from);
+  j["to"] = UtcText(w.to);
+  j["from_local"] = times::FormatIsoLocal(zone, w.from);
+  j["to_local"] = times::FormatIsoLocal(zone, w.to);
+  j["duration_s"] = r.duration_s;
+  j["nominal_duration_s"] = r.nominal_duration_s;
+  j["generated_at"] = r.generated_at ? json(UtcText(*r.generated_at)) : json(nullptr);
+  j["complete"] = r.complete ? json(*r.complete) : json(nullptr);
+  j.update(json(r.total));
+  j["first_result_at"] = r.first_result_at ? json(UtcText(*r.first_result_at)) : json(nullptr);
+  j["last_result_at"] = r.last_result_at ? json(UtcText(*r.last_result_at)) : json(nullptr);
+
+  json hourly = json::array();
+  for (const HourRow& h : r.hourly) {
+    const std::optional<double> yield = h.FirstPassYield();
+    hourly.push_back({{"from", UtcText(h.from)},
+                      {"from_local", times::FormatIsoLocal(zone, h.from)},
+                      {"label", h.label},
+                      {"results", h.results.Total()},
+                      {"pass", h.results.pass},
+                      {"fail", h.results.fail},
+                      {"invalid", h.results.invalid},
+                      {"units_started", h.units_started},
+                      {"first_pass", h.first_pass},
+                      {"first_pass_yield", yield ? json(*yield) : json(nullptr)}});
+  }
+  j["hourly"] = hourly;
+
+  j["lines"] = r.lines;
+  j["stations"] = r.stations;
+  j["tests"] = r.tests;
+
+  j["failure_reasons"] = r.failure_reasons;
+  j["failure_reasons_omitted"] = r.failure_reasons_omitted;
+  j["probable_causes"] = r.probable_causes;
+
+  json not_passed = json::array();
+  for (const OpenUnit& u : r.not_passed) {
+    not_passed.push_back({{"serial", u.serial},
+                          {"verdict", db::VerdictName(u.verdict)},
+                          {"at", UtcText(u.at)},
+                          {"at_local", times::FormatIsoLocal(zone, u.at)},
+                          {"station", u.station},
+                          {"line", u.line},
+                          {"test", u.test},
+                          {"measurement_id", u.measurement_id},
+                          {"results", u.results},
+                          {"violations", u.violations},
+                          {"message", u.message}});
   }
   j["not_passed"] = not_passed;
 
-  const ShiftWindow previous = PreviousShift(calendar, w), next = NextShift(calendar, w);
-  j["previous"] = {{"date", previous.date}, {"shift", previous.shift.name}};
-  j["next"] = {{"date", next.date}, {"shift", next.shift.name}};
-  j["notes"] = notes;
+  j["previous"] = {{"date", r.previous.date}, {"shift", r.previous.shift.name}};
+  j["next"] = {{"date", r.next.date}, {"shift", r.next.shift.name}};
+  j["notes"] = r.notes;
   return j;
 }
 

@@ -12,9 +12,8 @@
 namespace epsqc::api {
 namespace {
 
-using nlohmann::json;
-
-json Report(Context& ctx) {
+// The one report both routes answer with: the JSON and the page are written from it.
+report::ShiftReport Report(Context& ctx) {
   const report::ShiftCalendar& calendar = ctx.app.calendar();
   std::string date, shift;
   const bool has_date = ctx.query.contains("date"), has_shift = ctx.query.contains("shift");
@@ -35,7 +34,7 @@ json Report(Context& ctx) {
   try {
     const report::ShiftWindow window = report::ResolveShift(calendar, date, shift);
     const auto rows = ctx.store().ListResults(window.from, window.to, line);
-    return report::ShiftReportJson(calendar, date, shift, line, rows, ctx.now);
+    return report::BuildShiftReport(calendar, date, shift, line, rows, ctx.now);
   } catch (const InputError& e) {
     // A bad date or shift name is a bad query (400), named as the query parameter.
     throw ApiError(http::status::bad_request, "bad_parameter", e.what(), e.location());
@@ -43,7 +42,7 @@ json Report(Context& ctx) {
 }
 
 Response ShiftJson(Context& ctx) {
-  return JsonResponse(ctx.request, http::status::ok, Report(ctx));
+  return JsonResponse(ctx.request, http::status::ok, report::ShiftReportToJson(Report(ctx)));
 }
 
 Response ShiftPage(Context& ctx) {

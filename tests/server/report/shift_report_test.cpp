@@ -1,11 +1,13 @@
 /// Tests of the shift report (server/report/shift_report.hpp): the report's counts on a real
 /// SQLite store (a file in a temporary directory) filled through
-/// Store::RecordMeasurement, and the page in headless chromium.
+/// Store::RecordMeasurement, the page in headless chromium, and the JSON and the page of a
+/// seeded set of rows against golden files (tests/data/shift_report_golden.*).
 
 #include "server/report/shift_report.hpp"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -114,11 +116,17 @@ class ShiftReportStore : public ::testing::Test {
     Record("EPS-3", At(2026, 12, 14, 14, 30), "L1-EOL-01", Verdict::kPass);  // B: not A's
   }
 
+  ShiftReport Typed(const ShiftCalendar& c, const std::string& date, const std::string& shift,
+                    const std::optional<std::string>& line = std::nullopt,
+                    std::optional<db::Time> now = std::nullopt) {
+    const ShiftWindow w = ResolveShift(c, date, shift);
+    return BuildShiftReport(c, date, shift, line, store_->ListResults(w.from, w.to, line), now);
+  }
+
   json Report(const ShiftCalendar& c, const std::string& date, const std::string& shift,
               const std::optional<std::string>& line = std::nullopt,
               std::optional<db::Time> now = std::nullopt) {
-    const ShiftWindow w = ResolveShift(c, date, shift);
-    return ShiftReportJson(c, date, shift, line, store_->ListResults(w.from, w.to, line), now);
+    return ShiftReportToJson(Typed(c, date, shift, line, now));
   }
 
   testing::TempDir dir_;
@@ -259,9 +267,9 @@ TEST_F(ShiftReportStore, OneLineOnly) {
   ASSERT_EQ(r["lines"].size(), 1u);
   // Rows of other lines or outside the window handed in by mistake are ignored.
   const ShiftWindow w = ResolveShift(ShiftCalendar(), "2026-12-14", "A");
-  const json all_rows =
-      ShiftReportJson(ShiftCalendar(), "2026-12-14", "A", "L2",
-                      store_->ListResults(w.from - chr::hours(24), w.to + chr::hours(24)));
+  const json all_rows = ShiftReportToJson(
+      BuildShiftReport(ShiftCalendar(), "2026-12-14", "A", "L2",
+                       store_->ListResults(w.from - chr::hours(24), w.to + chr::hours(24))));
   EXPECT_EQ(all_rows, r);
 }
 
@@ -348,7 +356,7 @@ TEST_F(ShiftReportStore, ViolationsOfAnyShapeDoNotBreakTheReport) {
   EXPECT_EQ(r["failure_reasons"][0]["kind"], "unspecified");
   EXPECT_EQ(r["failure_reasons"][0]["results"], 2);
   EXPECT_EQ(r["not_passed"][1]["message"], "1 band(s) violated");
-  EXPECT_FALSE(ShiftReportHtml(r).empty());
+  EXPECT_FALSE(ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A")).empty());
 }
 
 // A probable cause as the check stores it (core/ident/screening.hpp ProbableCausesToJson).
@@ -415,7 +423,7 @@ TEST_F(ShiftReportStore, FailuresAreGroupedByProbableCauseInAPareto) {
   EXPECT_DOUBLE_EQ(c[3]["cumulative_share"].get<double>(), 1.0);
   // Next to the failure reasons by band, which are unchanged.
   EXPECT_EQ(r["failure_reasons"][0]["name"], "theta_sw");
-  const std::string html = ShiftReportHtml(r);
+  const std::string html = ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A"));
   EXPECT_NE(html.find("Failed results by probable cause (Pareto)"), std::string::npos);
   EXPECT_NE(html.find("sensor_delay@T_tb"), std::string::npos);
   EXPECT_NE(html.find("envelope theta_sw (3), parameter lugre_worm.F_C (1)"), std::string::npos);
@@ -538,28 +546,37 @@ void ExpectGolden(const std::string& name, const std::string& actual) {
   }
   const std::string golden = ReadGolden(name);
   ASSERT_FALSE(golden.empty()) << "no tests/data/" << name;
-  EXPECT_TRUE(actual == golden) << "differs from tests/data/" << name << " (" << actual.size()
-                                << " against " << golden.size() << " bytes)";
+  if (actual == golden) return;
+  const std::size_t at =
+      std::mismatch(actual.begin(), actual.end(), golden.begin(), golden.end()).first -
+      actual.begin();
+  const std::size_t from = at < 80 ? 0 : at - 80;
+  ADD_FAILURE() << "differs from tests/data/" << name << " (" << actual.size() << " against "
+                << golden.size() << " bytes) at byte " << at << ":\n  actual: ..."
+                << actual.substr(from, 160) << "\n  golden: ..." << golden.substr(from, 160);
+}
+
+ShiftReport GoldenReport() {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  return BuildShiftReport(c, "2026-10-24", "C", std::nullopt, GoldenRows(),
+                          At(2026, 10, 25, 3, 30));
 }
 
 TEST(ShiftReportGolden, TheJsonIsByteForByteTheGoldenFile) {
-  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
-  const json r =
-      ShiftReportJson(c, "2026-10-24", "C", std::nullopt, GoldenRows(), At(2026, 10, 25, 3, 30));
+  const json r = ShiftReportToJson(GoldenReport());
   ExpectGolden("shift_report_golden.json", r.dump(1) + "\n");
+  // The same in one line, as the daemon sends it.
+  EXPECT_TRUE(r.dump() == json::parse(ReadGolden("shift_report_golden.json")).dump());
 }
 
 TEST(ShiftReportGolden, ThePageIsByteForByteTheGoldenFile) {
-  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
-  const json r =
-      ShiftReportJson(c, "2026-10-24", "C", std::nullopt, GoldenRows(), At(2026, 10, 25, 3, 30));
-  ExpectGolden("shift_report_golden.html", ShiftReportHtml(r));
+  ExpectGolden("shift_report_golden.html", ShiftReportHtml(GoldenReport()));
 }
 
-TEST(ShiftReportJson, RefusesABadQueryLikeResolveShift) {
-  ExpectInputError([] { ShiftReportJson(ShiftCalendar(), "2026-02-30", "A", std::nullopt, {}); },
+TEST(BuildShiftReport, RefusesABadQueryLikeResolveShift) {
+  ExpectInputError([] { BuildShiftReport(ShiftCalendar(), "2026-02-30", "A", std::nullopt, {}); },
                    "date", {"28 days"});
-  ExpectInputError([] { ShiftReportJson(ShiftCalendar(), "2026-02-03", "Z", std::nullopt, {}); },
+  ExpectInputError([] { BuildShiftReport(ShiftCalendar(), "2026-02-03", "Z", std::nullopt, {}); },
                    "shift", {"unknown shift 'Z'"});
 }
 
@@ -578,8 +595,7 @@ TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
   const std::string hostile = "<script>document.body.dataset.pwned='1'</script>&\"'";
   Record(hostile, At(2026, 12, 14, 12, 0), "L1-EOL-01", db::Verdict::kFail,
          Violation("envelope", "<img src=x onerror=alert(1)>", "<b>bold</b> claim"));
-  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
-  const std::string html = ShiftReportHtml(r);
+  const std::string html = ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A"));
 
   // Offline and printable: nothing is fetched, and there is a print stylesheet.
   for (const std::string external :
@@ -628,9 +644,9 @@ TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
 }
 
 TEST_F(ShiftReportStore, AnEmptyShiftsPageRendersToo) {
-  const json r = Report(ShiftCalendar(), "2026-12-20", "B");
   const std::filesystem::path file = dir_ / "empty.html";
-  std::ofstream(file, std::ios::binary) << ShiftReportHtml(r);
+  std::ofstream(file, std::ios::binary)
+      << ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-20", "B"));
   bool installed = false;
   std::string error;
   const std::string dom = testing::RenderedDom(dir_.path(), file, &installed, &error);
@@ -645,12 +661,48 @@ TEST_F(ShiftReportStore, AnEmptyShiftsPageRendersToo) {
   EXPECT_NE(dom.find("No unit was tested in this shift"), std::string::npos);
 }
 
-TEST(ShiftReportHtml, ToleratesAReportWithMissingKeys) {
-  for (const json& report : {json::object(), json::array(), json(nullptr),
-                             json{{"hourly", "x"}, {"not_passed", 3}, {"stations", {{"a", 1}}}}}) {
-    const std::string html = ShiftReportHtml(report);
-    EXPECT_NE(html.find("</html>"), std::string::npos);
+// The page from a typed report, without a store.
+TEST(ShiftReportHtml, AnEmptyShiftSaysSoAndAFailedUnitIsListedEscaped) {
+  const ShiftCalendar c;
+  const ShiftReport none = BuildShiftReport(c, "2026-12-14", "A", "L1", {});
+  // Its lists are empty arrays in the JSON, never null.
+  const json j = ShiftReportToJson(none);
+  for (const char* key : {"lines", "stations", "tests", "failure_reasons", "not_passed"}) {
+    EXPECT_EQ(j[key], json::array()) << key;
   }
+  EXPECT_EQ(j["probable_causes"], json({{"failed_results", 0}, {"causes", json::array()}}));
+  EXPECT_EQ(j["hourly"].size(), 8u);
+  const std::string empty = ShiftReportHtml(none);
+  EXPECT_NE(empty.find("No unit was tested in this shift."), std::string::npos);
+  EXPECT_NE(empty.find("No failed results."), std::string::npos);
+  EXPECT_NE(empty.find("</html>"), std::string::npos);
+
+  db::ResultRow row;
+  row.measurement_id = 7;
+  row.serial = "<EPS-1 & \"co\">";
+  row.station = "L1-EOL-01";
+  row.line = "L1";
+  row.test = "pulse";
+  row.verdict = db::Verdict::kFail;
+  row.measured_at = At(2026, 12, 14, 7, 12, 30);
+  row.violations = json::array(
+      {{{"kind", "envelope"}, {"name", "T_tb"}, {"message", "T_tb <leaves> its envelope"}}});
+  const ShiftReport r = BuildShiftReport(c, "2026-12-14", "A", "L1", {row});
+  ASSERT_EQ(r.not_passed.size(), 1u);
+  EXPECT_EQ(r.not_passed[0].verdict, db::Verdict::kFail);
+  EXPECT_EQ(r.not_passed[0].message, "T_tb <leaves> its envelope");
+  EXPECT_EQ(r.total.tested, 1);
+  EXPECT_EQ(r.total.FirstPassYield(), 0.0);
+  const std::string html = ShiftReportHtml(r);
+  EXPECT_EQ(html.find("No unit was tested in this shift."), std::string::npos);
+  EXPECT_EQ(html.find("<EPS-1"), std::string::npos);
+  EXPECT_EQ(html.find("<leaves>"), std::string::npos);
+  const std::string cells = std::regex_replace(html, std::regex("<td[^>]*>"), "<td>");
+  EXPECT_NE(cells.find("<td>&lt;EPS-1 &amp; &quot;co&quot;&gt;</td><td>fail</td><td>07:12</td>"
+                       "<td>L1-EOL-01</td><td>pulse</td><td>1</td>"
+                       "<td>T_tb &lt;leaves&gt; its envelope</td>"),
+            std::string::npos)
+      << cells.substr(cells.find("did not pass"), 800);
 }
 
 }  // namespace
