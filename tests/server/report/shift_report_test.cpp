@@ -1,18 +1,23 @@
 /// Tests of the shift report (server/report/shift_report.hpp): the report's counts on a real
 /// SQLite store (a file in a temporary directory) filled through
-/// Store::RecordMeasurement, and the page in headless chromium.
+/// Store::RecordMeasurement, the page in headless chromium, and the JSON and the page of a
+/// seeded set of rows against golden files (tests/data/shift_report_golden.*).
 
 #include "server/report/shift_report.hpp"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <regex>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -111,11 +116,17 @@ class ShiftReportStore : public ::testing::Test {
     Record("EPS-3", At(2026, 12, 14, 14, 30), "L1-EOL-01", Verdict::kPass);  // B: not A's
   }
 
+  ShiftReport Typed(const ShiftCalendar& c, const std::string& date, const std::string& shift,
+                    const std::optional<std::string>& line = std::nullopt,
+                    std::optional<db::Time> now = std::nullopt) {
+    const ShiftWindow w = ResolveShift(c, date, shift);
+    return BuildShiftReport(c, date, shift, line, store_->ListResults(w.from, w.to, line), now);
+  }
+
   json Report(const ShiftCalendar& c, const std::string& date, const std::string& shift,
               const std::optional<std::string>& line = std::nullopt,
               std::optional<db::Time> now = std::nullopt) {
-    const ShiftWindow w = ResolveShift(c, date, shift);
-    return ShiftReportJson(c, date, shift, line, store_->ListResults(w.from, w.to, line), now);
+    return ShiftReportToJson(Typed(c, date, shift, line, now));
   }
 
   testing::TempDir dir_;
@@ -256,9 +267,9 @@ TEST_F(ShiftReportStore, OneLineOnly) {
   ASSERT_EQ(r["lines"].size(), 1u);
   // Rows of other lines or outside the window handed in by mistake are ignored.
   const ShiftWindow w = ResolveShift(ShiftCalendar(), "2026-12-14", "A");
-  const json all_rows =
-      ShiftReportJson(ShiftCalendar(), "2026-12-14", "A", "L2",
-                      store_->ListResults(w.from - chr::hours(24), w.to + chr::hours(24)));
+  const json all_rows = ShiftReportToJson(
+      BuildShiftReport(ShiftCalendar(), "2026-12-14", "A", "L2",
+                       store_->ListResults(w.from - chr::hours(24), w.to + chr::hours(24))));
   EXPECT_EQ(all_rows, r);
 }
 
@@ -345,7 +356,7 @@ TEST_F(ShiftReportStore, ViolationsOfAnyShapeDoNotBreakTheReport) {
   EXPECT_EQ(r["failure_reasons"][0]["kind"], "unspecified");
   EXPECT_EQ(r["failure_reasons"][0]["results"], 2);
   EXPECT_EQ(r["not_passed"][1]["message"], "1 band(s) violated");
-  EXPECT_FALSE(ShiftReportHtml(r).empty());
+  EXPECT_FALSE(ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A")).empty());
 }
 
 // A probable cause as the check stores it (core/ident/screening.hpp ProbableCausesToJson).
@@ -412,7 +423,7 @@ TEST_F(ShiftReportStore, FailuresAreGroupedByProbableCauseInAPareto) {
   EXPECT_DOUBLE_EQ(c[3]["cumulative_share"].get<double>(), 1.0);
   // Next to the failure reasons by band, which are unchanged.
   EXPECT_EQ(r["failure_reasons"][0]["name"], "theta_sw");
-  const std::string html = ShiftReportHtml(r);
+  const std::string html = ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A"));
   EXPECT_NE(html.find("Failed results by probable cause (Pareto)"), std::string::npos);
   EXPECT_NE(html.find("sensor_delay@T_tb"), std::string::npos);
   EXPECT_NE(html.find("envelope theta_sw (3), parameter lugre_worm.F_C (1)"), std::string::npos);
@@ -424,10 +435,148 @@ TEST_F(ShiftReportStore, AShiftWithoutFailuresHasAnEmptyPareto) {
   EXPECT_EQ(r["probable_causes"], json({{"failed_results", 0}, {"causes", json::array()}}));
 }
 
-TEST(ShiftReportJson, RefusesABadQueryLikeResolveShift) {
-  ExpectInputError([] { ShiftReportJson(ShiftCalendar(), "2026-02-30", "A", std::nullopt, {}); },
+// ---------------------------------------------------------------------------------------------
+// Golden files: the JSON and the page of a fixed, seeded set of rows, byte for byte. The files
+// were written by the code before the report became a type (ShiftReport); the refactored code
+// must reproduce them. Regenerate (EPSQC_UPDATE_GOLDEN=1) only for an intended change of the
+// report, and review the diff.
+
+// A mix of everything the report counts, for Berlin's autumn night (9 h, 02:00-03:00 twice):
+// retests, several lines, stations and tests, more than ten failure reasons, violations and
+// causes of odd shapes, hostile strings, equal times, rows outside the window.
+std::vector<db::ResultRow> GoldenRows() {
+  const ShiftWindow w =
+      ResolveShift(ParseShiftCalendar(BerlinConfig(), "plant.json"), "2026-10-24", "C");
+  std::mt19937 random(20261024);  // the raw engine: the same numbers on every platform
+  const auto pick = [&](std::uint32_t n) { return static_cast<std::size_t>(random() % n); };
+  const std::vector<std::string> stations = {"L1-EOL-01", "L1-EOL-02", "L2-EOL-01", "L3-EOL-01"};
+  const std::vector<std::string> tests = {"pulse", "chirp", "step"};
+  const std::vector<json> violations = {
+      {{"kind", "envelope"}, {"name", "T_tb"}, {"message", "T_tb leaves its envelope"}},
+      {{"kind", "envelope"}, {"name", "theta_sw"}, {"message", "theta_sw leaves its envelope"}},
+      {{"kind", "metric"}, {"name", "rms.T_tb"}, {"message", "rms deviation of T_tb is 0.02 N*m"}},
+      {{"kind", "metric"}, {"name", "max.theta_sw"}, {"message", "max deviation 0.01 rad"}},
+      {{"kind", "metric"}, {"name", "lag.T_tb"}, {"message", "T_tb lags by 4 ms"}},
+      {{"kind", "parameter"}, {"name", "lugre_worm.F_C"}, {"message", "F_C = 2.0 N"}},
+      {{"kind", "parameter"}, {"name", "rack.m"}, {"message", "rack mass 1.4 kg"}},
+      {{"kind", "parameter"}, {"name", "motor.k_t"}, {"message", ""}},
+      {{"kind", "envelope"}, {"name", "i_q"}, {"message", "i_q leaves its envelope"}},
+      {{"kind", "metric"}, {"name", "rms.i_q"}, {"message", "rms deviation of i_q is 0.4 A"}},
+      {{"kind", "envelope"}, {"name", "<img src=x onerror=alert(1)>"}, {"message", "<b>x</b>"}},
+      {{"kind", "metric"}, {"name", "max.T_tb"}},
+      {{"name", "only_a_name"}},
+      {{"kind", "only_a_kind"}, {"message", 7}},
+      "just a string",
+      json::object()};
+  const std::vector<json> causes = {
+      json::array({{{"kind", "effect"},
+                    {"effect", "rack_coulomb"},
+                    {"description", "rack_coulomb (F = 52.2 N) explains 97 % of the deviation"}}}),
+      json::array({{{"kind", "effect"},
+                    {"effect", "sensor_delay"},
+                    {"channel", "T_tb"},
+                    {"description", "sensor_delay on T_tb explains 91 %"}}}),
+      json::array({{{"kind", "parameter"},
+                    {"parameter", "lugre_worm.F_C"},
+                    {"description", "F_C drifted to 2x nominal"}}}),
+      json::array({{{"kind", "effect"}, {"effect", "motor_cogging"}}}),
+      json::array({{{"kind", "effect"}}}),  // no label: no cause
+      json::array(),
+      nullptr};
+  std::vector<db::ResultRow> rows;
+  const std::int64_t from = w.from.time_since_epoch().count();
+  const std::int64_t span = w.to.time_since_epoch().count() - from;
+  for (std::int64_t id = 1; id <= 160; ++id) {
+    db::ResultRow r;
+    r.measurement_id = id;
+    r.serial = "EPS-" + std::to_string(100 + pick(45));
+    r.station = stations[pick(4)];
+    r.line = r.station.substr(0, 2);
+    r.test = tests[pick(3)];
+    const std::size_t v = pick(10);
+    r.verdict = v < 6 ? db::Verdict::kPass : v < 9 ? db::Verdict::kFail : db::Verdict::kInvalid;
+    // Every 16th row at the time of the one before (equal times: ordered by id); a few before or
+    // after the window.
+    const std::int64_t at =
+        id % 16 == 0 && !rows.empty()
+            ? rows.back().measured_at.time_since_epoch().count()
+            : from - 600000 + static_cast<std::int64_t>(random() % (span + 1200000));
+    r.measured_at = db::Time(chr::milliseconds(at - at % (id % 5 == 0 ? 1 : 1000)));
+    r.violations = json::array();
+    if (r.verdict == db::Verdict::kFail) {
+      const std::size_t n = pick(4);
+      for (std::size_t k = 0; k < n; ++k) r.violations.push_back(violations[pick(16)]);
+      r.probable_causes = causes[pick(7)];
+      if (r.probable_causes.is_null()) r.probable_causes = json::array();
+      if (pick(3) == 0) r.message = std::to_string(n) + " band(s) violated";
+    } else if (r.verdict == db::Verdict::kInvalid) {
+      r.message = pick(2) == 0 ? "T_in does not follow the excitation" : "";
+    }
+    if (id == 77) r.violations = json("not an array");
+    rows.push_back(std::move(r));
+  }
+  // A unit that did not pass, whose strings are hostile.
+  db::ResultRow hostile;
+  hostile.measurement_id = 161;
+  hostile.serial = "<script>alert('EPS')</script>&\"";
+  hostile.station = "L2-EOL-01";
+  hostile.line = "L2";
+  hostile.test = "pulse";
+  hostile.verdict = db::Verdict::kFail;
+  hostile.measured_at = w.from + chr::minutes(200);
+  hostile.violations = json::array({violations[10]});
+  hostile.probable_causes = json::array(
+      {{{"kind", "effect"}, {"effect", "<i>x</i>"}, {"description", "<u>explains</u> it"}}});
+  rows.push_back(std::move(hostile));
+  return rows;
+}
+
+std::string ReadGolden(const std::string& name) {
+  std::ifstream in(std::string(EPSQC_TEST_DATA_DIR) + "/" + name, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Compares `actual` with the golden file, or writes it with EPSQC_UPDATE_GOLDEN=1.
+void ExpectGolden(const std::string& name, const std::string& actual) {
+  if (std::getenv("EPSQC_UPDATE_GOLDEN") != nullptr) {
+    std::ofstream(std::string(EPSQC_TEST_DATA_DIR) + "/" + name, std::ios::binary) << actual;
+    return;
+  }
+  const std::string golden = ReadGolden(name);
+  ASSERT_FALSE(golden.empty()) << "no tests/data/" << name;
+  if (actual == golden) return;
+  const std::size_t at =
+      std::mismatch(actual.begin(), actual.end(), golden.begin(), golden.end()).first -
+      actual.begin();
+  const std::size_t from = at < 80 ? 0 : at - 80;
+  ADD_FAILURE() << "differs from tests/data/" << name << " (" << actual.size() << " against "
+                << golden.size() << " bytes) at byte " << at << ":\n  actual: ..."
+                << actual.substr(from, 160) << "\n  golden: ..." << golden.substr(from, 160);
+}
+
+ShiftReport GoldenReport() {
+  const ShiftCalendar c = ParseShiftCalendar(BerlinConfig(), "plant.json");
+  return BuildShiftReport(c, "2026-10-24", "C", std::nullopt, GoldenRows(),
+                          At(2026, 10, 25, 3, 30));
+}
+
+TEST(ShiftReportGolden, TheJsonIsByteForByteTheGoldenFile) {
+  const json r = ShiftReportToJson(GoldenReport());
+  ExpectGolden("shift_report_golden.json", r.dump(1) + "\n");
+  // The same in one line, as the daemon sends it.
+  EXPECT_TRUE(r.dump() == json::parse(ReadGolden("shift_report_golden.json")).dump());
+}
+
+TEST(ShiftReportGolden, ThePageIsByteForByteTheGoldenFile) {
+  ExpectGolden("shift_report_golden.html", ShiftReportHtml(GoldenReport()));
+}
+
+TEST(BuildShiftReport, RefusesABadQueryLikeResolveShift) {
+  ExpectInputError([] { BuildShiftReport(ShiftCalendar(), "2026-02-30", "A", std::nullopt, {}); },
                    "date", {"28 days"});
-  ExpectInputError([] { ShiftReportJson(ShiftCalendar(), "2026-02-03", "Z", std::nullopt, {}); },
+  ExpectInputError([] { BuildShiftReport(ShiftCalendar(), "2026-02-03", "Z", std::nullopt, {}); },
                    "shift", {"unknown shift 'Z'"});
 }
 
@@ -446,8 +595,7 @@ TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
   const std::string hostile = "<script>document.body.dataset.pwned='1'</script>&\"'";
   Record(hostile, At(2026, 12, 14, 12, 0), "L1-EOL-01", db::Verdict::kFail,
          Violation("envelope", "<img src=x onerror=alert(1)>", "<b>bold</b> claim"));
-  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
-  const std::string html = ShiftReportHtml(r);
+  const std::string html = ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A"));
 
   // Offline and printable: nothing is fetched, and there is a print stylesheet.
   for (const std::string external :
@@ -496,9 +644,9 @@ TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
 }
 
 TEST_F(ShiftReportStore, AnEmptyShiftsPageRendersToo) {
-  const json r = Report(ShiftCalendar(), "2026-12-20", "B");
   const std::filesystem::path file = dir_ / "empty.html";
-  std::ofstream(file, std::ios::binary) << ShiftReportHtml(r);
+  std::ofstream(file, std::ios::binary)
+      << ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-20", "B"));
   bool installed = false;
   std::string error;
   const std::string dom = testing::RenderedDom(dir_.path(), file, &installed, &error);
@@ -513,12 +661,48 @@ TEST_F(ShiftReportStore, AnEmptyShiftsPageRendersToo) {
   EXPECT_NE(dom.find("No unit was tested in this shift"), std::string::npos);
 }
 
-TEST(ShiftReportHtml, ToleratesAReportWithMissingKeys) {
-  for (const json& report : {json::object(), json::array(), json(nullptr),
-                             json{{"hourly", "x"}, {"not_passed", 3}, {"stations", {{"a", 1}}}}}) {
-    const std::string html = ShiftReportHtml(report);
-    EXPECT_NE(html.find("</html>"), std::string::npos);
+// The page from a typed report, without a store.
+TEST(ShiftReportHtml, AnEmptyShiftSaysSoAndAFailedUnitIsListedEscaped) {
+  const ShiftCalendar c;
+  const ShiftReport none = BuildShiftReport(c, "2026-12-14", "A", "L1", {});
+  // Its lists are empty arrays in the JSON, never null.
+  const json j = ShiftReportToJson(none);
+  for (const char* key : {"lines", "stations", "tests", "failure_reasons", "not_passed"}) {
+    EXPECT_EQ(j[key], json::array()) << key;
   }
+  EXPECT_EQ(j["probable_causes"], json({{"failed_results", 0}, {"causes", json::array()}}));
+  EXPECT_EQ(j["hourly"].size(), 8u);
+  const std::string empty = ShiftReportHtml(none);
+  EXPECT_NE(empty.find("No unit was tested in this shift."), std::string::npos);
+  EXPECT_NE(empty.find("No failed results."), std::string::npos);
+  EXPECT_NE(empty.find("</html>"), std::string::npos);
+
+  db::ResultRow row;
+  row.measurement_id = 7;
+  row.serial = "<EPS-1 & \"co\">";
+  row.station = "L1-EOL-01";
+  row.line = "L1";
+  row.test = "pulse";
+  row.verdict = db::Verdict::kFail;
+  row.measured_at = At(2026, 12, 14, 7, 12, 30);
+  row.violations = json::array(
+      {{{"kind", "envelope"}, {"name", "T_tb"}, {"message", "T_tb <leaves> its envelope"}}});
+  const ShiftReport r = BuildShiftReport(c, "2026-12-14", "A", "L1", {row});
+  ASSERT_EQ(r.not_passed.size(), 1u);
+  EXPECT_EQ(r.not_passed[0].verdict, db::Verdict::kFail);
+  EXPECT_EQ(r.not_passed[0].message, "T_tb <leaves> its envelope");
+  EXPECT_EQ(r.total.tested, 1);
+  EXPECT_EQ(r.total.FirstPassYield(), 0.0);
+  const std::string html = ShiftReportHtml(r);
+  EXPECT_EQ(html.find("No unit was tested in this shift."), std::string::npos);
+  EXPECT_EQ(html.find("<EPS-1"), std::string::npos);
+  EXPECT_EQ(html.find("<leaves>"), std::string::npos);
+  const std::string cells = std::regex_replace(html, std::regex("<td[^>]*>"), "<td>");
+  EXPECT_NE(cells.find("<td>&lt;EPS-1 &amp; &quot;co&quot;&gt;</td><td>fail</td><td>07:12</td>"
+                       "<td>L1-EOL-01</td><td>pulse</td><td>1</td>"
+                       "<td>T_tb &lt;leaves&gt; its envelope</td>"),
+            std::string::npos)
+      << cells.substr(cells.find("did not pass"), 800);
 }
 
 }  // namespace
