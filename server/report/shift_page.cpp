@@ -16,8 +16,6 @@ namespace {
 
 std::string Text(std::int64_t n) { return std::to_string(n); }
 
-std::string UtcText(db::Time t) { return times::FormatIsoUtc(t, times::Millis::kIfNotZero); }
-
 // "37.5 %" from 0.375.
 std::string Percent(double ratio) { return fmt::format("{:.1f} %", 100.0 * ratio); }
 // "-" for nothing.
@@ -80,7 +78,7 @@ Document BuildShiftDocument(const ShiftReport& report) {
   doc.subtitle = ClockText(w.shift.start_minute) + "-" + ClockText(w.shift.end_minute) +
                  " local time (" + zone.name() + "), " + hours + ": " +
                  times::FormatIsoLocal(zone, w.from) + " to " + times::FormatIsoLocal(zone, w.to) +
-                 " (UTC " + UtcText(w.from) + " to " + UtcText(w.to) + ")";
+                 " (UTC " + ReportUtcText(w.from) + " to " + ReportUtcText(w.to) + ")";
 
   // Headline.
   Section summary{"Summary", {}};

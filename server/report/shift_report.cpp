@@ -22,8 +22,6 @@ constexpr std::int64_t kHourMs = 3600000;
 
 std::int64_t Ms(db::Time t) { return t.time_since_epoch().count(); }
 
-std::string UtcText(db::Time t) { return times::FormatIsoUtc(t, times::Millis::kIfNotZero); }
-
 double Ratio(std::int64_t part, std::int64_t whole) {
   return whole > 0 ? static_cast<double>(part) / static_cast<double>(whole) : 0.0;
 }
@@ -217,6 +215,8 @@ std::pair<std::string, std::string> StationKey(const db::ResultRow& r) {
 }
 
 }  // namespace
+
+std::string ReportUtcText(db::Time t) { return times::FormatIsoUtc(t, times::Millis::kIfNotZero); }
 
 // ---------------------------------------------------------------------------------------------
 // The types
@@ -449,22 +449,23 @@ json ShiftReportToJson(const ShiftReport& r) {
   j["time_zone"] = zone.name();
   j["shift_start"] = ClockText(w.shift.start_minute);
   j["shift_end"] = ClockText(w.shift.end_minute);
-  j["from"] = UtcText(w.from);
-  j["to"] = UtcText(w.to);
+  j["from"] = ReportUtcText(w.from);
+  j["to"] = ReportUtcText(w.to);
   j["from_local"] = times::FormatIsoLocal(zone, w.from);
   j["to_local"] = times::FormatIsoLocal(zone, w.to);
   j["duration_s"] = r.duration_s;
   j["nominal_duration_s"] = r.nominal_duration_s;
-  j["generated_at"] = r.generated_at ? json(UtcText(*r.generated_at)) : json(nullptr);
+  j["generated_at"] = r.generated_at ? json(ReportUtcText(*r.generated_at)) : json(nullptr);
   j["complete"] = r.complete ? json(*r.complete) : json(nullptr);
   j.update(json(r.total));
-  j["first_result_at"] = r.first_result_at ? json(UtcText(*r.first_result_at)) : json(nullptr);
-  j["last_result_at"] = r.last_result_at ? json(UtcText(*r.last_result_at)) : json(nullptr);
+  j["first_result_at"] =
+      r.first_result_at ? json(ReportUtcText(*r.first_result_at)) : json(nullptr);
+  j["last_result_at"] = r.last_result_at ? json(ReportUtcText(*r.last_result_at)) : json(nullptr);
 
   json hourly = json::array();
   for (const HourRow& h : r.hourly) {
     const std::optional<double> yield = h.FirstPassYield();
-    hourly.push_back({{"from", UtcText(h.from)},
+    hourly.push_back({{"from", ReportUtcText(h.from)},
                       {"from_local", times::FormatIsoLocal(zone, h.from)},
                       {"label", h.label},
                       {"results", h.results.Total()},
@@ -489,7 +490,7 @@ json ShiftReportToJson(const ShiftReport& r) {
   for (const OpenUnit& u : r.not_passed) {
     not_passed.push_back({{"serial", u.serial},
                           {"verdict", db::VerdictName(u.verdict)},
-                          {"at", UtcText(u.at)},
+                          {"at", ReportUtcText(u.at)},
                           {"at_local", times::FormatIsoLocal(zone, u.at)},
                           {"station", u.station},
                           {"line", u.line},

@@ -200,6 +200,10 @@ nlohmann::json ShiftReportToJson(const ShiftReport& report);
 /// is escaped by RenderHtml.
 Document BuildShiftDocument(const ShiftReport& report);
 
+/// How the report writes an instant in UTC, in the JSON and on the page alike: ISO 8601 with 'Z',
+/// milliseconds only when not zero ("2026-12-14T06:00:00Z").
+std::string ReportUtcText(db::Time t);
+
 /// RenderHtml(BuildShiftDocument(report)): one self-contained page that opens offline and
 /// prints on white paper.
 std::string ShiftReportHtml(const ShiftReport& report);

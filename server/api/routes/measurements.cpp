@@ -251,18 +251,18 @@ Response Unit(Context& ctx) {
                    "no measurement of serial '" + q.serials.front() + "'", "serial");
   }
   json items = json::array();
-  std::map<std::string, json> last_by_test;
+  std::map<std::string, const db::MeasurementRow*> last_by_test;
   std::map<std::string, int> attempts;
   for (const auto& row : rows) {
     items.push_back(RowJson(row));
-    last_by_test[row.test] = RowJson(row);
+    last_by_test[row.test] = &row;
     ++attempts[row.test];
   }
   json tests = json::object();
   bool all_pass = true;
   for (const auto& [test, last] : last_by_test) {
-    tests[test] = {{"attempts", attempts[test]}, {"last", last}};
-    all_pass = all_pass && last["verdict"] == "pass";
+    tests[test] = {{"attempts", attempts[test]}, {"last", RowJson(*last)}};
+    all_pass = all_pass && last->verdict == Verdict::kPass;
   }
   return JsonResponse(ctx.request, http::status::ok,
                       {{"serial", q.serials.front()},
