@@ -12,6 +12,7 @@ packages=(
   libfmt-dev  # fmt: text tables and messages (core, server/report, server/api)
   libnlopt-cxx-dev  # core/lab: global (MLSL/CRS2/DIRECT) and bounded local optimisers for the diagnosis fits
   libsqlite3-dev libssl-dev  # db/: SQLite storage; OpenSSL for token hashing and random tokens
+  libpq-dev zlib1g-dev  # db/: the PostgreSQL backend (libpq); zlib compresses stored traces
   openssl curl  # the TLS test makes a certificate; the README sends a trace with curl
   tzdata libhowardhinnant-date-dev  # IANA time zones (/usr/share/zoneinfo) read by date, for the shift calendar
 )
@@ -21,6 +22,8 @@ case "$what" in
     packages+=(
       chromium  # the headless-browser tests of the HTML pages
       clang-16 libclang-rt-16-dev  # the sanitizer build and its libFuzzer targets (debug preset)
+      postgresql  # the db suite and the failover tests start their own server (initdb, pg_ctl)
+      haproxy  # the two-daemon failover test puts haproxy in front, as deploy/haproxy/ does
       e2fsprogs util-linux  # HostileFaults makes, fails (read-only) and repairs an ext4 image on a loop device
     )
     ;;
