@@ -5,7 +5,7 @@
 
 #include <array>
 
-#include "db/sqlite.hpp"
+#include "db/database.hpp"
 
 namespace epsqc::db {
 namespace {

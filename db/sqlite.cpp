@@ -1,5 +1,3 @@
-#include "db/sqlite.hpp"
-
 #include <fcntl.h>
 #include <sqlite3.h>
 #include <unistd.h>
@@ -13,6 +11,8 @@
 #include <system_error>
 #include <thread>
 
+#include "db/connection_impl.hpp"
+
 namespace epsqc::db {
 namespace {
 
@@ -23,23 +23,6 @@ std::string Message(sqlite3* db, int rc) {
 }
 
 }  // namespace
-
-bool SqlError::is_constraint() const { return (code_ & 0xff) == SQLITE_CONSTRAINT; }
-
-bool SqlError::is_unavailable() const {
-  switch (code_ & 0xff) {
-    case SQLITE_BUSY:
-    case SQLITE_LOCKED:
-    case SQLITE_FULL:
-    case SQLITE_READONLY:
-    case SQLITE_IOERR:
-    case SQLITE_CANTOPEN:
-    case SQLITE_PROTOCOL:
-      return true;
-    default:
-      return false;
-  }
-}
 
 std::string WriteProblem(const std::string& path) {
   namespace fs = std::filesystem;
@@ -115,82 +98,163 @@ std::vector<std::string> CheckIntegrity(const std::string& path, bool full) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Database
+// The SQLite backend
 
-Database::Database(const std::string& path) : path_(path) {
-  const int rc =
-      sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
-  if (rc != SQLITE_OK) {
-    const std::string message = Message(db_, rc);
-    sqlite3_close(db_);  // sqlite3_open_v2 allocates a handle even when it fails
-    db_ = nullptr;
-    throw SqlError("open", "cannot open database " + path + ": " + message, rc);
-  }
-  sqlite3_extended_result_codes(db_, 1);
-  try {
-    // A file that is not a database is only detected at the first read, so read the journal
-    // mode first and name the path if that fails.
-    if (!in_memory()) {
-      Statement wal(*this, "PRAGMA journal_mode=WAL");
-      if (!wal.Step() || wal.ColumnText(0) != "wal") {
-        throw SqlError("PRAGMA journal_mode=WAL", "database " + path + " refused WAL mode",
-                       SQLITE_ERROR);
+namespace detail {
+namespace {
+
+class SqliteStatement final : public StatementImpl {
+ public:
+  SqliteStatement(sqlite3* db, const std::string& sql) : db_(db), sql_(sql) {
+    const char* tail = nullptr;
+    const int rc =
+        sqlite3_prepare_v2(db_, sql_.data(), static_cast<int>(sql_.size()), &stmt_, &tail);
+    if (rc != SQLITE_OK) throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
+    // One statement per Statement: trailing SQL would silently never run.
+    for (; tail != nullptr && *tail != '\0'; ++tail) {
+      if (*tail != ' ' && *tail != '\n' && *tail != '\t' && *tail != ';') {
+        sqlite3_finalize(stmt_);
+        throw SqlError(sql_, "more than one statement", SQLITE_MISUSE);
       }
     }
-    Execute("PRAGMA foreign_keys=ON; PRAGMA synchronous=FULL;");
-    sqlite3_busy_timeout(db_, kBusyTimeoutMs);
-    // foreign_keys silently does nothing in a build without them: check it took.
-    Statement fk(*this, "PRAGMA foreign_keys");
-    if (!fk.Step() || fk.ColumnInt(0) != 1) {
-      throw SqlError("PRAGMA foreign_keys=ON", "this SQLite does not enforce foreign keys",
-                     SQLITE_ERROR);
+  }
+  ~SqliteStatement() override { sqlite3_finalize(stmt_); }
+  SqliteStatement(const SqliteStatement&) = delete;
+  SqliteStatement& operator=(const SqliteStatement&) = delete;
+
+  void BindInt(int index, std::int64_t value) override {
+    Check(sqlite3_bind_int64(stmt_, index, value));
+  }
+  void BindDouble(int index, double value) override {
+    Check(sqlite3_bind_double(stmt_, index, value));
+  }
+  void BindText(int index, std::string_view value) override {
+    // SQLITE_TRANSIENT: SQLite copies the text, so the caller's string may die before Step().
+    Check(sqlite3_bind_text64(stmt_, index, value.data(), value.size(), SQLITE_TRANSIENT,
+                              SQLITE_UTF8));
+  }
+  void BindBlob(int index, const void* data, std::size_t size) override {
+    // A zero-length blob with a null pointer would bind NULL; "" keeps it an empty blob.
+    Check(sqlite3_bind_blob64(stmt_, index, size == 0 ? "" : data, size, SQLITE_TRANSIENT));
+  }
+  void BindNull(int index) override { Check(sqlite3_bind_null(stmt_, index)); }
+  int IndexOf(std::string_view name) const override {
+    const int index = sqlite3_bind_parameter_index(stmt_, std::string(name).c_str());
+    if (index == 0) throw SqlError(sql_, "no parameter named " + std::string(name), SQLITE_RANGE);
+    return index;
+  }
+  bool Step() override {
+    const int rc = sqlite3_step(stmt_);
+    if (rc == SQLITE_ROW) return true;
+    if (rc == SQLITE_DONE) return false;
+    throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
+  }
+  int Changes() const override { return sqlite3_changes(db_); }
+  void Reset() override {
+    sqlite3_reset(stmt_);  // its code repeats the last Step()'s error, already thrown there
+    sqlite3_clear_bindings(stmt_);
+  }
+  bool ColumnIsNull(int column) const override {
+    return sqlite3_column_type(stmt_, column) == SQLITE_NULL;
+  }
+  std::int64_t ColumnInt(int column) const override { return sqlite3_column_int64(stmt_, column); }
+  double ColumnDouble(int column) const override { return sqlite3_column_double(stmt_, column); }
+  std::string ColumnText(int column) const override {
+    const auto* text = sqlite3_column_text(stmt_, column);
+    const int size = sqlite3_column_bytes(stmt_, column);  // after _text, as SQLite requires
+    return text == nullptr ? std::string() : std::string(reinterpret_cast<const char*>(text), size);
+  }
+  std::vector<unsigned char> ColumnBlob(int column) const override {
+    const auto* data = static_cast<const unsigned char*>(sqlite3_column_blob(stmt_, column));
+    const int size = sqlite3_column_bytes(stmt_, column);
+    return data == nullptr ? std::vector<unsigned char>()
+                           : std::vector<unsigned char>(data, data + size);
+  }
+
+ private:
+  void Check(int rc) const {
+    if (rc != SQLITE_OK) throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
+  }
+
+  sqlite3* db_;
+  sqlite3_stmt* stmt_ = nullptr;
+  std::string sql_;
+};
+
+class SqliteConnection final : public ConnectionImpl {
+ public:
+  explicit SqliteConnection(const std::string& path) : path_(path) {
+    const int rc =
+        sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, nullptr);
+    if (rc != SQLITE_OK) {
+      const std::string message = Message(db_, rc);
+      sqlite3_close(db_);  // sqlite3_open_v2 allocates a handle even when it fails
+      db_ = nullptr;
+      throw SqlError("open", "cannot open database " + path + ": " + message, rc);
     }
-  } catch (const SqlError& e) {
-    sqlite3_close(db_);
-    db_ = nullptr;
-    if (e.message().find(path) != std::string::npos) throw;
-    throw SqlError(e.sql(), "database " + path + ": " + e.message(), e.code());
+    sqlite3_extended_result_codes(db_, 1);
+    try {
+      // A file that is not a database is only detected at the first read, so read the journal
+      // mode first and name the path if that fails.
+      if (path != Database::kMemory) {
+        SqliteStatement wal(db_, "PRAGMA journal_mode=WAL");
+        if (!wal.Step() || wal.ColumnText(0) != "wal") {
+          throw SqlError("PRAGMA journal_mode=WAL", "database " + path + " refused WAL mode",
+                         SQLITE_ERROR);
+        }
+      }
+      Execute("PRAGMA foreign_keys=ON; PRAGMA synchronous=FULL;");
+      sqlite3_busy_timeout(db_, Database::kBusyTimeoutMs);
+      // foreign_keys silently does nothing in a build without them: check it took.
+      SqliteStatement fk(db_, "PRAGMA foreign_keys");
+      if (!fk.Step() || fk.ColumnInt(0) != 1) {
+        throw SqlError("PRAGMA foreign_keys=ON", "this SQLite does not enforce foreign keys",
+                       SQLITE_ERROR);
+      }
+    } catch (const SqlError& e) {
+      sqlite3_close(db_);
+      db_ = nullptr;
+      if (e.message().find(path) != std::string::npos) throw;
+      throw SqlError(e.sql(), "database " + path + ": " + e.message(), e.code());
+    }
   }
-}
-
-Database::~Database() {
-  // sqlite3_close_v2 defers the close until the last statement is finalized, so an open
-  // Statement outliving its Database leaks nothing and crashes nothing.
-  if (db_ != nullptr) sqlite3_close_v2(db_);
-}
-
-Database::Database(Database&& other) noexcept
-    : path_(std::move(other.path_)), db_(std::exchange(other.db_, nullptr)) {}
-
-Database& Database::operator=(Database&& other) noexcept {
-  if (this != &other) {
+  // sqlite3_close_v2 defers the close until the last statement is finalized.
+  ~SqliteConnection() override {
     if (db_ != nullptr) sqlite3_close_v2(db_);
-    path_ = std::move(other.path_);
-    db_ = std::exchange(other.db_, nullptr);
   }
-  return *this;
-}
+  SqliteConnection(const SqliteConnection&) = delete;
+  SqliteConnection& operator=(const SqliteConnection&) = delete;
 
-void Database::Execute(std::string_view sql) {
-  const std::string text(sql);
-  char* error = nullptr;
-  const int rc = sqlite3_exec(db_, text.c_str(), nullptr, nullptr, &error);
-  if (rc != SQLITE_OK) {
-    const std::string message = error != nullptr ? error : sqlite3_errstr(rc);
-    sqlite3_free(error);
-    throw SqlError(text, message, sqlite3_extended_errcode(db_));
+  Backend backend() const override { return Backend::kSqlite; }
+
+  void Execute(std::string_view sql) override {
+    const std::string text(sql);
+    char* error = nullptr;
+    const int rc = sqlite3_exec(db_, text.c_str(), nullptr, nullptr, &error);
+    if (rc != SQLITE_OK) {
+      const std::string message = error != nullptr ? error : sqlite3_errstr(rc);
+      sqlite3_free(error);
+      throw SqlError(text, message, sqlite3_extended_errcode(db_));
+    }
   }
-}
+  std::unique_ptr<StatementImpl> Prepare(const std::string& sql) override {
+    return std::make_unique<SqliteStatement>(db_, sql);
+  }
+  std::int64_t TotalChanges() const override { return sqlite3_total_changes64(db_); }
+  bool InTransaction() const override { return sqlite3_get_autocommit(db_) == 0; }
+  bool Healthy() const override { return true; }
+  void Begin() override { Execute("BEGIN IMMEDIATE"); }
+  void ExecuteNoThrow(const std::string& sql) noexcept override {
+    sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, nullptr);
+  }
+  void BackupTo(const std::string& out_path) override;
 
-std::int64_t Database::LastInsertRowId() const { return sqlite3_last_insert_rowid(db_); }
+ private:
+  std::string path_;
+  sqlite3* db_ = nullptr;
+};
 
-int Database::Changes() const { return sqlite3_changes(db_); }
-
-std::int64_t Database::TotalChanges() const { return sqlite3_total_changes64(db_); }
-
-bool Database::InTransaction() const { return sqlite3_get_autocommit(db_) == 0; }
-
-void Database::BackupTo(const std::string& out_path) const {
+void SqliteConnection::BackupTo(const std::string& out_path) {
   namespace fs = std::filesystem;
   const std::string partial = out_path + ".partial";
   std::error_code ignored;
@@ -234,145 +298,11 @@ void Database::BackupTo(const std::string& out_path) const {
   }
 }
 
-// ---------------------------------------------------------------------------------------------
-// Statement
+}  // namespace
 
-Statement::Statement(Database& db, std::string_view sql) : db_(db.handle()), sql_(sql) {
-  const char* tail = nullptr;
-  const int rc = sqlite3_prepare_v2(db_, sql_.data(), static_cast<int>(sql_.size()), &stmt_, &tail);
-  if (rc != SQLITE_OK) throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
-  // One statement per Statement: trailing SQL would silently never run.
-  for (; tail != nullptr && *tail != '\0'; ++tail) {
-    if (*tail != ' ' && *tail != '\n' && *tail != '\t' && *tail != ';') {
-      sqlite3_finalize(stmt_);
-      throw SqlError(sql_, "more than one statement", SQLITE_MISUSE);
-    }
-  }
+std::shared_ptr<ConnectionImpl> OpenSqlite(const std::string& path) {
+  return std::make_shared<SqliteConnection>(path);
 }
 
-Statement::~Statement() { sqlite3_finalize(stmt_); }
-
-void Statement::Check(int rc) const {
-  if (rc != SQLITE_OK) throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
-}
-
-int Statement::IndexOf(std::string_view name) const {
-  const int index = sqlite3_bind_parameter_index(stmt_, std::string(name).c_str());
-  if (index == 0) {
-    throw SqlError(sql_, "no parameter named " + std::string(name), SQLITE_RANGE);
-  }
-  return index;
-}
-
-Statement& Statement::BindInt(int index, std::int64_t value) {
-  Check(sqlite3_bind_int64(stmt_, index, value));
-  return *this;
-}
-
-Statement& Statement::BindDouble(int index, double value) {
-  Check(sqlite3_bind_double(stmt_, index, value));
-  return *this;
-}
-
-Statement& Statement::BindText(int index, std::string_view value) {
-  // SQLITE_TRANSIENT: SQLite copies the text, so the caller's string may die before Step().
-  Check(
-      sqlite3_bind_text64(stmt_, index, value.data(), value.size(), SQLITE_TRANSIENT, SQLITE_UTF8));
-  return *this;
-}
-
-Statement& Statement::BindBlob(int index, const void* data, std::size_t size) {
-  // A zero-length blob with a null pointer would bind NULL; "" keeps it an empty blob.
-  Check(sqlite3_bind_blob64(stmt_, index, size == 0 ? "" : data, size, SQLITE_TRANSIENT));
-  return *this;
-}
-
-Statement& Statement::BindNull(int index) {
-  Check(sqlite3_bind_null(stmt_, index));
-  return *this;
-}
-
-Statement& Statement::BindInt(std::string_view name, std::int64_t value) {
-  return BindInt(IndexOf(name), value);
-}
-Statement& Statement::BindDouble(std::string_view name, double value) {
-  return BindDouble(IndexOf(name), value);
-}
-Statement& Statement::BindText(std::string_view name, std::string_view value) {
-  return BindText(IndexOf(name), value);
-}
-Statement& Statement::BindBlob(std::string_view name, const void* data, std::size_t size) {
-  return BindBlob(IndexOf(name), data, size);
-}
-Statement& Statement::BindNull(std::string_view name) { return BindNull(IndexOf(name)); }
-
-bool Statement::Step() {
-  const int rc = sqlite3_step(stmt_);
-  if (rc == SQLITE_ROW) return true;
-  if (rc == SQLITE_DONE) return false;
-  throw SqlError(sql_, Message(db_, rc), sqlite3_extended_errcode(db_));
-}
-
-void Statement::Run() {
-  if (Step()) throw SqlError(sql_, "returned a row where none was expected", SQLITE_MISUSE);
-}
-
-void Statement::Reset() {
-  sqlite3_reset(stmt_);  // its code repeats the last Step()'s error, already thrown there
-  sqlite3_clear_bindings(stmt_);
-}
-
-bool Statement::ColumnIsNull(int column) const {
-  return sqlite3_column_type(stmt_, column) == SQLITE_NULL;
-}
-
-std::int64_t Statement::ColumnInt(int column) const { return sqlite3_column_int64(stmt_, column); }
-
-double Statement::ColumnDouble(int column) const { return sqlite3_column_double(stmt_, column); }
-
-std::string Statement::ColumnText(int column) const {
-  const auto* text = sqlite3_column_text(stmt_, column);
-  const int size = sqlite3_column_bytes(stmt_, column);  // after _text, as SQLite requires
-  return text == nullptr ? std::string() : std::string(reinterpret_cast<const char*>(text), size);
-}
-
-std::vector<unsigned char> Statement::ColumnBlob(int column) const {
-  const auto* data = static_cast<const unsigned char*>(sqlite3_column_blob(stmt_, column));
-  const int size = sqlite3_column_bytes(stmt_, column);
-  return data == nullptr ? std::vector<unsigned char>()
-                         : std::vector<unsigned char>(data, data + size);
-}
-
-// ---------------------------------------------------------------------------------------------
-// Transaction
-
-Transaction::Transaction(Database& db) : db_(db) {
-  if (sqlite3_get_autocommit(db_.handle()) == 0) {
-    // Inside another transaction (a Store operation composed into a larger one): a savepoint,
-    // so this part can still roll back alone while the outer transaction decides the commit.
-    static std::atomic<unsigned long> counter{0};
-    savepoint_ = "epsqc_sp_" + std::to_string(counter++);
-    db_.Execute("SAVEPOINT " + savepoint_);  // our own counter, never input
-  } else {
-    db_.Execute("BEGIN IMMEDIATE");
-  }
-}
-
-Transaction::~Transaction() {
-  if (done_) return;
-  // sqlite3_exec rather than Execute: a destructor must not throw, and a failed ROLLBACK (the
-  // transaction already rolled back by SQLite after an I/O error) leaves nothing to undo.
-  if (savepoint_.empty()) {
-    sqlite3_exec(db_.handle(), "ROLLBACK", nullptr, nullptr, nullptr);
-  } else {
-    const std::string undo = "ROLLBACK TO " + savepoint_ + "; RELEASE " + savepoint_;
-    sqlite3_exec(db_.handle(), undo.c_str(), nullptr, nullptr, nullptr);
-  }
-}
-
-void Transaction::Commit() {
-  db_.Execute(savepoint_.empty() ? std::string("COMMIT") : "RELEASE " + savepoint_);
-  done_ = true;
-}
-
+}  // namespace detail
 }  // namespace epsqc::db

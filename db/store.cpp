@@ -18,12 +18,42 @@ using nlohmann::json;
 std::int64_t ToMs(Time t) { return t.time_since_epoch().count(); }
 Time FromMs(std::int64_t ms) { return Time(std::chrono::milliseconds(ms)); }
 
+// An optional filter is `(CAST(?N AS TEXT) IS NULL OR column = ?N)`: the CAST gives the
+// parameter its type on PostgreSQL, which cannot tell the type of a bare `?N IS NULL`.
 void BindOptionalText(Statement& s, int index, const std::optional<std::string>& value) {
   if (value) {
     s.BindText(index, *value);
   } else {
     s.BindNull(index);
   }
+}
+
+// Runs an INSERT ... RETURNING id and returns the id. A UNIQUE constraint that fails (a row
+// with that key committed meanwhile by another connection, which only PostgreSQL lets happen:
+// SQLite's writers take turns) is `conflict()`, thrown.
+template <typename MakeConflict>
+std::int64_t InsertedId(Statement& insert, MakeConflict conflict) {
+  try {
+    if (!insert.Step()) throw Error("INSERT returned no id: " + insert.sql());
+    const std::int64_t id = insert.ColumnInt(0);
+    insert.Step();  // finish the statement
+    return id;
+  } catch (const SqlError& e) {
+    if (e.is_unique_violation()) throw conflict();
+    throw;
+  }
+}
+
+// The ListMeasurements filter on ids (?1) and serials (?2), each bound as a JSON array or NULL.
+std::string_view IdsAndSerials(const Database& db) {
+  if (db.is_postgres()) {
+    return "(CAST(?1 AS TEXT) IS NULL OR m.id IN "
+           "(SELECT CAST(value AS BIGINT) FROM json_array_elements_text(CAST(?1 AS JSON)))) "
+           "AND (CAST(?2 AS TEXT) IS NULL OR m.serial IN "
+           "(SELECT value FROM json_array_elements_text(CAST(?2 AS JSON)))) ";
+  }
+  return "(?1 IS NULL OR m.id IN (SELECT value FROM json_each(?1))) "
+         "AND (?2 IS NULL OR m.serial IN (SELECT value FROM json_each(?2))) ";
 }
 
 // Samples as IEEE-754 binary64 little-endian: byte-for-byte the same on every machine, and
@@ -78,6 +108,12 @@ class Row {
     return Null() ? std::nullopt : std::optional(Text());
   }
   std::optional<Time> OptionalMs() { return Null() ? std::nullopt : std::optional(Ms()); }
+  /// A JSON value picked out of a document by `->` (its JSON text; NULL where the document
+  /// has nothing there): the value, or null.
+  json Picked() {
+    const auto text = OptionalText();
+    return text ? json::parse(*text) : json(nullptr);
+  }
 
  private:
   // Whether the next column is NULL; if so, steps over it.
@@ -236,14 +272,15 @@ MeasurementRow ReadMeasurementRow(const Statement& s) {
 }
 
 // After kMeasurementRowColumns, for a UnitRow: the attempt (the measurement's rank among its
-// serial's measurements of that test by id, counted on measurements_by_serial_test) and one
-// JSON array of the answer's message, the first violation's message and the first probable
-// cause's description (json_array keeps each as stored: a string is told from an object).
+// serial's measurements of that test by id, counted on measurements_by_serial_test), the
+// answer's message, the first violation's message and the first probable cause's description.
+// `->` gives a value's JSON text on both engines (SQLite 3.38+, PostgreSQL), so a string is
+// told from an object here, not in SQL.
 constexpr std::string_view kUnitRowExtraColumns =
     "(SELECT count(*) FROM measurements a WHERE a.serial = m.serial AND a.test = m.test "
     "AND a.id <= m.id), "
-    "json_array(json_extract(r.response, '$.message'), json_extract(r.violations, '$[0].message'), "
-    "json_extract(r.response, '$.probable_causes[0].description'))";
+    "r.response -> 'message', r.violations -> 0 -> 'message', "
+    "r.response -> 'probable_causes' -> 0 -> 'description'";
 
 std::optional<std::string> UnitRowText(const json& j) {
   return j.is_string() ? std::optional(j.get<std::string>()) : std::nullopt;
@@ -254,23 +291,18 @@ UnitRow ReadUnitRow(const Statement& s) {
   UnitRow row;
   row.measurement = ReadMeasurementRow(r);
   row.attempt = static_cast<int>(r.Int());
-  const json texts = r.Json();
-  row.message = UnitRowText(texts.at(0));
-  row.top_violation = UnitRowText(texts.at(1));
-  row.probable_cause = UnitRowText(texts.at(2));
+  row.message = UnitRowText(r.Picked());
+  row.top_violation = UnitRowText(r.Picked());
+  row.probable_cause = UnitRowText(r.Picked());
   return row;
 }
 
-// measurements m JOIN results r. The answer's message and probable causes only if they have
-// the documented type (else NULL).
+// measurements m JOIN results r. The answer's message, probable causes and attempt as JSON
+// text (`->`), used only if they have the documented type.
 constexpr std::string_view kResultRowColumns =
     "m.id, m.serial, m.station, m.line, m.test, r.verdict, m.measured_at_ms, r.violations, "
-    "CASE WHEN json_type(r.response, '$.message') = 'text' "
-    "THEN json_extract(r.response, '$.message') END, "
-    "CASE WHEN json_type(r.response, '$.probable_causes') = 'array' "
-    "THEN json_extract(r.response, '$.probable_causes') END, r.metrics, m.profile_version_id, "
-    "CASE WHEN json_type(r.response, '$.attempt') = 'integer' "
-    "THEN json_extract(r.response, '$.attempt') END";
+    "r.response -> 'message', r.response -> 'probable_causes', r.metrics, "
+    "m.profile_version_id, r.response -> 'attempt'";
 
 ResultRow ReadResultRow(const Statement& s) {
   Row r(s);
@@ -283,11 +315,14 @@ ResultRow ReadResultRow(const Statement& s) {
   row.verdict = r.AsVerdict();
   row.measured_at = r.Ms();
   row.violations = r.Json();
-  row.message = r.OptionalText().value_or("");
-  if (const auto causes = r.OptionalText()) row.probable_causes = json::parse(*causes);
+  if (const json message = r.Picked(); message.is_string()) row.message = message;
+  if (json causes = r.Picked(); causes.is_array()) row.probable_causes = std::move(causes);
   row.metrics = r.Json();
   row.profile_version_id = r.Int();
-  if (const auto attempt = r.OptionalInt()) row.attempt = static_cast<int>(*attempt);
+  const json attempt = r.Picked();
+  if (attempt.is_number_integer() && attempt >= 1 && attempt <= 1'000'000'000) {
+    row.attempt = attempt.get<int>();
+  }
   return row;
 }
 
@@ -319,8 +354,12 @@ TokenInfo ReadToken(const Statement& s) {
   return t;
 }
 
-std::optional<std::int64_t> ProfileId(Database& db, const std::string& name) {
-  Statement s(db, "SELECT id FROM profiles WHERE name = ?1");
+// The profile's id. `lock`: also lock its row for the transaction (PostgreSQL FOR UPDATE), so
+// concurrent changes of one profile on several daemons take turns; SQLite's BEGIN IMMEDIATE
+// already serialises every writer.
+std::optional<std::int64_t> ProfileId(Database& db, const std::string& name, bool lock = false) {
+  Statement s(db, lock && db.is_postgres() ? "SELECT id FROM profiles WHERE name = ?1 FOR UPDATE"
+                                           : "SELECT id FROM profiles WHERE name = ?1");
   s.BindText(1, name);
   if (!s.Step()) return std::nullopt;
   return s.ColumnInt(0);
@@ -415,8 +454,11 @@ std::unique_ptr<Statement> UnitSearchStatement(Database& db, const UnitQuery& q,
   if (q.profile_version && !q.profile) throw Error("a profile version needs its profile");
   const std::optional<std::string> serial_end =
       q.serial_prefix.empty() ? std::nullopt : SerialPrefixEnd(q.serial_prefix);
-  std::string inner = "SELECT m.id FROM measurements m INDEXED BY ";
-  inner.append(UnitSearchIndex(q)).append(" WHERE 1");
+  // PostgreSQL plans from its statistics and takes no index hints.
+  const bool pg = db.is_postgres();
+  std::string inner = "SELECT m.id FROM measurements m";
+  if (!pg) inner.append(" INDEXED BY ").append(UnitSearchIndex(q));
+  inner += " WHERE 1 = 1";
   if (!q.serial_prefix.empty()) inner += " AND m.serial >= :serial_from";
   if (serial_end) inner += " AND m.serial < :serial_to";
   if (q.station) inner += " AND m.station = :station";
@@ -432,23 +474,24 @@ std::unique_ptr<Statement> UnitSearchStatement(Database& db, const UnitQuery& q,
         "ON pp.id = pv.profile_id WHERE pp.name = :profile)";
   }
   if (q.verdict) {
-    inner +=
-        " AND EXISTS (SELECT 1 FROM results rv INDEXED BY results_by_measurement_verdict "
-        "WHERE rv.measurement_id = m.id AND rv.verdict = :verdict)";
+    inner += std::string(" AND EXISTS (SELECT 1 FROM results rv") +
+             (pg ? "" : " INDEXED BY results_by_measurement_verdict") +
+             " WHERE rv.measurement_id = m.id AND rv.verdict = :verdict)";
   }
   if (q.from) inner += " AND m.measured_at_ms >= :from";
   if (q.to) inner += " AND m.measured_at_ms < :to";
   if (q.after) inner += " AND (m.measured_at_ms, m.id) < (:after_ms, :after_id)";
   inner += " ORDER BY m.measured_at_ms DESC, m.id DESC LIMIT :limit";
 
-  // CROSS JOIN keeps SQLite's join order: the page first, then one lookup per row.
+  // CROSS JOIN keeps SQLite's join order: the page first, then one lookup per row (PostgreSQL
+  // has no CROSS JOIN ... ON, and finds that order itself).
+  const std::string join = pg ? " JOIN " : " CROSS JOIN ";
   std::string sql(lead);
   sql += Select(std::string(kMeasurementRowColumns) + ", " + std::string(kUnitRowExtraColumns),
-                "FROM (" + inner +
-                    ") page CROSS JOIN measurements m ON m.id = page.id "
-                    "CROSS JOIN results r ON r.measurement_id = m.id "
-                    "CROSS JOIN profile_versions v ON v.id = m.profile_version_id "
-                    "CROSS JOIN profiles p ON p.id = v.profile_id "
+                "FROM (" + inner + ") page" + join + "measurements m ON m.id = page.id" + join +
+                    "results r ON r.measurement_id = m.id" + join +
+                    "profile_versions v ON v.id = m.profile_version_id" + join +
+                    "profiles p ON p.id = v.profile_id "
                     "ORDER BY m.measured_at_ms DESC, m.id DESC");
   auto s = std::make_unique<Statement>(db, sql);
   if (!q.serial_prefix.empty()) s->BindText(":serial_from", q.serial_prefix);
@@ -555,7 +598,7 @@ NewProfileVersion NewProfileVersion::FromDocument(const json& document) {
   return v;
 }
 
-Store::Store(const std::string& path) : db_(path) { Migrate(db_); }
+Store::Store(const std::string& locator) : db_(locator) { Migrate(db_); }
 
 void Store::Audit(Time at, const std::string& actor, const std::string& action,
                   std::optional<std::int64_t> profile_id, const json& details) {
@@ -579,9 +622,11 @@ std::int64_t Store::CreateProfile(const std::string& name, const std::string& ac
   Transaction tx(db_);
   // Checked first rather than caught from the UNIQUE constraint, for a message that names it.
   if (ProfileId(db_, name)) throw ConflictError("profile '" + name + "' already exists");
-  Statement insert(db_, "INSERT INTO profiles (name, created_at_ms) VALUES (?1, ?2)");
-  insert.BindText(1, name).BindInt(2, ToMs(at)).Run();
-  const std::int64_t id = db_.LastInsertRowId();
+  Statement insert(db_, "INSERT INTO profiles (name, created_at_ms) VALUES (?1, ?2) RETURNING id");
+  insert.BindText(1, name).BindInt(2, ToMs(at));
+  const std::int64_t id = InsertedId(insert, [&] {
+    return ConflictError("profile '" + name + "' already exists");  // made meanwhile elsewhere
+  });
   Audit(at, actor, "profile.create", id, json{{"name", name}});
   tx.Commit();
   return id;
@@ -589,9 +634,10 @@ std::int64_t Store::CreateProfile(const std::string& name, const std::string& ac
 
 ProfileVersion Store::AddProfileVersion(const std::string& profile, const NewProfileVersion& v) {
   Transaction tx(db_);
-  const auto profile_id = ProfileId(db_, profile);
+  const auto profile_id = ProfileId(db_, profile, /*lock=*/true);
   if (!profile_id) throw NotFoundError("no profile '" + profile + "'");
-  // The write lock of the transaction makes max + 1 safe against a concurrent writer.
+  // The write lock of the transaction (SQLite) or of the profile's row (PostgreSQL) makes
+  // max + 1 safe against a concurrent writer.
   Statement next(
       db_, "SELECT coalesce(max(version), 0) + 1 FROM profile_versions WHERE profile_id = ?1");
   next.BindInt(1, *profile_id).Step();
@@ -599,7 +645,7 @@ ProfileVersion Store::AddProfileVersion(const std::string& profile, const NewPro
   Statement insert(
       db_,
       "INSERT INTO profile_versions (profile_id, version, model, tests, bands, author, "
-      "comment, created_at_ms, extra) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)");
+      "comment, created_at_ms, extra) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9) RETURNING id");
   insert.BindInt(1, *profile_id)
       .BindInt(2, number)
       .BindText(3, v.model.dump())
@@ -608,9 +654,11 @@ ProfileVersion Store::AddProfileVersion(const std::string& profile, const NewPro
       .BindText(6, v.author)
       .BindText(7, v.comment)
       .BindInt(8, ToMs(v.created_at))
-      .BindText(9, v.extra.dump())
-      .Run();
-  const std::int64_t id = db_.LastInsertRowId();
+      .BindText(9, v.extra.dump());
+  const std::int64_t id = InsertedId(insert, [&] {
+    return ConflictError("profile '" + profile + "' got version " + std::to_string(number) +
+                         " meanwhile");
+  });
   Audit(v.created_at, v.author, "profile.version.add", profile_id,
         json{{"version", number}, {"version_id", id}, {"comment", v.comment}});
   tx.Commit();
@@ -674,7 +722,7 @@ std::optional<ProfileVersion> Store::GetVersion(const std::string& profile, int 
 void Store::ActivateVersion(const std::string& profile, int version, const std::string& actor,
                             Time at, const std::string& reason) {
   Transaction tx(db_);
-  const auto profile_id = ProfileId(db_, profile);
+  const auto profile_id = ProfileId(db_, profile, /*lock=*/true);
   if (!profile_id) throw NotFoundError("no profile '" + profile + "'");
   Statement find(db_, "SELECT id FROM profile_versions WHERE profile_id = ?1 AND version = ?2");
   find.BindInt(1, *profile_id).BindInt(2, version);
@@ -707,7 +755,7 @@ std::optional<ProfileVersion> Store::ActiveVersion(const std::string& profile) {
 std::vector<AuditEntry> Store::AuditLog(const std::optional<std::string>& profile) {
   Statement s(db_, Select(kAuditColumns,
                           "FROM audit_log a LEFT JOIN profiles p ON p.id = a.profile_id "
-                          "WHERE ?1 IS NULL OR p.name = ?1 ORDER BY a.id"));
+                          "WHERE CAST(?1 AS TEXT) IS NULL OR p.name = ?1 ORDER BY a.id"));
   BindOptionalText(s, 1, profile);
   std::vector<AuditEntry> out;
   while (s.Step()) out.push_back(ReadAudit(s));
@@ -720,8 +768,10 @@ std::vector<AuditEntry> Store::AuditLog(const std::optional<std::string>& profil
 Recorded Store::RecordMeasurement(const Measurement& m, const Result& r,
                                   const ResponseBuilder& make_response) {
   Transaction tx(db_);
-  // Inside the write transaction, so a concurrent retry with the same key waits for the first
-  // to commit and then finds it here instead of failing on the UNIQUE constraint.
+  // Inside the write transaction: on SQLite a concurrent retry with the same key waits for the
+  // first to commit and then finds it here. On PostgreSQL two daemons can both get past this
+  // look-up; the insert below settles it (ON CONFLICT DO NOTHING waits for the other
+  // transaction, and inserts nothing if it committed).
   if (m.idempotency_key) {
     if (auto first = FindByIdempotencyKey(m.station, *m.idempotency_key)) return *first;
   }
@@ -737,7 +787,8 @@ Recorded Store::RecordMeasurement(const Measurement& m, const Result& r,
   Statement insert(db_,
                    "INSERT INTO measurements (serial, station, line, test, profile_version_id, "
                    "measured_at_ms, received_at_ms, idempotency_key, metadata, num_samples) "
-                   "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)");
+                   "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10) "
+                   "ON CONFLICT (station, idempotency_key) DO NOTHING RETURNING id");
   insert.BindText(1, m.serial)
       .BindText(2, m.station)
       .BindText(3, m.line)
@@ -748,8 +799,16 @@ Recorded Store::RecordMeasurement(const Measurement& m, const Result& r,
       .BindText(9, metadata.dump())
       .BindInt(10, static_cast<std::int64_t>(m.trace.num_samples()));
   BindOptionalText(insert, 8, m.idempotency_key);
-  insert.Run();
-  const std::int64_t measurement_id = db_.LastInsertRowId();
+  if (!insert.Step()) {
+    // Nothing inserted: another daemon stored this key between the look-up and the insert,
+    // and has committed (READ COMMITTED: this statement sees it). Its answer is the answer.
+    if (m.idempotency_key) {
+      if (auto first = FindByIdempotencyKey(m.station, *m.idempotency_key)) return *first;
+    }
+    throw Error("measurement of " + m.serial + " was neither stored nor found");
+  }
+  const std::int64_t measurement_id = insert.ColumnInt(0);
+  insert.Step();  // finish the statement
 
   Statement channel(db_,
                     "INSERT INTO measurement_channels (measurement_id, position, name, samples) "
@@ -769,17 +828,18 @@ Recorded Store::RecordMeasurement(const Measurement& m, const Result& r,
   out.response = make_response ? make_response(measurement_id) : json::object();
   Statement result(db_,
                    "INSERT INTO results (measurement_id, verdict, metrics, violations, response, "
-                   "decided_at_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6)");
+                   "decided_at_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6) RETURNING id");
   result.BindInt(1, measurement_id)
       .BindText(2, VerdictName(r.verdict))
       .BindText(3, r.metrics.dump())
       .BindText(4, r.violations.dump())
       .BindText(5, out.response.dump())
-      .BindInt(6, ToMs(r.decided_at))
-      .Run();
-  out.result_id = db_.LastInsertRowId();
-  // With synchronous=FULL the commit is on disk when it returns: only then may the station be
-  // told its result.
+      .BindInt(6, ToMs(r.decided_at));
+  out.result_id = InsertedId(result, [&] {
+    return ConflictError("measurement " + std::to_string(measurement_id) + " has a result");
+  });
+  // With synchronous=FULL (SQLite) or synchronous_commit=on (PostgreSQL) the commit is on disk
+  // when it returns: only then may the station be told its result.
   tx.Commit();
   return out;
 }
@@ -831,8 +891,9 @@ int Store::CountAttempts(const std::string& serial, const std::string& test) {
 }
 
 std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
-  // Lists of ids and serials are bound as one JSON array each and expanded by json_each, so
-  // the SQL text never depends on the input.
+  // Lists of ids and serials are bound as one JSON array each and expanded by json_each
+  // (SQLite) or json_array_elements_text (PostgreSQL), so the SQL text never depends on the
+  // input.
   json ids = json::array(), serials = json::array();
   for (std::int64_t id : q.ids) ids.push_back(id);
   for (const std::string& serial : q.serials) serials.push_back(serial);
@@ -843,12 +904,14 @@ std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
                           "FROM measurements m JOIN results r ON r.measurement_id = m.id "
                           "JOIN profile_versions v ON v.id = m.profile_version_id "
                           "JOIN profiles p ON p.id = v.profile_id "
-                          "WHERE (?1 IS NULL OR m.id IN (SELECT value FROM json_each(?1))) "
-                          "AND (?2 IS NULL OR m.serial IN (SELECT value FROM json_each(?2))) "
-                          "AND (?3 IS NULL OR p.name = ?3) AND (?4 IS NULL OR m.test = ?4) "
-                          "AND (?5 IS NULL OR m.line = ?5) AND (?6 IS NULL OR m.station = ?6) "
-                          "AND (?7 IS NULL OR m.measured_at_ms >= ?7) "
-                          "AND (?8 IS NULL OR m.measured_at_ms < ?8) " +
+                          "WHERE " +
+                              std::string(IdsAndSerials(db_)) +
+                              "AND (CAST(?3 AS TEXT) IS NULL OR p.name = ?3) AND (CAST(?4 AS TEXT) "
+                              "IS NULL OR m.test = ?4) "
+                              "AND (CAST(?5 AS TEXT) IS NULL OR m.line = ?5) AND (CAST(?6 AS TEXT) "
+                              "IS NULL OR m.station = ?6) "
+                              "AND (CAST(?7 AS BIGINT) IS NULL OR m.measured_at_ms >= ?7) "
+                              "AND (CAST(?8 AS BIGINT) IS NULL OR m.measured_at_ms < ?8) " +
                               order + "LIMIT ?9"));
   BindOptionalText(s, 1, q.ids.empty() ? std::nullopt : std::optional(ids.dump()));
   BindOptionalText(s, 2, q.serials.empty() ? std::nullopt : std::optional(serials.dump()));
@@ -874,10 +937,11 @@ std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
 
 std::vector<ResultRow> Store::ListResults(Time from, Time to,
                                           const std::optional<std::string>& line) {
-  Statement s(db_, Select(kResultRowColumns,
-                          "FROM measurements m JOIN results r ON r.measurement_id = m.id "
-                          "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
-                          "AND (?3 IS NULL OR m.line = ?3) ORDER BY m.measured_at_ms, m.id"));
+  Statement s(
+      db_, Select(kResultRowColumns,
+                  "FROM measurements m JOIN results r ON r.measurement_id = m.id "
+                  "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
+                  "AND (CAST(?3 AS TEXT) IS NULL OR m.line = ?3) ORDER BY m.measured_at_ms, m.id"));
   s.BindInt(1, ToMs(from)).BindInt(2, ToMs(to));
   BindOptionalText(s, 3, line);
   std::vector<ResultRow> out;
@@ -889,7 +953,7 @@ std::int64_t Store::CountResults(Time from, Time to, const std::optional<std::st
   Statement s(db_,
               "SELECT count(*) FROM measurements m JOIN results r ON r.measurement_id = m.id "
               "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
-              "AND (?3 IS NULL OR m.line = ?3)");
+              "AND (CAST(?3 AS TEXT) IS NULL OR m.line = ?3)");
   s.BindInt(1, ToMs(from)).BindInt(2, ToMs(to));
   BindOptionalText(s, 3, line);
   s.Step();
@@ -901,39 +965,84 @@ std::int64_t Store::CountResults(Time from, Time to, const std::optional<std::st
 
 namespace {
 
-// measurements m JOIN results r, with the metric's value ?5 and how many values match.
-constexpr std::string_view kSpcPointColumns =
-    "m.id, m.serial, m.line, m.test, m.measured_at_ms, r.verdict, "
-    "json_extract(r.metrics, ?5), m.profile_version_id, COUNT(*) OVER ()";
-// The results of one station in [?1, ?2), of test ?3 and line ?4 if given.
-constexpr std::string_view kSpcStationFilter =
-    "FROM measurements m JOIN results r ON r.measurement_id = m.id "
-    "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 AND m.station = ?6 "
-    "AND (?3 IS NULL OR m.test = ?3) AND (?4 IS NULL OR m.line = ?4) ";
-// A pass/fail result with a number at ?5 that ?7 (if given) does not exclude.
-constexpr std::string_view kSpcHasValue =
-    "r.verdict <> 'invalid' AND COALESCE(json_type(r.metrics, ?5), '') IN ('integer', 'real')";
-constexpr std::string_view kSpcExcluded =
-    "?7 IS NOT NULL AND COALESCE(json_type(r.metrics, ?7), '') = 'false'";
+// The SPC statements, in each engine's JSON functions: ?5 is the path to the value, ?7 the path
+// whose `false` excludes it (or NULL), bound as MetricPath() makes them.
+struct SpcSql {
+  std::string point_columns;   ///< measurements m JOIN results r: a point and how many match
+  std::string station_filter;  ///< the results of station ?6 in [?1, ?2), of test ?3, line ?4
+  std::string has_value;       ///< a pass/fail result with a number at ?5
+  std::string excluded;        ///< ?7 given and `false` there
+};
 
-void BindSpcQuery(Statement& s, const MetricPointQuery& q) {
+SpcSql MakeSpcSql(const Database& db) {
+  SpcSql q;
+  const bool pg = db.is_postgres();
+  // PostgreSQL: the path is a text[] ('{"rms","T_tb"}'), `#>` picks the value as JSON, whose
+  // text a double is read from; SQLite: a JSON path ('$."rms"."T_tb"') for json_extract.
+  const std::string value = pg ? "r.metrics #> CAST(?5 AS TEXT[])" : "json_extract(r.metrics, ?5)";
+  q.point_columns = "m.id, m.serial, m.line, m.test, m.measured_at_ms, r.verdict, " + value +
+                    ", m.profile_version_id, COUNT(*) OVER ()";
+  q.station_filter =
+      "FROM measurements m JOIN results r ON r.measurement_id = m.id "
+      "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 AND m.station = ?6 "
+      "AND (CAST(?3 AS TEXT) IS NULL OR m.test = ?3) AND (CAST(?4 AS TEXT) IS NULL OR m.line = "
+      "?4) ";
+  q.has_value = pg ? "r.verdict <> 'invalid' AND "
+                     "COALESCE(json_typeof(r.metrics #> CAST(?5 AS TEXT[])), '') = 'number'"
+                   : "r.verdict <> 'invalid' AND "
+                     "COALESCE(json_type(r.metrics, ?5), '') IN ('integer', 'real')";
+  q.excluded = pg ? "CAST(?7 AS TEXT) IS NOT NULL AND "
+                    "COALESCE(CAST(r.metrics #> CAST(?7 AS TEXT[]) AS TEXT), '') = 'false'"
+                  : "?7 IS NOT NULL AND COALESCE(json_type(r.metrics, ?7), '') = 'false'";
+  return q;
+}
+
+// A path of object keys as the engine's path parameter: SQLite `$."a"."b"`, PostgreSQL the
+// text[] literal `{"a","b"}`. Empty: NULL (no path).
+std::optional<std::string> MetricPath(const Database& db, const std::vector<std::string>& keys) {
+  if (keys.empty()) return std::nullopt;
+  std::string path = db.is_postgres() ? "{" : "$";
+  for (std::size_t i = 0; i < keys.size(); ++i) {
+    const std::string& key = keys[i];
+    if (key.empty()) throw Error("an empty key in a metric path");
+    if (db.is_postgres()) {
+      if (i > 0) path += ',';
+      path += '"';
+      for (char c : key) {
+        if (c == '"' || c == '\\') path += '\\';
+        path += c;
+      }
+      path += '"';
+    } else {
+      // SQLite's JSON path has no escape inside a quoted label.
+      if (key.find('"') != std::string::npos) throw Error("a '\"' in a metric path key");
+      path += ".\"" + key + "\"";
+    }
+  }
+  if (db.is_postgres()) path += '}';
+  return path;
+}
+
+void BindSpcQuery(Statement& s, const Database& db, const MetricPointQuery& q) {
   s.BindInt(1, ToMs(q.from)).BindInt(2, ToMs(q.to));
   BindOptionalText(s, 3, q.test);
   BindOptionalText(s, 4, q.line);
-  s.BindText(5, q.path).BindText(6, q.station);
-  BindOptionalText(s, 7,
-                   q.exclude_if_false.empty() ? std::nullopt : std::optional(q.exclude_if_false));
+  const auto path = MetricPath(db, q.path);
+  if (!path) throw Error("a metric query needs a path");
+  s.BindText(5, *path).BindText(6, q.station);
+  BindOptionalText(s, 7, MetricPath(db, q.exclude_if_false));
 }
 
 }  // namespace
 
 MetricPoints Store::ListMetricPoints(const MetricPointQuery& q) {
   MetricPoints out;
-  Statement s(db_, Select(kSpcPointColumns,
-                          std::string(kSpcStationFilter) + "AND " + std::string(kSpcHasValue) +
-                              " AND NOT (" + std::string(kSpcExcluded) +
-                              ") ORDER BY m.measured_at_ms DESC, m.id DESC LIMIT ?8"));
-  BindSpcQuery(s, q);
+  const SpcSql sql = MakeSpcSql(db_);
+  Statement s(db_, Select(sql.point_columns, sql.station_filter + "AND " + sql.has_value +
+                                                 " AND NOT (" + sql.excluded +
+                                                 ") ORDER BY m.measured_at_ms DESC, m.id DESC "
+                                                 "LIMIT ?8"));
+  BindSpcQuery(s, db_, q);
   s.BindInt(8, static_cast<std::int64_t>(q.limit));
   while (s.Step()) {
     Row r(s);
@@ -950,13 +1059,14 @@ MetricPoints Store::ListMetricPoints(const MetricPointQuery& q) {
     out.points.push_back(std::move(p));
   }
   std::reverse(out.points.begin(), out.points.end());
+  // Counts as SUM(CASE ... 1 ELSE 0): PostgreSQL sums no booleans.
   Statement c(db_,
-              "SELECT COALESCE(SUM(r.verdict = 'invalid'), 0), "
-              "COALESCE(SUM(r.verdict <> 'invalid' AND NOT (" +
-                  std::string(kSpcHasValue) + ")), 0), COALESCE(SUM(" + std::string(kSpcHasValue) +
-                  " AND (" + std::string(kSpcExcluded) + ")), 0) " +
-                  std::string(kSpcStationFilter));
-  BindSpcQuery(c, q);
+              "SELECT COALESCE(SUM(CASE WHEN r.verdict = 'invalid' THEN 1 ELSE 0 END), 0), "
+              "COALESCE(SUM(CASE WHEN r.verdict <> 'invalid' AND NOT (" +
+                  sql.has_value + ") THEN 1 ELSE 0 END), 0), COALESCE(SUM(CASE WHEN " +
+                  sql.has_value + " AND (" + sql.excluded + ") THEN 1 ELSE 0 END), 0) " +
+                  sql.station_filter);
+  BindSpcQuery(c, db_, q);
   if (c.Step()) {
     out.invalid = static_cast<std::size_t>(c.ColumnInt(0));
     out.without_value = static_cast<std::size_t>(c.ColumnInt(1));
@@ -973,13 +1083,15 @@ std::vector<MetricGroup> Store::ListMetricGroups(Time from, Time to,
               "SELECT g.station, g.test, g.version_id, g.results, g.invalid, g.first_ms, "
               "g.last_ms, (SELECT metrics FROM results WHERE measurement_id = g.newest) FROM ("
               "SELECT m.station AS station, m.test AS test, m.profile_version_id AS version_id, "
-              "SUM(r.verdict <> 'invalid') AS results, SUM(r.verdict = 'invalid') AS invalid, "
+              "SUM(CASE WHEN r.verdict <> 'invalid' THEN 1 ELSE 0 END) AS results, "
+              "SUM(CASE WHEN r.verdict = 'invalid' THEN 1 ELSE 0 END) AS invalid, "
               "MIN(CASE WHEN r.verdict <> 'invalid' THEN m.measured_at_ms END) AS first_ms, "
               "MAX(CASE WHEN r.verdict <> 'invalid' THEN m.measured_at_ms END) AS last_ms, "
               "MAX(CASE WHEN r.verdict <> 'invalid' THEN m.id END) AS newest "
               "FROM measurements m JOIN results r ON r.measurement_id = m.id "
               "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
-              "AND (?3 IS NULL OR m.station = ?3) AND (?4 IS NULL OR m.line = ?4) "
+              "AND (CAST(?3 AS TEXT) IS NULL OR m.station = ?3) AND (CAST(?4 AS TEXT) IS NULL OR "
+              "m.line = ?4) "
               "GROUP BY m.station, m.test, m.profile_version_id) g "
               "ORDER BY g.station, g.test, g.version_id LIMIT ?5");
   s.BindInt(1, ToMs(from)).BindInt(2, ToMs(to));
@@ -1024,6 +1136,13 @@ UnitPage Store::SearchUnits(const UnitQuery& query) {
 }
 
 std::vector<std::string> Store::ExplainUnitSearch(const UnitQuery& query) {
+  if (db_.is_postgres()) {
+    // PostgreSQL's EXPLAIN: one text row a line, already indented.
+    const auto s = UnitSearchStatement(db_, query, "EXPLAIN ");
+    std::vector<std::string> lines;
+    while (s->Step()) lines.push_back(s->ColumnText(0));
+    return lines;
+  }
   const auto s = UnitSearchStatement(db_, query, "EXPLAIN QUERY PLAN ");
   // Columns: id, parent, notused, detail; a step's parent comes before it.
   std::map<std::int64_t, std::size_t> depth = {{0, 0}};
@@ -1054,14 +1173,15 @@ CreatedToken Store::CreateToken(const std::string& name, Role role,
   created.token = NewTokenSecret();
   Statement insert(db_,
                    "INSERT INTO tokens (name, role, station, sha256, created_at_ms) "
-                   "VALUES (?1, ?2, ?3, ?4, ?5)");
+                   "VALUES (?1, ?2, ?3, ?4, ?5) RETURNING id");
   insert.BindText(1, name)
       .BindText(2, RoleName(role))
       .BindText(4, Sha256Hex(created.token))
       .BindInt(5, ToMs(at));
   BindOptionalText(insert, 3, station);
-  insert.Run();
-  created.id = db_.LastInsertRowId();
+  created.id = InsertedId(insert, [&] {
+    return ConflictError("a live token named '" + name + "' already exists");  // made meanwhile
+  });
   Audit(at, actor, "token.create", std::nullopt,
         json{{"token_id", created.id},
              {"name", name},
@@ -1085,8 +1205,9 @@ void Store::RevokeToken(std::int64_t id, const std::string& actor, Time at) {
   Transaction tx(db_);
   Statement revoke(db_,
                    "UPDATE tokens SET revoked_at_ms = ?1 WHERE id = ?2 AND revoked_at_ms IS NULL");
-  revoke.BindInt(1, ToMs(at)).BindInt(2, id).Run();
-  if (db_.Changes() != 1) throw NotFoundError("no live token with id " + std::to_string(id));
+  if (revoke.BindInt(1, ToMs(at)).BindInt(2, id).Run() != 1) {
+    throw NotFoundError("no live token with id " + std::to_string(id));
+  }
   Audit(at, actor, "token.revoke", std::nullopt, json{{"token_id", id}});
   tx.Commit();
 }

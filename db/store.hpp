@@ -1,8 +1,9 @@
 #pragma once
 /// The repository of epsqc's data: profiles and their immutable versions, measurements with
-/// their traces, results, API tokens and the audit log, as typed functions over one SQLite
-/// connection. Each function is one logical operation in one transaction: it happens entirely
-/// or not at all. Knows nothing of HTTP; the server maps the errors below to status codes.
+/// their traces, results, API tokens and the audit log, as typed functions over one connection
+/// to SQLite or PostgreSQL (db/database.hpp); the same code and the same guarantees on both. Each
+/// function is one logical operation in one transaction: it happens entirely or not at all. Knows
+/// nothing of HTTP; the server maps the errors below to status codes.
 
 #include <chrono>
 #include <cstdint>
@@ -15,7 +16,7 @@
 
 #include "core/eol/verdict.hpp"
 #include "core/trace/trace.hpp"
-#include "db/sqlite.hpp"
+#include "db/database.hpp"
 
 namespace epsqc::db {
 
@@ -204,12 +205,11 @@ struct MetricPointQuery {
   std::string station;
   std::optional<std::string> test, line;
   Time from{}, to{};
-  /// A SQLite JSON path into a result's metrics made by the caller, e.g. `$."rms"."T_tb"`
-  /// (never text from a client as it came: an invalid path is a SqlError).
-  std::string path;
-  /// A JSON path whose value `false` excludes the result (a parameter estimate that is not
-  /// identifiable: `$."parameters"."lugre_worm.F_C"."identifiable"`); empty: none.
-  std::string exclude_if_false;
+  /// The object keys leading to the value in a result's metrics, e.g. {"rms", "T_tb"}.
+  std::vector<std::string> path;
+  /// The keys of a value whose `false` excludes the result (a parameter estimate that is not
+  /// identifiable: {"parameters", "lugre_worm.F_C", "identifiable"}); empty: none.
+  std::vector<std::string> exclude_if_false;
   std::size_t limit = 1000;  ///< the newest `limit` values
 };
 
@@ -323,9 +323,10 @@ struct CreatedToken {
 
 class Store {
  public:
-  /// Opens (creating if needed) the database at `path` (or Database::kMemory) and migrates it
-  /// to the current schema. Throws SchemaVersionError for a database of a newer epsqc.
-  explicit Store(const std::string& path);
+  /// Opens the database a locator names (a SQLite path, `sqlite:PATH`, Database::kMemory or a
+  /// `postgresql://` URI; SQLite files are created if needed) and migrates it to the current
+  /// schema. Throws SchemaVersionError for a database of a newer epsqc.
+  explicit Store(const std::string& locator);
 
   Database& database() { return db_; }
 
@@ -401,8 +402,8 @@ class Store {
   /// delivers the rows in order; the others are checked on the way. Throws Error for a limit
   /// outside 1 .. kMaxUnitPageRows or a profile_version without a profile.
   UnitPage SearchUnits(const UnitQuery& query);
-  /// SQLite's plan of that search (EXPLAIN QUERY PLAN), one line per step, indented by depth:
-  /// for the tests and for whoever tunes the indexes.
+  /// The engine's plan of that search (SQLite EXPLAIN QUERY PLAN, PostgreSQL EXPLAIN), one line
+  /// per step, indented by depth: for the tests and for whoever tunes the indexes.
   std::vector<std::string> ExplainUnitSearch(const UnitQuery& query);
 
   // Tokens.

@@ -10,7 +10,7 @@
 #include "core/eol/check.hpp"
 #include "core/model/profile.hpp"
 #include "db/crypto.hpp"
-#include "db/sqlite.hpp"
+#include "db/database.hpp"
 #include "server/api/benchmark_cache.hpp"
 #include "server/api/lab_jobs.hpp"
 #include "server/report/html.hpp"
@@ -186,21 +186,45 @@ void App::Log(const json& line) const {
 }
 
 std::unique_ptr<db::Store> App::AcquireStore() {
-  {
-    std::lock_guard lock(pool_mutex_);
-    if (!pool_.empty()) {
-      auto store = std::move(pool_.back());
+  for (;;) {
+    std::unique_ptr<db::Store> store;
+    {
+      std::lock_guard lock(pool_mutex_);
+      if (pool_.empty()) break;
+      store = std::move(pool_.back());
       pool_.pop_back();
-      return store;
     }
+    // A PostgreSQL connection the server closed while it was idle (a restart, a failover) is
+    // dropped here, so the request gets a working one instead of an error.
+    if (store->database().healthy()) return store;
+    pool_dropped_.fetch_add(1, std::memory_order_relaxed);
   }
+  pool_opened_.fetch_add(1, std::memory_order_relaxed);
   return std::make_unique<db::Store>(config_.db_path);
 }
 
 void App::ReleaseStore(std::unique_ptr<db::Store> store) {
   if (!store) return;
+  // A connection left in a transaction (an exception between BEGIN and the rollback) or
+  // broken is not reused.
+  if (!store->database().healthy() || store->database().InTransaction()) {
+    pool_dropped_.fetch_add(1, std::memory_order_relaxed);
+    return;
+  }
   std::lock_guard lock(pool_mutex_);
+  if (pool_.size() >= kMaxIdleConnections) return;  // closed: more than a burst needs
   pool_.push_back(std::move(store));
+}
+
+App::PoolFigures App::pool_figures() const {
+  PoolFigures f;
+  {
+    std::lock_guard lock(pool_mutex_);
+    f.idle = pool_.size();
+  }
+  f.opened = pool_opened_.load(std::memory_order_relaxed);
+  f.dropped = pool_dropped_.load(std::memory_order_relaxed);
+  return f;
 }
 
 void App::SeedDefaultProfile() {

@@ -30,7 +30,9 @@ struct ShiftCalendar;
 namespace epsqc::api {
 
 struct AppConfig {
-  std::string db_path;                         ///< SQLite file (or db::Database::kMemory)
+  /// The store's locator (db::ParseLocator): a SQLite file (or db::Database::kMemory), or a
+  /// `postgresql://` URI.
+  std::string db_path;
   std::size_t body_limit = 32u * 1024 * 1024;  ///< [bytes] larger bodies get 413
   /// [bytes] of prepared benchmarks (simulated responses and sensitivities) kept in memory.
   std::size_t benchmark_cache_bytes = 256u * 1024 * 1024;
@@ -187,9 +189,20 @@ class App {
   db::Time Now() const { return config_.clock(); }
   void Log(const nlohmann::json& line) const;
 
-  /// Opens a connection of the pool (kept for reuse when the lease ends).
+  /// Opens a connection of the pool (kept for reuse when the lease ends). A connection found
+  /// broken (PostgreSQL restarted) is dropped and another taken or opened. Throws db::SqlError
+  /// (is_unavailable) when the database cannot be reached.
   std::unique_ptr<db::Store> AcquireStore();
   void ReleaseStore(std::unique_ptr<db::Store> store);
+  /// Idle connections kept for reuse at most: more than the HTTP threads and lab workers use at
+  /// once, far below PostgreSQL's max_connections (100) for two or three daemons.
+  static constexpr std::size_t kMaxIdleConnections = 16;
+  struct PoolFigures {
+    std::size_t idle = 0;       ///< connections waiting in the pool now
+    std::uint64_t opened = 0;   ///< connections opened since start
+    std::uint64_t dropped = 0;  ///< connections found broken (or left mid-transaction) and closed
+  };
+  PoolFigures pool_figures() const;
 
  private:
   Response Dispatch(Context& ctx, std::string& route_name);
@@ -206,8 +219,9 @@ class App {
   AppConfig config_;
   Metrics metrics_;
   std::vector<Route> routes_;
-  std::mutex pool_mutex_;
+  mutable std::mutex pool_mutex_;
   std::vector<std::unique_ptr<db::Store>> pool_;
+  std::atomic<std::uint64_t> pool_opened_{0}, pool_dropped_{0};
   std::unique_ptr<BenchmarkCache> benchmarks_;
   std::unique_ptr<LabJobs> lab_;
   std::shared_ptr<const report::ShiftCalendar> calendar_;

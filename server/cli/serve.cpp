@@ -12,7 +12,7 @@
 #include <set>
 
 #include "core/common/error.hpp"
-#include "db/sqlite.hpp"
+#include "db/database.hpp"
 #include "server/api/app.hpp"
 #include "server/cli/commands.hpp"
 #include "server/http/server.hpp"
@@ -115,12 +115,52 @@ T Bounded(T flag, const json& config, const std::string& key, const std::string&
   return v;
 }
 
+// Before anything opens a SQLite file for writing: its directory exists (created on first
+// start, as `--db var/epsqc.db` promises), it can be written, and SQLite's own check finds it
+// sound (a corrupt database is refused, never migrated or written over).
+void CheckSqliteFile(const std::string& path, const json& config, const std::string& cfg) {
+  const auto dir = std::filesystem::path(path).parent_path();
+  if (!dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec) throw InputError(path, "", "cannot create its directory: " + ec.message());
+  }
+  // A database that cannot be written (a disk remounted read-only after an error) is refused
+  // with that cause before SQLite is asked to open it.
+  if (const std::string problem = db::WriteProblem(path); !problem.empty()) {
+    throw InputError(path, "", problem);
+  }
+  const std::string check = ConfigValue<std::string>(config, "integrity_check", cfg, "quick");
+  if (check != "quick" && check != "full" && check != "off") {
+    throw InputError(cfg, "field integrity_check",
+                     "must be quick, full or off, got '" + check + "'");
+  }
+  if (check == "off") return;
+  std::vector<std::string> problems;
+  try {
+    problems = db::CheckIntegrity(path, check == "full");
+  } catch (const db::Error& e) {
+    throw InputError(path, "", e.what());
+  }
+  if (!problems.empty()) {
+    std::string list;
+    for (const auto& p : problems) list += (list.empty() ? "" : "; ") + p;
+    throw InputError(path, "",
+                     "the database is corrupt (PRAGMA " +
+                         std::string(check == "full" ? "integrity_check" : "quick_check") + ": " +
+                         list +
+                         "); it was not changed. Restore the last backup (epsqc backup) or "
+                         "move it away to start with an empty one");
+  }
+}
+
 int RunServe(const ServeArgs& a) {
   const json config = a.config.empty() ? json::object() : ReadConfig(a.config);
   const std::string& cfg = a.config;
   api::AppConfig app_config;
   app_config.db_path = !a.db.empty() ? a.db : ConfigValue<std::string>(config, "db", cfg, "");
-  if (app_config.db_path.empty()) throw InputError("", "--db", "is required (the SQLite file)");
+  if (app_config.db_path.empty())
+    throw InputError("", "--db", "is required (a SQLite file or a postgresql:// URI)");
   http_server::ServerOptions options;
   const std::string listen =
       !a.listen.empty() ? a.listen
@@ -178,49 +218,18 @@ int RunServe(const ServeArgs& a) {
       !a.no_default_profile && ConfigValue<bool>(config, "default_profile", cfg, true);
   if (load_default) app_config.default_profile = json::parse(kDefaultProfileJson);
 
-  // The database directory is created on first start, as `--db var/epsqc.db` promises.
-  const auto dir = std::filesystem::path(app_config.db_path).parent_path();
-  if (!dir.empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(dir, ec);
-    if (ec)
-      throw InputError(app_config.db_path, "", "cannot create its directory: " + ec.message());
+  db::Locator locator;
+  try {
+    locator = db::ParseLocator(app_config.db_path);
+  } catch (const db::Error& e) {
+    throw InputError("", "--db", e.what());
   }
-  // A database that cannot be written (a disk remounted read-only after an error) is refused
-  // with that cause before SQLite is asked to open it.
-  if (const std::string problem = db::WriteProblem(app_config.db_path); !problem.empty()) {
-    throw InputError(app_config.db_path, "", problem);
-  }
-  // SQLite's own check before anything opens the file for writing: a corrupt database is
-  // refused, never migrated or written over.
-  const std::string check = ConfigValue<std::string>(config, "integrity_check", cfg, "quick");
-  if (check != "quick" && check != "full" && check != "off") {
-    throw InputError(cfg, "field integrity_check",
-                     "must be quick, full or off, got '" + check + "'");
-  }
-  if (check != "off") {
-    std::vector<std::string> problems;
-    try {
-      problems = db::CheckIntegrity(app_config.db_path, check == "full");
-    } catch (const db::Error& e) {
-      throw InputError(app_config.db_path, "", e.what());
-    }
-    if (!problems.empty()) {
-      std::string list;
-      for (const auto& p : problems) list += (list.empty() ? "" : "; ") + p;
-      throw InputError(app_config.db_path, "",
-                       "the database is corrupt (PRAGMA " +
-                           std::string(check == "full" ? "integrity_check" : "quick_check") + ": " +
-                           list +
-                           "); it was not changed. Restore the last backup (epsqc backup) or "
-                           "move it away to start with an empty one");
-    }
-  }
+  if (locator.backend == db::Backend::kSqlite) CheckSqliteFile(locator.target, config, cfg);
   std::unique_ptr<api::App> app;
   try {
     app = std::make_unique<api::App>(app_config);
   } catch (const db::Error& e) {
-    throw InputError(app_config.db_path, "", e.what());
+    throw InputError(locator.display, "", e.what());
   }
   auto log_event = [&app](const std::string& event, const std::string& detail) {
     app->Log({{"ts", times::FormatIsoUtc(app->Now())},
@@ -255,7 +264,8 @@ int RunServe(const ServeArgs& a) {
             {"address", options.address},
             {"port", server->port()},
             {"tls", server->tls()},
-            {"db", app_config.db_path},
+            {"db", locator.display},
+            {"db_backend", db::BackendName(locator.backend)},
             {"threads", options.threads},
             {"workers", options.workers},
             {"max_queued", options.max_queued},

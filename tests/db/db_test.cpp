@@ -15,15 +15,17 @@
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "core/model/profile.hpp"
 #include "db/crypto.hpp"
+#include "db/database.hpp"
 #include "db/schema.hpp"
-#include "db/sqlite.hpp"
 #include "db/store.hpp"
+#include "tests/support/postgres_db.hpp"
 #include "tests/support/process_util.hpp"
 
 namespace epsqc::db {
@@ -89,22 +91,31 @@ Trace StationTrace(std::uint64_t seed, std::size_t samples) {
 // ---------------------------------------------------------------------------------------------
 // Fixture: every test runs on `:memory:` and on a file.
 
-enum class Backend { kMemory, kFile };
+enum class Storage { kMemory, kFile, kPostgres };
 
 // Names the backend in test listings (ctest), instead of its bytes.
-void PrintTo(Backend backend, std::ostream* out) {
-  *out << (backend == Backend::kMemory ? "memory" : "file");
+void PrintTo(Storage storage, std::ostream* out) {
+  *out << (storage == Storage::kMemory ? "memory"
+           : storage == Storage::kFile ? "file"
+                                       : "postgres");
 }
 
-class DbTest : public ::testing::TestWithParam<Backend> {
+class DbTest : public ::testing::TestWithParam<Storage> {
  protected:
   void SetUp() override {
-    path_ = GetParam() == Backend::kMemory ? std::string(Database::kMemory)
-                                           : (dir_ / "epsqc.db").string();
+    if (GetParam() == Storage::kPostgres) {
+      postgres_ = std::make_unique<test::FreshPostgresDatabase>();
+      path_ = postgres_->uri();
+    } else {
+      path_ = GetParam() == Storage::kMemory ? std::string(Database::kMemory)
+                                             : (dir_ / "epsqc.db").string();
+    }
     store_ = std::make_unique<Store>(path_);
   }
+  void TearDown() override { store_.reset(); }
 
-  bool on_file() const { return GetParam() == Backend::kFile; }
+  bool on_postgres() const { return GetParam() == Storage::kPostgres; }
+  bool on_file() const { return GetParam() == Storage::kFile; }
   Store& store() { return *store_; }
   Database& db() { return store_->database(); }
 
@@ -147,26 +158,38 @@ class DbTest : public ::testing::TestWithParam<Backend> {
   }
 
   TempDir dir_;
+  std::unique_ptr<test::FreshPostgresDatabase> postgres_;  // dropped after the store closes
   std::string path_;
   std::unique_ptr<Store> store_;
 };
 
-std::string BackendName(const ::testing::TestParamInfo<Backend>& info) {
-  return info.param == Backend::kMemory ? "memory" : "file";
+std::string StorageName(const ::testing::TestParamInfo<Storage>& info) {
+  std::ostringstream out;
+  PrintTo(info.param, &out);
+  return out.str();
 }
 
-#define EPSQC_DB_SUITE(Suite)                                                                   \
+// Every suite runs on the three: an in-memory SQLite database, a SQLite file, and a fresh
+// database on the PostgreSQL server the test run started (tests/support/postgres_server.hpp).
+#define EPSQC_DB_SUITE(Suite)                                                                  \
+  class Suite : public DbTest {};                                                              \
+  INSTANTIATE_TEST_SUITE_P(                                                                    \
+      Storage, Suite, ::testing::Values(Storage::kMemory, Storage::kFile, Storage::kPostgres), \
+      StorageName)
+// SQLite's own wrappers and files (pragmas, the backup API): on the two SQLite storages.
+#define EPSQC_SQLITE_SUITE(Suite)                                                               \
   class Suite : public DbTest {};                                                               \
-  INSTANTIATE_TEST_SUITE_P(Storage, Suite, ::testing::Values(Backend::kMemory, Backend::kFile), \
-                           BackendName)
+  INSTANTIATE_TEST_SUITE_P(Storage, Suite, ::testing::Values(Storage::kMemory, Storage::kFile), \
+                           StorageName)
 
-EPSQC_DB_SUITE(DbSqlite);
+EPSQC_DB_SUITE(DbWrappers);
+EPSQC_SQLITE_SUITE(DbSqlite);
 EPSQC_DB_SUITE(DbTransaction);
 EPSQC_DB_SUITE(DbMigration);
 EPSQC_DB_SUITE(DbProfiles);
 EPSQC_DB_SUITE(DbMeasurements);
 EPSQC_DB_SUITE(DbTokens);
-EPSQC_DB_SUITE(DbBackup);
+EPSQC_SQLITE_SUITE(DbBackup);
 
 // ---------------------------------------------------------------------------------------------
 // The wrappers
@@ -179,8 +202,10 @@ TEST_P(DbSqlite, ConnectionPragmasAreSet) {
   EXPECT_EQ(mode.ColumnText(0), on_file() ? "wal" : "memory");
 }
 
-TEST_P(DbSqlite, BoundValuesRoundTripUnchanged) {
-  db().Execute("CREATE TABLE v (i INTEGER, d REAL, s TEXT, b BLOB, n TEXT)");
+TEST_P(DbWrappers, BoundValuesRoundTripUnchanged) {
+  db().Execute(
+      Expanded("CREATE TABLE v (i {{INT}}, d DOUBLE PRECISION, s TEXT, b {{BLOB}}, n TEXT)",
+               db().backend()));
   // Text that would break concatenated SQL, and a blob with embedded zero bytes.
   const std::string text = "O'Brien\"; DROP TABLE v; --";
   const std::vector<unsigned char> blob = {0, 1, 0, 255, 39, 0};
@@ -202,17 +227,51 @@ TEST_P(DbSqlite, BoundValuesRoundTripUnchanged) {
   EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM v"), 1);
 }
 
-TEST_P(DbSqlite, ErrorsCarryTheSqlAndSqliteMessage) {
+// SQLite refuses bad SQL when it is prepared; PostgreSQL when it first runs (a statement is
+// prepared once its parameters' types are bound): either way, before anything happens, with
+// the SQL and the database's own words.
+void ExpectRefused(Database& db, const std::string& sql, const std::string& words) {
   try {
-    Statement bad(db(), "SELECT * FROM no_such_table");
-    FAIL() << "prepared a statement on a missing table";
+    Statement bad(db, sql);
+    bad.Step();
+    FAIL() << "ran " << sql;
   } catch (const SqlError& e) {
-    EXPECT_EQ(e.sql(), "SELECT * FROM no_such_table");
-    EXPECT_NE(std::string(e.what()).find("no such table"), std::string::npos) << e.what();
+    EXPECT_EQ(e.sql(), sql);
+    EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+    EXPECT_FALSE(e.is_unavailable()) << e.what();
   }
+}
+
+TEST_P(DbWrappers, ErrorsCarryTheSqlAndTheDatabasesMessage) {
+  ExpectRefused(db(), "SELECT * FROM no_such_table",
+                on_postgres() ? "\"no_such_table\" does not exist" : "no such table");
+  ExpectRefused(db(), "SELECT 1; SELECT 2",
+                on_postgres() ? "multiple commands" : "more than one statement");
   Statement s(db(), "SELECT ?1");
   EXPECT_THROW(s.BindInt(":missing", 1), SqlError);
-  EXPECT_THROW(Statement(db(), "SELECT 1; SELECT 2"), SqlError);
+  EXPECT_THROW(s.BindInt(2, 1), SqlError);
+}
+
+TEST_P(DbWrappers, AValueThatCannotBeStoredIsABadValueNotAnOutage) {
+  db().Execute("CREATE TABLE t (s TEXT)");
+  const std::string nul("a\0b", 3);
+  Statement insert(db(), "INSERT INTO t VALUES (?1)");
+  if (on_postgres()) {
+    // PostgreSQL keeps no NUL in a text: refused, never cut short at the NUL.
+    try {
+      insert.BindText(1, nul).Run();
+      FAIL() << "stored a NUL byte";
+    } catch (const SqlError& e) {
+      EXPECT_TRUE(e.is_bad_value()) << e.what();
+      EXPECT_FALSE(e.is_unavailable()) << e.what();
+    }
+    EXPECT_EQ(QueryInt(db(), "SELECT count(*) FROM t"), 0);
+  } else {
+    insert.BindText(1, nul).Run();
+    Statement read(db(), "SELECT s FROM t");
+    ASSERT_TRUE(read.Step());
+    EXPECT_EQ(read.ColumnText(0), nul);
+  }
 }
 
 TEST(DbSqliteFile, AFileThatIsNotADatabaseIsRefusedByName) {
@@ -335,14 +394,21 @@ TEST_P(DbMigration, ANewDatabaseIsAtTheLatestVersionAndMigratingAgainDoesNothing
   EXPECT_EQ(SchemaVersion(db()), LatestSchemaVersion());
   for (const char* table : {"profiles", "profile_versions", "measurements", "measurement_channels",
                             "results", "tokens", "audit_log"}) {
-    Statement s(db(), "SELECT count(*) FROM sqlite_schema WHERE type = 'table' AND name = ?1");
+    Statement s(db(), on_postgres() ? "SELECT count(*) FROM information_schema.tables "
+                                      "WHERE table_schema = current_schema() AND table_name = ?1"
+                                    : "SELECT count(*) FROM sqlite_schema WHERE type = 'table' "
+                                      "AND name = ?1");
     s.BindText(1, table).Step();
     EXPECT_EQ(s.ColumnInt(0), 1) << table;
   }
 }
 
 TEST_P(DbMigration, MigrateAppliesEveryScriptToAnEmptyDatabase) {
-  Database fresh(on_file() ? (dir_ / "fresh.db").string() : std::string(Database::kMemory));
+  std::unique_ptr<test::FreshPostgresDatabase> empty;
+  if (on_postgres()) empty = std::make_unique<test::FreshPostgresDatabase>();
+  Database fresh(on_postgres() ? empty->uri()
+                 : on_file()   ? (dir_ / "fresh.db").string()
+                               : std::string(Database::kMemory));
   EXPECT_EQ(SchemaVersion(fresh), 0);
   EXPECT_EQ(Migrate(fresh), LatestSchemaVersion());
   EXPECT_EQ(SchemaVersion(fresh), LatestSchemaVersion());
@@ -351,7 +417,7 @@ TEST_P(DbMigration, MigrateAppliesEveryScriptToAnEmptyDatabase) {
 
 TEST_P(DbMigration, ADatabaseOfANewerEpsqcIsRefusedAndLeftAlone) {
   const int newer = LatestSchemaVersion() + 1;
-  db().Execute("PRAGMA user_version = " + std::to_string(newer));
+  SetSchemaVersion(db(), newer);
   try {
     Migrate(db());
     FAIL() << "migrated a database of a newer epsqc";
@@ -362,7 +428,7 @@ TEST_P(DbMigration, ADatabaseOfANewerEpsqcIsRefusedAndLeftAlone) {
   }
   EXPECT_EQ(SchemaVersion(db()), newer);
   EXPECT_FALSE(db().InTransaction());
-  if (on_file()) {
+  if (on_file() || on_postgres()) {
     store_.reset();
     EXPECT_THROW(Store{path_}, SchemaVersionError);
   }
@@ -964,7 +1030,8 @@ TEST_P(DbTokens, OnlyTheHashIsStored) {
     EXPECT_EQ(row.ColumnText(c).find(t.token), std::string::npos) << "column " << c;
   }
   // Nor anywhere else, e.g. in the audit log.
-  Statement audit(db(), "SELECT count(*) FROM audit_log WHERE instr(details, ?1) > 0");
+  Statement audit(
+      db(), "SELECT count(*) FROM audit_log WHERE CAST(details AS TEXT) LIKE '%' || ?1 || '%'");
   audit.BindText(1, t.token).Step();
   EXPECT_EQ(audit.ColumnInt(0), 0);
 }
@@ -1162,7 +1229,7 @@ TEST_P(DbMeasurements, AMetricsValuesAreListedNewestLastWithWhatWasLeftOutCounte
   q.line = "L1";
   q.from = At(kShiftStartMs);
   q.to = At(kShiftStartMs + 100);
-  q.path = "$.\"rms\".\"T_tb\"";
+  q.path = {"rms", "T_tb"};
   const MetricPoints rms = store().ListMetricPoints(q);
   ASSERT_EQ(rms.points.size(), 3u);  // in time order, the fail included, an integer as a number
   EXPECT_EQ(rms.points[0].measurement_id, b);
@@ -1193,8 +1260,8 @@ TEST_P(DbMeasurements, AMetricsValuesAreListedNewestLastWithWhatWasLeftOutCounte
   EXPECT_EQ(store().ListMetricPoints(q).points.size(), 5u);
 
   // A parameter estimate that is not identifiable is left out and counted.
-  q.path = "$.\"parameters\".\"lugre_worm.F_C\".\"value\"";
-  q.exclude_if_false = "$.\"parameters\".\"lugre_worm.F_C\".\"identifiable\"";
+  q.path = {"parameters", "lugre_worm.F_C", "value"};
+  q.exclude_if_false = {"parameters", "lugre_worm.F_C", "identifiable"};
   const MetricPoints friction = store().ListMetricPoints(q);
   EXPECT_EQ(friction.points.size(), 3u);  // A, F, G
   EXPECT_EQ(friction.excluded, 1u);       // B

@@ -20,8 +20,8 @@
 #include <tuple>
 #include <vector>
 
+#include "db/database.hpp"
 #include "db/schema.hpp"
-#include "db/sqlite.hpp"
 #include "db/store.hpp"
 #include "tests/support/process_util.hpp"
 
@@ -556,7 +556,7 @@ TEST_F(UnitsSearch, AVersion2DatabaseIsMigratedAndItsRowsAreFound) {
   {
     Database db(path);
     for (int version = 0; version < 2; ++version) {
-      db.Execute(Migrations()[version]);
+      db.Execute(Expanded(Migrations()[version], Backend::kSqlite));
       db.Execute("PRAGMA user_version = " + std::to_string(version + 1));
     }
     db.Execute(

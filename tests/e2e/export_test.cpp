@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "db/sqlite.hpp"
+#include "db/database.hpp"
 #include "tests/support/daemon_util.hpp"
 #include "tests/support/export_readers.hpp"
 #include "tests/support/lab_util.hpp"

@@ -14,7 +14,7 @@
 #include <thread>
 
 #include "core/model/profile.hpp"
-#include "db/sqlite.hpp"
+#include "db/database.hpp"
 #include "tests/support/daemon_util.hpp"
 #include "tests/support/proc_stats.hpp"
 #include "tests/support/station_util.hpp"

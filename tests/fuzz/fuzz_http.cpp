@@ -13,7 +13,7 @@
 #include <optional>
 #include <string>
 
-#include "db/sqlite.hpp"
+#include "db/database.hpp"
 #include "db/store.hpp"
 #include "server/api/app.hpp"
 

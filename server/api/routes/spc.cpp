@@ -39,8 +39,8 @@ struct SpcMetric {
   std::string name;  ///< "rms.T_tb", "theta_sw_final", "parameters.lugre_worm.F_C"
   std::string kind;  ///< "rms", "max", "lag", "scalar", "parameters"
   std::string key;   ///< the channel, the scalar's name or the parameter's address
-  /// SQLite JSON paths into results.metrics: the value, and what excludes it.
-  std::string path, exclude_if_false;
+  /// The keys into results.metrics: of the value, and of what excludes it.
+  std::vector<std::string> path, exclude_if_false;
 };
 
 bool SpcNameChars(std::string_view s, bool dots) {
@@ -56,7 +56,7 @@ constexpr const char* kSpcMetricGrammar =
     "parameters.ADDRESS (GET /api/v1/spc/metrics lists those of a period)";
 
 // The metric of that name, or nothing if it is not of the grammar. Only letters, digits, '_'
-// and '.' get into a JSON path, always quoted: the path never depends on anything else.
+// and '.' get into a key.
 std::optional<SpcMetric> ParseSpcMetric(std::string_view name) {
   if (name.size() > kSpcMaxName || !SpcNameChars(name, true)) return std::nullopt;
   SpcMetric m;
@@ -65,7 +65,7 @@ std::optional<SpcMetric> ParseSpcMetric(std::string_view name) {
   if (dot == std::string_view::npos) {
     m.kind = "scalar";
     m.key = m.name;
-    m.path = "$.\"" + m.key + "\"";
+    m.path = {m.key};
     return m;
   }
   const std::string head(name.substr(0, dot)), rest(name.substr(dot + 1));
@@ -73,15 +73,15 @@ std::optional<SpcMetric> ParseSpcMetric(std::string_view name) {
     if (!SpcNameChars(rest, false)) return std::nullopt;
     m.kind = head;
     m.key = rest;
-    m.path = "$.\"" + head + "\".\"" + rest + "\"";
+    m.path = {head, rest};
     return m;
   }
   if (head == "parameters") {
     if (rest.empty() || rest.front() == '.' || rest.back() == '.') return std::nullopt;
     m.kind = "parameters";
     m.key = rest;
-    m.path = "$.\"parameters\".\"" + rest + "\".\"value\"";
-    m.exclude_if_false = "$.\"parameters\".\"" + rest + "\".\"identifiable\"";
+    m.path = {"parameters", rest, "value"};
+    m.exclude_if_false = {"parameters", rest, "identifiable"};
     return m;
   }
   return std::nullopt;
