@@ -15,13 +15,20 @@ endif()
 add_compile_options(${EPSQC_TEST_OPTIMIZE})
 set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 
-# epsqc_add_test(<target> SOURCES <file>... LIBS <lib>... [RUNS_BINARY] [OWN_MAIN]
+# epsqc_add_test(<target> SOURCES <file>... LIBS <lib>... [RUNS_BINARY] [OWN_MAIN] [POSTGRES]
 #                [FILTER <gtest filter>] [PROPERTIES <ctest properties>...])
 # One GoogleTest executable whose tests ctest discovers. Every test knows the source tree
 # (EPSQC_SOURCE_DIR) and the reference data (EPSQC_TEST_DATA_DIR); RUNS_BINARY: it runs the real
-# `epsqc` (EPSQC_BINARY, built first); OWN_MAIN: the file has its own main().
+# `epsqc` (EPSQC_BINARY, built first); OWN_MAIN: the file has its own main(); POSTGRES: it uses
+# the run's shared PostgreSQL server (support/test_postgres.hpp: TestPostgres(), FreshDatabase):
+# linked with epsqc_test_postgres, each test case FIXTURES_REQUIRED Postgres (so do not pass
+# another FIXTURES_REQUIRED in PROPERTIES: the last one would win).
 function(epsqc_add_test target)
-  cmake_parse_arguments(T "RUNS_BINARY;OWN_MAIN" "FILTER" "SOURCES;LIBS;PROPERTIES" ${ARGN})
+  cmake_parse_arguments(T "RUNS_BINARY;OWN_MAIN;POSTGRES" "FILTER" "SOURCES;LIBS;PROPERTIES" ${ARGN})
+  if(T_POSTGRES)
+    list(APPEND T_LIBS epsqc_test_postgres)
+    list(APPEND T_PROPERTIES FIXTURES_REQUIRED Postgres)
+  endif()
   add_executable(${target} ${T_SOURCES})
   if(T_OWN_MAIN)
     target_link_libraries(${target} PRIVATE ${T_LIBS} GTest::gtest)
@@ -42,7 +49,16 @@ function(epsqc_add_test target)
                        PROPERTIES ${T_PROPERTIES})
 endfunction()
 
+# One PostgreSQL server for the whole run (support/postgres_ctl.cpp), shared by the test
+# processes of the POSTGRES tests: ctest runs PostgresStart before the first of them (also when
+# -R selects only some) and PostgresStop after the last. A missing PostgreSQL fails
+# PostgresStart, and ctest then reports the tests that need it as not run: a failure, not a skip.
+set(EPSQC_TEST_POSTGRES_STATE ${CMAKE_CURRENT_BINARY_DIR}/postgres)
 add_subdirectory(support)
+add_test(NAME PostgresStart COMMAND epsqc_test_postgres_ctl start ${EPSQC_TEST_POSTGRES_STATE})
+add_test(NAME PostgresStop COMMAND epsqc_test_postgres_ctl stop ${EPSQC_TEST_POSTGRES_STATE})
+set_tests_properties(PostgresStart PROPERTIES FIXTURES_SETUP Postgres TIMEOUT 180)
+set_tests_properties(PostgresStop PROPERTIES FIXTURES_CLEANUP Postgres TIMEOUT 180)
 add_subdirectory(core)
 add_subdirectory(db)
 add_subdirectory(server)

@@ -2,3 +2,7 @@
 epsqc_add_test(epsqc_db_tests SOURCES db_test.cpp LIBS epsqc_db)
 # The units search (Store::SearchUnits) on a real SQLite file: filters, paging, cursors, plans.
 epsqc_add_test(epsqc_units_search_tests SOURCES units_search_test.cpp LIBS epsqc_db)
+# The PostgreSQL test harness itself (support/postgres_server.hpp, test_postgres.hpp), with libpq
+# directly: fresh databases on the shared server, and servers of its own stopped, killed and
+# restarted.
+epsqc_add_test(epsqc_postgres_harness_tests SOURCES postgres_harness_test.cpp POSTGRES)
