@@ -1,5 +1,5 @@
-# The db layer (db/) on :memory: and on real SQLite files.
-epsqc_add_test(epsqc_db_tests SOURCES db_test.cpp schema_test.cpp LIBS epsqc_db)
+# The db layer (db/) on :memory:, on real SQLite files and on the run's PostgreSQL server.
+epsqc_add_test(epsqc_db_tests SOURCES db_test.cpp schema_test.cpp LIBS epsqc_db POSTGRES)
 # The units search (Store::SearchUnits) on a real SQLite file: filters, paging, cursors, plans.
 epsqc_add_test(epsqc_units_search_tests SOURCES units_search_test.cpp LIBS epsqc_db)
 # The PostgreSQL test harness itself (support/postgres_server.hpp, test_postgres.hpp), with libpq

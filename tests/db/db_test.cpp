@@ -25,8 +25,8 @@
 #include "db/database.hpp"
 #include "db/schema.hpp"
 #include "db/store.hpp"
-#include "tests/support/postgres_db.hpp"
 #include "tests/support/process_util.hpp"
+#include "tests/support/test_postgres.hpp"
 
 namespace epsqc::db {
 namespace {
@@ -104,7 +104,7 @@ class DbTest : public ::testing::TestWithParam<Storage> {
  protected:
   void SetUp() override {
     if (GetParam() == Storage::kPostgres) {
-      postgres_ = std::make_unique<test::FreshPostgresDatabase>();
+      postgres_ = std::make_unique<testing::FreshDatabase>();
       path_ = postgres_->uri();
     } else {
       path_ = GetParam() == Storage::kMemory ? std::string(Database::kMemory)
@@ -158,7 +158,7 @@ class DbTest : public ::testing::TestWithParam<Storage> {
   }
 
   TempDir dir_;
-  std::unique_ptr<test::FreshPostgresDatabase> postgres_;  // dropped after the store closes
+  std::unique_ptr<testing::FreshDatabase> postgres_;  // dropped after the store closes
   std::string path_;
   std::unique_ptr<Store> store_;
 };
@@ -404,8 +404,8 @@ TEST_P(DbMigration, ANewDatabaseIsAtTheLatestVersionAndMigratingAgainDoesNothing
 }
 
 TEST_P(DbMigration, MigrateAppliesEveryScriptToAnEmptyDatabase) {
-  std::unique_ptr<test::FreshPostgresDatabase> empty;
-  if (on_postgres()) empty = std::make_unique<test::FreshPostgresDatabase>();
+  std::unique_ptr<testing::FreshDatabase> empty;
+  if (on_postgres()) empty = std::make_unique<testing::FreshDatabase>();
   Database fresh(on_postgres() ? empty->uri()
                  : on_file()   ? (dir_ / "fresh.db").string()
                                : std::string(Database::kMemory));
