@@ -426,6 +426,65 @@ std::optional<std::string> SerialPrefixEnd(std::string prefix) {
   return prefix;
 }
 
+// The code points of valid UTF-8 (no overlong forms, surrogates or values above U+10FFFF), or
+// nothing.
+std::optional<std::vector<char32_t>> Utf8CodePoints(std::string_view text) {
+  std::vector<char32_t> out;
+  for (std::size_t i = 0; i < text.size();) {
+    const auto b0 = static_cast<unsigned char>(text[i]);
+    const std::size_t n = b0 < 0x80           ? 1
+                          : (b0 >> 5) == 0x6  ? 2
+                          : (b0 >> 4) == 0xE  ? 3
+                          : (b0 >> 3) == 0x1E ? 4
+                                              : 0;
+    if (n == 0 || i + n > text.size()) return std::nullopt;
+    char32_t cp = n == 1 ? b0 : (b0 & (0x7F >> n));
+    for (std::size_t k = 1; k < n; ++k) {
+      const auto b = static_cast<unsigned char>(text[i + k]);
+      if ((b >> 6) != 0x2) return std::nullopt;
+      cp = (cp << 6) | (b & 0x3F);
+    }
+    static constexpr char32_t kLeast[] = {0, 0, 0x80, 0x800, 0x10000};
+    if (cp < kLeast[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return std::nullopt;
+    out.push_back(cp);
+    i += n;
+  }
+  return out;
+}
+
+std::string Utf8Text(const std::vector<char32_t>& cps) {
+  std::string out;
+  for (char32_t cp : cps) {
+    if (cp < 0x80) {
+      out += static_cast<char>(cp);
+    } else if (cp < 0x800) {
+      out += static_cast<char>(0xC0 | (cp >> 6));
+      out += static_cast<char>(0x80 | (cp & 0x3F));
+    } else if (cp < 0x10000) {
+      out += static_cast<char>(0xE0 | (cp >> 12));
+      out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
+      out += static_cast<char>(0x80 | (cp & 0x3F));
+    } else {
+      out += static_cast<char>(0xF0 | (cp >> 18));
+      out += static_cast<char>(0x80 | ((cp >> 12) & 0x3F));
+      out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
+      out += static_cast<char>(0x80 | (cp & 0x3F));
+    }
+  }
+  return out;
+}
+
+// The same end for PostgreSQL, which keeps only valid UTF-8 (and is handed only that as a
+// parameter): the prefix with its last code point below U+10FFFF raised by one (over the
+// surrogates) and what follows dropped. In UTF-8, byte order is code point order, so under
+// COLLATE "C" this is the least valid text above every text that begins with the prefix.
+std::optional<std::string> Utf8PrefixEnd(std::vector<char32_t> cps) {
+  while (!cps.empty() && cps.back() == 0x10FFFF) cps.pop_back();
+  if (cps.empty()) return std::nullopt;
+  cps.back() = cps.back() == 0xD7FF ? 0xE000 : cps.back() + 1;
+  return Utf8Text(cps);
+}
+
 // The index that leads the search: the first set filter of serial prefix, station, profile
 // version, line, test, else time. Each is (filter, measured_at_ms, id), so an equality on the
 // filter reads the rows newest first and the scan stops at the page's end; the serial prefix
@@ -440,6 +499,10 @@ std::string_view UnitSearchIndex(const UnitQuery& q) {
   return "measurements_by_time";
 }
 
+// Thrown by UnitSearchStatement when the search cannot find anything (a serial prefix that is
+// not UTF-8, on PostgreSQL): the page is empty, and no statement is made.
+struct NoSuchText {};
+
 // The search as one statement, `lead` ("" or "EXPLAIN QUERY PLAN ") before it, every value
 // bound. The text is made of the constant fragments below, one per set filter; INDEXED BY
 // pins the leading index, since SQLite without statistics cannot tell which filter narrows
@@ -452,10 +515,19 @@ std::unique_ptr<Statement> UnitSearchStatement(Database& db, const UnitQuery& q,
                 std::to_string(q.limit));
   }
   if (q.profile_version && !q.profile) throw Error("a profile version needs its profile");
-  const std::optional<std::string> serial_end =
-      q.serial_prefix.empty() ? std::nullopt : SerialPrefixEnd(q.serial_prefix);
-  // PostgreSQL plans from its statistics and takes no index hints.
   const bool pg = db.is_postgres();
+  std::optional<std::string> serial_end;
+  if (!q.serial_prefix.empty()) {
+    if (!pg) {
+      serial_end = SerialPrefixEnd(q.serial_prefix);
+    } else if (const auto cps = Utf8CodePoints(q.serial_prefix)) {
+      serial_end = Utf8PrefixEnd(*cps);
+    } else {
+      // Not UTF-8: no stored serial begins with it. The same search with nothing to find.
+      throw NoSuchText{};
+    }
+  }
+  // PostgreSQL plans from its statistics and takes no index hints.
   std::string inner = "SELECT m.id FROM measurements m";
   if (!pg) inner.append(" INDEXED BY ").append(UnitSearchIndex(q));
   inner += " WHERE 1 = 1";
@@ -1123,7 +1195,12 @@ bool Store::HasStation(const std::string& station) {
 }
 
 UnitPage Store::SearchUnits(const UnitQuery& query) {
-  const auto s = UnitSearchStatement(db_, query, "");
+  std::unique_ptr<Statement> s;
+  try {
+    s = UnitSearchStatement(db_, query, "");
+  } catch (const NoSuchText&) {
+    return {};
+  }
   UnitPage page;
   while (s->Step()) page.rows.push_back(ReadUnitRow(*s));
   if (page.rows.size() > query.limit) {
@@ -1138,7 +1215,12 @@ UnitPage Store::SearchUnits(const UnitQuery& query) {
 std::vector<std::string> Store::ExplainUnitSearch(const UnitQuery& query) {
   if (db_.is_postgres()) {
     // PostgreSQL's EXPLAIN: one text row a line, already indented.
-    const auto s = UnitSearchStatement(db_, query, "EXPLAIN ");
+    std::unique_ptr<Statement> s;
+    try {
+      s = UnitSearchStatement(db_, query, "EXPLAIN ");
+    } catch (const NoSuchText&) {
+      return {"no statement: the serial prefix is not UTF-8, so nothing stored begins with it"};
+    }
     std::vector<std::string> lines;
     while (s->Step()) lines.push_back(s->ColumnText(0));
     return lines;

@@ -1,7 +1,7 @@
 # The db layer (db/) on :memory:, on real SQLite files and on the run's PostgreSQL server.
 epsqc_add_test(epsqc_db_tests SOURCES db_test.cpp schema_test.cpp LIBS epsqc_db POSTGRES)
 # The units search (Store::SearchUnits) on a real SQLite file: filters, paging, cursors, plans.
-epsqc_add_test(epsqc_units_search_tests SOURCES units_search_test.cpp LIBS epsqc_db)
+epsqc_add_test(epsqc_units_search_tests SOURCES units_search_test.cpp LIBS epsqc_db POSTGRES)
 # The PostgreSQL test harness itself (support/postgres_server.hpp, test_postgres.hpp), with libpq
 # directly: fresh databases on the shared server, and servers of its own stopped, killed and
 # restarted.

@@ -1,4 +1,5 @@
-/// The units search (Store::SearchUnits, GET /api/v1/units) on a real SQLite file: every filter
+/// The units search (Store::SearchUnits, GET /api/v1/units) on a real SQLite file and on
+/// PostgreSQL: every filter
 /// against a brute-force reading of the same seeded rows, serial prefixes whose wildcard
 /// characters must stay literal, paging through rows that share one measured_at, a cursor that
 /// outlives new rows, cursors that were garbled or made for another search, the query plans
@@ -24,6 +25,7 @@
 #include "db/schema.hpp"
 #include "db/store.hpp"
 #include "tests/support/process_util.hpp"
+#include "tests/support/test_postgres.hpp"
 
 namespace epsqc::db {
 namespace {
@@ -47,7 +49,9 @@ struct StoredUnit {
 
 class UnitsSearch : public ::testing::Test {
  protected:
-  void SetUp() override { store_ = std::make_unique<Store>((dir_ / "epsqc.db").string()); }
+  void SetUp() override { store_ = std::make_unique<Store>(Locator()); }
+  void TearDown() override { store_.reset(); }
+  virtual std::string Locator() { return (dir_ / "epsqc.db").string(); }
 
   Store& store() { return *store_; }
 
@@ -131,6 +135,34 @@ class UnitsSearch : public ::testing::Test {
   std::unique_ptr<Store> store_;
 };
 
+// The same search on PostgreSQL, in a database whose default collation is ICU's en-US (where
+// "a" < "B" < "b"): serial prefixes and orders must still be bytewise, as on SQLite, since the
+// schema gives every text column COLLATE "C".
+class UnitsSearchOn : public UnitsSearch, public ::testing::WithParamInterface<std::string> {
+ protected:
+  std::string Locator() override {
+    if (GetParam() == "sqlite") return UnitsSearch::Locator();
+    const testing::PostgresAddress& server = testing::TestPostgres();
+    name_ = "epsqc_units_" + std::to_string(::getpid()) + "_" +
+            std::to_string(std::random_device{}() % 1000000);
+    Database(server.Uri("postgres"))
+        .Execute("CREATE DATABASE " + name_ +
+                 " TEMPLATE template0 LOCALE_PROVIDER icu ICU_LOCALE 'en-US' LOCALE 'C'");
+    return server.Uri(name_);
+  }
+  void TearDown() override {
+    UnitsSearch::TearDown();
+    if (!name_.empty()) {
+      Database(testing::TestPostgres().Uri("postgres"))
+          .Execute("DROP DATABASE IF EXISTS " + name_ + " WITH (FORCE)");
+    }
+  }
+  std::string name_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Storage, UnitsSearchOn, ::testing::Values("sqlite", "postgres"),
+                         [](const auto& info) { return info.param; });
+
 // The rows a query should return, newest first by (measured_at, id): read off the stored list.
 std::vector<StoredUnit> Expected(const std::vector<StoredUnit>& stored, const UnitQuery& q) {
   std::vector<StoredUnit> out;
@@ -194,7 +226,7 @@ std::string Describe(const UnitQuery& q) {
 // third of the times shared with another row, retests of failed units; each filter alone and
 // in pairs, paged 7 rows at a time, must give exactly the rows a plain reading of the list
 // gives, in order, with their attempt and texts.
-TEST_F(UnitsSearch, EveryFilterAndPairOfFiltersFindsExactlyTheMatchingRowsInOrder) {
+TEST_P(UnitsSearchOn, EveryFilterAndPairOfFiltersFindsExactlyTheMatchingRowsInOrder) {
   const std::vector<std::int64_t> paper = Profile("sp-eps-paper", 2);
   const std::vector<std::int64_t> heavy = Profile("sp-eps-heavy", 1);
   const std::vector<std::string> stations = {"L1-EOL-01", "L1-EOL-02", "L2-EOL-01", "L2-EOL-02"};
@@ -296,17 +328,27 @@ TEST_F(UnitsSearch, EveryFilterAndPairOfFiltersFindsExactlyTheMatchingRowsInOrde
   EXPECT_TRUE(std::any_of(attempts.begin(), attempts.end(), [](auto& a) { return a.second > 1; }));
 }
 
-TEST_F(UnitsSearch, TheSerialPrefixIsCaseSensitiveAndItsWildcardCharactersAreLiteral) {
+TEST_P(UnitsSearchOn, TheSerialPrefixIsCaseSensitiveAndItsWildcardCharactersAreLiteral) {
   const std::int64_t v = Profile("sp-eps-paper", 1)[0];
-  const std::vector<std::string> serials = {
-      "A%B", "A_B",  "A*B", "AxB",   "a%b",       "A%",        "A",        "AB",   "A[B",
-      "A?B", "A\\B", "B",   "A\xff", "A\xff\x01", "A\xff\xff", "\xff\xff", "\xff", "\xfe\xff"};
+  std::vector<std::string> serials = {
+      "A%B", "A_B", "A*B", "AxB", "a%b", "A%", "A", "AB", "A[B", "A?B", "A\\B", "B",
+      // The ends of UTF-8 ranges: U+00BF, U+D7FF (after it come the surrogates, never stored),
+      // U+10FFFF (the last code point: the end carries over).
+      "A\u00bf", "A\u00bf\u0001", "A\u00c0", "\ud7ff", "\ue000", "A\U0010FFFF", "A\U0010FFFF\u0001",
+      "\U0010FFFF", "\U0010FFFF\U0010FFFF"};
+  // Bytes that are no UTF-8: SQLite keeps any bytes; PostgreSQL refuses them (the API hands it
+  // only parsed JSON text, which is UTF-8).
+  if (GetParam() == "sqlite") {
+    for (const char* bytes : {"A\xff", "A\xff\x01", "A\xff\xff", "\xff\xff", "\xff", "\xfe\xff"}) {
+      serials.emplace_back(bytes);
+    }
+  }
   std::vector<StoredUnit> stored;
   for (std::size_t i = 0; i < serials.size(); ++i) {
     stored.push_back(Record(serials[i], "L1-EOL-01", "pulse", v, "sp-eps-paper", 1,
                             kUnitsDayMs + static_cast<std::int64_t>(i), Verdict::kPass));
   }
-  const std::map<std::string, std::set<std::string>> cases = {
+  std::map<std::string, std::set<std::string>> cases = {
       {"A%", {"A%B", "A%"}},
       {"A_", {"A_B"}},
       {"A*", {"A*B"}},
@@ -319,10 +361,18 @@ TEST_F(UnitsSearch, TheSerialPrefixIsCaseSensitiveAndItsWildcardCharactersAreLit
       {"*", {}},
       {"A%B", {"A%B"}},
       {"A%BC", {}},
-      {"A\xff", {"A\xff", "A\xff\x01", "A\xff\xff"}},  // the range's end carries into 'B'
-      {"\xff", {"\xff\xff", "\xff"}},                  // no end at all
-      {"\xfe", {"\xfe\xff"}},
+      {"A\u00bf", {"A\u00bf", "A\u00bf\u0001"}},
+      {"\ud7ff", {"\ud7ff"}},
+      {"A\U0010FFFF", {"A\U0010FFFF", "A\U0010FFFF\u0001"}},   // the end carries into 'B'
+      {"\U0010FFFF", {"\U0010FFFF", "\U0010FFFF\U0010FFFF"}},  // no end at all
   };
+  if (GetParam() == "sqlite") {
+    cases["A\xff"] = {"A\xff", "A\xff\x01", "A\xff\xff"};  // the range's end carries into 'B'
+    cases["\xff"] = {"\xff\xff", "\xff"};                  // no end at all
+    cases["\xfe"] = {"\xfe\xff"};
+  } else {
+    cases["A\xff"] = {};  // not UTF-8: nothing begins with it, and no error
+  }
   for (const auto& [prefix, want] : cases) {
     UnitQuery q;
     q.serial_prefix = prefix;
@@ -334,7 +384,7 @@ TEST_F(UnitsSearch, TheSerialPrefixIsCaseSensitiveAndItsWildcardCharactersAreLit
   EXPECT_EQ(AllPages(all, 500).size(), serials.size());
 }
 
-TEST_F(UnitsSearch, PagesOfRowsThatShareOneTimeReturnEveryRowOnceNewestFirst) {
+TEST_P(UnitsSearchOn, PagesOfRowsThatShareOneTimeReturnEveryRowOnceNewestFirst) {
   const std::int64_t v = Profile("sp-eps-paper", 1)[0];
   std::vector<StoredUnit> stored;
   // 60 rows at one instant between 20 before and 20 after it, stored out of time order.
@@ -361,7 +411,7 @@ TEST_F(UnitsSearch, PagesOfRowsThatShareOneTimeReturnEveryRowOnceNewestFirst) {
   EXPECT_EQ(Ids(AllPages(station, 4)), Ids(Expected(stored, station)));
 }
 
-TEST_F(UnitsSearch, ACursorOutlivesRowsStoredAfterItWithoutRepeatingOrSkipping) {
+TEST_P(UnitsSearchOn, ACursorOutlivesRowsStoredAfterItWithoutRepeatingOrSkipping) {
   const std::int64_t v = Profile("sp-eps-paper", 1)[0];
   std::vector<StoredUnit> stored;
   for (int i = 0; i < 30; ++i) {
@@ -408,7 +458,7 @@ TEST_F(UnitsSearch, ACursorOutlivesRowsStoredAfterItWithoutRepeatingOrSkipping) 
   for (std::int64_t id : first_ids) EXPECT_EQ(std::count(rest.begin(), rest.end(), id), 0);
 }
 
-TEST_F(UnitsSearch, ACursorThatWasGarbledEditedOrMadeForOtherFiltersIsRefused) {
+TEST_P(UnitsSearchOn, ACursorThatWasGarbledEditedOrMadeForOtherFiltersIsRefused) {
   UnitQuery q;
   q.station = "L1-EOL-01";
   q.verdict = Verdict::kFail;
@@ -465,7 +515,7 @@ TEST_F(UnitsSearch, ACursorThatWasGarbledEditedOrMadeForOtherFiltersIsRefused) {
   }
 }
 
-TEST_F(UnitsSearch, ALimitOutOfRangeOrAVersionWithoutItsProfileIsRefused) {
+TEST_P(UnitsSearchOn, ALimitOutOfRangeOrAVersionWithoutItsProfileIsRefused) {
   UnitQuery q;
   q.limit = 0;
   EXPECT_THROW(store().SearchUnits(q), Error);
