@@ -4,7 +4,8 @@ find_package(SQLite3 REQUIRED)
 add_compile_options(${EPSQC_IO_OPTIMIZE})  # -O0 in the sanitizer build (top CMakeLists.txt)
 set(CMAKE_UNITY_BUILD ${EPSQC_SANITIZE})
 find_package(OpenSSL REQUIRED)
+find_package(ZLIB REQUIRED)  # trace_codec.cpp: deflate of stored traces (zlib1g-dev)
 
-add_library(epsqc_db STATIC crypto.cpp schema.cpp sqlite.cpp store.cpp)
+add_library(epsqc_db STATIC crypto.cpp schema.cpp sqlite.cpp store.cpp trace_codec.cpp)
 target_link_libraries(epsqc_db PUBLIC epsqc_core nlohmann_json::nlohmann_json
-                               PRIVATE SQLite::SQLite3 OpenSSL::Crypto)
+                               PRIVATE SQLite::SQLite3 OpenSSL::Crypto ZLIB::ZLIB)

@@ -43,7 +43,7 @@ fuzz_one() {  # TARGET: fuzzes it, prints its report; exit status 1 if it found 
   rm -rf "$work" "$work.log" "$work.replay"
   return $rc
 }
-targets=(trace_csv submission profile expression http)
+targets=(trace_csv submission profile expression http trace_codec)
 for ((i = 0; i < ${#targets[@]}; i += 2)); do
   pids=()
   for t in "${targets[@]:i:2}"; do

@@ -10,6 +10,12 @@ add_dependencies(epsqc_bench epsqc)  # BM_SimulateChirpProcess runs the real bin
 add_executable(epsqc_units_bench units_bench.cpp)
 target_link_libraries(epsqc_units_bench PRIVATE epsqc_db benchmark::benchmark)
 
+# epsqc_trace_codec_bench: encode/decode speed and blob sizes of the stored trace encodings
+# (db/trace_codec.hpp) on the paper profile's chirp and pulse as a station sends them.
+add_executable(epsqc_trace_codec_bench trace_codec_bench.cpp)
+target_link_libraries(epsqc_trace_codec_bench PRIVATE epsqc_db benchmark::benchmark)
+target_compile_definitions(epsqc_trace_codec_bench PRIVATE EPSQC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 # epsqc_load: N keep-alive connections sending station submissions to a running `epsqc serve`
 # (deploy/load.sh runs it end to end). A client only: it links core for the trace reader.
 find_package(CLI11 REQUIRED)
