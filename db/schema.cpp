@@ -151,6 +151,29 @@ CREATE INDEX measurements_by_serial_time ON measurements (serial, measured_at_ms
 CREATE INDEX results_by_measurement_verdict ON results (measurement_id, verdict);
 )sql";
 
+// Version 4: traces stored compactly and still losslessly (db/trace_codec.hpp). Each channel
+// names its encoding: 'f64le' (8 bytes a sample, every row stored before version 4) or
+// 'f64le-shuffle-deflate' (the difference of each sample's bit pattern from the last, bytes
+// shuffled, deflated: 0.42 of the raw size for a noisy pulse, 0.59 for a chirp). The table is
+// rebuilt because version 1's CHECK on the blob's length holds only for 'f64le'; the rows are
+// copied as they are.
+constexpr std::string_view kV4 = R"sql(
+CREATE TABLE measurement_channels_v4 (
+  measurement_id {{INT}} NOT NULL REFERENCES measurements (id),
+  position {{INT}} NOT NULL CHECK (position >= 0),
+  name {{TEXT}} NOT NULL,
+  encoding {{TEXT}} NOT NULL DEFAULT 'f64le'
+    CHECK (encoding IN ('f64le', 'f64le-shuffle-deflate')),
+  samples {{BLOB}} NOT NULL CHECK (encoding <> 'f64le' OR length(samples) % 8 = 0),
+  PRIMARY KEY (measurement_id, position),
+  UNIQUE (measurement_id, name)
+){{SQLITE  WITHOUT ROWID}};
+INSERT INTO measurement_channels_v4 (measurement_id, position, name, encoding, samples)
+  SELECT measurement_id, position, name, 'f64le', samples FROM measurement_channels;
+DROP TABLE measurement_channels;
+ALTER TABLE measurement_channels_v4 RENAME TO measurement_channels;
+)sql";
+
 }  // namespace
 
 std::string Expanded(std::string_view sql, Backend backend) {
@@ -218,7 +241,7 @@ std::string Expanded(std::string_view sql, Backend backend) {
 }
 
 const std::vector<std::string_view>& Migrations() {
-  static const std::vector<std::string_view> migrations = {kV1, kV2, kV3};
+  static const std::vector<std::string_view> migrations = {kV1, kV2, kV3, kV4};
   return migrations;
 }
 

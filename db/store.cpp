@@ -9,6 +9,7 @@
 
 #include "db/crypto.hpp"
 #include "db/schema.hpp"
+#include "db/trace_codec.hpp"
 
 namespace epsqc::db {
 namespace {
@@ -56,26 +57,8 @@ std::string_view IdsAndSerials(const Database& db) {
          "AND (?2 IS NULL OR m.serial IN (SELECT value FROM json_each(?2))) ";
 }
 
-// Samples as IEEE-754 binary64 little-endian: byte-for-byte the same on every machine, and
-// every bit of every double (sign of zero, NaN payloads, subnormals) survives.
-std::vector<unsigned char> EncodeSamples(const std::vector<double>& samples) {
-  std::vector<unsigned char> bytes(samples.size() * 8);
-  for (std::size_t i = 0; i < samples.size(); ++i) {
-    const auto bits = std::bit_cast<std::uint64_t>(samples[i]);
-    for (int b = 0; b < 8; ++b) bytes[8 * i + b] = static_cast<unsigned char>(bits >> (8 * b));
-  }
-  return bytes;
-}
-
-std::vector<double> DecodeSamples(const std::vector<unsigned char>& bytes) {
-  std::vector<double> samples(bytes.size() / 8);
-  for (std::size_t i = 0; i < samples.size(); ++i) {
-    std::uint64_t bits = 0;
-    for (int b = 0; b < 8; ++b) bits |= std::uint64_t{bytes[8 * i + b]} << (8 * b);
-    samples[i] = std::bit_cast<double>(bits);
-  }
-  return samples;
-}
+// How new traces are stored: losslessly and about half the size (db/trace_codec.hpp).
+constexpr SampleEncoding kStoredEncoding = SampleEncoding::kShuffleDeflate;
 
 constexpr std::array<std::string_view, 4> kRoleNames = {"viewer", "station", "engineer", "admin"};
 
@@ -883,14 +866,15 @@ Recorded Store::RecordMeasurement(const Measurement& m, const Result& r,
   insert.Step();  // finish the statement
 
   Statement channel(db_,
-                    "INSERT INTO measurement_channels (measurement_id, position, name, samples) "
-                    "VALUES (?1, ?2, ?3, ?4)");
+                    "INSERT INTO measurement_channels (measurement_id, position, name, encoding, "
+                    "samples) VALUES (?1, ?2, ?3, ?4, ?5)");
   for (std::size_t c = 0; c < m.trace.channel_names.size(); ++c) {
-    const std::vector<unsigned char> bytes = EncodeSamples(m.trace.columns.at(c));
+    const std::vector<unsigned char> bytes = EncodeSamples(m.trace.columns.at(c), kStoredEncoding);
     channel.BindInt(1, measurement_id)
         .BindInt(2, static_cast<std::int64_t>(c))
         .BindText(3, m.trace.channel_names[c])
-        .BindBlob(4, bytes.data(), bytes.size())
+        .BindText(4, SampleEncodingName(kStoredEncoding))
+        .BindBlob(5, bytes.data(), bytes.size())
         .Run();
     channel.Reset();
   }
@@ -933,12 +917,19 @@ std::optional<Measurement> Store::GetMeasurement(std::int64_t id) {
   std::size_t num_samples = 0;
   Measurement m = ReadMeasurement(s, num_samples);
   Statement channels(db_,
-                     "SELECT name, samples FROM measurement_channels WHERE measurement_id = ?1 "
-                     "ORDER BY position");
+                     "SELECT name, encoding, samples FROM measurement_channels "
+                     "WHERE measurement_id = ?1 ORDER BY position");
   channels.BindInt(1, id);
   while (channels.Step()) {
     m.trace.channel_names.push_back(channels.ColumnText(0));
-    m.trace.columns.push_back(DecodeSamples(channels.ColumnBlob(1)));
+    const std::vector<unsigned char> bytes = channels.ColumnBlob(2);
+    try {
+      m.trace.columns.push_back(
+          DecodeSamples(bytes, ParseSampleEncoding(channels.ColumnText(1)), num_samples));
+    } catch (const Error& e) {
+      throw Error("measurement " + std::to_string(id) + ": channel " +
+                  m.trace.channel_names.back() + ": " + e.what());
+    }
     if (m.trace.columns.back().size() != num_samples) {
       throw Error("measurement " + std::to_string(id) + ": channel " +
                   m.trace.channel_names.back() + " has " +

@@ -11,7 +11,7 @@
 #include <string_view>
 #include <vector>
 
-#include "db/sqlite.hpp"  // db::Error
+#include "db/database.hpp"  // db::Error
 
 namespace epsqc::db {
 

@@ -25,6 +25,7 @@
 #include "db/database.hpp"
 #include "db/schema.hpp"
 #include "db/store.hpp"
+#include "db/trace_codec.hpp"
 #include "tests/support/process_util.hpp"
 #include "tests/support/test_postgres.hpp"
 
@@ -687,16 +688,60 @@ TEST_P(DbMeasurements, TheTraceRoundTripsBitForBit) {
           << m.trace.channel_names[c] << "[" << i << "]";
     }
   }
-  // The documented encoding: little-endian binary64, 8 bytes per sample.
+  // The documented encoding (db/README.md "Trace encoding"), readable without the store.
   Statement blob(db(),
-                 "SELECT samples FROM measurement_channels WHERE measurement_id = ?1 AND name = "
-                 "'T_in'");
+                 "SELECT encoding, samples FROM measurement_channels WHERE measurement_id = ?1 "
+                 "AND name = 'T_in'");
   blob.BindInt(1, rec.measurement_id);
   ASSERT_TRUE(blob.Step());
-  const std::vector<unsigned char> bytes = blob.ColumnBlob(0);
-  ASSERT_EQ(bytes.size(), 8 * raw.size());
-  EXPECT_EQ(bytes[7], 0x80);  // -0.0: only the sign bit, in the last byte
-  for (int b = 0; b < 7; ++b) EXPECT_EQ(bytes[b], 0);
+  EXPECT_EQ(blob.ColumnText(0), "f64le-shuffle-deflate");
+  const std::vector<double> decoded =
+      DecodeSamples(blob.ColumnBlob(1), SampleEncoding::kShuffleDeflate, raw.size());
+  ASSERT_EQ(decoded.size(), raw.size());
+  for (std::size_t i = 0; i < raw.size(); ++i) {
+    ASSERT_EQ(std::bit_cast<std::uint64_t>(decoded[i]), std::bit_cast<std::uint64_t>(raw[i])) << i;
+  }
+}
+
+// A database of schema version 3 keeps its traces as they were written (raw binary64, 8 bytes a
+// sample): migrating to version 4 copies them as they are, and they read back bit for bit.
+TEST(DbTraceEncoding, TracesStoredBeforeVersion4ReadBackBitForBit) {
+  TempDir dir;
+  const std::string path = (dir / "v3.db").string();
+  std::vector<double> samples = {-0.0, std::numeric_limits<double>::denorm_min(), 1.5,
+                                 std::bit_cast<double>(std::uint64_t{0x7ff8000000000123})};
+  {
+    Database db(path);
+    for (int version = 0; version < 3; ++version) {
+      db.Execute(Expanded(Migrations()[static_cast<std::size_t>(version)], Backend::kSqlite));
+    }
+    SetSchemaVersion(db, 3);
+    db.Execute(
+        "INSERT INTO profiles (id, name, created_at_ms) VALUES (1, 'p', 0);"
+        "INSERT INTO profile_versions (id, profile_id, version, model, tests, bands, author, "
+        "comment, created_at_ms) VALUES (1, 1, 1, '{}', '{}', '{}', 'a', '', 0);"
+        "INSERT INTO measurements (id, serial, station, line, test, profile_version_id, "
+        "measured_at_ms, received_at_ms, metadata, num_samples) VALUES "
+        "(1, 'EPS-1', 'S', 'L1', 'pulse', 1, 0, 0, '[]', 4);");
+    const std::vector<unsigned char> raw = EncodeSamples(samples, SampleEncoding::kFloat64Le);
+    Statement channel(db,
+                      "INSERT INTO measurement_channels (measurement_id, position, name, samples) "
+                      "VALUES (1, 0, 'T_in', ?1)");
+    channel.BindBlob(1, raw.data(), raw.size()).Run();
+  }
+  Store store(path);
+  EXPECT_EQ(SchemaVersion(store.database()), LatestSchemaVersion());
+  const auto m = store.GetMeasurement(1);
+  ASSERT_TRUE(m);
+  ASSERT_EQ(m->trace.columns.size(), 1u);
+  ASSERT_EQ(m->trace.columns[0].size(), samples.size());
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    EXPECT_EQ(std::bit_cast<std::uint64_t>(m->trace.columns[0][i]),
+              std::bit_cast<std::uint64_t>(samples[i]));
+  }
+  Statement encoding(store.database(), "SELECT encoding FROM measurement_channels");
+  ASSERT_TRUE(encoding.Step());
+  EXPECT_EQ(encoding.ColumnText(0), "f64le");
 }
 
 TEST_P(DbMeasurements, TheResultIsStoredWithTheFirstAnswer) {
