@@ -231,20 +231,32 @@ void App::SeedDefaultProfile() {
   if (config_.default_profile.is_null()) return;
   auto store = AcquireStore();
   const std::string name = config_.default_profile.value("name", "");
+  // In one transaction: two daemons starting at once on one PostgreSQL both see no profile;
+  // the second's CreateProfile waits for the first's commit and then finds the name taken.
+  std::optional<db::Transaction> tx;
+  tx.emplace(store->database());
   if (store->ListProfiles().empty() && !name.empty()) {
     db::NewProfileVersion v = db::NewProfileVersion::FromDocument(config_.default_profile);
     v.author = "epsqc";
     v.comment = "the default profile shipped with epsqc";
     v.created_at = Now();
-    store->CreateProfile(name, "epsqc", v.created_at);
+    try {
+      store->CreateProfile(name, "epsqc", v.created_at);
+    } catch (const db::ConflictError&) {
+      tx.reset();  // another daemon seeded it meanwhile
+      ReleaseStore(std::move(store));
+      return;
+    }
     const db::ProfileVersion stored = store->AddProfileVersion(name, v);
     store->ActivateVersion(name, stored.version, "epsqc", v.created_at);
+    tx->Commit();
     Log({{"ts", times::FormatIsoUtc(Now())},
          {"level", "info"},
          {"event", "default_profile_loaded"},
          {"profile", name},
          {"version", stored.version}});
   }
+  tx.reset();  // before the connection goes back: a read-only transaction just ends
   ReleaseStore(std::move(store));
 }
 
@@ -556,7 +568,12 @@ Response App::Handle(const Request& request, const std::string& peer) {
   } catch (const NumericalError& e) {
     res = ErrorResponse(request, http::status::unprocessable_entity, "numerical_failure", e.what());
   } catch (const db::SqlError& e) {
-    if (!e.is_unavailable()) {
+    if (e.is_bad_value()) {
+      // A value PostgreSQL cannot keep (a NUL byte in a text): the request's fault, nothing
+      // was stored.
+      res = ErrorResponse(request, http::status::unprocessable_entity, "invalid_input",
+                          "a value cannot be stored: " + e.message());
+    } else if (!e.is_unavailable()) {
       error_detail = e.what();
       res = ErrorResponse(request, http::status::internal_server_error, "internal",
                           "internal error; see the daemon's log");

@@ -38,3 +38,9 @@ epsqc_add_test(epsqc_spc_server_tests SOURCES spc_test.cpp
 # independent readers and counted against the shift report.
 epsqc_add_test(epsqc_export_e2e_tests SOURCES export_test.cpp
                LIBS epsqc_core epsqc_db epsqc_test_http RUNS_BINARY PROPERTIES TIMEOUT 300)
+
+# The daemon on PostgreSQL: two daemons on one database (the idempotency race between them, the
+# shared record and report), and PostgreSQL restarted under load (503, then served again).
+epsqc_add_test(epsqc_postgres_e2e_tests SOURCES postgres_test.cpp
+               LIBS epsqc_core epsqc_db epsqc_test_http RUNS_BINARY POSTGRES
+               PROPERTIES TIMEOUT 300)

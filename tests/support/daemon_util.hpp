@@ -40,10 +40,17 @@ inline nlohmann::json AwaitJob(int port, const std::string& url, const std::stri
 // `epsqc serve` in a child process.
 class Daemon {
  public:
-  Daemon(const std::filesystem::path& dir, const std::vector<std::string>& extra = {})
+  /// On `db` (a SQLite path or a postgresql:// URI), or on DIR/var/epsqc.db if empty.
+  Daemon(const std::filesystem::path& dir, const std::vector<std::string>& extra = {},
+         const std::string& db = "")
       : dir_(dir), log_(dir / ("daemon-" + std::to_string(counter_++) + ".log")) {
-    db_ = (dir / "var" / "epsqc.db").string();
+    db_ = db.empty() ? (dir / "var" / "epsqc.db").string() : db;
     Start(extra);
+  }
+  /// Starts it again after Kill() or Stop(), on the same database; its new port.
+  int Restart(const std::vector<std::string>& extra = {}) {
+    Start(extra);
+    return port_;
   }
   ~Daemon() {
     if (pid_ > 0) {

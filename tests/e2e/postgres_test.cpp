@@ -1,0 +1,187 @@
+/// The daemon on PostgreSQL (issue 13): two `epsqc serve` processes on one database share one
+/// record. The same idempotency key sent to both at once is stored once and every sender gets
+/// the first answer; what one stores the other reports; and a PostgreSQL restart under load is
+/// 503 with Retry-After while it is down, then served again without restarting the daemon.
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "tests/support/daemon_util.hpp"
+#include "tests/support/http_client.hpp"
+#include "tests/support/postgres_server.hpp"
+#include "tests/support/process_util.hpp"
+#include "tests/support/station_util.hpp"
+#include "tests/support/test_postgres.hpp"
+
+namespace epsqc::testing {
+namespace {
+
+using nlohmann::json;
+
+const std::string kSubmit = "/api/v1/measurements";
+
+TEST(PostgresDaemons, TwoDaemonsOnOneDatabaseStoreEachKeyOnceAndAnswerAlike) {
+  TempDir dir("epsqc_pg_e2e");
+  FreshDatabase database;
+  Daemon a(dir.path(), {}, database.uri());
+  Daemon b(dir.path(), {}, database.uri());
+  ASSERT_GT(a.port(), 0);
+  ASSERT_GT(b.port(), 0);
+  // Made on one daemon's database, valid on both: tokens live in the shared store.
+  const std::string station = a.Token("station", "st", "L1-EOL-03");
+  const std::string viewer = b.Token("viewer", "lead");
+
+  // Each key is sent four times at the same moment, twice to each daemon.
+  constexpr int kKeys = 12, kSenders = 4;
+  const Trace& pulse = GoodPulse();
+  std::map<std::string, std::vector<Reply>> replies;
+  std::mutex m;
+  for (int k = 0; k < kKeys; ++k) {
+    const std::string key = "race-" + std::to_string(k);
+    const std::string body = SubmissionJson(pulse, "EPS-R-" + key, "L1-EOL-03", key).dump();
+    std::atomic<int> ready{0};
+    std::vector<std::thread> senders;
+    for (int s = 0; s < kSenders; ++s) {
+      senders.emplace_back([&, s] {
+        Connection c(s % 2 == 0 ? a.port() : b.port());
+        ++ready;
+        while (ready < kSenders) std::this_thread::yield();
+        const Reply r = c.Send({"POST", kSubmit, body, "application/json", station, {}});
+        std::lock_guard lock(m);
+        replies[key].push_back(r);
+      });
+    }
+    for (auto& t : senders) t.join();
+  }
+  std::set<std::int64_t> ids;
+  for (const auto& [key, rs] : replies) {
+    SCOPED_TRACE(key);
+    ASSERT_EQ(rs.size(), static_cast<std::size_t>(kSenders));
+    int created = 0;
+    json first;
+    for (const Reply& r : rs) {
+      ASSERT_TRUE(r.status == 201 || r.status == 200) << r.status << " " << r.body.substr(0, 300);
+      if (r.status == 201) {
+        ++created;
+        first = r.Json();
+      }
+    }
+    ASSERT_EQ(created, 1) << "a key was stored " << created << " times";
+    for (const Reply& r : rs) EXPECT_EQ(r.Json(), first) << "a repeat got another answer";
+    ids.insert(first["id"].get<std::int64_t>());
+    // Stored once, and seen from both daemons.
+    for (int port : {a.port(), b.port()}) {
+      const Reply units = Get(port, "/api/v1/measurements?serial=EPS-R-" + key, viewer);
+      ASSERT_EQ(units.status, 200) << units.body.substr(0, 300);
+      EXPECT_EQ(units.Json()["count"], 1);
+    }
+  }
+  EXPECT_EQ(ids.size(), static_cast<std::size_t>(kKeys));
+  std::cout << "[ pg race ] " << kKeys << " keys, each sent " << kSenders
+            << " times at once to two daemons: each stored once\n";
+
+  // The shift report is the same from either daemon.
+  const std::string shift = "/api/v1/reports/shift?date=2026-12-14&shift=A&line=L1";
+  const Reply from_a = Get(a.port(), shift, viewer), from_b = Get(b.port(), shift, viewer);
+  ASSERT_EQ(from_a.status, 200) << from_a.body.substr(0, 300);
+  ASSERT_EQ(from_b.status, 200) << from_b.body.substr(0, 300);
+  json ja = from_a.Json(), jb = from_b.Json();
+  ja.erase("generated_at");
+  jb.erase("generated_at");
+  EXPECT_EQ(ja, jb);
+  EXPECT_EQ(ja["results"], kKeys) << ja.dump().substr(0, 400);
+  EXPECT_EQ(a.Stop(), 0);
+  EXPECT_EQ(b.Stop(), 0);
+}
+
+TEST(PostgresDaemons, APostgresqlRestartUnderLoadIs503ThenServedWithoutRestartingTheDaemon) {
+  TempDir dir("epsqc_pg_e2e");
+  PostgresServer server;  // its own: the shared one must not be stopped
+  server.CreateDatabase("epsqc");
+  Daemon daemon(dir.path(), {}, server.conninfo("epsqc"));
+  ASSERT_GT(daemon.port(), 0);
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  const Trace& pulse = GoodPulse();
+
+  std::atomic<bool> stop{false};
+  std::mutex m;
+  std::map<std::string, json> acknowledged;  // key -> the 201's body
+  std::map<std::string, std::string> bodies;
+  int unavailable = 0, with_retry_after = 0, other = 0;
+  std::thread load([&] {
+    for (int i = 0; !stop; ++i) {
+      const std::string key = "load-" + std::to_string(i);
+      const std::string body = SubmissionJson(pulse, "EPS-L-" + key, "L1-EOL-03", key).dump();
+      Reply r;
+      try {
+        r = Post(daemon.port(), kSubmit, body, station);
+      } catch (const std::exception&) {
+        continue;
+      }
+      std::lock_guard lock(m);
+      bodies[key] = body;
+      if (r.status == 201) {
+        acknowledged[key] = r.Json();
+      } else if (r.status == 503) {
+        ++unavailable;
+        if (!r.Header("Retry-After").empty() && r.ErrorCode() == "storage_unavailable") {
+          ++with_retry_after;
+        }
+      } else {
+        ++other;
+        ADD_FAILURE() << r.status << " " << r.body.substr(0, 300);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  const auto count = [&] {
+    std::lock_guard lock(m);
+    return acknowledged.size();
+  };
+  for (int wait = 0; wait < 3000 && count() < 3; ++wait) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_GE(count(), 3u) << daemon.Log();
+  server.Stop(StopMode::kFast);
+  for (int wait = 0; wait < 3000; ++wait) {
+    {
+      std::lock_guard lock(m);
+      if (unavailable >= 5) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const std::size_t before_restart = count();
+  server.Start();
+  for (int wait = 0; wait < 3000 && count() < before_restart + 3; ++wait) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  stop = true;
+  load.join();
+  EXPECT_GE(unavailable, 5) << "no 503 while PostgreSQL was down";
+  EXPECT_EQ(with_retry_after, unavailable) << "a 503 without Retry-After or its code";
+  EXPECT_EQ(other, 0);
+  EXPECT_GE(count(), before_restart + 3) << "not served again after PostgreSQL came back\n"
+                                         << daemon.Log().substr(0, 3000);
+
+  // Every acknowledged submission is stored once: its retry gets the first answer.
+  for (const auto& [key, answer] : acknowledged) {
+    const Reply retry = Post(daemon.port(), kSubmit, bodies[key], station);
+    ASSERT_EQ(retry.status, 200) << key << " " << retry.body.substr(0, 300);
+    EXPECT_EQ(retry.Json(), answer) << key;
+  }
+  std::cout << "[ pg restart ] " << acknowledged.size() << " acknowledged, " << unavailable
+            << " answered 503 while PostgreSQL was down\n";
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+}  // namespace
+}  // namespace epsqc::testing
