@@ -111,7 +111,8 @@ std::string Metrics::Exposition() const {
   for (std::size_t v = 0; v < verdicts_.size(); ++v) {
     out << "epsqc_verdicts_total{verdict=\"" << kVerdictNames[v] << "\"} " << verdicts_[v] << "\n";
   }
-  out << "# HELP epsqc_db_duration_seconds Time spent in SQLite, by operation.\n"
+  out << "# HELP epsqc_db_duration_seconds Time spent in the database (SQLite or PostgreSQL), by "
+         "operation.\n"
       << "# TYPE epsqc_db_duration_seconds histogram\n";
   for (const auto& [op, h] : database_) {
     histogram("epsqc_db_duration_seconds", "operation=\"" + Label(op) + "\"", h);

@@ -178,6 +178,16 @@ TEST(PostgresDaemons, APostgresqlRestartUnderLoadIs503ThenServedWithoutRestartin
     ASSERT_EQ(retry.status, 200) << key << " " << retry.body.substr(0, 300);
     EXPECT_EQ(retry.Json(), answer) << key;
   }
+  // The restart shows in the pool's figures: the connections PostgreSQL closed were dropped.
+  const Reply metrics = Get(daemon.port(), "/metrics");
+  ASSERT_EQ(metrics.status, 200);
+  const auto figure = [&](const std::string& name) {
+    const auto at = metrics.body.find("\n" + name + " ");
+    return at == std::string::npos ? -1.0 : std::stod(metrics.body.substr(at + name.size() + 2));
+  };
+  EXPECT_GE(figure("epsqc_db_connections_dropped_total"), 1) << metrics.body;
+  EXPECT_GE(figure("epsqc_db_connections_opened_total"), 2) << metrics.body;
+  EXPECT_GE(figure("epsqc_db_pool_idle_connections"), 0) << metrics.body;
   std::cout << "[ pg restart ] " << acknowledged.size() << " acknowledged, " << unavailable
             << " answered 503 while PostgreSQL was down\n";
   EXPECT_EQ(daemon.Stop(), 0);

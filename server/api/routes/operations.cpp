@@ -49,8 +49,27 @@ Response Health(Context& ctx) {
 }
 
 Response MetricsText(Context& ctx) {
+  // The connection pool's figures are read here, not kept by Metrics: they are the pool's.
+  const App::PoolFigures pool = ctx.app.pool_figures();
+  std::string text = ctx.app.metrics().Exposition();
+  text +=
+      "# HELP epsqc_db_pool_idle_connections Database connections waiting in the pool.\n"
+      "# TYPE epsqc_db_pool_idle_connections gauge\n"
+      "epsqc_db_pool_idle_connections " +
+      std::to_string(pool.idle) +
+      "\n"
+      "# HELP epsqc_db_connections_opened_total Database connections opened since start.\n"
+      "# TYPE epsqc_db_connections_opened_total counter\n"
+      "epsqc_db_connections_opened_total " +
+      std::to_string(pool.opened) +
+      "\n"
+      "# HELP epsqc_db_connections_dropped_total Connections found broken (a PostgreSQL "
+      "restart) or left mid-transaction, closed instead of reused.\n"
+      "# TYPE epsqc_db_connections_dropped_total counter\n"
+      "epsqc_db_connections_dropped_total " +
+      std::to_string(pool.dropped) + "\n";
   return TextResponse(ctx.request, http::status::ok, "text/plain; version=0.0.4; charset=utf-8",
-                      ctx.app.metrics().Exposition());
+                      text);
 }
 
 Response RouteList(Context& ctx) {
