@@ -8,7 +8,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)  # Debian libpq-dev: the PostgreSQL backend
 find_package(ZLIB REQUIRED)  # trace_codec.cpp: deflate of stored traces (zlib1g-dev)
 
-add_library(epsqc_db STATIC crypto.cpp database.cpp postgres.cpp schema.cpp sqlite.cpp store.cpp
-                            trace_codec.cpp)
+add_library(epsqc_db STATIC crypto.cpp database.cpp jobs.cpp postgres.cpp schema.cpp sqlite.cpp
+                            store.cpp trace_codec.cpp)
 target_link_libraries(epsqc_db PUBLIC epsqc_core nlohmann_json::nlohmann_json
                                PRIVATE SQLite::SQLite3 PkgConfig::LIBPQ OpenSSL::Crypto ZLIB::ZLIB)

@@ -21,6 +21,7 @@ namespace {
 //                [more] CHECK (json_valid(c)); PostgreSQL JSON NOT NULL [more] (validated,
 //                stored verbatim: key order and numbers kept, so a repeated request gets its
 //                first answer byte for byte)
+//   {{OPTJSON c}} the same, or NULL
 //   {{IMMUTABLE t: why}}  refuse UPDATE and DELETE of table t's rows with that message:
 //                SQLite BEFORE triggers; PostgreSQL one row trigger (and TRUNCATE refused too)
 //   {{SQLITE text}} / {{PG text}}  text for one backend only (no "}}" inside)
@@ -174,6 +175,41 @@ DROP TABLE measurement_channels;
 ALTER TABLE measurement_channels_v4 RENAME TO measurement_channels;
 )sql";
 
+// Version 5: the model lab's and the re-evaluation's jobs, in the database, so any daemon
+// works them, a restart loses none and every daemon answers about every job (Store::*Job,
+// db/README.md "Jobs"). `request` is what to run (measurement ids, free parameters, a draft);
+// a running job's worker renews heartbeat_at_ms every second, and a job whose heartbeat is
+// older than the lease is taken again by another worker (attempts counts the takes).
+// `artifacts` is what applying or overlaying needs, from any daemon: per candidate the changed
+// model, its change in words and whether it is decisive, and the noise.
+constexpr std::string_view kV5 = R"sql(
+CREATE TABLE lab_jobs (
+  id {{ID}},
+  kind {{TEXT}} NOT NULL CHECK (kind IN ('compare', 'diagnose', 'fit', 'reevaluate')),
+  state {{TEXT}} NOT NULL CHECK (state IN ('queued', 'running', 'done', 'failed', 'cancelled')),
+  owner {{TEXT}} NOT NULL,
+  profile {{TEXT}} NOT NULL,
+  -- The stored version it runs on; NULL for a re-evaluation of a draft document.
+  profile_version_id {{INT}} REFERENCES profile_versions (id),
+  request {{JSON request}},
+  deadline_seconds DOUBLE PRECISION NOT NULL CHECK (deadline_seconds > 0),
+  progress DOUBLE PRECISION NOT NULL DEFAULT 0,
+  progress_text {{TEXT}} NOT NULL DEFAULT '',
+  created_at_ms {{INT}} NOT NULL,
+  started_at_ms {{INT}},
+  finished_at_ms {{INT}},
+  worker {{TEXT}},
+  heartbeat_at_ms {{INT}},
+  attempts {{INT}} NOT NULL DEFAULT 0,
+  cancel_requested_by {{TEXT}},
+  result {{OPTJSON result}},
+  error {{OPTJSON error}},
+  artifacts {{OPTJSON artifacts}},
+  applied_version {{INT}}
+);
+CREATE INDEX lab_jobs_by_state ON lab_jobs (state, id);
+)sql";
+
 }  // namespace
 
 std::string Expanded(std::string_view sql, Backend backend) {
@@ -207,6 +243,15 @@ std::string Expanded(std::string_view sql, Backend backend) {
       out += pg ? "JSON NOT NULL" : "TEXT NOT NULL";
       out.append(more);
       if (!pg) out.append(" CHECK (json_valid(").append(column).append("))");
+    } else if (word == "OPTJSON") {
+      // A JSON document or NULL.
+      out += pg ? "JSON" : "TEXT";
+      if (!pg)
+        out.append(" CHECK (")
+            .append(arg)
+            .append(" IS NULL OR json_valid(")
+            .append(arg)
+            .append("))");
     } else if (word == "IMMUTABLE") {
       const std::size_t colon = arg.find(':');
       const std::string table(arg.substr(0, colon));
@@ -241,7 +286,7 @@ std::string Expanded(std::string_view sql, Backend backend) {
 }
 
 const std::vector<std::string_view>& Migrations() {
-  static const std::vector<std::string_view> migrations = {kV1, kV2, kV3, kV4};
+  static const std::vector<std::string_view> migrations = {kV1, kV2, kV3, kV4, kV5};
   return migrations;
 }
 

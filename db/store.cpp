@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "db/crypto.hpp"
+#include "db/rows.hpp"
 #include "db/schema.hpp"
 #include "db/trace_codec.hpp"
 
@@ -15,35 +16,12 @@ namespace epsqc::db {
 namespace {
 
 using nlohmann::json;
-
-std::int64_t ToMs(Time t) { return t.time_since_epoch().count(); }
-Time FromMs(std::int64_t ms) { return Time(std::chrono::milliseconds(ms)); }
-
-// An optional filter is `(CAST(?N AS TEXT) IS NULL OR column = ?N)`: the CAST gives the
-// parameter its type on PostgreSQL, which cannot tell the type of a bare `?N IS NULL`.
-void BindOptionalText(Statement& s, int index, const std::optional<std::string>& value) {
-  if (value) {
-    s.BindText(index, *value);
-  } else {
-    s.BindNull(index);
-  }
-}
-
-// Runs an INSERT ... RETURNING id and returns the id. A UNIQUE constraint that fails (a row
-// with that key committed meanwhile by another connection, which only PostgreSQL lets happen:
-// SQLite's writers take turns) is `conflict()`, thrown.
-template <typename MakeConflict>
-std::int64_t InsertedId(Statement& insert, MakeConflict conflict) {
-  try {
-    if (!insert.Step()) throw Error("INSERT returned no id: " + insert.sql());
-    const std::int64_t id = insert.ColumnInt(0);
-    insert.Step();  // finish the statement
-    return id;
-  } catch (const SqlError& e) {
-    if (e.is_unique_violation()) throw conflict();
-    throw;
-  }
-}
+using rows::BindOptionalText;
+using rows::FromMs;
+using rows::InsertedId;
+using rows::Row;
+using rows::Select;
+using rows::ToMs;
 
 // The ListMeasurements filter on ids (?1) and serials (?2), each bound as a JSON array or NULL.
 std::string_view IdsAndSerials(const Database& db) {
@@ -67,55 +45,6 @@ constexpr std::array<std::string_view, 4> kRoleNames = {"viewer", "station", "en
 // file, joined into the SELECT text of every query of that struct; values are always bound,
 // never joined) and one Read function that takes the columns in the list's order. A column is
 // added by adding it to both, side by side.
-
-// The current row of a statement, read column after column: a Read function is its column
-// list in order and no index is numbered by hand. One read per statement (the order of two
-// reads within one expression is unspecified).
-class Row {
- public:
-  explicit Row(const Statement& s) : s_(s) {}
-
-  std::int64_t Int() { return s_.ColumnInt(next_++); }
-  double Double() { return s_.ColumnDouble(next_++); }
-  std::string Text() { return s_.ColumnText(next_++); }
-  /// A JSON column (TEXT, json_valid by the CHECK constraints).
-  json Json() { return json::parse(Text()); }
-  /// A time column (INTEGER ms since the Unix epoch).
-  Time Ms() { return FromMs(Int()); }
-  /// The CHECK constraints admit no other names.
-  Verdict AsVerdict() { return ParseVerdict(Text()).value(); }
-  Role AsRole() { return ParseRole(Text()).value(); }
-  // A NULL column is nothing.
-  std::optional<std::int64_t> OptionalInt() { return Null() ? std::nullopt : std::optional(Int()); }
-  std::optional<std::string> OptionalText() {
-    return Null() ? std::nullopt : std::optional(Text());
-  }
-  std::optional<Time> OptionalMs() { return Null() ? std::nullopt : std::optional(Ms()); }
-  /// A JSON value picked out of a document by `->` (its JSON text; NULL where the document
-  /// has nothing there): the value, or null.
-  json Picked() {
-    const auto text = OptionalText();
-    return text ? json::parse(*text) : json(nullptr);
-  }
-
- private:
-  // Whether the next column is NULL; if so, steps over it.
-  bool Null() {
-    if (!s_.ColumnIsNull(next_)) return false;
-    ++next_;
-    return true;
-  }
-
-  const Statement& s_;
-  int next_ = 0;
-};
-
-// "SELECT <columns> <rest>": a column list below and the rest of a query.
-std::string Select(std::string_view columns, std::string_view rest) {
-  std::string sql = "SELECT ";
-  sql.append(columns).append(" ").append(rest);
-  return sql;
-}
 
 // profile_versions v JOIN profiles p
 constexpr std::string_view kVersionColumns =

@@ -320,6 +320,49 @@ struct CreatedToken {
 };
 
 // ---------------------------------------------------------------------------------------------
+// Jobs of the model lab and of re-evaluations (db/jobs.cpp; db/README.md "Jobs")
+
+/// A job as stored: what to run, who works it, how far it is, and what it gave.
+struct JobRow {
+  std::int64_t id = 0;
+  std::string kind;   ///< "compare", "diagnose", "fit", "reevaluate"
+  std::string state;  ///< "queued", "running", "done", "failed", "cancelled"
+  std::string owner, profile;
+  std::optional<std::int64_t> profile_version_id;  ///< nothing: a draft document's re-evaluation
+  nlohmann::json request;                          ///< what to run (the server's own format)
+  double deadline_seconds = 0;
+  double progress = 0;
+  std::string progress_text;
+  Time created_at{};
+  std::optional<Time> started_at, finished_at, heartbeat_at;
+  std::optional<std::string> worker, cancel_requested_by;
+  int attempts = 0;  ///< how often a worker took it
+  /// Null unless read with them (GetJob with_result) and set.
+  nlohmann::json result, error, artifacts;
+  std::optional<int> applied_version;
+};
+
+struct NewJob {
+  std::string kind, owner, profile;
+  std::optional<std::int64_t> profile_version_id;
+  nlohmann::json request = nlohmann::json::object();
+  double deadline_seconds = 30;
+  Time created_at{};
+};
+
+/// What a worker's heartbeat learned.
+struct JobBeat {
+  bool ours = false;  ///< the job is still this worker's (else another took it: stop, drop it)
+  std::optional<std::string> cancel_requested_by;
+};
+
+/// What CancelJob did.
+struct JobCancel {
+  bool found = false;
+  std::string state_before;  ///< queued (now cancelled), running (asked to stop), or ended
+};
+
+// ---------------------------------------------------------------------------------------------
 
 class Store {
  public:
@@ -405,6 +448,43 @@ class Store {
   /// The engine's plan of that search (SQLite EXPLAIN QUERY PLAN, PostgreSQL EXPLAIN), one line
   /// per step, indented by depth: for the tests and for whoever tunes the indexes.
   std::vector<std::string> ExplainUnitSearch(const UnitQuery& query);
+
+  // Jobs. A job is queued by one daemon and worked by any: ClaimJob takes the oldest queued one
+  // (or one whose worker stopped beating), atomically across daemons (PostgreSQL `FOR UPDATE
+  // SKIP LOCKED`; SQLite's single writer). Every function but the reads is one transaction.
+
+  /// Queues a job; its id, or nothing if `max_queued` jobs are queued already (over all daemons).
+  std::optional<std::int64_t> EnqueueJob(const NewJob& job, std::size_t max_queued);
+  /// Takes a job for `worker`: the oldest queued one, or a running one whose heartbeat is older
+  /// than `stale_before` (its worker died). A job taken `max_attempts` times already is failed
+  /// instead (a job that kills its worker must not kill them all). Marks it running with a
+  /// heartbeat at `now`; nothing if there is none.
+  std::optional<JobRow> ClaimJob(const std::string& worker, Time now, Time stale_before,
+                                 int max_attempts);
+  /// Renews a running job's heartbeat and progress, if it is still `worker`'s.
+  JobBeat HeartbeatJob(std::int64_t id, const std::string& worker, Time now, double progress,
+                       const std::string& progress_text);
+  /// Ends a job of `worker` as done, failed or cancelled with what it gave (nulls: nothing) and
+  /// its last progress text (a done job's progress becomes 1);
+  /// false (and nothing written) if the job is no longer that worker's.
+  bool FinishJob(std::int64_t id, const std::string& worker, const std::string& state, Time now,
+                 const nlohmann::json& result, const nlohmann::json& error,
+                 const nlohmann::json& artifacts, const std::string& progress_text = "");
+  /// Gives a running job of `worker` back to the queue (a daemon stopping): another worker, or
+  /// this daemon after its restart, runs it again from the start.
+  bool RequeueJob(std::int64_t id, const std::string& worker);
+  /// A job; with its result, error and artifacts if `with_result` (they may be megabytes).
+  std::optional<JobRow> GetJob(std::int64_t id, bool with_result);
+  /// The newest `limit` jobs, newest first, with their errors but without results and artifacts.
+  std::vector<JobRow> ListJobs(std::size_t limit);
+  /// A queued job is cancelled at once; a running one gets cancel_requested_by (its worker
+  /// stops at its next heartbeat); an ended one is left as it is.
+  JobCancel CancelJob(std::int64_t id, const std::string& by, Time now);
+  /// Records that a done job's result became `version` of its profile: false if it was applied
+  /// already. In the caller's transaction with the new version, so a result is applied once.
+  bool MarkJobApplied(std::int64_t id, int version);
+  /// Deletes the oldest ended jobs past the newest `keep` ended ones.
+  void PruneJobs(std::size_t keep);
 
   // Tokens.
 

@@ -20,6 +20,7 @@
 #include "core/effects/registry.hpp"
 #include "core/ident/screening.hpp"
 #include "core/lab/compare.hpp"
+#include "core/lab/history.hpp"
 
 namespace epsqc {
 
@@ -1626,14 +1627,10 @@ void ApplyCandidate(Profile& profile, const Diagnosis& d, const CandidateOutcome
   // A candidate whose per-trace residual the deadline left out (FinishOutcome) has no
   // deviations per run: the history needs them, so they are computed here, without a deadline.
   Deviations after = o.after;
-  if (after.per_run.size() != runs.size()) {
-    const Evaluator evaluator(o.model, profile, runs, LabSimulationOptions());
-    after = ComputeDeviations(runs, evaluator.Simulate(o.model.nominal()), d.noise);
-  }
+  if (after.per_run.size() != runs.size()) after = ModelDeviations(o.model, profile, runs, d.noise);
   Deviations before = d.baseline;
   if (before.per_run.size() != runs.size()) {
-    const Evaluator evaluator(profile.model, profile, runs, LabSimulationOptions());
-    before = ComputeDeviations(runs, evaluator.Simulate(profile.model.nominal()), d.noise);
+    before = ModelDeviations(profile.model, profile, runs, d.noise);
   }
   RecordModelChange(profile, o.model, CandidateChange(o), runs, d.noise, before, after);
 }

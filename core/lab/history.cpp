@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "core/common/error.hpp"
+#include "core/ident/evaluation.hpp"
 
 namespace epsqc {
 namespace {
@@ -122,6 +123,20 @@ std::string HistoryText(const std::vector<HistoryEntry>& history) {
   }
   s << "(residual RMS in SI units: N*m for T_tb, rad for angles; in brackets: x the noise)\n";
   return s.str();
+}
+
+Deviations ModelDeviations(const Model& model, const Profile& profile,
+                           const std::vector<Measurement>& runs,
+                           const std::map<std::string, double>& noise) {
+  const Evaluator evaluator(model, profile, runs, LabSimulationOptions());
+  return ComputeDeviations(runs, evaluator.Simulate(model.nominal()), noise);
+}
+
+void ApplyModel(Profile& profile, const Model& new_model, const std::string& change,
+                const std::vector<Measurement>& runs, const std::map<std::string, double>& noise) {
+  const Deviations before = ModelDeviations(profile.model, profile, runs, noise);
+  const Deviations after = ModelDeviations(new_model, profile, runs, noise);
+  RecordModelChange(profile, new_model, change, runs, noise, before, after);
 }
 
 }  // namespace epsqc

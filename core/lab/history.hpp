@@ -25,6 +25,19 @@ void RecordModelChange(Profile& profile, const Model& new_model, const std::stri
                        const std::map<std::string, double>& noise, const Deviations& before,
                        const Deviations& after);
 
+/// The deviations of `model` from the runs: the lab's evaluator (LabSimulationOptions) at the
+/// model's nominal parameters, scaled by `noise` (ComputeDeviations).
+Deviations ModelDeviations(const Model& model, const Profile& profile,
+                           const std::vector<Measurement>& runs,
+                           const std::map<std::string, double>& noise);
+
+/// A lab result applied from its model alone: RecordModelChange with the deviations before
+/// (the profile's model) and after (`new_model`) computed on the runs. What the daemon stores
+/// when it applies a job that another daemon ran (the diagnosis itself is not kept, its
+/// candidates' models are).
+void ApplyModel(Profile& profile, const Model& new_model, const std::string& change,
+                const std::vector<Measurement>& runs, const std::map<std::string, double>& noise);
+
 /// Parameters the lab has added or changed since the profile's first recorded version: every
 /// continuous parameter of an effect not in version 1's model (unless still at its default, so
 /// never fitted), and every base parameter whose

@@ -15,9 +15,11 @@
 #include <nlohmann/json.hpp>
 #include <ostream>
 #include <random>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "core/model/profile.hpp"
@@ -191,6 +193,7 @@ EPSQC_DB_SUITE(DbProfiles);
 EPSQC_DB_SUITE(DbMeasurements);
 EPSQC_DB_SUITE(DbTokens);
 EPSQC_SQLITE_SUITE(DbBackup);
+EPSQC_DB_SUITE(DbJobs);
 
 // ---------------------------------------------------------------------------------------------
 // The wrappers
@@ -1357,6 +1360,149 @@ TEST(DbRestart, TwoConnectionsToOneFileSeeEachOthersCommits) {
   EXPECT_TRUE(daemon.Authenticate(t.token));
   const auto [token, measurement_id] = Fill(daemon);
   ExpectFilled(cli, token, measurement_id);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Jobs
+
+NewJob DiagnoseJob(std::int64_t created_ms) {
+  NewJob j;
+  j.kind = "diagnose";
+  j.owner = "eve";
+  j.profile = "sp-eps-paper";
+  j.request = json{{"measurement_ids", {1, 2, 3}}, {"parameters", true}};
+  j.deadline_seconds = 30;
+  j.created_at = At(created_ms);
+  return j;
+}
+
+TEST_P(DbJobs, AJobIsQueuedClaimedOnceBeatAndFinished) {
+  const auto id = store().EnqueueJob(DiagnoseJob(1000), 4);
+  ASSERT_TRUE(id);
+  const auto queued = store().GetJob(*id, true);
+  ASSERT_TRUE(queued);
+  EXPECT_EQ(queued->state, "queued");
+  EXPECT_EQ(queued->request["measurement_ids"], json({1, 2, 3}));
+  EXPECT_TRUE(queued->result.is_null());
+
+  const auto claimed = store().ClaimJob("daemon-a", At(2000), At(0), 3);
+  ASSERT_TRUE(claimed);
+  EXPECT_EQ(claimed->id, *id);
+  EXPECT_EQ(claimed->state, "running");
+  EXPECT_EQ(claimed->worker, "daemon-a");
+  EXPECT_EQ(claimed->attempts, 1);
+  EXPECT_FALSE(store().ClaimJob("daemon-b", At(2001), At(0), 3)) << "claimed twice";
+
+  const JobBeat beat = store().HeartbeatJob(*id, "daemon-a", At(3000), 0.5, "half");
+  EXPECT_TRUE(beat.ours);
+  EXPECT_FALSE(beat.cancel_requested_by);
+  EXPECT_FALSE(store().HeartbeatJob(*id, "daemon-b", At(3000), 0.9, "not mine").ours);
+  EXPECT_EQ(store().GetJob(*id, false)->progress_text, "half");
+
+  const json result = {{"verdict", "explained"}, {"candidates", json::array({1.5, -0.0})}};
+  EXPECT_FALSE(store().FinishJob(*id, "daemon-b", "done", At(4000), result, nullptr, nullptr));
+  EXPECT_TRUE(store().FinishJob(*id, "daemon-a", "done", At(4000), result, nullptr,
+                                json{{"noise", {{"T_tb", 0.005}}}}));
+  const auto done = store().GetJob(*id, true);
+  EXPECT_EQ(done->state, "done");
+  EXPECT_EQ(done->progress, 1);
+  EXPECT_EQ(done->result, result);
+  EXPECT_EQ(done->artifacts["noise"]["T_tb"], 0.005);
+  EXPECT_EQ(done->finished_at, At(4000));
+  EXPECT_FALSE(store().GetJob(*id, false)->artifacts.is_object()) << "read without results";
+
+  EXPECT_TRUE(store().MarkJobApplied(*id, 7));
+  EXPECT_FALSE(store().MarkJobApplied(*id, 8)) << "applied twice";
+  EXPECT_EQ(store().GetJob(*id, false)->applied_version, 7);
+}
+
+TEST_P(DbJobs, AJobWhoseWorkerStoppedBeatingIsTakenAgainAndAtLastFailed) {
+  const auto id = store().EnqueueJob(DiagnoseJob(1000), 4);
+  ASSERT_TRUE(store().ClaimJob("daemon-a", At(2000), At(0), 2));
+  // Still fresh: nothing to take.
+  EXPECT_FALSE(store().ClaimJob("daemon-b", At(3000), At(1000), 2));
+  // Daemon a's last beat (2000) is older than the lease: b takes it, a's work no longer counts.
+  const auto again = store().ClaimJob("daemon-b", At(20000), At(5000), 2);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(again->id, *id);
+  EXPECT_EQ(again->worker, "daemon-b");
+  EXPECT_EQ(again->attempts, 2);
+  EXPECT_FALSE(store().HeartbeatJob(*id, "daemon-a", At(20001), 0.9, "").ours);
+  EXPECT_FALSE(store().FinishJob(*id, "daemon-a", "done", At(20002), json(1), nullptr, nullptr));
+  // b dies too: taken twice, it is failed rather than tried a third time.
+  EXPECT_FALSE(store().ClaimJob("daemon-c", At(40000), At(30000), 2));
+  const auto failed = store().GetJob(*id, true);
+  EXPECT_EQ(failed->state, "failed");
+  EXPECT_EQ(failed->error["code"], "worker_lost");
+}
+
+TEST_P(DbJobs, CancellingAQueuedJobEndsItARunningOneAsksItsWorker) {
+  const auto first = store().EnqueueJob(DiagnoseJob(1000), 4);
+  const auto second = store().EnqueueJob(DiagnoseJob(1001), 4);
+  ASSERT_TRUE(store().ClaimJob("daemon-a", At(2000), At(0), 3));  // the first
+  const JobCancel queued = store().CancelJob(*second, "eve", At(2500));
+  EXPECT_TRUE(queued.found);
+  EXPECT_EQ(queued.state_before, "queued");
+  EXPECT_EQ(store().GetJob(*second, true)->state, "cancelled");
+  EXPECT_FALSE(store().ClaimJob("daemon-b", At(2600), At(0), 3)) << "a cancelled job ran";
+
+  const JobCancel running = store().CancelJob(*first, "eve", At(2700));
+  EXPECT_EQ(running.state_before, "running");
+  const JobBeat beat = store().HeartbeatJob(*first, "daemon-a", At(2800), 0.2, "");
+  EXPECT_TRUE(beat.ours);
+  EXPECT_EQ(beat.cancel_requested_by, "eve");
+  EXPECT_FALSE(store().CancelJob(424242, "eve", At(2900)).found);
+}
+
+TEST_P(DbJobs, TheQueueIsBoundedARequeuedJobRunsAgainAndOldEndedJobsArePruned) {
+  ASSERT_TRUE(store().EnqueueJob(DiagnoseJob(1), 2));
+  ASSERT_TRUE(store().EnqueueJob(DiagnoseJob(2), 2));
+  EXPECT_FALSE(store().EnqueueJob(DiagnoseJob(3), 2)) << "past the bound";
+  const auto running = store().ClaimJob("daemon-a", At(10), At(0), 3);
+  ASSERT_TRUE(running);
+  EXPECT_TRUE(store().RequeueJob(running->id, "daemon-a"));
+  const auto again = store().ClaimJob("daemon-b", At(20), At(0), 3);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(again->id, running->id) << "the requeued job is the oldest again";
+  std::vector<std::int64_t> ended;
+  for (int i = 0; i < 5; ++i) {
+    const auto id = store().EnqueueJob(DiagnoseJob(100 + i), 10);
+    store().CancelJob(*id, "eve", At(200 + i));
+    ended.push_back(*id);
+  }
+  store().PruneJobs(2);
+  for (std::size_t i = 0; i < ended.size(); ++i) {
+    EXPECT_EQ(store().GetJob(ended[i], false).has_value(), i >= 3) << i;
+  }
+  EXPECT_TRUE(store().GetJob(again->id, false)) << "a running job is never pruned";
+  EXPECT_EQ(store().ListJobs(100).front().id, ended.back()) << "newest first";
+}
+
+// Several connections claiming at once (several daemons, each with several workers) never get
+// the same job: each is taken exactly once.
+TEST_P(DbJobs, WorkersClaimingAtOnceEachGetADifferentJob) {
+  if (GetParam() == Storage::kMemory) GTEST_SKIP() << "an in-memory database has one connection";
+  constexpr int kJobs = 40, kWorkers = 4;
+  for (int i = 0; i < kJobs; ++i) ASSERT_TRUE(store().EnqueueJob(DiagnoseJob(i), kJobs));
+  std::vector<std::vector<std::int64_t>> taken(kWorkers);
+  std::vector<std::thread> workers;
+  for (int w = 0; w < kWorkers; ++w) {
+    workers.emplace_back([&, w] {
+      Store own(path_);
+      while (const auto job = own.ClaimJob("worker-" + std::to_string(w), At(1000), At(0), 3)) {
+        taken[static_cast<std::size_t>(w)].push_back(job->id);
+      }
+    });
+  }
+  for (auto& t : workers) t.join();
+  std::set<std::int64_t> all;
+  std::size_t count = 0;
+  for (const auto& ids : taken) {
+    count += ids.size();
+    all.insert(ids.begin(), ids.end());
+  }
+  EXPECT_EQ(count, static_cast<std::size_t>(kJobs));
+  EXPECT_EQ(all.size(), static_cast<std::size_t>(kJobs)) << "a job was claimed twice";
 }
 
 }  // namespace

@@ -780,16 +780,31 @@ TEST(HostileWork, TheLabQueueIsBoundedAndAJobQueuedOrRunningCanBeCancelled) {
       daemon.port(), "/api/v1/lab/jobs/" + std::to_string(room.Json()["id"].get<int>()), engineer);
   EXPECT_EQ(cut["state"], "failed") << cut.dump();
   EXPECT_EQ(cut["error"]["code"], "deadline_exceeded") << cut.dump();
-  // A running job does not hold the daemon's stop: it is cancelled too.
+  // A running job does not hold the daemon's stop: it is stopped and given back to the queue
+  // (jobs live in the database), and the restarted daemon runs it again from the start.
   const Reply last = Post(daemon.port(), "/api/v1/lab/jobs", longest.dump(), engineer);
   ASSERT_EQ(last.status, 202) << last.body;
   const std::string last_url = "/api/v1/lab/jobs/" + std::to_string(last.Json()["id"].get<int>());
-  for (int i = 0; i < 200 && Get(daemon.port(), last_url, engineer).Json()["state"] != "running";
-       ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
+  const auto await_running = [&] {
+    json status;
+    for (int i = 0; i < 1000; ++i) {
+      status = Get(daemon.port(), last_url, engineer).Json();
+      if (status["state"] == "running") break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return status;
+  };
+  EXPECT_EQ(await_running()["attempts"], 1);
   EXPECT_EQ(daemon.Stop(), 0);
-  EXPECT_NE(daemon.Log().find("cancelled by the daemon stopping"), std::string::npos);
+  EXPECT_NE(daemon.Log().find(R"("state":"requeued")"), std::string::npos) << daemon.Log();
+  ASSERT_GT(daemon.Restart(), 0);
+  const json rerun = await_running();
+  EXPECT_EQ(rerun["state"], "running") << rerun.dump();
+  EXPECT_EQ(rerun["attempts"], 2) << rerun.dump();
+  const Reply end = Send(daemon.port(), {"DELETE", last_url, "", "", engineer, {}});
+  EXPECT_EQ(end.status, 202) << end.body;
+  EXPECT_EQ(AwaitJob(daemon.port(), last_url, engineer)["state"], "cancelled");
+  EXPECT_EQ(daemon.Stop(), 0);
 }
 
 // deploy/epsqc.json has every key: the daemon starts with it (db and listen from flags).

@@ -13,6 +13,7 @@
 //                                                 model before and after, as time series
 
 #include "core/common/error.hpp"
+#include "core/ident/measurements.hpp"
 #include "core/lab/history.hpp"
 #include "core/lab/overlay.hpp"
 #include "server/api/app.hpp"
@@ -42,10 +43,24 @@ std::vector<std::string> StringList(const json& body, const std::string& key) {
   return out;
 }
 
+// A lab job's request as the route checks it; stored as a db::NewJob (what it runs on), and
+// run by whichever daemon's worker claims it (server/api/lab_jobs.hpp).
+struct LabRequest {
+  JobKind kind = JobKind::kCompare;
+  std::string owner;
+  db::ProfileVersion version;
+  Profile profile;
+  std::vector<std::int64_t> measurement_ids;
+  std::vector<Measurement> runs;  // checked here, so a bad request fails now, not in the job
+  std::vector<std::string> free;
+  bool parameters = true;
+  double deadline_seconds = 30;
+};
+
 Response Submit(Context& ctx) {
   const json body = ctx.JsonBody();
   if (!body.is_object()) Invalid("body", "must be an object");
-  auto job = std::make_shared<LabJob>();
+  auto job = std::make_shared<LabRequest>();
   const std::string kind = body.value("kind", "");
   if (kind == "compare") {
     job->kind = JobKind::kCompare;
@@ -141,7 +156,17 @@ Response Submit(Context& ctx) {
       job->profile.model.ParameterIndex(name, "request", "field free");
     }
   }
-  const std::int64_t id = ctx.app.lab().Submit(job);
+  db::NewJob stored;
+  stored.kind = std::string(JobKindName(job->kind));
+  stored.owner = job->owner;
+  stored.profile = job->version.profile_name;
+  stored.profile_version_id = job->version.id;
+  stored.deadline_seconds = job->deadline_seconds;
+  stored.request = {{"profile_version", job->version.version},
+                    {"measurement_ids", job->measurement_ids}};
+  if (job->kind == JobKind::kFit) stored.request["free"] = job->free;
+  if (job->kind == JobKind::kDiagnose) stored.request["parameters"] = job->parameters;
+  const std::int64_t id = ctx.app.lab().Submit(std::move(stored));
   Response res =
       JsonResponse(ctx.request, http::status::accepted, *ctx.app.lab().Status(id, false));
   res.set(http::field::location, "/api/v1/lab/jobs/" + std::to_string(id));
@@ -157,7 +182,9 @@ Response Status(Context& ctx) {
   const auto status = ctx.app.lab().Status(id, true);
   if (!status) {
     throw ApiError(http::status::not_found, "unknown_job",
-                   "no lab job " + std::to_string(id) + " (jobs are forgotten on restart)", "id");
+                   "no lab job " + std::to_string(id) + " (the oldest ended jobs past " +
+                       std::to_string(kKeptJobs) + " are forgotten)",
+                   "id");
   }
   return JsonResponse(ctx.request, http::status::ok, *status);
 }
@@ -170,78 +197,142 @@ Response Cancel(Context& ctx) {
   return JsonResponse(ctx.request, ended ? http::status::ok : http::status::accepted, status);
 }
 
-Response Apply(Context& ctx) {
-  const std::int64_t id = ParseId(ctx.path.at("id"), "id");
-  const auto job = ctx.app.lab().Find(id);
-  if (!job) {
-    throw ApiError(http::status::not_found, "unknown_job", "no lab job " + std::to_string(id),
+// The stored job and its version, for apply and overlay: 404 for an unknown job, 409 unless it
+// is done and of a kind that simulates a lab model.
+struct DoneJob {
+  db::JobRow row;
+  JobKind kind = JobKind::kCompare;
+  db::ProfileVersion version;
+  Profile profile;
+};
+
+DoneJob RequireDoneJob(Context& ctx, std::int64_t id, const std::string& what) {
+  auto row = ctx.app.lab().Find(id);
+  if (!row) {
+    throw ApiError(http::status::not_found, "unknown_job",
+                   "no lab job " + std::to_string(id) + " (the oldest ended jobs past " +
+                       std::to_string(kKeptJobs) + " are forgotten)",
                    "id");
   }
+  DoneJob job;
+  job.kind = ParseJobKind(row->kind).value();
+  if (job.kind == JobKind::kReevaluate) {
+    throw ApiError(http::status::conflict,
+                   what == "apply" ? "nothing_to_apply" : "nothing_to_overlay",
+                   "a reevaluate job checks units against a draft; it changes and simulates no "
+                   "lab model");
+  }
+  if (row->state != "done") {
+    throw ApiError(http::status::conflict, "job_not_done",
+                   "job " + std::to_string(id) + " is " + row->state + "; only a done job can " +
+                       (what == "apply" ? "be applied" : "be overlaid"),
+                   "id");
+  }
+  if (!row->artifacts.is_object() || !row->profile_version_id) {
+    throw ApiError(http::status::conflict, "nothing_to_" + what,
+                   "job " + std::to_string(id) + " kept no result to " + what, "id");
+  }
+  const auto version = ctx.store().GetVersion(*row->profile_version_id);
+  if (!version) throw std::runtime_error("job " + std::to_string(id) + ": its version is gone");
+  job.version = *version;
+  job.profile = ctx.app.benchmarks().Version(*version)->profile;
+  job.row = std::move(*row);
+  return job;
+}
+
+// A model stored in a job's artifacts, as a model of the job's profile (parsed and checked as
+// any profile document).
+Model ArtifactModel(const DoneJob& job, const json& model, const std::string& source) {
+  json doc = job.version.Document();
+  doc["model"] = model;
+  return ParseProfile(doc, source).model;
+}
+
+// The job's stored traces (all its runs, or those named), checked against its profile.
+std::vector<Measurement> JobRuns(Context& ctx, const DoneJob& job,
+                                 const std::vector<std::int64_t>& ids) {
+  std::vector<Measurement> runs;
+  for (std::int64_t id : ids) {
+    const auto m = ctx.store().GetMeasurement(id);
+    if (!m) throw std::runtime_error("measurement " + std::to_string(id) + " is gone");
+    runs.push_back(CheckMeasurement(job.profile, m->trace, "measurement " + std::to_string(id)));
+  }
+  return runs;
+}
+
+std::map<std::string, double> ArtifactNoise(const DoneJob& job) {
+  return job.row.artifacts.value("noise", std::map<std::string, double>{});
+}
+
+// A done diagnose or fit job's result as a new version of its profile. From the stored
+// artifacts (the candidate's fitted model, its change), so any daemon applies a job any daemon
+// ran; the history's errors before and after are computed on the job's runs. A result becomes
+// a version once: the mark and the version commit together.
+Response Apply(Context& ctx) {
+  const std::int64_t id = ParseId(ctx.path.at("id"), "id");
   const json body = ctx.request.body().empty() ? json::object() : ctx.JsonBody();
   if (!body.is_object()) Invalid("body", "must be an object");
-  const auto status = *ctx.app.lab().Status(id, false);
-  if (status["state"] != "done") {
-    throw ApiError(http::status::conflict, "job_not_done",
-                   "job " + std::to_string(id) + " is " + status["state"].get<std::string>() +
-                       "; only a finished job can be applied");
+  const DoneJob job = RequireDoneJob(ctx, id, "apply");
+  if (job.kind == JobKind::kCompare) {
+    throw ApiError(http::status::conflict, "nothing_to_apply",
+                   "a compare job changes no model; run diagnose or fit");
   }
-  if (job->kind == JobKind::kCompare || job->kind == JobKind::kReevaluate) {
-    throw ApiError(
-        http::status::conflict, "nothing_to_apply",
-        "a " + std::string(JobKindName(job->kind)) + " job changes no model; run diagnose or fit");
-  }
-  if (!ctx.app.lab().ClaimApply(id)) {
+  if (job.row.applied_version) {
     throw ApiError(http::status::conflict, "already_applied",
-                   "job " + std::to_string(id) + " is applied already (or being applied)");
+                   "job " + std::to_string(id) + " is applied already (version " +
+                       std::to_string(*job.row.applied_version) + ")");
   }
-  try {
-    Profile profile = job->profile;
-    std::string change;
-    if (job->kind == JobKind::kDiagnose) {
-      const Diagnosis& d = *job->diagnosis;
-      const int index = body.value("candidate", 0);
-      if (index < 0 || index >= static_cast<int>(d.candidates.size())) {
-        Invalid("candidate", "no candidate " + std::to_string(index) + " (there are " +
-                                 std::to_string(d.candidates.size()) + ")");
-      }
-      const CandidateOutcome& o = d.candidates[index];
-      if (!IsDecisive(d, o) && !body.value("force", false)) {
-        throw ApiError(http::status::unprocessable_entity, "not_decisive",
-                       "candidate " + std::to_string(index) + " (" + CandidateChange(o) +
-                           ") does not improve the model decisively; \"force\": true applies "
-                           "it anyway",
-                       "candidate");
-      }
-      ApplyCandidate(profile, d, o, job->runs);
-      change = CandidateChange(o);
-    } else {
-      const ProfileFit& f = *job->fit;
-      RecordModelChange(profile, f.model, FitChange(f), job->runs, f.noise, f.before, f.after);
-      change = FitChange(f);
+  json artifact;
+  if (job.kind == JobKind::kDiagnose) {
+    const json& candidates = job.row.artifacts.at("candidates");
+    const int index = body.value("candidate", 0);
+    if (index < 0 || index >= static_cast<int>(candidates.size())) {
+      Invalid("candidate", "no candidate " + std::to_string(index) + " (there are " +
+                               std::to_string(candidates.size()) + ")");
     }
-    db::NewProfileVersion v = db::NewProfileVersion::FromDocument(ProfileToJson(profile));
-    v.author = ctx.actor();
-    v.comment = "lab job " + std::to_string(id) + ": " + change;
-    v.created_at = ctx.now;
-    db::Store& store = ctx.store();
-    db::Transaction tx(store.database());
-    const db::ProfileVersion stored = store.AddProfileVersion(job->version.profile_name, v);
-    const bool activate = body.value("activate", false);
-    if (activate) store.ActivateVersion(stored.profile_name, stored.version, ctx.actor(), ctx.now);
-    tx.Commit();
-    ctx.app.lab().MarkApplied(id, stored.version);
-    Response res = JsonResponse(ctx.request, http::status::created,
-                                {{"profile", stored.profile_name},
-                                 {"version", stored.version},
-                                 {"active", activate},
-                                 {"change", change}});
-    res.set(http::field::location, "/api/v1/profiles/" + stored.profile_name + "/versions/" +
-                                       std::to_string(stored.version));
-    return res;
-  } catch (...) {
-    ctx.app.lab().ReleaseApply(id);
-    throw;
+    artifact = candidates[static_cast<std::size_t>(index)];
+    if (!artifact.value("decisive", false) && !body.value("force", false)) {
+      throw ApiError(http::status::unprocessable_entity, "not_decisive",
+                     "candidate " + std::to_string(index) + " (" +
+                         artifact.value("change", std::string()) +
+                         ") does not improve the model decisively; \"force\": true applies it "
+                         "anyway",
+                     "candidate");
+    }
+  } else {
+    artifact = job.row.artifacts.at("fit");
   }
+  const std::string change = artifact.value("change", std::string());
+  Profile profile = job.profile;
+  const Model model = ArtifactModel(job, artifact.at("model"), "lab job " + std::to_string(id));
+  ApplyModel(
+      profile, model, change,
+      JobRuns(ctx, job, job.row.request.value("measurement_ids", std::vector<std::int64_t>{})),
+      ArtifactNoise(job));
+  db::NewProfileVersion v = db::NewProfileVersion::FromDocument(ProfileToJson(profile));
+  v.author = ctx.actor();
+  v.comment = "lab job " + std::to_string(id) + ": " + change;
+  v.created_at = ctx.now;
+  db::Store& store = ctx.store();
+  db::Transaction tx(store.database());
+  const db::ProfileVersion stored = store.AddProfileVersion(job.version.profile_name, v);
+  if (!store.MarkJobApplied(id, stored.version)) {
+    // Applied meanwhile (another request, maybe through another daemon): this version is not
+    // kept, the transaction rolls back.
+    throw ApiError(http::status::conflict, "already_applied",
+                   "job " + std::to_string(id) + " is applied already");
+  }
+  const bool activate = body.value("activate", false);
+  if (activate) store.ActivateVersion(stored.profile_name, stored.version, ctx.actor(), ctx.now);
+  tx.Commit();
+  Response res = JsonResponse(ctx.request, http::status::created,
+                              {{"profile", stored.profile_name},
+                               {"version", stored.version},
+                               {"active", activate},
+                               {"change", change}});
+  res.set(http::field::location, "/api/v1/profiles/" + stored.profile_name + "/versions/" +
+                                     std::to_string(stored.version));
+  return res;
 }
 
 // Most runs one overlay shows: its answer stays a few MB (8 runs x 4000 points x 7 series of
@@ -274,85 +365,55 @@ Response OverlayRoute(Context& ctx) {
   if (ctx.query.contains("measurement")) {
     measurement = ParseId(ctx.query.at("measurement"), "measurement");
   }
-  const auto job = ctx.app.lab().Find(id);
-  // Status, not the job's own fields: its state is guarded by the runner's lock, and a job
-  // forgotten since Find (past the 200 kept) is as unknown as one never submitted.
-  const auto status = job ? ctx.app.lab().Status(id, false) : std::nullopt;
-  if (!status) {
-    throw ApiError(http::status::not_found, "unknown_job",
-                   "no lab job " + std::to_string(id) +
-                       " (jobs are forgotten on restart, and the oldest finished ones past 200)",
-                   "id");
-  }
-  if (job->kind == JobKind::kReevaluate) {
-    throw ApiError(http::status::conflict, "nothing_to_overlay",
-                   "a reevaluate job checks units against a draft; it simulates no lab model "
-                   "to overlay");
-  }
-  const std::string state = (*status)["state"];
-  if (state != "done") {
-    throw ApiError(
-        http::status::conflict, "job_not_done",
-        "job " + std::to_string(id) + " is " + state + "; only a done job has a result to overlay",
-        "id");
-  }
-  // Done: the job's result, runs and profile no longer change (set under the runner's lock,
-  // which Status took after). A done diagnose or fit job always holds its result object.
-  if ((job->kind == JobKind::kDiagnose && !job->diagnosis) ||
-      (job->kind == JobKind::kFit && !job->fit) || job->runs.empty()) {
-    throw ApiError(http::status::conflict, "nothing_to_overlay",
-                   "job " + std::to_string(id) + " kept no result to overlay", "id");
-  }
+  const DoneJob job = RequireDoneJob(ctx, id, "overlay");
+  const std::vector<std::int64_t> job_ids =
+      job.row.request.value("measurement_ids", std::vector<std::int64_t>{});
 
   // The model after, and the noise the lab scaled its deviations by.
-  const Model* after = nullptr;
+  std::optional<Model> after;
   json after_model = nullptr;
-  std::map<std::string, double> noise;
-  if (job->kind == JobKind::kDiagnose) {
-    const Diagnosis& d = *job->diagnosis;
-    noise = d.noise;
-    const int count = static_cast<int>(d.candidates.size());
+  const std::map<std::string, double> noise = ArtifactNoise(job);
+  if (job.kind == JobKind::kDiagnose) {
+    const json& candidates = job.row.artifacts.at("candidates");
+    const int count = static_cast<int>(candidates.size());
     if (candidate && *candidate >= count) {
       Invalid("candidate", "no candidate " + std::to_string(*candidate) + " (there are " +
                                std::to_string(count) + ")");
     }
     if (!candidate && count > 0) candidate = 0;
     if (candidate) {
-      // The candidate's fitted model: what ApplyCandidate would store as the profile's model.
-      const CandidateOutcome& o = d.candidates[*candidate];
-      after = &o.model;
+      // The candidate's fitted model: what applying it stores as the profile's model.
+      const json& o = candidates[static_cast<std::size_t>(*candidate)];
+      after = ArtifactModel(job, o.at("model"), "lab job " + std::to_string(id));
       after_model = {{"candidate", *candidate},
-                     {"change", CandidateChange(o)},
-                     {"stage", o.stage},
-                     {"decisive", IsDecisive(d, o)}};
+                     {"change", o.value("change", std::string())},
+                     {"stage", o.value("stage", json())},
+                     {"decisive", o.value("decisive", false)}};
     }
-  } else if (job->kind == JobKind::kFit) {
-    const ProfileFit& f = *job->fit;
-    noise = f.noise;
+  } else if (job.kind == JobKind::kFit) {
     if (candidate) Invalid("candidate", "a fit job has no candidates; its after is the fit");
     // The profile's model with the fitted values: what the apply route stores.
-    after = &f.model;
+    const json& fit = job.row.artifacts.at("fit");
+    after = ArtifactModel(job, fit.at("model"), "lab job " + std::to_string(id));
     after_model = {{"candidate", nullptr},
-                   {"change", FitChange(f)},
+                   {"change", fit.value("change", std::string())},
                    {"stage", nullptr},
                    {"decisive", nullptr}};
   } else {
-    noise = EstimateNoise(job->runs);  // as RunCompare estimated it
     if (candidate) Invalid("candidate", "a compare job has no candidates and no after");
   }
 
   // The runs shown: the one named, else the first kMaxOverlayRuns.
   std::vector<std::size_t> shown;
   if (measurement) {
-    const auto it =
-        std::find(job->measurement_ids.begin(), job->measurement_ids.end(), *measurement);
-    if (it == job->measurement_ids.end()) {
+    const auto it = std::find(job_ids.begin(), job_ids.end(), *measurement);
+    if (it == job_ids.end()) {
       Invalid("measurement", "job " + std::to_string(id) + " did not run on measurement " +
                                  std::to_string(*measurement) + " (see its measurement_ids)");
     }
-    shown.push_back(static_cast<std::size_t>(it - job->measurement_ids.begin()));
+    shown.push_back(static_cast<std::size_t>(it - job_ids.begin()));
   } else {
-    for (std::size_t r = 0; r < job->runs.size() && r < kMaxOverlayRuns; ++r) shown.push_back(r);
+    for (std::size_t r = 0; r < job_ids.size() && r < kMaxOverlayRuns; ++r) shown.push_back(r);
   }
 
   const std::string key = std::to_string(id) + "/" +
@@ -362,13 +423,10 @@ Response OverlayRoute(Context& ctx) {
     return JsonResponse(ctx.request, http::status::ok, *cached);
   }
 
-  std::vector<Measurement> runs;
   std::vector<std::int64_t> shown_ids, left_out;
-  for (std::size_t r : shown) {
-    runs.push_back(job->runs[r]);
-    shown_ids.push_back(job->measurement_ids[r]);
-  }
-  for (std::int64_t m : job->measurement_ids) {
+  for (std::size_t r : shown) shown_ids.push_back(job_ids[r]);
+  const std::vector<Measurement> runs = JobRuns(ctx, job, shown_ids);
+  for (std::int64_t m : job_ids) {
     if (std::find(shown_ids.begin(), shown_ids.end(), m) == shown_ids.end()) left_out.push_back(m);
   }
   db::MeasurementQuery q;
@@ -380,7 +438,8 @@ Response OverlayRoute(Context& ctx) {
   // Within the request's deadline (DeadlineExceeded: 503); the job is done, nothing cancels it.
   OverlayOptions options;
   options.simulation.deadline = ctx.deadline;
-  const epsqc::Overlay overlay = ComputeOverlay(job->profile, runs, after, noise, options);
+  const epsqc::Overlay overlay =
+      ComputeOverlay(job.profile, runs, after ? &*after : nullptr, noise, options);
   json out_runs = json::array();
   for (std::size_t k = 0; k < overlay.runs.size(); ++k) {
     json run = RunOverlayToJson(overlay.runs[k]);
@@ -391,9 +450,9 @@ Response OverlayRoute(Context& ctx) {
   }
   auto body = std::make_shared<const json>(
       json{{"job", id},
-           {"kind", std::string(JobKindName(job->kind))},
-           {"profile", job->version.profile_name},
-           {"profile_version", job->version.version},
+           {"kind", job.row.kind},
+           {"profile", job.version.profile_name},
+           {"profile_version", job.version.version},
            {"after_model", after_model},
            {"after_error", overlay.after_error.empty() ? json(nullptr) : json(overlay.after_error)},
            {"max_points", options.max_points},
@@ -418,7 +477,7 @@ void AddLabRoutes(std::vector<Route>& routes) {
   routes.push_back({http::verb::delete_, "/api/v1/lab/jobs/{id}", Role::kEngineer, Cancel, false,
                     "cancel a queued or running job"});
   routes.push_back({http::verb::post, "/api/v1/lab/jobs/{id}/apply", Role::kEngineer, Apply, false,
-                    "apply a job's result as a new profile version"});
+                    "apply a job's result as a new profile version", true});
   routes.push_back({http::verb::get, "/api/v1/lab/jobs/{id}/overlay", Role::kEngineer, OverlayRoute,
                     false, "a done job's runs: measured and the model before and after", true});
 }

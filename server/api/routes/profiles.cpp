@@ -324,19 +324,23 @@ Response ReevaluateRoute(Context& ctx) {
   const double deadline_seconds = body.contains("deadline")
                                       ? JobDeadlineField(body["deadline"])
                                       : DefaultJobDeadline(JobKind::kReevaluate);
-  Profile draft;
-  json draft_label;
+  // What the job runs on: a draft document (kept in the job, checked now), or a stored version.
+  db::NewJob job;
+  job.kind = "reevaluate";
+  job.owner = ctx.actor();
+  job.profile = p.name;
+  job.deadline_seconds = deadline_seconds;
   if (body.contains("document")) {
     ValidateDocument(body["document"], p.name, ctx.deadline);
     json doc = body["document"];
     doc["name"] = p.name;
-    draft = ParseProfile(doc, "document");
-    draft_label = "document";
+    ParseProfile(doc, "document");
+    job.request = {{"draft", "document"}, {"profile_version", nullptr}, {"document", doc}};
   } else if (body.contains("version")) {
     const db::ProfileVersion v =
         RequireVersion(ctx, VersionField(body["version"], "version"), "version");
-    draft = ctx.app.benchmarks().Version(v)->profile;
-    draft_label = v.version;
+    job.profile_version_id = v.id;
+    job.request = {{"draft", v.version}, {"profile_version", v.version}};
   } else {
     throw ApiError(http::status::unprocessable_entity, "invalid_input",
                    "give \"version\": N (a stored version) or \"document\": {...} (a draft)",
@@ -365,24 +369,18 @@ Response ReevaluateRoute(Context& ctx) {
     (key == "line" ? q.line : q.test) = body[key].get<std::string>();
   }
   q.limit = kMaxReevaluated + 1;
-  auto input = std::make_shared<ReevaluationInput>();
-  input->rows = ctx.store().ListMeasurements(q);
-  if (input->rows.size() > kMaxReevaluated) {
+  const std::vector<db::MeasurementRow> rows = ctx.store().ListMeasurements(q);
+  if (rows.size() > kMaxReevaluated) {
     throw ApiError(http::status::unprocessable_entity, "too_many_measurements",
                    "more than " + std::to_string(kMaxReevaluated) +
                        " measurements match; narrow from/to, line or test",
                    "from");
   }
-  auto job = std::make_shared<LabJob>();
-  job->kind = JobKind::kReevaluate;
-  job->owner = ctx.actor();
-  job->version.profile_name = p.name;
-  job->version.version = draft_label.is_number() ? draft_label.get<int>() : 0;
-  job->deadline_seconds = deadline_seconds;
-  input->draft = std::move(draft);
-  input->draft_label = draft_label;
-  job->reevaluation = input;
-  const std::int64_t id = ctx.app.lab().Submit(job);
+  // The units it re-checks are fixed now: units stored while it waits are not among them.
+  json ids = json::array();
+  for (const db::MeasurementRow& row : rows) ids.push_back(row.id);
+  job.request["measurement_ids"] = std::move(ids);
+  const std::int64_t id = ctx.app.lab().Submit(std::move(job));
   Response res =
       JsonResponse(ctx.request, http::status::accepted, *ctx.app.lab().Status(id, false));
   res.set(http::field::location, "/api/v1/lab/jobs/" + std::to_string(id));

@@ -501,8 +501,8 @@ TEST_F(AppTest, ASubmissionIsAnswered201WithItsVerdictAndStoredOnce) {
 }
 
 // A lock held past the busy timeout (5 s) makes a submission 503 and /healthz say so; only a
-// request that then writes to the store clears it, not any 2xx POST (a reevaluation only queues
-// work in memory).
+// request that then writes to the store clears it, not a read that succeeds. Jobs are queued in
+// the store too: a re-evaluation cannot be queued while it is locked.
 TEST_F(AppTest, OnlyAWriteThatReachedTheStoreClearsAStorageFailure) {
   db::Database holder(app_->config().db_path);
   holder.Execute("BEGIN EXCLUSIVE");
@@ -511,8 +511,9 @@ TEST_F(AppTest, OnlyAWriteThatReachedTheStoreClearsAStorageFailure) {
   EXPECT_EQ(Get("/healthz", "").status, 503);
   const Reply queued =
       Post("/api/v1/profiles/sp-eps-paper/reevaluate", R"({"version": 1})", engineer_);
-  EXPECT_EQ(queued.status, 202) << queued.body;
-  EXPECT_EQ(Get("/healthz", "").status, 503) << "a queued job is no proof the storage is back";
+  EXPECT_EQ(queued.status, 503) << queued.body;
+  EXPECT_NE(queued.body.find("storage_unavailable"), std::string::npos) << queued.body;
+  EXPECT_EQ(Get("/healthz", "").status, 503) << "a refused job is no proof the storage is back";
   holder.Execute("ROLLBACK");
   EXPECT_EQ(Submit(unit).status, 201);
   EXPECT_EQ(Get("/healthz", "").status, 200);
