@@ -7,6 +7,6 @@ find_package(OpenSSL REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)  # Debian libpq-dev: the PostgreSQL backend
 
-add_library(epsqc_db STATIC crypto.cpp database.cpp postgres.cpp schema.cpp sqlite.cpp store.cpp)
+add_library(epsqc_db STATIC copy.cpp crypto.cpp database.cpp postgres.cpp schema.cpp sqlite.cpp store.cpp)
 target_link_libraries(epsqc_db PUBLIC epsqc_core nlohmann_json::nlohmann_json
                                PRIVATE SQLite::SQLite3 PkgConfig::LIBPQ OpenSSL::Crypto)

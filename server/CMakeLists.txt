@@ -106,7 +106,7 @@ configure_file(${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp.in
                ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp @ONLY)
 
 add_executable(epsqc cli/main.cpp cli/serve.cpp http/server.cpp
-               ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/simulate.cpp cli/teach_in.cpp)
+               ${CMAKE_CURRENT_BINARY_DIR}/default_profile.cpp cli/check.cpp cli/compare.cpp cli/db_commands.cpp cli/lab.cpp cli/migrate.cpp cli/simulate.cpp cli/teach_in.cpp)
 target_link_libraries(epsqc PRIVATE epsqc_core epsqc_db epsqc_report epsqc_api CLI11::CLI11
                                     OpenSSL::SSL OpenSSL::Crypto)
 target_precompile_headers(epsqc PRIVATE <CLI/CLI.hpp> <nlohmann/json.hpp> <map> <string> <vector>)

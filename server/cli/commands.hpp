@@ -25,6 +25,8 @@ void AddCompareCommand(CLI::App& app);
 void AddTokenCommand(CLI::App& app);
 /// `epsqc backup`: a consistent copy of a live database (SQLite's online backup API).
 void AddBackupCommand(CLI::App& app);
+/// `epsqc migrate`: a whole store copied into an empty one on either backend, then verified.
+void AddMigrateCommand(CLI::App& app);
 
 /// `epsqc check`: the EOL verdict for one measured file against its profile's bands.
 void AddCheckCommand(CLI::App& app);

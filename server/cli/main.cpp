@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
       "token:    create --db PATH --role admin|engineer|station|viewer --name NAME\n"
       "          [--station STATION]; list --db PATH; revoke --db PATH --id ID\n"
       "backup:   --db PATH --out FILE\n"
+      "migrate:  --from PATH|postgresql://... --to PATH|postgresql://...  (into an empty store)\n"
       "serve:    --db PATH [--listen 127.0.0.1:8080] [--config FILE] [--tls-cert C --tls-key K]\n"
       "Examples:\n"
       "  epsqc simulate --profile profiles/sp-eps-paper.json --test pulse --out pulse.csv\n"
@@ -47,6 +48,7 @@ int main(int argc, char** argv) {
   epsqc::cli::AddHistoryCommand(app);
   epsqc::cli::AddTokenCommand(app);
   epsqc::cli::AddBackupCommand(app);
+  epsqc::cli::AddMigrateCommand(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

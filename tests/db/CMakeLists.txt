@@ -6,3 +6,6 @@ epsqc_add_test(epsqc_units_search_tests SOURCES units_search_test.cpp LIBS epsqc
 # directly: fresh databases on the shared server, and servers of its own stopped, killed and
 # restarted.
 epsqc_add_test(epsqc_postgres_harness_tests SOURCES postgres_harness_test.cpp POSTGRES)
+# Copying a whole store between backends (db/copy.hpp, `epsqc migrate`): SQLite files and fresh
+# databases on the run's PostgreSQL server; 1000 measurements there and back (~10 s).
+epsqc_add_test(epsqc_copy_tests SOURCES copy_test.cpp LIBS epsqc_db POSTGRES PROPERTIES TIMEOUT 300)

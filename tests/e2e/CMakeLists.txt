@@ -6,6 +6,11 @@ epsqc_add_test(epsqc_cli_tests SOURCES cli_test.cpp LIBS nlohmann_json::nlohmann
 # `epsqc token`/`epsqc backup`, checked through the Store.
 epsqc_add_test(epsqc_db_cli_tests SOURCES db_cli_test.cpp LIBS epsqc_db RUNS_BINARY)
 
+# `epsqc migrate` between SQLite files and databases on the run's PostgreSQL server: the report,
+# the refusals and their exit codes, no password printed.
+epsqc_add_test(epsqc_migrate_cli_tests SOURCES migrate_cli_test.cpp LIBS epsqc_db RUNS_BINARY
+               POSTGRES)
+
 # `epsqc compare` and its HTML report in a headless browser.
 epsqc_add_test(epsqc_compare_cli_tests SOURCES compare_cli_test.cpp LIBS epsqc_core RUNS_BINARY)
 
