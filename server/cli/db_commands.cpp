@@ -28,13 +28,22 @@ db::Time Now() {
 
 // Runs `body` on the store at `path`; database errors become input errors naming the file
 // (exit 2 with one line), since the user chose the file.
+// A PostgreSQL URI is named without its password.
+std::string Shown(const std::string& locator) {
+  try {
+    return db::ParseLocator(locator).display;
+  } catch (const db::Error&) {
+    return locator;
+  }
+}
+
 template <typename Body>
 int WithStore(const std::string& path, Body body) {
   try {
     db::Store store(path);
     return body(store);
   } catch (const db::Error& e) {
-    throw InputError(path, "", e.what());
+    throw InputError(Shown(path), "", e.what());
   }
 }
 
@@ -64,8 +73,8 @@ int RunTokenCreate(const TokenArgs& a) {
         a.station.empty() ? std::nullopt : std::optional<std::string>(a.station);
     const db::CreatedToken created = store.CreateToken(a.name, *role, station, CliActor(), Now());
     std::cout << "token " << created.id << " '" << a.name << "' (" << db::RoleName(*role)
-              << (station ? ", station " + *station : std::string()) << ") created in " << a.db
-              << "; it is shown only this once:\n"
+              << (station ? ", station " + *station : std::string()) << ") created in "
+              << Shown(a.db) << "; it is shown only this once:\n"
               << created.token << '\n';
     return 0;
   });
@@ -101,7 +110,7 @@ int RunBackup(const BackupArgs& a) {
   }
   return WithStore(a.db, [&](db::Store& store) {
     store.database().BackupTo(a.out);
-    std::cout << "backup of " << a.db << " written to " << a.out << '\n';
+    std::cout << "backup of " << Shown(a.db) << " written to " << a.out << '\n';
     return 0;
   });
 }

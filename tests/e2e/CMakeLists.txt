@@ -45,7 +45,14 @@ epsqc_add_test(epsqc_export_e2e_tests SOURCES export_test.cpp
                LIBS epsqc_core epsqc_db epsqc_test_http RUNS_BINARY PROPERTIES TIMEOUT 300)
 
 # The daemon on PostgreSQL: two daemons on one database (the idempotency race between them, the
-# shared record and report), and PostgreSQL restarted under load (503, then served again).
+# shared record and report, a diagnosis whose daemon is killed finishing on the other), and
+# PostgreSQL restarted under load (503, then served again).
+# The sanitizer build leaves out the diagnosis taken over after a kill (minutes there).
+if(EPSQC_SANITIZE)
+  set(filter "-PostgresDaemons.ADiagnosis*")
+else()
+  set(filter "*")
+endif()
 epsqc_add_test(epsqc_postgres_e2e_tests SOURCES postgres_test.cpp
                LIBS epsqc_core epsqc_db epsqc_test_http RUNS_BINARY POSTGRES
-               PROPERTIES TIMEOUT 300)
+               FILTER ${filter} PROPERTIES TIMEOUT 300)

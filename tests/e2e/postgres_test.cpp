@@ -193,5 +193,67 @@ TEST(PostgresDaemons, APostgresqlRestartUnderLoadIs503ThenServedWithoutRestartin
   EXPECT_EQ(daemon.Stop(), 0);
 }
 
+// A diagnosis started through one daemon, whose daemon is killed while it runs, is taken by the
+// other daemon once its heartbeat is older than the lease, finishes there, and is applied and
+// overlaid through it: the job lives in the database, not in the daemon that took it first.
+TEST(PostgresDaemons, ADiagnosisWhoseDaemonIsKilledFinishesOnTheOther) {
+  TempDir dir("epsqc_pg_e2e");
+  FreshDatabase database;
+  Daemon a(dir.path(), {}, database.uri());
+  ASSERT_GT(a.port(), 0);
+  const std::string station = a.Token("station", "st", "L1-EOL-03");
+  const std::string engineer = a.Token("engineer", "eng");
+  for (const char* serial : {"EPS-RF-1", "EPS-RF-2"}) {
+    const Reply r =
+        Post(a.port(), kSubmit, SubmissionJson(RackFrictionPulse(), serial).dump(), station);
+    ASSERT_EQ(r.status, 201) << r.body;
+  }
+  const Reply started = Post(a.port(), "/api/v1/lab/jobs",
+                             json{{"kind", "diagnose"},
+                                  {"profile", "sp-eps-paper"},
+                                  {"serials", {"EPS-RF-1", "EPS-RF-2"}},
+                                  {"deadline", 120}}
+                                 .dump(),
+                             engineer);
+  ASSERT_EQ(started.status, 202) << started.body;
+  const std::string url = "/api/v1/lab/jobs/" + std::to_string(started.Json()["id"].get<int>());
+  json status;
+  for (int i = 0; i < 3000; ++i) {
+    status = Get(a.port(), url, engineer).Json();
+    if (status["state"] == "running") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(status["state"], "running") << status.dump();
+  // The second daemon starts only now, so the first one's worker took the job.
+  Daemon b(dir.path(), {}, database.uri());
+  ASSERT_GT(b.port(), 0);
+  EXPECT_EQ(Get(b.port(), url, engineer).Json()["state"], "running") << "b sees a's job";
+  a.Kill();
+  json done;
+  for (int i = 0; i < 12000; ++i) {
+    done = Get(b.port(), url, engineer).Json();
+    if (done["state"] == "done" || done["state"] == "failed") break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  }
+  ASSERT_EQ(done["state"], "done") << done.dump().substr(0, 600) << "\n" << b.Log().substr(0, 2000);
+  EXPECT_EQ(done["attempts"], 2) << "run again from the start by the second daemon";
+  ASSERT_TRUE(done["result"].contains("candidates")) << done.dump().substr(0, 300);
+  EXPECT_FALSE(done["result"]["candidates"].empty());
+
+  const Reply overlay = Get(b.port(), url + "/overlay", engineer);
+  EXPECT_EQ(overlay.status, 200) << overlay.body.substr(0, 300);
+  const Reply applied = Post(b.port(), url + "/apply", R"({"force": true})", engineer);
+  ASSERT_EQ(applied.status, 201) << applied.body;
+  EXPECT_EQ(applied.Json()["version"], 2);
+  const Reply twice = Post(b.port(), url + "/apply", R"({"force": true})", engineer);
+  EXPECT_EQ(twice.status, 409) << twice.body;
+  EXPECT_EQ(twice.ErrorCode(), "already_applied");
+  // Restarted, the first daemon answers about the job too.
+  ASSERT_GT(a.Restart(), 0);
+  EXPECT_EQ(Get(a.port(), url, engineer).Json()["applied_version"], 2);
+  EXPECT_EQ(a.Stop(), 0);
+  EXPECT_EQ(b.Stop(), 0);
+}
+
 }  // namespace
 }  // namespace epsqc::testing
