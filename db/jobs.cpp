@@ -229,4 +229,12 @@ void Store::PruneJobs(std::size_t keep) {
   prune.BindInt(1, static_cast<std::int64_t>(keep)).Run();
 }
 
+std::map<std::string, std::int64_t> Store::CountJobsByState() {
+  std::map<std::string, std::int64_t> out = {
+      {"queued", 0}, {"running", 0}, {"done", 0}, {"failed", 0}, {"cancelled", 0}};
+  Statement s(db_, "SELECT state, count(*) FROM lab_jobs GROUP BY state");
+  while (s.Step()) out[s.ColumnText(0)] = s.ColumnInt(1);
+  return out;
+}
+
 }  // namespace epsqc::db

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -485,6 +486,8 @@ class Store {
   bool MarkJobApplied(std::int64_t id, int version);
   /// Deletes the oldest ended jobs past the newest `keep` ended ones.
   void PruneJobs(std::size_t keep);
+  /// How many jobs are in each state (over all daemons), for /metrics.
+  std::map<std::string, std::int64_t> CountJobsByState();
 
   // Tokens.
 

@@ -248,6 +248,10 @@ TEST(PostgresDaemons, ADiagnosisWhoseDaemonIsKilledFinishesOnTheOther) {
   const Reply twice = Post(b.port(), url + "/apply", R"({"force": true})", engineer);
   EXPECT_EQ(twice.status, 409) << twice.body;
   EXPECT_EQ(twice.ErrorCode(), "already_applied");
+  const Reply metrics = Get(b.port(), "/metrics");
+  EXPECT_NE(metrics.body.find("epsqc_lab_jobs{state=\"done\"} 1\n"), std::string::npos)
+      << metrics.body;
+  EXPECT_NE(metrics.body.find("epsqc_lab_jobs{state=\"queued\"} 0\n"), std::string::npos);
   // Restarted, the first daemon answers about the job too.
   ASSERT_GT(a.Restart(), 0);
   EXPECT_EQ(Get(a.port(), url, engineer).Json()["applied_version"], 2);

@@ -68,6 +68,18 @@ Response MetricsText(Context& ctx) {
       "# TYPE epsqc_db_connections_dropped_total counter\n"
       "epsqc_db_connections_dropped_total " +
       std::to_string(pool.dropped) + "\n";
+  // The jobs of every daemon on this store, by state: the queue's depth is "queued". Left out
+  // when the database does not answer (the scrape itself still succeeds).
+  try {
+    const auto jobs = ctx.store().CountJobsByState();
+    text +=
+        "# HELP epsqc_lab_jobs Lab and re-evaluation jobs in the store, by state (all daemons).\n"
+        "# TYPE epsqc_lab_jobs gauge\n";
+    for (const auto& [state, n] : jobs) {
+      text += "epsqc_lab_jobs{state=\"" + state + "\"} " + std::to_string(n) + "\n";
+    }
+  } catch (const db::SqlError&) {
+  }
   return TextResponse(ctx.request, http::status::ok, "text/plain; version=0.0.4; charset=utf-8",
                       text);
 }
