@@ -17,6 +17,7 @@
 file(GLOB effect_sources CONFIGURE_DEPENDS effects/*.cpp)
 add_library(epsqc_core STATIC
   common/bounded_json.cpp
+  common/utf8.cpp
   model/units.cpp
   model/excitation.cpp
   model/model.cpp

@@ -7,6 +7,7 @@
 #include <map>
 #include <memory>
 
+#include "core/common/utf8.hpp"
 #include "db/crypto.hpp"
 #include "db/rows.hpp"
 #include "db/schema.hpp"
@@ -338,54 +339,6 @@ std::optional<std::string> SerialPrefixEnd(std::string prefix) {
   return prefix;
 }
 
-// The code points of valid UTF-8 (no overlong forms, surrogates or values above U+10FFFF), or
-// nothing.
-std::optional<std::vector<char32_t>> Utf8CodePoints(std::string_view text) {
-  std::vector<char32_t> out;
-  for (std::size_t i = 0; i < text.size();) {
-    const auto b0 = static_cast<unsigned char>(text[i]);
-    const std::size_t n = b0 < 0x80           ? 1
-                          : (b0 >> 5) == 0x6  ? 2
-                          : (b0 >> 4) == 0xE  ? 3
-                          : (b0 >> 3) == 0x1E ? 4
-                                              : 0;
-    if (n == 0 || i + n > text.size()) return std::nullopt;
-    char32_t cp = n == 1 ? b0 : (b0 & (0x7F >> n));
-    for (std::size_t k = 1; k < n; ++k) {
-      const auto b = static_cast<unsigned char>(text[i + k]);
-      if ((b >> 6) != 0x2) return std::nullopt;
-      cp = (cp << 6) | (b & 0x3F);
-    }
-    static constexpr char32_t kLeast[] = {0, 0, 0x80, 0x800, 0x10000};
-    if (cp < kLeast[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return std::nullopt;
-    out.push_back(cp);
-    i += n;
-  }
-  return out;
-}
-
-std::string Utf8Text(const std::vector<char32_t>& cps) {
-  std::string out;
-  for (char32_t cp : cps) {
-    if (cp < 0x80) {
-      out += static_cast<char>(cp);
-    } else if (cp < 0x800) {
-      out += static_cast<char>(0xC0 | (cp >> 6));
-      out += static_cast<char>(0x80 | (cp & 0x3F));
-    } else if (cp < 0x10000) {
-      out += static_cast<char>(0xE0 | (cp >> 12));
-      out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-      out += static_cast<char>(0x80 | (cp & 0x3F));
-    } else {
-      out += static_cast<char>(0xF0 | (cp >> 18));
-      out += static_cast<char>(0x80 | ((cp >> 12) & 0x3F));
-      out += static_cast<char>(0x80 | ((cp >> 6) & 0x3F));
-      out += static_cast<char>(0x80 | (cp & 0x3F));
-    }
-  }
-  return out;
-}
-
 // The same end for PostgreSQL, which keeps only valid UTF-8 (and is handed only that as a
 // parameter): the prefix with its last code point below U+10FFFF raised by one (over the
 // surrogates) and what follows dropped. In UTF-8, byte order is code point order, so under
@@ -394,7 +347,7 @@ std::optional<std::string> Utf8PrefixEnd(std::vector<char32_t> cps) {
   while (!cps.empty() && cps.back() == 0x10FFFF) cps.pop_back();
   if (cps.empty()) return std::nullopt;
   cps.back() = cps.back() == 0xD7FF ? 0xE000 : cps.back() + 1;
-  return Utf8Text(cps);
+  return EncodeUtf8(cps);
 }
 
 // The index that leads the search: the first set filter of serial prefix, station, profile
@@ -432,11 +385,12 @@ std::unique_ptr<Statement> UnitSearchStatement(Database& db, const UnitQuery& q,
   if (!q.serial_prefix.empty()) {
     if (!pg) {
       serial_end = SerialPrefixEnd(q.serial_prefix);
-    } else if (const auto cps = Utf8CodePoints(q.serial_prefix)) {
-      serial_end = Utf8PrefixEnd(*cps);
     } else {
+      bool valid = false;
+      const std::vector<char32_t> cps = DecodeUtf8(q.serial_prefix, &valid);
       // Not UTF-8: no stored serial begins with it. The same search with nothing to find.
-      throw NoSuchText{};
+      if (!valid) throw NoSuchText{};
+      serial_end = Utf8PrefixEnd(cps);
     }
   }
   // PostgreSQL plans from its statistics and takes no index hints.

@@ -2867,8 +2867,11 @@ components:
 
     LabJob:
       type: object
+      description: |
+        A job as stored in the database: every daemon on the store answers about it, and
+        whichever daemon's worker claims it runs it (docs/http-api.md "Lab jobs").
       required: [id, kind, state, progress, progress_text, owner, profile, profile_version,
-                 created_at, applied_version]
+                 created_at, applied_version, attempts]
       properties:
         id: {type: integer}
         kind: {type: string, enum: [compare, diagnose, fit, reevaluate]}
@@ -2900,13 +2903,19 @@ components:
             code:
               type: string
               enum: [invalid_input, numerical_failure, deadline_exceeded, storage_unavailable,
-                     internal, cancelled]
+                     worker_lost, internal, cancelled]
             message: {type: string}
         deadline_seconds: {type: number}
         cancel_requested_by:
           type: string
           description: running and told to stop (DELETE) by this actor; it ends cancelled
         applied_version: {type: integer, nullable: true}
+        attempts:
+          type: integer
+          minimum: 0
+          description: |
+            how often a worker started it: 2 or more when its first worker was lost (its daemon
+            killed) and another took it after the 10 s lease; after 3 it fails `worker_lost`
         result:
           type: object
           additionalProperties: true
