@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the built daemon as a systemd service (docs/http-api.md, "Running it: systemd"):
-# the binary, an example config (only if there is none), the docs, the unit, and the system
-# user `epsqc`. Run as root after `deploy/build.sh release`. Does not start the service.
+# the binary, an example config (only if there is none), the docs, the units (epsqc.service;
+# epsqc@.service for several daemons on one PostgreSQL, docs/postgresql.md), and the system
+# user `epsqc`. Run as root after `deploy/build.sh release`. Does not start a service.
 #
 #   sudo deploy/install.sh [--prefix /usr/local]
 set -euo pipefail
@@ -24,10 +25,13 @@ if [ ! -e /etc/epsqc/epsqc.json ]; then
 else
   echo "epsqc install: keeping the existing /etc/epsqc/epsqc.json" >&2
 fi
-sed "s|/usr/local/bin/epsqc|$prefix/bin/epsqc|; s|/usr/local/share/doc|$prefix/share/doc|" \
-  deploy/epsqc.service >/etc/systemd/system/epsqc.service
-chmod 0644 /etc/systemd/system/epsqc.service
+for unit in epsqc.service systemd/epsqc@.service; do
+  sed "s|/usr/local/bin/epsqc|$prefix/bin/epsqc|; s|/usr/local/share/doc|$prefix/share/doc|" \
+    "deploy/$unit" >"/etc/systemd/system/$(basename "$unit")"
+  chmod 0644 "/etc/systemd/system/$(basename "$unit")"
+done
 systemctl daemon-reload 2>/dev/null || true
 echo "epsqc install: done. First admin token:"
 echo "  sudo -u epsqc $prefix/bin/epsqc token create --db /var/lib/epsqc/epsqc.db --role admin --name NAME"
 echo "then: systemctl enable --now epsqc"
+echo "(several daemons on PostgreSQL behind haproxy: epsqc@NAME with /etc/epsqc/NAME.json, docs/postgresql.md)"

@@ -498,6 +498,12 @@ void App::LogRequest(const Context& ctx, const Response& res, const std::string&
                {"bytes_out", res.body().size()}};
   if (!body_read) line["body"] = "not read";
   if (!peer.empty()) line["peer"] = peer;
+  // Behind a proxy `peer` is the proxy; the X-Forwarded-For it sets (the station's address,
+  // deploy/haproxy/haproxy.cfg) is logged as received, cut to 200 bytes, and used for nothing
+  // else: a station reaching the daemon directly could write anything there.
+  if (const auto forwarded = request.find("X-Forwarded-For"); forwarded != request.end()) {
+    line["forwarded_for"] = std::string(Sv(forwarded->value()).substr(0, 200));
+  }
   if (ctx.principal) {
     line["principal"] = ctx.principal->name;
     line["role"] = std::string(db::RoleName(ctx.principal->role));
@@ -582,7 +588,13 @@ Response App::Handle(const Request& request, const std::string& peer) {
       // the transaction was rolled back, nothing was stored; the same request (with its
       // idempotency_key) can be sent again once the cause is gone.
       error_detail = e.what();
-      {
+      // A connection to PostgreSQL that failed or was closed (class 08, 57P01..57P03) says
+      // nothing about the storage: /healthz's own query sees whether the server answers, and
+      // answers 200 as soon as it does again.
+      const std::string& state = e.sqlstate();
+      const bool connection_lost =
+          state.rfind("08", 0) == 0 || state == "57P01" || state == "57P02" || state == "57P03";
+      if (!connection_lost) {
         std::lock_guard lock(storage_mutex_);
         storage_failure_ = StorageFailure{ctx.now, e.message()};
       }

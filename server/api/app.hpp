@@ -173,12 +173,20 @@ class App {
   bool shutting_down() const { return shutting_down_; }
 
   /// The last time a database write failed for want of storage (locked, full, read-only,
-  /// I/O), and why; cleared by the next write that succeeds. `/healthz` reports it.
+  /// I/O), and why; cleared by the next write that succeeds. `/healthz` reports it for
+  /// kStorageFailureHold after it happened. (A connection to PostgreSQL that failed is not
+  /// recorded: /healthz's own query finds out whether the server answers.)
   struct StorageFailure {
     db::Time at{};
     std::string error;
   };
   std::optional<StorageFailure> storage_failure() const;
+  /// How long a failed write keeps /healthz at 503 unless a write succeeds first. Bounded,
+  /// because a load balancer stops sending requests to a daemon whose health check fails:
+  /// without a bound, no write would come to clear it, and daemons that all met the same
+  /// passing trouble (a lock held too long, a disk filled and emptied) would stay out for
+  /// good. After it the next write shows whether the trouble is still there.
+  static constexpr std::chrono::seconds kStorageFailureHold{10};
 
   const AppConfig& config() const { return config_; }
   Metrics& metrics() { return metrics_; }

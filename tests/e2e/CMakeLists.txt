@@ -44,3 +44,12 @@ epsqc_add_test(epsqc_export_e2e_tests SOURCES export_test.cpp
 epsqc_add_test(epsqc_postgres_e2e_tests SOURCES postgres_test.cpp
                LIBS epsqc_core epsqc_db epsqc_test_http RUNS_BINARY POSTGRES
                PROPERTIES TIMEOUT 300)
+
+# Two daemons on one PostgreSQL behind haproxy, configured by deploy/haproxy/haproxy.cfg as
+# shipped: a daemon killed with SIGKILL under the load of five stations and restarted, three
+# times; no acknowledged submission lost or stored twice. And PostgreSQL stopped under them: 503
+# with Retry-After, then served again. Debian's haproxy must be installed (a missing one fails
+# the test).
+epsqc_add_test(epsqc_failover_e2e_tests SOURCES failover_test.cpp
+               LIBS epsqc_core epsqc_db epsqc_test_http RUNS_BINARY POSTGRES
+               PROPERTIES TIMEOUT 600)

@@ -114,7 +114,12 @@ class Daemon {
 
  private:
   void Start(const std::vector<std::string>& extra) {
-    std::vector<std::string> args = {EPSQC_BINARY, "serve", "--db", db_, "--listen", "127.0.0.1:0"};
+    std::vector<std::string> args = {EPSQC_BINARY, "serve", "--db", db_};
+    // A free port picked by the kernel, unless the test gives its own (a daemon that must come
+    // back on the same address after Kill(), behind a load balancer).
+    if (std::find(extra.begin(), extra.end(), "--listen") == extra.end()) {
+      args.insert(args.end(), {"--listen", "127.0.0.1:0"});
+    }
     // The fixtures' traces carry fixed times (December 2026): accept them whatever today is,
     // unless the test sets its own window.
     if (std::find(extra.begin(), extra.end(), "--measured-at-past-hours") == extra.end()) {

@@ -60,8 +60,11 @@ nlohmann::json Reply::Json() const {
 }
 
 std::string Reply::Header(const std::string& name) const {
-  const auto it = headers.find(name);
-  return it == headers.end() ? "" : it->second;
+  // Header names are case-insensitive (RFC 9110); haproxy, for one, sends them in lower case.
+  for (const auto& [key, value] : headers) {
+    if (beast::iequals(key, name)) return value;
+  }
+  return "";
 }
 
 std::string Reply::ErrorCode() const {

@@ -21,7 +21,7 @@ struct Reply {
   bool keep_alive = false;  ///< whether the server keeps the connection open after it
   /// The body as JSON; a test failure (and null) if it is not JSON.
   nlohmann::json Json() const;
-  /// A header's value, "" if absent.
+  /// A header's value, "" if absent; the name compared without regard to case.
   std::string Header(const std::string& name) const;
   /// The error code of an error body, "" if none.
   std::string ErrorCode() const;

@@ -307,6 +307,8 @@ struct PgConn {
 
 }  // namespace
 
+int FreePortBelowEphemeralRange() { return PickPort(); }
+
 std::string PostgresAddress::BaseUri() const {
   return "postgresql://" + PercentEncode(user) + "@" + host + ":" + std::to_string(port);
 }

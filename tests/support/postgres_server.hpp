@@ -152,6 +152,13 @@ class PostgresServer {
 // PostgresError saying what to install when there is none.
 std::filesystem::path FindPostgresBinDir();
 
+// A free TCP port of 127.0.0.1 below the kernel's ephemeral range (ip_local_port_range), tried in
+// a random order: no outgoing connection takes it while its server is down between a stop and a
+// start (the PostgreSQL servers here, a daemon killed and restarted behind haproxy). Another
+// process may still bind it between the check and its own bind: the caller's server fails to
+// start, and it picks again.
+int FreePortBelowEphemeralRange();
+
 // Stops and removes the clusters under `parent` (empty: the temp directory) whose owning process
 // died without its destructor (a test that crashed or was killed by ctest's timeout); leaves
 // detached ones and those of live processes alone. The directories it removed.

@@ -28,10 +28,11 @@ Response Health(Context& ctx) {
     return JsonResponse(ctx.request, http::status::service_unavailable,
                         {{"status", "unavailable"}, {"error", e.what()}});
   }
-  if (const auto failure = ctx.app.storage_failure()) {
+  if (const auto failure = ctx.app.storage_failure();
+      failure && ctx.now - failure->at < App::kStorageFailureHold) {
     // Reads work but the last write failed (disk full, read-only, locked): stations cannot be
     // answered, so a load balancer or watchdog must see it. The next write that succeeds
-    // clears it.
+    // clears it; after kStorageFailureHold the next write tells (app.hpp).
     return JsonResponse(ctx.request, http::status::service_unavailable,
                         {{"status", "unavailable"},
                          {"error", "writes fail: " + failure->error},
