@@ -23,6 +23,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <random>
@@ -193,6 +194,26 @@ bool AwaitHaproxyStatus(int stats_port, const std::string& server, const std::st
   return false;
 }
 
+// haproxy on the shipped configuration in front of the two daemons, both marked up; nothing
+// (and a test failure saying why) if it did not come up.
+std::unique_ptr<FailoverHaproxy> HaproxyInFront(const std::string& haproxy, const fs::path& dir,
+                                                int front, int stats, int a_port, int b_port) {
+  const fs::path config = dir / "haproxy.cfg";
+  WriteFailoverHaproxyConfig(config, front, a_port, b_port, stats);
+  auto proxy = std::make_unique<FailoverHaproxy>(haproxy, config, dir / "haproxy.log");
+  if (!proxy->Running()) {
+    ADD_FAILURE() << "haproxy did not start:\n" << proxy->Log();
+    return nullptr;
+  }
+  for (const char* server : {"epsqc1", "epsqc2"}) {
+    if (!AwaitHaproxyStatus(stats, server, "UP")) {
+      ADD_FAILURE() << server << " was not marked up:\n" << proxy->Tail();
+      return nullptr;
+    }
+  }
+  return proxy;
+}
+
 // The log lines of answered submissions with 201 in `log` from byte `from` on.
 int StoredSubmissionsLogged(const std::string& log, std::size_t from) {
   std::istringstream lines(log.substr(std::min(from, log.size())));
@@ -244,12 +265,8 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   ASSERT_EQ(b.port(), ports[1]) << b.Log();
   const int front = ports[2], stats = ports[3];
 
-  const fs::path config = dir / "haproxy.cfg";
-  WriteFailoverHaproxyConfig(config, front, a.port(), b.port(), stats);
-  FailoverHaproxy proxy(haproxy, config, dir / "haproxy.log");
-  ASSERT_TRUE(proxy.Running()) << proxy.Log();
-  ASSERT_TRUE(AwaitHaproxyStatus(stats, "epsqc1", "UP")) << proxy.Tail();
-  ASSERT_TRUE(AwaitHaproxyStatus(stats, "epsqc2", "UP")) << proxy.Tail();
+  const auto proxy = HaproxyInFront(haproxy, dir.path(), front, stats, a.port(), b.port());
+  ASSERT_TRUE(proxy);
 
   // Four stations send with idempotency keys, as docs/http-api.md asks; a fifth without, whose
   // submissions are never retried: haproxy must not re-send one either, so each is stored once
@@ -314,7 +331,7 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   std::string phase_failure;
   const auto fail_phase = [&](const std::string& what) {
     phases_ok = false;
-    phase_failure = what + "\nhaproxy log:\n" + proxy.Tail();
+    phase_failure = what + "\nhaproxy log:\n" + proxy->Tail();
   };
 
   // Three rounds: after a seeded number of further acknowledgements, SIGKILL to a seeded
@@ -400,11 +417,11 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   // redispatch), which is before anything reached the dead daemon. So a station loses an answer
   // only for a request the victim already had when it died (none sent after the kill), and at
   // most every request in flight at that moment was.
-  EXPECT_EQ(failures_outside_kills, 0) << "haproxy log:\n" << proxy.Tail(80);
+  EXPECT_EQ(failures_outside_kills, 0) << "haproxy log:\n" << proxy->Tail(80);
   EXPECT_LE(failures, in_flight_at_kills)
       << failures << " submissions without an answer, " << in_flight_at_kills
       << " were in flight at the kills:" << rounds_text << "\nhaproxy log:\n"
-      << proxy.Tail(80);
+      << proxy->Tail(80);
   std::string statuses;
   for (const auto& [status, n] : by_status) {
     statuses += " " + std::to_string(status) + ":" + std::to_string(n);
@@ -444,14 +461,8 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   }
 
   // The shift report is the same from either daemon, and counts every submission once.
-  const std::string shift = "/api/v1/reports/shift?date=2026-12-14&shift=A&line=L1";
-  const Reply from_a = Get(a.port(), shift, viewer), from_b = Get(b.port(), shift, viewer);
-  ASSERT_EQ(from_a.status, 200) << from_a.body.substr(0, 300);
-  ASSERT_EQ(from_b.status, 200) << from_b.body.substr(0, 300);
-  json ja = from_a.Json(), jb = from_b.Json();
-  ja.erase("generated_at");
-  jb.erase("generated_at");
-  EXPECT_EQ(ja, jb);
+  const json ja = ShiftReportOfTheDay(a.port(), viewer);
+  EXPECT_EQ(ja, ShiftReportOfTheDay(b.port(), viewer));
   EXPECT_EQ(ja["results"], stored) << ja.dump().substr(0, 400);
 
   // The daemons log the station's address haproxy forwards, not one the station wrote.
@@ -481,7 +492,7 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
             << " not stored; haproxy retries "
             << (backend.contains("wretr") ? backend.at("wretr") : "?") << ", redispatches "
             << (backend.contains("wredis") ? backend.at("wredis") : "?") << "\n";
-  EXPECT_TRUE(proxy.Running()) << proxy.Tail();
+  EXPECT_TRUE(proxy->Running()) << proxy->Tail();
   EXPECT_EQ(a.Stop(), 0);
   EXPECT_EQ(b.Stop(), 0);
 }
@@ -504,12 +515,8 @@ TEST(Failover, APostgresqlRestartBehindHaproxyIs503WithRetryAfterThenServedWitho
   const pid_t pid_a = a.pid(), pid_b = b.pid();
   int front = FreePortBelowEphemeralRange(), stats = FreePortBelowEphemeralRange();
   while (stats == front) stats = FreePortBelowEphemeralRange();
-  const fs::path config = dir / "haproxy.cfg";
-  WriteFailoverHaproxyConfig(config, front, a.port(), b.port(), stats);
-  FailoverHaproxy proxy(haproxy, config, dir / "haproxy.log");
-  ASSERT_TRUE(proxy.Running()) << proxy.Log();
-  ASSERT_TRUE(AwaitHaproxyStatus(stats, "epsqc1", "UP")) << proxy.Tail();
-  ASSERT_TRUE(AwaitHaproxyStatus(stats, "epsqc2", "UP")) << proxy.Tail();
+  const auto proxy = HaproxyInFront(haproxy, dir.path(), front, stats, a.port(), b.port());
+  ASSERT_TRUE(proxy);
   const std::string station = a.Token("station", "st", "L1-EOL-03");
   const Trace& pulse = GoodPulse();
 
@@ -583,7 +590,7 @@ TEST(Failover, APostgresqlRestartBehindHaproxyIs503WithRetryAfterThenServedWitho
   }
   stop = true;
   load.join();
-  ASSERT_TRUE(failure.empty()) << failure << "\nhaproxy log:\n" << proxy.Tail() << "\n" << a.Log();
+  ASSERT_TRUE(failure.empty()) << failure << "\nhaproxy log:\n" << proxy->Tail() << "\n" << a.Log();
   EXPECT_EQ(without_retry_after, 0) << "a 503 without Retry-After";
   EXPECT_EQ(other, 0);
   for (const auto& [code, n] : unavailable_by_code) {
@@ -602,7 +609,7 @@ TEST(Failover, APostgresqlRestartBehindHaproxyIs503WithRetryAfterThenServedWitho
   std::cout << "[ failover pg restart ] " << acknowledged.size() << " acknowledged; 503 "
             << unavailable_by_code["storage_unavailable"] << " storage_unavailable (daemons), "
             << unavailable_by_code["no_daemon_available"] << " no_daemon_available (haproxy)\n";
-  EXPECT_TRUE(proxy.Running()) << proxy.Tail();
+  EXPECT_TRUE(proxy->Running()) << proxy->Tail();
   EXPECT_EQ(a.Stop(), 0);
   EXPECT_EQ(b.Stop(), 0);
 }

@@ -90,14 +90,8 @@ TEST(PostgresDaemons, TwoDaemonsOnOneDatabaseStoreEachKeyOnceAndAnswerAlike) {
             << " times at once to two daemons: each stored once\n";
 
   // The shift report is the same from either daemon.
-  const std::string shift = "/api/v1/reports/shift?date=2026-12-14&shift=A&line=L1";
-  const Reply from_a = Get(a.port(), shift, viewer), from_b = Get(b.port(), shift, viewer);
-  ASSERT_EQ(from_a.status, 200) << from_a.body.substr(0, 300);
-  ASSERT_EQ(from_b.status, 200) << from_b.body.substr(0, 300);
-  json ja = from_a.Json(), jb = from_b.Json();
-  ja.erase("generated_at");
-  jb.erase("generated_at");
-  EXPECT_EQ(ja, jb);
+  const json ja = ShiftReportOfTheDay(a.port(), viewer);
+  EXPECT_EQ(ja, ShiftReportOfTheDay(b.port(), viewer));
   EXPECT_EQ(ja["results"], kKeys) << ja.dump().substr(0, 400);
   EXPECT_EQ(a.Stop(), 0);
   EXPECT_EQ(b.Stop(), 0);

@@ -170,4 +170,14 @@ class Daemon {
   int port_ = 0;
 };
 
+// The shift report (JSON) of line L1's shift A on 2026-12-14, the day of the fixtures'
+// traces, without its generated_at: what two daemons on one store must answer alike.
+inline nlohmann::json ShiftReportOfTheDay(int port, const std::string& token) {
+  const Reply r = Get(port, "/api/v1/reports/shift?date=2026-12-14&shift=A&line=L1", token);
+  EXPECT_EQ(r.status, 200) << r.body.substr(0, 300);
+  nlohmann::json j = r.status == 200 ? r.Json() : nlohmann::json();
+  if (j.is_object()) j.erase("generated_at");
+  return j;
+}
+
 }  // namespace epsqc::testing
