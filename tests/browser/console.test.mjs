@@ -60,7 +60,20 @@ async function step(name, fn) {
 const work = fs.mkdtempSync(path.join(os.tmpdir(), 'epsqc-browser-'));
 fs.mkdirSync(outDir, { recursive: true });
 const db = path.join(work, 'epsqc.sqlite');
-const daemon = spawn(epsqc, ['serve', '--db', db, '--listen', '127.0.0.1:0', '--cause-budget', '30', '--workers', '2'],
+// A shift calendar under which the units below (measured 18 to 50 minutes ago) fall in the shift
+// running now, whatever the time of day: three 8 h shifts (UTC), the current one started 2 h
+// ago. With the shipped calendar a run in the first 50 minutes after 06:00, 14:00 or 22:00
+// found the failed units in the previous shift and the shift page without them.
+const hhmm = (d) => d.toISOString().slice(11, 16);
+const shiftStart = Math.floor((Date.now() - 2 * 3600e3) / 60e3) * 60e3;
+const shifts = [0, 1, 2].map((k) => ({
+  name: 'ABC'[k],
+  start: hhmm(new Date(shiftStart + k * 8 * 3600e3)),
+  end: hhmm(new Date(shiftStart + (k + 1) * 8 * 3600e3)),
+}));
+const config = path.join(work, 'epsqc.json');
+fs.writeFileSync(config, JSON.stringify({ time_zone: 'UTC', shifts }));
+const daemon = spawn(epsqc, ['serve', '--db', db, '--config', config, '--listen', '127.0.0.1:0', '--cause-budget', '30', '--workers', '2'],
   { stdio: ['ignore', 'pipe', 'pipe'] });
 let daemonLog = '';
 daemon.stderr.on('data', (d) => { daemonLog += d; });
