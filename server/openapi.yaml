@@ -1151,7 +1151,8 @@ paths:
             `invalid_input`: the body is not an object; `test` missing or not a string;
             neither `measurement_ids` nor `serials`, or not an array of integers / strings;
             more than 1000 units; `k` or `window` not a number > 0; `version` not an integer
-            from 1 to 1000000; `activate` not a boolean or `comment` not a string (field null).
+            from 1 to 1000000; `activate` not a boolean (field null); `comment` not a string,
+            longer than 1000 bytes or with a control character but a tab (field `comment`).
             Also what the teach-in refuses, naming the unit where one is at fault: fewer than 5
             units, units on different sample grids or with different channels, a unit whose
             T_in does not follow the excitation, a parameter the fit cannot identify on a unit.
@@ -1775,12 +1776,18 @@ paths:
               type: object
               required: [name, role]
               properties:
-                name: {type: string, minLength: 1, description: unique among live tokens}
+                name:
+                  type: string
+                  minLength: 1
+                  maxLength: 128
+                  description: unique among live tokens; no control character
                 role: {type: string, enum: [admin, engineer, station, viewer]}
                 station:
                   type: string
                   nullable: true
-                  description: only for a station token; binds it to one station
+                  maxLength: 128
+                  description: only for a station token; binds it to one station; no control
+                    character
       responses:
         '201':
           description: created; the token is in this answer only (the database keeps its SHA-256)
@@ -1881,8 +1888,9 @@ components:
     Comment:
       name: comment
       in: query
-      description: stored with the version (shown in its listing)
-      schema: {type: string}
+      description: stored with the version (shown in its listing); one line (a tab is
+        allowed), else 422 `invalid_input` naming `comment`
+      schema: {type: string, maxLength: 1000}
     Download:
       name: download
       in: query
@@ -1921,7 +1929,8 @@ components:
 
   responses:
     BadRequest:
-      description: '`malformed_query`: a malformed percent escape in the query string'
+      description: '`malformed_query`: a malformed percent escape in the query string;
+        `bad_parameter`: a query parameter holding a NUL byte (%00), field its name'
       content:
         application/json:
           schema: {$ref: '#/components/schemas/Error'}
@@ -2636,7 +2645,9 @@ components:
         activate: {type: boolean, default: false, description: activate the new version at once}
         comment:
           type: string
-          description: stored with the version; default "teach-in of test 'T' from N units"
+          maxLength: 1000
+          description: stored with the version, one line (a tab is allowed); default
+            "teach-in of test 'T' from N units"
 
     TeachInCreated:
       type: object

@@ -1,5 +1,6 @@
 #include "server/api/app.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <iostream>
@@ -468,6 +469,16 @@ std::optional<Response> App::Resolve(Context& ctx, std::string& route_name,
                            "role '" + std::string(db::RoleName(ctx.principal->role)) +
                                "' may not do this; it needs '" +
                                std::string(db::RoleName(*matched->role)) + "' or higher");
+    }
+  }
+  // No parameter of any route carries a NUL byte (%00), and PostgreSQL can neither keep nor
+  // compare a text holding one: refused here, named, before a route reads it. (Other control
+  // characters are the routes' to judge: the login page's `next` falls back to the console.)
+  for (const auto& [name, value] : ctx.query) {
+    if (name.find('\0') != std::string::npos || value.find('\0') != std::string::npos) {
+      const std::string shown = name.substr(0, std::min<std::size_t>(name.find('\0'), 64));
+      return ErrorResponse(ctx.request, http::status::bad_request, "bad_parameter",
+                           "query parameter '" + shown + "' holds a NUL byte (%00)", shown);
     }
   }
   return std::nullopt;

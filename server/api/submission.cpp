@@ -5,6 +5,7 @@
 
 #include "core/common/bounded_json.hpp"
 #include "core/common/error.hpp"
+#include "core/common/text.hpp"
 #include "core/model/profile.hpp"
 #include "core/model/units.hpp"
 #include "server/api/app.hpp"
@@ -26,8 +27,8 @@ void CheckIdentifier(const std::string& field, const std::string& value, bool re
     return;
   }
   if (value.size() > 128) Invalid(field, "is longer than 128 characters");
-  for (unsigned char c : value) {
-    if (c < 0x20 || c == 0x7f) Invalid(field, "contains a control character");
+  if (const auto at = FindControlCharacter(value); at != std::string::npos) {
+    Invalid(field, ControlCharacterProblem(value, at));
   }
 }
 

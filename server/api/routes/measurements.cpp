@@ -21,6 +21,7 @@
 
 #include "core/common/error.hpp"
 #include "core/common/format.hpp"
+#include "core/common/text.hpp"
 #include "core/eol/check.hpp"
 #include "server/api/app.hpp"
 #include "server/api/benchmark_cache.hpp"
@@ -260,8 +261,8 @@ std::optional<std::string> UnitSearchIdentifier(const Context& ctx, const std::s
                   "has " + std::to_string(value->size()) +
                       " bytes; serials, lines, stations, tests and profiles have at most 128");
   }
-  for (unsigned char c : *value) {
-    if (c < 0x20 || c == 0x7f) BadUnitSearch(name, "contains a control character");
+  if (const auto at = FindControlCharacter(*value); at != std::string::npos) {
+    BadUnitSearch(name, ControlCharacterProblem(*value, at));
   }
   return value;
 }

@@ -9,6 +9,7 @@
 //   POST /api/v1/tokens           admin    {"name", "role", "station"?} -> the token, once
 //   DELETE /api/v1/tokens/{id}    admin    revoke
 
+#include "core/common/text.hpp"
 #include "db/schema.hpp"
 #include "server/api/app.hpp"
 #include "server/report/html.hpp"
@@ -112,9 +113,7 @@ std::string SafeNext(const std::map<std::string, std::string>& q) {
   if (next.find("//") != std::string::npos || next.find('\\') != std::string::npos) {
     return kDefault;
   }
-  for (const unsigned char c : next) {
-    if (c < 0x20 || c == 0x7f) return kDefault;
-  }
+  if (FindControlCharacter(next) != std::string::npos) return kDefault;
   return next;
 }
 
@@ -198,6 +197,20 @@ Response ListTokens(Context& ctx) {
   return JsonResponse(ctx.request, http::status::ok, {{"tokens", items}});
 }
 
+// A token's name (the actor in the audit log) and its station (compared with a submission's
+// station, which is an identifier): at most 128 bytes, no control character, as identifiers.
+void CheckTokenText(const std::string& text, const std::string& field) {
+  const auto at = FindControlCharacter(text);
+  if (text.size() > 128 || at != std::string::npos) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                   field + ": " +
+                       (at != std::string::npos
+                            ? ControlCharacterProblem(text, at)
+                            : "has " + std::to_string(text.size()) + " bytes, at most 128"),
+                   field);
+  }
+}
+
 Response CreateToken(Context& ctx) {
   const json body = ctx.JsonBody();
   if (!body.is_object() || !body.contains("name") || !body["name"].is_string() ||
@@ -205,6 +218,7 @@ Response CreateToken(Context& ctx) {
     throw ApiError(http::status::unprocessable_entity, "invalid_input",
                    "name: a non-empty string is required", "name");
   }
+  CheckTokenText(body["name"].get<std::string>(), "name");
   const auto role = body.contains("role") && body["role"].is_string()
                         ? db::ParseRole(body["role"].get<std::string>())
                         : std::nullopt;
@@ -219,6 +233,7 @@ Response CreateToken(Context& ctx) {
                      "station: a string, and only for a station token", "station");
     }
     station = body["station"].get<std::string>();
+    CheckTokenText(*station, "station");
   }
   if (*role == db::Role::kStation && (!station || station->empty())) {
     throw ApiError(http::status::unprocessable_entity, "invalid_input",

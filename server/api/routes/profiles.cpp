@@ -24,6 +24,7 @@
 #include <map>
 
 #include "core/common/error.hpp"
+#include "core/common/text.hpp"
 #include "core/eol/check.hpp"
 #include "core/eol/teach_in.hpp"
 #include "core/model/profile.hpp"
@@ -104,10 +105,28 @@ void ValidateDocument(const json& doc, const std::string& name,
   }
 }
 
+// A comment or a reason, kept in the audit log and shown in the console: at most 1000 bytes on
+// one line (a tab is allowed), `what` saying what it is for in the message.
+std::string OneLineNote(const std::string& text, const std::string& field,
+                        const std::string& what) {
+  const auto at = FindControlCharacter(text, /*tab_allowed=*/true);
+  if (text.size() > 1000 || at != std::string::npos) {
+    throw ApiError(http::status::unprocessable_entity, "invalid_input",
+                   field + ": " + what + ", at most 1000 characters on one line (" +
+                       (at != std::string::npos ? ControlCharacterProblem(text, at)
+                                                : std::to_string(text.size()) + " bytes") +
+                       ")",
+                   field);
+  }
+  return text;
+}
+
 db::NewProfileVersion NewVersion(const Context& ctx, const json& doc) {
   db::NewProfileVersion v = db::NewProfileVersion::FromDocument(doc);
   v.author = ctx.actor();
-  v.comment = ctx.query.contains("comment") ? ctx.query.at("comment") : "";
+  v.comment = ctx.query.contains("comment")
+                  ? OneLineNote(ctx.query.at("comment"), "comment", "what the version changes")
+                  : "";
   v.created_at = ctx.now;
   return v;
 }
@@ -140,13 +159,13 @@ Response Create(Context& ctx) {
   const std::string name = doc["name"];
   // The name is a path segment of every profile URL: "." and ".." (and any name starting with
   // a dot) would be normalised away by clients.
-  bool valid = name.front() != '.';
+  bool valid = name.front() != '.' && name.size() <= 128;
   for (unsigned char c : name)
     valid = valid && (std::isalnum(c) || c == '-' || c == '_' || c == '.');
   if (!valid) {
     throw ApiError(http::status::unprocessable_entity, "invalid_profile",
-                   "a profile name has letters, digits, '-', '_' and '.' only, and does not "
-                   "start with '.'",
+                   "a profile name has at most 128 letters, digits, '-', '_' and '.', and does "
+                   "not start with '.'",
                    "name");
   }
   ValidateDocument(doc, name, ctx.deadline);
@@ -250,14 +269,8 @@ Response Activate(Context& ctx) {
       throw ApiError(http::status::unprocessable_entity, "invalid_input",
                      "reason: a string (why this version is activated)", "reason");
     }
-    reason = body["reason"].get<std::string>();
-    const bool control = std::any_of(reason.begin(), reason.end(), [](char c) {
-      return static_cast<unsigned char>(c) < 0x20 && c != '\t';
-    });
-    if (reason.size() > 1000 || control) {
-      throw ApiError(http::status::unprocessable_entity, "invalid_input",
-                     "reason: at most 1000 characters on one line", "reason");
-    }
+    reason =
+        OneLineNote(body["reason"].get<std::string>(), "reason", "why this version is activated");
   }
   RequireVersion(ctx, version, "version");
   ctx.store().ActivateVersion(p.name, version, ctx.actor(), ctx.now, reason);
@@ -399,6 +412,12 @@ Response TeachInRoute(Context& ctx) {
   if (!body.is_object()) throw invalid("body", "must be an object");
   if (!body.contains("test") || !body["test"].is_string()) throw invalid("test", "is required");
   const std::string test = body["test"];
+  // Checked before the work, so a bad comment costs nothing.
+  std::string comment;
+  if (body.contains("comment") && !body["comment"].is_null()) {
+    if (!body["comment"].is_string()) throw invalid("comment", "must be a string");
+    comment = OneLineNote(body["comment"], "comment", "what the version changes");
+  }
   db::ProfileVersion base;
   if (body.contains("version")) {
     base = RequireVersion(ctx, VersionField(body["version"], "version"), "version");
@@ -466,8 +485,9 @@ Response TeachInRoute(Context& ctx) {
   profile.tests.at(test).bands = taught.bands;
   db::NewProfileVersion v = db::NewProfileVersion::FromDocument(ProfileToJson(profile));
   v.author = ctx.actor();
-  v.comment = body.value(
-      "comment", "teach-in of test '" + test + "' from " + std::to_string(rows.size()) + " units");
+  v.comment = !comment.empty() ? comment
+                               : "teach-in of test '" + test + "' from " +
+                                     std::to_string(rows.size()) + " units";
   v.created_at = ctx.now;
   db::Store& store = ctx.store();
   db::Transaction tx(store.database());

@@ -338,6 +338,15 @@ TEST_F(AppTest, ARevokedTokenIs401AtOnceAndTokensOverTheApiAreAdminsOnly) {
            {"a viewer bound to a station",
             {{"name", "x"}, {"role", "viewer"}, {"station", "L1-EOL-03"}},
             "station"},
+           // PostgreSQL keeps no NUL in a text; a name or station goes into logs and headers.
+           {"a name with a NUL byte",
+            {{"name", std::string("a\0b", 3)}, {"role", "viewer"}},
+            "name"},
+           {"a name on two lines", {{"name", "a\nb"}, {"role", "viewer"}}, "name"},
+           {"a name of 129 bytes", {{"name", std::string(129, 'n')}, {"role", "viewer"}}, "name"},
+           {"a station with a NUL byte",
+            {{"name", "x"}, {"role", "station"}, {"station", std::string("L1\0", 3)}},
+            "station"},
        }) {
     ExpectError(Post("/api/v1/tokens", c.body.dump(), admin_), 422, "invalid_input", c.field,
                 c.name);
@@ -842,6 +851,20 @@ TEST_F(AppTest, ABadProfileRequestNamesItsFieldAndChangesNothingStored) {
       {"activate a version that is not there", base + "/activate", R"({"version": 7})", 404,
        "unknown_version", "version"},
       {"activate with no body", base + "/activate", "[]", 422, "invalid_input", "version"},
+      {"a name of 129 characters", "/api/v1/profiles",
+       with([](json& j) { j["name"] = std::string(129, 'p'); }), 422, "invalid_profile", "name"},
+      {"a comment on two lines", base + "/versions?comment=first%0Asecond", doc.dump(), 422,
+       "invalid_input", "comment"},
+      {"a comment of 1001 characters", base + "/versions?comment=" + std::string(1001, 'c'),
+       doc.dump(), 422, "invalid_input", "comment"},
+      {"a comment with a NUL byte", base + "/versions?comment=a%00b", doc.dump(), 400,
+       "bad_parameter", "comment"},
+      {"a teach-in comment on two lines", base + "/teach-in",
+       R"({"test": "pulse", "serials": ["A", "B", "C", "D", "E"], "comment": "a\nb"})", 422,
+       "invalid_input", "comment"},
+      {"a teach-in comment that is a number", base + "/teach-in",
+       R"({"test": "pulse", "serials": ["A", "B", "C", "D", "E"], "comment": 7})", 422,
+       "invalid_input", "comment"},
   };
   for (const Case& c : cases) {
     ExpectError(Post(c.target, c.body, engineer_, c.type), c.status, c.code, c.field, c.name);
@@ -864,6 +887,10 @@ TEST_F(AppTest, ABadProfileRequestNamesItsFieldAndChangesNothingStored) {
            {"a diff without to", base + "/diff?from=1", 400, "missing_parameter", "to"},
            {"a diff to abc", base + "/diff?from=1&to=abc", 400, "bad_parameter", "to"},
            {"a diff to version 9", base + "/diff?from=1&to=9", 404, "unknown_version", "to"},
+           {"a NUL byte in a query value", "/api/v1/units?serial=EPS%00", 400, "bad_parameter",
+            "serial"},
+           {"a NUL byte in a query name", "/api/v1/units?se%00rial=EPS", 400, "bad_parameter",
+            "se"},
        }) {
     ExpectError(Get(c.target, viewer_), c.status, c.code, c.field, c.name);
   }
