@@ -59,6 +59,24 @@ Locator ParseLocator(const std::string& text) {
 // ---------------------------------------------------------------------------------------------
 // Errors
 
+std::string SqlError::Excerpt(std::string_view sql) {
+  constexpr std::size_t kShown = 240;
+  std::string out;
+  std::size_t i = 0;
+  for (; i < sql.size() && out.size() < kShown; ++i) {
+    const bool space = std::isspace(static_cast<unsigned char>(sql[i])) != 0;
+    if (!space) {
+      out += sql[i];
+    } else if (!out.empty() && out.back() != ' ') {
+      out += ' ';
+    }
+  }
+  while (i < sql.size() && std::isspace(static_cast<unsigned char>(sql[i]))) ++i;
+  while (!out.empty() && out.back() == ' ') out.pop_back();
+  if (i < sql.size()) out += "... (+" + std::to_string(sql.size() - i) + " bytes)";
+  return out;
+}
+
 bool SqlError::is_constraint() const {
   if (!sqlstate_.empty()) return sqlstate_.compare(0, 2, "23") == 0;
   return (code_ & 0xff) == SQLITE_CONSTRAINT;

@@ -53,12 +53,17 @@ class SqlError : public Error {
   /// @param sqlstate PostgreSQL's five-character SQLSTATE ("23505"), empty on SQLite;
   ///   "08006" when the connection itself failed.
   SqlError(std::string sql, const std::string& message, int code, std::string sqlstate = {})
-      : Error(message + " (SQL: " + sql + ")"),
+      : Error(message + " (SQL: " + Excerpt(sql) + ")"),
         sql_(std::move(sql)),
         message_(message),
         code_(code),
         sqlstate_(std::move(sqlstate)) {}
+  /// The whole SQL that failed.
   const std::string& sql() const { return sql_; }
+  /// `sql` as a one-line message shows it: each run of white space one space, at most its
+  /// first 240 characters and how many bytes follow ("... (+8127 bytes)"): a migration script
+  /// is hundreds of lines, and the error must stay readable.
+  static std::string Excerpt(std::string_view sql);
   /// The database's message alone, without the SQL.
   const std::string& message() const { return message_; }
   int code() const { return code_; }

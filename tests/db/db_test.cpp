@@ -256,6 +256,41 @@ TEST_P(DbWrappers, ErrorsCarryTheSqlAndTheDatabasesMessage) {
   EXPECT_THROW(s.BindInt(2, 1), SqlError);
 }
 
+// A migration script is hundreds of lines: its failure names the database's words and the
+// script's start on one line, and keeps the whole SQL for whoever needs it.
+TEST_P(DbWrappers, AFailingLongScriptIsNamedByItsStartOnOneLine) {
+  std::string script = "CREATE TABLE first_of_many (\n  id INTEGER PRIMARY KEY,\n  x TEXT\n);\n";
+  for (int i = 0; i < 200; ++i) {
+    script += "INSERT INTO first_of_many (id, x) VALUES (" + std::to_string(i) + ", 'row');\n";
+  }
+  script += "INSERT INTO no_such_table VALUES (1);\n";
+  try {
+    Transaction tx(db());
+    db().Execute(script);
+    FAIL() << "ran the script";
+  } catch (const SqlError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(e.sql().find("no_such_table"), std::string::npos);
+    EXPECT_NE(what.find(on_postgres() ? "\"no_such_table\" does not exist" : "no such table"),
+              std::string::npos)
+        << what;
+    EXPECT_NE(what.find("CREATE TABLE first_of_many ( id INTEGER PRIMARY KEY, x TEXT );"),
+              std::string::npos)
+        << what;
+    EXPECT_EQ(what.find('\n'), std::string::npos) << what;
+    EXPECT_LT(what.size(), 600u) << what;
+    EXPECT_NE(what.find(" bytes)"), std::string::npos) << what;
+  }
+  EXPECT_EQ(QueryInt(db(), on_postgres() ? "SELECT count(*) FROM pg_tables WHERE tablename = "
+                                           "'first_of_many'"
+                                         : "SELECT count(*) FROM sqlite_master WHERE name = "
+                                           "'first_of_many'"),
+            0);
+  // Short SQL is shown whole, white space runs as one space.
+  EXPECT_EQ(SqlError::Excerpt("SELECT 1\n\t FROM  t "), "SELECT 1 FROM t");
+  EXPECT_EQ(SqlError::Excerpt(std::string(300, 'x')), std::string(240, 'x') + "... (+60 bytes)");
+}
+
 TEST_P(DbWrappers, AValueThatCannotBeStoredIsABadValueNotAnOutage) {
   db().Execute("CREATE TABLE t (s TEXT)");
   const std::string nul("a\0b", 3);
