@@ -683,6 +683,48 @@ TEST(CopyStore, SqliteToPostgresToSqliteKeepsEveryValue) {
   }
 }
 
+// PostgreSQL -> PostgreSQL (a plant moving its record to a new server): the same reads, the
+// same traces, the same checksums; the copy's snapshot on the source is a read-only
+// REPEATABLE READ transaction, the target's sequences continue after the copied ids.
+TEST(CopyStore, PostgresToPostgresKeepsEveryValue) {
+  TempDir dir;
+  const std::string a_path = (dir / "a.db").string();
+  testing::FreshDatabase from, to;
+  Built built;
+  {
+    Store a(a_path);
+    built = BuildStore(a);
+  }
+  {
+    Database a(a_path), b(from.uri());
+    ASSERT_TRUE(CopyStore(a, b).all_equal());
+  }
+  CopyReport report;
+  {
+    Database b(from.uri()), d(to.uri());
+    report = CopyStore(b, d);
+  }
+  EXPECT_TRUE(report.all_equal());
+  Store b(from.uri()), d(to.uri());
+  EXPECT_EQ(RowCounts(d.database()), RowCounts(b.database()));
+  EXPECT_EQ(RowCounts(d.database()).at("measurements"), 25);
+  const json everything = ReadEverything(b, built);
+  EXPECT_EQ(ReadEverything(d, built), everything);
+  ExpectSameTraces(b, d, built);
+  const auto sums = ChecksumStore(b.database());
+  const auto copied = ChecksumStore(d.database());
+  ASSERT_EQ(copied.size(), sums.size());
+  for (std::size_t i = 0; i < sums.size(); ++i) {
+    EXPECT_EQ(copied[i].sha256, sums[i].sha256) << sums[i].table;
+  }
+  // A token made on the new server gets an id after the copied ones.
+  std::int64_t highest = 0;
+  for (const auto& t : b.ListTokens()) highest = std::max(highest, t.id);
+  const auto made =
+      d.CreateToken("after-the-move", Role::kViewer, std::nullopt, "test", At(kStartMs + 9));
+  EXPECT_GT(made.id, highest);
+}
+
 enum class Target { kSqlite, kPostgres };
 void PrintTo(Target t, std::ostream* out) {
   *out << (t == Target::kSqlite ? "sqlite" : "postgres");

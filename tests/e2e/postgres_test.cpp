@@ -97,6 +97,56 @@ TEST(PostgresDaemons, TwoDaemonsOnOneDatabaseStoreEachKeyOnceAndAnswerAlike) {
   EXPECT_EQ(b.Stop(), 0);
 }
 
+// Profile activation is read from the shared store on every submission, so a version activated
+// through one daemon is the one the other checks against at once, although the other has the
+// old version's benchmark in its cache; and switching back is seen as quickly.
+TEST(PostgresDaemons, AVersionActivatedThroughOneDaemonIsCheckedAgainstByTheOtherAtOnce) {
+  TempDir dir("epsqc_pg_e2e");
+  FreshDatabase database;
+  Daemon a(dir.path(), {}, database.uri());
+  Daemon b(dir.path(), {}, database.uri());
+  ASSERT_GT(a.port(), 0);
+  ASSERT_GT(b.port(), 0);
+  const std::string station = a.Token("station", "st", "L1-EOL-03");
+  const std::string engineer = a.Token("engineer", "eng");
+  const auto submit = [&](int port, const std::string& serial) {
+    const Reply r = Post(port, kSubmit, SubmissionJson(GoodPulse(), serial).dump(), station);
+    EXPECT_EQ(r.status, 201) << r.body.substr(0, 300);
+    return r.Json();
+  };
+  // Both daemons have checked a unit against version 1 (and cached its benchmark).
+  for (int port : {a.port(), b.port()}) {
+    const json r = submit(port, "EPS-ACT-1-" + std::to_string(port));
+    EXPECT_EQ(r["profile_version"], 1);
+    EXPECT_EQ(r["verdict"], "pass") << r.dump().substr(0, 300);
+  }
+  // Version 2 with an rms band on T_tb far below what a good unit shows, added and activated
+  // through daemon a.
+  const Reply v1 = Get(a.port(), "/api/v1/profiles/sp-eps-paper/versions/1", engineer);
+  ASSERT_EQ(v1.status, 200) << v1.body.substr(0, 300);
+  json v2 = v1.Json();
+  v2["tests"]["pulse"]["bands"]["metrics"]["rms"]["T_tb"] = 1e-6;
+  ASSERT_EQ(Post(a.port(), "/api/v1/profiles/sp-eps-paper/versions", v2.dump(), engineer).status,
+            201);
+  ASSERT_EQ(Post(a.port(), "/api/v1/profiles/sp-eps-paper/activate", R"({"version": 2})", engineer)
+                .status,
+            200);
+  // Daemon b's next submission, with no pause, is checked against version 2.
+  const json on_b = submit(b.port(), "EPS-ACT-2-B");
+  EXPECT_EQ(on_b["profile_version"], 2);
+  EXPECT_EQ(on_b["verdict"], "fail") << on_b.dump().substr(0, 300);
+  EXPECT_EQ(Get(b.port(), "/api/v1/profiles/sp-eps-paper/active", engineer).Json(), v2);
+  // Back to version 1 through daemon b: daemon a checks against it at once.
+  ASSERT_EQ(Post(b.port(), "/api/v1/profiles/sp-eps-paper/activate", R"({"version": 1})", engineer)
+                .status,
+            200);
+  const json on_a = submit(a.port(), "EPS-ACT-3-A");
+  EXPECT_EQ(on_a["profile_version"], 1);
+  EXPECT_EQ(on_a["verdict"], "pass") << on_a.dump().substr(0, 300);
+  EXPECT_EQ(a.Stop(), 0);
+  EXPECT_EQ(b.Stop(), 0);
+}
+
 TEST(PostgresDaemons, APostgresqlRestartUnderLoadIs503ThenServedWithoutRestartingTheDaemon) {
   TempDir dir("epsqc_pg_e2e");
   PostgresServer server;  // its own: the shared one must not be stopped
