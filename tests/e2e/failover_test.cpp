@@ -237,7 +237,9 @@ struct FailoverSent {
   int status = 0;
   json answer;                  // the 201's body
   int kills_done_at_start = 0;  // kills complete (the victim reaped) before its request began
+  int kills_seen_at_start = 0;  // kills haproxy had marked DOWN before its request began
   int kills_begun_at_end = 0;   // kills begun before its answer (or failure) came
+  double sent_ms = 0, ended_ms = 0;  // since the load began, for a failure's message
 };
 
 TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionAndStoresNoneTwice) {
@@ -286,8 +288,19 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   std::mutex m;
   std::vector<FailoverSent> sent;
   std::atomic<int> acknowledged{0}, in_flight{0};
-  std::atomic<int> kills_begun{0}, kills_done{0};
+  std::atomic<int> kills_begun{0}, kills_done{0}, kills_seen{0};
   std::atomic<bool> stop{false};
+  // The rounds' moments (kill begun, victim reaped, marked down, restarted, marked up), for a
+  // failure's message.
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto ms_now = [&] {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  };
+  std::string timeline;
+  const auto mark = [&](const std::string& what) {
+    std::lock_guard lock(m);
+    timeline += " " + what + " " + std::to_string(static_cast<long>(ms_now())) + " ms;";
+  };
   std::vector<std::thread> stations;
   for (int s = 0; s < kStations; ++s) {
     stations.emplace_back([&, s] {
@@ -301,6 +314,8 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
         e.body = SubmissionJson(pulse, e.serial, station_names[s], e.keyed ? key : "").dump();
         ++in_flight;
         e.kills_done_at_start = kills_done;
+        e.kills_seen_at_start = kills_seen;
+        e.sent_ms = ms_now();
         try {
           if (!c) c = std::make_unique<Connection>(front);
           const Reply r =
@@ -312,6 +327,7 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
           c.reset();  // no answer: closed or reset; the next unit opens a new connection
         }
         e.kills_begun_at_end = kills_begun;
+        e.ended_ms = ms_now();
         --in_flight;
         if (e.status == 201) ++acknowledged;
         std::lock_guard lock(m);
@@ -350,9 +366,11 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
       fail_phase("the stations never had " + std::to_string(kill_after) + " acknowledgements");
       break;
     }
+    mark("kill " + victim_name);
     ++kills_begun;  // before: a station may see its connection close before Kill() returns
     victim.Kill();
     ++kills_done;
+    mark("reaped");
     // Read after the kill returned (the process reaped, its sockets closed): every request the
     // victim had in hand is still unanswered, so counted here.
     const int in_flight_now = in_flight;
@@ -363,12 +381,15 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
       fail_phase("haproxy never marked " + victim_name + " down");
       break;
     }
+    ++kills_seen;
+    mark("down");
     if (!await_acknowledged(acknowledged + 20)) {
       fail_phase("the survivor did not serve 20 submissions while " + victim_name + " was down");
       break;
     }
     const std::size_t log_at_restart = victim.Log().size();
     victim.Restart(listen(victim_port));
+    mark("restarted");
     if (victim.port() != victim_port) {
       fail_phase("the victim did not come back on its port:\n" + victim.Log());
       break;
@@ -377,6 +398,7 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
       fail_phase("haproxy never marked the restarted " + victim_name + " up");
       break;
     }
+    mark("up");
     bool served = false;  // haproxy sends it submissions again (liveness bound, 60 s)
     for (int i = 0; i < 6000 && !served; ++i) {
       served = StoredSubmissionsLogged(victim.Log(), log_at_restart) >= 5;
@@ -392,7 +414,18 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   // of a request haproxy had already sent, re-sent by haproxy. A failure is the proxy's 502
   // (the daemon closed the connection without an answer), or no answer at all (haproxy
   // closes a reused client connection without a word, so that the client retries), and only
-  // for a request in flight at a kill.
+  // for a request in flight at a kill: begun before the kill was complete (the victim reaped),
+  // ended after it began.
+  //
+  // Why: haproxy re-sends a request to the other daemon only if its connection to the first
+  // could not be made (retry-on conn-failure, redispatch), which is before anything reached the
+  // dead daemon, and it opens a connection to a daemon for every request (option
+  // http-server-close). So a request sent after the kill meets a refused connection and is
+  // served by the survivor, and a station loses an answer only for a request the victim had in
+  // hand when it died: at most every request in flight at that moment. (With kept-alive daemon
+  // connections, haproxy once sent a request that came after the kill over an idle connection
+  // to the dead daemon, and answered nothing: one of 1061, in the fresh-clone CI run of
+  // a1bb2a1; the timeline below is for such a case.)
   int failures = 0, failures_outside_kills = 0, after_kill = 0;
   std::map<int, int> by_status;
   for (const FailoverSent& e : sent) {
@@ -403,20 +436,17 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
     EXPECT_TRUE(e.status == 0 || e.status == 502 || e.status == 503 || e.status == 504)
         << e.serial << ": " << e.status;
     ++failures;
-    // In flight across a kill: begun before a kill was complete, ended after it began.
     if (e.kills_begun_at_end <= e.kills_done_at_start) {
       ++failures_outside_kills;
       ADD_FAILURE() << e.serial << " got " << e.status
                     << " and was not in flight at a kill (kills complete when it was sent: "
-                    << e.kills_done_at_start << ", begun when it ended: " << e.kills_begun_at_end
-                    << ")";
+                    << e.kills_done_at_start
+                    << ", marked down by haproxy: " << e.kills_seen_at_start
+                    << ", begun when it ended: " << e.kills_begun_at_end << "); sent at "
+                    << e.sent_ms << " ms, failed at " << e.ended_ms
+                    << " ms; the rounds:" << timeline;
     }
   }
-  // Why: haproxy hands a request to a daemon only over a connection it has made, and re-sends
-  // it to the other daemon only if that connection could not be made (retry-on conn-failure,
-  // redispatch), which is before anything reached the dead daemon. So a station loses an answer
-  // only for a request the victim already had when it died (none sent after the kill), and at
-  // most every request in flight at that moment was.
   EXPECT_EQ(failures_outside_kills, 0) << "haproxy log:\n" << proxy->Tail(80);
   EXPECT_LE(failures, in_flight_at_kills)
       << failures << " submissions without an answer, " << in_flight_at_kills
