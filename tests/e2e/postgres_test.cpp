@@ -29,15 +29,23 @@ using nlohmann::json;
 
 const std::string kSubmit = "/api/v1/measurements";
 
-TEST(PostgresDaemons, TwoDaemonsOnOneDatabaseStoreEachKeyOnceAndAnswerAlike) {
-  TempDir dir("epsqc_pg_e2e");
+// Two daemons on one fresh database of the run's PostgreSQL server, and a station token.
+class PostgresTwoDaemons : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_GT(a.port(), 0);
+    ASSERT_GT(b.port(), 0);
+    // Made on one daemon's database, valid on both: tokens live in the shared store.
+    station = a.Token("station", "st", "L1-EOL-03");
+  }
+  TempDir dir{"epsqc_pg_e2e"};
   FreshDatabase database;
-  Daemon a(dir.path(), {}, database.uri());
-  Daemon b(dir.path(), {}, database.uri());
-  ASSERT_GT(a.port(), 0);
-  ASSERT_GT(b.port(), 0);
-  // Made on one daemon's database, valid on both: tokens live in the shared store.
-  const std::string station = a.Token("station", "st", "L1-EOL-03");
+  Daemon a{dir.path(), {}, database.uri()};
+  Daemon b{dir.path(), {}, database.uri()};
+  std::string station;
+};
+
+TEST_F(PostgresTwoDaemons, TwoDaemonsOnOneDatabaseStoreEachKeyOnceAndAnswerAlike) {
   const std::string viewer = b.Token("viewer", "lead");
 
   // Each key is sent four times at the same moment, twice to each daemon.
@@ -100,26 +108,23 @@ TEST(PostgresDaemons, TwoDaemonsOnOneDatabaseStoreEachKeyOnceAndAnswerAlike) {
 // Profile activation is read from the shared store on every submission, so a version activated
 // through one daemon is the one the other checks against at once, although the other has the
 // old version's benchmark in its cache; and switching back is seen as quickly.
-TEST(PostgresDaemons, AVersionActivatedThroughOneDaemonIsCheckedAgainstByTheOtherAtOnce) {
-  TempDir dir("epsqc_pg_e2e");
-  FreshDatabase database;
-  Daemon a(dir.path(), {}, database.uri());
-  Daemon b(dir.path(), {}, database.uri());
-  ASSERT_GT(a.port(), 0);
-  ASSERT_GT(b.port(), 0);
-  const std::string station = a.Token("station", "st", "L1-EOL-03");
+TEST_F(PostgresTwoDaemons, AVersionActivatedThroughOneDaemonIsCheckedAgainstByTheOtherAtOnce) {
   const std::string engineer = a.Token("engineer", "eng");
-  const auto submit = [&](int port, const std::string& serial) {
+  // A unit checked through `port`: against `version`, with `verdict`.
+  const auto check = [&](int port, const std::string& serial, int version,
+                         const std::string& verdict) {
     const Reply r = Post(port, kSubmit, SubmissionJson(GoodPulse(), serial).dump(), station);
-    EXPECT_EQ(r.status, 201) << r.body.substr(0, 300);
-    return r.Json();
+    ASSERT_EQ(r.status, 201) << r.body.substr(0, 300);
+    EXPECT_EQ(r.Json()["profile_version"], version) << serial;
+    EXPECT_EQ(r.Json()["verdict"], verdict) << serial << ": " << r.body.substr(0, 300);
+  };
+  const auto activate = [&](int port, int version) {
+    const Reply r = Post(port, "/api/v1/profiles/sp-eps-paper/activate",
+                         json{{"version", version}}.dump(), engineer);
+    ASSERT_EQ(r.status, 200) << r.body.substr(0, 300);
   };
   // Both daemons have checked a unit against version 1 (and cached its benchmark).
-  for (int port : {a.port(), b.port()}) {
-    const json r = submit(port, "EPS-ACT-1-" + std::to_string(port));
-    EXPECT_EQ(r["profile_version"], 1);
-    EXPECT_EQ(r["verdict"], "pass") << r.dump().substr(0, 300);
-  }
+  for (int port : {a.port(), b.port()}) check(port, "EPS-ACT-1-" + std::to_string(port), 1, "pass");
   // Version 2 with an rms band on T_tb far below what a good unit shows, added and activated
   // through daemon a.
   const Reply v1 = Get(a.port(), "/api/v1/profiles/sp-eps-paper/versions/1", engineer);
@@ -128,21 +133,13 @@ TEST(PostgresDaemons, AVersionActivatedThroughOneDaemonIsCheckedAgainstByTheOthe
   v2["tests"]["pulse"]["bands"]["metrics"]["rms"]["T_tb"] = 1e-6;
   ASSERT_EQ(Post(a.port(), "/api/v1/profiles/sp-eps-paper/versions", v2.dump(), engineer).status,
             201);
-  ASSERT_EQ(Post(a.port(), "/api/v1/profiles/sp-eps-paper/activate", R"({"version": 2})", engineer)
-                .status,
-            200);
+  activate(a.port(), 2);
   // Daemon b's next submission, with no pause, is checked against version 2.
-  const json on_b = submit(b.port(), "EPS-ACT-2-B");
-  EXPECT_EQ(on_b["profile_version"], 2);
-  EXPECT_EQ(on_b["verdict"], "fail") << on_b.dump().substr(0, 300);
+  check(b.port(), "EPS-ACT-2-B", 2, "fail");
   EXPECT_EQ(Get(b.port(), "/api/v1/profiles/sp-eps-paper/active", engineer).Json(), v2);
   // Back to version 1 through daemon b: daemon a checks against it at once.
-  ASSERT_EQ(Post(b.port(), "/api/v1/profiles/sp-eps-paper/activate", R"({"version": 1})", engineer)
-                .status,
-            200);
-  const json on_a = submit(a.port(), "EPS-ACT-3-A");
-  EXPECT_EQ(on_a["profile_version"], 1);
-  EXPECT_EQ(on_a["verdict"], "pass") << on_a.dump().substr(0, 300);
+  activate(b.port(), 1);
+  check(a.port(), "EPS-ACT-3-A", 1, "pass");
   EXPECT_EQ(a.Stop(), 0);
   EXPECT_EQ(b.Stop(), 0);
 }
