@@ -37,6 +37,7 @@ add_library(epsqc_core STATIC
   ident/fit_profile.cpp
   ident/screening.cpp
   eol/check.cpp
+  eol/unit_verdict.cpp
   eol/teach_in.cpp
   lab/signatures.cpp
   lab/compare.cpp

@@ -20,6 +20,44 @@ const TestSpec& Profile::Test(const std::string& test, const std::string& source
                    "profile " + name + " has no such test (it has: " + known + ")");
 }
 
+namespace {
+
+// `test_plan`: the tests a unit must pass, each a test of the profile, each once, in the order
+// a station runs them; absent: every test, by name.
+std::vector<std::string> ParseTestPlan(const nlohmann::json& j, const Profile& p,
+                                       const std::string& source) {
+  std::vector<std::string> plan;
+  if (!j.contains("test_plan")) {
+    for (const auto& [name, test] : p.tests) plan.push_back(name);
+    return plan;
+  }
+  const nlohmann::json& tp = j["test_plan"];
+  if (!tp.is_array() || tp.empty()) {
+    throw InputError(source, "field test_plan",
+                     "must be a non-empty array of the profile's test names, got " +
+                         tp.dump().substr(0, 80));
+  }
+  for (std::size_t i = 0; i < tp.size(); ++i) {
+    const std::string where = "field test_plan[" + std::to_string(i) + "]";
+    if (!tp[i].is_string()) throw InputError(source, where, "must be a test name (a string)");
+    const std::string name = tp[i].get<std::string>();
+    if (!p.tests.contains(name)) {
+      std::string known;
+      for (const auto& [n, t] : p.tests) known += (known.empty() ? "" : ", ") + n;
+      throw InputError(source, where,
+                       "'" + name.substr(0, 128) + "' is not a test of the profile (its tests: " +
+                           known + ")");
+    }
+    if (std::find(plan.begin(), plan.end(), name) != plan.end()) {
+      throw InputError(source, where, "'" + name + "' is listed twice");
+    }
+    plan.push_back(name);
+  }
+  return plan;
+}
+
+}  // namespace
+
 Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
   if (!j.is_object()) throw InputError(source, "", "a profile must be a JSON object");
   Profile p;
@@ -86,8 +124,10 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
     }
   }
   if (j.contains("history")) p.history = ParseHistory(j["history"], source);
+  p.test_plan = ParseTestPlan(j, p, source);
   for (const auto& [key, value] : j.items()) {
-    if (key != "name" && key != "model" && key != "tests" && key != "history") {
+    if (key != "name" && key != "model" && key != "tests" && key != "history" &&
+        key != "test_plan") {
       p.extra[key] = value;
     }
   }
@@ -173,6 +213,10 @@ nlohmann::json ProfileToJson(const Profile& p) {
   }
   j["tests"] = tests;
   if (!p.history.empty()) j["history"] = HistoryToJson(p.history);
+  // Written when it is not the default (every test, by name), so a document round-trips.
+  std::vector<std::string> every_test;
+  for (const auto& [name, t] : p.tests) every_test.push_back(name);
+  if (p.test_plan != every_test) j["test_plan"] = p.test_plan;
   return j;
 }
 

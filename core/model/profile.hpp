@@ -55,6 +55,9 @@ struct Profile {
   /// The model history (`history`, core/model/history.hpp), oldest first; empty: none (and
   /// none written).
   std::vector<HistoryEntry> history;
+  /// `test_plan`: the tests a unit must pass, in the order a station runs them (a unit's
+  /// verdict, core/eol/unit_verdict.hpp); absent in the document: every test, by name.
+  std::vector<std::string> test_plan;
   nlohmann::json extra = nlohmann::json::object();  ///< other top-level keys, kept verbatim
 
   /// The test of that name; throws InputError naming the profile and listing its tests.
