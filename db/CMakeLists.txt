@@ -9,6 +9,6 @@ pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)  # Debian libpq-dev: the
 find_package(ZLIB REQUIRED)  # trace_codec.cpp: deflate of stored traces (zlib1g-dev)
 
 add_library(epsqc_db STATIC copy.cpp crypto.cpp database.cpp jobs.cpp postgres.cpp schema.cpp
-                            sqlite.cpp store.cpp trace_codec.cpp)
+                            sqlite.cpp store.cpp trace_codec.cpp units.cpp)
 target_link_libraries(epsqc_db PUBLIC epsqc_core nlohmann_json::nlohmann_json
                                PRIVATE SQLite::SQLite3 PkgConfig::LIBPQ OpenSSL::Crypto ZLIB::ZLIB)

@@ -348,7 +348,7 @@ const std::vector<CopyTable>& StoreTables() {
                     bool identity = true) {
     return CopyTable{std::move(name), std::move(columns), std::move(key), identity};
   };
-  // The schema of db/schema.cpp, version 5 (LatestSchemaVersion()), in the order the foreign
+  // The schema of db/schema.cpp, version 6 (LatestSchemaVersion()), in the order the foreign
   // keys accept: a table comes after those it refers to. profiles.active_version_id refers to
   // profile_versions (which refer to profiles): it is set after them.
   static const std::vector<CopyTable> tables = {
@@ -394,6 +394,13 @@ const std::vector<CopyTable>& StoreTables() {
          C("worker", K::kText), C("heartbeat_at_ms", K::kInt), C("attempts", K::kInt),
          C("cancel_requested_by", K::kText), C("result", K::kJson), C("error", K::kJson),
          C("artifacts", K::kJson), C("applied_version", K::kInt)},
+        {"id"}),
+      T("units",
+        {C("id", K::kInt), C("serial", K::kText), C("verdict", K::kText),
+         C("deciding_test", K::kText),
+         C("first_pass", K::kInt), C("plan_version_id", K::kInt),
+         C("last_measurement_id", K::kInt), C("updated_at_ms", K::kInt),
+         C("probable_causes", K::kJson), C("cause_search", K::kJson)},
         {"id"}),
   };
   return tables;

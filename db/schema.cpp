@@ -1,5 +1,7 @@
 #include "db/schema.hpp"
 
+#include "db/units.hpp"
+
 #include <string>
 
 namespace epsqc::db {
@@ -210,6 +212,26 @@ CREATE TABLE lab_jobs (
 CREATE INDEX lab_jobs_by_state ON lab_jobs (state, id);
 )sql";
 
+// Version 6: units (db/units.hpp). One row per serial: its unit verdict over the test plan of
+// the version it was last checked against (core/eol/unit_verdict.hpp), rewritten in the
+// transaction that stores each of its results, and the unit's probable causes from all its
+// tests' traces. Filled from the stored results when the version is applied.
+constexpr std::string_view kV6 = R"sql(
+CREATE TABLE units (
+  id {{ID}},
+  serial {{TEXT}} NOT NULL UNIQUE,
+  verdict {{TEXT}} NOT NULL CHECK (verdict IN ('pass', 'fail', 'invalid', 'incomplete')),
+  deciding_test {{TEXT}},
+  first_pass {{INT}} NOT NULL CHECK (first_pass IN (0, 1)),
+  plan_version_id {{INT}} NOT NULL REFERENCES profile_versions (id),
+  last_measurement_id {{INT}} NOT NULL REFERENCES measurements (id),
+  updated_at_ms {{INT}} NOT NULL,
+  probable_causes {{JSON probable_causes DEFAULT '[]'}},
+  cause_search {{OPTJSON cause_search}}
+);
+CREATE INDEX units_by_verdict ON units (verdict, serial);
+)sql";
+
 }  // namespace
 
 std::string Expanded(std::string_view sql, Backend backend) {
@@ -286,7 +308,7 @@ std::string Expanded(std::string_view sql, Backend backend) {
 }
 
 const std::vector<std::string_view>& Migrations() {
-  static const std::vector<std::string_view> migrations = {kV1, kV2, kV3, kV4, kV5};
+  static const std::vector<std::string_view> migrations = {kV1, kV2, kV3, kV4, kV5, kV6};
   return migrations;
 }
 
@@ -348,6 +370,8 @@ int Migrate(Database& db) {
     }
     if (version == LatestSchemaVersion()) return applied;
     db.Execute(Expanded(Migrations()[version], db.backend()));
+    // Version 6's table is filled from the results by the unit verdict's one definition (C++).
+    if (version + 1 == 6) units::Backfill(db);
     SetSchemaVersion(db, version + 1);
     tx.Commit();
     ++applied;

@@ -193,7 +193,7 @@ constexpr std::string_view kUnitRowExtraColumns =
     "(SELECT count(*) FROM measurements a WHERE a.serial = m.serial AND a.test = m.test "
     "AND a.id <= m.id), "
     "r.response -> 'message', r.violations -> 0 -> 'message', "
-    "r.response -> 'probable_causes' -> 0 -> 'description'";
+    "r.response -> 'probable_causes' -> 0 -> 'description', u.verdict";
 
 std::optional<std::string> UnitRowText(const json& j) {
   return j.is_string() ? std::optional(j.get<std::string>()) : std::nullopt;
@@ -207,6 +207,7 @@ UnitRow ReadUnitRow(const Statement& s) {
   row.message = UnitRowText(r.Picked());
   row.top_violation = UnitRowText(r.Picked());
   row.probable_cause = UnitRowText(r.Picked());
+  if (const auto unit = r.OptionalText()) row.unit_verdict = ParseUnitVerdict(*unit);
   return row;
 }
 
@@ -301,6 +302,7 @@ std::string UnitFilterKey(const UnitQuery& q) {
   text('t', q.station);
   text('e', q.test);
   text('v', q.verdict ? std::optional(std::string(VerdictName(*q.verdict))) : std::nullopt);
+  if (q.unit_verdict) text('w', std::string(UnitVerdictName(*q.unit_verdict)));
   number('f', q.from ? std::optional(ToMs(*q.from)) : std::nullopt);
   number('u', q.to ? std::optional(ToMs(*q.to)) : std::nullopt);
   text('p', q.profile);
@@ -416,6 +418,10 @@ std::unique_ptr<Statement> UnitSearchStatement(Database& db, const UnitQuery& q,
              (pg ? "" : " INDEXED BY results_by_measurement_verdict") +
              " WHERE rv.measurement_id = m.id AND rv.verdict = :verdict)";
   }
+  if (q.unit_verdict) {
+    inner += " AND EXISTS (SELECT 1 FROM units uv WHERE uv.serial = m.serial AND "
+             "uv.verdict = :unit_verdict)";
+  }
   if (q.from) inner += " AND m.measured_at_ms >= :from";
   if (q.to) inner += " AND m.measured_at_ms < :to";
   if (q.after) inner += " AND (m.measured_at_ms, m.id) < (:after_ms, :after_id)";
@@ -430,6 +436,7 @@ std::unique_ptr<Statement> UnitSearchStatement(Database& db, const UnitQuery& q,
                     "results r ON r.measurement_id = m.id" + join +
                     "profile_versions v ON v.id = m.profile_version_id" + join +
                     "profiles p ON p.id = v.profile_id "
+                    "LEFT JOIN units u ON u.serial = m.serial "
                     "ORDER BY m.measured_at_ms DESC, m.id DESC");
   auto s = std::make_unique<Statement>(db, sql);
   if (!q.serial_prefix.empty()) s->BindText(":serial_from", q.serial_prefix);
@@ -440,6 +447,7 @@ std::unique_ptr<Statement> UnitSearchStatement(Database& db, const UnitQuery& q,
   if (q.profile) s->BindText(":profile", *q.profile);
   if (q.profile && q.profile_version) s->BindInt(":version", *q.profile_version);
   if (q.verdict) s->BindText(":verdict", VerdictName(*q.verdict));
+  if (q.unit_verdict) s->BindText(":unit_verdict", UnitVerdictName(*q.unit_verdict));
   if (q.from) s->BindInt(":from", ToMs(*q.from));
   if (q.to) s->BindInt(":to", ToMs(*q.to));
   if (q.after)
@@ -777,6 +785,18 @@ Recorded Store::RecordMeasurement(const Measurement& m, const Result& r,
   out.result_id = InsertedId(result, [&] {
     return ConflictError("measurement " + std::to_string(measurement_id) + " has a result");
   });
+  // The unit's row, in the same transaction: its verdict over the plan with this result, and
+  // the causes searched with it.
+  out.unit = units::Judge(db_, m.serial);
+  if (out.unit) {
+    // The causes' search lists the measurements it read; this one's id is known only now.
+    json search = r.unit_cause_search;
+    if (search.is_object()) {
+      if (!search["measurements"].is_array()) search["measurements"] = json::array();
+      search["measurements"].push_back(measurement_id);
+    }
+    units::Write(db_, *out.unit, r.decided_at, r.unit_probable_causes, search);
+  }
   // With synchronous=FULL (SQLite) or synchronous_commit=on (PostgreSQL) the commit is on disk
   // when it returns: only then may the station be told its result.
   tx.Commit();
@@ -893,6 +913,34 @@ std::vector<ResultRow> Store::ListResults(Time from, Time to,
   std::vector<ResultRow> out;
   while (s.Step()) out.push_back(ReadResultRow(s));
   return out;
+}
+
+std::vector<ResultRow> Store::ListUnitResults(Time from, Time to,
+                                              const std::optional<std::string>& line) {
+  Statement s(
+      db_, Select(kResultRowColumns,
+                  "FROM measurements m JOIN results r ON r.measurement_id = m.id "
+                  "WHERE m.measured_at_ms < ?2 AND m.serial IN (SELECT w.serial FROM measurements "
+                  "w WHERE w.measured_at_ms >= ?1 AND w.measured_at_ms < ?2 "
+                  "AND (CAST(?3 AS TEXT) IS NULL OR w.line = ?3)) ORDER BY m.measured_at_ms, m.id"));
+  s.BindInt(1, ToMs(from)).BindInt(2, ToMs(to));
+  BindOptionalText(s, 3, line);
+  std::vector<ResultRow> out;
+  while (s.Step()) out.push_back(ReadResultRow(s));
+  return out;
+}
+
+std::vector<std::string> Store::TestPlanOfVersion(std::int64_t version_id) {
+  return units::PlanOfVersion(db_, version_id);
+}
+
+std::optional<UnitRecord> Store::GetUnit(const std::string& serial) {
+  return units::Read(db_, serial);
+}
+
+std::optional<JudgedUnit> Store::JudgePending(const std::string& serial,
+                                              std::int64_t measurement_id, Verdict verdict) {
+  return units::Judge(db_, serial, std::pair{measurement_id, verdict});
 }
 
 std::int64_t Store::CountResults(Time from, Time to, const std::optional<std::string>& line) {

@@ -18,12 +18,13 @@
 #include "core/eol/verdict.hpp"
 #include "core/trace/trace.hpp"
 #include "db/database.hpp"
+#include "db/units.hpp"
 
 namespace epsqc::db {
 
 /// A point in time, UTC, to the millisecond (stored as INTEGER ms since the Unix epoch). Every
 /// function takes its times from the caller, so the server decides the clock and tests need none.
-using Time = std::chrono::sys_time<std::chrono::milliseconds>;
+/// (Time: db/units.hpp.)
 
 /// Something with that name or key already exists (HTTP 409).
 class ConflictError : public Error {
@@ -127,6 +128,12 @@ struct Result {
   /// The answer the station was given, returned verbatim to a repeated request.
   nlohmann::json response = nlohmann::json::object();
   Time decided_at{};
+  /// The unit's probable causes from all its tests' traces, searched with this result (an array;
+  /// empty: none), and how (null: no search ran; else an object whose `measurements` lists the
+  /// other measurements read, to which the store adds this one's id). Written to the unit's row
+  /// (db/units.hpp).
+  nlohmann::json unit_probable_causes = nlohmann::json::array();
+  nlohmann::json unit_cause_search = nullptr;
 };
 
 /// What RecordMeasurement stored, or found stored under the same idempotency key.
@@ -137,6 +144,8 @@ struct Recorded {
   /// True if the idempotency key was already used: nothing new was stored and `response` is
   /// the first answer.
   bool repeated = false;
+  /// The unit after this result (nothing for a repeat).
+  std::optional<JudgedUnit> unit;
 };
 
 /// Builds the answer to store with a result once the measurement's id is known (the response
@@ -255,7 +264,9 @@ struct UnitQuery {
   /// characters); empty: every serial.
   std::string serial_prefix;
   std::optional<std::string> line, station, test;
-  std::optional<Verdict> verdict;
+  std::optional<Verdict> verdict;  ///< the result's verdict
+  /// The unit's verdict over its test plan (db/units.hpp), as it stands now.
+  std::optional<UnitVerdict> unit_verdict;
   std::optional<Time> from, to;  ///< measured_at in [from, to)
   /// Measured against any version of this profile, or with `profile_version`, that version of
   /// it (a version without a profile is refused).
@@ -277,6 +288,8 @@ struct UnitRow {
   /// (its one-line summary), the first violation's `message`, the first probable cause's
   /// `description`.
   std::optional<std::string> message, top_violation, probable_cause;
+  /// The unit's verdict now (nothing for a serial the store has no unit row of).
+  std::optional<UnitVerdict> unit_verdict;
 };
 
 struct UnitPage {
@@ -421,6 +434,20 @@ class Store {
   /// (time, then id): what a shift report counts.
   std::vector<ResultRow> ListResults(Time from, Time to,
                                      const std::optional<std::string>& line = std::nullopt);
+  /// The results of every serial with a result in [from, to) (of `line`, if given) measured
+  /// before `to`, in measurement order: what the unit verdicts of a shift are judged from (a
+  /// unit's earlier tests count, later ones not yet).
+  std::vector<ResultRow> ListUnitResults(Time from, Time to,
+                                         const std::optional<std::string>& line = std::nullopt);
+  /// The test plan of a stored profile version (db/units.hpp).
+  std::vector<std::string> TestPlanOfVersion(std::int64_t version_id);
+  /// The unit's stored row: its verdict over the plan and its probable causes; nothing for a
+  /// serial with no result.
+  std::optional<UnitRecord> GetUnit(const std::string& serial);
+  /// The unit as it will stand once the measurement `measurement_id` of this transaction has
+  /// `verdict` (for the answer RecordMeasurement's builder writes); nothing outside one.
+  std::optional<JudgedUnit> JudgePending(const std::string& serial, std::int64_t measurement_id,
+                                         Verdict verdict);
   /// How many results ListResults(from, to, line) would return, without reading them (an
   /// export checks its bound before it loads the rows).
   std::int64_t CountResults(Time from, Time to,

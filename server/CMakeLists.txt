@@ -85,6 +85,7 @@ add_library(epsqc_api STATIC
   api/routes/reports.cpp
   api/routes/spc.cpp
   api/submission.cpp
+  api/unit_causes.cpp
 )
 target_link_libraries(epsqc_api PUBLIC epsqc_core epsqc_db epsqc_report epsqc_time Boost::headers
                                        Threads::Threads)

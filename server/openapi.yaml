@@ -559,7 +559,14 @@ paths:
         - {name: test, in: query, schema: {type: string, maxLength: 128, example: pulse}}
         - name: verdict
           in: query
+          description: the result's verdict
           schema: {type: string, enum: [pass, fail, invalid]}
+        - name: unit_verdict
+          in: query
+          description: |
+            the unit's verdict over its test plan as it stands now (core/eol/unit_verdict.hpp,
+            docs/shift-reports.md): every result of the units with that verdict
+          schema: {type: string, enum: [pass, fail, invalid, incomplete]}
         - name: from
           in: query
           description: measured at or after (ISO-8601 with a zone)
@@ -693,9 +700,14 @@ paths:
       operationId: getUnit
       summary: Every result of one unit, retests counted
       description: |
-        Role **viewer** or higher. `verdict` is `pass` when the last result of every test this
-        unit was measured on passed, else `not_passed` (tests never measured are not
-        considered). At most the 10000 oldest measurements are read.
+        Role **viewer** or higher. `verdict` is the **unit verdict** over the test plan of the
+        version its most recently stored result was checked against (docs/shift-reports.md,
+        one definition for every report): `pass` when the last result of every required test
+        passed, `fail` when one failed, `invalid` when none failed and one is invalid,
+        `incomplete` when a required test has no result yet. `unit` says how it came about;
+        `probable_causes` are the unit's, from one screening over the last trace of each
+        required test, searched when the last of them came in and the unit failed (empty
+        otherwise; each result keeps its own). At most the 10000 oldest measurements are read.
       x-epsqc-role: viewer
       parameters:
         - name: serial
@@ -1334,18 +1346,19 @@ paths:
       operationId: shiftResultsDfq
       summary: A shift's characteristic values as a Q-DAS AQDEF file (DFQ)
       description: |
-        Role **viewer** or higher. The values per unit of one part, the format plant CAQ systems
-        import: one profile version and test (its characteristics and limits differ per test and
-        version), as `K0100`, the part (`K1001` profile, `K1002`, `K1900`), per characteristic
-        `K2001` code, `K2002` description, `K2022` decimal places, `K2101` nominal (parameters),
-        `K2110`/`K2111` the limits from the version's bands and `K2142` the unit, then one value
-        line per passed or failed result (portions of value, attribute and date/time separated
-        by 0x14, characteristics by 0x0F) with `K0009` (station, line, attempt, measurement,
-        verdict) and `K0014` (serial) per characteristic. Invalid results are not exported.
-        ASCII, CRLF; text from stations has control characters, 0x0F, 0x14 and non-ASCII
-        replaced by `?`. `K0004` is the plant's wall clock (`time_zone`). When the shift holds
-        more than one profile version and test, give `profile`, `test` and/or `version`
-        (`422 ambiguous_part` lists the choices). Every field: docs/exports.md.
+        Role **viewer** or higher. The shift's **units**, the format plant CAQ systems import:
+        one part block per profile version the units were judged under (each from its own
+        `K0100`: `K1001` profile, `K1002` version and test plan, `K1900`), its characteristics
+        every metric and identified parameter of every test of the plan (`K2001`
+        `pulse.rms_T_tb`, `K2002`, `K2022` decimal places, `K2101` nominal, `K2110`/`K2111`
+        the version's limits, `K2142` unit), then one value line per unit with each test's
+        last result before the shift's end (missing or invalid: empty, attribute 255), and
+        `K0009` (unit verdict, station, line) and `K0014` (serial). `profile` and `version`
+        keep only their blocks. With `test`: the one-test file of one profile version, one
+        value line per passed or failed result (`422 ambiguous_part` when the test ran under
+        several versions). ASCII, CRLF; text from stations has control characters, 0x0F, 0x14
+        and non-ASCII replaced by `?`. `K0004` is the plant's wall clock (`time_zone`). Every
+        field: docs/exports.md.
       x-epsqc-role: viewer
       parameters:
         - $ref: '#/components/parameters/ShiftDate'
@@ -2406,20 +2419,64 @@ components:
             ones the verdict counted); empty without a band
         samples_outside: {type: integer}
 
+    UnitSummary:
+      type: object
+      description: a unit's verdict over its test plan and how it came about
+      properties:
+        verdict: {type: string, enum: [pass, fail, invalid, incomplete]}
+        test_plan:
+          type: array
+          items: {type: string}
+        missing:
+          type: array
+          description: required tests without a result
+          items: {type: string}
+        deciding_test:
+          type: string
+          nullable: true
+          description: the first required test (plan order) whose last result failed, or is invalid
+        first_pass: {type: boolean, description: every required test passed at its first attempt}
+        retested: {type: boolean, description: some test has more than one result}
+        tests:
+          type: array
+          items:
+            type: object
+            properties:
+              test: {type: string}
+              required: {type: boolean}
+              attempts: {type: integer}
+              first_verdict: {type: string, nullable: true}
+              last_verdict: {type: string, nullable: true}
+              last_measurement_id: {type: integer, nullable: true}
+
     Unit:
       type: object
-      required: [serial, verdict, tests, measurements]
+      required: [serial, verdict, tests, probable_causes, measurements]
       properties:
         serial: {type: string}
-        verdict: {type: string, enum: [pass, not_passed]}
+        verdict: {type: string, enum: [pass, fail, invalid, incomplete]}
+        unit: {$ref: '#/components/schemas/UnitSummary'}
+        probable_causes:
+          type: array
+          description: the unit's, from all its tests' traces (empty when none was searched)
+          items: {type: object}
+        cause_search:
+          type: object
+          nullable: true
+          description: how the unit's causes were searched (`measurements`, `tests`, `partial`, ...)
         tests:
           type: object
-          description: test -> its attempts and its last measurement
+          description: |
+            test -> its attempts, whether the plan requires it and its last measurement
+            (null for a required test not run yet)
           additionalProperties:
             type: object
             properties:
               attempts: {type: integer}
-              last: {$ref: '#/components/schemas/MeasurementRow'}
+              required: {type: boolean}
+              last:
+                allOf: [{$ref: '#/components/schemas/MeasurementRow'}]
+                nullable: true
         measurements:
           type: array
           items: {$ref: '#/components/schemas/MeasurementRow'}
@@ -2428,8 +2485,13 @@ components:
       allOf:
         - $ref: '#/components/schemas/MeasurementRow'
         - type: object
-          required: [attempt, retest, message, top_violation, probable_cause]
+          required: [attempt, retest, message, top_violation, probable_cause, unit_verdict]
           properties:
+            unit_verdict:
+              type: string
+              nullable: true
+              enum: [pass, fail, invalid, incomplete, null]
+              description: the unit's verdict over its test plan now (beside this result's)
             attempt:
               type: integer
               minimum: 1
@@ -2703,14 +2765,15 @@ components:
     ShiftCounts:
       type: object
       description: the counts of docs/shift-reports.md "Definitions", over the shift or a breakdown
-      required: [tested, passed, failed, invalid, first_pass, first_pass_yield, final_yield,
-                 passed_after_retest, results, results_by_verdict, retests]
+      required: [tested, passed, failed, invalid, incomplete, first_pass, first_pass_yield,
+                 final_yield, passed_after_retest, results, results_by_verdict, retests]
       properties:
-        tested: {type: integer, description: distinct serials with at least one result}
-        passed: {type: integer, description: serials whose last result passed}
+        tested: {type: integer, description: units (distinct serials) with a result in the shift}
+        passed: {type: integer, description: 'units whose unit verdict at the shift''s end is pass'}
         failed: {type: integer}
         invalid: {type: integer}
-        first_pass: {type: integer, description: serials whose first result passed}
+        incomplete: {type: integer, description: units with a required test without a result}
+        first_pass: {type: integer, description: units whose every required test passed at its first attempt}
         first_pass_yield:
           type: number
           minimum: 0
@@ -2724,8 +2787,8 @@ components:
           type: object
           required: [serials, extra_results]
           properties:
-            serials: {type: integer, description: serials with more than one result}
-            extra_results: {type: integer, description: the results beyond each first}
+            serials: {type: integer, description: units with a retest in the shift}
+            extra_results: {type: integer, description: those retests (another result of a test the unit had run)}
 
     ShiftRef:
       type: object
@@ -2735,7 +2798,7 @@ components:
         shift: {type: string}
 
     ShiftReport:
-      description: schema `epsqc.shift_report/1` (docs/shift-reports.md)
+      description: "schema `epsqc.shift_report/2` (docs/shift-reports.md): counts units by their unit verdict"
       allOf:
         - $ref: '#/components/schemas/ShiftCounts'
         - type: object
@@ -2744,7 +2807,11 @@ components:
                      complete, first_result_at, last_result_at, hourly, lines, stations, tests,
                      failure_reasons, failure_reasons_omitted, not_passed, previous, next, notes]
           properties:
-            schema: {type: string, enum: [epsqc.shift_report/1]}
+            schema: {type: string, enum: [epsqc.shift_report/2]}
+            test_plan:
+              type: array
+              description: the tests of the units' plans, in plan order
+              items: {type: string}
             date: {type: string, format: date, example: '2026-12-14'}
             shift: {type: string, example: A}
             line: {type: string, nullable: true, description: null for all lines}
@@ -2773,9 +2840,7 @@ components:
                   from_local: {type: string}
                   label: {type: string, example: '06:00'}
                   results: {type: integer}
-                  pass: {type: integer}
-                  fail: {type: integer}
-                  invalid: {type: integer}
+                  results_by_verdict: {$ref: '#/components/schemas/VerdictCounts'}
                   units_started: {type: integer}
                   first_pass: {type: integer}
                   first_pass_yield:
@@ -2809,14 +2874,18 @@ components:
                       test: {type: string}
             failure_reasons:
               type: array
-              description: violations of failed results by (kind, name), most frequent first (top 10)
+              description: |
+                the bands the failed units' failed tests violated, by (kind, name), one count
+                per unit, most frequent first (top 10)
               items:
                 type: object
                 properties:
                   kind: {type: string, example: envelope}
                   name: {type: string, example: T_tb}
-                  results: {type: integer}
-                  serials: {type: integer}
+                  units: {type: integer}
+                  tests:
+                    type: array
+                    items: {type: string}
                   stations:
                     type: array
                     items: {type: string}
@@ -2824,10 +2893,11 @@ components:
             probable_causes:
               type: object
               description: |
-                failed results by their top probable cause (a Pareto), most frequent first;
-                a failed result without one counts as "no probable cause found"
+                failed units by their top probable cause (a Pareto), most frequent first: the
+                unit's own from all its tests' traces, else its failed test's; a failed unit
+                without one counts as "no probable cause found"
               properties:
-                failed_results: {type: integer}
+                failed_units: {type: integer}
                 causes:
                   type: array
                   items:
@@ -2838,29 +2908,32 @@ components:
                         description: effect type (sensor effects with @channel), parameter address, or "no probable cause found"
                         example: rack_coulomb
                       kind: {type: string, enum: [effect, parameter], nullable: true}
-                      results: {type: integer}
-                      serials: {type: integer}
-                      share: {type: number, description: results / failed_results}
+                      units: {type: integer}
+                      from_all_tests: {type: integer, description: 'of those, units whose cause came from all their tests'' traces'}
+                      share: {type: number, description: units / failed_units}
                       cumulative_share: {type: number}
                       bands:
                         type: array
-                        description: the bands these results failed, one count per result and band
+                        description: the bands these units failed, one count per unit and band
                         items:
                           type: object
                           properties:
                             kind: {type: string}
                             name: {type: string}
-                            results: {type: integer}
+                            units: {type: integer}
                       example: {type: string, description: the latest cause's description}
             failure_reasons_omitted: {type: integer}
             not_passed:
               type: array
-              description: units whose last result in the shift is not a pass
+              description: units whose unit verdict is not pass, in the order of their last result
               items:
                 type: object
                 properties:
                   serial: {type: string}
-                  verdict: {type: string, enum: [fail, invalid]}
+                  verdict: {type: string, enum: [fail, invalid, incomplete]}
+                  missing:
+                    type: array
+                    items: {type: string}
                   at: {type: string, format: date-time}
                   at_local: {type: string}
                   station: {type: string}

@@ -3,6 +3,16 @@
 #include <algorithm>
 
 namespace epsqc {
+namespace {
+
+UnitTestState NewTest(const std::string& test, bool required) {
+  UnitTestState s;
+  s.test = test;
+  s.required = required;
+  return s;
+}
+
+}  // namespace
 
 const UnitTestState* UnitJudgement::Test(std::string_view test) const {
   for (const UnitTestState& s : tests) {
@@ -16,14 +26,14 @@ UnitJudgement JudgeUnit(const std::vector<std::string>& plan,
   UnitJudgement j;
   // The plan's tests first (in plan order; a name listed twice counts once).
   for (const std::string& test : plan) {
-    if (j.Test(test) == nullptr) j.tests.push_back({test, true});
+    if (j.Test(test) == nullptr) j.tests.push_back(NewTest(test, true));
   }
   // Every result, in measurement order: the first and the last of each test.
   for (const UnitResultRef& r : results) {
     auto it = std::find_if(j.tests.begin(), j.tests.end(),
                            [&](const UnitTestState& s) { return s.test == r.test; });
     if (it == j.tests.end()) {
-      j.tests.push_back({r.test, false});
+      j.tests.push_back(NewTest(r.test, false));
       it = std::prev(j.tests.end());
     }
     if (it->attempts == 0) {

@@ -24,11 +24,12 @@ namespace {
 
 // `test_plan`: the tests a unit must pass, each a test of the profile, each once, in the order
 // a station runs them; absent: every test, by name.
-std::vector<std::string> ParseTestPlan(const nlohmann::json& j, const Profile& p,
+template <typename Tests>
+std::vector<std::string> ParseTestPlan(const nlohmann::json& j, const Tests& tests,
                                        const std::string& source) {
   std::vector<std::string> plan;
   if (!j.contains("test_plan")) {
-    for (const auto& [name, test] : p.tests) plan.push_back(name);
+    for (const auto& [name, test] : tests.items()) plan.push_back(name);
     return plan;
   }
   const nlohmann::json& tp = j["test_plan"];
@@ -41,9 +42,9 @@ std::vector<std::string> ParseTestPlan(const nlohmann::json& j, const Profile& p
     const std::string where = "field test_plan[" + std::to_string(i) + "]";
     if (!tp[i].is_string()) throw InputError(source, where, "must be a test name (a string)");
     const std::string name = tp[i].get<std::string>();
-    if (!p.tests.contains(name)) {
+    if (!tests.contains(name)) {
       std::string known;
-      for (const auto& [n, t] : p.tests) known += (known.empty() ? "" : ", ") + n;
+      for (const auto& [n, t] : tests.items()) known += (known.empty() ? "" : ", ") + n;
       throw InputError(source, where,
                        "'" + name.substr(0, 128) + "' is not a test of the profile (its tests: " +
                            known + ")");
@@ -124,7 +125,7 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
     }
   }
   if (j.contains("history")) p.history = ParseHistory(j["history"], source);
-  p.test_plan = ParseTestPlan(j, p, source);
+  p.test_plan = ParseTestPlan(j, j["tests"], source);
   for (const auto& [key, value] : j.items()) {
     if (key != "name" && key != "model" && key != "tests" && key != "history" &&
         key != "test_plan") {
@@ -132,6 +133,13 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
     }
   }
   return p;
+}
+
+std::vector<std::string> TestPlanOfDocument(const nlohmann::json& doc, const std::string& source) {
+  if (!doc.is_object() || !doc.contains("tests") || !doc["tests"].is_object()) {
+    throw InputError(source, "field tests", "missing tests (an object)");
+  }
+  return ParseTestPlan(doc, doc["tests"], source);
 }
 
 Profile LoadProfile(const std::string& path) {

@@ -66,6 +66,9 @@ struct Profile {
 
 /// Parses a profile document; `source` names it in errors (file name).
 Profile ParseProfile(const nlohmann::json& j, const std::string& source);
+/// The test plan of a profile document (its `test_plan`, or every test by name), checked as
+/// ParseProfile checks it, without parsing the model: for a stored version's plan.
+std::vector<std::string> TestPlanOfDocument(const nlohmann::json& doc, const std::string& source);
 /// Reads and parses a profile file; JSON syntax errors name the line and column.
 Profile LoadProfile(const std::string& path);
 nlohmann::json ProfileToJson(const Profile& profile);

@@ -47,6 +47,11 @@ void Metrics::CountVerdict(Verdict verdict) {
   ++verdicts_[static_cast<std::size_t>(verdict)];
 }
 
+void Metrics::CountUnitVerdict(UnitVerdict verdict) {
+  std::lock_guard lock(mutex_);
+  ++unit_verdicts_[static_cast<std::size_t>(verdict)];
+}
+
 void Metrics::ObserveDatabase(const std::string& operation, double seconds) {
   std::lock_guard lock(mutex_);
   database_[operation].Observe(seconds);
@@ -110,6 +115,13 @@ std::string Metrics::Exposition() const {
       << "# TYPE epsqc_verdicts_total counter\n";
   for (std::size_t v = 0; v < verdicts_.size(); ++v) {
     out << "epsqc_verdicts_total{verdict=\"" << kVerdictNames[v] << "\"} " << verdicts_[v] << "\n";
+  }
+  out << "# HELP epsqc_unit_verdicts_total Units judged over their whole test plan, by unit "
+         "verdict (a retest that re-decides a unit counts again).\n"
+      << "# TYPE epsqc_unit_verdicts_total counter\n";
+  for (std::size_t v = 0; v + 1 < unit_verdicts_.size(); ++v) {  // incomplete: never counted
+    out << "epsqc_unit_verdicts_total{verdict=\"" << kUnitVerdictNames[v] << "\"} "
+        << unit_verdicts_[v] << "\n";
   }
   out << "# HELP epsqc_db_duration_seconds Time spent in the database (SQLite or PostgreSQL), by "
          "operation.\n"

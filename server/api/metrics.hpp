@@ -10,6 +10,8 @@
 #include <string>
 #include <utility>
 
+#include "core/eol/unit_verdict.hpp"
+
 #include "core/eol/verdict.hpp"
 
 namespace epsqc::api {
@@ -21,6 +23,9 @@ class Metrics {
   void ObserveRequest(const std::string& route, int status, double seconds);
   /// A verdict given to a station.
   void CountVerdict(Verdict verdict);
+  /// A unit judged over its whole plan by a submission (the one that completed or re-decided
+  /// it: every required test has a result), by its unit verdict.
+  void CountUnitVerdict(UnitVerdict verdict);
   /// Time spent in the database for one operation ("record_measurement", ...) [s].
   void ObserveDatabase(const std::string& operation, double seconds);
   /// Time to prepare a benchmark (simulate the profile's test) [s], and cache hits.
@@ -51,6 +56,7 @@ class Metrics {
   std::map<std::pair<std::string, int>, std::uint64_t> requests_;  // (route, status)
   std::map<std::string, Histogram> latency_;                       // by route
   std::array<std::uint64_t, kVerdictNames.size()> verdicts_{};     // by Verdict
+  std::array<std::uint64_t, kUnitVerdictNames.size()> unit_verdicts_{};  // by UnitVerdict
   std::map<std::string, Histogram> database_;
   Histogram benchmark_prepare_;
   std::uint64_t benchmark_hits_ = 0;

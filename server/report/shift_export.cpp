@@ -383,13 +383,15 @@ std::string CsvTextCell(std::string_view text) {
   return out;
 }
 
-std::string ShiftCsv(const std::vector<const db::ResultRow*>& rows,
-                     const ExportVersions& versions) {
+std::string ShiftCsv(const std::vector<const db::ResultRow*>& rows, const ExportVersions& versions,
+                     const std::vector<ShiftUnit>& units) {
+  std::map<std::string, const ShiftUnit*> unit_of;
+  for (const ShiftUnit& u : units) unit_of.emplace(u.serial, &u);
   const std::vector<Characteristic> cs = CharacteristicsOf(rows);
   const std::vector<int> attempts = AttemptNumbers(rows);
   std::string out =
       "measurement_id,serial,station,line,test,profile,profile_version,measured_at,attempt,"
-      "verdict";
+      "verdict,unit_verdict,unit_deciding_test";
   std::set<std::string> columns;
   for (const Characteristic& c : cs) {
     std::string column = c.column;
@@ -415,6 +417,15 @@ std::string ShiftCsv(const std::vector<const db::ResultRow*>& rows,
     cell(ReportUtcText(row.measured_at));
     cell(std::to_string(attempts[i]));
     cell(db::VerdictName(row.verdict));
+    // The unit's verdict over its plan at the shift's end, beside each of its results.
+    const auto unit = unit_of.find(row.serial);
+    if (unit != unit_of.end()) {
+      cell(UnitVerdictName(unit->second->judgement.verdict));
+      cell(CsvTextCell(unit->second->judgement.deciding_test.value_or("")));
+    } else {
+      cell("");
+      cell("");
+    }
     for (const Characteristic& c : cs) {
       const std::optional<double> value = CharacteristicValue(row, c);
       cell(value ? CsvNumber(*value) : "");
@@ -570,6 +581,156 @@ std::string ShiftDfq(const std::vector<const db::ResultRow*>& rows, const DfqPar
     for (std::size_t i = 0; i < cs.size(); ++i) {
       DfqLine(out, "K0009", i + 1, note);
       DfqLine(out, "K0014", i + 1, serial);
+    }
+  }
+  return out;
+}
+
+std::vector<std::int64_t> DfqUnitBlocks(const std::vector<ShiftUnit>& units) {
+  std::set<std::int64_t> ids;
+  for (const ShiftUnit& u : units) ids.insert(UnitVersionId(u));
+  return std::vector<std::int64_t>(ids.begin(), ids.end());
+}
+
+std::int64_t UnitVersionId(const ShiftUnit& u) {
+  const db::ResultRow* newest = nullptr;
+  for (const db::ResultRow* row : u.all) {
+    if (!newest || row->measurement_id > newest->measurement_id) newest = row;
+  }
+  return newest ? newest->profile_version_id : 0;
+}
+
+std::string ShiftUnitsDfq(const std::vector<ShiftUnit>& units, const ExportVersions& versions,
+                          const std::vector<std::int64_t>& blocks, const DfqContext& ctx) {
+  std::string out;
+  const ShiftWindow& w = ctx.window;
+  for (const std::int64_t version_id : blocks) {
+    // The block's units: those whose plan is this version's.
+    std::vector<const ShiftUnit*> block;
+    for (const ShiftUnit& u : units) {
+      if (UnitVersionId(u) == version_id) block.push_back(&u);
+    }
+    if (block.empty()) continue;
+    const auto v = versions.find(version_id);
+    const ExportVersion version = v != versions.end() ? v->second : ExportVersion{};
+    const std::vector<std::string>& plan = block.front()->plan;
+    // Per test of the plan: the last result of each unit (pass or fail: an invalid result
+    // measured nothing of the unit), and the test's characteristics with their limits.
+    struct TestColumns {
+      std::string test;
+      std::vector<const db::ResultRow*> last;  ///< by unit of the block; nullptr: none
+      std::vector<Characteristic> cs;
+    };
+    std::vector<TestColumns> columns;
+    for (const std::string& test : plan) {
+      TestColumns tc{test, {}, {}};
+      std::vector<const db::ResultRow*> present;
+      for (const ShiftUnit* u : block) {
+        const UnitTestState* st = u->judgement.Test(test);
+        const db::ResultRow* row = st && st->last_index
+                                       ? u->all[static_cast<std::size_t>(*st->last_index)]
+                                       : nullptr;
+        if (row && row->verdict == db::Verdict::kInvalid) row = nullptr;
+        tc.last.push_back(row);
+        if (row) present.push_back(row);
+      }
+      tc.cs = CharacteristicsOf(present);
+      if (version.bands.is_object() && version.bands.contains(test)) {
+        ApplyBands(tc.cs, version.bands.at(test), present);
+      }
+      columns.push_back(std::move(tc));
+    }
+    // Every characteristic of the block, named by test ("pulse.rms_T_tb").
+    std::vector<Characteristic> cs;
+    std::vector<std::pair<std::size_t, std::size_t>> source;  // (test, characteristic)
+    for (std::size_t t = 0; t < columns.size(); ++t) {
+      for (std::size_t i = 0; i < columns[t].cs.size(); ++i) {
+        Characteristic c = columns[t].cs[i];
+        c.description = columns[t].test + ": " + c.description;
+        cs.push_back(std::move(c));
+        source.emplace_back(t, i);
+      }
+    }
+    std::vector<std::string> codes;
+    {
+      std::vector<Characteristic> named = cs;
+      // "pulse.rms_T_tb", "pulse.theta_sw_final", "pulse.lugre_worm.F_C".
+      for (std::size_t k = 0; k < named.size(); ++k) {
+        const std::string& test = columns[source[k].first].test;
+        if (named[k].kind == "parameter") {
+          named[k].name = test + "." + named[k].name;
+        } else {
+          named[k].kind = test + "." + named[k].kind;
+        }
+      }
+      codes = DfqCodes(named);
+    }
+    // The values by characteristic, for their decimals.
+    std::vector<std::vector<std::optional<double>>> values(cs.size());
+    std::vector<int> decimals(cs.size());
+    for (std::size_t k = 0; k < cs.size(); ++k) {
+      const auto& [t, i] = source[k];
+      std::vector<double> present;
+      for (const db::ResultRow* row : columns[t].last) {
+        values[k].push_back(row ? CharacteristicValue(*row, columns[t].cs[i]) : std::nullopt);
+        if (values[k].back()) present.push_back(*values[k].back());
+      }
+      decimals[k] = DfqDecimals(cs[k], present);
+    }
+
+    std::string plan_text;
+    for (const std::string& t : plan) plan_text += (plan_text.empty() ? "" : ", ") + t;
+    out += "K0100 " + std::to_string(cs.size()) + "\r\n";
+    DfqLine(out, "K1001", 1, DfqText(version.profile, 30));
+    DfqLine(out, "K1002", 1,
+            DfqText(version.profile + " version " + std::to_string(version.version) +
+                        ", test plan " + plan_text,
+                    80));
+    DfqLine(out, "K1900", 1,
+            DfqText(fmt::format("epsqc shift export: {} shift {} ({}-{} {}), {}, profile {} "
+                                "version {}; one value line per unit, each test's last result "
+                                "(invalid ones empty); {} units; K0004 is {} time",
+                                w.date, w.shift.name, ClockText(w.shift.start_minute),
+                                ClockText(w.shift.end_minute), ctx.time_zone.name(),
+                                ctx.line ? "line " + *ctx.line : std::string("all lines"),
+                                version.profile, version.version, block.size(),
+                                ctx.time_zone.name()),
+                    255));
+    for (std::size_t k = 0; k < cs.size(); ++k) {
+      const Characteristic& c = cs[k];
+      DfqLine(out, "K2001", k + 1, codes[k]);
+      DfqLine(out, "K2002", k + 1, DfqText(c.description, 80));
+      DfqLine(out, "K2022", k + 1, std::to_string(decimals[k]));
+      if (c.nominal) DfqLine(out, "K2101", k + 1, FixedShortest(*c.nominal));
+      if (c.lower) DfqLine(out, "K2110", k + 1, FixedShortest(*c.lower));
+      if (c.upper) DfqLine(out, "K2111", k + 1, FixedShortest(*c.upper));
+      DfqLine(out, "K2142", k + 1, DfqText(c.unit, 20));
+    }
+    for (std::size_t r = 0; r < block.size(); ++r) {
+      const ShiftUnit& u = *block[r];
+      for (std::size_t k = 0; k < cs.size(); ++k) {
+        if (k > 0) out += '\x0F';
+        const std::optional<double>& value = values[k][r];
+        const db::ResultRow* row = columns[source[k].first].last[r];
+        // Value, attribute (0: a valid value, 255: an empty field), date/time of its result.
+        out += value ? DfqValue(*value, decimals[k]) : "";
+        out += '\x14';
+        out += value ? "0" : "255";
+        out += '\x14';
+        out += DfqDateTime(ctx.time_zone, row ? row->measured_at : u.in_shift.back()->measured_at);
+      }
+      out += "\r\n";
+      const db::ResultRow& last = *u.in_shift.back();
+      const std::string note = DfqText(
+          fmt::format("unit {}{}, station {}, line {}, results {}", UnitVerdictName(u.judgement.verdict),
+                      u.judgement.deciding_test ? " (" + *u.judgement.deciding_test + ")" : "",
+                      last.station, last.line, u.in_shift.size()),
+          255);
+      const std::string serial = DfqText(u.serial, 40);
+      for (std::size_t k = 0; k < cs.size(); ++k) {
+        DfqLine(out, "K0009", k + 1, note);
+        DfqLine(out, "K0014", k + 1, serial);
+      }
     }
   }
   return out;

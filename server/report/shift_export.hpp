@@ -22,6 +22,7 @@
 
 #include "db/store.hpp"
 #include "server/report/shift_calendar.hpp"
+#include "server/report/shift_report.hpp"
 
 namespace epsqc::report {
 
@@ -86,10 +87,12 @@ std::vector<int> AttemptNumbers(const std::vector<const db::ResultRow*>& rows);
 std::string CsvTextCell(std::string_view text);
 
 /// The shift's results as CSV (docs/exports.md): a header, then one row per result (every
-/// attempt) in measurement order, CRLF line ends, UTF-8 without a BOM. The characteristic
+/// attempt) in measurement order, with its unit's verdict over the plan at the shift's end
+/// (`units`, UnitsInShift) beside it; CRLF line ends, UTF-8 without a BOM. The characteristic
 /// columns are those any row has (CharacteristicsOf); a row without a value leaves the cell
 /// empty.
-std::string ShiftCsv(const std::vector<const db::ResultRow*>& rows, const ExportVersions& versions);
+std::string ShiftCsv(const std::vector<const db::ResultRow*>& rows, const ExportVersions& versions,
+                     const std::vector<ShiftUnit>& units = {});
 
 // ---------------------------------------------------------------------------------------------
 // Q-DAS AQDEF (DFQ)
@@ -129,6 +132,22 @@ struct DfqContext {
 /// ASCII. `version` is the part's. Throws InputError as ParseBands for malformed bands.
 std::string ShiftDfq(const std::vector<const db::ResultRow*>& rows, const DfqPart& part,
                      const ExportVersion& version, const DfqContext& context);
+
+/// The profile version a unit is exported under: that of its most recently stored result,
+/// whose test plan it was judged over.
+std::int64_t UnitVersionId(const ShiftUnit& unit);
+/// The version ids of the blocks a units DFQ of `units` has, ascending.
+std::vector<std::int64_t> DfqUnitBlocks(const std::vector<ShiftUnit>& units);
+
+/// The shift's units as a DFQ (docs/exports.md): one part block per profile version (K0100,
+/// K1001 the profile, K1002 its version and plan, K1900), its characteristics every metric and
+/// identified parameter of every test of the plan (K2001 "pulse.rms_T_tb", limits of that
+/// version's bands), then one value line per unit holding each test's last result before the
+/// shift's end (an invalid or missing one: an empty field, attribute 255), with its K0009 (unit
+/// verdict, station, line) and K0014 (serial). Blocks follow each other in `blocks`' order, each
+/// with its own K0100, as AQDEF files of several parts do.
+std::string ShiftUnitsDfq(const std::vector<ShiftUnit>& units, const ExportVersions& versions,
+                          const std::vector<std::int64_t>& blocks, const DfqContext& context);
 
 /// The decimal places a characteristic's values are written with (its K2022): six significant
 /// digits at the magnitude of its limits (else of its largest |value|), 0..15.

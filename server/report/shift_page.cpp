@@ -40,13 +40,15 @@ std::vector<std::string> TallyCells(const Tally& t) {
           Text(t.passed),
           Text(t.failed),
           Text(t.invalid),
+          Text(t.incomplete),
           Percent(t.FirstPassYield()),
           Text(t.results),
-          Text(t.retested) + " (+" + Text(t.retest_results) + ")"};
+          Text(t.retested) + " (" + Text(t.retest_results) + ")"};
 }
 
 const std::vector<std::string> kTallyHeader = {
-    "tested", "passed", "failed", "invalid", "first-pass yield", "results", "retested (+results)"};
+    "units", "passed", "failed", "invalid", "incomplete", "first-pass yield", "results",
+    "retested (retests)"};
 
 // A breakdown: the key columns, then the tally's. `key_of` gives a row's key cells.
 template <typename Row, typename KeyOf>
@@ -88,13 +90,17 @@ Document BuildShiftDocument(const ShiftReport& report) {
       {"passed", Text(total.passed), "passed"},
       {"failed", Text(total.failed), "failed"},
       {"invalid", Text(total.invalid), "invalid"},
+      {"incomplete", Text(total.incomplete), "incomplete"},
       {"units retested", Text(total.retested), "retested"},
       {"results", Text(total.results), "results"},
   }});
+  std::string plan;
+  for (const std::string& t : report.test_plan) plan += (plan.empty() ? "" : ", then ") + t;
   summary.blocks.push_back(
       Paragraph{"Final yield (passed / tested) " + Percent(total.FinalYield()) + "; " +
                 Text(total.passed_after_retest) + " unit(s) passed only after a retest; " +
-                Text(total.retest_results) + " result(s) were retests."});
+                Text(total.retest_results) + " result(s) were retests." +
+                (plan.empty() ? "" : " Test plan: " + plan + ".")});
   for (const std::string& n : report.notes) summary.blocks.push_back(Paragraph{"Note: " + n});
   doc.sections.push_back(std::move(summary));
 
@@ -148,16 +154,16 @@ Document BuildShiftDocument(const ShiftReport& report) {
   doc.sections.push_back(std::move(hourly));
 
   // The units to act on.
-  Section open{"Units that did not pass (by their last result in the shift)", {}};
+  Section open{"Units that did not pass (failed, invalid or incomplete)", {}};
   const bool clocks_change = report.duration_s != report.nominal_duration_s;
   if (!report.not_passed.empty()) {
     Table t{"",
-            {"serial", "verdict", "last result (local)", "station", "test", "results",
+            {"serial", "unit verdict", "last result (local)", "station", "test", "results",
              "first violation"},
             {},
             "lllllrw"};
     for (const OpenUnit& u : report.not_passed) {
-      t.rows.push_back({u.serial, std::string(db::VerdictName(u.verdict)),
+      t.rows.push_back({u.serial, std::string(UnitVerdictName(u.verdict)),
                         LocalClock(zone, u.at, date, clocks_change), u.station, u.test,
                         Text(u.results), u.message});
     }
@@ -169,13 +175,14 @@ Document BuildShiftDocument(const ShiftReport& report) {
   doc.sections.push_back(std::move(open));
 
   // Failure reasons.
-  Section reasons{"Most frequent failure reasons (failed results)", {}};
+  Section reasons{"Most frequent failure reasons (failed units)", {}};
   if (!report.failure_reasons.empty()) {
-    Table t{"", {"kind", "what", "results", "units", "stations", "latest message"}, {}, "llrrww"};
+    Table t{"", {"kind", "what", "units", "tests", "stations", "latest message"}, {}, "llrwww"};
     for (const FailureReason& r : report.failure_reasons) {
-      std::string stations;
+      std::string stations, tests;
       for (const std::string& s : r.stations) stations += (stations.empty() ? "" : ", ") + s;
-      t.rows.push_back({r.kind, r.name, Text(r.results), Text(r.serials), stations, r.example});
+      for (const std::string& s : r.tests) tests += (tests.empty() ? "" : ", ") + s;
+      t.rows.push_back({r.kind, r.name, Text(r.units), tests, stations, r.example});
     }
     reasons.blocks.push_back(std::move(t));
     if (report.failure_reasons_omitted > 0) {
@@ -183,16 +190,16 @@ Document BuildShiftDocument(const ShiftReport& report) {
           Paragraph{Text(report.failure_reasons_omitted) + " less frequent reason(s) not shown."});
     }
   } else {
-    reasons.blocks.push_back(Paragraph{"No failed results."});
+    reasons.blocks.push_back(Paragraph{"No failed units."});
   }
   doc.sections.push_back(std::move(reasons));
 
   // The same failed results by their top probable cause: a Pareto.
-  Section pareto{"Failed results by probable cause (Pareto)", {}};
+  Section pareto{"Failed units by probable cause (Pareto)", {}};
   if (!report.probable_causes.causes.empty()) {
     Table t{"",
-            {"probable cause", "results", "units", "share", "cumulative", "bands that failed",
-             "latest cause found"},
+            {"probable cause", "units", "from all tests", "share", "cumulative",
+             "bands that failed", "latest cause found"},
             {},
             "lrrrrww"};
     for (const CauseGroup& c : report.probable_causes.causes) {
@@ -200,22 +207,23 @@ Document BuildShiftDocument(const ShiftReport& report) {
       for (const FailedBand& b : c.bands) {
         std::string what = b.kind;
         if (!b.name.empty()) what += " " + b.name;
-        bands += (bands.empty() ? "" : ", ") + what + " (" + Text(b.results) + ")";
+        bands += (bands.empty() ? "" : ", ") + what + " (" + Text(b.units) + ")";
       }
       t.rows.push_back({c.physics.empty() ? c.cause : c.physics + " (" + c.cause + ")",
-                        Text(c.results), Text(c.serials), Percent(c.share),
+                        Text(c.units), Text(c.from_all_tests), Percent(c.share),
                         Percent(c.cumulative_share), bands, c.example.empty() ? "-" : c.example});
     }
     pareto.blocks.push_back(std::move(t));
     pareto.blocks.push_back(Paragraph{
-        "Each failed result counts once, under the top probable cause its check found (the "
-        "library effect or parameter drift that explains most of its deviation from the "
-        "benchmark); \"" +
+        "Each failed unit counts once, under its top probable cause: the library effect or "
+        "parameter drift that explains most of its deviation from the benchmark, searched over "
+        "all its tests' traces together once its plan is complete (\"from all tests\"), else "
+        "over its failed test's trace; \"" +
         std::string(kNoProbableCause) +
-        "\": nothing in the library explains a "
-        "material share, or the result predates the search."});
+        "\": nothing in the library explains a material share, or the result predates the "
+        "search."});
   } else {
-    pareto.blocks.push_back(Paragraph{"No failed results."});
+    pareto.blocks.push_back(Paragraph{"No failed units."});
   }
   doc.sections.push_back(std::move(pareto));
 
@@ -236,12 +244,16 @@ Document BuildShiftDocument(const ShiftReport& report) {
 
   Section definitions{"Definitions", {}};
   definitions.blocks.push_back(Paragraph{
-      "Counted over the results of units measured in the shift window. Tested: distinct "
-      "serials with a result. Passed, failed, invalid: serials by their last result. First-pass "
-      "yield: serials whose first result passed, divided by tested (0 when nothing was tested). "
-      "Retested: serials with more than one result; +results: the results beyond each first. "
-      "Invalid: the station did not apply the test's excitation (not a unit failure). The "
-      "breakdowns apply the same definitions to each station's, test's and line's results."});
+      "Counted over units. Tested: distinct serials with a result in the shift window. Each "
+      "unit's verdict is taken at the shift's end from the last result of each test of its "
+      "test plan (earlier shifts included): passed when every required test's last result "
+      "passed, failed when any failed, invalid when none failed and any is invalid (the "
+      "station did not apply the excitation), incomplete when a required test has no result "
+      "yet. First-pass yield: units whose every required test passed at its first attempt, "
+      "divided by tested (0 when nothing was tested). Retested: units with a retest in the "
+      "shift (another result of a test they had run); in brackets the retests. A unit counts "
+      "at the station and line of its last result in the shift; a test's row counts the "
+      "units that ran that test, by that test's last result."});
   doc.sections.push_back(std::move(definitions));
   return doc;
 }

@@ -741,6 +741,50 @@ TEST_P(DbMeasurements, TheTraceRoundTripsBitForBit) {
   }
 }
 
+// A database of schema version 5 gets its units (version 6) from the results it holds, by the
+// one unit verdict: a pulse that failed and a chirp that passed make a failed unit.
+TEST(DbUnits, MigratingToVersion6JudgesEveryStoredUnitOverItsPlan) {
+  TempDir dir;
+  const std::string path = (dir / "v5.db").string();
+  {
+    Database db(path);
+    for (int version = 0; version < 5; ++version) {
+      db.Execute(Expanded(Migrations()[static_cast<std::size_t>(version)], Backend::kSqlite));
+    }
+    SetSchemaVersion(db, 5);
+    db.Execute(
+        "INSERT INTO profiles (id, name, created_at_ms) VALUES (1, 'p', 0);"
+        "INSERT INTO profile_versions (id, profile_id, version, model, tests, bands, author, "
+        "comment, created_at_ms, extra) VALUES (1, 1, 1, '{}', '{\"pulse\": {}, \"chirp\": {}}', "
+        "'{}', 'a', '', 0, '{\"test_plan\": [\"pulse\", \"chirp\"]}');"
+        "INSERT INTO measurements (id, serial, station, line, test, profile_version_id, "
+        "measured_at_ms, received_at_ms, metadata, num_samples) VALUES "
+        "(1, 'K1', 'S', 'L1', 'pulse', 1, 1000, 1000, '[]', 0),"
+        "(2, 'K1', 'S', 'L1', 'chirp', 1, 2000, 2000, '[]', 0),"
+        "(3, 'K2', 'S', 'L1', 'pulse', 1, 3000, 3500, '[]', 0);"
+        "INSERT INTO results (measurement_id, verdict, metrics, violations, response, "
+        "decided_at_ms) VALUES (1, 'fail', '{}', '[]', '{}', 1000), (2, 'pass', '{}', '[]', '{}', "
+        "2000), (3, 'pass', '{}', '[]', '{}', 3000);");
+  }
+  Store store(path);
+  EXPECT_EQ(SchemaVersion(store.database()), LatestSchemaVersion());
+  const auto k1 = store.GetUnit("K1");
+  ASSERT_TRUE(k1);
+  EXPECT_EQ(k1->unit.judgement.verdict, UnitVerdict::kFail);
+  EXPECT_EQ(k1->unit.judgement.deciding_test, "pulse");
+  EXPECT_EQ(k1->unit.plan, (std::vector<std::string>{"pulse", "chirp"}));
+  EXPECT_TRUE(k1->probable_causes.empty());
+  EXPECT_TRUE(k1->cause_search.is_null());
+  const auto k2 = store.GetUnit("K2");
+  ASSERT_TRUE(k2);
+  EXPECT_EQ(k2->unit.judgement.verdict, UnitVerdict::kIncomplete);
+  EXPECT_EQ(k2->unit.judgement.missing, std::vector<std::string>{"chirp"});
+  EXPECT_EQ(k2->updated_at, Time(std::chrono::milliseconds(3500)));  // as of its last received measurement
+  UnitQuery q;
+  q.unit_verdict = UnitVerdict::kFail;
+  EXPECT_EQ(store.SearchUnits(q).rows.size(), 2u);
+}
+
 // A database of schema version 3 keeps its traces as they were written (raw binary64, 8 bytes a
 // sample): migrating to version 4 copies them as they are, and they read back bit for bit.
 TEST(DbTraceEncoding, TracesStoredBeforeVersion4ReadBackBitForBit) {

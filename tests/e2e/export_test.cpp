@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <map>
 #include <string>
 #include <vector>
@@ -113,18 +114,35 @@ TEST_F(ExportServerTest, TheCsvAndTheDfqOfAShiftCountWhatTheShiftReportCounts) {
   EXPECT_EQ(csv_l1.Header("Content-Disposition"),
             "attachment; filename=\"epsqc-shift-2026-12-14-A-L1.csv\"");
 
-  // The DFQ holds one profile version and test: with a pulse and a chirp in the shift, the
-  // choices are listed.
-  const Reply ambiguous = Get(port(), "/api/v1/reports/shift.dfq?date=2026-12-14&shift=A", viewer_);
-  ASSERT_EQ(ambiguous.status, 422) << ambiguous.body;
-  const json error = ambiguous.Json()["error"];
-  EXPECT_EQ(error["code"], "ambiguous_part");
-  EXPECT_EQ(error["field"], "test");
-  ASSERT_EQ(error["choices"].size(), 2u);
-  EXPECT_EQ(error["choices"][0]["test"], "chirp");
-  EXPECT_EQ(error["choices"][1]["test"], "pulse");
-  EXPECT_EQ(error["choices"][1]["profile"], "sp-eps-paper");
-  EXPECT_EQ(error["choices"][1]["version"], 1);
+  // The shift's DFQ without test=: one part block for the one profile version, one value line
+  // per unit (five units tested in A), the characteristics of both tests of the plan with the
+  // version's limits (issue 28: it was 422 ambiguous_part as soon as a shift had two tests).
+  const Reply units_dfq = Get(port(), "/api/v1/reports/shift.dfq?date=2026-12-14&shift=A", viewer_);
+  ASSERT_EQ(units_dfq.status, 200) << units_dfq.body;
+  EXPECT_EQ(units_dfq.Header("Content-Disposition"),
+            "attachment; filename=\"epsqc-shift-2026-12-14-A.dfq\"");
+  {
+    const Dfq u = ReadDfq(units_dfq.body);
+    ASSERT_EQ(static_cast<std::int64_t>(u.values.size()), r["tested"].get<std::int64_t>());
+    const int n = std::stoi(u.fields.at("K0100"));
+    std::map<std::string, int> code;
+    for (int i = 1; i <= n; ++i) code[u.fields.at("K2001/" + std::to_string(i))] = i;
+    ASSERT_TRUE(code.contains("pulse.rms_T_tb")) << units_dfq.body.substr(0, 2000);
+    ASSERT_TRUE(code.contains("chirp.rms_T_tb"));
+    EXPECT_EQ(u.fields.at("K2111/" + std::to_string(code.at("pulse.rms_T_tb"))), "0.0075");
+    EXPECT_EQ(u.fields.at("K1001/1"), "sp-eps-paper");
+    // EPS-X1 (its retest's pulse; no chirp: empty fields, attribute 255) comes first.
+    EXPECT_EQ(u.value_fields[0].at("K0014/1"), "EPS-X1");
+    const auto& x1 = u.values[0];
+    EXPECT_EQ(x1[code.at("pulse.rms_T_tb") - 1][1], "0");
+    EXPECT_EQ(x1[code.at("chirp.rms_T_tb") - 1][1], "255");
+    EXPECT_NE(u.value_fields[0].at("K0009/1").find("unit incomplete"), std::string::npos)
+        << u.value_fields[0].at("K0009/1");
+  }
+  // The CSV carries each result's unit verdict: EPS-X1's failed pulse and its passed retest
+  // both say the unit is incomplete (no chirp yet).
+  EXPECT_EQ(records[1][col("unit_verdict")], "incomplete");
+  EXPECT_EQ(records[2][col("unit_verdict")], "incomplete");
 
   const Reply dfq =
       Get(port(), "/api/v1/reports/shift.dfq?date=2026-12-14&shift=A&test=pulse", viewer_);
@@ -186,6 +204,125 @@ TEST_F(ExportServerTest, TheCsvAndTheDfqOfAShiftCountWhatTheShiftReportCounts) {
   }
   // A station may read the exports too (viewer or higher).
   EXPECT_EQ(Get(port(), "/api/v1/reports/shift.csv?date=2026-12-14&shift=A", station_).status, 200);
+}
+
+const Trace& RackFrictionChirp() {
+  static const Trace t =
+      SyntheticMeasurement(
+          Paper(), WithEffect(Paper().model, {{"type", "rack_coulomb"}, {"params", {{"F", 40.0}}}}),
+          "chirp", 43)
+          .trace;
+  return t;
+}
+
+std::string At(int minute) {  // shift A of 2026-12-14, 06:00 + minute
+  char text[32];
+  std::snprintf(text, sizeof text, "2026-12-14T%02d:%02d:00Z", 6 + minute / 60, minute % 60);
+  return text;
+}
+
+// Issue 28 as a line lead met it: stations send the pulse then the chirp of each serial.
+TEST_F(ExportServerTest, EveryReportAndExportSumsUpUnitsByOneUnitVerdict) {
+  // 25 good units, each test once: none is a retest.
+  for (int k = 0; k < 25; ++k) {
+    const std::string serial = "K" + std::to_string(1000 + k);
+    Submit(MeasuredAt(SubmissionJson(GoodPulse(100 + k), serial), At(2 * k)));
+    Submit(MeasuredAt(SubmissionJson(GoodChirp(), serial), At(2 * k + 1)));
+  }
+  // A unit whose pulse fails and whose chirp then passes is a failed unit.
+  Submit(MeasuredAt(SubmissionJson(RackFrictionPulse(), "K2000"), At(60)));
+  {
+    const Reply chirp = Post(port(), "/api/v1/measurements",
+                             MeasuredAt(SubmissionJson(GoodChirp(), "K2000"), At(61)).dump(), station_);
+    ASSERT_EQ(chirp.status, 201) << chirp.body;
+    EXPECT_EQ(chirp.Json()["verdict"], "pass");
+    EXPECT_EQ(chirp.Json()["unit"]["verdict"], "fail");  // the station is told the unit's
+    EXPECT_EQ(chirp.Json()["unit"]["deciding_test"], "pulse");
+  }
+  // A unit with rack friction fails both tests: one cause from both traces together.
+  Submit(MeasuredAt(SubmissionJson(RackFrictionPulse(), "K3000"), At(70)));
+  Submit(MeasuredAt(SubmissionJson(RackFrictionChirp(), "K3000"), At(71)));
+
+  const json r =
+      Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=A", viewer_).Json();
+  EXPECT_EQ(r["tested"], 27);
+  EXPECT_EQ(r["passed"], 25);
+  EXPECT_EQ(r["failed"], 2);
+  EXPECT_EQ(r["incomplete"], 0);
+  EXPECT_EQ(r["retests"]["serials"], 0);
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 25.0 / 27.0);
+  ASSERT_EQ(r["not_passed"].size(), 2u);
+  EXPECT_EQ(r["not_passed"][0]["serial"], "K2000");
+  EXPECT_EQ(r["not_passed"][0]["test"], "pulse");
+  EXPECT_EQ(r["probable_causes"]["failed_units"], 2);
+  std::int64_t from_all_tests = 0;
+  for (const json& c : r["probable_causes"]["causes"]) from_all_tests += c["from_all_tests"].get<std::int64_t>();
+  EXPECT_EQ(from_all_tests, 2);
+
+  // The unit page says the same as the report.
+  const json k2000 = Get(port(), "/api/v1/units/K2000", viewer_).Json();
+  EXPECT_EQ(k2000["verdict"], "fail");
+  EXPECT_EQ(k2000["tests"]["pulse"]["required"], true);
+  const json k3000 = Get(port(), "/api/v1/units/K3000", viewer_).Json();
+  EXPECT_EQ(k3000["verdict"], "fail");
+  ASSERT_FALSE(k3000["probable_causes"].empty()) << k3000.dump();
+  EXPECT_EQ(k3000["probable_causes"][0]["effect"], "rack_coulomb") << k3000["probable_causes"].dump();
+  EXPECT_EQ(k3000["cause_search"]["measurements"].size(), 2u);
+  EXPECT_EQ(Get(port(), "/api/v1/units/K1000", viewer_).Json()["verdict"], "pass");
+
+  // The units search filters by the unit verdict: K2000's two results and K3000's two.
+  const json failed = Get(port(), "/api/v1/units?unit_verdict=fail", viewer_).Json();
+  ASSERT_EQ(failed["units"].size(), 4u) << failed.dump();
+  for (const json& u : failed["units"]) EXPECT_EQ(u["unit_verdict"], "fail");
+  EXPECT_EQ(Get(port(), "/api/v1/units?unit_verdict=not_passed", viewer_).status, 400);
+
+  // The CSV: K2000's passed chirp says its unit failed.
+  const auto records =
+      ReadCsv(Get(port(), "/api/v1/reports/shift.csv?date=2026-12-14&shift=A", viewer_).body);
+  const auto col = [&](const std::string& name) {
+    return static_cast<std::size_t>(
+        std::find(records[0].begin(), records[0].end(), name) - records[0].begin());
+  };
+  int k2000_rows = 0;
+  for (std::size_t i = 1; i < records.size(); ++i) {
+    if (records[i][col("serial")] != "K2000") continue;
+    ++k2000_rows;
+    EXPECT_EQ(records[i][col("unit_verdict")], "fail");
+    EXPECT_EQ(records[i][col("unit_deciding_test")], "pulse");
+  }
+  EXPECT_EQ(k2000_rows, 2);
+
+  // /metrics counts units judged over their whole plan.
+  const std::string metrics = Get(port(), "/metrics").body;
+  EXPECT_NE(metrics.find("epsqc_unit_verdicts_total{verdict=\"fail\"} 2"), std::string::npos);
+  EXPECT_NE(metrics.find("epsqc_unit_verdicts_total{verdict=\"pass\"} 25"), std::string::npos);
+
+  // A second version activated mid-shift: the DFQ has one part block per version.
+  const std::string engineer = daemon_->Token("engineer", "qe");
+  json doc = Get(port(), "/api/v1/profiles/sp-eps-paper/active", viewer_).Json();
+  ASSERT_EQ(doc["test_plan"], json({"pulse", "chirp"}));
+  doc["description"] = "the same model, a second version";
+  ASSERT_EQ(Post(port(), "/api/v1/profiles/sp-eps-paper/versions?comment=v2", doc.dump(), engineer)
+                .status,
+            201);
+  ASSERT_EQ(Post(port(), "/api/v1/profiles/sp-eps-paper/activate", R"({"version": 2})", engineer)
+                .status,
+            200);
+  Submit(MeasuredAt(SubmissionJson(GoodPulse(300), "K4000"), At(80)));
+  Submit(MeasuredAt(SubmissionJson(GoodChirp(), "K4000"), At(81)));
+  const Reply dfq = Get(port(), "/api/v1/reports/shift.dfq?date=2026-12-14&shift=A", viewer_);
+  ASSERT_EQ(dfq.status, 200) << dfq.body;
+  const std::vector<Dfq> blocks = ReadDfqBlocks(dfq.body);
+  ASSERT_EQ(blocks.size(), 2u);
+  EXPECT_EQ(blocks[0].values.size(), 27u);
+  EXPECT_EQ(blocks[1].values.size(), 1u);
+  EXPECT_NE(blocks[0].fields.at("K1002/1").find("version 1"), std::string::npos);
+  EXPECT_NE(blocks[1].fields.at("K1002/1").find("version 2"), std::string::npos);
+  EXPECT_EQ(blocks[1].value_fields[0].at("K0014/1"), "K4000");
+  const Reply only_v2 =
+      Get(port(), "/api/v1/reports/shift.dfq?date=2026-12-14&shift=A&version=2", viewer_);
+  ASSERT_EQ(only_v2.status, 200);
+  EXPECT_EQ(ReadDfqBlocks(only_v2.body).size(), 1u);
 }
 
 TEST_F(ExportServerTest, AnExportOfMoreResultsThanItsBoundIsRefusedNotCutShort) {

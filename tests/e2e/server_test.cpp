@@ -1048,9 +1048,10 @@ TEST_F(ServerTest, AFitJobsOverlayShowsTheFittedModel) {
 // ---------------------------------------------------------------------------------------------
 // Shift reports
 
-TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirLastResultAndPrintsAsAPage) {
-  // Shift A of 2026-12-14 (06:00-14:00 UTC): one unit fails then passes, one passes, one fails;
-  // one unit is on another line; one is measured in shift B.
+TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirUnitVerdictAndPrintsAsAPage) {
+  // Shift A of 2026-12-14 (06:00-14:00 UTC): one unit fails then passes its pulse, one passes
+  // its pulse, one fails it; one unit is on another line; one is measured in shift B. The
+  // paper profile's plan is the pulse, then the chirp: only EPS-S2 runs its chirp too.
   ASSERT_EQ(
       Submit(MeasuredAt(SubmissionJson(RackFrictionPulse(), "EPS-S1"), "2026-12-14T06:10:00Z"))
           .status,
@@ -1061,6 +1062,13 @@ TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirLastResultAndPrintsAsAPage) {
   ASSERT_EQ(
       Submit(MeasuredAt(SubmissionJson(GoodPulse(), "EPS-S2"), "2026-12-14T07:00:00Z")).status,
       201);
+  ASSERT_EQ(Submit(MeasuredAt(SubmissionJson(SyntheticMeasurement(Paper(), Paper().model, "chirp",
+                                                                  41)
+                                                 .trace,
+                                             "EPS-S2"),
+                              "2026-12-14T07:01:00Z"))
+                .status,
+            201);
   ASSERT_EQ(Submit(MeasuredAt(SubmissionJson(RackFrictionPulse(), "<script>alert(1)</script>"),
                               "2026-12-14T08:00:00Z"))
                 .status,
@@ -1079,10 +1087,12 @@ TEST_F(ServerTest, TheShiftReportCountsUnitsByTheirLastResultAndPrintsAsAPage) {
   ASSERT_EQ(all.status, 200) << all.body;
   const json r = all.Json();
   EXPECT_EQ(r["tested"], 4);
-  EXPECT_EQ(r["passed"], 3);
-  EXPECT_EQ(r["failed"], 1);
+  EXPECT_EQ(r["passed"], 1);      // EPS-S2: pulse and chirp passed
+  EXPECT_EQ(r["failed"], 1);      // the <script> unit's pulse failed
+  EXPECT_EQ(r["incomplete"], 2);  // EPS-S1 and EPS-S4 have no chirp
   EXPECT_EQ(r["invalid"], 0);
-  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 2.0 / 4.0);
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 1.0 / 4.0);
+  EXPECT_EQ(r["retests"]["serials"], 1);  // EPS-S1's second pulse; EPS-S2's chirp is none
   const json l1 =
       Get(port(), "/api/v1/reports/shift?date=2026-12-14&shift=A&line=L1", viewer_).Json();
   EXPECT_EQ(l1["tested"], 3);

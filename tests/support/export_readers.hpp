@@ -132,4 +132,18 @@ inline Dfq ReadDfq(const std::string& text) {
   return d;
 }
 
+// A DFQ of several parts (one block per part, each from its own K0100 line on, as AQDEF files
+// of several parts are written): each block read as ReadDfq reads a file.
+inline std::vector<Dfq> ReadDfqBlocks(const std::string& text) {
+  std::vector<Dfq> blocks;
+  std::size_t start = 0;
+  while (start < text.size()) {
+    std::size_t next = text.find("\r\nK0100 ", start);
+    next = next == std::string::npos ? text.size() : next + 2;
+    blocks.push_back(ReadDfq(text.substr(start, next - start)));
+    start = next;
+  }
+  return blocks;
+}
+
 }  // namespace epsqc::testing

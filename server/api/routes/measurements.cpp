@@ -26,6 +26,7 @@
 #include "server/api/app.hpp"
 #include "server/api/benchmark_cache.hpp"
 #include "server/api/submission.hpp"
+#include "server/api/unit_causes.hpp"
 
 namespace epsqc::api {
 namespace {
@@ -57,6 +58,28 @@ Response Repeat(Context& ctx, const db::Recorded& first, const Submission& s) {
   Response res = JsonResponse(ctx.request, http::status::ok, first.response);
   res.set(http::field::location, "/api/v1/measurements/" + std::to_string(first.measurement_id));
   return res;
+}
+
+// A unit's verdict over its plan and how it came about: {"verdict", "test_plan", "missing",
+// "deciding_test", "first_pass", "retested", "tests": [{"test", "required", "attempts",
+// "last_verdict", "last_measurement_id"}]}.
+json UnitSummaryJson(const db::JudgedUnit& unit) {
+  const UnitJudgement& j = unit.judgement;
+  json tests = json::array();
+  for (const UnitTestState& t : j.tests) {
+    json row = {{"test", t.test}, {"required", t.required}, {"attempts", t.attempts}};
+    row["last_verdict"] = t.last ? json(std::string(VerdictName(*t.last))) : json(nullptr);
+    row["first_verdict"] = t.first ? json(std::string(VerdictName(*t.first))) : json(nullptr);
+    row["last_measurement_id"] = t.last_index ? json(*t.last_index) : json(nullptr);
+    tests.push_back(std::move(row));
+  }
+  return {{"verdict", std::string(UnitVerdictName(j.verdict))},
+          {"test_plan", unit.plan},
+          {"missing", j.missing},
+          {"deciding_test", j.deciding_test ? json(*j.deciding_test) : json(nullptr)},
+          {"first_pass", j.first_pass},
+          {"retested", j.retested},
+          {"tests", tests}};
 }
 
 Response Submit(Context& ctx) {
@@ -153,6 +176,15 @@ Response Submit(Context& ctx) {
   const json check_json = CheckResultToJson(check);
   result.violations = check_json["violations"];
   result.decided_at = ctx.now;
+  // The unit's probable causes from all its tests' traces, when this result completes the plan
+  // of a failed unit (stored with the unit; the result keeps its own).
+  if (options.probable_causes) {
+    if (auto unit = SearchUnitCauses(store, cached->profile, m.serial, m.test, check.verdict,
+                                     m.measured_at, m.trace, options.cause_budget_seconds)) {
+      result.unit_probable_causes = std::move(unit->probable_causes);
+      result.unit_cause_search = std::move(unit->search);
+    }
+  }
 
   const auto t0 = std::chrono::steady_clock::now();
   const db::Recorded rec = store.RecordMeasurement(m, result, [&](std::int64_t id) {
@@ -168,6 +200,10 @@ Response Submit(Context& ctx) {
     r["received_at"] = times::FormatIsoUtc(m.received_at);
     r["attempt"] = attempt;
     r["retest"] = attempt > 1;
+    // The unit with this result (core/eol/unit_verdict.hpp): what the line ships or rejects.
+    if (const auto unit = store.JudgePending(m.serial, id, result.verdict)) {
+      r["unit"] = UnitSummaryJson(*unit);
+    }
     return r;
   });
   ctx.app.metrics().ObserveDatabase("record_measurement", Seconds(t0));
@@ -177,6 +213,9 @@ Response Submit(Context& ctx) {
     return Repeat(ctx, rec, s);
   }
   ctx.app.metrics().CountVerdict(check.verdict);
+  if (rec.unit && rec.unit->judgement.missing.empty()) {
+    ctx.app.metrics().CountUnitVerdict(rec.unit->judgement.verdict);
+  }
   Response res = JsonResponse(ctx.request, http::status::created, rec.response);
   res.set(http::field::location, "/api/v1/measurements/" + std::to_string(rec.measurement_id));
   return res;
@@ -234,9 +273,9 @@ Response List(Context& ctx) {
 
 // Its query parameters. Any other is refused: a misspelt filter ("serial=" for
 // "serial_prefix=") would otherwise widen the search without a word.
-constexpr std::array<std::string_view, 11> kUnitSearchParameters = {
-    "serial_prefix",   "line",  "station", "test", "verdict", "from", "to", "profile",
-    "profile_version", "limit", "cursor"};
+constexpr std::array<std::string_view, 12> kUnitSearchParameters = {
+    "serial_prefix", "line", "station", "test",  "verdict", "unit_verdict", "from",
+    "to",            "profile", "profile_version", "limit", "cursor"};
 
 constexpr std::size_t kDefaultUnitPageRows = 50;
 
@@ -302,6 +341,12 @@ db::UnitQuery UnitSearchQuery(const Context& ctx) {
     q.verdict = ParseVerdict(*verdict);
     if (!q.verdict) BadUnitSearch("verdict", "must be pass, fail or invalid");
   }
+  if (const auto unit_verdict = UnitSearchParameter(ctx, "unit_verdict")) {
+    q.unit_verdict = ParseUnitVerdict(*unit_verdict);
+    if (!q.unit_verdict) {
+      BadUnitSearch("unit_verdict", "must be pass, fail, invalid or incomplete");
+    }
+  }
   if (UnitSearchParameter(ctx, "from")) q.from = QueryTime(ctx, "from");
   if (UnitSearchParameter(ctx, "to")) q.to = QueryTime(ctx, "to");
   if (q.from && q.to && *q.to <= *q.from) {
@@ -344,6 +389,9 @@ Response SearchUnits(Context& ctx) {
     item["message"] = UnitTextOrNull(row.message);
     item["top_violation"] = UnitTextOrNull(row.top_violation);
     item["probable_cause"] = UnitTextOrNull(row.probable_cause);
+    // The unit's verdict over its plan, beside this result's.
+    item["unit_verdict"] =
+        row.unit_verdict ? json(std::string(UnitVerdictName(*row.unit_verdict))) : json(nullptr);
     units.push_back(std::move(item));
   }
   return JsonResponse(
@@ -575,17 +623,34 @@ Response Unit(Context& ctx) {
     last_by_test[row.test] = &row;
     ++attempts[row.test];
   }
+  // The unit verdict over the plan (one definition: core/eol/unit_verdict.hpp), and the unit's
+  // probable causes from all its tests' traces.
+  const auto unit = ctx.store().GetUnit(q.serials.front());
   json tests = json::object();
-  bool all_pass = true;
   for (const auto& [test, last] : last_by_test) {
     tests[test] = {{"attempts", attempts[test]}, {"last", RowJson(*last)}};
-    all_pass = all_pass && last->verdict == Verdict::kPass;
   }
-  return JsonResponse(ctx.request, http::status::ok,
-                      {{"serial", q.serials.front()},
-                       {"verdict", all_pass ? "pass" : "not_passed"},
-                       {"tests", tests},
-                       {"measurements", items}});
+  json out = {{"serial", q.serials.front()},
+              {"verdict", "incomplete"},
+              {"tests", tests},
+              {"probable_causes", json::array()},
+              {"cause_search", nullptr},
+              {"measurements", items}};
+  if (unit) {
+    const json summary = UnitSummaryJson(unit->unit);
+    out["verdict"] = summary["verdict"];
+    out["unit"] = summary;
+    for (const UnitTestState& t : unit->unit.judgement.tests) {
+      if (out["tests"].contains(t.test)) {
+        out["tests"][t.test]["required"] = t.required;
+      } else {
+        out["tests"][t.test] = {{"attempts", 0}, {"required", t.required}, {"last", nullptr}};
+      }
+    }
+    out["probable_causes"] = unit->probable_causes;
+    out["cause_search"] = unit->cause_search;
+  }
+  return JsonResponse(ctx.request, http::status::ok, out);
 }
 
 }  // namespace

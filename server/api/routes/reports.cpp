@@ -59,12 +59,41 @@ report::ShiftWindow WindowOf(Context& ctx, const ShiftQuery& q) {
   }
 }
 
-// The one report both routes answer with: the JSON and the page are written from it.
+// What the report knows of the rows' units beyond their results: the plans of their versions and
+// their stored causes from all their tests' traces.
+report::UnitContext UnitContextOf(db::Store& store, const std::vector<db::ResultRow>& rows) {
+  report::UnitContext context;
+  std::set<std::int64_t> versions;
+  std::set<std::string> serials;
+  for (const db::ResultRow& row : rows) {
+    versions.insert(row.profile_version_id);
+    serials.insert(row.serial);
+  }
+  for (const std::int64_t id : versions) context.plans[id] = store.TestPlanOfVersion(id);
+  for (const std::string& serial : serials) {
+    const auto unit = store.GetUnit(serial);
+    if (!unit || !unit->cause_search.is_object()) continue;
+    report::UnitCause cause;
+    cause.probable_causes = unit->probable_causes;
+    const auto ids = unit->cause_search.find("measurements");
+    if (ids != unit->cause_search.end() && ids->is_array()) {
+      for (const auto& id : *ids) {
+        if (id.is_number_integer()) cause.measurements.push_back(id.get<std::int64_t>());
+      }
+    }
+    context.causes.emplace(serial, std::move(cause));
+  }
+  return context;
+}
+
+// The one report both routes answer with: the JSON and the page are written from it. The rows
+// are the units' (their results before the shift's end), so each unit is judged over its plan.
 report::ShiftReport Report(Context& ctx) {
   const ShiftQuery q = ResolveShiftQuery(ctx);
   const report::ShiftWindow window = WindowOf(ctx, q);
-  const auto rows = ctx.store().ListResults(window.from, window.to, q.line);
-  return report::BuildShiftReport(ctx.app.calendar(), q.date, q.shift, q.line, rows, ctx.now);
+  const auto rows = ctx.store().ListUnitResults(window.from, window.to, q.line);
+  return report::BuildShiftReport(ctx.app.calendar(), q.date, q.shift, q.line, rows,
+                                  UnitContextOf(ctx.store(), rows), ctx.now);
 }
 
 Response ShiftJson(Context& ctx) {
@@ -81,7 +110,7 @@ Response ShiftPage(Context& ctx) {
 
 // The rows of the query's shift, refused (before any is loaded) beyond the export's bound.
 std::vector<db::ResultRow> LoadExportRows(Context& ctx, const report::ShiftWindow& w,
-                                          const ShiftQuery& q) {
+                                          const ShiftQuery& q, bool with_units = true) {
   const std::int64_t n = ctx.store().CountResults(w.from, w.to, q.line);
   if (n > report::kMaxExportResults) {
     throw ApiError(http::status::unprocessable_entity, "too_many_results",
@@ -92,7 +121,9 @@ std::vector<db::ResultRow> LoadExportRows(Context& ctx, const report::ShiftWindo
                                : "export one line at a time (line=...)"),
                    q.line ? "" : "line");
   }
-  return ctx.store().ListResults(w.from, w.to, q.line);
+  // The units' results (their earlier tests too, for their verdicts), or the window's alone.
+  return with_units ? ctx.store().ListUnitResults(w.from, w.to, q.line)
+                    : ctx.store().ListResults(w.from, w.to, q.line);
 }
 
 // The profile versions the rows were checked against.
@@ -122,13 +153,60 @@ Response ShiftCsv(Context& ctx) {
   const report::ShiftWindow w = WindowOf(ctx, q);
   const std::vector<db::ResultRow> rows = LoadExportRows(ctx, w, q);
   const std::vector<const db::ResultRow*> in = report::RowsInShift(w, q.line, rows);
-  return FileResponse(ctx, "text/csv; charset=utf-8", report::ShiftCsv(in, VersionsOf(ctx, in)),
+  const std::vector<report::ShiftUnit> units =
+      report::UnitsInShift(w, q.line, rows, UnitContextOf(ctx.store(), rows));
+  return FileResponse(ctx, "text/csv; charset=utf-8",
+                      report::ShiftCsv(in, VersionsOf(ctx, in), units),
                       report::ExportFileName(w, q.line, {}, "csv"));
 }
 
 std::string PartText(const report::DfqPart& p) {
   return "profile=" + p.profile + " version=" + std::to_string(p.version) + " test=" + p.test +
          " (" + std::to_string(p.results) + " results)";
+}
+
+// The shift's units as one DFQ: a part block per profile version (of `profile` and `version`,
+// if given), one value line per unit with every test of its plan.
+Response UnitsDfq(Context& ctx, const ShiftQuery& q, const report::ShiftWindow& w,
+                  const std::optional<std::string>& profile, const std::optional<int>& version) {
+  const std::vector<db::ResultRow> rows = LoadExportRows(ctx, w, q);
+  const std::vector<report::ShiftUnit> units =
+      report::UnitsInShift(w, q.line, rows, UnitContextOf(ctx.store(), rows));
+  std::vector<const db::ResultRow*> all;
+  for (const db::ResultRow& row : rows) all.push_back(&row);
+  const report::ExportVersions versions = VersionsOf(ctx, all);
+  std::vector<std::int64_t> blocks;
+  for (const std::int64_t id : report::DfqUnitBlocks(units)) {
+    const auto v = versions.find(id);
+    if (v == versions.end()) continue;
+    if ((profile && v->second.profile != *profile) || (version && v->second.version != *version)) {
+      continue;
+    }
+    blocks.push_back(id);
+  }
+  const std::string where =
+      "shift " + q.shift + " of " + q.date + (q.line ? " on line " + *q.line : std::string());
+  if (blocks.empty()) {
+    std::string of;
+    if (profile) of += " of profile '" + *profile + "'";
+    if (version) of += " version " + std::to_string(*version);
+    throw ApiError(http::status::not_found, "no_results",
+                   "no unit" + of + " was tested in " + where, version ? "version"
+                                                               : profile ? "profile"
+                                                                         : "");
+  }
+  std::string body;
+  try {
+    body = report::ShiftUnitsDfq(units, versions, blocks, {w, q.line, ctx.app.calendar().time_zone});
+  } catch (const InputError& e) {
+    // Stored bands were validated when the version was added: this is not the query's fault.
+    throw std::runtime_error(std::string("stored bands do not parse: ") + e.what());
+  }
+  std::vector<std::string> name_parts;
+  if (profile) name_parts.push_back(*profile);
+  if (version) name_parts.push_back("v" + std::to_string(*version));
+  return FileResponse(ctx, "text/plain; charset=us-ascii", std::move(body),
+                      report::ExportFileName(w, q.line, name_parts, "dfq"));
 }
 
 Response ShiftDfq(Context& ctx) {
@@ -148,7 +226,8 @@ Response ShiftDfq(Context& ctx) {
     }
     version = static_cast<int>(n);
   }
-  const std::vector<db::ResultRow> rows = LoadExportRows(ctx, w, q);
+  if (!test) return UnitsDfq(ctx, q, w, profile, version);
+  const std::vector<db::ResultRow> rows = LoadExportRows(ctx, w, q, false);
   const std::vector<const db::ResultRow*> in = report::RowsInShift(w, q.line, rows);
   const report::ExportVersions versions = VersionsOf(ctx, in);
   std::vector<report::DfqPart> parts;

@@ -388,14 +388,28 @@
       page('Unit ' + serial, errorBox(e));
       return;
     }
+    // The unit verdict over the test plan (the one definition the shift report uses too), then
+    // each test: the plan's first, in plan order.
+    const plan = (unit.unit && unit.unit.test_plan) || [];
+    const tests = Object.entries(unit.tests || {}).sort(([a], [b]) => {
+      const ia = plan.indexOf(a), ib = plan.indexOf(b);
+      return (ia < 0 ? 99 : ia) - (ib < 0 ? 99 : ib) || a.localeCompare(b);
+    });
     const summary = h(
         'div', {class: 'cards'},
-        card(unit.verdict === 'pass' ? 'pass' : 'not passed', 'overall (last result of each test)'),
-        Object.entries(unit.tests)
-            .map(
-                ([test, t]) => card(
-                    t.last.verdict,
-                    test + ': ' + t.attempts + (t.attempts > 1 ? ' attempts' : ' attempt'))));
+        card(unit.verdict || 'incomplete',
+             'unit verdict' + (plan.length ? ' (test plan: ' + plan.join(', then ') + ')' : '')),
+        tests.map(
+            ([test, t]) => t.last ?
+                card(t.last.verdict,
+                     test + ': ' + t.attempts + (t.attempts > 1 ? ' attempts' : ' attempt') +
+                         (t.required === false ? ' (not in the plan)' : '')) :
+                card('missing', test + ': required, no result yet')));
+    const unitCauses = unit.probable_causes || [];
+    const causesBox = unitCauses.length ?
+        [h('h2', {}, 'Probable cause of the unit (all its tests together)'),
+         causeTable(unitCauses)] :
+        [];
     const history = table(
         ['#', 'Measured', 'Test', 'Station', 'Profile', 'Verdict'],
         unit.measurements.map(
@@ -419,7 +433,7 @@
                             null);
     const attempts = h('div', {});
     page(
-        'Unit ' + serial, summary, actions, h('h2', {}, 'Retest history'), history,
+        'Unit ' + serial, summary, ...causesBox, actions, h('h2', {}, 'Retest history'), history,
         h('h2', {}, 'Attempts'), attempts);
     // Newest first: the attempt a person looks for is the last one.
     for (const m of [...unit.measurements].reverse()) attempts.append(await attemptView(m));
@@ -453,22 +467,7 @@
       box.append(h('p', {class: 'muted'}, 'Every band held.'));
     }
     const causes = r.probable_causes || [];
-    if (causes.length) {
-      box.append(
-          h('h4', {}, 'Probable cause'),
-          table(
-              ['Cause', 'Values', 'Explains'],
-              causes.slice(0, 5).map(
-                  (c) =>
-                      [(c.physics ? c.physics + ': ' : '') + (c.effect || c.parameter || c.kind),
-                       Object.entries(c.params || {})
-                           .map(
-                               ([k, v]) => k + ' = ' + fmt(v) +
-                                   (c.units && c.units[k] ? ' ' + c.units[k] : ''))
-                           .join(', '),
-                       pct(c.explains !== undefined ? c.explains : c.explained)]),
-              {numeric: [2], class: 'causes'}));
-    }
+    if (causes.length) box.append(h('h4', {}, 'Probable cause (this test)'), causeTable(causes));
     const params = h('div', {class: 'parameters-box'});
     box.append(params);
     const charts =
@@ -482,6 +481,19 @@
         })
         .catch((e) => charts.replaceChildren(errorBox(e)));
     return box;
+  }
+  // Probable causes, best first: what the cause is in the line's words, its fitted values.
+  function causeTable(causes) {
+    return table(
+        ['Cause', 'Values', 'Explains'],
+        causes.slice(0, 5).map(
+            (c) =>
+                [(c.physics ? c.physics + ': ' : '') + (c.effect || c.parameter || c.kind || '–'),
+                 Object.entries(c.params || {})
+                     .map(([k, v]) => k + ' = ' + fmt(v) + (c.units && c.units[k] ? ' ' + c.units[k] : ''))
+                     .join(', '),
+                 pct(c.explains !== undefined ? c.explains : c.explained)]),
+        {numeric: [2], class: 'causes'});
   }
   // The parameters identified on the unit's own trace against their band (the envelope
   // answer carries each with its limits and whether it is inside).
@@ -621,7 +633,8 @@
     const cards =
         h('div', {class: 'cards'}, numberCard(r.tested, 'units tested'),
           numberCard(r.passed, 'passed'), numberCard(r.failed, 'failed'),
-          numberCard(r.invalid, 'invalid'), numberCard(pct(r.first_pass_yield), 'first-pass yield'),
+          numberCard(r.invalid, 'invalid'), numberCard(r.incomplete || 0, 'incomplete'),
+          numberCard(pct(r.first_pass_yield), 'first-pass yield'),
           numberCard(pct(r.final_yield), 'final yield'),
           numberCard(r.retests ? r.retests.serials : 0, 'units retested'));
     const hours = r.hourly || [];
@@ -661,24 +674,26 @@
     const causes = (r.probable_causes && r.probable_causes.causes) || [];
     const pareto = causes.length ?
         paretoChart(
-            'failures by probable cause (Pareto)',
+            'failed units by probable cause (Pareto)',
             causes.map((c) => (c.physics ? c.physics + ' (' + c.cause + ')' : c.cause)),
-            causes.map((c) => c.results)) :
-        h('p', {class: 'muted'}, 'No failure in this shift.');
+            causes.map((c) => c.units)) :
+        h('p', {class: 'muted'}, 'No failed unit in this shift.');
     pareto.classList && pareto.classList.add('pareto-cause');
     const reasons = r.failure_reasons || [];
     const byBand = reasons.length ?
         paretoChart(
-            'failures by band (Pareto)', reasons.map((x) => x.kind + (x.name ? ' ' + x.name : '')),
-            reasons.map((x) => x.results)) :
+            'failed units by band (Pareto)',
+            reasons.map((x) => x.kind + (x.name ? ' ' + x.name : '')), reasons.map((x) => x.units)) :
         null;
     const breakdown = (rows, key) => table(
-        [key, 'Tested', 'Passed', 'Failed', 'Invalid', 'First-pass yield', 'Final yield'],
+        [key, 'Units', 'Passed', 'Failed', 'Invalid', 'Incomplete', 'First-pass yield',
+         'Final yield'],
         rows.map(
             (x) =>
                 [x[key.toLowerCase()], String(x.tested), String(x.passed), String(x.failed),
-                 String(x.invalid), pct(x.first_pass_yield), pct(x.final_yield)]),
-        {numeric: [1, 2, 3, 4, 5, 6]});
+                 String(x.invalid), String(x.incomplete || 0), pct(x.first_pass_yield),
+                 pct(x.final_yield)]),
+        {numeric: [1, 2, 3, 4, 5, 6, 7]});
     const notPassed = table(
         ['Serial', 'Last result', 'Line', 'Station', 'Test', 'Verdict', 'Why'],
         (r.not_passed || [])
@@ -710,9 +725,10 @@
 
   function stacked(hours) {
     const x = hours.map((_, i) => i);
-    const pass = hours.map((q) => q.pass);
-    const fail = hours.map((q) => q.pass + q.fail);
-    const all = hours.map((q) => q.pass + q.fail + q.invalid);
+    const v = (q) => q.results_by_verdict || {pass: 0, fail: 0, invalid: 0};
+    const pass = hours.map((q) => v(q).pass);
+    const fail = hours.map((q) => v(q).pass + v(q).fail);
+    const all = hours.map((q) => v(q).pass + v(q).fail + v(q).invalid);
     return [x, all, fail, pass];
   }
 
@@ -733,7 +749,7 @@
             title, {
               series: [
                 {label: 'category', value: (u, v) => (v === null ? '' : l[v] || '')}, {
-                  label: 'failed results',
+                  label: 'failed units',
                   fill: 'rgba(194,29,29,.7)',
                   stroke: '#c21d1d',
                   paths: bars,

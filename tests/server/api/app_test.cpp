@@ -539,10 +539,20 @@ TEST_F(AppTest, ARetestIsStoredAgainAndCountedAndAFailedUnitSaysWhy) {
   EXPECT_EQ(pass.Json()["attempt"], 2);
   EXPECT_EQ(pass.Json()["retest"], true);
   EXPECT_EQ(Stored("EPS-RT"), 2u);
+  // The pulse passed on its retest; the plan's chirp has not run: the unit is incomplete.
+  EXPECT_EQ(pass.Json()["unit"]["verdict"], "incomplete");
+  EXPECT_EQ(pass.Json()["unit"]["missing"], json({"chirp"}));
   const Reply unit = Get("/api/v1/units/EPS-RT", viewer_);
   ASSERT_EQ(unit.status, 200) << unit.body;
-  EXPECT_EQ(unit.Json()["verdict"], "pass");
+  EXPECT_EQ(unit.Json()["verdict"], "incomplete");
   EXPECT_EQ(unit.Json()["tests"]["pulse"]["attempts"], 2);
+  EXPECT_TRUE(unit.Json()["tests"]["chirp"]["last"].is_null());
+  EXPECT_EQ(unit.Json()["tests"]["chirp"]["required"], true);
+  const Reply chirp =
+      Submit(SubmissionJson(testing::SyntheticMeasurement(testing::Paper(), testing::Paper().model, "chirp", 41).trace, "EPS-RT"));
+  ASSERT_EQ(chirp.status, 201) << chirp.body;
+  EXPECT_EQ(chirp.Json()["attempt"], 1);  // another test is no retest
+  EXPECT_EQ(Get("/api/v1/units/EPS-RT", viewer_).Json()["verdict"], "pass");
   // The CSV form of the same trace gets the same verdict.
   const Reply csv =
       Post("/api/v1/measurements", SubmissionCsv(GoodPulse(), "EPS-CSV"), station_, "text/csv");
@@ -920,9 +930,10 @@ TEST_F(AppTest, TheShiftReportCountsTheShiftAskedForOrTheOneRunningByTheAppsCloc
       201);
   const json a = Get("/api/v1/reports/shift?date=2026-12-14&shift=A", viewer_).Json();
   EXPECT_EQ(a["tested"], 2) << a.dump();
-  EXPECT_EQ(a["passed"], 2);
-  EXPECT_EQ(a["failed"], 0);
-  EXPECT_DOUBLE_EQ(a["first_pass_yield"].get<double>(), 0.5);
+  EXPECT_EQ(a["passed"], 0);      // the plan is pulse then chirp: no chirp yet
+  EXPECT_EQ(a["incomplete"], 2);
+  EXPECT_EQ(a["failed"], 0);      // EPS-S1's failed pulse was retested and passed
+  EXPECT_DOUBLE_EQ(a["first_pass_yield"].get<double>(), 0.0);
   // Without date and shift: the shift running at the App's now (10:00 UTC: A of 2026-12-14).
   EXPECT_EQ(Get("/api/v1/reports/shift", viewer_).Json(), a);
   // 05:59:59.999 is the night shift C that began on the 13th.

@@ -171,7 +171,7 @@ TEST_F(ShiftExportStore, TheCsvHasOneRowPerResultInMeasurementOrderWithItsCharac
   const std::vector<db::ResultRow> rows = Rows();
   const std::vector<const db::ResultRow*> in = RowsInShift(w, std::nullopt, rows);
   ASSERT_EQ(in.size(), 6u);  // EPS-1, 2, 2, 3, 4, 5: not EPS-0 (shift C) nor EPS-6 (shift B)
-  const auto csv = ReadCsv(ShiftCsv(in, Versions()));
+  const auto csv = ReadCsv(ShiftCsv(in, Versions(), UnitsInShift(w, std::nullopt, rows, {})));
   ASSERT_EQ(csv.size(), 7u);
   const std::vector<std::string>& header = csv[0];
   const std::vector<std::string> expected = {"measurement_id",
@@ -184,6 +184,8 @@ TEST_F(ShiftExportStore, TheCsvHasOneRowPerResultInMeasurementOrderWithItsCharac
                                              "measured_at",
                                              "attempt",
                                              "verdict",
+                                             "unit_verdict",
+                                             "unit_deciding_test",
                                              "rms_T_tb_Nm",
                                              "rms_theta_sw_rad",
                                              "max_T_tb_Nm",
@@ -213,6 +215,9 @@ TEST_F(ShiftExportStore, TheCsvHasOneRowPerResultInMeasurementOrderWithItsCharac
   EXPECT_EQ(cell(1, "profile_version"), "1");
   EXPECT_EQ(cell(1, "measured_at"), "2026-12-14T06:10:00Z");
   EXPECT_EQ(cell(1, "attempt"), "1");
+  // Every row says its unit's verdict; both of EPS-2's rows the same one.
+  for (std::size_t r = 1; r < csv.size(); ++r) EXPECT_FALSE(cell(r, "unit_verdict").empty()) << r;
+  EXPECT_EQ(cell(2, "unit_verdict"), cell(3, "unit_verdict"));
   EXPECT_EQ(cell(1, "verdict"), "pass");
   EXPECT_EQ(cell(1, "rms_T_tb_Nm"), "0.002");
   EXPECT_EQ(cell(1, "lag_T_tb_s"), "-0.0005");  // a negative number stays a number
@@ -292,7 +297,7 @@ TEST_F(ShiftExportStore, HostileSerialsStayOneTextCellAndNeverAFormula) {
     EXPECT_EQ(csv[i + 1].size(), csv[0].size()) << serials[i];
     EXPECT_EQ(csv[i + 1][1], expected[i]) << serials[i];
     // Numbers are never guarded: the negative lag is a number.
-    EXPECT_EQ(csv[i + 1][14], "-0.001") << csv[0][14];
+    EXPECT_EQ(csv[i + 1][16], "-0.001") << csv[0][16];
   }
 }
 

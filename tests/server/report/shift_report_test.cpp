@@ -119,8 +119,24 @@ class ShiftReportStore : public ::testing::Test {
   ShiftReport Typed(const ShiftCalendar& c, const std::string& date, const std::string& shift,
                     const std::optional<std::string>& line = std::nullopt,
                     std::optional<db::Time> now = std::nullopt) {
+    // As the daemon builds it: the units' results and the plans of their versions.
     const ShiftWindow w = ResolveShift(c, date, shift);
-    return BuildShiftReport(c, date, shift, line, store_->ListResults(w.from, w.to, line), now);
+    const auto rows = store_->ListUnitResults(w.from, w.to, line);
+    UnitContext context;
+    for (const db::ResultRow& row : rows) {
+      context.plans[row.profile_version_id] = store_->TestPlanOfVersion(row.profile_version_id);
+    }
+    return BuildShiftReport(c, date, shift, line, rows, context, now);
+  }
+
+  // A version whose document has a pulse and a chirp and the plan pulse, then chirp.
+  std::int64_t PlanVersion() {
+    db::NewProfileVersion v;
+    v.author = "alice";
+    v.created_at = At(2026, 1, 2);
+    v.tests = {{"pulse", json::object()}, {"chirp", json::object()}};
+    v.extra = {{"test_plan", {"pulse", "chirp"}}};
+    return store_->AddProfileVersion("sp-eps-paper", v).id;
   }
 
   json Report(const ShiftCalendar& c, const std::string& date, const std::string& shift,
@@ -134,10 +150,11 @@ class ShiftReportStore : public ::testing::Test {
   std::int64_t version_ = 0;
 };
 
-TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
+TEST_F(ShiftReportStore, CountsUnitsByTheirUnitVerdict) {
+  // The fixture's version has no plan of its own: each unit's plan is the tests it ran.
   FillShiftA();
   const json r = Report(ShiftCalendar(), "2026-12-14", "A");
-  EXPECT_EQ(r["schema"], "epsqc.shift_report/1");
+  EXPECT_EQ(r["schema"], "epsqc.shift_report/2");
   EXPECT_EQ(r["date"], "2026-12-14");
   EXPECT_EQ(r["shift"], "A");
   EXPECT_TRUE(r["line"].is_null());
@@ -145,26 +162,29 @@ TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
   EXPECT_EQ(r["to"], "2026-12-14T14:00:00Z");
   EXPECT_EQ(r["from_local"], "2026-12-14T06:00:00+00:00");
   EXPECT_EQ(r["duration_s"], 8 * 3600);
-  // EPS-1..7 and 9. Passed by last result: 1, 2 and 9 (after failing), 6. Failed: 3, 5 (passed
-  // first, then failed), 7. Invalid: 4. First pass: 1, 5, 6.
+  // EPS-1..7 and 9. Passed: 1, 2 and 9 (after failing their pulse), 6. Failed: 3, 5 (its pulse
+  // passed, its chirp failed), 7. Invalid: 4. First pass: 1, 6 (5's chirp failed first).
   EXPECT_EQ(r["tested"], 8);
   EXPECT_EQ(r["passed"], 4);
   EXPECT_EQ(r["failed"], 3);
   EXPECT_EQ(r["invalid"], 1);
-  EXPECT_EQ(r["first_pass"], 3);
-  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 3.0 / 8.0);
+  EXPECT_EQ(r["incomplete"], 0);
+  EXPECT_EQ(r["first_pass"], 2);
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 2.0 / 8.0);
   EXPECT_DOUBLE_EQ(r["final_yield"].get<double>(), 4.0 / 8.0);
   EXPECT_EQ(r["passed_after_retest"], 2);
   EXPECT_EQ(r["results"], 12);
   EXPECT_EQ(r["results_by_verdict"], json({{"pass", 5}, {"fail", 6}, {"invalid", 1}}));
-  EXPECT_EQ(r["retests"], json({{"serials", 4}, {"extra_results", 4}}));
+  // EPS-2, 3 and 9 ran their pulse twice; EPS-5's chirp after its pulse is no retest.
+  EXPECT_EQ(r["retests"], json({{"serials", 3}, {"extra_results", 3}}));
   EXPECT_EQ(r["first_result_at"], "2026-12-14T06:10:00Z");
   EXPECT_EQ(r["last_result_at"], "2026-12-14T13:59:59.999Z");
   EXPECT_EQ(r["notes"], json::array());
   EXPECT_EQ(r["previous"], json({{"date", "2026-12-13"}, {"shift", "C"}}));
   EXPECT_EQ(r["next"], json({{"date", "2026-12-14"}, {"shift", "B"}}));
 
-  // The units to act on, in the order of their last result, with its first violation.
+  // The units to act on, in the order of their last result, with the deciding result's first
+  // violation.
   const json& open = r["not_passed"];
   ASSERT_EQ(open.size(), 4u);
   EXPECT_EQ(open[0]["serial"], "EPS-3");
@@ -181,73 +201,78 @@ TEST_F(ShiftReportStore, CountsUnitsByTheirFirstAndLastResult) {
   EXPECT_EQ(open[3]["serial"], "EPS-7");
   EXPECT_EQ(open[3]["line"], "L2");
 
-  // Failure reasons, most frequent first: the T_tb envelope (2 results, 2 units), the rms
-  // metric (2 results of 1 unit), then the theta_sw metric and the friction parameter.
+  // Failure reasons of the failed units, one count per unit: EPS-2's and 9's failed pulses
+  // were retested and passed, so their bands are no reason of a failed unit.
   const json& reasons = r["failure_reasons"];
-  ASSERT_EQ(reasons.size(), 4u);
+  ASSERT_EQ(reasons.size(), 3u);
   EXPECT_EQ(reasons[0]["kind"], "envelope");
   EXPECT_EQ(reasons[0]["name"], "T_tb");
-  EXPECT_EQ(reasons[0]["results"], 2);
-  EXPECT_EQ(reasons[0]["serials"], 2);
-  EXPECT_EQ(reasons[0]["stations"], json({"L1-EOL-01", "L2-EOL-01"}));
+  EXPECT_EQ(reasons[0]["units"], 1);
+  EXPECT_EQ(reasons[0]["tests"], json({"pulse"}));
+  EXPECT_EQ(reasons[0]["stations"], json({"L2-EOL-01"}));
   EXPECT_EQ(reasons[0]["example"], "T_tb leaves its envelope at 3 samples");
   EXPECT_EQ(reasons[1]["name"], "rms.T_tb");
-  EXPECT_EQ(reasons[1]["results"], 2);
-  EXPECT_EQ(reasons[1]["serials"], 1);
-  EXPECT_EQ(reasons[2]["name"], "max.theta_sw");
-  EXPECT_EQ(reasons[3]["name"], "lugre_worm.F_C");
-  EXPECT_EQ(reasons[3]["kind"], "parameter");
+  EXPECT_EQ(reasons[1]["units"], 1);
+  EXPECT_EQ(reasons[2]["name"], "lugre_worm.F_C");
+  EXPECT_EQ(reasons[2]["kind"], "parameter");
+  EXPECT_EQ(reasons[2]["tests"], json({"chirp"}));
   EXPECT_EQ(r["failure_reasons_omitted"], 0);
 
-  // Breakdowns apply the same definitions to each subset.
+  // Breakdowns: each unit once, at the line and station of its last result in the shift.
   ASSERT_EQ(r["lines"].size(), 2u);
   EXPECT_EQ(r["lines"][0]["line"], "L1");
   EXPECT_EQ(r["lines"][0]["tested"], 6);
   EXPECT_EQ(r["lines"][0]["passed"], 3);
   EXPECT_EQ(r["lines"][0]["failed"], 2);
   EXPECT_EQ(r["lines"][0]["invalid"], 1);
-  EXPECT_DOUBLE_EQ(r["lines"][0]["first_pass_yield"].get<double>(), 2.0 / 6.0);
+  EXPECT_DOUBLE_EQ(r["lines"][0]["first_pass_yield"].get<double>(), 1.0 / 6.0);
   EXPECT_EQ(r["lines"][1]["tested"], 2);
   EXPECT_DOUBLE_EQ(r["lines"][1]["first_pass_yield"].get<double>(), 0.5);
   ASSERT_EQ(r["stations"].size(), 3u);
+  std::int64_t tested_at_stations = 0;
+  for (const json& s : r["stations"]) tested_at_stations += s["tested"].get<std::int64_t>();
+  EXPECT_EQ(tested_at_stations, r["tested"]);  // the rows add up
+  const json& s1 = r["stations"][0];
+  EXPECT_EQ(s1["station"], "L1-EOL-01");
+  EXPECT_EQ(s1["tested"], 2);  // EPS-1, 4: the others' last results were at L1-EOL-02
+  EXPECT_EQ(s1["passed"], 1);
+  EXPECT_EQ(s1["invalid"], 1);
   const json& s2 = r["stations"][1];
   EXPECT_EQ(s2["station"], "L1-EOL-02");
   EXPECT_EQ(s2["line"], "L1");
   EXPECT_EQ(s2["tested"], 4);  // EPS-2, 3, 5, 9
   EXPECT_EQ(s2["passed"], 2);
   EXPECT_EQ(s2["failed"], 2);
-  EXPECT_DOUBLE_EQ(s2["first_pass_yield"].get<double>(), 0.5);  // EPS-2 and 9 passed here first
-  const json& s1 = r["stations"][0];
-  EXPECT_EQ(s1["results"], 6);
-  EXPECT_EQ(s1["tested"], 6);
-  EXPECT_EQ(s1["passed"], 2);  // EPS-1, 5
-  EXPECT_EQ(s1["failed"], 3);  // EPS-2, 3, 9
-  EXPECT_DOUBLE_EQ(s1["first_pass_yield"].get<double>(), 2.0 / 6.0);
+  EXPECT_DOUBLE_EQ(s2["first_pass_yield"].get<double>(), 0.0);
+  // The tests' rows, in plan order: per test the units that ran it, by that test's last result.
   ASSERT_EQ(r["tests"].size(), 2u);
-  EXPECT_EQ(r["tests"][0]["test"], "chirp");
-  EXPECT_EQ(r["tests"][0]["failed"], 1);
-  EXPECT_EQ(r["tests"][1]["test"], "pulse");
-  EXPECT_EQ(r["tests"][1]["tested"], 8);
-  EXPECT_EQ(r["tests"][1]["passed"], 5);  // EPS-5's last pulse result passed
+  EXPECT_EQ(r["test_plan"], json({"pulse", "chirp"}));
+  EXPECT_EQ(r["tests"][0]["test"], "pulse");
+  EXPECT_EQ(r["tests"][0]["tested"], 8);
+  EXPECT_EQ(r["tests"][0]["passed"], 5);  // EPS-5's pulse passed
+  EXPECT_EQ(r["tests"][0]["failed"], 2);
+  EXPECT_EQ(r["tests"][1]["test"], "chirp");
+  EXPECT_EQ(r["tests"][1]["tested"], 1);
+  EXPECT_EQ(r["tests"][1]["failed"], 1);
 
   // Hour by hour: 8 hours; FPY of the units first tested in each hour, null without any.
   const json& hourly = r["hourly"];
   ASSERT_EQ(hourly.size(), 8u);
   EXPECT_EQ(hourly[0]["from_local"], "2026-12-14T06:00:00+00:00");
-  EXPECT_EQ(hourly[0]["pass"], 1);
-  EXPECT_EQ(hourly[0]["fail"], 1);
+  EXPECT_EQ(hourly[0]["results_by_verdict"], json({{"pass", 1}, {"fail", 1}, {"invalid", 0}}));
   EXPECT_EQ(hourly[0]["units_started"], 2);
   EXPECT_DOUBLE_EQ(hourly[0]["first_pass_yield"].get<double>(), 0.5);
   EXPECT_EQ(hourly[1]["units_started"], 0);  // EPS-2's retest
   EXPECT_TRUE(hourly[1]["first_pass_yield"].is_null());
-  EXPECT_EQ(hourly[2]["fail"], 2);
+  EXPECT_EQ(hourly[2]["results_by_verdict"]["fail"], 2);
   EXPECT_DOUBLE_EQ(hourly[2]["first_pass_yield"].get<double>(), 0.0);
-  EXPECT_EQ(hourly[3]["invalid"], 1);
+  EXPECT_EQ(hourly[3]["results_by_verdict"]["invalid"], 1);
+  EXPECT_EQ(hourly[3]["units_started"], 2);  // EPS-4 and 5
   EXPECT_EQ(hourly[5]["first_pass_yield"], 1.0);
   EXPECT_EQ(hourly[6]["results"], 2);  // EPS-9 failed and passed
   EXPECT_EQ(hourly[6]["units_started"], 1);
   EXPECT_DOUBLE_EQ(hourly[6]["first_pass_yield"].get<double>(), 0.0);
-  EXPECT_EQ(hourly[7]["fail"], 1);  // 13:59:59.999
+  EXPECT_EQ(hourly[7]["results_by_verdict"]["fail"], 1);  // 13:59:59.999
   std::int64_t total = 0;
   for (const json& h : hourly) total += h["results"].get<std::int64_t>();
   EXPECT_EQ(total, 12);
@@ -278,7 +303,10 @@ TEST_F(ShiftReportStore, TheNextShiftDoesNotChangeThisOne) {
   const json b = Report(ShiftCalendar(), "2026-12-14", "B");
   EXPECT_EQ(b["tested"], 2);  // EPS-8 and EPS-3's pass at 14:30
   EXPECT_EQ(b["passed"], 2);
-  EXPECT_DOUBLE_EQ(b["first_pass_yield"].get<double>(), 1.0);  // its first result in B passed
+  // EPS-3 passed in B, but its pulse had failed in A: a unit is first pass only when every
+  // required test passed at its first attempt, in whatever shift that was.
+  EXPECT_DOUBLE_EQ(b["first_pass_yield"].get<double>(), 0.5);
+  EXPECT_EQ(b["passed_after_retest"], 1);
   const json c = Report(ShiftCalendar(), "2026-12-13", "C");
   EXPECT_EQ(c["tested"], 1);  // EPS-0 at 05:59:59.999
   EXPECT_EQ(c["to"], "2026-12-14T06:00:00Z");
@@ -354,7 +382,7 @@ TEST_F(ShiftReportStore, ViolationsOfAnyShapeDoNotBreakTheReport) {
   EXPECT_EQ(r["failed"], 2);
   ASSERT_EQ(r["failure_reasons"].size(), 1u);
   EXPECT_EQ(r["failure_reasons"][0]["kind"], "unspecified");
-  EXPECT_EQ(r["failure_reasons"][0]["results"], 2);
+  EXPECT_EQ(r["failure_reasons"][0]["units"], 2);
   EXPECT_EQ(r["not_passed"][1]["message"], "1 band(s) violated");
   EXPECT_FALSE(ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A")).empty());
 }
@@ -400,23 +428,23 @@ TEST_F(ShiftReportStore, FailuresAreGroupedByProbableCauseInAPareto) {
          "", json::array());
   const json r = Report(ShiftCalendar(), "2026-12-14", "A");
   const json& p = r["probable_causes"];
-  EXPECT_EQ(p["failed_results"], 7);
+  EXPECT_EQ(p["failed_units"], 7);
   ASSERT_EQ(p["causes"].size(), 4u) << p.dump(1);
   const json& c = p["causes"];
   EXPECT_EQ(c[0]["cause"], "rack_coulomb");
   EXPECT_EQ(c[0]["kind"], "effect");
-  EXPECT_EQ(c[0]["results"], 3);
-  EXPECT_EQ(c[0]["serials"], 3);
+  EXPECT_EQ(c[0]["units"], 3);
+  EXPECT_EQ(c[0]["from_all_tests"], 0);  // no unit cause stored: each failed test's own
   EXPECT_DOUBLE_EQ(c[0]["share"].get<double>(), 3.0 / 7.0);
   EXPECT_DOUBLE_EQ(c[0]["cumulative_share"].get<double>(), 3.0 / 7.0);
   ASSERT_EQ(c[0]["bands"].size(), 2u);
-  EXPECT_EQ(c[0]["bands"][0], json({{"kind", "envelope"}, {"name", "theta_sw"}, {"results", 3}}));
+  EXPECT_EQ(c[0]["bands"][0], json({{"kind", "envelope"}, {"name", "theta_sw"}, {"units", 3}}));
   EXPECT_EQ(c[0]["bands"][1],
-            json({{"kind", "parameter"}, {"name", "lugre_worm.F_C"}, {"results", 1}}));
+            json({{"kind", "parameter"}, {"name", "lugre_worm.F_C"}, {"units", 1}}));
   EXPECT_EQ(c[0]["example"], "rack_coulomb explains 97 % of the deviation");
   EXPECT_EQ(c[1]["cause"], "no probable cause found");
   EXPECT_TRUE(c[1]["kind"].is_null());
-  EXPECT_EQ(c[1]["results"], 2);
+  EXPECT_EQ(c[1]["units"], 2);
   EXPECT_DOUBLE_EQ(c[1]["cumulative_share"].get<double>(), 5.0 / 7.0);
   EXPECT_EQ(c[2]["cause"], "motor_cogging");
   EXPECT_EQ(c[3]["cause"], "sensor_delay@T_tb");
@@ -424,7 +452,7 @@ TEST_F(ShiftReportStore, FailuresAreGroupedByProbableCauseInAPareto) {
   // Next to the failure reasons by band, which are unchanged.
   EXPECT_EQ(r["failure_reasons"][0]["name"], "theta_sw");
   const std::string html = ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A"));
-  EXPECT_NE(html.find("Failed results by probable cause (Pareto)"), std::string::npos);
+  EXPECT_NE(html.find("Failed units by probable cause (Pareto)"), std::string::npos);
   EXPECT_NE(html.find("sensor_delay@T_tb"), std::string::npos);
   EXPECT_NE(html.find("envelope theta_sw (3), parameter lugre_worm.F_C (1)"), std::string::npos);
 }
@@ -432,7 +460,7 @@ TEST_F(ShiftReportStore, FailuresAreGroupedByProbableCauseInAPareto) {
 TEST_F(ShiftReportStore, AShiftWithoutFailuresHasAnEmptyPareto) {
   Record("EPS-1", At(2026, 12, 14, 7), "L1-EOL-01", db::Verdict::kPass);
   const json r = Report(ShiftCalendar(), "2026-12-14", "A");
-  EXPECT_EQ(r["probable_causes"], json({{"failed_results", 0}, {"causes", json::array()}}));
+  EXPECT_EQ(r["probable_causes"], json({{"failed_units", 0}, {"causes", json::array()}}));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -624,13 +652,13 @@ TEST_F(ShiftReportStore, ThePageShowsTheNumbersAndEscapesHostileSerials) {
   EXPECT_EQ(body.str().find("data-error"), std::string::npos) << body.str();
   EXPECT_EQ(body.str().find("pwned"), std::string::npos) << body.str();  // never ran
   EXPECT_NE(body.str().find("data-rendered=\"2\""), std::string::npos) << body.str();
-  // Nine units now: 4 passed, 4 failed, 1 invalid; first pass 3 of 9.
-  EXPECT_EQ(FigureValue(dom, "first_pass_yield"), "33.3 %");
+  // Nine units now: 4 passed, 4 failed, 1 invalid; first pass 2 of 9 (EPS-1, 6).
+  EXPECT_EQ(FigureValue(dom, "first_pass_yield"), "22.2 %");
   EXPECT_EQ(FigureValue(dom, "tested"), "9");
   EXPECT_EQ(FigureValue(dom, "passed"), "4");
   EXPECT_EQ(FigureValue(dom, "failed"), "4");
   EXPECT_EQ(FigureValue(dom, "invalid"), "1");
-  EXPECT_EQ(FigureValue(dom, "retested"), "4");
+  EXPECT_EQ(FigureValue(dom, "retested"), "3");  // EPS-2, 3, 9 ran their pulse twice
   EXPECT_EQ(FigureValue(dom, "results"), "13");
   EXPECT_NE(dom.find("Final yield (passed / tested) 44.4 %"), std::string::npos);
   // The table of units that did not pass, with the time of their last result (cells without
@@ -671,11 +699,11 @@ TEST(ShiftReportHtml, AnEmptyShiftSaysSoAndAFailedUnitIsListedEscaped) {
   for (const char* key : {"lines", "stations", "tests", "failure_reasons", "not_passed"}) {
     EXPECT_EQ(j[key], json::array()) << key;
   }
-  EXPECT_EQ(j["probable_causes"], json({{"failed_results", 0}, {"causes", json::array()}}));
+  EXPECT_EQ(j["probable_causes"], json({{"failed_units", 0}, {"causes", json::array()}}));
   EXPECT_EQ(j["hourly"].size(), 8u);
   const std::string empty = ShiftReportHtml(none);
   EXPECT_NE(empty.find("No unit was tested in this shift."), std::string::npos);
-  EXPECT_NE(empty.find("No failed results."), std::string::npos);
+  EXPECT_NE(empty.find("No failed units."), std::string::npos);
   EXPECT_NE(empty.find("</html>"), std::string::npos);
 
   db::ResultRow row;
@@ -690,7 +718,7 @@ TEST(ShiftReportHtml, AnEmptyShiftSaysSoAndAFailedUnitIsListedEscaped) {
       {{{"kind", "envelope"}, {"name", "T_tb"}, {"message", "T_tb <leaves> its envelope"}}});
   const ShiftReport r = BuildShiftReport(c, "2026-12-14", "A", "L1", {row});
   ASSERT_EQ(r.not_passed.size(), 1u);
-  EXPECT_EQ(r.not_passed[0].verdict, db::Verdict::kFail);
+  EXPECT_EQ(r.not_passed[0].verdict, UnitVerdict::kFail);
   EXPECT_EQ(r.not_passed[0].message, "T_tb <leaves> its envelope");
   EXPECT_EQ(r.total.tested, 1);
   EXPECT_EQ(r.total.FirstPassYield(), 0.0);
@@ -704,6 +732,129 @@ TEST(ShiftReportHtml, AnEmptyShiftSaysSoAndAFailedUnitIsListedEscaped) {
                        "<td>T_tb &lt;leaves&gt; its envelope</td>"),
             std::string::npos)
       << cells.substr(cells.find("did not pass"), 800);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The unit is the unit of quality (issue 28): one verdict per serial over its test plan
+
+TEST_F(ShiftReportStore, TheWorkedExampleOfTheDocs) {
+  // docs/shift-reports.md, "Worked example": four units, plan pulse then chirp.
+  version_ = PlanVersion();
+  using db::Verdict;
+  const json bad = Violation("envelope", "T_tb", "T_tb leaves its envelope at 9 samples");
+  Record("K1", At(2026, 12, 14, 6, 10), "L1-EOL-01", Verdict::kPass, json::array(), "pulse");
+  Record("K1", At(2026, 12, 14, 6, 11), "L1-EOL-01", Verdict::kPass, json::array(), "chirp");
+  Record("K2", At(2026, 12, 14, 6, 20), "L1-EOL-01", Verdict::kFail, bad, "pulse");
+  Record("K2", At(2026, 12, 14, 6, 21), "L1-EOL-01", Verdict::kPass, json::array(), "chirp");
+  Record("K3", At(2026, 12, 14, 6, 30), "L1-EOL-01", Verdict::kFail, bad, "pulse");
+  Record("K3", At(2026, 12, 14, 6, 31), "L1-EOL-01", Verdict::kPass, json::array(), "chirp");
+  Record("K3", At(2026, 12, 14, 6, 40), "L1-EOL-02", Verdict::kPass, json::array(), "pulse");
+  Record("K4", At(2026, 12, 14, 6, 50), "L1-EOL-01", Verdict::kPass, json::array(), "pulse");
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
+  EXPECT_EQ(r["schema"], "epsqc.shift_report/2");
+  EXPECT_EQ(r["test_plan"], json({"pulse", "chirp"}));
+  EXPECT_EQ(r["tested"], 4);
+  EXPECT_EQ(r["passed"], 2);
+  EXPECT_EQ(r["failed"], 1);  // K2: its pulse failed, whatever its chirp did after
+  EXPECT_EQ(r["invalid"], 0);
+  EXPECT_EQ(r["incomplete"], 1);  // K4: no chirp
+  EXPECT_EQ(r["first_pass"], 1);
+  EXPECT_DOUBLE_EQ(r["first_pass_yield"].get<double>(), 0.25);
+  EXPECT_EQ(r["passed_after_retest"], 1);
+  EXPECT_EQ(r["retests"], json({{"serials", 1}, {"extra_results", 1}}));  // two tests are no retest
+  EXPECT_EQ(r["results"], 8);
+  ASSERT_EQ(r["not_passed"].size(), 2u);
+  EXPECT_EQ(r["not_passed"][0]["serial"], "K2");
+  EXPECT_EQ(r["not_passed"][0]["verdict"], "fail");
+  EXPECT_EQ(r["not_passed"][0]["test"], "pulse");
+  EXPECT_EQ(r["not_passed"][0]["message"], "T_tb leaves its envelope at 9 samples");
+  EXPECT_EQ(r["not_passed"][1]["serial"], "K4");
+  EXPECT_EQ(r["not_passed"][1]["verdict"], "incomplete");
+  EXPECT_EQ(r["not_passed"][1]["test"], "chirp");
+  EXPECT_EQ(r["not_passed"][1]["missing"], json({"chirp"}));
+  EXPECT_EQ(r["not_passed"][1]["message"], "no result yet of chirp (test plan: pulse, chirp)");
+  // Failure reasons and the Pareto count units.
+  ASSERT_EQ(r["failure_reasons"].size(), 1u);
+  EXPECT_EQ(r["failure_reasons"][0]["units"], 1);
+  EXPECT_EQ(r["failure_reasons"][0]["tests"], json({"pulse"}));
+  EXPECT_EQ(r["probable_causes"]["failed_units"], 1);
+  // Each unit once, at the station of its last result in the shift: K3 at L1-EOL-02.
+  std::int64_t by_station = 0;
+  for (const json& s : r["stations"]) {
+    by_station += s["tested"].get<std::int64_t>();
+    if (s["station"] == "L1-EOL-02") EXPECT_EQ(s["passed"], 1);
+  }
+  EXPECT_EQ(by_station, 4);
+  // The tests' rows: per test, the units that ran it, by that test's last result.
+  ASSERT_EQ(r["tests"].size(), 2u);
+  EXPECT_EQ(r["tests"][0]["test"], "pulse");  // plan order
+  EXPECT_EQ(r["tests"][0]["tested"], 4);
+  EXPECT_EQ(r["tests"][0]["failed"], 1);
+  EXPECT_EQ(r["tests"][0]["passed"], 3);
+  EXPECT_EQ(r["tests"][1]["tested"], 3);
+  EXPECT_EQ(r["tests"][1]["passed"], 3);
+  // The page says the same.
+  const std::string page = ShiftReportHtml(Typed(ShiftCalendar(), "2026-12-14", "A"));
+  EXPECT_NE(page.find("incomplete"), std::string::npos);
+  EXPECT_NE(page.find("Test plan: pulse, then chirp."), std::string::npos);
+}
+
+TEST_F(ShiftReportStore, AUnitAcrossTwoShiftsIsIncompleteInTheFirstAndJudgedWholeInTheSecond) {
+  version_ = PlanVersion();
+  using db::Verdict;
+  Record("K9", At(2026, 12, 14, 13, 58), "L1-EOL-01", Verdict::kFail,
+         Violation("envelope", "T_tb", "T_tb leaves"), "pulse");
+  Record("K9", At(2026, 12, 14, 14, 3), "L1-EOL-01", Verdict::kPass, json::array(), "chirp");
+  const json a = Report(ShiftCalendar(), "2026-12-14", "A");
+  // In A the failed pulse already fails the unit (fail outranks a missing test).
+  EXPECT_EQ(a["failed"], 1);
+  EXPECT_EQ(a["not_passed"][0]["missing"], json({"chirp"}));
+  const json b = Report(ShiftCalendar(), "2026-12-14", "B");
+  EXPECT_EQ(b["tested"], 1);
+  EXPECT_EQ(b["failed"], 1);  // judged from A's pulse and B's chirp
+  EXPECT_EQ(b["results"], 1);
+  EXPECT_EQ(b["not_passed"][0]["test"], "pulse");
+  // A passed pulse in A and the chirp in B: incomplete in A, passed in B; A does not change
+  // when B's results arrive (judged as of A's end).
+  Record("K8", At(2026, 12, 14, 13, 59), "L1-EOL-01", Verdict::kPass, json::array(), "pulse");
+  const json a_before = Report(ShiftCalendar(), "2026-12-14", "A");
+  Record("K8", At(2026, 12, 14, 14, 1), "L1-EOL-01", Verdict::kPass, json::array(), "chirp");
+  const json a_after = Report(ShiftCalendar(), "2026-12-14", "A");
+  EXPECT_EQ(a_after["incomplete"], 1);
+  EXPECT_EQ(a_before["incomplete"], a_after["incomplete"]);
+  EXPECT_EQ(a_before["not_passed"], a_after["not_passed"]);
+  const json b2 = Report(ShiftCalendar(), "2026-12-14", "B");
+  EXPECT_EQ(b2["passed"], 1);
+  EXPECT_EQ(b2["first_pass"], 1);  // every required test passed at its first attempt
+}
+
+TEST_F(ShiftReportStore, TheStoredUnitVerdictIsTheReportsAndIsFoundByTheUnitsSearch) {
+  version_ = PlanVersion();
+  using db::Verdict;
+  Record("K5", At(2026, 12, 14, 7, 0), "L1-EOL-01", Verdict::kFail,
+         Violation("envelope", "T_tb", "T_tb leaves"), "pulse");
+  Record("K5", At(2026, 12, 14, 7, 1), "L1-EOL-01", Verdict::kPass, json::array(), "chirp");
+  Record("K6", At(2026, 12, 14, 7, 2), "L1-EOL-01", Verdict::kPass, json::array(), "pulse");
+  const auto k5 = store_->GetUnit("K5");
+  ASSERT_TRUE(k5);
+  EXPECT_EQ(k5->unit.judgement.verdict, UnitVerdict::kFail);
+  EXPECT_EQ(k5->unit.judgement.deciding_test, "pulse");
+  EXPECT_EQ(store_->GetUnit("K6")->unit.judgement.verdict, UnitVerdict::kIncomplete);
+  EXPECT_FALSE(store_->GetUnit("K7"));
+  db::UnitQuery q;
+  q.unit_verdict = UnitVerdict::kFail;
+  const db::UnitPage failed = store_->SearchUnits(q);
+  ASSERT_EQ(failed.rows.size(), 2u);  // both of K5's results
+  for (const db::UnitRow& row : failed.rows) {
+    EXPECT_EQ(row.measurement.serial, "K5");
+    EXPECT_EQ(row.unit_verdict, UnitVerdict::kFail);
+  }
+  q.unit_verdict = UnitVerdict::kIncomplete;
+  ASSERT_EQ(store_->SearchUnits(q).rows.size(), 1u);
+  // A retest of the pulse that passes makes the unit pass, in the store as in the report.
+  Record("K5", At(2026, 12, 14, 7, 30), "L1-EOL-02", Verdict::kPass, json::array(), "pulse");
+  EXPECT_EQ(store_->GetUnit("K5")->unit.judgement.verdict, UnitVerdict::kPass);
+  EXPECT_EQ(Report(ShiftCalendar(), "2026-12-14", "A")["passed"], 1);
 }
 
 }  // namespace
