@@ -1244,7 +1244,10 @@ paths:
         Ppk against the band's limits of the profile version of the newest point (rms and max
         are one-sided: USL only). Invalid results and not-identifiable parameter estimates are
         skipped and counted. A number that cannot be computed is null with a reason, never inf
-        or NaN. Formulas, rules, limits and every key: docs/spc.md.
+        or NaN. One chart is one test: without `test`, the first test of the test plan of the
+        profile version of the station's newest result in the period (the first of the plan
+        whose results carry the metric), and the answer says so (`test_default`,
+        `test_default_reason`, `test_plan`). Formulas, rules, limits and every key: docs/spc.md.
       x-epsqc-role: viewer
       parameters:
         - {name: station, in: query, required: true, schema: {type: string, maxLength: 128}}
@@ -1257,8 +1260,11 @@ paths:
           schema: {type: string, maxLength: 128, pattern: '^[A-Za-z0-9_.]+$', example: rms.T_tb}
         - name: test
           in: query
-          description: the profile test; needed if the station ran several tests with the metric
-          schema: {type: string, example: pulse}
+          description: |
+            the profile test (GET /api/v1/spc/metrics lists a station's tests). Default: the
+            first test of the test plan of the profile version of the station's newest result
+            in the period that carries the metric (`test_default` is then true)
+          schema: {type: string, maxLength: 128, example: pulse}
         - {name: line, in: query, description: only this line's results, schema: {type: string}}
         - $ref: '#/components/parameters/SpcFrom'
         - $ref: '#/components/parameters/SpcTo'
@@ -1388,8 +1394,8 @@ paths:
             `invalid_period` (field `from` or `to`): from not before to, or more than 92 days;
             `unknown_station` (field `station`): no measurement of it is stored;
             `unknown_metric` (field `metric`): the station's results of the period do not carry
-            it (the message lists those they do); `ambiguous_test` (field `test`): several tests
-            carry it; `invalid_baseline` (field `baseline`): more than the points of the chart
+            it (the message lists those they do); `invalid_baseline` (field `baseline`): more
+            than the points of the chart
           content:
             application/json:
               schema: {$ref: '#/components/schemas/Error'}
@@ -1403,8 +1409,10 @@ paths:
       description: |
         Role **viewer** or higher. Per station and test: the pass/fail and invalid results of
         the period, the profile versions and the metric names their results carry (those of
-        the most recently stored pass/fail result of each version). At most 2000 station x
-        test x version groups (`truncated`).
+        the most recently stored pass/fail result of each version); per station the test plan
+        of the profile version of its newest result and the test a chart takes by default (the
+        plan's first test with metrics). At most 2000 station x test x version groups
+        (`truncated`).
       x-epsqc-role: viewer
       parameters:
         - $ref: '#/components/parameters/SpcFrom'
@@ -2030,7 +2038,6 @@ components:
                 - unknown_job
                 - unknown_station
                 - unknown_metric
-                - ambiguous_test
                 - invalid_period
                 - invalid_baseline
                 - method_not_allowed
@@ -3017,13 +3024,28 @@ components:
     SpcChart:
       type: object
       description: every number SI, in `unit` (docs/spc.md)
-      required: [station, metric, test, line, unit, period, limit, matched, truncated, n, reason,
-                 skipped, chart, rule_set, rules, rules_evaluated, rules_reason, violations,
-                 capability, spec, points, metrics_available, tests_available]
+      required: [station, metric, test, test_default, test_default_reason, test_plan, line, unit,
+                 period, limit, matched, truncated, n, reason, skipped, chart, rule_set, rules,
+                 rules_evaluated, rules_reason, violations, capability, spec, points,
+                 metrics_available, tests_available]
       properties:
         station: {type: string}
         metric: {type: string}
-        test: {type: string, nullable: true}
+        test:
+          type: string
+          nullable: true
+          description: the test charted (null only if the station has no result in the period)
+        test_default:
+          type: boolean
+          description: the query named no test; `test` is the default
+        test_default_reason:
+          type: string
+          nullable: true
+          description: which test the default is and why, in words (null if the query named one)
+          example: >-
+            no test was chosen: 'pulse' is the first test of the test plan of sp-eps-paper v1,
+            the profile version of the station's newest result in the period
+        test_plan: {$ref: '#/components/schemas/SpcTestPlan'}
         line: {type: string, nullable: true}
         unit: {type: string, nullable: true, example: N*m}
         period:
@@ -3166,6 +3188,18 @@ components:
         metrics_available: {type: array, items: {type: string}}
         tests_available: {type: array, items: {type: string}}
 
+    SpcTestPlan:
+      type: object
+      nullable: true
+      description: |
+        the test plan of the profile version the station's newest pass/fail result of the period
+        was checked against (null without one)
+      properties:
+        profile_version_id: {type: integer}
+        profile: {type: string}
+        version: {type: integer}
+        tests: {type: array, items: {type: string}, example: [pulse, chirp]}
+
     SpcMetrics:
       type: object
       required: [from, to, line, stations, truncated]
@@ -3181,6 +3215,13 @@ components:
             properties:
               station: {type: string}
               metrics: {type: array, items: {type: string}}
+              test_plan: {$ref: '#/components/schemas/SpcTestPlan'}
+              default_test:
+                type: string
+                nullable: true
+                description: |
+                  the test GET /api/v1/spc charts without `test`: the first test of `test_plan`
+                  whose results carry metrics (else the first such test by name)
               tests:
                 type: array
                 items:

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <numeric>
 
 #include "tests/support/daemon_util.hpp"
@@ -18,6 +19,21 @@ namespace {
 using nlohmann::json;
 
 constexpr const char* kSpcDay = "from=2026-12-14T00:00:00Z&to=2026-12-15T00:00:00Z";
+
+// A unit's chirp trace (paper model plus station noise), the second test of the paper's plan.
+const Trace& GoodChirp(std::uint64_t seed) {
+  static std::map<std::uint64_t, Trace> cache;
+  if (!cache.contains(seed)) {
+    cache[seed] = SyntheticMeasurement(Paper(), Paper().model, "chirp", seed).trace;
+  }
+  return cache[seed];
+}
+
+std::vector<std::int64_t> PointIds(const json& chart) {
+  std::vector<std::int64_t> ids;
+  for (const json& p : chart["points"]) ids.push_back(p["measurement_id"]);
+  return ids;
+}
 
 class SpcServerTest : public ::testing::Test {
  protected:
@@ -95,6 +111,7 @@ TEST_F(SpcServerTest, TheChartOfAStationsMetricIsItsStoredValuesWithLimitsRulesA
   ASSERT_EQ(chart.status, 200) << chart.body;
   const json c = chart.Json();
   EXPECT_EQ(c["test"], "pulse");
+  EXPECT_EQ(c["test_default"], true);
   EXPECT_EQ(c["unit"], "N*m");
   EXPECT_EQ(c["n"], 11);
   EXPECT_EQ(c["matched"], 11);
@@ -209,6 +226,108 @@ TEST_F(SpcServerTest, TheChartOfAStationsMetricIsItsStoredValuesWithLimitsRulesA
   EXPECT_EQ(Spc(std::string("station=L1-EOL-03&metric=theta_sw_final&") + kSpcDay)
                 .Json()["spec"]["limits_changed"],
             false);
+}
+
+TEST_F(SpcServerTest, WithoutATestTheChartIsTheFirstTestOfThePlanOfTheStationsNewestResult) {
+  // Four units, each with both tests of the paper's plan (pulse, then chirp).
+  std::vector<std::int64_t> pulse_ids, chirp_ids;
+  for (int i = 0; i < 4; ++i) {
+    const std::string serial = "EPS-SPC-T" + std::to_string(i);
+    const json pulse = SubmitAt(GoodPulse(300 + i), serial, 2 * i);
+    const json chirp = SubmitAt(GoodChirp(400 + i), serial, 2 * i + 1);
+    ASSERT_EQ(pulse["verdict"], "pass") << pulse.dump().substr(0, 400);
+    ASSERT_EQ(chirp["verdict"], "pass") << chirp.dump().substr(0, 400);
+    pulse_ids.push_back(pulse["id"]);
+    chirp_ids.push_back(chirp["id"]);
+  }
+  const std::string day = kSpcDay;
+
+  // The pickers: both tests, the plan and the default test.
+  const json p = Get(port(), "/api/v1/spc/metrics?" + day, viewer_).Json();
+  ASSERT_EQ(p["stations"].size(), 1u) << p;
+  const json& st = p["stations"][0];
+  ASSERT_EQ(st["tests"].size(), 2u) << st;
+  EXPECT_EQ(st["default_test"], "pulse") << st;
+  EXPECT_EQ(st["test_plan"]["profile"], "sp-eps-paper");
+  EXPECT_EQ(st["test_plan"]["version"], 1);
+  EXPECT_EQ(st["test_plan"]["tests"], json::parse(R"(["pulse", "chirp"])"));
+
+  // No test: a chart of the plan's first test, said to be a default and why (no 422).
+  const Reply by_default = Spc("station=L1-EOL-03&metric=rms.T_tb&" + day);
+  ASSERT_EQ(by_default.status, 200) << by_default.body;
+  const json d = by_default.Json();
+  EXPECT_EQ(d["test"], "pulse");
+  EXPECT_EQ(d["test_default"], true);
+  ASSERT_TRUE(d["test_default_reason"].is_string()) << d["test_default_reason"];
+  const std::string why = d["test_default_reason"];
+  EXPECT_NE(why.find("first test of the test plan of sp-eps-paper v1"), std::string::npos) << why;
+  EXPECT_EQ(d["test_plan"]["tests"], st["test_plan"]["tests"]);
+  EXPECT_EQ(d["n"], 4);
+  EXPECT_EQ(PointIds(d), pulse_ids);
+  EXPECT_EQ(d["spec"]["source"], "tests.pulse.bands.metrics.rms.T_tb");
+  EXPECT_EQ(d["tests_available"], json::parse(R"(["chirp", "pulse"])"));
+
+  // The same test chosen explicitly: the same chart, not a default.
+  const json pulse = Spc("station=L1-EOL-03&metric=rms.T_tb&test=pulse&" + day).Json();
+  EXPECT_EQ(pulse["test"], "pulse");
+  EXPECT_EQ(pulse["test_default"], false);
+  EXPECT_TRUE(pulse["test_default_reason"].is_null());
+  EXPECT_EQ(PointIds(pulse), pulse_ids);
+  EXPECT_EQ(pulse["chart"], d["chart"]);
+  // The other test chosen: its own results and band.
+  const Reply chirp_reply = Spc("station=L1-EOL-03&metric=rms.T_tb&test=chirp&" + day);
+  ASSERT_EQ(chirp_reply.status, 200) << chirp_reply.body;
+  const json chirp = chirp_reply.Json();
+  EXPECT_EQ(chirp["test"], "chirp");
+  EXPECT_EQ(chirp["test_default"], false);
+  EXPECT_EQ(chirp["n"], 4);
+  EXPECT_EQ(PointIds(chirp), chirp_ids);
+  EXPECT_EQ(chirp["spec"]["source"], "tests.chirp.bands.metrics.rms.T_tb");
+  EXPECT_NE(chirp["points"][0]["value"], d["points"][0]["value"]);
+
+  // Every test carries T_tb_peak, only chirp's bands limit it: the default (pulse) charts it
+  // without limits, the chart of chirp with chirp's band.
+  const json peak = Spc("station=L1-EOL-03&metric=T_tb_peak&" + day).Json();
+  EXPECT_EQ(peak["test"], "pulse");
+  EXPECT_EQ(peak["test_default"], true);
+  EXPECT_TRUE(peak["spec"]["source"].is_null()) << peak["spec"];
+  const json chirp_peak = Spc("station=L1-EOL-03&metric=T_tb_peak&test=chirp&" + day).Json();
+  EXPECT_EQ(chirp_peak["spec"]["source"], "tests.chirp.bands.metrics.T_tb_peak");
+  EXPECT_EQ(chirp_peak["spec"]["lsl"], 1.75);
+  EXPECT_EQ(PointIds(chirp_peak), chirp_ids);
+  // A metric the chosen test does not carry: 422 naming what it has; a test the station did not
+  // run in the period: an empty chart that says which tests it ran.
+  const Reply no_metric = Spc("station=L1-EOL-03&metric=rms.T_xx&test=chirp&" + day);
+  ExpectSpcError(no_metric, 422, "unknown_metric", "metric");
+  EXPECT_NE(no_metric.Json()["error"]["message"].get<std::string>().find("in test 'chirp'"),
+            std::string::npos);
+  const json other = Spc("station=L1-EOL-03&metric=rms.T_tb&test=step&" + day).Json();
+  EXPECT_EQ(other["n"], 0);
+  EXPECT_NE(other["reason"].get<std::string>().find("its tests in the period: chirp, pulse"),
+            std::string::npos)
+      << other["reason"];
+
+  // Version 2 runs chirp first; once the station's newest result was checked against it, the
+  // default follows its plan.
+  std::ifstream in(std::string(EPSQC_SOURCE_DIR) + "/profiles/sp-eps-paper.json");
+  json v2 = json::parse(in);
+  v2["test_plan"] = json::array({"chirp", "pulse"});
+  ASSERT_EQ(Post(port(), "/api/v1/profiles/sp-eps-paper/versions", v2.dump(), engineer_).status,
+            201);
+  ASSERT_EQ(
+      Post(port(), "/api/v1/profiles/sp-eps-paper/activate", R"({"version": 2})", engineer_).status,
+      200);
+  chirp_ids.push_back(SubmitAt(GoodChirp(410), "EPS-SPC-T9", 30)["id"]);
+  const json v2_default = Spc("station=L1-EOL-03&metric=rms.T_tb&" + day).Json();
+  EXPECT_EQ(v2_default["test"], "chirp");
+  EXPECT_EQ(v2_default["test_default"], true);
+  EXPECT_NE(v2_default["test_default_reason"].get<std::string>().find("sp-eps-paper v2"),
+            std::string::npos)
+      << v2_default["test_default_reason"];
+  EXPECT_EQ(PointIds(v2_default), chirp_ids);
+  const json p2 = Get(port(), "/api/v1/spc/metrics?" + day, viewer_).Json();
+  EXPECT_EQ(p2["stations"][0]["default_test"], "chirp");
+  EXPECT_EQ(p2["stations"][0]["test_plan"]["version"], 2);
 }
 
 TEST_F(SpcServerTest, EveryBadQueryGetsItsStatusCodeAndField) {

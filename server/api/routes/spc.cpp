@@ -1,9 +1,12 @@
 // Statistical process control of the stored results (docs/spc.md).
 //
 //   GET /api/v1/spc?station=S&metric=M[&test&line&from&to&limit&rules&baseline]   viewer+
-//       one metric of one station over a period: the I-MR chart, the run rules broken, Cp/Cpk
+//       one metric of one station in one test over a period: the I-MR chart, the run rules
+//       broken, Cp/Cpk. Without test: the first test of the test plan of the profile version of
+//       the station's newest result (SpcDefaultTestOf), said so in the answer.
 //   GET /api/v1/spc/metrics[?from&to&station&line]                                 viewer+
-//       the stations, tests and metrics of the period, for the pickers of a chart
+//       the stations, tests and metrics of the period, and each station's default test, for
+//       the pickers of a chart
 //
 // The values are the metrics the EOL check stored with each pass/fail result
 // (core/eol/check.cpp); the specification limits are the bands of the profile version the
@@ -21,6 +24,7 @@
 #include "core/model/bands.hpp"
 #include "core/model/units.hpp"
 #include "server/api/app.hpp"
+#include "server/api/benchmark_cache.hpp"
 
 namespace epsqc::api {
 namespace {
@@ -245,6 +249,80 @@ std::string SpcList(const std::set<std::string>& names) {
   return out.empty() ? "none" : out;
 }
 
+// The test plan (Profile::test_plan) of the profile version a station's newest result of the
+// period was checked against.
+struct SpcPlan {
+  std::int64_t profile_version_id = 0;
+  std::string profile;
+  int version = 0;
+  std::vector<std::string> tests;
+};
+
+json SpcPlanJson(const std::optional<SpcPlan>& plan) {
+  if (!plan) return nullptr;
+  return {{"profile_version_id", plan->profile_version_id},
+          {"profile", plan->profile},
+          {"version", plan->version},
+          {"tests", plan->tests}};
+}
+
+// The group of the newest pass/fail result among `groups` (of one station), or null.
+const db::MetricGroup* SpcNewestGroup(const std::vector<const db::MetricGroup*>& groups) {
+  const db::MetricGroup* newest = nullptr;
+  for (const db::MetricGroup* g : groups) {
+    if (g->results > 0 && (!newest || g->last > newest->last)) newest = g;
+  }
+  return newest;
+}
+
+// The plan of that group's version; nothing if the version cannot be read (never for a
+// version stored by epsqc: it was parsed when it was stored).
+std::optional<SpcPlan> SpcPlanOf(Context& ctx, const db::MetricGroup* newest) {
+  if (!newest) return std::nullopt;
+  const auto version = ctx.store().GetVersion(newest->profile_version_id);
+  if (!version) return std::nullopt;
+  try {
+    const auto parsed = ctx.app.benchmarks().Version(*version);
+    return SpcPlan{version->id, version->profile_name, version->version, parsed->profile.test_plan};
+  } catch (const InputError&) {
+    return std::nullopt;
+  }
+}
+
+// The test a chart takes when its query names none, among `candidates` (the tests of the
+// station's pass/fail results in the period that carry the metric): the first test of the plan
+// that is one of them (the plan's first test, as a rule); if none of the plan's is, the first
+// candidate by name. Nothing without a candidate. `reason` says which and why, in words.
+struct SpcDefaultTest {
+  std::optional<std::string> test;
+  std::string reason;
+};
+
+SpcDefaultTest SpcDefaultTestOf(const std::optional<SpcPlan>& plan,
+                                const std::set<std::string>& candidates, const std::string& what) {
+  SpcDefaultTest out;
+  if (candidates.empty()) return out;
+  const std::string version =
+      plan ? plan->profile + " v" + std::to_string(plan->version) : std::string();
+  if (plan) {
+    for (std::size_t i = 0; i < plan->tests.size(); ++i) {
+      if (!candidates.contains(plan->tests[i])) continue;
+      out.test = plan->tests[i];
+      out.reason = "no test was chosen: '" + *out.test + "' is the " +
+                   (i == 0 ? std::string("first test") : "first test with " + what) +
+                   " of the test plan of " + version +
+                   ", the profile version of the station's newest result in the period";
+      return out;
+    }
+  }
+  out.test = *candidates.begin();
+  out.reason = "no test was chosen: '" + *out.test + "' is the first by name of the tests with " +
+               what +
+               (plan ? " (no test of the test plan of " + version + " has it)"
+                     : " (the test plan of the station's newest result could not be read)");
+  return out;
+}
+
 // GET /api/v1/spc/metrics
 Response SpcMetrics(Context& ctx) {
   const SpcPeriod period = SpcPeriodOf(ctx);
@@ -271,12 +349,17 @@ Response SpcMetrics(Context& ctx) {
     if (!e.first || g.first < *e.first) e.first = g.first;
     if (!e.last || g.last > *e.last) e.last = g.last;
   }
+  std::map<std::string, std::vector<const db::MetricGroup*>> groups_of;
+  for (std::size_t i = 0; i < groups.size() && i < kSpcMaxGroups; ++i) {
+    groups_of[groups[i].station].push_back(&groups[i]);
+  }
   json stations = json::array();
   for (const auto& [name, tests] : by_station) {
     json tests_json = json::array();
-    std::set<std::string> all;
+    std::set<std::string> all, with_metrics;
     for (const auto& [test, e] : tests) {
       all.insert(e.metrics.begin(), e.metrics.end());
+      if (!e.metrics.empty()) with_metrics.insert(test);
       tests_json.push_back(
           {{"test", test},
            {"results", e.results},
@@ -286,7 +369,13 @@ Response SpcMetrics(Context& ctx) {
            {"last_measured_at", e.last ? json(times::FormatIsoUtc(*e.last)) : json(nullptr)},
            {"metrics", e.metrics}});
     }
-    stations.push_back({{"station", name}, {"tests", tests_json}, {"metrics", all}});
+    const std::optional<SpcPlan> plan = SpcPlanOf(ctx, SpcNewestGroup(groups_of[name]));
+    const SpcDefaultTest chosen = SpcDefaultTestOf(plan, with_metrics, "metrics");
+    stations.push_back({{"station", name},
+                        {"tests", tests_json},
+                        {"metrics", all},
+                        {"test_plan", SpcPlanJson(plan)},
+                        {"default_test", chosen.test ? json(*chosen.test) : json(nullptr)}});
   }
   json out = SpcPeriodJson(period);
   out["line"] = line ? json(*line) : json(nullptr);
@@ -342,9 +431,12 @@ Response SpcChart(Context& ctx) {
   db::Store& store = ctx.store();
   // What the station's results of the period hold: the metrics a picker may offer, the tests.
   const auto groups = store.ListMetricGroups(period.from, period.to, station, line, kSpcMaxGroups);
-  std::set<std::string> available, tests_with_metric, tests;
+  std::set<std::string> available, tests_with_metric, tests, all_tests;
   const db::MetricGroup* newest_group = nullptr;
+  std::vector<const db::MetricGroup*> station_groups;
   for (const db::MetricGroup& g : groups) {
+    station_groups.push_back(&g);
+    if (g.results > 0) all_tests.insert(g.test);
     if (g.results == 0 || (test && g.test != *test)) continue;
     tests.insert(g.test);
     std::set<std::string> names;
@@ -368,16 +460,16 @@ Response SpcChart(Context& ctx) {
                        metric->name + "'; they carry " + SpcList(available),
                    "metric");
   }
-  if (!test && tests_with_metric.size() > 1) {
-    throw ApiError(http::status::unprocessable_entity, "ambiguous_test",
-                   "station '" + station + "' ran the tests " + SpcList(tests_with_metric) +
-                       " in the period, each with its own '" + metric->name +
-                       "': choose one with test=",
-                   "test");
-  }
-  const std::optional<std::string> chart_test =
-      test ? test
-           : (tests_with_metric.empty() ? std::nullopt : std::optional(*tests_with_metric.begin()));
+  // Without a test, the station's test plan decides (each test has its own process: one chart
+  // is one test, never a mix).
+  const std::optional<SpcPlan> plan = SpcPlanOf(ctx, SpcNewestGroup(station_groups));
+  // (No test with the metric: its groups' newest results lack it; a test with results then.)
+  const SpcDefaultTest chosen =
+      test ? SpcDefaultTest{}
+      : !tests_with_metric.empty()
+          ? SpcDefaultTestOf(plan, tests_with_metric, "'" + metric->name + "'")
+          : SpcDefaultTestOf(plan, tests, "results");
+  const std::optional<std::string> chart_test = test ? test : chosen.test;
 
   db::MetricPointQuery q;
   q.station = station;
@@ -389,18 +481,6 @@ Response SpcChart(Context& ctx) {
   q.exclude_if_false = metric->exclude_if_false;
   q.limit = limit;
   db::MetricPoints series = store.ListMetricPoints(q);
-  if (!test) {
-    // The tests were told by each group's newest result; the points themselves have the word.
-    std::set<std::string> point_tests;
-    for (const db::MetricPoint& p : series.points) point_tests.insert(p.test);
-    if (point_tests.size() > 1) {
-      throw ApiError(http::status::unprocessable_entity, "ambiguous_test",
-                     "station '" + station + "' ran the tests " + SpcList(point_tests) +
-                         " in the period, each with its own '" + metric->name +
-                         "': choose one with test=",
-                     "test");
-    }
-  }
   std::vector<double> values;
   values.reserve(series.points.size());
   for (const db::MetricPoint& p : series.points) values.push_back(p.value);
@@ -470,6 +550,9 @@ Response SpcChart(Context& ctx) {
   out["station"] = station;
   out["metric"] = metric->name;
   out["test"] = chart_test ? json(*chart_test) : json(nullptr);
+  out["test_default"] = !test.has_value();
+  out["test_default_reason"] = chosen.reason.empty() ? json(nullptr) : json(chosen.reason);
+  out["test_plan"] = SpcPlanJson(plan);
   out["line"] = line ? json(*line) : json(nullptr);
   out["unit"] = SpcUnit(*metric, newest_group ? newest_group->newest_metrics : json());
   out["period"] = SpcPeriodJson(period);
@@ -491,7 +574,10 @@ Response SpcChart(Context& ctx) {
   if (series.points.empty()) {
     out["reason"] = "no pass/fail result of station '" + station + "'" +
                     (chart_test ? " in test '" + *chart_test + "'" : "") + " with a value of '" +
-                    metric->name + "' in the period";
+                    metric->name + "' in the period" +
+                    (test && !all_tests.empty() && !all_tests.contains(*test)
+                         ? " (its tests in the period: " + SpcList(all_tests) + ")"
+                         : "");
   } else {
     out["reason"] = nullptr;
   }
