@@ -30,16 +30,34 @@
     append(el, children);
     return el;
   }
+  // Children as h() takes them: nodes, or text; null, undefined and false are nothing (never the
+  // text "null", which the DOM's own append and replaceChildren would make of them); a missing
+  // number (NaN) or an object that is not a node is shown as "–" (and logged: it is a bug).
   function append(el, children) {
-    for (const c of children.flat(Infinity)) {
+    for (const c of [children].flat(Infinity)) {
       if (c === null || c === undefined || c === false) continue;
-      el.append(c instanceof Node ? c : document.createTextNode(String(c)));
+      if (c instanceof Node) {
+        el.append(c);
+      } else if ((typeof c === 'number' && !Number.isFinite(c)) || typeof c === 'object') {
+        console.error('epsqc console: a missing value would be shown as text:', c);
+        el.append(document.createTextNode('–'));
+      } else {
+        el.append(document.createTextNode(String(c)));
+      }
     }
     return el;
   }
+  // el's children replaced by `children` (as h() takes them); add(): appended.
+  function fill(el, ...children) {
+    el.replaceChildren();
+    return append(el, children);
+  }
+  function add(el, ...children) {
+    return append(el, children);
+  }
   function page(title, ...children) {
     document.title = title + ' · epsqc';
-    main.replaceChildren(h('h1', {}, title), ...children);
+    fill(main, h('h1', {}, title), ...children);
     main.focus({preventScroll: true});
   }
   function table(headers, rows, opts = {}) {
@@ -54,21 +72,46 @@
         h('tbody', {},
           rows.map(
               (r) => h(
-                  'tr', {}, r.map((c, i) => h('td', {class: numeric.has(i) ? 'num' : null}, c))))));
+                  'tr', {},
+                  r.map((c, i) => h('td', {class: numeric.has(i) ? 'num' : null}, orDash(c)))))));
   }
   function verdictCell(v) {
-    return h('span', {class: 'verdict-' + v}, v);
+    return v ? h('span', {class: 'verdict-' + v}, v) : '–';
+  }
+  // A value that may be missing, as a cell or text shows it: "–" for null, undefined, NaN.
+  function orDash(v) {
+    return v === null || v === undefined || (typeof v === 'number' && !Number.isFinite(v)) ? '–' :
+                                                                                             v;
+  }
+  // A count (or "–"), never "undefined".
+  function count(v) {
+    return typeof v === 'number' && Number.isFinite(v) ? String(v) : '–';
+  }
+  // "sp-eps-paper v2", without a missing half.
+  function versionText(profile, version) {
+    return (profile || '–') + (version !== null && version !== undefined ? ' v' + version : '');
+  }
+  // An audit entry's details in words: "previous: –, version: 1"; nested objects as key paths.
+  function detailsText(d, prefix = '') {
+    if (d === null || d === undefined) return prefix ? prefix + ': –' : '';
+    if (typeof d !== 'object') return (prefix ? prefix + ': ' : '') + String(d);
+    if (Array.isArray(d))
+      return (prefix ? prefix + ': ' : '') + d.map((x) => (x === null ? '–' : typeof x === 'object' ? JSON.stringify(x) : String(x))).join(', ');
+    return Object.entries(d)
+        .map(([k, v]) => detailsText(v, prefix ? prefix + '.' + k : k))
+        .filter(Boolean)
+        .join('; ');
   }
   function fmt(x, digits = 4) {
-    if (x === null || x === undefined || Number.isNaN(x)) return '–';
-    if (typeof x !== 'number') return String(x);
+    if (typeof x === 'string') return x || '–';
+    if (typeof x !== 'number' || !Number.isFinite(x)) return '–';
     if (x === 0) return '0';
     const a = Math.abs(x);
     if (a >= 1e5 || a < 1e-3) return x.toExponential(digits - 1);
     return Number(x.toPrecision(digits)).toString();
   }
   function pct(x) {
-    return x === null || x === undefined ? '–' : (100 * x).toFixed(1) + ' %';
+    return typeof x !== 'number' || !Number.isFinite(x) ? '–' : (100 * x).toFixed(1) + ' %';
   }
   function localTime(iso) {
     if (!iso) return '–';
@@ -85,10 +128,18 @@
       el.hidden = true;
     }, isError ? 9000 : 4000);
   }
-  function errorBox(e) {
-    const field = e.field ? ' (' + e.field + ')' : '';
+  // An error as a person reads it: what the daemon said and, when the field it names is a
+  // control of `form`, which control to change.
+  function errorBox(e, form) {
+    const control = form && e.field ? form.querySelector('[name="' + CSS.escape(e.field) + '"]') : null;
+    const label = control && control.closest('label') ?
+        control.closest('label').firstChild.textContent.trim() :
+        '';
+    const field = e.field && !label ? ' (' + e.field + ')' : '';
     return h(
-        'p', {class: 'error', role: 'alert'}, (e.status ? e.status + ' ' : '') + e.message + field);
+        'p', {class: 'error', role: 'alert'},
+        (e.status ? e.status + ' ' : '') + (e.message || 'the request failed') + field,
+        label ? h('span', {class: 'hint'}, ' — change ' + label + ' and try again.') : null);
   }
   function can(role) {
     return state.session && ROLE_RANK[state.session.role] >= ROLE_RANK[role];
@@ -204,6 +255,7 @@
       fig.epsqcPlot = plot;
       fig.dataset.series = String(data.length - 1);
       fig.dataset.points = String(data[0].length);
+      fig.dataset.drawn = '1';
     });
     return fig;
   }
@@ -309,14 +361,14 @@
                }),
                h('a', {href: '#/unit/' + encodeURIComponent(u.serial)}, u.serial),
                localTime(u.measured_at), u.line, u.station, u.test,
-               u.profile + ' v' + u.profile_version, u.attempt > 1 ? 'retest ' + u.attempt : '1',
+               versionText(u.profile, u.profile_version), u.attempt > 1 ? 'retest ' + u.attempt : '1',
                verdictCell(u.verdict)]);
       const next = data.next_cursor ?
           h('a',
             {href: '#/units' + qs(Object.assign({}, p, {cursor: data.next_cursor})), class: 'next'},
             'Older →') :
           h('span', {class: 'muted'}, 'end of the list');
-      out.replaceChildren(
+      fill(out,
           data.units.length ? table(
                                   [
                                     'Pick', 'Serial', 'Measured', 'Line', 'Station', 'Test',
@@ -333,7 +385,7 @@
                 null,
             next));
     } catch (e) {
-      out.replaceChildren(errorBox(e));
+      fill(out, errorBox(e, form));
     }
   });
   function field(label, input) {
@@ -354,11 +406,11 @@
   function refreshPicked() {
     if (!pickedEl) return;
     const list = picked.load();
-    pickedEl.replaceChildren(
+    fill(pickedEl,
         h('strong', {}, list.length + ' picked'), ' ',
         list.length ?
             h('span', {class: 'muted'},
-              list.slice(0, 8).map((x) => x.serial + ' (' + x.test + ')').join(', ') +
+              list.slice(0, 8).map((x) => x.serial + (x.test ? ' (' + x.test + ')' : '')).join(', ') +
                   (list.length > 8 ? ', …' : '')) :
             h('span', {class: 'muted'},
               'tick units to compare, diagnose or fit them in the lab, or to teach a profile from them'),
@@ -401,7 +453,7 @@
         unit.measurements.map(
             (m, i) =>
                 [String(i + 1), localTime(m.measured_at), m.test, m.station,
-                 m.profile + ' v' + m.profile_version, verdictCell(m.verdict)]),
+                 versionText(m.profile, m.profile_version), verdictCell(m.verdict)]),
         {caption: 'every attempt, oldest first (retest history)'});
     const actions =
         h('p', {class: 'no-print'}, h('button', {type: 'button', onclick: () => print()}, 'Print'),
@@ -422,7 +474,7 @@
         'Unit ' + serial, summary, actions, h('h2', {}, 'Retest history'), history,
         h('h2', {}, 'Attempts'), attempts);
     // Newest first: the attempt a person looks for is the last one.
-    for (const m of [...unit.measurements].reverse()) attempts.append(await attemptView(m));
+    for (const m of [...unit.measurements].reverse()) add(attempts, await attemptView(m));
   });
   function card(value, label) {
     return h(
@@ -438,29 +490,29 @@
     try {
       detail = await api('GET', '/api/v1/measurements/' + m.id);
     } catch (e) {
-      box.append(errorBox(e));
+      add(box, errorBox(e));
       return box;
     }
     const r = detail.result || {};
-    if (r.message) box.append(h('p', {}, r.message));
+    if (r.message) add(box, h('p', {}, r.message));
     const violations = r.violations || [];
     if (violations.length) {
-      box.append(
+      add(box,
           h('h4', {}, 'Violations'),
           h('ul', {class: 'violations'},
-            violations.map((v) => h('li', {}, v.message || (v.kind + ' ' + v.name)))));
+            violations.map((v) => h('li', {}, v.message || [v.kind, v.name].filter(Boolean).join(' ') || 'a band'))));
     } else if (m.verdict === 'pass') {
-      box.append(h('p', {class: 'muted'}, 'Every band held.'));
+      add(box, h('p', {class: 'muted'}, 'Every band held.'));
     }
     const causes = r.probable_causes || [];
     if (causes.length) {
-      box.append(
+      add(box,
           h('h4', {}, 'Probable cause'),
           table(
               ['Cause', 'Values', 'Explains'],
               causes.slice(0, 5).map(
                   (c) =>
-                      [(c.physics ? c.physics + ': ' : '') + (c.effect || c.parameter || c.kind),
+                      [(c.physics ? c.physics + ': ' : '') + (c.effect || c.parameter || c.kind || '–'),
                        Object.entries(c.params || {})
                            .map(
                                ([k, v]) => k + ' = ' + fmt(v) +
@@ -470,17 +522,17 @@
               {numeric: [2], class: 'causes'}));
     }
     const params = h('div', {class: 'parameters-box'});
-    box.append(params);
+    add(box, params);
     const charts =
         h('div', {class: 'envelope'},
           h('p', {class: 'muted'}, 'Drawing the trace against its band…'));
-    box.append(charts);
+    add(box, charts);
     api('GET', '/api/v1/measurements/' + m.id + '/envelope')
         .then((env) => {
-          charts.replaceChildren(...envelopeCharts(env));
-          params.replaceChildren(...parameterTable(env.parameters || {}));
+          fill(charts, ...envelopeCharts(env));
+          fill(params, ...parameterTable(env.parameters || {}));
         })
-        .catch((e) => charts.replaceChildren(errorBox(e)));
+        .catch((e) => fill(charts, errorBox(e)));
     return box;
   }
   // The parameters identified on the unit's own trace against their band (the envelope
@@ -591,7 +643,7 @@
     try {
       r = await api('GET', '/api/v1/reports/shift' + qs(q));
     } catch (e) {
-      out.replaceChildren(errorBox(e));
+      fill(out, errorBox(e, form));
       return;
     }
     const which = {date: r.date, shift: r.shift, line: r.line || ''};
@@ -643,14 +695,14 @@
               ],
               scales: {
                 x: {time: false, range: [-0.6, Math.max(0, hours.length - 1) + 0.6]},
-                y: {range: [0, Math.max(1, ...hours.map((x) => x.results)) * 1.1]}
+                y: {range: [0, Math.max(1, ...stacked(hours)[1]) * 1.1]}
               },
               axes:
                   [
                     {
                       values: (u, ticks) =>
                           ticks
-                              .map((t) => (Number.isInteger(t) && hours[t] ? hours[t].label : '')),
+                              .map((t) => (Number.isInteger(t) && hours[t] ? hours[t].label || '' : '')),
                       splits: () => hours.map((_, i) => i)
                     },
                     {label: 'results'}
@@ -669,15 +721,15 @@
     const reasons = r.failure_reasons || [];
     const byBand = reasons.length ?
         paretoChart(
-            'failures by band (Pareto)', reasons.map((x) => x.kind + (x.name ? ' ' + x.name : '')),
+            'failures by band (Pareto)', reasons.map((x) => [x.kind, x.name].filter(Boolean).join(' ')),
             reasons.map((x) => x.results)) :
         null;
     const breakdown = (rows, key) => table(
         [key, 'Tested', 'Passed', 'Failed', 'Invalid', 'First-pass yield', 'Final yield'],
         rows.map(
             (x) =>
-                [x[key.toLowerCase()], String(x.tested), String(x.passed), String(x.failed),
-                 String(x.invalid), pct(x.first_pass_yield), pct(x.final_yield)]),
+                [x[key.toLowerCase()], count(x.tested), count(x.passed), count(x.failed),
+                 count(x.invalid), pct(x.first_pass_yield), pct(x.final_yield)]),
         {numeric: [1, 2, 3, 4, 5, 6]});
     const notPassed = table(
         ['Serial', 'Last result', 'Line', 'Station', 'Test', 'Verdict', 'Why'],
@@ -688,7 +740,7 @@
                      localTime(u.at), u.line, u.station, u.test, verdictCell(u.verdict),
                      u.message || '']),
         {class: 'not-passed'});
-    out.replaceChildren(
+    fill(out,
         nav, head, cards, hourly,
         h('div', {class: 'grid2'}, h('div', {}, pareto), h('div', {}, byBand)),
         h('h2', {}, 'Units that did not pass'),
@@ -701,7 +753,7 @@
   });
   function numberCard(v, label) {
     return h(
-        'div', {class: 'card'}, h('div', {class: 'value'}, String(v)),
+        'div', {class: 'card'}, h('div', {class: 'value'}, typeof v === 'number' ? count(v) : orDash(v)),
         h('div', {class: 'label'}, label));
   }
   // Stacked bar columns (pass at the bottom): uPlot draws each bar from 0, so the columns are
@@ -710,16 +762,23 @@
 
   function stacked(hours) {
     const x = hours.map((_, i) => i);
-    const pass = hours.map((q) => q.pass);
-    const fail = hours.map((q) => q.pass + q.fail);
-    const all = hours.map((q) => q.pass + q.fail + q.invalid);
+    const n = (v) => (typeof v === 'number' && Number.isFinite(v) ? v : 0);
+    const pass = hours.map((q) => n(q.pass));
+    const fail = hours.map((q) => n(q.pass) + n(q.fail));
+    const all = hours.map((q) => n(q.pass) + n(q.fail) + n(q.invalid));
     return [x, all, fail, pass];
   }
 
-  // Categories sorted by count as bars, and their cumulative share as a line (right axis).
+  // Categories sorted by count as horizontal bars (SVG): each category's name on its own row at
+  // the left (shortened to the room there, the whole name as its tooltip and in the table under
+  // the chart), its count and the cumulative share at the bar's end. Names as long as
+  // "envelope theta_sw" never run into each other, whatever the number of categories.
   function paretoChart(title, labels, counts) {
+    counts = counts.map((v) => (typeof v === 'number' && Number.isFinite(v) ? v : 0));
     const order = counts.map((c, i) => i).sort((a, b) => counts[b] - counts[a]);
-    const l = order.map((i) => labels[i]);
+    const l = order.map((i) => (labels[i] === null || labels[i] === undefined || labels[i] === '' ?
+                                    '–' :
+                                    String(labels[i])));
     const c = order.map((i) => counts[i]);
     const total = c.reduce((a, b) => a + b, 0) || 1;
     let run = 0;
@@ -727,56 +786,69 @@
       run += v;
       return 100 * run / total;
     });
-    const x = c.map((_, i) => i);
-    const fig =
-        chart(
-            title, {
-              series: [
-                {label: 'category', value: (u, v) => (v === null ? '' : l[v] || '')}, {
-                  label: 'failed results',
-                  fill: 'rgba(194,29,29,.7)',
-                  stroke: '#c21d1d',
-                  paths: bars,
-                  scale: 'n'
-                },
-                {
-                  label: 'cumulative %',
-                  stroke: '#1f2d3d',
-                  width: 2,
-                  scale: '%',
-                  points: {show: true}
-                }
-              ],
-              scales: {
-                x: {time: false, range: [-0.6, c.length - 0.4]},
-                n: {range: [0, Math.max(...c) * 1.15]},
-                '%': {range: [0, 100]}
-              },
-              axes:
-                  [
-                    {
-                      values: (u, ticks) => ticks
-                                                .map(
-                                                    (t) =>
-                                                        (Number.isInteger(t) && l[t] !== undefined ?
-                                                             shorten(l[t], 14) :
-                                                             '')),
-                      splits: () => x,
-                      size: 60
-                    },
-                    {scale: 'n', label: 'results'},
-                    {scale: '%', side: 1, label: 'cumulative %', grid: {show: false}}
-                  ],
-            },
-            [x, c, cum], 260);
-    fig.classList.add('pareto');
-    fig.append(table(
+    const fig = h(
+        'figure', {class: 'chart pareto', role: 'group', 'aria-label': title},
+        h('figcaption', {}, title));
+    const summary = title + ': ' +
+        l.map((name, i) => name + ' ' + c[i] + ' (' + cum[i].toFixed(0) + ' % cumulative)')
+            .join(', ');
+    // Drawn once the figure is in the page: the bars take its width, the names are measured.
+    requestAnimationFrame(() => {
+      const row = 26, top = 4, width = Math.max(320, (fig.clientWidth || 600) - 4);
+      const labelWidth = Math.min(240, Math.round(width * 0.38));
+      const barLeft = labelWidth + 10, barRight = width - 110;
+      const max = Math.max(1, ...c);
+      const svg = svgEl(
+          'svg', {
+            width, height: top + row * l.length + 4, viewBox: '0 0 ' + width + ' ' +
+                (top + row * l.length + 4),
+            role: 'img', 'aria-label': summary, class: 'pareto-svg'
+          });
+      fig.insertBefore(svg, fig.children[1] || null);
+      l.forEach((name, i) => {
+        const y = top + i * row;
+        const w = Math.max(2, (barRight - barLeft) * c[i] / max);
+        const label = svgEl(
+            'text', {x: labelWidth, y: y + row / 2, 'text-anchor': 'end', 'dominant-baseline':
+                         'central', class: 'pareto-label'});
+        label.textContent = name;
+        svg.append(label);
+        fitText(label, name, labelWidth);
+        svg.append(svgEl('rect', {
+          x: barLeft, y: y + 4, width: w, height: row - 8, class: 'pareto-bar'
+        }));
+        const value = svgEl('text', {
+          x: barLeft + w + 6, y: y + row / 2, 'dominant-baseline': 'central', class: 'pareto-value'
+        });
+        value.textContent = c[i] + ' · ' + cum[i].toFixed(0) + ' %';
+        svg.append(value);
+      });
+      fig.dataset.series = '1';
+      fig.dataset.points = String(l.length);
+      fig.dataset.drawn = '1';
+    });
+    add(fig, h('p', {class: 'legend-note'}, 'at the end of each bar: failed results · cumulative share'),
+        table(
         ['Category', 'Failed results', 'Cumulative'],
         l.map((name, i) => [name, String(c[i]), cum[i].toFixed(0) + ' %']), {numeric: [1, 2]}));
     return fig;
   }
-  function shorten(s, n) {
-    return s.length > n ? s.slice(0, n - 1) + '…' : s;
+  function svgEl(tag, attrs) {
+    const el = document.createElementNS('http://www.w3.org/2000/svg', tag);
+    for (const [k, v] of Object.entries(attrs || {})) el.setAttribute(k, String(v));
+    return el;
+  }
+  // Shortens an SVG text to `room` px with an ellipsis; the whole text becomes its tooltip.
+  function fitText(el, text, room) {
+    if (el.getComputedTextLength() <= room) return;
+    let n = text.length;
+    while (n > 1) {
+      el.textContent = text.slice(0, --n) + '…';
+      if (el.getComputedTextLength() <= room) break;
+    }
+    const tip = svgEl('title', {});
+    tip.textContent = text;
+    el.append(tip);
   }
 
   // ------------------------------------------------------------------------------------------
@@ -820,21 +892,23 @@
     const out = h('div', {});
     page('SPC', form, out);
     if (!station || !metric) {
-      out.append(h('p', {}, 'No results with metrics in this period.'));
+      add(out, h('p', {}, 'No results with metrics in this period.'));
       return;
     }
     let s;
     try {
       s = await api('GET', '/api/v1/spc' + qs({station, metric, from, to}));
     } catch (e) {
-      out.append(errorBox(e));
+      add(out, errorBox(e));
       return;
     }
-    out.append(...spcView(s));
+    add(out, ...spcView(s));
   });
   // The I-MR chart of GET /api/v1/spc (docs/spc.md): individuals with CL and the 3-sigma
   // limits, the points that complete a broken rule marked; the moving range with its UCL;
   // capability against the band's limits.
+  // Ticks of a count axis: whole numbers only (a unit 1.5 is no unit).
+  const WHOLE = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000];
   function spcView(s) {
     const pts = s.points || [];
     const x = pts.map((_, i) => i + 1);
@@ -862,7 +936,7 @@
             }
           ],
           scales: {x: {time: false}},
-          axes: [{label: 'unit (in time order)'}, {size: 70}],
+          axes: [{label: 'unit (in time order)', incrs: WHOLE}, {size: 70}],
         },
         [x, vals, flat(ind.centre), flat(ind.ucl), flat(ind.lcl), flagged], 260);
     ichart.classList.add('spc-i');
@@ -876,14 +950,14 @@
             {label: 'MR-bar', stroke: '#1a7f37'}, {label: 'UCL', stroke: '#c21d1d', dash: [6, 4]}
           ],
           scales: {x: {time: false}},
-          axes: [{}, {size: 70}],
+          axes: [{incrs: WHOLE}, {size: 70}],
         },
         [x, mr, flat(mrc.centre), flat(mrc.ucl)], 170));
     const cap = s.capability || {};
     const capTable = table(
         ['', 'Value'],
         [
-          ['n', String(s.n)], ['LSL', fmt(cap.lsl)], ['USL', fmt(cap.usl)],
+          ['n', count(s.n)], ['LSL', fmt(cap.lsl)], ['USL', fmt(cap.usl)],
           ['mean', fmt(cap.mean)], ['σ within (MR-bar/d2)', fmt(cap.sigma_within)],
           ['σ overall', fmt(cap.sigma_overall)], ['Cp', fmt(cap.cp, 3)], ['Cpk', fmt(cap.cpk, 3)],
           ['Pp', fmt(cap.pp, 3)], ['Ppk', fmt(cap.ppk, 3)]
@@ -922,7 +996,7 @@
             data.profiles.map(
                 (x) =>
                     [h('a', {href: '#/profiles/' + encodeURIComponent(x.name)}, x.name),
-                     String(x.latest_version), x.active_version ? 'v' + x.active_version : 'none',
+                     count(x.latest_version), x.active_version ? 'v' + x.active_version : 'none',
                      localTime(x.created_at)]),
             {numeric: [1]}));
   });
@@ -980,7 +1054,7 @@
             (audit.entries || audit.audit || [])
                 .slice()
                 .reverse()
-                .map((a) => [localTime(a.at), a.actor, a.action, JSON.stringify(a.details)]),
+                .map((a) => [localTime(a.at), a.actor, a.action, detailsText(a.details)]),
             {class: 'audit'}));
     if (versions.length > 1) showDiff(name, p.from || last - 1, p.to || last, diffOut);
   });
@@ -993,11 +1067,11 @@
                            (c) =>
                                [c.path, h('span', {class: 'from'}, short(c.from)),
                                 h('span', {class: 'to'}, short(c.to))]);
-      out.replaceChildren(
+      fill(out,
           rows.length ? table(['Path', 'v' + from, 'v' + to], rows, {class: 'diff'}) :
                         h('p', {}, 'v' + from + ' and v' + to + ' are the same.'));
     } catch (e) {
-      out.replaceChildren(errorBox(e));
+      fill(out, errorBox(e));
     }
   }
   function short(v) {
@@ -1053,17 +1127,17 @@
     try {
       const job = await api(
           'POST', '/api/v1/profiles/' + encodeURIComponent(name) + '/reevaluate', {version});
-      out.replaceChildren(h('h2', {}, 'Re-evaluation of the stored units against v' + version));
+      fill(out, h('h2', {}, 'Re-evaluation of the stored units against v' + version));
       await followJob(job.id, out, (res) => reevaluationView(res));
     } catch (e) {
-      out.replaceChildren(errorBox(e));
+      fill(out, errorBox(e));
     }
   }
   function reevaluationView(r) {
     const changed = r.changed || [];
     return [
       h('p', {},
-        r.measurements + ' measurements: stored ' + countText(r.stored) + '; with v' + r.draft +
+        count(r.measurements) + ' measurements: stored ' + countText(r.stored) + '; with v' + r.draft +
             ' ' + countText(r.with_draft) + '.'),
       changed.length ?
           table(
@@ -1078,7 +1152,7 @@
     ];
   }
   function countText(c) {
-    return c ? c.pass + ' pass, ' + c.fail + ' fail, ' + c.invalid + ' invalid' : '–';
+    return c ? count(c.pass) + ' pass, ' + count(c.fail) + ' fail, ' + count(c.invalid) + ' invalid' : '–';
   }
   function teachInPanel(name) {
     const list = picked.load().filter((x) => x.profile === name);
@@ -1101,9 +1175,9 @@
         if (f.get('comment').trim()) body.comment = f.get('comment').trim();
         const r =
             await api('POST', '/api/v1/profiles/' + encodeURIComponent(name) + '/teach-in', body);
-        out.replaceChildren(
+        fill(out,
             h('p', {},
-              'Stored as v' + r.version + ' (from v' + r.based_on + ', ' + r.units +
+              'Stored as v' + count(r.version) + ' (from v' + count(r.based_on) + ', ' + count(r.units) +
                   ' units, not active). Re-evaluate it before activating.'),
             table(
                 ['Band item', 'Mean', 'σ', 'Lower', 'Upper', 'Unit'],
@@ -1114,7 +1188,7 @@
                              l.unit || '']),
                 {numeric: [1, 2, 3, 4]}));
       } catch (e) {
-        out.replaceChildren(errorBox(e));
+        fill(out, errorBox(e, form));
       }
     });
     return h(
@@ -1129,7 +1203,7 @@
   function historyChart(name, versions) {
     const box = h('div', {class: 'history'}, h('p', {class: 'muted'}, 'Loading…'));
     if (!versions.length) {
-      box.replaceChildren(h('p', {}, 'No version.'));
+      fill(box, h('p', {}, 'No version.'));
       return box;
     }
     const last = versions[versions.length - 1].version;
@@ -1137,7 +1211,7 @@
         .then((doc) => {
           const hist = doc.history || (doc.document && doc.document.history) || [];
           if (!hist.length) {
-            box.replaceChildren(
+            fill(box,
                 h('p', {},
                   'No model change applied from the lab yet (the document has no history).'));
             return;
@@ -1180,14 +1254,14 @@
               data, 260);
           fig.classList.add('history-chart');
           fig.dataset.errors = JSON.stringify(data.slice(1, -1));
-          box.replaceChildren(
+          fill(box,
               fig,
               table(
                   ['Version', 'Change', 'Date'],
                   hist.map((e) => ['v' + e.version, e.change || '', e.date || '']),
                   {class: 'history-table'}));
         })
-        .catch((e) => box.replaceChildren(errorBox(e)));
+        .catch((e) => fill(box, errorBox(e)));
     return box;
   }
 
@@ -1241,7 +1315,7 @@
         const job = await api('POST', '/api/v1/lab/jobs', body);
         go('/lab/jobs/' + job.id);
       } catch (e) {
-        out.replaceChildren(errorBox(e));
+        fill(out, errorBox(e, form));
       }
     });
     const jobs = await api('GET', '/api/v1/lab/jobs');
@@ -1280,13 +1354,13 @@
         },
           'Cancel');
     const box = h('div', {class: 'job', dataset: {job: id}}, bar, text, cancel);
-    out.append(box);
+    add(out, box);
     for (;;) {
       let job;
       try {
         job = await api('GET', '/api/v1/lab/jobs/' + id);
       } catch (e) {
-        box.replaceChildren(errorBox(e));
+        fill(box, errorBox(e));
         return;
       }
       bar.value = job.progress || 0;
@@ -1295,9 +1369,9 @@
       if (['done', 'failed', 'cancelled'].includes(job.state)) {
         cancel.remove();
         if (job.state === 'done')
-          box.append(...[].concat(view(job.result, job)));
+          add(box, ...[].concat(view(job.result, job)));
         else
-          box.append(errorBox(
+          add(box, errorBox(
               {message: (job.error && (job.error.code + ': ' + job.error.message)) || job.state}));
         return;
       }
@@ -1392,8 +1466,8 @@
   function compareView(r) {
     const box = h('div', {class: 'compare'});
     for (const tr of r.traces || []) {
-      box.append(h('h3', {}, tr.source + ' (' + tr.test + ')'));
-      box.append(table(
+      add(box, h('h3', {}, tr.source + ' (' + tr.test + ')'));
+      add(box, table(
           ['Channel', 'RMS', 'max |dev|', 'fit %', 'RMS / noise'],
           Object.entries(tr.channels || {})
               .map(
@@ -1403,7 +1477,7 @@
           {numeric: [1, 2, 3, 4]}));
       for (const [ch, c] of Object.entries(tr.channels || {})) {
         if (c.chirp && c.chirp.frequency) {
-          box.append(chart(
+          add(box, chart(
               ch + ': amplitude ratio measured / model against frequency', {
                 series: [
                   {label: 'f [Hz]'}, {label: 'ratio', stroke: '#0b5cad'},
@@ -1416,7 +1490,7 @@
         }
         const v = c.velocity && (c.velocity.omega_pg || c.velocity.v_r);
         if (v && v.bins && v.bins.length) {
-          box.append(chart(
+          add(box, chart(
               ch + ': mean residual against velocity [' + v.unit + ']', {
                 series: [
                   {label: 'v'}, {label: 'mean residual', stroke: '#8250df', points: {show: true}}
@@ -1427,7 +1501,7 @@
               [v.bins.map((b) => (b.v_lo + b.v_hi) / 2), v.bins.map((b) => b.mean)], 200));
         }
         if (c.motor_orders && c.motor_orders.orders) {
-          box.append(chart(
+          add(box, chart(
               ch + ': residual amplitude per motor order', {
                 series: [
                   {label: 'order'},
@@ -1446,17 +1520,17 @@
   // measurement, the profile's model (before) and the model with the candidate (after), and
   // the residual of each; the legend carries the RMS of each residual against the noise.
   async function showOverlay(job, candidate, box) {
-    box.replaceChildren(h('p', {class: 'muted'}, 'Simulating the runs before and after…'));
+    fill(box, h('p', {class: 'muted'}, 'Simulating the runs before and after…'));
     let o;
     try {
       o = await api('GET', '/api/v1/lab/jobs/' + job.id + '/overlay' +
                                qs(job.kind === 'diagnose' ? {candidate} : {}));
     } catch (e) {
-      box.replaceChildren(errorBox(e));
+      fill(box, errorBox(e));
       return;
     }
     const out = [];
-    if (o.after_model) out.push(h('p', {}, 'after = ' + o.after_model.change));
+    if (o.after_model && o.after_model.change) out.push(h('p', {}, 'after = ' + o.after_model.change));
     if (o.after_error) out.push(h('p', {class: 'error'}, o.after_error));
     for (const run of o.runs || []) {
       for (const [name, c] of Object.entries(run.channels || {})) {
@@ -1470,7 +1544,7 @@
           series.push({label: 'model after (' + ratio(c.rms_after) + ')', stroke: '#c21d1d', width: 1.5});
           data.push(c.after);
         }
-        const fig = chart(run.serial + ' ' + run.test + ': ' + name + ' [' + c.unit + ']', {
+        const fig = chart(run.serial + ' ' + run.test + ': ' + name + (c.unit ? ' [' + c.unit + ']' : ''), {
           series, scales: {x: {time: false}}, axes: [{label: 't [s]'}, {size: 70}]
         }, data, 220);
         fig.classList.add('overlay-chart');
@@ -1480,7 +1554,7 @@
       }
     }
     if ((o.left_out || []).length) out.push(h('p', {class: 'muted'}, (o.left_out.length) + ' more runs not drawn'));
-    box.replaceChildren(...out);
+    fill(box, ...out);
   }
   async function applyCandidate(job, candidate, button) {
     button.disabled = true;
@@ -1520,12 +1594,11 @@
       try {
         const t = await api('POST', '/api/v1/tokens', body);
         await renderTokens();
-        document.getElementById('new-token')
-            .replaceChildren(
+        fill(document.getElementById('new-token'),
                 h('p', {}, 'The token of ' + body.name + ' — shown this once, copy it now:'),
                 h('p', {class: 'secret'}, t.token));
       } catch (e) {
-        shown.replaceChildren(errorBox(e));
+        fill(shown, errorBox(e, form));
       }
     });
     const rows = data.tokens.map(
