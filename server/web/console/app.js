@@ -854,26 +854,95 @@
   // ------------------------------------------------------------------------------------------
   // SPC
 
+  // The SPC page: a chart of one metric of one station in one test (docs/spc.md). Its controls
+  // only offer what the period's results carry (GET /api/v1/spc/metrics): a station's tests,
+  // that test's metrics; a choice the period does not have falls back to the default, said so.
+  const SPC_MAX_DAYS = 92;
+  function spcPeriodProblem(from, to) {
+    const f = from ? Date.parse(from) : NaN, t = to ? Date.parse(to) : Date.now();
+    if (from && Number.isNaN(f)) return 'From is not a date and time: set From again.';
+    if (to && Number.isNaN(t)) return 'To is not a date and time: set To again.';
+    const f2 = from ? f : t - 7 * 86400e3;
+    if (!(f2 < t)) return 'From must be before To' + (to ? '' : ' (now, when To is empty)') + ': change From or To.';
+    if (t - f2 > SPC_MAX_DAYS * 86400e3)
+      return 'A chart spans at most ' + SPC_MAX_DAYS + ' days: move From and To closer together.';
+    return null;
+  }
   route('/spc', async (p) => {
     const now = new Date();
     const from = p.from || new Date(now.getTime() - 7 * 86400e3).toISOString();
     const to = p.to || '';
-    let catalog = null;
-    try {
-      catalog = await api('GET', '/api/v1/spc/metrics' + qs({from, to}));
-    } catch (e) {
-      page('SPC', errorBox(e));
-      return;
+    const notes = [];
+    let catalog = null, catalogError = null;
+    const periodProblem = spcPeriodProblem(from, to);
+    if (!periodProblem) {
+      try {
+        catalog = await api('GET', '/api/v1/spc/metrics' + qs({from, to}));
+      } catch (e) {
+        catalogError = e;
+      }
     }
-    const stations = catalog.stations || [];
-    const station = p.station || (stations[0] && stations[0].station) || '';
-    const st = stations.find((s) => s.station === station);
-    const metrics = (st && st.metrics) || [];
-    const metric = p.metric || (metrics.find((m) => m === 'rms.T_tb') || metrics[0] || '');
+    const stations = (catalog && catalog.stations) || [];
+    const testsOf = (st) => (st ? st.tests.filter((t) => (t.metrics || []).length) : []);
+    let st = stations.find((x) => x.station === p.station);
+    if (p.station && !st && stations.length)
+      notes.push('Station ' + p.station + ' has no result with metrics in this period: showing ' +
+                 stations[0].station + '.');
+    st = st || stations.find((x) => testsOf(x).length) || stations[0];
+    const defaultTest = (x) => {
+      const tests = testsOf(x);
+      return tests.find((t) => t.test === (x && x.default_test)) || tests[0];
+    };
+    let test = testsOf(st).find((t) => t.test === p.test);
+    if (p.test && !test && testsOf(st).length)
+      notes.push('Station ' + st.station + ' ran no test ' + p.test +
+                 ' with metrics in this period: showing ' + defaultTest(st).test + '.');
+    const testChosen = Boolean(test);
+    test = test || defaultTest(st);
+    const defaultMetric = (t) => {
+      const m = (t && t.metrics) || [];
+      return m.includes('rms.T_tb') ? 'rms.T_tb' : (m[0] || '');
+    };
+    let metric = test && test.metrics.includes(p.metric) ? p.metric : '';
+    if (p.metric && !metric && test)
+      notes.push('Test ' + test.test + ' at ' + st.station + ' has no ' + p.metric +
+                 ' in this period: showing ' + defaultMetric(test) + '.');
+    metric = metric || defaultMetric(test);
+
+    // The controls: choosing a station offers its tests, choosing a test its metrics.
+    const stationSelect =
+        select('station', stations.map((x) => [x.station, x.station]), st ? st.station : '');
+    const testSelect = select('test', [], '');
+    const metricSelect = select('metric', [], '');
+    const fillTests = (x, value) => {
+      fill(testSelect, ...testsOf(x).map(
+          (t) => h('option', {value: t.test, selected: t.test === value},
+                   t.test + (x.default_test === t.test ? ' (first of the plan)' : ''))));
+    };
+    const fillMetrics = (t, value) => {
+      const m = (t && t.metrics) || [];
+      fill(metricSelect,
+          ...m.map((name) => h('option', {value: name, selected: name === value}, name)));
+    };
+    fillTests(st, test ? test.test : '');
+    fillMetrics(test, metric);
+    stationSelect.addEventListener('change', () => {
+      const x = stations.find((y) => y.station === stationSelect.value);
+      const t = defaultTest(x);
+      fillTests(x, t ? t.test : '');
+      fillMetrics(t, defaultMetric(t));
+    });
+    testSelect.addEventListener('change', () => {
+      const x = stations.find((y) => y.station === stationSelect.value);
+      const t = testsOf(x).find((y) => y.test === testSelect.value);
+      fillMetrics(t, t && t.metrics.includes(metricSelect.value) ? metricSelect.value : defaultMetric(t));
+    });
+    const nothing = !stations.length;
+    for (const el of [stationSelect, testSelect, metricSelect]) el.disabled = nothing;
+    const problem = h('div', {class: 'form-problem'});
     const form = h(
         'form', {class: 'filters', 'aria-label': 'Choose a chart'},
-        field('Station', select('station', stations.map((s) => [s.station, s.station]), station)),
-        field('Metric', select('metric', metrics.map((m) => [m, m]), metric)),
+        field('Station', stationSelect), field('Test', testSelect), field('Metric', metricSelect),
         field(
             'From', h('input', {type: 'datetime-local', name: 'from', value: localFromIso(from)})),
         field('To', h('input', {type: 'datetime-local', name: 'to', value: localFromIso(to)})),
@@ -881,27 +950,49 @@
     form.addEventListener('submit', (ev) => {
       ev.preventDefault();
       const f = new FormData(form);
-      const s = f.get('station');
-      go('/spc', {
-        station: s,
-        metric: s === station ? f.get('metric') : '',
+      const next = {
+        station: f.get('station') || '',
+        test: f.get('test') || '',
+        metric: f.get('metric') || '',
         from: isoFromLocal(f.get('from')),
         to: isoFromLocal(f.get('to'))
-      });
+      };
+      const bad = spcPeriodProblem(next.from, next.to);
+      if (bad) {
+        fill(problem, h('p', {class: 'error', role: 'alert'}, bad));
+        return;
+      }
+      go('/spc', next);
     });
     const out = h('div', {});
-    page('SPC', form, out);
-    if (!station || !metric) {
-      add(out, h('p', {}, 'No results with metrics in this period.'));
+    page('SPC', form, problem, out);
+    if (periodProblem) {
+      fill(problem, h('p', {class: 'error', role: 'alert'}, periodProblem));
+      return;
+    }
+    if (catalogError) {
+      add(out, errorBox(catalogError, form));
+      return;
+    }
+    for (const n of notes) add(out, h('p', {class: 'muted note'}, n));
+    if (!st || !test || !metric) {
+      add(out, h('p', {}, 'No result with metrics in this period: choose a longer period (From, To).'));
       return;
     }
     let s;
     try {
-      s = await api('GET', '/api/v1/spc' + qs({station, metric, from, to}));
+      // Without a test chosen, the daemon takes the first of the station's test plan and says so.
+      s = await api('GET', '/api/v1/spc' +
+                               qs({station: st.station, test: testChosen ? test.test : '', metric, from, to}));
     } catch (e) {
-      add(out, errorBox(e));
+      add(out, errorBox(e, form));
       return;
     }
+    if (s.test && s.test !== testSelect.value) fillTests(st, s.test);
+    if (s.test_default && s.test_default_reason)
+      add(out, h('p', {class: 'muted test-default'},
+                 s.test_default_reason.charAt(0).toUpperCase() + s.test_default_reason.slice(1) +
+                     '. Choose another under Test.'));
     add(out, ...spcView(s));
   });
   // The I-MR chart of GET /api/v1/spc (docs/spc.md): individuals with CL and the 3-sigma
