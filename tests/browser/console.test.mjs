@@ -117,8 +117,8 @@ const paper = JSON.parse(fs.readFileSync(path.join(source, 'profiles/sp-eps-pape
 const hidden = structuredClone(paper);
 hidden.model.effects.push({ type: 'rack_coulomb', params: { F: 40 } });
 fs.writeFileSync(path.join(work, 'hidden.json'), JSON.stringify(hidden));
-function trace(profileFile, seed) {
-  const csv = execFileSync(epsqc, ['simulate', '--profile', profileFile, '--test', 'pulse', '--channels', 't,T_in,T_tb,theta_sw',
+function trace(profileFile, seed, test = 'pulse') {
+  const csv = execFileSync(epsqc, ['simulate', '--profile', profileFile, '--test', test, '--channels', 't,T_in,T_tb,theta_sw',
     '--noise', 'T_tb=0.005', '--noise', 'theta_sw=0.0005', '--seed', String(seed)], { encoding: 'utf8', maxBuffer: 64 << 20 });
   const lines = csv.split('\n').filter((l) => l && !l.startsWith('#'));
   const names = lines[0].split(',').map((n) => n.replace(/\[.*\]$/, ''));
@@ -126,9 +126,9 @@ function trace(profileFile, seed) {
   for (const l of lines.slice(1)) l.split(',').forEach((v, i) => cols[names[i]].push(Number(v)));
   return cols;
 }
-async function submit(serial, channels, minutesAgo) {
+async function submit(serial, channels, minutesAgo, test = 'pulse') {
   const body = {
-    serial, station: 'L1-EOL-01', line: 'L1', profile: 'sp-eps-paper', test: 'pulse',
+    serial, station: 'L1-EOL-01', line: 'L1', profile: 'sp-eps-paper', test,
     measured_at: new Date(Date.now() - minutesAgo * 60e3).toISOString(), channels,
   };
   const res = await fetch(base + '/api/v1/measurements', {
@@ -156,6 +156,16 @@ async function newPage() {
   // The console's Content-Security-Policy must hold for everything it does (uPlot included).
   await p.evaluateOnNewDocument(() => {
     document.addEventListener('securitypolicyviolation', (e) => console.error('CSP violation: ' + e.violatedDirective + ' ' + e.blockedURI));
+    // The console's requests under way, for settled() below.
+    const inFlight = new Map();
+    let next = 0;
+    window.epsqcInFlight = () => [...inFlight.values()];
+    const original = window.fetch;
+    window.fetch = function (...a) {
+      const id = next++;
+      inFlight.set(id, String(a[0]));
+      return original.apply(this, a).finally(() => inFlight.delete(id));
+    };
   });
   return p;
 }
@@ -184,15 +194,176 @@ async function show(p, hash, selector) {
   await p.evaluate((h) => { location.hash = h; }, hash);
   await p.waitForSelector(selector, { timeout: 30000 });
 }
-// The charts are drawn by uPlot into canvases once their figure is in the page.
+// The charts are drawn (by uPlot into canvases, the Pareto charts as SVG) once their figure is
+// in the page; app.js marks each drawn figure data-drawn.
 async function chartsDrawn(p, selector) {
   await p.waitForFunction((s) => [...document.querySelectorAll(s)].length > 0 &&
-    [...document.querySelectorAll(s)].every((f) => f.querySelector('canvas')), { timeout: 30000 }, selector);
+    [...document.querySelectorAll(s)].every((f) => f.querySelector('canvas') || (f.dataset.drawn && f.querySelector('svg'))), { timeout: 30000 }, selector);
+}
+
+// ------------------------------------------------------------------------------------------
+// What every page must hold to (the sweep below)
+
+// A page has settled when nothing is loaded any more, no placeholder of a part still loading is
+// shown and every chart is drawn.
+async function settled(p) {
+  const busy = () => p.evaluate(() => {
+    const main = document.getElementById('main');
+    const pending = window.epsqcInFlight ? window.epsqcInFlight() : [];
+    if (pending.length) return 'waits for ' + pending.join(', ');
+    const loading = main.textContent.match(/Loading…|Searching…|Drawing the trace|Simulating the runs/);
+    const undrawn = [...main.querySelectorAll('figure.chart')].filter((f) => !f.dataset.drawn && !f.querySelector('canvas'));
+    return loading ? 'still shows "' + loading[0] + '"' : undrawn.length ? undrawn.length + ' charts not drawn' : '';
+  });
+  const deadline = Date.now() + 60000;
+  // Quiet twice 150 ms apart: a part that loads after another has started by then.
+  for (let quiet = 0; quiet < 2;) {
+    const b = await busy();
+    quiet = b ? 0 : quiet + 1;
+    assert.ok(!b || Date.now() < deadline, p.url() + ': the page did not settle in 60 s: it ' + b);
+    await new Promise((r) => setTimeout(r, 150));
+  }
+  await p.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+}
+// Every text a person sees that reads null, undefined, NaN or [object Object]: the visible text
+// nodes of the body, the options of its selects, the values, placeholders, tooltips and
+// accessible names of its elements, the page's title and the tick labels uPlot draws.
+async function missingValuesShown(p) {
+  return p.evaluate(() => {
+    const bad = /\b(null|undefined|NaN)\b|\[object Object\]/;
+    const out = [];
+    const where = (el) => {
+      const path = [];
+      for (let e = el; e && e !== document.body && path.length < 4; e = e.parentElement) {
+        path.unshift(e.tagName.toLowerCase() + (e.id ? '#' + e.id : '') + (e.classList.length ? '.' + [...e.classList].join('.') : ''));
+      }
+      return path.join(' > ');
+    };
+    const shown = (el) => el.checkVisibility({ checkOpacity: true, checkVisibilityCSS: true }) && el.getClientRects().length > 0;
+    if (bad.test(document.title)) out.push('title: ' + JSON.stringify(document.title));
+    const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
+    for (let n = walker.nextNode(); n; n = walker.nextNode()) {
+      const el = n.parentElement;
+      if (!el || !bad.test(n.textContent) || el.closest('script, style, template')) continue;
+      // An option is seen when its select is opened, a <title> as a tooltip of its parent.
+      const holder = el.closest('option') ? el.closest('select') : el.closest('title') ? el.closest('title').parentElement : el;
+      if (!holder || !shown(holder)) continue;
+      out.push(where(el) + ': ' + JSON.stringify(n.textContent.trim().slice(0, 160)));
+    }
+    for (const el of document.body.querySelectorAll('*')) {
+      if (!shown(el)) continue;
+      for (const a of ['title', 'aria-label', 'placeholder', 'alt']) {
+        const v = el.getAttribute(a);
+        if (v && bad.test(v)) out.push(where(el) + ' [' + a + ']: ' + JSON.stringify(v.slice(0, 160)));
+      }
+      if ((el.tagName === 'INPUT' || el.tagName === 'TEXTAREA') && bad.test(el.value)) out.push(where(el) + ' value: ' + JSON.stringify(el.value));
+    }
+    for (const fig of document.querySelectorAll('figure')) {
+      for (const a of (fig.epsqcPlot && fig.epsqcPlot.axes) || []) {
+        for (const v of a._values || []) if (v !== null && v !== undefined && bad.test(String(v))) out.push(where(fig) + ' axis tick: ' + JSON.stringify(String(v)));
+      }
+    }
+    return out;
+  });
+}
+// The error panels of the page (app.js's errorBox: p.error[role=alert]; a toast in red; the
+// page of a route that threw), with their text.
+async function errorsShown(p) {
+  return p.evaluate(() => {
+    const out = [];
+    const shown = (el) => el.checkVisibility({ checkVisibilityCSS: true }) && el.getClientRects().length > 0;
+    for (const el of document.querySelectorAll('.error, [role=alert], #status.toast.error')) {
+      if (shown(el) && el.textContent.trim()) out.push(el.textContent.trim().slice(0, 300));
+    }
+    const h1 = document.querySelector('main h1');
+    if (h1 && /Something went wrong|Not found/.test(h1.textContent)) out.push('page: ' + h1.textContent);
+    return out;
+  });
+}
+// Chart labels that overlap: the SVG text of each figure (every pair, and each inside its
+// chart), and the tick labels uPlot draws on each axis, from uPlot's own layout (their positions
+// and the width the canvas measures for them).
+async function labelOverlaps(p) {
+  return p.evaluate(() => {
+    const out = [];
+    const hit = (a, b) => a.left < b.right - 0.5 && b.left < a.right - 0.5 && a.top < b.bottom - 0.5 && b.top < a.bottom - 0.5;
+    [...document.querySelectorAll('main figure')].forEach((fig, k) => {
+      const name = fig.getAttribute('aria-label') || 'figure ' + k;
+      const boxes = [];
+      for (const svg of fig.querySelectorAll('svg')) {
+        const frame = svg.getBoundingClientRect();
+        for (const t of svg.querySelectorAll('text')) {
+          const b = t.getBoundingClientRect();
+          if (!b.width || !b.height) continue;
+          const text = t.firstChild ? t.firstChild.textContent : '';
+          if (b.left < frame.left - 0.5 || b.right > frame.right + 0.5 || b.top < frame.top - 0.5 || b.bottom > frame.bottom + 0.5) out.push(name + ': "' + text + '" is cut off at the edge of its chart');
+          boxes.push({ text, b });
+        }
+      }
+      const u = fig.epsqcPlot;
+      for (const [ai, a] of ((u && u.axes) || []).entries()) {
+        if (!a.show || !a._show || !a._values || !a._splits || (u.scales[a.scale] && u.scales[a.scale].distr === 2)) continue;
+        const horizontal = a.side % 2 === 0;
+        if (horizontal && a._rotate) { out.push(name + ': axis ' + ai + ' has rotated labels (not checked)'); continue; }
+        u.ctx.save();
+        u.ctx.font = a.font[0];
+        a._values.forEach((v, i) => {
+          if (v === null || v === undefined || v === '') return;
+          const text = String(v);
+          const pos = u.valToPos(a._splits[i], a.scale, true);
+          const w = u.ctx.measureText(text).width, size = a.font[1];
+          // In canvas pixels, each axis on its own (uPlot keeps the axes apart).
+          const b = horizontal ? { left: pos - w / 2, right: pos + w / 2, top: 0, bottom: size } :
+            { left: 0, right: w, top: pos - size / 2, bottom: pos + size / 2 };
+          boxes.push({ text: 'axis ' + ai + ' "' + text + '"', b, axis: ai });
+        });
+        u.ctx.restore();
+      }
+      for (let i = 0; i < boxes.length; i++) {
+        for (let j = i + 1; j < boxes.length; j++) {
+          if (boxes[i].axis !== boxes[j].axis) continue;
+          if (hit(boxes[i].b, boxes[j].b)) out.push(name + ': "' + boxes[i].text + '" overlaps "' + boxes[j].text + '"');
+        }
+      }
+    });
+    return out;
+  });
+}
+// One page of the console as `who` sees it: settled, no missing value shown as text, no chart
+// label over another, no error panel; then its main form submitted as it stands (its default
+// values) holds to the same.
+// What is wrong is collected in `found` (every page is seen before the step fails).
+async function checkPage(p, who, pg, found) {
+  const where = who + ' on ' + pg.hash;
+  await show(p, pg.hash, pg.ready);
+  await settled(p);
+  await shot(p, 'every-' + who + '-' + pg.name);
+  const check = async (when) => {
+    for (const x of await missingValuesShown(p)) found.push(where + when + ': a missing value shown as text: ' + x);
+    for (const x of await labelOverlaps(p)) found.push(where + when + ': chart labels: ' + x);
+    for (const x of await errorsShown(p)) found.push(where + when + ': an error is shown: ' + x);
+  };
+  await check('');
+  if (pg.form) {
+    const form = 'form[aria-label="' + pg.form + '"]';
+    await p.waitForSelector(form + ' button[type=submit]:not([disabled])');
+    await p.click(form + ' button[type=submit]');
+    await settled(p);
+    await p.waitForSelector(pg.ready, { timeout: 30000 });
+    await settled(p);
+    await check(', its form "' + pg.form + '" submitted with its defaults');
+  }
 }
 
 try {
   const goodSeeds = [1, 2, 3, 4, 5, 6];
   for (const [i, seed] of goodSeeds.entries()) await submit('EPS-GOOD-' + (i + 1), trace(path.join(source, 'profiles/sp-eps-paper.json'), seed), 50 - i);
+  // The station runs the paper's whole test plan (pulse, then chirp) on three of them: the SPC
+  // page then has two tests to choose from.
+  for (const i of [1, 2, 3]) {
+    const chirp = await submit('EPS-GOOD-' + i, trace(path.join(source, 'profiles/sp-eps-paper.json'), 200 + i, 'chirp'), 44 - i, 'chirp');
+    assert.equal(chirp.verdict, 'pass', JSON.stringify(chirp).slice(0, 400));
+  }
   const bad = [];
   for (const i of [1, 2]) bad.push(await submit('EPS-BAD-' + i, trace(path.join(work, 'hidden.json'), 100 + i), 20 - i));
   assert.equal(bad[0].verdict, 'fail', JSON.stringify(bad[0]).slice(0, 400));
@@ -300,10 +471,10 @@ try {
     await eng.waitForSelector('#job-out div.job[data-state="done"] table.changed', { timeout: 120000 });
     const changed = await eng.$$eval('#job-out table.changed tbody tr', (rows) => rows.map((r) => [...r.cells].slice(1, 4).map((c) => c.textContent)));
     // v2's benchmark has the 40 N rack friction: the six good units, which have none, would now
-    // fail; the two failed ones stay failed (they never reach the final angle the band asks
-    // for, whatever the model), so they are not listed.
+    // fail (in both tests, the three with a chirp); the two failed ones stay failed (they never
+    // reach the final angle the band asks for, whatever the model), so they are not listed.
     assert.deepEqual(changed.map((c) => c.join(' ')).sort(),
-      [1, 2, 3, 4, 5, 6].map((i) => 'EPS-GOOD-' + i + ' pass fail'));
+      [1, 1, 2, 2, 3, 3, 4, 5, 6].map((i) => 'EPS-GOOD-' + i + ' pass fail'));
     await shot(eng, 'reevaluation');
   });
 
@@ -400,6 +571,58 @@ try {
     assert.equal(r.status, 403, JSON.stringify(r.body));
     assert.equal(r.body.error.code, 'forbidden');
     await shot(viewer, 'viewer-profile');
+  });
+
+  await step('every page, as an engineer and as a viewer at 1366×768, shows no missing value as text, no overlapping chart label and no error from its own controls', async () => {
+    const pages = [
+      { name: 'units', hash: '#/units', ready: 'table.units', form: 'Search units' },
+      { name: 'unit-failed', hash: '#/unit/EPS-BAD-1', ready: 'section.attempt figure.trace-chart' },
+      { name: 'unit-two-tests', hash: '#/unit/EPS-GOOD-1', ready: 'section.attempt figure.trace-chart' },
+      { name: 'shift', hash: '#/shift', ready: 'figure.pareto-cause', form: 'Choose a shift' },
+      // The first view of SPC: a station that runs two tests, nothing chosen yet.
+      { name: 'spc', hash: '#/spc', ready: 'figure.spc-i', form: 'Choose a chart' },
+      { name: 'profiles', hash: '#/profiles', ready: 'main table' },
+      { name: 'profile', hash: '#/profiles/sp-eps-paper', ready: 'table.versions', form: 'Compare versions' },
+      { name: 'lab', hash: '#/lab', ready: 'main h1' },
+      { name: 'tokens', hash: '#/tokens', ready: 'main h1' },
+    ];
+    const found = [];
+    for (const pg of [...pages, { name: 'lab-job', hash: '#/lab/jobs/' + jobId, ready: 'div.job[data-state="done"] table.candidates' }]) await checkPage(eng, 'engineer', pg, found);
+    // The engineer had five units picked (the teach-in's), the viewer none: the bar of picks
+    // was seen both ways.
+    await show(eng, '#/units', '#picked');
+    assert.match(await eng.$eval('#picked', (d) => d.textContent), /^5 picked/);
+    // Cleared on the Units page (its own button), the Lab has nothing to start a job from.
+    await eng.click('#picked button');
+    await eng.waitForFunction(() => /^0 picked/.test(document.getElementById('picked').textContent));
+    await checkPage(eng, 'engineer', { name: 'lab-nothing-picked', hash: '#/lab', ready: '#start-job[disabled]' }, found);
+    // The viewer's first visit: nothing picked in its tab.
+    for (const pg of pages) await checkPage(viewer, 'viewer', pg, found);
+    assert.deepEqual(found, [], found.length + ' problems:\n' + found.join('\n'));
+    // SPC chose the first test of the plan and said so; its Test control offers both tests.
+    await show(viewer, '#/spc', 'figure.spc-i');
+    const spc = await viewer.evaluate(() => ({
+      tests: [...document.querySelectorAll('select[name=test] option')].map((o) => o.value),
+      test: document.querySelector('select[name=test]').value,
+      note: (document.querySelector('p.test-default') || {}).textContent || '',
+    }));
+    assert.deepEqual(spc.tests.sort(), ['chirp', 'pulse'], JSON.stringify(spc));
+    assert.equal(spc.test, 'pulse', JSON.stringify(spc));
+    assert.match(spc.note, /first test of the test plan/);
+    // The other test, chosen on the page: its chart, no error.
+    await viewer.select('select[name=test]', 'chirp');
+    await viewer.click('form[aria-label="Choose a chart"] button[type=submit]');
+    await viewer.waitForFunction(() => /test=chirp/.test(location.hash));
+    await settled(viewer);
+    assert.match(await viewer.$eval('figure.spc-i', (f) => f.getAttribute('aria-label')), /test chirp/);
+    assert.deepEqual(await errorsShown(viewer), []);
+    // A period the route refuses cannot be sent: the page says what to change.
+    await viewer.$eval('input[name=to]', (i) => { i.value = '2026-01-01T00:00'; });
+    await viewer.$eval('input[name=from]', (i) => { i.value = '2026-02-01T00:00'; });
+    await viewer.click('form[aria-label="Choose a chart"] button[type=submit]');
+    const said = await viewer.$eval('.form-problem', (d) => d.textContent);
+    assert.match(said, /From must be before To: change From or To/);
+    assert.match(await viewer.evaluate(() => location.hash), /test=chirp/, 'the refused period was not sent');
   });
 
   await step('no page raised a script error or broke the content security policy', async () => {
