@@ -442,7 +442,10 @@
     }
     const summary = h(
         'div', {class: 'cards'},
-        card(unit.verdict === 'pass' ? 'pass' : 'not passed', 'overall (last result of each test)'),
+        // "not_passed" today; pass, fail, invalid or incomplete once the unit verdict is over
+        // the test plan: each shown as it is.
+        card(unit.verdict === 'not_passed' ? 'not passed' : unit.verdict || '–',
+             'overall (last result of each test)'),
         Object.entries(unit.tests)
             .map(
                 ([test, t]) => card(
@@ -478,7 +481,7 @@
   });
   function card(value, label) {
     return h(
-        'div', {class: 'card'}, h('div', {class: 'value verdict-' + value}, value),
+        'div', {class: 'card'}, h('div', {class: 'value verdict-' + String(value).replace(/\s+/g, '-')}, value),
         h('div', {class: 'label'}, label));
   }
   async function attemptView(m) {
@@ -673,7 +676,9 @@
     const cards =
         h('div', {class: 'cards'}, numberCard(r.tested, 'units tested'),
           numberCard(r.passed, 'passed'), numberCard(r.failed, 'failed'),
-          numberCard(r.invalid, 'invalid'), numberCard(pct(r.first_pass_yield), 'first-pass yield'),
+          numberCard(r.invalid, 'invalid'),
+          typeof r.incomplete === 'number' ? numberCard(r.incomplete, 'incomplete') : null,
+          numberCard(pct(r.first_pass_yield), 'first-pass yield'),
           numberCard(pct(r.final_yield), 'final yield'),
           numberCard(r.retests ? r.retests.serials : 0, 'units retested'));
     const hours = r.hourly || [];
