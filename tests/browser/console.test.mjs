@@ -499,8 +499,10 @@ try {
     await chartsDrawn(eng, 'figure.pareto-cause');
     const pareto = await eng.$eval('figure.pareto-cause table', (t) => t.textContent);
     assert.match(pareto, /rack friction \(rack_coulomb\)/);
-    const notPassed = await eng.$$eval('table.not-passed tbody tr', (rows) => rows.map((r) => r.cells[0].textContent));
-    assert.deepEqual(notPassed.sort(), ['EPS-BAD-1', 'EPS-BAD-2']);
+    // Units by their unit verdict over the plan (pulse, then chirp): the two failed pulses fail
+    // their units; the good units that ran no chirp are incomplete, not passed.
+    const notPassed = await eng.$$eval('table.not-passed tbody tr', (rows) => rows.map((r) => r.cells[0].textContent + ' ' + r.cells[5].textContent));
+    assert.deepEqual(notPassed.sort(), ['EPS-BAD-1 fail', 'EPS-BAD-2 fail', 'EPS-GOOD-4 incomplete', 'EPS-GOOD-5 incomplete', 'EPS-GOOD-6 incomplete']);
     await axe(eng, 'shift');
     await shot(eng, 'shift');
   });
