@@ -845,7 +845,7 @@
     });
     add(fig, h('p', {class: 'legend-note'}, 'at the end of each bar: failed units · cumulative share'),
         table(
-        ['Category', 'Failed results', 'Cumulative'],
+        ['Category', 'Failed units', 'Cumulative'],
         l.map((name, i) => [name, String(c[i]), cum[i].toFixed(0) + ' %']), {numeric: [1, 2]}));
     return fig;
   }
