@@ -38,6 +38,7 @@ add_library(epsqc_core STATIC
   ident/screening.cpp
   eol/check.cpp
   eol/unit_verdict.cpp
+  eol/unit_causes.cpp
   eol/teach_in.cpp
   lab/signatures.cpp
   lab/compare.cpp

@@ -338,61 +338,6 @@ void CheckEnvelope(const EnvelopeBand& band, const std::vector<double>& t,
            FormatNumber(worst_allowed, 4) + " is allowed"});
 }
 
-// What a cause is in the words of the line: "rack friction", "worm friction", ... (the
-// effect's or parameter's physics, not its type name); "" if there is nothing to add.
-std::string PhysicalName(const Profile& profile, const ProbableCause& c) {
-  static const std::map<std::string, std::string> kEffects = {
-      {"column_coulomb", "column friction"},
-      {"load_dependent_friction", "load-dependent worm friction"},
-      {"lugre_worm", "worm friction"},
-      {"motor_cogging", "motor cogging"},
-      {"rack_backlash", "rack backlash"},
-      {"rack_coulomb", "rack friction"},
-      {"sensor_delay", "sensor delay"},
-      {"sensor_gain", "sensor gain/offset error"}};
-  if (c.kind == CandidateKind::kEffect) {
-    const auto it = kEffects.find(c.label);
-    return it != kEffects.end() ? it->second : "";
-  }
-  // A parameter: its own one-line doc, with the effect it belongs to for a worm friction one
-  // ("lugre_worm.F_C" -> "worm friction: Coulomb friction force").
-  std::string doc;
-  try {
-    doc = profile.model.ParameterSpec(profile.model.ParameterIndex(c.label)).doc;
-  } catch (const InputError&) {
-    return "";
-  }
-  const std::size_t dot = c.label.find('.');
-  if (dot != std::string::npos) {
-    const std::string effect = c.label.substr(0, dot);
-    const int e = profile.model.FindEffect(effect);
-    const std::string type = e >= 0 ? std::string(profile.model.effects()[e]->type()) : effect;
-    const auto it = kEffects.find(type);
-    if (it != kEffects.end()) return it->second + " " + doc;
-  }
-  return doc;
-}
-
-// "rack friction rack_coulomb F = 52 N": the physics, the name an engineer types, the values.
-std::string CauseInWords(const Profile& profile, const ProbableCause& c) {
-  const std::string physics = PhysicalName(profile, c);
-  std::string s = physics.empty() ? "" : physics + " ";
-  s += c.label + (c.channel.empty() ? "" : " on " + c.channel);
-  std::string values;
-  for (const auto& [name, value] : c.params) {
-    const auto unit = c.units.find(name);
-    // A parameter cause's one value is the parameter itself: "lugre_worm.F_C = 2.1 N".
-    const std::string label =
-        c.kind == CandidateKind::kParameter && c.params.size() == 1 ? "" : name + " ";
-    values +=
-        (values.empty() ? "" : ", ") + label + "= " + FormatNumber(value, 3) +
-        (unit != c.units.end() && !unit->second.empty() && unit->second != "-" ? " " + unit->second
-                                                                               : "");
-  }
-  if (!values.empty()) s += " " + values;
-  return s;
-}
-
 // The probable causes of a failed unit, and what they change in its messages: the verdict
 // leads with the top cause, and a parameter violation that is not the top cause says it was
 // fitted alone. Why: the unit's fit frees only the banded parameters, so a unit with high rack
@@ -406,7 +351,7 @@ void AddProbableCauses(const Profile& profile, const Measurement& m, const Bench
   po.threads = std::max(1, options.cause_threads);
   for (const ParameterBand& p : b.bands.parameters) po.extra_parameters.push_back(p.name);
   r.probable_causes = FindProbableCauses(profile, {m}, po, &r.cause_search);
-  for (ProbableCause& c : r.probable_causes) c.physics = PhysicalName(profile, c);
+  for (ProbableCause& c : r.probable_causes) c.physics = CausePhysics(profile, c);
   r.causes_searched = true;
   r.cause_budget_seconds = po.budget_seconds;
   if (r.probable_causes.empty()) return;
@@ -416,23 +361,6 @@ void AddProbableCauses(const Profile& profile, const Measurement& m, const Bench
     if (top.kind == CandidateKind::kParameter && top.label == v.name) continue;
     v.message += " (fitted alone; the top probable cause is " + top.label +
                  (top.channel.empty() ? "" : " on " + top.channel) + ")";
-  }
-}
-
-// Refuses a benchmark prepared for another profile, test or grid than the measurement's: a
-// caller's mistake (the check and the envelope view).
-void RequireBenchmarkOf(const Profile& profile, const Measurement& m, const Benchmark& b) {
-  if (b.profile != profile.name || b.test != m.test) {
-    throw std::invalid_argument("CheckUnit: the benchmark was prepared for profile '" + b.profile +
-                                "' test '" + b.test + "', the trace is of profile '" +
-                                profile.name + "' test '" + m.test + "'");
-  }
-  const std::vector<double>& t = m.trace.channel("t");
-  if (t != b.t) {
-    throw std::invalid_argument("CheckUnit: the benchmark was prepared on another sample grid (" +
-                                std::to_string(b.t.size()) + " samples) than the trace's (" +
-                                std::to_string(t.size()) +
-                                "); prepare one for this grid (Benchmark::MatchesGrid)");
   }
 }
 
@@ -562,6 +490,73 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
 }
 
 }  // namespace
+
+void RequireBenchmarkOf(const Profile& profile, const Measurement& m, const Benchmark& b) {
+  if (b.profile != profile.name || b.test != m.test) {
+    throw std::invalid_argument("CheckUnit: the benchmark was prepared for profile '" + b.profile +
+                                "' test '" + b.test + "', the trace is of profile '" +
+                                profile.name + "' test '" + m.test + "'");
+  }
+  const std::vector<double>& t = m.trace.channel("t");
+  if (t != b.t) {
+    throw std::invalid_argument("CheckUnit: the benchmark was prepared on another sample grid (" +
+                                std::to_string(b.t.size()) + " samples) than the trace's (" +
+                                std::to_string(t.size()) +
+                                "); prepare one for this grid (Benchmark::MatchesGrid)");
+  }
+}
+
+std::string CausePhysics(const Profile& profile, const ProbableCause& c) {
+  static const std::map<std::string, std::string> kEffects = {
+      {"column_coulomb", "column friction"},
+      {"load_dependent_friction", "load-dependent worm friction"},
+      {"lugre_worm", "worm friction"},
+      {"motor_cogging", "motor cogging"},
+      {"rack_backlash", "rack backlash"},
+      {"rack_coulomb", "rack friction"},
+      {"sensor_delay", "sensor delay"},
+      {"sensor_gain", "sensor gain/offset error"}};
+  if (c.kind == CandidateKind::kEffect) {
+    const auto it = kEffects.find(c.label);
+    return it != kEffects.end() ? it->second : "";
+  }
+  // A parameter: its own one-line doc, with the effect it belongs to for a worm friction one
+  // ("lugre_worm.F_C" -> "worm friction: Coulomb friction force").
+  std::string doc;
+  try {
+    doc = profile.model.ParameterSpec(profile.model.ParameterIndex(c.label)).doc;
+  } catch (const InputError&) {
+    return "";
+  }
+  const std::size_t dot = c.label.find('.');
+  if (dot != std::string::npos) {
+    const std::string effect = c.label.substr(0, dot);
+    const int e = profile.model.FindEffect(effect);
+    const std::string type = e >= 0 ? std::string(profile.model.effects()[e]->type()) : effect;
+    const auto it = kEffects.find(type);
+    if (it != kEffects.end()) return it->second + " " + doc;
+  }
+  return doc;
+}
+
+std::string CauseInWords(const Profile& profile, const ProbableCause& c) {
+  const std::string physics = CausePhysics(profile, c);
+  std::string s = physics.empty() ? "" : physics + " ";
+  s += c.label + (c.channel.empty() ? "" : " on " + c.channel);
+  std::string values;
+  for (const auto& [name, value] : c.params) {
+    const auto unit = c.units.find(name);
+    // A parameter cause's one value is the parameter itself: "lugre_worm.F_C = 2.1 N".
+    const std::string label =
+        c.kind == CandidateKind::kParameter && c.params.size() == 1 ? "" : name + " ";
+    values +=
+        (values.empty() ? "" : ", ") + label + "= " + FormatNumber(value, 3) +
+        (unit != c.units.end() && !unit->second.empty() && unit->second != "-" ? " " + unit->second
+                                                                               : "");
+  }
+  if (!values.empty()) s += " " + values;
+  return s;
+}
 
 void CheckBandsAgainstModel(const Profile& profile, const std::string& test,
                             const std::string& source) {

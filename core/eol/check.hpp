@@ -164,6 +164,19 @@ struct CheckResult {
       0;  ///< the search's budget [s] (CheckOptions::cause_budget_seconds)
 };
 
+/// Refuses a benchmark prepared for another profile, test or grid than the measurement's (a
+/// measurement as CheckMeasurement returns it): std::invalid_argument, a caller's mistake.
+void RequireBenchmarkOf(const Profile& profile, const Measurement& m, const Benchmark& b);
+
+/// What a probable cause is in the words of the line ("rack friction", "worm friction Coulomb
+/// friction force"): the effect's or parameter's physics, not its type name; "" if there is
+/// nothing to add. What CheckUnit puts in ProbableCause::physics.
+std::string CausePhysics(const Profile& profile, const ProbableCause& cause);
+
+/// "rack friction rack_coulomb F = 52 N": the physics, the name an engineer types, the values
+/// (how a check's message names its top cause).
+std::string CauseInWords(const Profile& profile, const ProbableCause& cause);
+
 /// Checks one measured trace (its `# test:` names the profile test) against a benchmark
 /// prepared from the same profile for that test and the trace's grid. Safe to call from many
 /// threads at once on one Benchmark. Throws InputError for bad input (no test, unknown test,

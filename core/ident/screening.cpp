@@ -1032,6 +1032,8 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
       if (out) *out = r;
     }
   } filled{report, search, start};
+  report.max_evaluations = options.max_evaluations;
+  report.guard_seconds = options.budget_seconds;
   const auto budget = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double>(std::max(0.0, options.budget_seconds)));
   const Clock::time_point deadline = start + budget;
@@ -1056,6 +1058,7 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     so.deadline = start + budget * 6 / 10;  // the rest for the refinement
     const Screening s = Screen(profile, runs, noise, so);
     report.partial = s.partial;
+    report.evaluations = s.evaluations;
     report.candidates = static_cast<int>(s.candidates.size());
     for (const ScreenedCandidate& c : s.candidates) report.screened += c.screened ? 1 : 0;
     const double n = static_cast<double>(s.residuals);
@@ -1090,12 +1093,14 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
         const ResidualFunction f(evaluator, noise);
         try {
           // The screened point again at the refinement's accuracy: what "better" compares to.
+          ++report.evaluations;
           chi2 = ChiSquare(f, p);
           if (free.size() == 1 && best.order == 0) {
             const auto [a, b] = Bracket(c, best.values[0]);
             const auto chi2_of = [&](double v) {
               std::vector<double> q = p;
               q[free[0].index] = v;
+              ++report.evaluations;
               try {
                 return ChiSquare(f, q);
               } catch (const NumericalError&) {
@@ -1110,6 +1115,7 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
             FitOptions fo;
             fo.max_evaluations = 8;
             const FitResult fit = FitParameters(f, p, free, fo);
+            report.evaluations += fit.evaluations;
             if (fit.status != FitStatus::kNumericalFailure && fit.chi2 < chi2) {
               p = fit.params;
               chi2 = fit.chi2;

@@ -201,8 +201,20 @@ struct ProbableCause {
   std::string physics;
 };
 
+/// The wall-clock guard of a probable-cause search [s]: about 10x what the default work bound
+/// takes on the paper profile's pulse and chirp together on one core. It only stops a search that
+/// overran it (a machine far slower or far more loaded than the line's); it never decides a
+/// normal answer.
+inline constexpr double kDefaultCauseGuardSeconds = 10.0;
+
+/// Model evaluations of a probable-cause search when the profile sets none
+/// (`probable_causes.max_evaluations`, Profile::cause_max_evaluations). An evaluation simulates
+/// every trace of the search once.
+inline constexpr int kDefaultCauseEvaluations = 400;
+
 struct ProbableCauseOptions {
-  double budget_seconds = 1.0;  ///< wall-clock bound of the whole search
+  double budget_seconds = kDefaultCauseGuardSeconds;  ///< wall-clock guard of the whole search
+  int max_evaluations = kDefaultCauseEvaluations;     ///< the work bound (model evaluations)
   int keep = 3;                 ///< at most this many causes
   double min_explained = 0.25;  ///< a cause must remove at least this share of the deviation
   int threads = 1;
@@ -217,7 +229,10 @@ struct ProbableCauseSearch {
   int candidates = 0;    ///< effects and parameters in the library for this unit
   int screened = 0;      ///< of those, screened before the deadline
   int refined = 0;       ///< the best screened ones refined (golden section or local fit)
-  double seconds = 0;    ///< wall-clock time of the search
+  int evaluations = 0;      ///< model evaluations spent (each simulates every trace once)
+  int max_evaluations = 0;  ///< the work bound they were allowed
+  double guard_seconds = 0;  ///< the wall-clock guard it ran under
+  double seconds = 0;       ///< wall-clock time of the search
 };
 
 /// The top causes of one unit's deviation (a measured trace of one test of the profile): a

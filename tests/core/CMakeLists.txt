@@ -15,7 +15,7 @@ target_compile_options(epsqc_alloc_tests PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wno-m
 # Identification, the EOL check and teach-in, compare and its overlays, on synthetic units.
 epsqc_add_test(epsqc_lab_tests
   SOURCES ident/fit_test.cpp eol/check_test.cpp eol/teach_in_test.cpp eol/envelope_view_test.cpp
-          eol/unit_verdict_test.cpp
+          eol/unit_verdict_test.cpp eol/unit_causes_test.cpp
           lab/compare_test.cpp lab/overlay_test.cpp
   LIBS epsqc_core)
 target_precompile_headers(epsqc_lab_tests PRIVATE <gtest/gtest.h> <nlohmann/json.hpp> <Eigen/Core>)
