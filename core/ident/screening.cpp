@@ -45,7 +45,8 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
                                            const std::vector<Measurement>& runs,
                                            const std::map<std::string, double>& noise,
                                            bool parameters,
-                                           const std::vector<std::string>& extra_parameters) {
+                                           const std::vector<std::string>& extra_parameters,
+                                           bool friction_level) {
   const Model& model = profile.model;
   std::vector<CandidateSpec> out;
   auto absent = [&](const std::string& type) { return model.FindEffect(type) < 0; };
@@ -193,7 +194,35 @@ std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
       out.push_back(std::move(c));
     }
   }
+  // The worm gear's friction level: a worse (or better) worm mesh moves its Coulomb and its
+  // stiction force together, so F_C alone stands in for it only in part (and a rack friction
+  // may fit a doubled F_C and F_S better than F_C alone does).
+  if (const int worm = model.FindEffect("lugre_worm"); friction_level && worm >= 0) {
+    const std::string instance = model.effects()[static_cast<std::size_t>(worm)]->name();
+    CandidateSpec c;
+    c.kind = CandidateKind::kParameter;
+    c.label = instance + "." + std::string(kFrictionLevel);
+    c.scaled = {instance + ".F_C", instance + ".F_S"};
+    c.dims = {LogDim("factor", 0.2, 5.0, 1.0)};
+    for (double factor : {0.5, 0.75, 4.0 / 3.0, 2.0}) c.design.push_back({factor});
+    bool positive = true;
+    for (const std::string& address : c.scaled) {
+      positive &= model.nominal()[model.ParameterIndex(address)] > 0;
+    }
+    if (positive) out.push_back(std::move(c));  // a frictionless worm has no level to scale
+  }
   return out;
+}
+
+int ScreeningEvaluations(const CandidateSpec& spec, const ScreenOptions& options) {
+  if (spec.linear_gain) return 0;
+  if (spec.search_orders) {
+    if (options.cogging_refine_evaluations > 0) return -1;
+    return std::max(0, options.max_cogging_order) * 2 *
+               static_cast<int>(options.cogging_probes.size()) +
+           3 * std::max(0, std::min(options.cogging_orders_refined, options.max_cogging_order));
+  }
+  return static_cast<int>(spec.design.size()) + (spec.dims.size() == 1 ? 1 : 0);
 }
 
 Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& instance,
@@ -207,6 +236,14 @@ Model CandidateModel(const CandidateSpec& spec, const Model& base, std::string& 
   }
   addresses.clear();
   free.clear();
+  if (!spec.scaled.empty()) {  // a group: the factor moves each of them
+    for (const std::string& address : spec.scaled) {
+      addresses.push_back(address);
+      const std::size_t index = model.ParameterIndex(address);
+      free.push_back({index, std::max(std::abs(model.nominal()[index]), 1e-12)});
+    }
+    return model;
+  }
   for (const SearchDim& d : spec.dims) {
     addresses.push_back(spec.kind == CandidateKind::kEffect ? instance + "." + d.name : d.name);
     free.push_back({model.ParameterIndex(addresses.back()), d.scale});
@@ -395,17 +432,25 @@ struct PointEvaluator {
   const std::vector<FreeParameter>& free;
   const Eigen::MatrixXd& joint_basis;
   std::size_t order_index;  // motor_cogging: index of N, else 0
+  bool factor = false;      // a group (CandidateSpec::scaled): values[0] scales every free one
+
+  std::vector<double> Parameters(const std::vector<double>& values, int order) const {
+    if (!factor) return CandidateParameters(model, free, values, order_index, order);
+    std::vector<double> p = model.nominal();
+    for (const FreeParameter& fp : free) p[fp.index] *= values[0];
+    return p;
+  }
 
   void operator()(const std::vector<double>& values, int order, std::vector<ScreenPoint>& out,
                   std::string& problem) const {
     try {
       double early = kInf;
       double chi2 = 0;
-      if (joint_basis.cols() == 0) {
+      if (joint_basis.cols() == 0 && !factor) {
         chi2 = CandidateChi2(f, model, free, values, order_index, order, &early);
       } else {
         std::vector<double> r;
-        f.Evaluate(CandidateParameters(model, free, values, order_index, order), r);
+        f.Evaluate(Parameters(values, order), r);
         const Eigen::Map<const Eigen::VectorXd> rv(r.data(), static_cast<Eigen::Index>(r.size()));
         // chi2 after the joint parameters' best linear readjustment: |r|^2 - |Q^T r|^2
         chi2 = std::max(0.0, rv.squaredNorm() - (joint_basis.transpose() * rv).squaredNorm());
@@ -768,7 +813,8 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
   const ResidualFunction f(evaluator, noise);
   std::string problem;
   const PointEvaluator evaluate{f, model, free, joint_basis,
-                                spec.search_orders ? model.ParameterIndex(c.instance + ".N") : 0};
+                                spec.search_orders ? model.ParameterIndex(c.instance + ".N") : 0,
+                                !spec.scaled.empty()};
   auto eval = [&](const std::vector<double>& values, int order) {
     ++c.evaluations;
     evaluate(values, order, c.points, problem);
@@ -782,7 +828,8 @@ void ScreenOne(ScreenedCandidate& c, const Profile& profile, const std::vector<M
         std::vector<ScreenPoint> with_base = c.points;
         if (spec.kind ==
             CandidateKind::kParameter) {  // the profile's own value is a point of the curve
-          with_base.push_back({{model.nominal()[free[0].index]}, 0, chi2_0});
+          with_base.push_back(
+              {{spec.scaled.empty() ? model.nominal()[free[0].index] : 1.0}, 0, chi2_0});
         }
         if (const auto v = ParabolicStep(spec.dims[0], with_base)) eval({*v}, 0);
       }
@@ -808,7 +855,7 @@ void ContinueCogging(ScreenedCandidate& c, const Profile& profile,
   const Evaluator evaluator(model, profile, runs, so);
   const ResidualFunction f(evaluator, noise);
   const PointEvaluator evaluate{f, model, free, joint_basis,
-                                model.ParameterIndex(c.instance + ".N")};
+                                model.ParameterIndex(c.instance + ".N"), false};
   std::map<int, OrderWork> work;
   for (const ScreenPoint& p : c.points) work[p.order].points.push_back(p);
   std::map<int, std::size_t> known;
@@ -886,7 +933,8 @@ Screening Screen(const Profile& profile, const std::vector<Measurement>& runs,
   }
   for (double q : f.progress()) s.early_residuals += q <= kEarlyHorizon ? 1 : 0;
   for (CandidateSpec& spec :
-       BuildCandidates(profile, runs, noise, options.parameters, options.extra_parameters)) {
+       BuildCandidates(profile, runs, noise, options.parameters, options.extra_parameters,
+                       options.friction_level)) {
     if (!options.only.empty() &&
         std::find(options.only.begin(), options.only.end(), spec.Name()) == options.only.end()) {
       continue;

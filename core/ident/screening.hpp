@@ -34,6 +34,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/ident/fit.hpp"
@@ -74,18 +75,29 @@ struct CandidateSpec {
   std::vector<std::vector<double>> design;  ///< screening points (a value per dim)
   bool search_orders = false;  ///< motor_cogging: order N searched by linear probes first
   bool linear_gain = false;    ///< sensor_gain: closed-form least squares
+  /// A group of parameters moved together (the worm gear's friction level): the one dim is a
+  /// factor [-] on the profile's value of each of these addresses (the candidate's `free`
+  /// parameters), 1 at the profile.
+  std::vector<std::string> scaled;
   std::string Name() const { return label + (channel.empty() ? "" : "@" + channel); }
 };
 
 /// Every candidate for the profile's model and these measurements (see the file comment).
 /// `parameters` adds the base parameters.
 /// `extra_parameters` (addresses such as "lugre_worm.F_C") are candidates too, searched like the
-/// base parameters (factors 0.2..5 of the profile's value).
+/// base parameters (factors 0.2..5 of the profile's value). `friction_level` adds the worm
+/// gear's friction level when the model has a lugre_worm: its F_C and F_S scaled by one factor
+/// (factors 0.2..5, searched like a parameter), labelled "<instance>.friction_level"
+/// (kFrictionLevel): a worse worm gear raises both.
 std::vector<CandidateSpec> BuildCandidates(const Profile& profile,
                                            const std::vector<Measurement>& runs,
                                            const std::map<std::string, double>& noise,
                                            bool parameters,
-                                           const std::vector<std::string>& extra_parameters = {});
+                                           const std::vector<std::string>& extra_parameters = {},
+                                           bool friction_level = false);
+
+/// The label suffix of the worm gear's friction level candidate ("lugre_worm.friction_level").
+inline constexpr std::string_view kFrictionLevel = "friction_level";
 
 /// The candidate's model (the profile's, with the effect added at its defaults), the addresses
 /// of its free parameters and their indices. `instance` gets the added effect's name.
@@ -150,6 +162,7 @@ struct ScreenOptions {
   /// continuation over growing horizons of the runs (every order, the best 8 to the whole test)
   bool cogging_continuation = true;
   std::vector<std::string> extra_parameters;  ///< more parameter candidates (BuildCandidates)
+  bool friction_level = false;  ///< the worm gear's friction level too (BuildCandidates)
   /// Only these candidates (CandidateSpec::Name()), if any: the look-ahead's order search of a
   /// cogging torque again on top of a held second effect (core/lab/diagnose.cpp)
   std::vector<std::string> only;
@@ -165,6 +178,12 @@ struct ScreenOptions {
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
   SimulationOptions simulation = ScreeningSimulationOptions();
 };
+
+/// The most model evaluations Screen spends on `spec` under `options` (its design and the
+/// parabolic step; for motor_cogging the probes and the predicted points of the line's order
+/// search, cogging_refine_evaluations = 0); 0 for the closed-form sensor_gain; -1 when it is not
+/// bounded in advance (the diagnosis's cogging order search, which extends while unresolved).
+int ScreeningEvaluations(const CandidateSpec& spec, const ScreenOptions& options);
 
 /// Screens every candidate (see the file comment). Never throws for numerical trouble or the
 /// deadline (a candidate not reached is `screened = false`, and `partial` is set); InputError
