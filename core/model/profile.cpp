@@ -56,6 +56,43 @@ std::vector<std::string> ParseTestPlan(const nlohmann::json& j, const Profile& p
   return plan;
 }
 
+// `probable_causes`: {"max_evaluations": N}, the work bound of the probable-cause search; 0 when
+// absent.
+int ParseCauseMaxEvaluations(const nlohmann::json& j, const std::string& source) {
+  if (!j.contains("probable_causes")) return 0;
+  const nlohmann::json& pc = j["probable_causes"];
+  if (!pc.is_object()) {
+    throw InputError(source, "field probable_causes",
+                     "must be an object such as {\"max_evaluations\": 250}, got " +
+                         pc.dump().substr(0, 80));
+  }
+  for (const auto& [key, value] : pc.items()) {
+    if (key != "max_evaluations") {
+      throw InputError(source, "field probable_causes." + key.substr(0, 64),
+                       "is not a setting of the probable-cause search (known: max_evaluations)");
+    }
+  }
+  if (!pc.contains("max_evaluations")) {
+    throw InputError(source, "field probable_causes.max_evaluations",
+                     "missing (the search's work bound in model evaluations)");
+  }
+  const nlohmann::json& v = pc["max_evaluations"];
+  const std::string range =
+      "[" + std::to_string(kMinCauseEvaluations) + ", " + std::to_string(kMaxCauseEvaluations) + "]";
+  if (!v.is_number() || !std::isfinite(v.get<double>()) ||
+      v.get<double>() != std::floor(v.get<double>())) {
+    throw InputError(source, "field probable_causes.max_evaluations",
+                     "must be a whole number of model evaluations in " + range + ", got " +
+                         v.dump().substr(0, 80));
+  }
+  const double n = v.get<double>();
+  if (n < kMinCauseEvaluations || n > kMaxCauseEvaluations) {
+    throw InputError(source, "field probable_causes.max_evaluations",
+                     "is " + v.dump().substr(0, 40) + " model evaluations, outside " + range);
+  }
+  return static_cast<int>(n);
+}
+
 }  // namespace
 
 Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
@@ -125,9 +162,10 @@ Profile ParseProfile(const nlohmann::json& j, const std::string& source) {
   }
   if (j.contains("history")) p.history = ParseHistory(j["history"], source);
   p.test_plan = ParseTestPlan(j, p, source);
+  p.cause_max_evaluations = ParseCauseMaxEvaluations(j, source);
   for (const auto& [key, value] : j.items()) {
     if (key != "name" && key != "model" && key != "tests" && key != "history" &&
-        key != "test_plan") {
+        key != "test_plan" && key != "probable_causes") {
       p.extra[key] = value;
     }
   }
@@ -217,6 +255,9 @@ nlohmann::json ProfileToJson(const Profile& p) {
   std::vector<std::string> every_test;
   for (const auto& [name, t] : p.tests) every_test.push_back(name);
   if (p.test_plan != every_test) j["test_plan"] = p.test_plan;
+  if (p.cause_max_evaluations > 0) {
+    j["probable_causes"] = {{"max_evaluations", p.cause_max_evaluations}};
+  }
   return j;
 }
 

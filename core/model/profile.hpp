@@ -39,6 +39,11 @@ inline constexpr std::size_t kMaxTests = 16;
 inline constexpr JsonLimits kProfileJsonLimits{
     .max_depth = 32, .max_values = 2 * kMaxSamplesPerTest + 100000, .max_string = 64 * 1024};
 
+/// Bounds of a profile's `probable_causes.max_evaluations` (Profile::cause_max_evaluations):
+/// fewer would screen nothing useful, more would let a profile hold a worker for minutes.
+inline constexpr int kMinCauseEvaluations = 10;
+inline constexpr int kMaxCauseEvaluations = 10000;
+
 struct TestSpec {
   std::string name;
   Excitation excitation;
@@ -58,6 +63,11 @@ struct Profile {
   /// `test_plan`: the tests a unit must pass, in the order a station runs them (a unit's
   /// verdict, core/eol/unit_verdict.hpp); absent in the document: every test, by name.
   std::vector<std::string> test_plan;
+  /// `probable_causes: {"max_evaluations": N}`: the work bound of a failed unit's probable-cause
+  /// search in model evaluations (FindProbableCauses, core/ident/screening.hpp), an integer in
+  /// [kMinCauseEvaluations, kMaxCauseEvaluations]; 0: absent in the document (the search's
+  /// default, kDefaultCauseEvaluations), and not written.
+  int cause_max_evaluations = 0;
   nlohmann::json extra = nlohmann::json::object();  ///< other top-level keys, kept verbatim
 
   /// The test of that name; throws InputError naming the profile and listing its tests.
