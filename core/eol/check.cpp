@@ -347,18 +347,26 @@ void CheckEnvelope(const EnvelopeBand& band, const std::vector<double>& t,
 void AddProbableCauses(const Profile& profile, const Measurement& m, const Benchmark& b,
                        const CheckOptions& options, CheckResult& r) {
   ProbableCauseOptions po;
-  po.budget_seconds = options.cause_budget_seconds;
+  po.guard_seconds =
+      options.cause_budget_seconds > 0 ? options.cause_budget_seconds : kDefaultCauseGuardSeconds;
+  po.max_evaluations = CauseMaxEvaluations(profile, options.cause_max_evaluations);
   po.threads = std::max(1, options.cause_threads);
   for (const ParameterBand& p : b.bands.parameters) po.extra_parameters.push_back(p.name);
   r.probable_causes = FindProbableCauses(profile, {m}, po, &r.cause_search);
   for (ProbableCause& c : r.probable_causes) c.physics = CausePhysics(profile, c);
   r.causes_searched = true;
-  r.cause_budget_seconds = po.budget_seconds;
+  r.cause_budget_seconds = po.guard_seconds;
   if (r.probable_causes.empty()) return;
   const ProbableCause& top = r.probable_causes.front();
   for (Violation& v : r.violations) {
     if (v.kind != ViolationKind::kParameter) continue;
     if (top.kind == CandidateKind::kParameter && top.label == v.name) continue;
+    // The worm gear's friction level moves the banded F_C too: the band and the cause agree.
+    const std::string instance = top.label.substr(0, top.label.find('.') + 1);  // "lugre_worm."
+    if (IsFrictionLevel(top) && v.name.rfind(instance, 0) == 0 &&
+        top.params.contains(v.name.substr(instance.size()))) {
+      continue;
+    }
     v.message += " (fitted alone; the top probable cause is " + top.label +
                  (top.channel.empty() ? "" : " on " + top.channel) + ")";
   }
@@ -470,19 +478,16 @@ CheckResult CheckMeasured(const Profile& profile, const Measurement& m, const Be
     r.message = std::to_string(r.violations.size()) +
                 " band(s) violated; first: " + r.violations.front().message;
     const std::string cut_short =
-        r.cause_search.partial
-            ? "[search cut short by its " + FormatNumber(r.cause_budget_seconds, 3) +
-                  " s budget: " + std::to_string(r.cause_search.screened) + " of " +
-                  std::to_string(r.cause_search.candidates) + " candidates screened]"
-            : "";
+        r.causes_searched ? ProbableCauseSearchNote(r.cause_search) : "";
     if (!r.probable_causes.empty()) {
       const ProbableCause& top = r.probable_causes.front();
       r.message = "probable cause" + (cut_short.empty() ? "" : " " + cut_short) + ": " +
                   CauseInWords(profile, top) + " (explains " +
                   std::to_string(std::lround(100 * top.explained)) + " % of the deviation); " +
                   r.message;
-    } else if (r.causes_searched && r.cause_search.partial) {
-      // Nothing named, and the budget stopped the search: say so, or "no cause" reads as "none".
+    } else if (!cut_short.empty()) {
+      // Nothing named, and the guard stopped the search or its bound left candidates out: say
+      // so, or "no cause" reads as "none".
       r.message = "no probable cause named " + cut_short + "; " + r.message;
     }
   }
@@ -506,6 +511,12 @@ void RequireBenchmarkOf(const Profile& profile, const Measurement& m, const Benc
   }
 }
 
+int CauseMaxEvaluations(const Profile& profile, int requested) {
+  if (requested > 0) return requested;
+  return profile.cause_max_evaluations > 0 ? profile.cause_max_evaluations
+                                           : kDefaultCauseEvaluations;
+}
+
 std::string CausePhysics(const Profile& profile, const ProbableCause& c) {
   static const std::map<std::string, std::string> kEffects = {
       {"column_coulomb", "column friction"},
@@ -520,6 +531,7 @@ std::string CausePhysics(const Profile& profile, const ProbableCause& c) {
     const auto it = kEffects.find(c.label);
     return it != kEffects.end() ? it->second : "";
   }
+  if (IsFrictionLevel(c)) return "worm gear friction level";
   // A parameter: its own one-line doc, with the effect it belongs to for a worm friction one
   // ("lugre_worm.F_C" -> "worm friction: Coulomb friction force").
   std::string doc;
@@ -544,7 +556,11 @@ std::string CauseInWords(const Profile& profile, const ProbableCause& c) {
   std::string s = physics.empty() ? "" : physics + " ";
   s += c.label + (c.channel.empty() ? "" : " on " + c.channel);
   std::string values;
-  for (const auto& [name, value] : c.params) {
+  // The friction level's factor first, then the forces it gives: "factor = 2, F_C = 2 N, ...".
+  std::vector<std::pair<std::string, double>> params(c.params.begin(), c.params.end());
+  std::stable_partition(params.begin(), params.end(),
+                        [](const auto& p) { return p.first == "factor"; });
+  for (const auto& [name, value] : params) {
     const auto unit = c.units.find(name);
     // A parameter cause's one value is the parameter itself: "lugre_worm.F_C = 2.1 N".
     const std::string label =
@@ -871,11 +887,7 @@ nlohmann::json CheckResultToJson(const CheckResult& r) {
   j["metrics"] = r.metrics;
   j["probable_causes"] = ProbableCausesToJson(r.probable_causes);
   if (r.causes_searched) {
-    j["probable_cause_search"] = {{"partial", r.cause_search.partial},
-                                  {"candidates", r.cause_search.candidates},
-                                  {"screened", r.cause_search.screened},
-                                  {"refined", r.cause_search.refined},
-                                  {"budget_s", r.cause_budget_seconds}};
+    j["probable_cause_search"] = ProbableCauseSearchToJson(r.cause_search);
   }
   return j;
 }

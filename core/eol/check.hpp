@@ -130,14 +130,23 @@ struct Violation {
 struct CheckOptions {
   /// Search the probable causes of a failed unit (FindProbableCauses). Off where many stored
   /// units are re-checked at once (a draft profile's replay, teach-in): there the verdict and
-  /// the bands matter, and 1 s per failed unit would not.
+  /// the bands matter, and a cause search per failed unit would not.
   bool probable_causes = true;
-  /// Wall-clock bound of that search [s] (ProbableCauseOptions::budget_seconds): what was
-  /// screened when it runs out stands. A line check uses ~1 s; tests and benchmarks that must
-  /// give the same causes on a loaded machine give it more.
-  double cause_budget_seconds = 1.0;
-  int cause_threads = 1;  ///< threads of that search (the daemon checks units in parallel)
+  /// The wall-clock guard of that search [s] (ProbableCauseOptions::guard_seconds): a search
+  /// still running then stops and is `partial`. What bounds a normal search is its work,
+  /// `probable_causes.max_evaluations` of the profile, so its answer is the same on any machine;
+  /// the guard is about 10x what that takes, for a machine far slower or more loaded than the
+  /// line's. <= 0: the default.
+  double cause_budget_seconds = kDefaultCauseGuardSeconds;
+  int cause_threads = 1;  ///< threads of that search (the answer does not depend on them)
+  /// The search's work bound in model evaluations; 0: the profile's
+  /// (Profile::cause_max_evaluations), else kDefaultCauseEvaluations.
+  int cause_max_evaluations = 0;
 };
+
+/// The work bound of a cause search of `profile`: `requested` if > 0, else the profile's
+/// `probable_causes.max_evaluations`, else kDefaultCauseEvaluations.
+int CauseMaxEvaluations(const Profile& profile, int requested = 0);
 
 struct CheckResult {
   Verdict verdict = Verdict::kInvalid;
@@ -156,12 +165,11 @@ struct CheckResult {
   /// explains a material share (>= 25 %) of the deviation, or the search was switched off.
   std::vector<ProbableCause> probable_causes;
   /// How that search went (searched = false: no search, i.e. not a failed unit or switched
-  /// off). A `partial` search ran out of its budget: the causes come from the candidates it
-  /// reached, and the message says so.
+  /// off): the evaluations it used of those allowed, and whether its wall-clock guard stopped
+  /// it (`partial`: the causes come from what it reached, and the message says so).
   bool causes_searched = false;
   ProbableCauseSearch cause_search;
-  double cause_budget_seconds =
-      0;  ///< the search's budget [s] (CheckOptions::cause_budget_seconds)
+  double cause_budget_seconds = 0;  ///< the search's guard [s] (CheckOptions)
 };
 
 /// Refuses a benchmark prepared for another profile, test or grid than the measurement's (a
@@ -258,9 +266,8 @@ EnvelopeView BuildEnvelopeView(const Profile& profile, const Trace& measured,
 
 /// {"verdict", "test", "message", "reason"?, "violations", "metrics", "probable_causes"}:
 /// probable_causes is always an array (ProbableCausesToJson), empty unless the verdict is fail;
-/// a searched (failed) unit also has "probable_cause_search": {"partial", "candidates",
-/// "screened", "refined", "budget_s"} (no wall-clock time: the JSON of a complete search is
-/// reproducible).
+/// a searched (failed) unit also has "probable_cause_search" (ProbableCauseSearchToJson: no
+/// wall-clock time, so the JSON of a search the guard did not stop is reproducible).
 nlohmann::json CheckResultToJson(const CheckResult& r);
 std::string CheckResultText(const CheckResult& r);
 

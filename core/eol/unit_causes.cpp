@@ -56,9 +56,8 @@ UnitCauses FindUnitCauses(const Profile& profile, const std::vector<UnitTestTrac
   }
   std::sort(banded.begin(), banded.end());  // independent of the traces' order too
   ProbableCauseOptions po;
-  po.budget_seconds = options.guard_seconds > 0 ? options.guard_seconds : kDefaultCauseGuardSeconds;
-  po.max_evaluations = options.max_evaluations > 0 ? options.max_evaluations
-                                                   : kDefaultCauseEvaluations;
+  po.guard_seconds = options.guard_seconds > 0 ? options.guard_seconds : kDefaultCauseGuardSeconds;
+  po.max_evaluations = CauseMaxEvaluations(profile, options.max_evaluations);
   po.threads = std::max(1, options.threads);
   po.extra_parameters = banded;
   if (!runs.empty()) {
@@ -80,10 +79,8 @@ UnitCauses FindUnitCauses(const Profile& profile, const std::vector<UnitTestTrac
     out.message = "no probable cause over " + over +
                   ": no library effect or parameter explains a material share of the deviation";
   }
-  if (out.search.partial) {
-    out.message += " [search stopped by its " + FormatNumber(po.budget_seconds, 3) +
-                   " s time guard after " + std::to_string(out.search.evaluations) + " of " +
-                   std::to_string(out.search.max_evaluations) + " model evaluations]";
+  if (const std::string note = ProbableCauseSearchNote(out.search); !note.empty()) {
+    out.message += " " + note;
   }
   return out;
 }
@@ -94,16 +91,10 @@ nlohmann::json UnitCausesToJson(const UnitCauses& c) {
     skipped.push_back(
         {{"test", s.test}, {"source", s.source}, {"reason", s.reason}, {"message", s.message}});
   }
+  nlohmann::json search = ProbableCauseSearchToJson(c.search);
+  search["tests"] = c.tests;
   return {{"probable_causes", ProbableCausesToJson(c.causes)},
-          {"probable_cause_search",
-           {{"evaluations", c.search.evaluations},
-            {"max_evaluations", c.search.max_evaluations},
-            {"partial", c.search.partial},
-            {"candidates", c.search.candidates},
-            {"screened", c.search.screened},
-            {"refined", c.search.refined},
-            {"guard_s", c.search.guard_seconds},
-            {"tests", c.tests}}},
+          {"probable_cause_search", std::move(search)},
           {"skipped", std::move(skipped)},
           {"message", c.message}};
 }

@@ -1063,6 +1063,217 @@ std::pair<double, double> Bracket(const ScreenedCandidate& c, double best) {
 
 }  // namespace
 
+namespace {
+
+// The first `seconds` of a measurement: every channel's samples with t <= seconds (the whole
+// trace when it is no longer).
+Measurement Window(const Measurement& m, double seconds) {
+  const std::vector<double>& t = m.trace.channel("t");
+  const auto n =
+      static_cast<std::size_t>(std::upper_bound(t.begin(), t.end(), seconds) - t.begin());
+  if (n >= t.size()) return m;
+  Measurement w = m;
+  for (std::vector<double>& column : w.trace.columns) column.resize(n);
+  return w;
+}
+
+// chi2 of model outputs against the runs (the layout and weights of ResidualFunction).
+double ChiSquareOf(const std::vector<Measurement>& runs, const std::vector<Trace>& out,
+                   const std::map<std::string, double>& noise) {
+  double s = 0;
+  for (std::size_t run = 0; run < runs.size(); ++run) {
+    for (const std::string& c : ComparedChannels(runs[run].trace)) {
+      const double inv_noise = 1.0 / noise.at(c);
+      const std::vector<double>& y = runs[run].trace.channel(c);
+      const std::vector<double>& ym = out[run].channel(c);
+      for (std::size_t i = 0; i < y.size() && i < ym.size(); ++i) {
+        const double r = (y[i] - ym[i]) * inv_noise;
+        s += r * r;
+      }
+    }
+  }
+  return s;
+}
+
+// Whether a candidate acts on the outputs only, so that its chi2 at any value follows from the
+// profile model's outputs without a simulation: a sensor_gain or a sensor_delay on a channel
+// that has no sensor effect yet (whose outputs are then the model's own).
+bool ActsOnOutputsOnly(const CandidateSpec& c, const Model& model) {
+  if (c.kind != CandidateKind::kEffect || c.channel.empty()) return false;
+  if (!c.linear_gain && c.label != "sensor_delay") return false;
+  for (const auto& e : model.effects()) {
+    if (SensedChannel(*e) == c.channel) return false;
+  }
+  return c.dims.size() == (c.linear_gain ? 2u : 1u);
+}
+
+// chi2 of the runs with channel `channel` of the outputs `out` delayed by tau (the others as
+// they are, `chi2_0` in all, `channel_chi2_0` of it from this channel): what a sensor_delay of
+// tau on that channel gives, measured(t) = model(t - tau), 0 before tau. Between samples the
+// channel is a cubic Hermite interpolant with central-difference slopes, whose error at a
+// station's 1 kHz is below 1e-6 of the channel's amplitude up to 20 Hz, far under its noise.
+double DelayedChiSquare(const std::vector<Measurement>& runs, const std::vector<Trace>& out,
+                        const std::string& channel, double sigma, double chi2_0,
+                        double channel_chi2_0, double tau) {
+  double s = 0;
+  for (std::size_t run = 0; run < runs.size(); ++run) {
+    if (!runs[run].trace.has_channel(channel)) continue;
+    const std::vector<double>& y = runs[run].trace.channel(channel);
+    const std::vector<double>& t = out[run].channel("t");
+    const std::vector<double>& ym = out[run].channel(channel);
+    const std::size_t n = std::min(y.size(), ym.size());
+    auto slope = [&](std::size_t k) {
+      const std::size_t a = k == 0 ? 0 : k - 1, b = std::min(k + 1, n - 1);
+      return t[b] > t[a] ? (ym[b] - ym[a]) / (t[b] - t[a]) : 0.0;
+    };
+    std::size_t j = 0;  // the interval [t_j, t_j+1] holding t_k - tau (monotone in k)
+    for (std::size_t k = 0; k < n; ++k) {
+      const double tq = t[k] - tau;
+      double v = 0;
+      if (tq >= t.front() && n > 1) {
+        while (j + 2 < n && t[j + 1] <= tq) ++j;
+        const double h = t[j + 1] - t[j];
+        const double u = h > 0 ? std::clamp((tq - t[j]) / h, 0.0, 1.0) : 0.0;
+        const double u2 = u * u, u3 = u2 * u;
+        v = (2 * u3 - 3 * u2 + 1) * ym[j] + (u3 - 2 * u2 + u) * h * slope(j) +
+            (-2 * u3 + 3 * u2) * ym[j + 1] + (u3 - u2) * h * slope(j + 1);
+      } else if (tq >= 0 && n > 0) {
+        v = ym[0];
+      }
+      const double r = (y[k] - v) / sigma;
+      s += r * r;
+    }
+  }
+  return chi2_0 - channel_chi2_0 + s;
+}
+
+// The refinement's simulations of one candidate on the whole traces: its best screened point
+// again, then golden section (one free dim) or a short Levenberg-Marquardt (several).
+constexpr int kGoldenEvaluations = 10;
+constexpr int kLocalFitEvaluations = 8;
+int RefinementEvaluations(const CandidateSpec& spec) {
+  if (spec.linear_gain) return 0;  // closed form on the baseline's outputs
+  return 1 + (spec.dims.size() == 1 ? kGoldenEvaluations : kLocalFitEvaluations);
+}
+
+// What the refinement of one candidate reached on the whole traces.
+struct Refinement {
+  std::vector<double> params;  // the candidate model's parameter vector
+  std::vector<double> values;  // a value per search dim (a group: the factor)
+  double chi2 = kInf;          // on the whole traces; infinity: never simulated to the end
+  int evaluations = 0;
+  bool deadline = false;  // the guard stopped it
+};
+
+Refinement Refine(const ScreenedCandidate& c, const Profile& profile,
+                  const std::vector<Measurement>& runs, const std::map<std::string, double>& noise,
+                  const SimulationOptions& sim, const std::vector<Trace>& baseline_out,
+                  double chi2_0) {
+  Refinement out;
+  std::string instance;
+  std::vector<std::string> addresses;
+  std::vector<FreeParameter> free;
+  const Model model = CandidateModel(c.spec, profile.model, instance, addresses, free);
+  const ScreenPoint& best = c.points.front();
+  out.values = best.values;
+  if (c.spec.linear_gain) {  // exact on the whole traces too, from the baseline's outputs
+    const ScreenPoint p = LinearGain(c.spec, runs, baseline_out, noise.at(c.spec.channel), chi2_0,
+                                     Eigen::MatrixXd(0, 0), {});
+    out.values = p.values;
+    out.chi2 = p.chi2;
+    out.params = model.nominal();
+    for (std::size_t j = 0; j < free.size(); ++j) out.params[free[j].index] = p.values[j];
+    return out;
+  }
+  const bool group = !c.spec.scaled.empty();
+  auto parameters = [&](const std::vector<double>& values) {
+    std::vector<double> p = model.nominal();
+    for (std::size_t j = 0; j < free.size(); ++j) {
+      p[free[j].index] = group ? model.nominal()[free[j].index] * values[0] : values[j];
+    }
+    if (best.order > 0) p[model.ParameterIndex(instance + ".N")] = best.order;
+    return p;
+  };
+  const Evaluator evaluator(model, profile, runs, sim);
+  const ResidualFunction f(evaluator, noise);
+  out.params = parameters(best.values);
+  try {
+    ++out.evaluations;
+    out.chi2 = ChiSquare(f, out.params);  // the screened point on the whole traces
+    if (c.spec.dims.size() == 1) {
+      const auto [a, b] = Bracket(c, best.values[0]);
+      const auto chi2_of = [&](double v) {
+        ++out.evaluations;
+        try {
+          return ChiSquare(f, parameters({v}));
+        } catch (const NumericalError&) {
+          return kInf;
+        }
+      };
+      const auto [v, chi2] = GoldenSection(chi2_of, c.spec.dims[0], a, b,
+                                           {best.values[0], out.chi2}, kGoldenEvaluations);
+      out.values = {v};
+      out.params = parameters(out.values);
+      out.chi2 = chi2;
+    } else {
+      double chi2 = out.chi2;
+      const std::vector<double> p = FitWithin(f, out.params, free, 1.0, kLocalFitEvaluations,
+                                              out.evaluations, nullptr, &chi2);
+      if (chi2 < out.chi2) {
+        out.params = p;
+        out.chi2 = chi2;
+        for (std::size_t j = 0; j < free.size(); ++j) out.values[j] = p[free[j].index];
+      }
+    }
+  } catch (const DeadlineExceeded&) {
+    out.deadline = true;  // what was reached on the whole traces stands
+  } catch (const NumericalError&) {
+    // the screened point diverged on the whole traces (or the fit's start): not a cause
+  }
+  return out;
+}
+
+// An output-only candidate (ActsOnOutputsOnly) on the whole traces, from the profile model's
+// outputs there: sensor_gain in closed form; sensor_delay on its screening grid, then golden
+// section between the best point's neighbours. No simulation.
+Refinement OnOutputs(const CandidateSpec& spec, const Profile& profile,
+                     const std::vector<Measurement>& runs,
+                     const std::map<std::string, double>& noise,
+                     const std::vector<Trace>& baseline_out, double chi2_0) {
+  Refinement out;
+  ScreenedCandidate c;
+  c.spec = spec;
+  std::vector<FreeParameter> free;
+  const Model model = CandidateModel(spec, profile.model, c.instance, c.addresses, free);
+  const double sigma = noise.at(spec.channel);
+  if (spec.linear_gain) {
+    const ScreenPoint p =
+        LinearGain(spec, runs, baseline_out, sigma, chi2_0, Eigen::MatrixXd(0, 0), {});
+    out.values = p.values;
+    out.chi2 = p.chi2;
+  } else {
+    const double channel_0 =
+        DelayedChiSquare(runs, baseline_out, spec.channel, sigma, 0.0, 0.0, 0.0);
+    const auto chi2_of = [&](double tau) {
+      return DelayedChiSquare(runs, baseline_out, spec.channel, sigma, chi2_0, channel_0, tau);
+    };
+    for (const std::vector<double>& v : spec.design) c.points.push_back({v, 0, chi2_of(v[0])});
+    std::sort(c.points.begin(), c.points.end(),
+              [](const ScreenPoint& a, const ScreenPoint& b) { return a.chi2 < b.chi2; });
+    const ScreenPoint& best = c.points.front();
+    const auto [a, b] = Bracket(c, best.values[0]);
+    const auto [tau, chi2] = GoldenSection(chi2_of, spec.dims[0], a, b,
+                                           {best.values[0], best.chi2}, 2 * kGoldenEvaluations);
+    out.values = {tau};
+    out.chi2 = chi2;
+  }
+  out.params = model.nominal();
+  for (std::size_t j = 0; j < free.size(); ++j) out.params[free[j].index] = out.values[j];
+  return out;
+}
+
+}  // namespace
+
 std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
                                               const std::vector<Measurement>& runs,
                                               const ProbableCauseOptions& options,
@@ -1080,22 +1291,37 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
       if (out) *out = r;
     }
   } filled{report, search, start};
-  report.max_evaluations = options.max_evaluations;
-  report.guard_seconds = options.budget_seconds;
-  const auto budget = std::chrono::duration_cast<Clock::duration>(
-      std::chrono::duration<double>(std::max(0.0, options.budget_seconds)));
-  const Clock::time_point deadline = start + budget;
-  // Candidates refined after the screening: more than `keep`, because a coarse screening can
-  // rank the true cause below look-alikes (a rack friction below a rack damping on a pulse,
-  // where the rack moves one way) until both are refined.
-  const int refine = std::max(options.keep, 1) + 5;
+  const int budget = std::max(options.max_evaluations, 1);
+  report.max_evaluations = budget;
+  report.guard_seconds =
+      options.guard_seconds > 0 ? options.guard_seconds : kDefaultCauseGuardSeconds;
+  const Clock::time_point deadline =
+      start + std::chrono::duration_cast<Clock::duration>(
+                  std::chrono::duration<double>(report.guard_seconds));
+  const int threads = std::max(1, options.threads);
   std::vector<ProbableCause> causes;
-  std::map<std::string, double> noise;
-  double residuals = 0;  // n, once screened
+  double residuals = 0;  // n
   try {
-    noise = EstimateNoise(runs);
+    const std::map<std::string, double> noise = EstimateNoise(runs);
+    SimulationOptions sim = ScreeningSimulationOptions();
+    sim.deadline = deadline;
+    // The profile's model on the whole traces: what every cause is measured against.
+    const Evaluator baseline(profile.model, profile, runs, sim);
+    const ResidualFunction f0(baseline, noise);  // InputError for a channel without noise
+    residuals = static_cast<double>(f0.size());
+    const double n = residuals;
+    ++report.evaluations;
+    const std::vector<Trace> baseline_out = baseline.Simulate(profile.model.nominal());
+    const double chi2_0 = ChiSquareOf(runs, baseline_out, noise);
+    const double excess = chi2_0 - n;
+    // A unit within ~3 sigma of chi2's own scatter (sqrt(2n)) has nothing to explain.
+    if (!(excess > 3 * std::sqrt(2 * n))) return {};
+
+    // Stage 1, the screening, over the first screen_seconds of every trace.
+    std::vector<Measurement> window;
+    for (const Measurement& m : runs) window.push_back(Window(m, options.screen_seconds));
     ScreenOptions so;
-    so.threads = options.threads;
+    so.threads = threads;
     so.max_cogging_order = 24;      // a line check: the common orders, half the probes,
     so.cogging_orders_refined = 3;  // and the best three at three amplitudes, no local search
     so.cogging_refine_evaluations = 0;
@@ -1103,99 +1329,126 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
     so.cogging_extend = false;
     so.cogging_continuation = false;
     so.extra_parameters = options.extra_parameters;
-    so.deadline = start + budget * 6 / 10;  // the rest for the refinement
-    const Screening s = Screen(profile, runs, noise, so);
-    report.partial = s.partial;
-    report.evaluations = s.evaluations;
-    report.candidates = static_cast<int>(s.candidates.size());
-    for (const ScreenedCandidate& c : s.candidates) report.screened += c.screened ? 1 : 0;
-    const double n = static_cast<double>(s.residuals);
-    residuals = n;
-    const double excess = s.baseline_chi2 - n;
-    // A unit within ~3 sigma of chi2's own scatter (sqrt(2n)) has nothing to explain.
-    if (!(excess > 3 * std::sqrt(2 * n))) return {};
-    int refined = 0;
-    for (const ScreenedCandidate& c : s.candidates) {
-      if (refined >= refine) break;
-      if (!c.screened || c.points.empty() || c.explained < options.min_explained) continue;
-      ++refined;
+    so.friction_level = true;
+    so.deadline = deadline;
+    // The work split, fixed before anything runs: the refinement's share first (the `refine`
+    // costliest allotments), the rest to the screening, candidates taken in priority order
+    // (the banded parameters and the worm gear's friction level, then the library's effects,
+    // then the base parameters) while their allotment fits.
+    std::vector<CandidateSpec> specs =
+        BuildCandidates(profile, window, noise, true, options.extra_parameters, true);
+    report.candidates = static_cast<int>(specs.size());
+    auto priority = [&](const CandidateSpec& c) {
+      if (c.kind == CandidateKind::kEffect) return 1;
+      const bool banded = std::find(options.extra_parameters.begin(),
+                                    options.extra_parameters.end(),
+                                    c.label) != options.extra_parameters.end();
+      return banded || !c.scaled.empty() ? 0 : 2;
+    };
+    std::stable_sort(specs.begin(), specs.end(),
+                     [&](const CandidateSpec& a, const CandidateSpec& b) {
+                       return priority(a) < priority(b);
+                     });
+    // Sensor effects act on the outputs only: on the whole traces from the baseline's outputs,
+    // without a simulation (and so outside the work bound).
+    std::vector<CandidateSpec> on_outputs;
+    std::erase_if(specs, [&](CandidateSpec& c) {
+      if (!ActsOnOutputsOnly(c, profile.model)) return false;
+      on_outputs.push_back(std::move(c));
+      return true;
+    });
+    std::vector<int> refinement_costs;
+    for (const CandidateSpec& c : specs) refinement_costs.push_back(RefinementEvaluations(c));
+    std::sort(refinement_costs.rbegin(), refinement_costs.rend());
+    int reserve = 0;
+    for (int k = 0; k < options.refine && k < static_cast<int>(refinement_costs.size()); ++k) {
+      reserve += refinement_costs[static_cast<std::size_t>(k)];
+    }
+    int allowance = budget - report.evaluations - reserve - 2;  // 2: the screening's baseline
+    std::vector<std::string> chosen;
+    for (const CandidateSpec& c : specs) {
+      const int cost = ScreeningEvaluations(c, so);
+      if (cost >= 0 && cost <= allowance) {
+        chosen.push_back(c.Name());
+        allowance -= cost;
+      }
+    }
+    struct Found {
+      const CandidateSpec* spec;
+      int order;
+      Refinement r;
+    };
+    std::vector<Found> found;
+    for (const CandidateSpec& c : on_outputs) {
+      found.push_back({&c, 0, OnOutputs(c, profile, runs, noise, baseline_out, chi2_0)});
+      ++report.screened;
+    }
+    Screening s;
+    std::vector<const ScreenedCandidate*> refined;
+    if (!chosen.empty()) {
+      so.only = chosen;
+      s = Screen(profile, window, noise, so);
+      report.evaluations += s.evaluations;
+      report.partial = s.partial;
+      for (const ScreenedCandidate& c : s.candidates) report.screened += c.screened ? 1 : 0;
+      // Stage 2, the refinement on the whole traces: the best screened candidates that explain
+      // a material share of the window's deviation, in the screening's order, while their
+      // allotment fits what is left; all of them in parallel, each on its own.
+      int left = budget - report.evaluations;
+      for (const ScreenedCandidate& c : s.candidates) {
+        if (static_cast<int>(refined.size()) >= options.refine) break;
+        if (!c.screened || c.points.empty() || c.explained < options.min_explained) continue;
+        const int cost = RefinementEvaluations(c.spec);
+        if (cost > left) continue;
+        left -= cost;
+        refined.push_back(&c);
+      }
+    }
+    std::vector<Refinement> results(refined.size());
+    ParallelFor(static_cast<int>(refined.size()), threads, [&](int k) {
+      results[static_cast<std::size_t>(k)] = Refine(*refined[static_cast<std::size_t>(k)], profile,
+                                                   runs, noise, sim, baseline_out, chi2_0);
+    });
+    for (std::size_t k = 0; k < refined.size(); ++k) {
+      report.evaluations += results[k].evaluations;
+      report.partial |= results[k].deadline;
+      ++report.refined;
+      found.push_back({&refined[k]->spec, refined[k]->points.front().order, std::move(results[k])});
+    }
+    for (const Found& f : found) {
+      const CandidateSpec& c = *f.spec;
+      const Refinement& r = f.r;
+      if (!std::isfinite(r.chi2)) continue;
       std::string instance;
       std::vector<std::string> addresses;
       std::vector<FreeParameter> free;
-      Model model = CandidateModel(c.spec, profile.model, instance, addresses, free);
-      const ScreenPoint& best = c.points.front();
-      std::vector<double> p = model.nominal();
-      for (std::size_t j = 0; j < free.size(); ++j) p[free[j].index] = best.values[j];
-      std::size_t order_index = 0;
-      if (best.order > 0) {
-        order_index = model.ParameterIndex(instance + ".N");
-        p[order_index] = best.order;
-      }
-      double chi2 = best.chi2;
-      if (!c.spec.linear_gain && Clock::now() >= deadline) report.partial = true;
-      if (!c.spec.linear_gain && Clock::now() < deadline) {
-        ++report.refined;
-        SimulationOptions sim = LabSimulationOptions();
-        sim.deadline = deadline;
-        const Evaluator evaluator(model, profile, runs, sim);
-        const ResidualFunction f(evaluator, noise);
-        try {
-          // The screened point again at the refinement's accuracy: what "better" compares to.
-          ++report.evaluations;
-          chi2 = ChiSquare(f, p);
-          if (free.size() == 1 && best.order == 0) {
-            const auto [a, b] = Bracket(c, best.values[0]);
-            const auto chi2_of = [&](double v) {
-              std::vector<double> q = p;
-              q[free[0].index] = v;
-              ++report.evaluations;
-              try {
-                return ChiSquare(f, q);
-              } catch (const NumericalError&) {
-                return kInf;
-              }
-            };
-            const auto [v, c2] =
-                GoldenSection(chi2_of, c.spec.dims[0], a, b, {best.values[0], chi2}, 10);
-            p[free[0].index] = v;
-            chi2 = c2;
-          } else {
-            FitOptions fo;
-            fo.max_evaluations = 8;
-            const FitResult fit = FitParameters(f, p, free, fo);
-            report.evaluations += fit.evaluations;
-            if (fit.status != FitStatus::kNumericalFailure && fit.chi2 < chi2) {
-              p = fit.params;
-              chi2 = fit.chi2;
-            }
-          }
-        } catch (const DeadlineExceeded&) {
-          // the screened point stands (at its screening chi2)
-          report.partial = true;
-          chi2 = std::min(chi2, best.chi2);
-        } catch (const NumericalError&) {
-          chi2 = best.chi2;
-        }
-      }
+      const Model model = CandidateModel(c, profile.model, instance, addresses, free);
       ProbableCause cause;
-      cause.kind = c.spec.kind;
-      cause.label = c.spec.label;
-      cause.channel = c.spec.channel;
-      if (best.order > 0) cause.params["N"] = best.order;
-      for (std::size_t j = 0; j < free.size(); ++j) {
-        cause.params[c.spec.dims[j].name] = p[free[j].index];
-        cause.units[c.spec.dims[j].name] = model.ParameterSpec(free[j].index).unit;
+      cause.kind = c.kind;
+      cause.label = c.label;
+      cause.channel = c.channel;
+      if (f.order > 0) cause.params["N"] = f.order;
+      for (std::size_t j = 0; j < c.dims.size(); ++j) {
+        cause.params[c.dims[j].name] = r.values[j];
+        cause.units[c.dims[j].name] =
+            c.scaled.empty() ? model.ParameterSpec(free[j].index).unit : "-";
       }
-      cause.explained = std::clamp((s.baseline_chi2 - chi2) / excess, 0.0, 1.0);
-      cause.residual_ratio = std::sqrt(std::max(chi2, 0.0) / n);
+      for (std::size_t j = 0; j < c.scaled.size(); ++j) {  // a group: what it moved to
+        const std::string name = addresses[j].substr(addresses[j].rfind('.') + 1);
+        cause.params[name] = r.params[free[j].index];
+        cause.units[name] = model.ParameterSpec(free[j].index).unit;
+      }
+      cause.explained = std::clamp((chi2_0 - r.chi2) / excess, 0.0, 1.0);
+      cause.residual_ratio = std::sqrt(std::max(r.chi2, 0.0) / n);
       causes.push_back(std::move(cause));
     }
   } catch (const InputError&) {
     return {};  // a channel without a noise estimate: nothing to weigh a cause by
   } catch (const NumericalError&) {
-    return {};
+    return {};  // the profile's own model diverges on these traces
   } catch (const DeadlineExceeded&) {
     report.partial = true;
+    return {};
   }
   // Ranked by the chi2 left (equivalently the share explained), best first; ties keep the
   // screening's order. Then the `keep` best, each above the floor after refinement too.
@@ -1222,8 +1475,11 @@ std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
   for (ProbableCause& cause : causes) {
     std::string values;
     for (const auto& [k, v] : cause.params) {
+      const auto unit = cause.units.find(k);
+      const bool dimensioned =
+          unit != cause.units.end() && !unit->second.empty() && unit->second != "-";
       values += (values.empty() ? "" : ", ") + k + " = " + FormatNumber(v, 3) +
-                (cause.units.contains(k) ? " " + cause.units.at(k) : "");
+                (dimensioned ? " " + unit->second : "");
     }
     cause.description = (cause.kind == CandidateKind::kParameter ? "parameter " : "") +
                         cause.label + (cause.channel.empty() ? "" : " on " + cause.channel) + " (" +
@@ -1249,6 +1505,26 @@ nlohmann::json ProbableCausesToJson(const std::vector<ProbableCause>& causes) {
     out.push_back(std::move(j));
   }
   return out;
+}
+
+nlohmann::json ProbableCauseSearchToJson(const ProbableCauseSearch& s) {
+  return {{"evaluations", s.evaluations}, {"max_evaluations", s.max_evaluations},
+          {"partial", s.partial},         {"candidates", s.candidates},
+          {"screened", s.screened},       {"refined", s.refined},
+          {"guard_s", s.guard_seconds}};
+}
+
+std::string ProbableCauseSearchNote(const ProbableCauseSearch& s) {
+  const std::string used = std::to_string(s.evaluations) + " of " +
+                           std::to_string(s.max_evaluations) + " model evaluations";
+  const std::string reached = std::to_string(s.screened) + " of " + std::to_string(s.candidates) +
+                              " candidates screened";
+  if (s.partial) {
+    return "[search stopped by its " + FormatNumber(s.guard_seconds, 3) + " s time guard after " +
+           used + ": " + reached + "]";
+  }
+  if (s.screened < s.candidates) return "[" + used + ": " + reached + "]";
+  return "";
 }
 
 }  // namespace epsqc

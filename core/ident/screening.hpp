@@ -229,41 +229,77 @@ inline constexpr double kDefaultCauseGuardSeconds = 10.0;
 /// Model evaluations of a probable-cause search when the profile sets none
 /// (`probable_causes.max_evaluations`, Profile::cause_max_evaluations). An evaluation simulates
 /// every trace of the search once.
-inline constexpr int kDefaultCauseEvaluations = 400;
+inline constexpr int kDefaultCauseEvaluations = 250;
+
+/// Whether a cause is the worm gear's friction level (label "<instance>.friction_level", params
+/// factor, F_C and F_S).
+inline bool IsFrictionLevel(const ProbableCause& cause) {
+  const std::string_view label = cause.label;
+  const std::size_t n = kFrictionLevel.size();
+  return cause.kind == CandidateKind::kParameter && label.size() > n + 1 &&
+         label.substr(label.size() - n) == kFrictionLevel && label[label.size() - n - 1] == '.';
+}
 
 struct ProbableCauseOptions {
-  double budget_seconds = kDefaultCauseGuardSeconds;  ///< wall-clock guard of the whole search
-  int max_evaluations = kDefaultCauseEvaluations;     ///< the work bound (model evaluations)
+  /// Wall-clock guard of the whole search [s]: a search still running then stops, and is
+  /// `partial`. Not what bounds a normal search (max_evaluations does); <= 0: the default.
+  double guard_seconds = kDefaultCauseGuardSeconds;
+  int max_evaluations = kDefaultCauseEvaluations;  ///< the work bound (model evaluations)
   int keep = 3;                 ///< at most this many causes
   double min_explained = 0.25;  ///< a cause must remove at least this share of the deviation
-  int threads = 1;
+  int refine = 5;               ///< at most this many screened candidates refined
+  /// [s] the screening simulates the first this of every trace (the whole of a shorter one):
+  /// the paper profile's whole pulse and its chirp up to 9 Hz, a third of the chirp's cost
+  double screen_seconds = 5.0;
+  int threads = 1;  ///< the answer does not depend on them
   std::vector<std::string> extra_parameters;  ///< e.g. the test's banded parameters
 };
 
-/// How a FindProbableCauses search went: whether the budget cut it short (then a cause it
-/// names was chosen from the candidates screened so far, and the true one may not have been
-/// reached), and how far it got.
+/// How a FindProbableCauses search went: how much of its work bound it used, how far it got,
+/// and whether the wall-clock guard stopped it (`partial`: then a cause it names was chosen
+/// from what it reached, and the true one may not have been).
 struct ProbableCauseSearch {
-  bool partial = false;  ///< the budget ran out before every candidate was screened and refined
-  int candidates = 0;    ///< effects and parameters in the library for this unit
-  int screened = 0;      ///< of those, screened before the deadline
-  int refined = 0;       ///< the best screened ones refined (golden section or local fit)
-  int evaluations = 0;      ///< model evaluations spent (each simulates every trace once)
-  int max_evaluations = 0;  ///< the work bound they were allowed
+  bool partial = false;  ///< the guard fired before the search was done
+  int candidates = 0;    ///< effects, parameters and groups in the library for this unit
+  int screened = 0;      ///< of those, screened (the work bound may leave some out)
+  int refined = 0;       ///< the best screened ones refined on the whole traces
+  int evaluations = 0;       ///< model evaluations spent (each simulates every trace once)
+  int max_evaluations = 0;   ///< the work bound they were allowed
   double guard_seconds = 0;  ///< the wall-clock guard it ran under
-  double seconds = 0;       ///< wall-clock time of the search
+  double seconds = 0;        ///< wall-clock time of the search (not in any JSON)
 };
 
-/// The top causes of one unit's deviation (a measured trace of one test of the profile): a
-/// screening of the library (Screen) within the budget, then a short local fit of the best few.
-/// Best first. Empty when nothing explains a material share (or the unit is at the noise).
-/// Never throws for numerical trouble or the budget.
-/// `search`, if given, receives how the search went.
+/// The top causes of a unit's deviation from the profile's model over `runs` (one or more
+/// measured traces of the unit, of any tests of the profile: their chi2 are summed), best
+/// first, in two stages bounded by options.max_evaluations:
+///
+///   screening   every candidate (BuildCandidates with the worm gear's friction level) on its
+///               design over the first screen_seconds of every trace, all in parallel;
+///   refinement  the best `refine` of them that explain min_explained of that, on the whole
+///               traces: the screened point again, then golden section (one dim) or a short
+///               Levenberg-Marquardt (several), sensor_gain in closed form.
+///
+/// The work split is fixed before anything runs (each candidate's allotment: its design and
+/// parabolic step, ScreeningEvaluations; each refinement's: 1 + 10 or 1 + 8), and every
+/// candidate's work is its own, so the causes and the evaluation count are the same at any
+/// thread count and machine load; only the guard depends on the clock. Empty when nothing
+/// explains a material share (or the unit is at the noise: then one evaluation only). Never
+/// throws for numerical trouble or the guard. `search`, if given, receives how it went.
 std::vector<ProbableCause> FindProbableCauses(const Profile& profile,
                                               const std::vector<Measurement>& runs,
                                               const ProbableCauseOptions& options = {},
                                               ProbableCauseSearch* search = nullptr);
 
 nlohmann::json ProbableCausesToJson(const std::vector<ProbableCause>& causes);
+
+/// {"evaluations", "max_evaluations", "partial", "candidates", "screened", "refined",
+/// "guard_s"}: how a search went, without its wall-clock time (reproducible).
+nlohmann::json ProbableCauseSearchToJson(const ProbableCauseSearch& search);
+
+/// What a check's message says of how the search went, "" for a search that screened every
+/// candidate within its bound: "[search stopped by its 10 s time guard after 120 of 250 model
+/// evaluations: 11 of 21 candidates screened]" (partial), or "[250 of 250 model evaluations:
+/// 18 of 21 candidates screened]" (a bound too small for the library).
+std::string ProbableCauseSearchNote(const ProbableCauseSearch& search);
 
 }  // namespace epsqc

@@ -32,11 +32,11 @@ std::shared_ptr<const Benchmark> Prepared(const Profile& profile, const std::str
                           "test");
 }
 
-// A budget no loaded test machine runs out of, so that the causes (and the JSON compared
-// below) are those of the complete search; the line's 1 s is the default (CheckOptions).
+// A guard no loaded test machine reaches, so that the causes (and the JSON compared below) are
+// those of the work bound alone; the line's guard is the default (CheckOptions).
 CheckOptions Complete() {
   CheckOptions o;
-  o.cause_budget_seconds = 60;
+  o.cause_budget_seconds = 600;
   return o;
 }
 
@@ -410,7 +410,45 @@ TEST(ProbableCauseTest, HighRackFrictionIsBlamedOnTheRackNotOnWormFriction) {
   ASSERT_TRUE(j.at("probable_causes").is_array());
   EXPECT_EQ(j.at("probable_causes")[0].at("effect"), "rack_coulomb");
   EXPECT_EQ(j.at("probable_cause_search").at("partial"), false);
+  EXPECT_EQ(j.at("probable_cause_search").at("max_evaluations"), kDefaultCauseEvaluations);
+  EXPECT_GT(j.at("probable_cause_search").at("evaluations").get<int>(), 0);
+  EXPECT_LE(j.at("probable_cause_search").at("evaluations").get<int>(), kDefaultCauseEvaluations);
+  EXPECT_EQ(j.at("probable_cause_search").at("screened"),
+            j.at("probable_cause_search").at("candidates"));
+  EXPECT_EQ(j.at("probable_cause_search").at("guard_s"), 600.0);
   EXPECT_NE(CheckResultText(r).find("probable causes"), std::string::npos);
+}
+
+// Issue 28: a unit whose worm gear friction is doubled (F_C and F_S both x2) is named as the
+// worm gear's friction level, on the pulse and on the chirp, not as a rack friction; its F_C
+// violation agrees with the cause (no "fitted alone").
+TEST(ProbableCauseTest, DoubledWormFrictionAndStictionIsTheWormGearFrictionLevel) {
+  const Profile& profile = PaperProfile();
+  Model unit = profile.model;
+  unit.SetParameter(unit.ParameterIndex("lugre_worm.F_C"), 2.0);
+  unit.SetParameter(unit.ParameterIndex("lugre_worm.F_S"), 3.0);
+  for (const char* test : {"pulse", "chirp"}) {
+    const Measurement m = SyntheticMeasurement(profile, unit, test, 77);
+    const CheckResult r = CheckUnit(profile, m.trace, m.source, Complete());
+    ASSERT_EQ(r.verdict, Verdict::kFail);
+    ASSERT_FALSE(r.probable_causes.empty()) << CheckResultText(r);
+    const ProbableCause& top = TopCause(r);
+    EXPECT_EQ(top.label, "lugre_worm.friction_level") << CheckResultText(r);
+    EXPECT_EQ(top.physics, "worm gear friction level");
+    EXPECT_NEAR(top.params.at("factor"), 2.0, 0.04) << CheckResultText(r);
+    EXPECT_NEAR(top.params.at("F_C"), 2.0, 0.04);
+    EXPECT_NEAR(top.params.at("F_S"), 3.0, 0.06);
+    for (const ProbableCause& c : r.probable_causes) EXPECT_NE(c.label, "rack_coulomb");
+    EXPECT_EQ(r.message.rfind("probable cause: worm gear friction level "
+                              "lugre_worm.friction_level factor = 2, F_C = 2 N, F_S = 3 N",
+                              0),
+              0u)
+        << r.message;
+    for (const Violation& v : r.violations) {
+      EXPECT_EQ(v.message.find("fitted alone"), std::string::npos) << v.message;
+    }
+    EXPECT_FALSE(r.cause_search.partial);
+  }
 }
 
 TEST(ProbableCauseTest, DoubleWormFrictionIsBlamedOnWormFriction) {
@@ -485,9 +523,10 @@ TEST(ProbableCauseTest, TheSearchCanBeSwitchedOff) {
   EXPECT_FALSE(CheckResultToJson(r).contains("probable_cause_search"));
 }
 
-// The line's default budget (1 s): whatever the machine's load, the answer is well formed, and
-// a search that completed names the rack (no wall-clock assertion: only what was reached).
-TEST(ProbableCauseTest, TheDefaultBudgetGivesAWellFormedAnswer) {
+// The line's defaults (the default work bound, the 10 s guard): whatever the machine's load, the
+// answer is well formed, and a search the guard did not stop names the rack (no wall-clock
+// assertion: only what was reached).
+TEST(ProbableCauseTest, TheDefaultBoundAndGuardGiveAWellFormedAnswer) {
   const Profile& profile = PaperProfile();
   const Model unit =
       testing::WithEffect(profile.model, {{"type", "rack_coulomb"}, {"params", {{"F", 52.0}}}});
@@ -496,10 +535,13 @@ TEST(ProbableCauseTest, TheDefaultBudgetGivesAWellFormedAnswer) {
   ASSERT_EQ(r.verdict, Verdict::kFail);
   EXPECT_TRUE(r.causes_searched);
   EXPECT_LE(r.cause_search.screened, r.cause_search.candidates);
+  EXPECT_LE(r.cause_search.evaluations, r.cause_search.max_evaluations);
+  EXPECT_EQ(r.cause_budget_seconds, kDefaultCauseGuardSeconds);
   if (!r.cause_search.partial) {
     EXPECT_EQ(TopCause(r).label, "rack_coulomb") << CheckResultText(r);
+    EXPECT_EQ(r.message.find("time guard"), std::string::npos) << r.message;
   } else {
-    EXPECT_NE(r.message.find("search cut short"), std::string::npos) << r.message;
+    EXPECT_NE(r.message.find("time guard after"), std::string::npos) << r.message;
   }
 }
 
