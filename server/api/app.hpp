@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "core/ident/screening.hpp"
 #include "db/store.hpp"
 #include "server/api/http_types.hpp"
 #include "server/api/metrics.hpp"
@@ -51,10 +52,12 @@ struct AppConfig {
   int lab_workers = 1;
   /// Lab jobs waiting to run; one more is answered 429 `queue_full` with Retry-After.
   std::size_t lab_max_queued = 16;
-  /// Wall-clock budget [s] of the probable-cause search of a failed submission
-  /// (CheckOptions::cause_budget_seconds; 0: no search). It bounds a failed unit's check: the
+  /// Wall-clock guard [s] of the probable-cause search of a failed submission and of a failed
+  /// unit's search over all its tests (CheckOptions::cause_budget_seconds; 0: no search). The
+  /// search is bounded by work (the profile's probable_causes.max_evaluations), so its answer is
+  /// the same on any machine; the guard only marks a search that overran it `partial`. The
   /// submission runs on the server's worker pool, never on an I/O thread.
-  double cause_budget_seconds = 1.0;
+  double cause_budget_seconds = kDefaultCauseGuardSeconds;
   /// The window around the time a submission is received in which its `measured_at` must
   /// lie [s]: a station clock far off (or a replayed old trace) would put the result in
   /// another shift's report. Default: 7 days back, 5 minutes ahead.

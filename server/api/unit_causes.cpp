@@ -3,18 +3,21 @@
 #include <algorithm>
 #include <vector>
 
+#include "core/common/error.hpp"
+#include "core/eol/unit_causes.hpp"
 #include "core/eol/unit_verdict.hpp"
-#include "core/ident/screening.hpp"
 
 namespace epsqc::api {
 
 using nlohmann::json;
 
-std::optional<UnitCauseSearch> SearchUnitCauses(db::Store& store, const Profile& profile,
-                                                const std::string& serial,
-                                                const std::string& test, Verdict verdict,
-                                                db::Time measured_at, const Trace& trace,
-                                                double guard_seconds) {
+std::optional<UnitCauseSearch> SearchUnitCauses(db::Store& store, BenchmarkCache& benchmarks,
+                                                const CachedVersion& version,
+                                                const std::string& serial, const std::string& test,
+                                                Verdict verdict, db::Time measured_at,
+                                                const Trace& trace, double guard_seconds,
+                                                std::chrono::steady_clock::time_point deadline) {
+  const Profile& profile = version.profile;
   // The unit's results in measurement order, this one among them (index -1: not stored yet).
   db::MeasurementQuery q;
   q.serials = {serial};
@@ -36,49 +39,48 @@ std::optional<UnitCauseSearch> SearchUnitCauses(db::Store& store, const Profile&
   const UnitJudgement unit = JudgeUnit(profile.test_plan, refs);
   if (unit.verdict != UnitVerdict::kFail || !unit.missing.empty()) return std::nullopt;
 
-  // The last trace of each required test, as the check reads it (an invalid one measured
-  // nothing of the unit and is left out).
-  std::vector<Measurement> runs;
-  json ids = json::array(), tests = json::array();
-  ProbableCauseOptions options;
-  options.budget_seconds = guard_seconds;
-  options.threads = 1;  // the daemon checks units in parallel
+  // The last trace of each required test with its benchmark on its grid (an invalid one
+  // measured nothing of the unit and is left out; FindUnitCauses leaves out any other whose
+  // T_in does not follow its excitation).
+  std::vector<UnitTestTrace> traces;
+  json ids = json::array();
   for (const UnitTestState& s : unit.tests) {
     if (!s.required || !s.last_index || s.last == Verdict::kInvalid) continue;
-    Trace stored;
+    UnitTestTrace t;
     if (*s.last_index >= 0) {
       const auto m = store.GetMeasurement(*s.last_index);
       if (!m) continue;
-      stored = m->trace;
+      t.measured = m->trace;
+      t.source = "measurement " + std::to_string(*s.last_index);
       ids.push_back(*s.last_index);
+    } else {
+      t.measured = trace;
+      t.source = "this measurement";
     }
-    const Trace& t = *s.last_index >= 0 ? stored : trace;
+    if (!t.measured.meta("test")) t.measured.set_meta("test", s.test);
     try {
-      runs.push_back(CheckMeasurement(profile, t, "measurement of " + s.test));
+      t.benchmark = benchmarks.Prepared(version, s.test, t.measured.channel("t"), deadline);
     } catch (const InputError&) {
-      continue;  // checked against another version whose grid or excitation this one lacks
+      continue;  // checked against another version, on a grid this one does not accept
     }
-    tests.push_back(s.test);
-    const TestSpec& spec = profile.Test(s.test);
-    if (spec.bands) {
-      for (const ParameterBand& p : spec.bands->parameters) {
-        if (std::find(options.extra_parameters.begin(), options.extra_parameters.end(), p.name) ==
-            options.extra_parameters.end()) {
-          options.extra_parameters.push_back(p.name);
-        }
-      }
-    }
+    traces.push_back(std::move(t));
   }
-  if (runs.size() < 2) return std::nullopt;  // one trace: its result's own causes say it all
-  ProbableCauseSearch how;
+  if (traces.size() < 2) return std::nullopt;  // one trace: its result's own causes say it all
+  UnitCauseOptions options;
+  options.threads = 1;  // the daemon checks units in parallel; the answer does not depend on it
+  options.guard_seconds = guard_seconds;
+  json found;
+  try {
+    found = UnitCausesToJson(FindUnitCauses(profile, traces, options));
+  } catch (const InputError&) {
+    return std::nullopt;  // a stored trace this version cannot read: the results keep theirs
+  }
   UnitCauseSearch out;
-  out.probable_causes = ProbableCausesToJson(FindProbableCauses(profile, runs, options, &how));
-  out.search = {{"measurements", ids},
-                {"tests", tests},
-                {"partial", how.partial},
-                {"candidates", how.candidates},
-                {"screened", how.screened},
-                {"refined", how.refined}};
+  out.probable_causes = found["probable_causes"];
+  out.search = found["probable_cause_search"];
+  out.search["measurements"] = ids;
+  out.search["skipped"] = found["skipped"];
+  out.search["message"] = found["message"];
   return out;
 }
 

@@ -195,8 +195,11 @@ int RunServe(const ServeArgs& a) {
       std::lround(3600 * Bounded(-1.0, config, "session_hours", cfg, 12.0, 0.0, 744.0, true,
                                  "in (0, 744] hours"));
   app_config.metrics_need_token = ConfigValue<bool>(config, "metrics_token", cfg, false);
-  app_config.cause_budget_seconds = Bounded(a.cause_budget, config, "cause_budget", cfg, 1.0, 0.0,
-                                            60.0, false, "0..60 seconds (0: no probable causes)");
+  // The probable-cause search is bounded by work (the profile's probable_causes.max_evaluations);
+  // this is only the wall-clock guard that marks a search overrunning it partial.
+  app_config.cause_budget_seconds =
+      Bounded(a.cause_budget, config, "cause_budget", cfg, kDefaultCauseGuardSeconds, 0.0, 60.0,
+              false, "0..60 seconds (0: no probable causes)");
   app_config.benchmark_cache_bytes =
       static_cast<std::size_t>(1024 * 1024 *
                                Bounded(a.benchmark_cache_mb, config, "benchmark_cache_mb", cfg,
@@ -311,8 +314,9 @@ void AddServeCommand(CLI::App& app) {
   };
   for (const NumberOption& o :
        {NumberOption{"--cause-budget", &args->cause_budget,
-                     "seconds a failed unit's probable-cause search may take (default 1; 0: "
-                     "none)"},
+                     "wall-clock guard [s] of a failed unit's probable-cause search, which is "
+                     "bounded by work (the profile's probable_causes.max_evaluations); a search "
+                     "past it is marked partial (default 10; 0: no search)"},
         NumberOption{"--benchmark-cache-mb", &args->benchmark_cache_mb,
                      "MiB of prepared benchmarks kept in memory (default 256)"},
         NumberOption{"--measured-at-past-hours", &args->measured_at_past_hours,

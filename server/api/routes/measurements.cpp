@@ -179,8 +179,9 @@ Response Submit(Context& ctx) {
   // The unit's probable causes from all its tests' traces, when this result completes the plan
   // of a failed unit (stored with the unit; the result keeps its own).
   if (options.probable_causes) {
-    if (auto unit = SearchUnitCauses(store, cached->profile, m.serial, m.test, check.verdict,
-                                     m.measured_at, m.trace, options.cause_budget_seconds)) {
+    if (auto unit = SearchUnitCauses(store, ctx.app.benchmarks(), *cached, m.serial, m.test,
+                                     check.verdict, m.measured_at, m.trace,
+                                     options.cause_budget_seconds, ctx.deadline)) {
       result.unit_probable_causes = std::move(unit->probable_causes);
       result.unit_cause_search = std::move(unit->search);
     }
