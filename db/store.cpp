@@ -901,13 +901,15 @@ std::vector<MeasurementRow> Store::ListMeasurements(const MeasurementQuery& q) {
   return out;
 }
 
-std::vector<ResultRow> Store::ListResults(Time from, Time to,
-                                          const std::optional<std::string>& line) {
-  Statement s(
-      db_, Select(kResultRowColumns,
-                  "FROM measurements m JOIN results r ON r.measurement_id = m.id "
-                  "WHERE m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
-                  "AND (CAST(?3 AS TEXT) IS NULL OR m.line = ?3) ORDER BY m.measured_at_ms, m.id"));
+namespace {
+
+// measurements m JOIN results r rows WHERE `where` (?1 from, ?2 to, ?3 the line or NULL), in
+// measurement order.
+std::vector<ResultRow> ResultRowsWhere(Database& db, std::string_view where, Time from, Time to,
+                                       const std::optional<std::string>& line) {
+  Statement s(db, Select(kResultRowColumns,
+                         "FROM measurements m JOIN results r ON r.measurement_id = m.id WHERE " +
+                             std::string(where) + " ORDER BY m.measured_at_ms, m.id"));
   s.BindInt(1, ToMs(from)).BindInt(2, ToMs(to));
   BindOptionalText(s, 3, line);
   std::vector<ResultRow> out;
@@ -915,19 +917,24 @@ std::vector<ResultRow> Store::ListResults(Time from, Time to,
   return out;
 }
 
+}  // namespace
+
+std::vector<ResultRow> Store::ListResults(Time from, Time to,
+                                          const std::optional<std::string>& line) {
+  return ResultRowsWhere(db_,
+                         "m.measured_at_ms >= ?1 AND m.measured_at_ms < ?2 "
+                         "AND (CAST(?3 AS TEXT) IS NULL OR m.line = ?3)",
+                         from, to, line);
+}
+
 std::vector<ResultRow> Store::ListUnitResults(Time from, Time to,
                                               const std::optional<std::string>& line) {
-  Statement s(
-      db_, Select(kResultRowColumns,
-                  "FROM measurements m JOIN results r ON r.measurement_id = m.id "
-                  "WHERE m.measured_at_ms < ?2 AND m.serial IN (SELECT w.serial FROM measurements "
-                  "w WHERE w.measured_at_ms >= ?1 AND w.measured_at_ms < ?2 "
-                  "AND (CAST(?3 AS TEXT) IS NULL OR w.line = ?3)) ORDER BY m.measured_at_ms, m.id"));
-  s.BindInt(1, ToMs(from)).BindInt(2, ToMs(to));
-  BindOptionalText(s, 3, line);
-  std::vector<ResultRow> out;
-  while (s.Step()) out.push_back(ReadResultRow(s));
-  return out;
+  // Every result before `to` of the serials with a result in [from, to) (of the line).
+  return ResultRowsWhere(db_,
+                         "m.measured_at_ms < ?2 AND m.serial IN (SELECT w.serial FROM "
+                         "measurements w WHERE w.measured_at_ms >= ?1 AND w.measured_at_ms < ?2 "
+                         "AND (CAST(?3 AS TEXT) IS NULL OR w.line = ?3))",
+                         from, to, line);
 }
 
 std::vector<std::string> Store::TestPlanOfVersion(std::int64_t version_id) {
