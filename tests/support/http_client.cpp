@@ -5,9 +5,12 @@
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/ssl.hpp>
+#include <boost/asio/steady_timer.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl.hpp>
+#include <memory>
+#include <optional>
 
 namespace epsqc::testing {
 namespace {
@@ -73,55 +76,138 @@ std::string Reply::ErrorCode() const {
 }
 
 struct Connection::Impl {
-  explicit Impl(int p) : port(p), stream(ioc) { stream.connect(Local(port)); }
+  explicit Impl(int p) : port(p), plain(std::make_unique<beast::tcp_stream>(ioc)) {
+    plain->connect(Local(port));
+  }
+  Impl(int p, const std::string& ca_file) : port(p), ctx(net::ssl::context::tls_client) {
+    ctx->load_verify_file(ca_file);  // trust exactly this certificate
+    ctx->set_verify_mode(net::ssl::verify_peer);
+    tls = std::make_unique<beast::ssl_stream<beast::tcp_stream>>(ioc, *ctx);
+    beast::get_lowest_layer(*tls).connect(Local(port));
+    tls->handshake(net::ssl::stream_base::client);
+  }
+  beast::tcp_stream& tcp() { return tls ? beast::get_lowest_layer(*tls) : *plain; }
+  // `f` applied to the stream the requests go over: plain TCP or TLS.
+  template <class F>
+  auto With(F&& f) {
+    return tls ? f(*tls) : f(*plain);
+  }
+  // Runs the asynchronous operation that `start` begins (it is given the completion handler)
+  // until it completes, or `wait` passes (then it fails with beast::error::timeout and the
+  // stream is closed).
+  template <class Start>
+  beast::error_code Run(std::chrono::milliseconds wait, Start&& start, std::size_t* n = nullptr) {
+    beast::error_code result = net::error::would_block;
+    tcp().expires_after(wait);
+    start([&](beast::error_code ec, std::size_t bytes) {
+      result = ec;
+      if (n) *n = bytes;
+    });
+    ioc.restart();
+    ioc.run();
+    tcp().expires_never();
+    return result;
+  }
   int port;
   net::io_context ioc;
-  beast::tcp_stream stream;
+  std::optional<net::ssl::context> ctx;
+  std::unique_ptr<beast::tcp_stream> plain;
+  std::unique_ptr<beast::ssl_stream<beast::tcp_stream>> tls;
   beast::flat_buffer buffer;
 };
 
 Connection::Connection(int port) : impl_(std::make_unique<Impl>(port)) {}
+Connection::Connection(int port, const std::string& ca_file)
+    : impl_(std::make_unique<Impl>(port, ca_file)) {}
 Connection::~Connection() = default;
 
 Reply Connection::Send(const RequestSpec& spec) {
   auto req = MakeRequest(spec, impl_->port);
-  impl_->stream.expires_never();
-  bhttp::write(impl_->stream, req);
+  impl_->tcp().expires_never();
   bhttp::response_parser<bhttp::string_body> parser;
   parser.body_limit(kBodyLimit);
-  bhttp::read(impl_->stream, impl_->buffer, parser);
+  impl_->With([&](auto& stream) {
+    bhttp::write(stream, req);
+    bhttp::read(stream, impl_->buffer, parser);
+    return 0;
+  });
   return FromBeast(parser.get());
 }
 
-bool Connection::WriteRaw(std::string_view bytes) {
-  beast::error_code ec;
-  net::write(impl_->stream.socket(), net::buffer(bytes.data(), bytes.size()), ec);
+bool Connection::WriteRaw(std::string_view bytes, std::string* error,
+                          std::chrono::milliseconds wait) {
+  const beast::error_code ec = impl_->Run(wait, [&](auto handler) {
+    impl_->With([&](auto& stream) {
+      net::async_write(stream, net::buffer(bytes.data(), bytes.size()), handler);
+      return 0;
+    });
+  });
+  if (ec && error) *error = ec == net::error::connection_reset ? "reset" : ec.message();
   return !ec;
 }
 
 void Connection::ShutdownSend() {
   beast::error_code ec;
-  impl_->stream.socket().shutdown(net::ip::tcp::socket::shutdown_send, ec);
+  impl_->tcp().socket().shutdown(net::ip::tcp::socket::shutdown_send, ec);
 }
 
-std::optional<Reply> Connection::ReadReply(std::chrono::milliseconds wait) {
-  impl_->stream.expires_after(wait);
+std::optional<Reply> Connection::ReadReply(std::chrono::milliseconds wait, std::string* error) {
   bhttp::response_parser<bhttp::string_body> parser;
   parser.body_limit(kBodyLimit);
-  beast::error_code ec;
-  bhttp::read(impl_->stream, impl_->buffer, parser, ec);
-  if (ec) return std::nullopt;
+  const beast::error_code ec = impl_->Run(wait, [&](auto handler) {
+    impl_->With([&](auto& stream) {
+      bhttp::async_read(stream, impl_->buffer, parser, handler);
+      return 0;
+    });
+  });
+  if (ec) {
+    if (error) *error = ec == net::error::connection_reset ? "reset" : ec.message();
+    return std::nullopt;
+  }
   return FromBeast(parser.get());
 }
 
-bool Connection::ClosedByServer(std::chrono::milliseconds wait) {
-  impl_->stream.expires_after(wait);
+bool Connection::AwaitReadable(std::chrono::milliseconds wait) {
+  if (impl_->buffer.size() > 0) return true;
+  net::steady_timer timer(impl_->ioc, wait);
+  bool ready = false;
+  auto& socket = impl_->tcp().socket();
+  socket.async_wait(net::socket_base::wait_read, [&](beast::error_code ec) {
+    ready = !ec;
+    timer.cancel();
+  });
+  timer.async_wait([&](beast::error_code ec) {
+    if (!ec) socket.cancel();
+  });
+  impl_->ioc.restart();
+  impl_->ioc.run();
+  return ready;
+}
+
+std::string Connection::AwaitClose(std::chrono::milliseconds wait) {
+  if (impl_->buffer.size() > 0) return "data";  // already read, past the last response
   char byte;
-  beast::error_code ec;
-  impl_->stream.socket().wait(net::socket_base::wait_read, ec);
-  if (ec) return false;
-  const auto n = impl_->stream.socket().read_some(net::buffer(&byte, 1), ec);
-  return n == 0 && (ec == net::error::eof || ec == net::error::connection_reset);
+  std::size_t n = 0;
+  const beast::error_code ec = impl_->Run(
+      wait,
+      [&](auto handler) {
+        impl_->With([&](auto& stream) {
+          stream.async_read_some(net::buffer(&byte, 1), handler);
+          return 0;
+        });
+      },
+      &n);
+  if (!ec) return n > 0 ? "data" : "eof";
+  if (ec == net::error::eof) return "eof";  // over TLS: after the server's close_notify
+  if (ec == net::error::connection_reset) return "reset";
+  if (ec == beast::error::timeout) return "timeout";
+  if (ec == net::ssl::error::stream_truncated) return "truncated";  // TLS: no close_notify
+  return ec.message();
+}
+
+bool Connection::ClosedByServer(std::chrono::milliseconds wait) {
+  const std::string end = AwaitClose(wait);
+  return end == "eof" || end == "reset" || end == "truncated";
 }
 
 Reply Send(int port, const RequestSpec& spec) {

@@ -36,26 +36,40 @@ struct RequestSpec {
   std::map<std::string, std::string> headers;
 };
 
-/// One keep-alive connection to 127.0.0.1:`port`.
+/// One keep-alive connection to 127.0.0.1:`port`, over plain TCP or TLS. The reads and writes
+/// below with a `wait` end when it has passed (they never hang a test).
 class Connection {
  public:
   /// Connects; throws std::exception if nothing listens.
   explicit Connection(int port);
+  /// Connects over TLS, trusting exactly the certificate in the PEM file `ca_file`; throws
+  /// std::exception if the handshake fails.
+  Connection(int port, const std::string& ca_file);
   ~Connection();
   Connection(const Connection&) = delete;
   Connection& operator=(const Connection&) = delete;
 
   /// One request and its response; throws std::exception if the connection fails.
   Reply Send(const RequestSpec& spec);
-  /// Writes `bytes` as they are (a hand-made or broken request); false if the write failed
-  /// (the server may have closed first).
-  bool WriteRaw(std::string_view bytes);
+  /// Writes `bytes` as they are (a hand-made or broken request; over TLS as application
+  /// data); false if the write failed (the server may have closed first, or reset the
+  /// connection) or did not end within `wait`. The error, if any, in *error.
+  bool WriteRaw(std::string_view bytes, std::string* error = nullptr,
+                std::chrono::milliseconds wait = std::chrono::seconds(60));
   /// Ends our sending side (the server reads EOF).
   void ShutdownSend();
-  /// One response within `wait`; nothing if none came (closed, reset, timed out).
-  std::optional<Reply> ReadReply(std::chrono::milliseconds wait);
-  /// Whether the server closed the connection (a read sees EOF within `wait`).
+  /// One response within `wait`; nothing if none came (closed, reset, timed out), and then
+  /// why in *error.
+  std::optional<Reply> ReadReply(std::chrono::milliseconds wait, std::string* error = nullptr);
+  /// Whether anything (an answer, the end) arrives within `wait`, read by none of the calls
+  /// here yet. Over TLS, any record counts (a session ticket too).
+  bool AwaitReadable(std::chrono::milliseconds wait);
+  /// Whether the server closed the connection (a read sees EOF or a reset within `wait`).
   bool ClosedByServer(std::chrono::milliseconds wait);
+  /// How the next read ends within `wait`: "eof" (the server closed cleanly: a FIN, over TLS
+  /// after its close_notify), "truncated" (over TLS, a FIN without a close_notify), "reset"
+  /// (a TCP reset), "timeout", "data" (the server sent more), or the error's message.
+  std::string AwaitClose(std::chrono::milliseconds wait);
 
  private:
   struct Impl;
