@@ -78,6 +78,11 @@ void Metrics::CountJob(const std::string& state) {
   ++jobs_[state];
 }
 
+void Metrics::CountConnectionAtLimit(bool shed) {
+  std::lock_guard lock(mutex_);
+  ++(shed ? connections_shed_ : connections_refused_);
+}
+
 std::string Metrics::Exposition() const {
   std::lock_guard lock(mutex_);
   std::ostringstream out;
@@ -101,6 +106,14 @@ std::string Metrics::Exposition() const {
     out << "epsqc_http_requests_total{route=\"" << Label(key.first) << "\",status=\"" << key.second
         << "\"} " << n << "\n";
   }
+  out << "# HELP epsqc_http_connections_shed_total Idle connections closed to make room for a "
+         "new one at max_connections.\n"
+      << "# TYPE epsqc_http_connections_shed_total counter\n"
+      << "epsqc_http_connections_shed_total " << connections_shed_ << "\n"
+      << "# HELP epsqc_http_connections_refused_total New connections refused (503 busy) at "
+         "max_connections, every open one busy with a request.\n"
+      << "# TYPE epsqc_http_connections_refused_total counter\n"
+      << "epsqc_http_connections_refused_total " << connections_refused_ << "\n";
   out << "# HELP epsqc_http_request_duration_seconds Time from request read to response ready.\n"
       << "# TYPE epsqc_http_request_duration_seconds histogram\n";
   for (const auto& [route, h] : latency_) {

@@ -32,6 +32,9 @@ class Metrics {
   void ObserveCauseSearch(double seconds, bool partial);
   /// A lab job changed state ("queued", "running", "done", "failed").
   void CountJob(const std::string& state);
+  /// A connection over `max_connections`: an idle one was closed to make room for it (`shed`),
+  /// or it was refused with 503.
+  void CountConnectionAtLimit(bool shed);
 
   /// Everything in the Prometheus text format.
   std::string Exposition() const;
@@ -58,6 +61,7 @@ class Metrics {
   std::map<std::string, std::uint64_t> jobs_;
   Histogram cause_search_;
   std::uint64_t cause_search_partial_ = 0;
+  std::uint64_t connections_shed_ = 0, connections_refused_ = 0;
 };
 
 }  // namespace epsqc::api

@@ -245,6 +245,7 @@ int RunServe(const ServeArgs& a) {
   options.screen = [&app](const api::Request& header, const std::string& peer) {
     return app->Screen(header, peer);
   };
+  options.at_connection_limit = [&app](bool shed) { app->metrics().CountConnectionAtLimit(shed); };
   std::unique_ptr<http_server::Server> server;
   try {
     server = std::make_unique<http_server::Server>(
@@ -325,7 +326,9 @@ void AddServeCommand(CLI::App& app) {
     cmd->add_option(o.flag, *o.value, o.help);
   }
   cmd->add_option("--max-connections", args->max_connections,
-                  "open connections at once; more are answered 503 and closed (default 256)");
+                  "open connections at once (default 256); at the limit a new one closes the "
+                  "connection idle longest, and is answered 503 and closed only when every open "
+                  "one is busy with a request");
   cmd->add_option("--body-limit", args->body_limit,
                   "largest request body [bytes] (default 32 MiB)");
   cmd->add_option("--read-timeout", args->read_timeout, "seconds to read a request (default 30)");

@@ -4,8 +4,9 @@
 /// heavy requests (ServerOptions::offload: a unit's check, which may search its probable causes
 /// for ~1 s) handed to a separate pool of worker threads with a bounded queue so that they never
 /// hold an I/O thread,
-/// read and write timeouts, a body limit, a cap on open connections, a screen that refuses a
-/// request on its header before its body is read, and a graceful stop: the acceptor closes, idle
+/// read and write timeouts, a body limit, a cap on open connections (idle ones shed first), a
+/// screen that refuses a request on its header before its body is read (then a graceful close
+/// that drains the body still coming), and a graceful stop: the acceptor closes, idle
 /// connections are closed, requests in flight are answered (with `Connection: close`), then
 /// Run() returns.
 
@@ -40,10 +41,21 @@ struct ServerOptions {
   /// without running: its station has likely given up, and the queue must drain.
   std::chrono::milliseconds queue_timeout{10000};
   /// Called once a request's header is read, before its body: an answer here is sent at once
-  /// and the connection closed, the body never read (a request without a valid token).
+  /// (with `Connection: close`) and the body never parsed (a request without a valid token).
+  /// Such an answer, like a 413 on Content-Length or a 400, is followed by a graceful close:
+  /// the sending side is shut down (over TLS after a close_notify), and what the client still
+  /// sends is read and dropped for up to 2 s and 4 MiB, so that a client still sending its
+  /// body reads the answer instead of a TCP reset.
   std::function<std::optional<api::Response>(const api::Request&, const std::string& peer)> screen;
-  /// Connections open at once; one more is answered 503 `busy` (Retry-After) and closed.
+  /// Connections open at once. One more closes the connection idle longest to make room
+  /// (one that has begun no request: new, between two keep-alive requests, its header only in
+  /// part, or closing after a refusal); only when every open connection is busy with a request
+  /// (read past its header, handled or answered) is the new one answered 503 `busy`
+  /// (Retry-After) and closed.
   int max_connections = 256;
+  /// Told of each connection over max_connections: `shed` when an idle one was closed to make
+  /// room for it, false when it was refused. Called on the acceptor's strand; may be empty.
+  std::function<void(bool shed)> at_connection_limit;
 };
 
 /// The request handler: the API. Called on a pool thread; must not throw.

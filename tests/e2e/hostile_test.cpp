@@ -513,7 +513,8 @@ TEST(HostileStreams, BrokenAndSlowHttpNeverStoresAnythingOrStopsTheDaemon) {
     EXPECT_TRUE(dropped || slow.ClosedByServer(std::chrono::seconds(10)));
     EXPECT_EQ(Get(daemon.port(), "/healthz").status, 200);
   }
-  // 300 connections at once (the cap is 256): the ones over it are refused, then service goes on.
+  // 300 connections at once (the cap is 256): each one over it sheds the one idle longest (or
+  // is refused if none is idle), then service goes on.
   {
     std::vector<std::unique_ptr<Connection>> many;
     int refused = 0;
@@ -524,7 +525,7 @@ TEST(HostileStreams, BrokenAndSlowHttpNeverStoresAnythingOrStopsTheDaemon) {
         ++refused;
       }
     }
-    EXPECT_EQ(refused, 0) << "the kernel's backlog takes them; the daemon answers the extra 503";
+    EXPECT_EQ(refused, 0) << "the kernel's backlog takes them, and the daemon sheds for them";
     many.clear();
     int status = 0;
     for (int attempt = 0; attempt < 100 && status != 200; ++attempt) {
@@ -573,14 +574,218 @@ TEST(HostileHeaders, ARequestWithoutAValidTokenIsRefusedBeforeItsBodyIsRead) {
   EXPECT_EQ(daemon.Stop(), 0);
 }
 
-TEST(HostileConnections, OverTheCapANewConnectionIsRefusedCleanlyAndServiceResumes) {
+// A self-signed certificate for 127.0.0.1 (openssl): {cert, key} in `dir`.
+std::pair<std::string, std::string> TestCertificate(const std::filesystem::path& dir) {
+  const std::string cert = (dir / "cert.pem").string(), key = (dir / "key.pem").string();
+  const RunResult made = RunProgram(
+      dir, "/usr/bin/openssl",
+      {"req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", key, "-out", cert, "-days", "2",
+       "-subj", "/CN=127.0.0.1", "-addext", "subjectAltName=IP:127.0.0.1"});
+  EXPECT_EQ(made.exit_code, 0) << made.err;
+  return {cert, key};
+}
+
+// A request refused on its header while its body is still coming: the client, which writes its
+// whole body before it reads (as a simple station client does), must be able to send it to
+// the end and then read the complete answer and a clean end of the connection, not a TCP
+// reset. The body sent here (1 MiB) is within what the daemon drains after such an answer (4
+// MiB, 2 s; server/http/server.cpp, kLingerBytes).
+//
+// Against a daemon that closes its socket right after the answer, this fails: the writes
+// after the answer meet a reset. To make that certain rather than a matter of timing, the
+// rest of the body is sent only once the answer is there (plain TCP: bytes to read; over TLS,
+// where a session ticket would count as bytes too, the daemon's log line of the refusal, which
+// comes just before its answer).
+void ExpectTheRefusalReadWhileTheBodyIsStillSent(Daemon& daemon, const std::string& tls_cert) {
+  const std::string viewer = daemon.Token("viewer", "lead");
+  struct Case {
+    std::string name, head;
+    int status;
+    std::string code;
+    bool logged;  // refused by the API's screen, which logs it ("body": "not read")
+  };
+  const std::string post = "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\n";
+  const std::string type = "Content-Type: application/json\r\n";
+  const std::vector<Case> cases = {
+      {"no token", post + type + "Content-Length: 4000000\r\n\r\n", 401, "unauthorized", true},
+      {"an unknown token",
+       post + "Authorization: Bearer nope\r\n" + type + "Content-Length: 4000000\r\n\r\n", 401,
+       "unauthorized", true},
+      {"a viewer's token on a station's route",
+       post + "Authorization: Bearer " + viewer + "\r\n" + type + "Content-Length: 4000000\r\n\r\n",
+       403, "forbidden", true},
+      {"a chunked body without a token", post + type + "Transfer-Encoding: chunked\r\n\r\n", 401,
+       "unauthorized", true},
+      {"a Content-Length past the body limit", post + type + "Content-Length: 100000000\r\n\r\n",
+       413, "body_too_large", false},
+  };
+  const bool tls = !tls_cert.empty();
+  constexpr std::size_t kChunk = 64 * 1024, kChunks = 16;  // 1 MiB
+  for (const Case& c : cases) {
+    if (tls && !c.logged) continue;  // over TLS only an answer that is logged can be waited for
+    SCOPED_TRACE(c.name + (tls ? " (TLS)" : ""));
+    auto raw = tls ? std::make_unique<Connection>(daemon.port(), tls_cert)
+                   : std::make_unique<Connection>(daemon.port());
+    const bool chunked = c.head.find("chunked") != std::string::npos;
+    const std::string chunk =
+        chunked ? "ffff\r\n" + std::string(0xffff, ' ') + "\r\n" : std::string(kChunk, ' ');
+    const auto refusals = [&] {
+      const std::string log = daemon.Log();
+      std::size_t n = 0;
+      for (auto at = log.find("\"body\":\"not read\""); at != std::string::npos;
+           at = log.find("\"body\":\"not read\"", at + 1)) {
+        ++n;
+      }
+      return n;
+    };
+    const std::size_t refused_before = refusals();
+    std::string error;
+    ASSERT_TRUE(raw->WriteRaw(c.head + chunk, &error)) << error;
+    if (tls) {
+      bool logged = false;  // a liveness bound (60 s), not a timing check
+      for (int i = 0; i < 3000 && !logged; ++i) {
+        logged = refusals() > refused_before;
+        if (!logged) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+      ASSERT_TRUE(logged) << daemon.Log();
+    } else {
+      ASSERT_TRUE(raw->AwaitReadable(std::chrono::seconds(60))) << "no answer came";
+    }
+    std::size_t sent = 1;
+    for (; sent < kChunks; ++sent) {
+      if (!raw->WriteRaw(chunk, &error)) break;
+    }
+    EXPECT_EQ(sent, kChunks) << "the write of body chunk " << sent << " failed: " << error;
+    const std::optional<Reply> answer = raw->ReadReply(std::chrono::seconds(60), &error);
+    ASSERT_TRUE(answer) << "the answer could not be read: " << error;
+    EXPECT_EQ(answer->status, c.status) << answer->body;
+    EXPECT_EQ(answer->ErrorCode(), c.code) << answer->body;
+    EXPECT_FALSE(answer->keep_alive) << "Connection: close";
+    EXPECT_EQ(answer->Header("Content-Length"), std::to_string(answer->body.size()));
+    EXPECT_EQ(raw->AwaitClose(std::chrono::seconds(60)), "eof") << "not a clean close";
+    const RequestSpec healthz{"GET", "/healthz", "", "", "", {}};
+    EXPECT_EQ(
+        (tls ? SendTls(daemon.port(), tls_cert, healthz) : Send(daemon.port(), healthz)).status,
+        200);
+  }
+}
+
+TEST(HostileHeaders, ARefusalOnTheHeaderIsReadInFullWhileTheBodyIsStillSentNotReset) {
+  TempDir dir("epsqc_hostile");
+  Daemon daemon(dir.path(), {"--body-limit", "8388608", "--read-timeout", "120"});
+  ExpectTheRefusalReadWhileTheBodyIsStillSent(daemon, "");
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+TEST(HostileHeaders, ARefusalOnTheHeaderOverTlsIsReadInFullWhileTheBodyIsStillSentNotReset) {
+  TempDir dir("epsqc_hostile");
+  const auto [cert, key] = TestCertificate(dir.path());
+  Daemon daemon(dir.path(), {"--body-limit", "8388608", "--read-timeout", "120", "--tls-cert", cert,
+                             "--tls-key", key});
+  ExpectTheRefusalReadWhileTheBodyIsStillSent(daemon, cert);
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+// A submission begun on `c`: its header (with Expect: 100-continue) and half its body, once the
+// daemon has answered 100 Continue, so that it is surely reading the body: a connection busy
+// with a request. The rest of the body: SubmissionRest.
+std::string BeginSubmission(Connection& c, const std::string& token, const std::string& serial) {
+  const std::string body = SubmissionJson(GoodPulse(), serial).dump();
+  EXPECT_TRUE(c.WriteRaw("POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " +
+                         token +
+                         "\r\nContent-Type: application/json\r\nExpect: 100-continue\r\n"
+                         "Content-Length: " +
+                         std::to_string(body.size()) + "\r\n\r\n"));
+  std::string error;
+  const std::optional<Reply> go_on = c.ReadReply(std::chrono::seconds(60), &error);
+  EXPECT_TRUE(go_on && go_on->status == 100) << "no 100 Continue: " << error;
+  EXPECT_TRUE(c.WriteRaw(body.substr(0, body.size() / 2)));
+  return body.substr(body.size() / 2);
+}
+
+// At --max-connections a new connection closes the connection idle longest (new, between two
+// keep-alive requests, or with its header only half sent) to make room, and never one busy with
+// a request; stations keep being served.
+TEST(HostileConnections, AtTheCapTheConnectionIdleLongestIsShedAndABusyOneNever) {
+  TempDir dir("epsqc_hostile");
+  constexpr int kCap = 64, kBusy = 4, kKeptAlive = 20, kHalfHeader = 20, kSilent = 20;
+  constexpr int kNew = 200;  // connections opened at the cap, each with one request
+  static_assert(kBusy + kKeptAlive + kHalfHeader + kSilent == kCap);
+  // A read timeout far past the test: no connection is closed for being idle too long.
+  Daemon daemon(dir.path(), {"--max-connections", std::to_string(kCap), "--read-timeout", "600"});
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  // Idle in this order (the daemon accepts in the order of connect): after one keep-alive
+  // request each, then with half a header, then without a byte sent.
+  std::vector<std::unique_ptr<Connection>> idle;
+  for (int i = 0; i < kKeptAlive; ++i) {
+    idle.push_back(std::make_unique<Connection>(daemon.port()));
+    ASSERT_EQ(idle.back()->Send({"GET", "/healthz", "", "", "", {}}).status, 200);
+  }
+  for (int i = 0; i < kHalfHeader; ++i) {
+    idle.push_back(std::make_unique<Connection>(daemon.port()));
+    ASSERT_TRUE(idle.back()->WriteRaw("POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\nCont"));
+  }
+  for (int i = 0; i < kSilent; ++i) idle.push_back(std::make_unique<Connection>(daemon.port()));
+  // The newest: busy, each reading a submission's body.
+  std::vector<std::unique_ptr<Connection>> busy;
+  std::vector<std::string> rest;
+  for (int i = 0; i < kBusy; ++i) {
+    busy.push_back(std::make_unique<Connection>(daemon.port()));
+    rest.push_back(BeginSubmission(*busy.back(), station, "EPS-BUSY-" + std::to_string(i)));
+  }
+  // Each new connection sheds the one idle longest: the idle ones above in their order, then
+  // the new ones in theirs (each idle after its answer).
+  for (int k = 0; k < kNew; ++k) {
+    SCOPED_TRACE("new connection " + std::to_string(k));
+    idle.push_back(std::make_unique<Connection>(daemon.port()));
+    if (k == kNew / 2) {
+      const Reply r = idle.back()->Send({"POST",
+                                         "/api/v1/measurements",
+                                         SubmissionJson(GoodPulse(), "EPS-AT-CAP").dump(),
+                                         "application/json",
+                                         station,
+                                         {}});
+      EXPECT_EQ(r.status, 201) << r.body;
+    } else {
+      const Reply r = idle.back()->Send({"GET", "/healthz", "", "", "", {}});
+      EXPECT_EQ(r.status, 200) << r.body;
+    }
+    // The one shed for it: read EOF (a liveness bound, not a timing check).
+    EXPECT_EQ(idle[k]->AwaitClose(std::chrono::seconds(60)), "eof");
+  }
+  // The busy ones were never shed: their submissions finish.
+  for (int i = 0; i < kBusy; ++i) {
+    EXPECT_TRUE(busy[i]->WriteRaw(rest[i]));
+    const std::optional<Reply> r = busy[i]->ReadReply(std::chrono::seconds(60));
+    ASSERT_TRUE(r) << "busy connection " << i << " was closed";
+    EXPECT_EQ(r->status, 201) << r->body;
+  }
+  // Neither were the ones idle a shorter time: each serves one more request.
+  for (int k = kNew; k < kNew + kCap - kBusy; ++k) {
+    EXPECT_EQ(idle[k]->Send({"GET", "/healthz", "", "", "", {}}).status, 200) << k;
+  }
+  const Reply metrics = idle.back()->Send({"GET", "/metrics", "", "", "", {}});
+  EXPECT_NE(metrics.body.find("\nepsqc_http_connections_shed_total " + std::to_string(kNew) + "\n"),
+            std::string::npos)
+      << metrics.body.substr(0, 1500);
+  EXPECT_NE(metrics.body.find("\nepsqc_http_connections_refused_total 0\n"), std::string::npos);
+  EXPECT_NE(daemon.Log().find("\"event\":\"shed\""), std::string::npos);
+  idle.clear();
+  busy.clear();
+  EXPECT_EQ(daemon.Stop(), 0);
+}
+
+// Over the cap with every connection busy with a request, a new one is refused with a short
+// 503 and closed; the busy ones go on, and once they are idle a new connection is served.
+TEST(HostileConnections, OverTheCapWithEveryConnectionBusyANewOneIsRefusedCleanly) {
   TempDir dir("epsqc_hostile");
   Daemon daemon(dir.path(), {"--max-connections", "4", "--read-timeout", "120"});
-  std::vector<std::unique_ptr<Connection>> idle;
+  const std::string station = daemon.Token("station", "st", "L1-EOL-03");
+  std::vector<std::unique_ptr<Connection>> busy;
+  std::vector<std::string> rest;
   for (int i = 0; i < 4; ++i) {
-    idle.push_back(std::make_unique<Connection>(daemon.port()));
-    // One request each, so the daemon has surely accepted it; then the connection stays open.
-    EXPECT_EQ(idle.back()->Send({"GET", "/healthz", "", "", "", {}}).status, 200);
+    busy.push_back(std::make_unique<Connection>(daemon.port()));
+    rest.push_back(BeginSubmission(*busy.back(), station, "EPS-CAP-" + std::to_string(i)));
   }
   for (int i = 0; i < 3; ++i) {
     Connection over(daemon.port());
@@ -588,15 +793,19 @@ TEST(HostileConnections, OverTheCapANewConnectionIsRefusedCleanlyAndServiceResum
     EXPECT_EQ(RawStatus(over, std::chrono::seconds(30), &body), 503);
     EXPECT_NE(body.find("\"busy\""), std::string::npos) << body;
   }
-  idle.clear();  // the clients go; their sessions end
-  int status = 0;
-  for (int attempt = 0; attempt < 100 && status != 200; ++attempt) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    Connection next(daemon.port());
-    next.WriteRaw(std::string("GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"));
-    status = RawStatus(next, std::chrono::seconds(30));
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_TRUE(busy[i]->WriteRaw(rest[i]));
+    const std::optional<Reply> r = busy[i]->ReadReply(std::chrono::seconds(60));
+    ASSERT_TRUE(r) << "busy connection " << i << " was closed";
+    EXPECT_EQ(r->status, 201) << r->body;
   }
-  EXPECT_EQ(status, 200);
+  // The four are idle now (kept alive): a new connection sheds one and is served.
+  Connection next(daemon.port());
+  EXPECT_EQ(next.Send({"GET", "/healthz", "", "", "", {}}).status, 200);
+  const Reply metrics = next.Send({"GET", "/metrics", "", "", "", {}});
+  EXPECT_NE(metrics.body.find("\nepsqc_http_connections_refused_total 3\n"), std::string::npos)
+      << metrics.body.substr(0, 1500);
+  EXPECT_NE(metrics.body.find("\nepsqc_http_connections_shed_total 1\n"), std::string::npos);
   EXPECT_EQ(daemon.Stop(), 0);
 }
 
