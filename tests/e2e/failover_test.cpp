@@ -7,7 +7,9 @@
 /// answer (or store a submission that had not been acknowledged, once), no submission without
 /// a key may be stored twice (haproxy must not re-send one), both daemons must report the same
 /// shift, and the stations must have kept being served by the survivor: the only submissions
-/// that may fail are those the killed daemon had in hand. A second test stops PostgreSQL under
+/// that may fail are those in flight at a kill. How many those are depends on the scheduler
+/// (which requests the victim had in hand at the moment it died), so it is reported with the
+/// rounds' timeline, never bounded. A second test stops PostgreSQL under
 /// the daemons: 503 with Retry-After from the daemons and then from haproxy, and both served
 /// again through haproxy once it is back, neither restarted.
 
@@ -371,8 +373,10 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
     victim.Kill();
     ++kills_done;
     mark("reaped");
-    // Read after the kill returned (the process reaped, its sockets closed): every request the
-    // victim had in hand is still unanswered, so counted here.
+    // For the report only: the stations' requests begun and not ended, read after the kill
+    // returned. Not a bound on the failures: a station may have had its failure (and ended
+    // its request) between the kill and this read, and a request in flight may well have been
+    // on the survivor.
     const int in_flight_now = in_flight;
     in_flight_at_kills += in_flight_now;
     rounds_text += " " + victim_name + " after " + std::to_string(acknowledged.load()) + " (" +
@@ -415,19 +419,23 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   // (the daemon closed the connection without an answer), or no answer at all (haproxy
   // closes a reused client connection without a word, so that the client retries), and only
   // for a request in flight at a kill: begun before the kill was complete (the victim reaped),
-  // ended after it began.
+  // ended after it began. That is an invariant of the shipped configuration, not a matter of
+  // timing: haproxy re-sends a request to the other daemon only if its connection to the
+  // first could not be made (retry-on conn-failure, redispatch), which is before anything
+  // reached the dead daemon, and it opens a connection to a daemon for every request (option
+  // http-server-close), so a request begun after the kill meets a refused connection and is
+  // served by the survivor. (With kept-alive daemon connections, haproxy once sent a request
+  // that came after the kill over an idle connection to the dead daemon, and answered
+  // nothing: one of 1061, in the fresh-clone CI run of a1bb2a1.)
   //
-  // Why: haproxy re-sends a request to the other daemon only if its connection to the first
-  // could not be made (retry-on conn-failure, redispatch), which is before anything reached the
-  // dead daemon, and it opens a connection to a daemon for every request (option
-  // http-server-close). So a request sent after the kill meets a refused connection and is
-  // served by the survivor, and a station loses an answer only for a request the victim had in
-  // hand when it died: at most every request in flight at that moment. (With kept-alive daemon
-  // connections, haproxy once sent a request that came after the kill over an idle connection
-  // to the dead daemon, and answered nothing: one of 1061, in the fresh-clone CI run of
-  // a1bb2a1; the timeline below is for such a case.)
+  // How many fail is not asserted: it depends on which requests the victim had in hand when
+  // it died, which the scheduler decides (the fresh-clone CI of the sanitizer build once had
+  // 8 failures where 7 requests were counted in flight just after a kill: a station had its
+  // failure before the count was read). What must hold for each of them is checked below: its
+  // retry gets one answer, and it is stored once at most.
   int failures = 0, failures_outside_kills = 0, after_kill = 0;
   std::map<int, int> by_status;
+  std::string unanswered;  // each failure: its serial, status and moments, for the report
   for (const FailoverSent& e : sent) {
     ++by_status[e.status];
     if (e.kills_done_at_start > 0) ++after_kill;
@@ -436,6 +444,9 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
     EXPECT_TRUE(e.status == 0 || e.status == 502 || e.status == 503 || e.status == 504)
         << e.serial << ": " << e.status;
     ++failures;
+    unanswered += " " + e.serial + (e.keyed ? "" : " (no key)") + " " + std::to_string(e.status) +
+                  " sent " + std::to_string(static_cast<long>(e.sent_ms)) + " ms, ended " +
+                  std::to_string(static_cast<long>(e.ended_ms)) + " ms;";
     if (e.kills_begun_at_end <= e.kills_done_at_start) {
       ++failures_outside_kills;
       ADD_FAILURE() << e.serial << " got " << e.status
@@ -448,17 +459,15 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
     }
   }
   EXPECT_EQ(failures_outside_kills, 0) << "haproxy log:\n" << proxy->Tail(80);
-  EXPECT_LE(failures, in_flight_at_kills)
-      << failures << " submissions without an answer, " << in_flight_at_kills
-      << " were in flight at the kills:" << rounds_text << "\nhaproxy log:\n"
-      << proxy->Tail(80);
   std::string statuses;
   for (const auto& [status, n] : by_status) {
     statuses += " " + std::to_string(status) + ":" + std::to_string(n);
   }
 
   // Every sent submission with a key again, through haproxy, as a station retries: the first
-  // answer for an acknowledged one; stored now (201) or already (200) for one without an answer.
+  // answer for an acknowledged one; stored now (201) or already (200) for one without an
+  // answer, and then that answer again for a second retry: one answer per key, whichever
+  // daemon gets the retry.
   int stored_by_retry = 0, stored_before_answer = 0;
   for (const FailoverSent& e : sent) {
     if (!e.keyed) continue;
@@ -470,6 +479,9 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
     } else {
       ASSERT_TRUE(retry.status == 200 || retry.status == 201) << retry.body.substr(0, 300);
       ++(retry.status == 201 ? stored_by_retry : stored_before_answer);
+      const Reply again = Post(front, kFailoverSubmit, e.body, e.token);
+      ASSERT_EQ(again.status, 200) << again.body.substr(0, 300);
+      EXPECT_EQ(again.Json(), retry.Json()) << "a second retry got another answer";
     }
   }
   // Each stored exactly once, as either daemon reads the shared record; one without a key and
@@ -516,12 +528,14 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   const auto backend = HaproxyStatsRow(stats, "epsqc_daemons", "BACKEND");
   std::cout << "[ failover ] " << sent.size() << " submissions from " << kStations << " stations ("
             << after_kill << " after the first kill), first answers" << statuses << "; killed"
-            << rounds_text << " " << failures << " without an answer: with a key "
-            << stored_before_answer << " had been stored, " << stored_by_retry
-            << " stored by the retry; without a key " << keyless_lost
-            << " not stored; haproxy retries "
+            << rounds_text << " " << failures << " without an answer (" << in_flight_at_kills
+            << " counted in flight just after the kills): with a key " << stored_before_answer
+            << " had been stored, " << stored_by_retry << " stored by the retry; without a key "
+            << keyless_lost << " not stored; haproxy retries "
             << (backend.contains("wretr") ? backend.at("wretr") : "?") << ", redispatches "
-            << (backend.contains("wredis") ? backend.at("wredis") : "?") << "\n";
+            << (backend.contains("wredis") ? backend.at("wredis") : "?")
+            << "\n[ failover ] the rounds:" << timeline
+            << "\n[ failover ] without an answer:" << unanswered << "\n";
   EXPECT_TRUE(proxy->Running()) << proxy->Tail();
   EXPECT_EQ(a.Stop(), 0);
   EXPECT_EQ(b.Stop(), 0);
