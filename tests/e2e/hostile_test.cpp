@@ -528,7 +528,7 @@ TEST(HostileStreams, BrokenAndSlowHttpNeverStoresAnythingOrStopsTheDaemon) {
     EXPECT_EQ(refused, 0) << "the kernel's backlog takes them, and the daemon sheds for them";
     many.clear();
     int status = 0;
-    for (int attempt = 0; attempt < 100 && status != 200; ++attempt) {
+    for (int attempt = 0; attempt < 1200 && status != 200; ++attempt) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       status = Get(daemon.port(), "/healthz").status;
     }
@@ -942,11 +942,15 @@ TEST(HostileWork, TheLabQueueIsBoundedAndAJobQueuedOrRunningCanBeCancelled) {
   ASSERT_EQ(running.status, 202) << running.body;
   const std::string running_url =
       "/api/v1/lab/jobs/" + std::to_string(running.Json()["id"].get<int>());
-  // Wait until the first runs, so the second surely waits in the queue.
-  for (int i = 0; i < 200 && Get(daemon.port(), running_url, engineer).Json()["state"] != "running";
-       ++i) {
+  // Wait until the first runs, so the second surely waits in the queue (a liveness bound of
+  // 60 s: a loaded machine may take its time to start the job).
+  json first_state;
+  for (int i = 0; i < 3000; ++i) {
+    first_state = Get(daemon.port(), running_url, engineer).Json();
+    if (first_state["state"] == "running") break;
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
+  ASSERT_EQ(first_state["state"], "running") << first_state.dump();
   const Reply queued = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
   ASSERT_EQ(queued.status, 202) << queued.body;
   const Reply full = Post(daemon.port(), "/api/v1/lab/jobs", job.dump(), engineer);
@@ -994,9 +998,9 @@ TEST(HostileWork, TheLabQueueIsBoundedAndAJobQueuedOrRunningCanBeCancelled) {
   const Reply last = Post(daemon.port(), "/api/v1/lab/jobs", longest.dump(), engineer);
   ASSERT_EQ(last.status, 202) << last.body;
   const std::string last_url = "/api/v1/lab/jobs/" + std::to_string(last.Json()["id"].get<int>());
-  const auto await_running = [&] {
+  const auto await_running = [&] {  // a liveness bound of 60 s
     json status;
-    for (int i = 0; i < 1000; ++i) {
+    for (int i = 0; i < 3000; ++i) {
       status = Get(daemon.port(), last_url, engineer).Json();
       if (status["state"] == "running") break;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -1276,10 +1280,18 @@ TEST(HostileConnections, OutOfFileDescriptorsTheDaemonBacksOffAndRecovers) {
       RunProgram(dir.path(), "/usr/bin/prlimit",
                  {"--pid", std::to_string(daemon.pid()), "--nofile=" + limit + ":" + limit});
   ASSERT_EQ(lowered.exit_code, 0) << lowered.err;
-  // More connections than descriptors left: the kernel's backlog holds the rest.
+  // More connections than descriptors left: the kernel's backlog holds the rest. The CPU is
+  // measured once the daemon has run out (it logs its first accept failure at once), not
+  // after a fixed sleep that a loaded machine may not have used to get there.
+  const std::size_t log_at = daemon.Log().size();
   std::vector<std::unique_ptr<Connection>> many;
   for (int i = 0; i < 40; ++i) many.push_back(std::make_unique<Connection>(daemon.port()));
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  bool out_of_fds = false;  // a liveness bound (60 s), not a timing check
+  for (int i = 0; i < 3000 && !out_of_fds; ++i) {
+    out_of_fds = daemon.Log().find("\"event\":\"accept_error\"", log_at) != std::string::npos;
+    if (!out_of_fds) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(out_of_fds) << "the daemon never ran out of descriptors:\n" << daemon.Log();
   const double cpu_before = CpuSeconds(daemon.pid());
   std::this_thread::sleep_for(std::chrono::seconds(2));
   const double cpu = CpuSeconds(daemon.pid()) - cpu_before;
@@ -1287,7 +1299,7 @@ TEST(HostileConnections, OutOfFileDescriptorsTheDaemonBacksOffAndRecovers) {
   EXPECT_LT(cpu, 0.5) << "the daemon spun on accept while out of descriptors";
   many.clear();
   int status = 0;
-  for (int attempt = 0; attempt < 200 && status != 200; ++attempt) {
+  for (int attempt = 0; attempt < 1200 && status != 200; ++attempt) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     try {
       Connection next(daemon.port());
@@ -1297,7 +1309,6 @@ TEST(HostileConnections, OutOfFileDescriptorsTheDaemonBacksOffAndRecovers) {
     }
   }
   EXPECT_EQ(status, 200);
-  EXPECT_NE(daemon.Log().find("accept"), std::string::npos) << "the backoff is logged";
   EXPECT_EQ(daemon.Stop(), 0);
 }
 

@@ -495,23 +495,36 @@ TEST_F(ServerTest, StopFinishesTheRequestInFlightAndClosesIdleConnections) {
   Connection idle(port());
   ASSERT_EQ(idle.Send({"GET", "/healthz", "", "", "", {}}).status, 200);
 
-  // A submission whose body is still arriving when SIGTERM comes.
+  // A submission whose body is still arriving when SIGTERM comes. Its header is surely read
+  // before the signal (the daemon answered it with 100 Continue; a fixed sleep would not be
+  // sure on a loaded machine), and the rest of its body is sent only once the stop has begun
+  // (logged), so its answer is the one a stop gives: Connection: close.
   const std::string body = SubmissionJson(GoodPulse(), "EPS-INFLIGHT").dump();
   Connection busy(port());
   const std::string head =
       "POST /api/v1/measurements HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + station_ +
-      "\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(body.size()) +
-      "\r\n\r\n";
-  busy.WriteRaw(head + body.substr(0, body.size() / 2));
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+      "\r\nContent-Type: application/json\r\nExpect: 100-continue\r\nContent-Length: " +
+      std::to_string(body.size()) + "\r\n\r\n";
+  ASSERT_TRUE(busy.WriteRaw(head));
+  std::string error;
+  const std::optional<Reply> go_on = busy.ReadReply(std::chrono::seconds(60), &error);
+  ASSERT_TRUE(go_on) << "no 100 Continue: " << error;
+  ASSERT_EQ(go_on->status, 100);
+  ASSERT_TRUE(busy.WriteRaw(body.substr(0, body.size() / 2)));
+  const std::size_t log_at = daemon_->Log().size();
   ::kill(daemon_->pid(), SIGTERM);
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  busy.WriteRaw(body.substr(body.size() / 2));
-  const std::optional<Reply> res = busy.ReadReply(std::chrono::seconds(60));
-  ASSERT_TRUE(res) << "no answer to the submission in flight";
+  bool stopping = false;  // a liveness bound (60 s), not a timing check
+  for (int i = 0; i < 3000 && !stopping; ++i) {
+    stopping = daemon_->Log().find("\"event\":\"stopping\"", log_at) != std::string::npos;
+    if (!stopping) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(stopping) << daemon_->Log();
+  ASSERT_TRUE(busy.WriteRaw(body.substr(body.size() / 2)));
+  const std::optional<Reply> res = busy.ReadReply(std::chrono::seconds(60), &error);
+  ASSERT_TRUE(res) << "no answer to the submission in flight: " << error;
   EXPECT_EQ(res->status, 201) << res->body;
   EXPECT_FALSE(res->keep_alive);
-  EXPECT_TRUE(idle.ClosedByServer(std::chrono::seconds(10)));
+  EXPECT_TRUE(idle.ClosedByServer(std::chrono::seconds(60)));
   EXPECT_EQ(daemon_->Stop(), 0) << daemon_->Log();
 
   daemon_ = std::make_unique<Daemon>(dir_.path());
