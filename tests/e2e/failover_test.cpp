@@ -459,6 +459,11 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
     }
   }
   EXPECT_EQ(failures_outside_kills, 0) << "haproxy log:\n" << proxy->Tail(80);
+  // Reported here, before the checks below may stop the test.
+  std::cout << "[ failover ] " << failures << " of " << sent.size()
+            << " submissions without an answer (" << in_flight_at_kills
+            << " requests counted in flight just after the kills):" << unanswered
+            << "\n[ failover ] the rounds:" << timeline << "\n";
   std::string statuses;
   for (const auto& [status, n] : by_status) {
     statuses += " " + std::to_string(status) + ":" + std::to_string(n);
@@ -528,14 +533,12 @@ TEST(Failover, ADaemonKilledUnderLoadBehindHaproxyLosesNoAcknowledgedSubmissionA
   const auto backend = HaproxyStatsRow(stats, "epsqc_daemons", "BACKEND");
   std::cout << "[ failover ] " << sent.size() << " submissions from " << kStations << " stations ("
             << after_kill << " after the first kill), first answers" << statuses << "; killed"
-            << rounds_text << " " << failures << " without an answer (" << in_flight_at_kills
-            << " counted in flight just after the kills): with a key " << stored_before_answer
-            << " had been stored, " << stored_by_retry << " stored by the retry; without a key "
-            << keyless_lost << " not stored; haproxy retries "
+            << rounds_text << " " << failures << " without an answer: with a key "
+            << stored_before_answer << " had been stored, " << stored_by_retry
+            << " stored by the retry; without a key " << keyless_lost
+            << " not stored; haproxy retries "
             << (backend.contains("wretr") ? backend.at("wretr") : "?") << ", redispatches "
-            << (backend.contains("wredis") ? backend.at("wredis") : "?")
-            << "\n[ failover ] the rounds:" << timeline
-            << "\n[ failover ] without an answer:" << unanswered << "\n";
+            << (backend.contains("wredis") ? backend.at("wredis") : "?") << "\n";
   EXPECT_TRUE(proxy->Running()) << proxy->Tail();
   EXPECT_EQ(a.Stop(), 0);
   EXPECT_EQ(b.Stop(), 0);
