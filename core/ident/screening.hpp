@@ -26,8 +26,9 @@
 ///
 /// The chi2 is noise-weighted (core/ident/fit.hpp), so `explained` = (chi2_0 - chi2) / (chi2_0 - n)
 /// is the share of the model's excess over the noise that the candidate removes. Screening is
-/// what the EOL check runs on a failed unit (probable causes, bounded to ~1 s) and the first
-/// stage of Diagnose (core/lab/diagnose.hpp), which fits only the promising candidates fully.
+/// the first stage of the EOL check's probable causes of a failed unit (FindProbableCauses,
+/// bounded by a number of model evaluations) and of Diagnose (core/lab/diagnose.hpp), which
+/// fits only the promising candidates fully.
 
 #include <chrono>
 #include <limits>
@@ -247,10 +248,10 @@ struct ProbableCauseOptions {
   int max_evaluations = kDefaultCauseEvaluations;  ///< the work bound (model evaluations)
   int keep = 3;                 ///< at most this many causes
   double min_explained = 0.25;  ///< a cause must remove at least this share of the deviation
-  int refine = 5;               ///< at most this many screened candidates refined
+  int refine = 4;               ///< at most this many screened candidates refined
   /// [s] the screening simulates the first this of every trace (the whole of a shorter one):
-  /// the paper profile's whole pulse and its chirp up to 9 Hz, a third of the chirp's cost
-  double screen_seconds = 5.0;
+  /// the paper profile's whole pulse and its chirp up to 5.4 Hz, a fifth of the chirp's cost
+  double screen_seconds = 3.0;
   int threads = 1;  ///< the answer does not depend on them
   std::vector<std::string> extra_parameters;  ///< e.g. the test's banded parameters
 };

@@ -3,13 +3,15 @@
 // against the shipped profile on a prepared benchmark (the linear parameter path, no
 // simulation), a unit with double worm friction (the fit path), the one-call check, and the
 // preparation itself (three simulations), and a good chirp unit. Reports time per call; asserts
-// nothing.
+// nothing. BM_UnitCausesPulseAndChirp: the probable-cause search of a failed unit over its pulse
+// and chirp together (FindUnitCauses, one thread; target <= 1 s of CPU, issue 28).
 //
-//   build/release/tests/bench/epsqc_bench --benchmark_filter='BM_(Check|Prepare)'
+//   build/release/tests/bench/epsqc_bench --benchmark_filter='BM_(Check|Prepare|UnitCauses)'
 
 #include <benchmark/benchmark.h>
 
 #include "core/eol/check.hpp"
+#include "core/eol/unit_causes.hpp"
 #include "tests/support/lab_util.hpp"
 
 namespace epsqc {
@@ -47,11 +49,11 @@ const Benchmark& PulseBenchmark() {
 void Checked(benchmark::State& state, const Measurement& m, bool causes = false) {
   const Profile& profile = CheckProfile();
   const Benchmark& bench = PulseBenchmark();
-  // The verdict's own cost unless asked: a failed unit's probable-cause search (~0.3 s on the
-  // pulse) is BM_CheckUnitFailedWithCauses. The whole search: a budget it never reaches.
+  // The verdict's own cost unless asked: a failed unit's probable-cause search (~0.15 s on the
+  // pulse) is BM_CheckUnitFailedWithCauses. The work bound's search: a guard it never reaches.
   CheckOptions options;
   options.probable_causes = causes;
-  options.cause_budget_seconds = 60;
+  options.cause_budget_seconds = 600;
   std::string method;
   for (auto _ : state) {
     const CheckResult r = CheckUnit(profile, m.trace, bench, m.source, options);
@@ -82,6 +84,35 @@ void BM_CheckUnitPreparedChirp(benchmark::State& state) {
   state.SetLabel("method " + method);
 }
 
+// Issue 28's unit, worm gear friction doubled (F_C and F_S x2), failed on both tests: its one
+// cause search over the pulse and the chirp together, on one thread, at the default work bound.
+void BM_UnitCausesPulseAndChirp(benchmark::State& state) {
+  const Profile& profile = CheckProfile();
+  Model unit = profile.model;
+  unit.SetParameter(unit.ParameterIndex("lugre_worm.F_C"), 2.0);
+  unit.SetParameter(unit.ParameterIndex("lugre_worm.F_S"), 3.0);
+  std::vector<UnitTestTrace> traces;
+  std::uint64_t seed = 84;
+  for (const char* test : {"pulse", "chirp"}) {
+    const Measurement m = testing::SyntheticMeasurement(profile, unit, test, seed++);
+    traces.push_back(
+        {m.trace, PrepareBenchmark(profile, test, m.trace.channel("t"), "bench"), m.source});
+  }
+  UnitCauseOptions options;
+  options.threads = 1;
+  options.guard_seconds = 600;
+  UnitCauses c;
+  for (auto _ : state) {
+    c = FindUnitCauses(profile, traces, options);
+    benchmark::DoNotOptimize(c.causes.data());
+  }
+  state.counters["evaluations"] = c.search.evaluations;
+  state.SetLabel((c.causes.empty() ? std::string("no cause") : c.causes.front().label) + ", " +
+                 std::to_string(c.search.evaluations) + " of " +
+                 std::to_string(c.search.max_evaluations) + " evaluations" +
+                 (c.search.partial ? ", partial" : ""));
+}
+
 void BM_PrepareBenchmark(benchmark::State& state) {
   const Profile& profile = CheckProfile();
   const std::vector<double>& t = GoodPulseUnit().trace.channel("t");
@@ -106,6 +137,7 @@ BENCHMARK(BM_CheckUnitPrepared)->Unit(benchmark::kMillisecond)->Threads(2)->UseR
 BENCHMARK(BM_CheckUnitPreparedFitPath)->Unit(benchmark::kMillisecond)->Iterations(5);
 BENCHMARK(BM_CheckUnitFailedWithCauses)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK(BM_CheckUnitPreparedChirp)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_UnitCausesPulseAndChirp)->Unit(benchmark::kMillisecond)->Iterations(3);
 BENCHMARK(BM_PrepareBenchmark)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CheckUnitOneCall)->Unit(benchmark::kMillisecond);
 

@@ -91,6 +91,25 @@ TEST(UnitCausesTest, AGoodUnitHasNoneOverItsPulseAndChirp) {
   EXPECT_LE(j.at("probable_cause_search").at("evaluations").get<int>(),
             j.at("probable_cause_search").at("max_evaluations").get<int>());
   EXPECT_EQ(c.message.rfind("no probable cause over pulse and chirp", 0), 0u) << c.message;
+  EXPECT_EQ(c.search.evaluations, 1);  // the baseline alone: nothing to explain
+}
+
+// The traces of one unit are weighed by one noise level per channel, pooled over them (the
+// same sensors measured both tests): sample for sample, whatever a test's length, so the 10 s
+// chirp counts five times the 2 s pulse, as a joint likelihood does. The pooled level is the
+// sensor's, and the true model sits at the noise over both.
+TEST(UnitCausesTest, TheNoiseIsPooledOverTestsOfDifferentLengths) {
+  const std::vector<Measurement> runs = testing::SyntheticUnit(PaperProfile(), PaperProfile().model, 371);
+  ASSERT_EQ(runs[0].trace.num_samples() * 5 - 4, runs[1].trace.num_samples());
+  const std::map<std::string, double> noise = EstimateNoise(runs);
+  const testing::StationNoise station;
+  EXPECT_NEAR(noise.at("T_tb"), station.T_tb, 0.05 * station.T_tb);
+  EXPECT_NEAR(noise.at("theta_sw"), station.theta_sw, 0.05 * station.theta_sw);
+  const Evaluator evaluator(PaperProfile().model, PaperProfile(), runs, ScreeningSimulationOptions());
+  const ResidualFunction f(evaluator, noise);
+  EXPECT_EQ(f.size(), 2 * (runs[0].trace.num_samples() + runs[1].trace.num_samples()));
+  EXPECT_NEAR(ChiSquare(f, PaperProfile().model.nominal()) / static_cast<double>(f.size()), 1.0,
+              0.05);
 }
 
 // A trace whose T_in does not follow its test's excitation says nothing about the unit: it is
