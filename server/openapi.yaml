@@ -2263,13 +2263,19 @@ components:
           items: {$ref: '#/components/schemas/ProbableCause'}
         probable_cause_search:
           type: object
-          description: fail only. How the search went; partial = its budget cut it short
+          description: |
+            fail only. How the search went: bounded by work (`max_evaluations`, the profile's
+            `probable_causes.max_evaluations`), so the same trace gets the same causes on any
+            machine; `partial` only when the wall-clock guard (`guard_s`, the daemon's
+            `cause_budget`) stopped it first
           properties:
+            evaluations: {type: integer, description: model evaluations used}
+            max_evaluations: {type: integer}
             partial: {type: boolean}
             candidates: {type: integer, description: effects and parameters in the library}
             screened: {type: integer}
             refined: {type: integer}
-            budget_s: {type: number}
+            guard_s: {type: number}
         metrics:
           type: object
           additionalProperties: true

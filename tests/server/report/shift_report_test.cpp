@@ -828,6 +828,29 @@ TEST_F(ShiftReportStore, AUnitAcrossTwoShiftsIsIncompleteInTheFirstAndJudgedWhol
   EXPECT_EQ(b2["first_pass"], 1);  // every required test passed at its first attempt
 }
 
+TEST_F(ShiftReportStore, AUnitCheckedAgainstTwoVersionsIsJudgedOverThePlanOfTheNewest) {
+  using db::Verdict;
+  // Version 2's plan is the pulse alone: a passed pulse passes the unit.
+  db::NewProfileVersion v;
+  v.author = "alice";
+  v.created_at = At(2026, 1, 2);
+  v.tests = {{"pulse", json::object()}, {"chirp", json::object()}};
+  v.extra = {{"test_plan", {"pulse"}}};
+  version_ = store_->AddProfileVersion("sp-eps-paper", v).id;
+  Record("K7", At(2026, 12, 14, 7, 0), "L1-EOL-01", Verdict::kPass, json::array(), "pulse");
+  EXPECT_EQ(Report(ShiftCalendar(), "2026-12-14", "A")["passed"], 1);
+  EXPECT_EQ(store_->GetUnit("K7")->unit.judgement.verdict, UnitVerdict::kPass);
+  // Version 3 asks for the chirp too; the unit's pulse retested against it: its plan is now
+  // version 3's, and the unit is incomplete until its chirp comes (each result keeps its own).
+  version_ = PlanVersion();
+  Record("K7", At(2026, 12, 14, 7, 30), "L1-EOL-01", Verdict::kPass, json::array(), "pulse");
+  const json r = Report(ShiftCalendar(), "2026-12-14", "A");
+  EXPECT_EQ(r["incomplete"], 1);
+  EXPECT_EQ(r["test_plan"], json({"pulse", "chirp"}));
+  EXPECT_EQ(store_->GetUnit("K7")->unit.judgement.verdict, UnitVerdict::kIncomplete);
+  EXPECT_EQ(store_->GetUnit("K7")->unit.plan, (std::vector<std::string>{"pulse", "chirp"}));
+}
+
 TEST_F(ShiftReportStore, TheStoredUnitVerdictIsTheReportsAndIsFoundByTheUnitsSearch) {
   version_ = PlanVersion();
   using db::Verdict;
