@@ -391,7 +391,7 @@ std::string ShiftCsv(const std::vector<const db::ResultRow*>& rows, const Export
   const std::vector<int> attempts = AttemptNumbers(rows);
   std::string out =
       "measurement_id,serial,station,line,test,profile,profile_version,measured_at,attempt,"
-      "verdict,unit_verdict,unit_deciding_test";
+      "verdict,unit_verdict,unit_deciding_test,unit_probable_cause";
   std::set<std::string> columns;
   for (const Characteristic& c : cs) {
     std::string column = c.column;
@@ -422,7 +422,9 @@ std::string ShiftCsv(const std::vector<const db::ResultRow*>& rows, const Export
     if (unit != unit_of.end()) {
       cell(UnitVerdictName(unit->second->judgement.verdict));
       cell(CsvTextCell(unit->second->judgement.deciding_test.value_or("")));
+      cell(CsvTextCell(unit->second->top_cause));
     } else {
+      cell("");
       cell("");
       cell("");
     }
@@ -722,9 +724,11 @@ std::string ShiftUnitsDfq(const std::vector<ShiftUnit>& units, const ExportVersi
       out += "\r\n";
       const db::ResultRow& last = *u.in_shift.back();
       const std::string note = DfqText(
-          fmt::format("unit {}{}, station {}, line {}, results {}", UnitVerdictName(u.judgement.verdict),
+          fmt::format("unit {}{}{}, station {}, line {}, results {}",
+                      UnitVerdictName(u.judgement.verdict),
                       u.judgement.deciding_test ? " (" + *u.judgement.deciding_test + ")" : "",
-                      last.station, last.line, u.in_shift.size()),
+                      u.top_cause.empty() ? "" : ", probable cause " + u.top_cause, last.station,
+                      last.line, u.in_shift.size()),
           255);
       const std::string serial = DfqText(u.serial, 40);
       for (std::size_t k = 0; k < cs.size(); ++k) {

@@ -391,6 +391,9 @@ std::vector<ShiftUnit> UnitsInShift(const ShiftWindow& w, const std::optional<st
       refs.push_back({u.all[k]->test, u.all[k]->verdict, static_cast<std::int64_t>(k)});
     }
     u.judgement = JudgeUnit(u.plan, refs);
+    if (u.judgement.verdict == UnitVerdict::kFail) {
+      u.top_cause = TopCauseOf(UnitCausesOf(u, context, &u.cause_from_all_tests)).cause;
+    }
   }
   return units;
 }

@@ -246,6 +246,10 @@ struct ShiftUnit {
   std::vector<const db::ResultRow*> in_shift;  ///< those in the window (and line)
   std::vector<std::string> plan;
   UnitJudgement judgement;  ///< UnitResultRef::index: the position in `all`
+  /// A failed unit's top probable cause as the Pareto groups it ("rack_coulomb",
+  /// kNoProbableCause), and whether it came from all its tests' traces; empty if not failed.
+  std::string top_cause;
+  bool cause_from_all_tests = false;
   /// The deciding result (the deciding test's last), or nothing (pass, incomplete).
   const db::ResultRow* Deciding() const;
 };

@@ -291,6 +291,12 @@ TEST_F(ExportServerTest, EveryReportAndExportSumsUpUnitsByOneUnitVerdict) {
     EXPECT_EQ(records[i][col("unit_deciding_test")], "pulse");
   }
   EXPECT_EQ(k2000_rows, 2);
+  // K3000's rows carry its unit's cause from both traces.
+  for (std::size_t i = 1; i < records.size(); ++i) {
+    if (records[i][col("serial")] == "K3000") {
+      EXPECT_EQ(records[i][col("unit_probable_cause")], "rack_coulomb");
+    }
+  }
 
   // /metrics counts units judged over their whole plan.
   const std::string metrics = Get(port(), "/metrics").body;

@@ -186,6 +186,7 @@ TEST_F(ShiftExportStore, TheCsvHasOneRowPerResultInMeasurementOrderWithItsCharac
                                              "verdict",
                                              "unit_verdict",
                                              "unit_deciding_test",
+                                             "unit_probable_cause",
                                              "rms_T_tb_Nm",
                                              "rms_theta_sw_rad",
                                              "max_T_tb_Nm",
@@ -297,7 +298,7 @@ TEST_F(ShiftExportStore, HostileSerialsStayOneTextCellAndNeverAFormula) {
     EXPECT_EQ(csv[i + 1].size(), csv[0].size()) << serials[i];
     EXPECT_EQ(csv[i + 1][1], expected[i]) << serials[i];
     // Numbers are never guarded: the negative lag is a number.
-    EXPECT_EQ(csv[i + 1][16], "-0.001") << csv[0][16];
+    EXPECT_EQ(csv[i + 1][17], "-0.001") << csv[0][17];
   }
 }
 
