@@ -782,7 +782,9 @@ TEST_F(ShiftReportStore, TheWorkedExampleOfTheDocs) {
   std::int64_t by_station = 0;
   for (const json& s : r["stations"]) {
     by_station += s["tested"].get<std::int64_t>();
-    if (s["station"] == "L1-EOL-02") EXPECT_EQ(s["passed"], 1);
+    if (s["station"] == "L1-EOL-02") {
+      EXPECT_EQ(s["passed"], 1);
+    }
   }
   EXPECT_EQ(by_station, 4);
   // The tests' rows: per test, the units that ran it, by that test's last result.
